@@ -1,0 +1,45 @@
+# Perpetual Motion Lab. Two commands on a fresh machine:
+#   make lab    create .venv with the tested pins and open JupyterLab on notebooks/
+#   make test   same set-up, then the whole test suite (pytest + nbval over every notebook)
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+PORT   ?= 8888
+LAB_ARGS ?=
+
+.PHONY: lab test venv notebooks samples pretrained benchmark constraints clean
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[lab,dev]"
+	touch $@
+
+lab: venv
+	$(VENV)/bin/jupyter lab --notebook-dir=notebooks --ip=127.0.0.1 --port=$(PORT) $(LAB_ARGS)
+
+test: venv
+	$(PY) -m pytest
+
+# Re-execute every notebook in place, top to bottom (commit the result).
+notebooks: venv
+	$(PY) -m lab.notebooks
+
+# Rebuild data_samples/ from the raw DeepMimic clips committed in data_samples/raw/.
+samples: venv
+	$(PY) -m lab.data.build_samples
+
+# Retrain the shipped pretrained model (the exact command is in lab/pretrained/README.md).
+pretrained: venv
+	$(PY) -m lab.pretrained.train_shipped
+
+benchmark: venv
+	$(PY) benchmarks/perpetual_rollout.py
+
+constraints: venv
+	{ head -n 2 constraints.txt; $(PY) -m pip freeze --exclude-editable | sed 's/+cpu$$//'; } > constraints.new && mv constraints.new constraints.txt
+
+clean:
+	rm -rf $(VENV) artifacts .pytest_cache

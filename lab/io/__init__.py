@@ -1,0 +1,22 @@
+"""Motion file formats: AMASS ``.npz``, BVH and DeepMimic JSON, all to and from ``Motion``.
+
+Every loader raises ``MotionFormatError`` (naming the file and the problem) for bad input.
+"""
+
+from .amass import load_amass, save_amass
+from .errors import MotionFormatError
+
+__all__ = ["MotionFormatError", "load_amass", "save_amass"]
+
+try:  # written alongside; imported when present
+    from .bvh import load_bvh, save_bvh  # noqa: F401
+
+    __all__ += ["load_bvh", "save_bvh"]
+except ImportError:  # pragma: no cover
+    pass
+try:
+    from .deepmimic import load_deepmimic  # noqa: F401
+
+    __all__ += ["load_deepmimic"]
+except ImportError:  # pragma: no cover
+    pass

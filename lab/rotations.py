@@ -1,0 +1,257 @@
+"""Rotation representations, batched over any leading shape (torch).
+
+Conventions (pinned by ``tests/test_rotations.py``):
+
+- Rotation matrices ``R`` are ``(..., 3, 3)`` and act on column vectors: ``v' = R @ v``.
+- Axis-angle ``aa`` is ``(..., 3)``: unit axis times angle in radians (SMPL/AMASS use this).
+- Quaternions ``q`` are ``(..., 4)`` in **w, x, y, z** order, unit norm. ``q`` and ``-q`` are
+  the same rotation; ``matrix_to_quat`` returns the one with ``w >= 0``.
+- 6D ``r6`` is ``(..., 6)``: the **first two columns** of R, column after column
+  (Zhou et al., CVPR 2019, and their code): ``r6 = (R00, R10, R20, R01, R11, R21)``.
+  pytorch3d's ``matrix_to_rotation_6d`` uses the first two *rows* instead; mixing the two
+  silently transposes every rotation.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+__all__ = [
+    "axis_angle_to_matrix",
+    "matrix_to_axis_angle",
+    "quat_to_matrix",
+    "matrix_to_quat",
+    "axis_angle_to_quat",
+    "quat_to_axis_angle",
+    "quat_multiply",
+    "quat_conjugate",
+    "matrix_to_rot6d",
+    "rot6d_to_matrix",
+    "euler_to_matrix",
+    "matrix_to_euler",
+    "geodesic_angle",
+    "slerp",
+    "rotation_about_z",
+]
+
+
+def _skew(v: Tensor) -> Tensor:
+    """(..., 3) -> (..., 3, 3) cross-product matrix [v]_x."""
+    x, y, z = v.unbind(-1)
+    o = torch.zeros_like(x)
+    return torch.stack([o, -z, y, z, o, -x, -y, x, o], dim=-1).reshape(v.shape[:-1] + (3, 3))
+
+
+def axis_angle_to_matrix(aa: Tensor) -> Tensor:
+    """Rodrigues' formula. ``aa`` (..., 3) radians -> R (..., 3, 3).
+
+    Uses Taylor expansions of sin(θ)/θ and (1-cos θ)/θ² near θ = 0 so that the value *and the
+    gradient* are finite at the identity.
+    """
+    theta2 = (aa * aa).sum(-1, keepdim=True)[..., None]  # (..., 1, 1)
+    small = theta2 < 1e-8
+    safe2 = torch.where(small, torch.ones_like(theta2), theta2)
+    theta = safe2.sqrt()
+    a = torch.where(small, 1 - theta2 / 6, torch.sin(theta) / theta)
+    b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / safe2)
+    K = _skew(aa)
+    eye = torch.eye(3, dtype=aa.dtype, device=aa.device).expand(K.shape)
+    return eye + a * K + b * (K @ K)
+
+
+def quat_to_matrix(q: Tensor) -> Tensor:
+    """Quaternion (..., 4) w,x,y,z -> R (..., 3, 3). ``q`` is normalised first."""
+    q = q / q.norm(dim=-1, keepdim=True)
+    w, x, y, z = q.unbind(-1)
+    R = torch.stack(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        ],
+        dim=-1,
+    )
+    return R.reshape(q.shape[:-1] + (3, 3))
+
+
+def matrix_to_quat(R: Tensor) -> Tensor:
+    """R (..., 3, 3) -> unit quaternion (..., 4) w,x,y,z with w >= 0.
+
+    Shepperd's method: of the four candidate formulas, use the one with the largest
+    denominator, which keeps it accurate near 180° where the trace formula fails.
+    """
+    m = R
+    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    # 4*q_i^2 for i = w, x, y, z
+    sq = torch.stack(
+        [1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22],
+        dim=-1,
+    )
+    r = sq.clamp_min(1e-12).sqrt()  # 2*|q_i|
+    cands = torch.stack(
+        [
+            torch.stack([r[..., 0] ** 2, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
+            torch.stack([m[..., 2, 1] - m[..., 1, 2], r[..., 1] ** 2, m[..., 1, 0] + m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0]], -1),
+            torch.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] + m[..., 0, 1], r[..., 2] ** 2, m[..., 2, 1] + m[..., 1, 2]], -1),
+            torch.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 2, 1] + m[..., 1, 2], r[..., 3] ** 2], -1),
+        ],
+        dim=-2,
+    )  # (..., 4 candidates, 4)
+    cands = cands / (2 * r[..., None])
+    best = sq.argmax(-1)
+    q = torch.gather(cands, -2, best[..., None, None].expand(best.shape + (1, 4))).squeeze(-2)
+    q = q / q.norm(dim=-1, keepdim=True)
+    return torch.where(q[..., :1] < 0, -q, q)
+
+
+def quat_multiply(a: Tensor, b: Tensor) -> Tensor:
+    """Hamilton product a*b of (..., 4) w,x,y,z quaternions (rotation b first, then a)."""
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        dim=-1,
+    )
+
+
+def quat_conjugate(q: Tensor) -> Tensor:
+    """Conjugate (= inverse for unit quaternions), (..., 4)."""
+    return q * torch.tensor([1.0, -1.0, -1.0, -1.0], dtype=q.dtype, device=q.device)
+
+
+def axis_angle_to_quat(aa: Tensor) -> Tensor:
+    """Axis-angle (..., 3) -> quaternion (..., 4) w,x,y,z (not sign-canonicalised)."""
+    theta2 = (aa * aa).sum(-1, keepdim=True)
+    small = theta2 < 1e-8
+    theta = torch.where(small, torch.ones_like(theta2), theta2).sqrt()
+    half_sinc = torch.where(small, 0.5 - theta2 / 48, torch.sin(theta / 2) / theta)
+    w = torch.where(small, 1 - theta2 / 8, torch.cos(theta / 2))
+    return torch.cat([w, aa * half_sinc], dim=-1)
+
+
+def quat_to_axis_angle(q: Tensor) -> Tensor:
+    """Quaternion (..., 4) w,x,y,z -> axis-angle (..., 3) with angle in [0, π]."""
+    q = q / q.norm(dim=-1, keepdim=True)
+    q = torch.where(q[..., :1] < 0, -q, q)
+    w, xyz = q[..., :1], q[..., 1:]
+    s = xyz.norm(dim=-1, keepdim=True)
+    angle = 2 * torch.atan2(s, w)
+    small = s < 1e-7
+    # angle/s -> 2/w as s -> 0
+    scale = torch.where(small, 2 / w.clamp_min(1e-12), angle / torch.where(small, torch.ones_like(s), s))
+    return xyz * scale
+
+
+def matrix_to_axis_angle(R: Tensor) -> Tensor:
+    """R (..., 3, 3) -> axis-angle (..., 3), angle in [0, π]. Accurate near 0 and near π."""
+    return quat_to_axis_angle(matrix_to_quat(R))
+
+
+def matrix_to_rot6d(R: Tensor) -> Tensor:
+    """R (..., 3, 3) -> 6D (..., 6): first column of R, then second column."""
+    return torch.cat([R[..., :, 0], R[..., :, 1]], dim=-1)
+
+
+def rot6d_to_matrix(r6: Tensor, eps: float = 1e-8) -> Tensor:
+    """6D (..., 6) -> R (..., 3, 3) by Gram-Schmidt (Zhou et al. 2019).
+
+    Any 6 numbers whose two 3-vectors are not parallel map to a valid rotation, which is why
+    a network can output them unconstrained: b1 = a1/|a1|, b2 = normalised part of a2 orthogonal
+    to b1, b3 = b1 × b2; R = [b1 b2 b3] as columns.
+    """
+    a1, a2 = r6[..., :3], r6[..., 3:]
+    b1 = a1 / a1.norm(dim=-1, keepdim=True).clamp_min(eps)
+    a2 = a2 - (b1 * a2).sum(-1, keepdim=True) * b1
+    b2 = a2 / a2.norm(dim=-1, keepdim=True).clamp_min(eps)
+    b3 = torch.cross(b1, b2, dim=-1)
+    return torch.stack([b1, b2, b3], dim=-1)
+
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+
+
+def _elementary(axis: str, angle: Tensor) -> Tensor:
+    c, s = torch.cos(angle), torch.sin(angle)
+    o, i = torch.zeros_like(angle), torch.ones_like(angle)
+    if axis == "X":
+        m = [i, o, o, o, c, -s, o, s, c]
+    elif axis == "Y":
+        m = [c, o, s, o, i, o, -s, o, c]
+    elif axis == "Z":
+        m = [c, -s, o, s, c, o, o, o, i]
+    else:
+        raise ValueError(f"unknown axis {axis!r}; expected X, Y or Z")
+    return torch.stack(m, dim=-1).reshape(angle.shape + (3, 3))
+
+
+def euler_to_matrix(angles: Tensor, order: str = "XYZ") -> Tensor:
+    """Intrinsic Euler angles (..., 3) radians -> R (..., 3, 3).
+
+    ``order="ZXY"`` means R = Rz(a0) @ Rx(a1) @ Ry(a2): rotate about Z, then about the new X,
+    then about the newest Y. This is the convention of BVH channel lists, read left to right.
+    """
+    order = order.upper()
+    if sorted(order) != ["X", "Y", "Z"]:
+        raise ValueError(f"Euler order must be a permutation of XYZ, got {order!r}")
+    R = _elementary(order[0], angles[..., 0])
+    R = R @ _elementary(order[1], angles[..., 1])
+    return R @ _elementary(order[2], angles[..., 2])
+
+
+def matrix_to_euler(R: Tensor, order: str = "XYZ") -> Tensor:
+    """R (..., 3, 3) -> intrinsic Euler angles (..., 3) in ``order`` (inverse of ``euler_to_matrix``).
+
+    The middle angle lies in [-π/2, π/2]; at gimbal lock (middle angle ±π/2) the split between
+    the first and last angle is arbitrary, as it must be.
+    """
+    order = order.upper()
+    i, j, k = (_AXES[c] for c in order)
+    # parity of the permutation decides the signs (Shoemake, Graphics Gems IV)
+    sign = 1.0 if (j - i) % 3 == 1 else -1.0
+    mid = torch.asin((sign * R[..., i, k]).clamp(-1, 1))
+    first = torch.atan2(-sign * R[..., j, k], R[..., k, k])
+    last = torch.atan2(-sign * R[..., i, j], R[..., i, i])
+    return torch.stack([first, mid, last], dim=-1)
+
+
+def geodesic_angle(R1: Tensor, R2: Tensor) -> Tensor:
+    """Angle (radians, in [0, π]) of the relative rotation R1ᵀR2; shapes (..., 3, 3) -> (...).
+
+    Computed from the quaternion of the relative rotation (atan2), which stays accurate for
+    tiny angles where acos of the trace loses half the digits.
+    """
+    q = matrix_to_quat(R1.transpose(-1, -2) @ R2)
+    return 2 * torch.atan2(q[..., 1:].norm(dim=-1), q[..., 0].abs())
+
+
+def slerp(R0: Tensor, R1: Tensor, t: Tensor | float) -> Tensor:
+    """Spherical linear interpolation between rotations R0 and R1 (..., 3, 3) at fraction t.
+
+    ``t`` is a float or a tensor broadcastable to the leading shape; t=0 gives R0, t=1 gives R1,
+    and the path is the shortest geodesic at constant angular speed.
+    """
+    q0, q1 = matrix_to_quat(R0), matrix_to_quat(R1)
+    t = torch.as_tensor(t, dtype=q0.dtype, device=q0.device)
+    dot = (q0 * q1).sum(-1, keepdim=True)
+    q1 = torch.where(dot < 0, -q1, q1)  # take the short way round
+    dot = dot.abs().clamp(max=1.0)
+    omega = torch.acos(dot)
+    so = torch.sin(omega)
+    t = t[..., None] if t.dim() > 0 else t
+    near = so < 1e-6
+    so_safe = torch.where(near, torch.ones_like(so), so)
+    w0 = torch.where(near, 1 - t, torch.sin((1 - t) * omega) / so_safe)
+    w1 = torch.where(near, t, torch.sin(t * omega) / so_safe)
+    return quat_to_matrix(w0 * q0 + w1 * q1)
+
+
+def rotation_about_z(angle: Tensor | float) -> Tensor:
+    """Rotation matrix (..., 3, 3) about the world Z (up) axis by ``angle`` radians."""
+    angle = torch.as_tensor(angle, dtype=torch.get_default_dtype())
+    return _elementary("Z", angle)

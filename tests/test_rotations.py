@@ -1,0 +1,141 @@
+"""Rotation conversions against scipy on thousands of random rotations, plus edge cases."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation as SciRot
+
+from lab import rotations as rt
+
+N = 4000
+
+
+def _random(n=N, seed=0):
+    r = SciRot.random(n, random_state=seed)
+    return r, torch.tensor(r.as_matrix(), dtype=torch.float64)
+
+
+def _wxyz(r):
+    q = r.as_quat()  # scipy: x, y, z, w
+    q = np.concatenate([q[:, 3:], q[:, :3]], axis=1)
+    q[q[:, 0] < 0] *= -1
+    return torch.tensor(q)
+
+
+def test_axis_angle_to_matrix_matches_scipy():
+    r, R = _random()
+    np.testing.assert_allclose(rt.axis_angle_to_matrix(torch.tensor(r.as_rotvec())), R, atol=1e-12)
+
+
+def test_matrix_to_axis_angle_matches_scipy():
+    r, R = _random(seed=1)
+    np.testing.assert_allclose(rt.matrix_to_axis_angle(R), r.as_rotvec(), atol=1e-10)
+
+
+def test_quaternions_are_wxyz_and_match_scipy():
+    r, R = _random(seed=2)
+    q = _wxyz(r)
+    np.testing.assert_allclose(rt.quat_to_matrix(q), R, atol=1e-12)
+    np.testing.assert_allclose(rt.matrix_to_quat(R), q, atol=1e-12)
+    # 90° about X has w = cos 45°, x = sin 45°: pins the w-first order
+    q90 = rt.matrix_to_quat(rt.axis_angle_to_matrix(torch.tensor([math.pi / 2, 0.0, 0.0], dtype=torch.float64)))
+    np.testing.assert_allclose(q90, [math.sqrt(0.5), math.sqrt(0.5), 0, 0], atol=1e-12)
+
+
+def test_axis_angle_quat_round_trip():
+    r, _ = _random(seed=3)
+    aa = torch.tensor(r.as_rotvec())
+    np.testing.assert_allclose(rt.quat_to_axis_angle(rt.axis_angle_to_quat(aa)), aa, atol=1e-10)
+
+
+def test_quat_multiply_composes_like_matrices():
+    r1, R1 = _random(500, seed=4)
+    r2, R2 = _random(500, seed=5)
+    q = rt.quat_multiply(_wxyz(r1), _wxyz(r2))
+    np.testing.assert_allclose(rt.quat_to_matrix(q), R1 @ R2, atol=1e-12)
+    np.testing.assert_allclose(rt.quat_to_matrix(rt.quat_conjugate(_wxyz(r1))), R1.transpose(-1, -2), atol=1e-12)
+
+
+@pytest.mark.parametrize("order", ["XYZ", "ZXY", "ZYX", "YXZ", "XZY", "YZX"])
+def test_euler_matches_scipy_intrinsic(order):
+    r, R = _random(1000, seed=6)
+    e = torch.tensor(r.as_euler(order))  # upper case = intrinsic in scipy
+    np.testing.assert_allclose(rt.euler_to_matrix(e, order), R, atol=1e-12)
+    np.testing.assert_allclose(rt.euler_to_matrix(rt.matrix_to_euler(R, order), order), R, atol=1e-10)
+
+
+def test_rot6d_layout_is_columns():
+    """The lab's 6D is the first two COLUMNS of R (Zhou et al.), not rows (pytorch3d)."""
+    R = torch.arange(9.0).reshape(3, 3)
+    assert rt.matrix_to_rot6d(R).tolist() == [0.0, 3.0, 6.0, 1.0, 4.0, 7.0]
+    _, Rr = _random(100, seed=7)
+    r6 = rt.matrix_to_rot6d(Rr)
+    np.testing.assert_array_equal(r6[:, :3], Rr[:, :, 0])
+    np.testing.assert_array_equal(r6[:, 3:], Rr[:, :, 1])
+
+
+def test_rot6d_round_trip_and_gram_schmidt():
+    _, R = _random(seed=8)
+    np.testing.assert_allclose(rt.rot6d_to_matrix(rt.matrix_to_rot6d(R)), R, atol=1e-12)
+    # arbitrary 6 numbers map to a proper rotation
+    M = rt.rot6d_to_matrix(torch.randn(1000, 6, dtype=torch.float64, generator=torch.Generator().manual_seed(0)))
+    np.testing.assert_allclose(M.transpose(-1, -2) @ M, torch.eye(3).expand(1000, 3, 3), atol=1e-12)
+    np.testing.assert_allclose(torch.linalg.det(M), torch.ones(1000), atol=1e-12)
+
+
+def test_near_identity_and_near_pi():
+    g = torch.Generator().manual_seed(0)
+    axes = torch.nn.functional.normalize(torch.randn(500, 3, dtype=torch.float64, generator=g), dim=-1)
+    for angle in [0.0, 1e-9, 1e-6, 1e-3, math.pi - 1e-3, math.pi - 1e-6, math.pi]:
+        aa = axes * angle
+        R = rt.axis_angle_to_matrix(aa)
+        ref = torch.tensor(SciRot.from_rotvec(aa.numpy()).as_matrix())
+        np.testing.assert_allclose(R, ref, atol=1e-12)
+        back = rt.axis_angle_to_matrix(rt.matrix_to_axis_angle(R))
+        np.testing.assert_allclose(back, R, atol=1e-9)
+        np.testing.assert_allclose(rt.geodesic_angle(torch.eye(3, dtype=torch.float64).expand_as(R), R),
+                                   torch.full((500,), angle, dtype=torch.float64), atol=1e-7)
+
+
+def test_gradients_finite_at_identity():
+    aa = torch.zeros(4, 3, dtype=torch.float64, requires_grad=True)
+    rt.axis_angle_to_matrix(aa).sum().backward()
+    assert torch.isfinite(aa.grad).all()
+    R = torch.eye(3, dtype=torch.float64).repeat(4, 1, 1).requires_grad_(True)
+    (rt.matrix_to_axis_angle(R).sum() + rt.matrix_to_quat(R).sum() + rt.geodesic_angle(R, R.detach()).sum()).backward()
+    assert torch.isfinite(R.grad).all()
+    r6 = rt.matrix_to_rot6d(torch.eye(3, dtype=torch.float64)).repeat(4, 1).requires_grad_(True)
+    rt.rot6d_to_matrix(r6).sum().backward()
+    assert torch.isfinite(r6.grad).all()
+
+
+def test_geodesic_angle_matches_scipy():
+    r1, R1 = _random(seed=9)
+    r2, R2 = _random(seed=10)
+    ref = (r1.inv() * r2).magnitude()
+    np.testing.assert_allclose(rt.geodesic_angle(R1, R2), ref, atol=1e-10)
+
+
+def test_slerp_endpoints_midpoint_and_constant_speed():
+    r1, R1 = _random(300, seed=11)
+    r2, R2 = _random(300, seed=12)
+    np.testing.assert_allclose(rt.slerp(R1, R2, 0.0), R1, atol=1e-10)
+    np.testing.assert_allclose(rt.slerp(R1, R2, 1.0), R2, atol=1e-10)
+    total = rt.geodesic_angle(R1, R2)
+    for t in [0.25, 0.5, 0.8]:
+        Rt = rt.slerp(R1, R2, t)
+        np.testing.assert_allclose(rt.geodesic_angle(R1, Rt), t * total, atol=1e-9)
+        np.testing.assert_allclose(rt.geodesic_angle(Rt, R2), (1 - t) * total, atol=1e-9)
+    # per-element t
+    t = torch.linspace(0, 1, 300, dtype=torch.float64)
+    np.testing.assert_allclose(rt.geodesic_angle(R1, rt.slerp(R1, R2, t)), t * total, atol=1e-9)
+
+
+def test_batched_over_leading_shapes():
+    R = rt.axis_angle_to_matrix(torch.randn(2, 5, 7, 3))
+    assert R.shape == (2, 5, 7, 3, 3)
+    assert rt.matrix_to_rot6d(R).shape == (2, 5, 7, 6)
+    assert rt.matrix_to_quat(R).shape == (2, 5, 7, 4)
+    assert rt.matrix_to_axis_angle(R).shape == (2, 5, 7, 3)
