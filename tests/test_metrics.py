@@ -123,10 +123,16 @@ def _walker(T=120, fps=30.0, glide=0.0):
 def test_foot_skating():
     assert M.foot_skating(_walker(), 30.0, foot_joints=(0, 1)) == pytest.approx(0.0)
     assert M.foot_skating(_walker(glide=1.0), 30.0, foot_joints=(0, 1)) == pytest.approx(1.0)
-    # the lifted foot moves but is never in contact, so it does not count
+    # the lifted foot moves but is never in contact with the ground at z = 0, so it does not count
     p = _walker()
     p[:, 1, 0] = np.arange(len(p)) * 0.1
-    assert M.foot_skating(p, 30.0, foot_joints=(0, 1)) == pytest.approx(0.0)
+    assert M.foot_skating(p, 30.0, foot_joints=(0, 1), ground=0.0) == pytest.approx(0.0)
+    # default ground = each joint's own lowest height: a foot that swings (lowest at mid-swing)
+    # only counts near its lowest point
+    h = np.abs(np.sin(np.arange(len(p)) / 30.0 * np.pi)) * 0.3  # touches down once a second
+    p[:, 1, 2] = h
+    contact = M.foot_contacts(p[:, :, 2])
+    assert contact[:, 0].all() and 0 < contact[:, 1].mean() < 0.2
 
 
 def test_loop_score_periodic_vs_random():
