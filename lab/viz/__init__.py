@@ -1,0 +1,28 @@
+"""Seeing motion: an interactive 3D player (pythreejs) and static matplotlib figures.
+
+- ``MotionPlayer``     a widget that plays one or several motions side by side in 3D.
+- ``plot_skeleton``    one pose as a stick figure (2D views or 3D).
+- ``plot_frames``      a strip of stick figures along a clip.
+- ``plot_trajectory``  a top view of root paths, with facing arrows.
+- ``plot_frame_axes``  draw a (canonical) frame's axes.
+- ``save_gif``         write a clip as an animated GIF.
+
+``given_frames`` (everywhere): frames before it are grey ("given"), later ones red
+("generated"), the colouring of the paper's user study.
+"""
+
+from .colors import GENERATED_RED, GIVEN_GREY, PALETTE
+from .player import MotionPlayer
+from .plots import plot_frame_axes, plot_frames, plot_skeleton, plot_trajectory, save_gif
+
+__all__ = [
+    "MotionPlayer",
+    "plot_skeleton",
+    "plot_frames",
+    "plot_trajectory",
+    "plot_frame_axes",
+    "save_gif",
+    "GIVEN_GREY",
+    "GENERATED_RED",
+    "PALETTE",
+]
