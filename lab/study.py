@@ -476,9 +476,12 @@ class Cell:
         return f"{self.mean:.2f}±{self.std:.2f} (n={self.n})"
 
 
-@dataclass
+@dataclass(repr=False)
 class StudyResults:
-    """Table 5 of the paper for one study: rows = sources, columns = prefixes + "all"."""
+    """Table 5 of the paper for one study: rows = sources, columns = prefixes + "all".
+
+    Shown as an HTML table in Jupyter and as Markdown in text (``print``, ``repr``).
+    """
 
     rows: list[str]
     columns: list[str]
@@ -508,7 +511,7 @@ class StudyResults:
         body = ["| " + " | ".join(row) + " |" for row in self._grid()]
         return "\n".join([head, sep, *body, "", self.caption()])
 
-    __str__ = to_markdown
+    __str__ = __repr__ = to_markdown
 
     def _repr_html_(self) -> str:
         th = "".join(f"<th>{c}</th>" for c in ["model", *self.columns])
