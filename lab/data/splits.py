@@ -13,19 +13,19 @@ SAMPLES_DIR = Path(__file__).resolve().parents[2] / "data_samples"
 CLIPS: dict[str, tuple[str, str]] = {
     "walk": ("walk", "a walking gait cycle"),
     "run": ("run", "a running gait cycle"),
-    "jump": ("jump", "a jump"),
-    "kick": ("kick", "a kick"),
-    "punch": ("punch", "punching"),
-    "spin": ("spin", "a spin on the spot"),
-    "spinkick": ("kick", "a spinning kick"),
+    "jump": ("jump", "a jump forward"),
+    "kick": ("kick", "a kick with the right leg"),
+    "punch": ("punch", "punches, mostly with the right arm"),
+    "spin": ("spin", "a spinning jump, the body horizontal in mid-air"),
+    "spinkick": ("kick", "a spinning kick, the leg swung high"),
     "backflip": ("flip", "a standing backflip"),
     "cartwheel": ("cartwheel", "a cartwheel"),
-    "crawl": ("crawl", "crawling on hands and knees"),
+    "crawl": ("crawl", "crawling low on hands and knees"),
     "dance_a": ("dance", "a dance sequence"),
     "dance_b": ("dance", "a second dance sequence"),
     "getup_facedown": ("get up", "getting up from lying face down"),
     "getup_faceup": ("get up", "getting up from lying face up"),
-    "roll": ("roll", "a roll on the ground"),
+    "roll": ("roll", "a forward roll"),
 }
 # Held out like the paper's HumanEva / MPI-Mosh test sets; each has a training sibling
 # (run ~ walk, dance_b ~ dance_a, spinkick ~ kick and spin).

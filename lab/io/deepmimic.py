@@ -58,6 +58,7 @@ __all__ = [
     "C_BODY",
     "global_rotations",
     "rest_corrections",
+    "source_in_lab_world",
 ]
 
 # --- the source character -----------------------------------------------------------------
@@ -329,17 +330,35 @@ def retarget_to_smpl22(source: Motion, joint_map: dict[str, str] | None = None, 
     Returns a float32 ``Motion`` with the source's fps.
     """
     joint_map = dict(SMPL22_FROM_DEEPMIMIC if joint_map is None else joint_map)
-    for tgt, src in joint_map.items():
-        SMPL22.index(tgt), HUMANOID3D.index(src)  # KeyError names the joint and the choices
+    for tgt, src in joint_map.items():  # KeyError names the joint and the choices
+        SMPL22.index(tgt)
+        HUMANOID3D.index(src)
     if "pelvis" not in joint_map:
         raise ValueError("joint_map must drive 'pelvis' (the root)")
     rot_l = _retarget_rotations(source.rot.double(), joint_map)
-    W = Y_UP_TO_Z_UP
+    s, h, dz = _placement(joint_map)
+    pelvis = s * source.trans.double() @ Y_UP_TO_Z_UP.T - (rot_l[:, 0] @ h[:, None])[..., 0]
+    pelvis[:, 2] += dz
+    return Motion(pelvis.float(), rot_l.float(), source.fps, SMPL22, source.name if name is None else name)
+
+
+def source_in_lab_world(source: Motion, joint_map: dict[str, str] | None = None) -> Tensor:
+    """(T, J_src, 3) source joint positions placed as ``retarget_to_smpl22`` places the body.
+
+    Scaled by ``s``, rotated into the Z-up world and lifted by ``dz`` (see there), so they can
+    be drawn over, or compared with, the retargeted SMPL22 joints (float64).
+    """
+    s, _, dz = _placement(dict(SMPL22_FROM_DEEPMIMIC if joint_map is None else joint_map))
+    p = s * forward_kinematics(HUMANOID3D, source.rot.double(), source.trans.double()) @ Y_UP_TO_Z_UP.T
+    p[..., 2] += dz
+    return p
+
+
+def _placement(joint_map: dict[str, str]) -> tuple[float, Tensor, float]:
+    """Scale s, SMPL22 hip-centre offset h (3,) and ground lift dz of ``retarget_to_smpl22``."""
     s = _leg_length(SMPL22) / _leg_length(HUMANOID3D)
     h = SMPL22.offsets.double()[[SMPL22.index("left_hip"), SMPL22.index("right_hip")]].mean(0)
-    pelvis = s * source.trans.double() @ W.T - (rot_l[:, 0] @ h[:, None])[..., 0]
-    pelvis[:, 2] += _ground_offset(joint_map, s, h)
-    return Motion(pelvis.float(), rot_l.float(), source.fps, SMPL22, source.name if name is None else name)
+    return s, h, _ground_offset(joint_map, s, h)
 
 
 def _ground_offset(joint_map: dict[str, str], s: float, h: Tensor) -> float:
