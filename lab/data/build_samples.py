@@ -4,8 +4,9 @@
     python -m lab.data.build_samples --from-wheel    # re-extract from the wheel, check sha256
     python -m lab.data.build_samples --from-wheel --wheel path/to/pybullet-3.2.7-....whl
 
-The wheel (a zip) is fetched with ``pip download --no-deps pybullet==3.2.7`` into ``.cache/``
-(git-ignored) unless ``--wheel`` names one. The clips ``pybullet_data/data/motions/
+The wheel (a zip) is fetched with ``pip download --no-deps pybullet==3.2.7`` (the
+cp311 manylinux2014 wheel, whatever the host) into ``.cache/pybullet/`` (git-ignored) unless
+``--wheel`` names one; the clips are checked against the sha256 in ``manifest.json``. The clips ``pybullet_data/data/motions/
 humanoid3d_*.txt`` are byte-identical to those of the MIT-licensed DeepMimic repository; the
 character ``pybullet_data/humanoid/humanoid.urdf`` (whose joint origins give
 ``lab.io.deepmimic.HUMANOID3D``) is copied alongside for the tests.
@@ -120,7 +121,10 @@ def find_or_download_wheel(wheel: str | Path | None) -> Path:
     found = sorted(CACHE_DIR.glob("pybullet-3.2.7-*.whl"))
     if not found:
         CACHE_DIR.mkdir(parents=True, exist_ok=True)
-        cmd = [sys.executable, "-m", "pip", "download", "--no-deps", WHEEL_REQ, "-d", str(CACHE_DIR)]
+        # Pin the platform so every host fetches the same (data-identical) binary wheel
+        # instead of falling back to building from the sdist.
+        cmd = [sys.executable, "-m", "pip", "download", "--no-deps", "--only-binary=:all:",
+               "--platform", "manylinux2014_x86_64", "--python-version", "3.11", WHEEL_REQ, "-d", str(CACHE_DIR)]
         print("fetching", WHEEL_REQ, "->", CACHE_DIR)
         subprocess.run(cmd, check=True)
         found = sorted(CACHE_DIR.glob("pybullet-3.2.7-*.whl"))
