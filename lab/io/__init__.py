@@ -4,16 +4,11 @@ Every loader raises ``MotionFormatError`` (naming the file and the problem) for 
 """
 
 from .amass import load_amass, save_amass
+from .bvh import load_bvh, save_bvh
 from .errors import MotionFormatError
 
-__all__ = ["MotionFormatError", "load_amass", "save_amass"]
+__all__ = ["MotionFormatError", "load_amass", "save_amass", "load_bvh", "save_bvh"]
 
-try:  # written alongside; imported when present
-    from .bvh import load_bvh, save_bvh  # noqa: F401
-
-    __all__ += ["load_bvh", "save_bvh"]
-except ImportError:  # pragma: no cover
-    pass
 try:
     from .deepmimic import load_deepmimic  # noqa: F401
 
