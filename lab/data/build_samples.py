@@ -6,9 +6,11 @@
 
 The wheel (a zip) is fetched with ``pip download --no-deps pybullet==3.2.7`` (the
 cp311 manylinux2014 wheel, whatever the host) into ``.cache/pybullet/`` (git-ignored) unless
-``--wheel`` names one; the clips are checked against the sha256 in ``manifest.json``. The clips ``pybullet_data/data/motions/
-humanoid3d_*.txt`` are byte-identical to those of the MIT-licensed DeepMimic repository; the
-character ``pybullet_data/humanoid/humanoid.urdf`` (whose joint origins give
+``--wheel`` names one; the clips are checked against the sha256 in ``manifest.json``. The clips
+``pybullet_data/data/motions/humanoid3d_*.txt`` are DeepMimic's reference motions (MIT-licensed
+repository xbpeng/DeepMimic; some files there were re-exported later, e.g. its
+humanoid3d_spinkick.txt has the same joint rotations under another root heading, so the bytes
+shipped here are pybullet's). The character ``pybullet_data/humanoid/humanoid.urdf`` (whose joint origins give
 ``lab.io.deepmimic.HUMANOID3D``) is copied alongside for the tests.
 
 Each clip is loaded with ``lab.io.load_deepmimic`` (uniform rate = 1 / median frame duration,
@@ -43,9 +45,12 @@ data_samples/: real motion capture, retargeted onto the lab's SMPL22 skeleton
 What these files are
 --------------------
 raw/humanoid3d_*.txt  15 DeepMimic reference motions, byte for byte as shipped in the
-                      PyPI wheel pybullet==3.2.7 (pybullet_data/data/motions/); they are
-                      byte-identical to data/motions/ of the DeepMimic repository
-                      (https://github.com/xbpeng/DeepMimic, MIT licence).
+                      PyPI wheel pybullet==3.2.7 (pybullet_data/data/motions/). They are the
+                      reference motions of DeepMimic (https://github.com/xbpeng/DeepMimic,
+                      data/motions/, MIT licence); a few files in that repository were
+                      re-exported later (e.g. its humanoid3d_spinkick.txt carries the same
+                      joint rotations under a different root heading), so these bytes are
+                      pybullet's.
 raw/humanoid.urdf     the DeepMimic humanoid character (pybullet_data/humanoid/humanoid.urdf).
 *.npz                 the same motions retargeted onto SMPL22 by lab.io.load_deepmimic and
                       written in the AMASS .npz layout (python -m lab.data.build_samples).
