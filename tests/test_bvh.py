@@ -205,6 +205,28 @@ def test_cmu_rest_pose_stands_on_the_ground_facing_minus_y():
     assert angle_deg(bone(m, 0, "right_elbow", "right_wrist"), [-1, 0, 0]) < 1.0
 
 
+@pytest.mark.parametrize("clip", ["walk", "cartwheel"])
+def test_real_clip_under_mixamo_names_retargets_back_to_itself(tmp_path, clip):
+    # Renamed to SFU/Mixamo names, a real clip takes the retargeting path (FK of the source,
+    # rest correction, bone-direction matching). Its skeleton *is* SMPL22, so every correction
+    # is the identity and the original motion must come back.
+    m = load_amass(SAMPLES_DIR / f"{clip}.npz")
+    text = save_bvh(m, tmp_path / "smpl.bvh").read_text()
+    names = {"pelvis": "Hips", "spine1": "Spine", "spine2": "Spine1", "spine3": "Spine2", "neck": "Neck", "head": "Head"}
+    for side in ("Left", "Right"):
+        for smpl, src in [("hip", "UpLeg"), ("knee", "Leg"), ("ankle", "Foot"), ("foot", "ToeBase"),
+                          ("collar", "Shoulder"), ("shoulder", "Arm"), ("elbow", "ForeArm"), ("wrist", "Hand")]:
+            names[f"{side.lower()}_{smpl}"] = side + src
+    for smpl, src in names.items():
+        text = re.sub(rf"(ROOT|JOINT) {smpl}\n", rf"\1 mixamorig:{src}\n", text)
+    assert "LeftUpLeg" in text and "left_" not in text and "spine" not in text
+    (tmp_path / "mixamo.bvh").write_text(text)
+    back = load_bvh(tmp_path / "mixamo.bvh")
+    assert len(back) == len(m)
+    assert 1000 * (back.joint_positions() - m.joint_positions()).norm(dim=-1).max() < 1.0
+    assert geodesic_angle(back.rot.double(), m.rot.double()).max() < 1e-4
+
+
 def _rechannel(text, orders, root_positions_last=False):
     """Rewrite the CMU-like file with other rotation orders, same pose (via scipy's Euler)."""
     hier, header, rows = split_bvh(text)
@@ -257,6 +279,24 @@ def test_unit_detection_gives_the_same_body(tmp_path, unit, metres):
     np.testing.assert_allclose(m.joint_positions(), ref.joint_positions(), atol=1e-5)
     explicit = load_bvh(path, scale=metres)
     np.testing.assert_allclose(explicit.trans, m.trans, atol=1e-7)
+
+
+@pytest.mark.filterwarnings("ignore:Gimbal lock detected")
+def test_z_up_file_loads_like_the_y_up_one(tmp_path):
+    # the CMU-like file in Z-up axes: offsets and root position turn by A, every rotation R by
+    # A R Aᵀ, so that each world point p becomes A p
+    text = re.sub(r"OFFSET (\S+) (\S+) (\S+)", lambda mt: "OFFSET " + " ".join(
+        f"{v:.9f}" for v in A @ np.array([float(x) for x in mt.groups()])), CMU.read_text())
+    hier, header, rows = split_bvh(text)
+    rows[:, :3] = rows[:, :3] @ A.T
+    for c in range(3, rows.shape[1], 3):
+        R = A @ Rotation.from_euler("ZYX", rows[:, c:c + 3], degrees=True).as_matrix() @ A.T
+        rows[:, c:c + 3] = Rotation.from_matrix(R).as_euler("ZYX", degrees=True)
+    (tmp_path / "zup.bvh").write_text(join_bvh(hier, header, rows))
+    assert detect_scale(read_bvh(tmp_path / "zup.bvh"), up="z")[1] == "cmu"
+    a, b = load_bvh(CMU), load_bvh(tmp_path / "zup.bvh", up="z")
+    np.testing.assert_allclose(b.joint_positions(), a.joint_positions(), atol=1e-5)
+    assert geodesic_angle(b.rot.double(), a.rot.double()).max() < 1e-4
 
 
 def test_leading_tpose_frame(tmp_path):
