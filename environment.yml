@@ -25,4 +25,5 @@ dependencies:
   - pip:
       - torch==2.13.0
       - bvh==0.3
+      - bvhio==1.5.4
       - -e .
