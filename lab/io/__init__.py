@@ -5,13 +5,7 @@ Every loader raises ``MotionFormatError`` (naming the file and the problem) for 
 
 from .amass import load_amass, save_amass
 from .bvh import load_bvh, save_bvh
+from .deepmimic import load_deepmimic
 from .errors import MotionFormatError
 
-__all__ = ["MotionFormatError", "load_amass", "save_amass", "load_bvh", "save_bvh"]
-
-try:
-    from .deepmimic import load_deepmimic  # noqa: F401
-
-    __all__ += ["load_deepmimic"]
-except ImportError:  # pragma: no cover
-    pass
+__all__ = ["MotionFormatError", "load_amass", "save_amass", "load_bvh", "save_bvh", "load_deepmimic"]
