@@ -1,0 +1,217 @@
+"""Building blocks shared by every sequence model of the lab, and the interface they implement.
+
+``SequenceModel`` is the contract between a model and ``lab.train`` / ``lab.generate``:
+
+- ``model.config``: a dataclass of plain values (ints, floats, strings, bools), so a checkpoint
+  can store it with ``dataclasses.asdict`` and rebuild the model from it.
+- ``model.forward(x, eps=None) -> ModelOutput``: teacher forcing. ``x`` is (B, T, 135) canonical
+  features (``lab.motion.Motion.to_features`` of a canonicalised clip, metres and 6D). The model
+  normalises internally with the data statistics held in its buffers ``feat_mean``/``feat_std``
+  (set once by ``fit_normalization``). It returns predictions of ``x[:, 1:]`` made from
+  ``x[:, :-1]``, shape (B, T-1, 135), in the same raw units as ``x``, and a list with one
+  ``(mu, logvar)`` pair (B, T-1, D) per stochastic stream (empty for deterministic models).
+- The generation API used by ``lab.generate.rollout``:
+  ``noise_dim`` (size of the standard-normal noise a step consumes, 0 if deterministic),
+  ``init_state(batch, device)``, ``step(x_prev, state, eps) -> (x_next, state)`` with
+  x_prev/x_next (B, 135), and ``warm_up(prefix, eps) -> state`` (default: step through the
+  prefix, discarding predictions). ``step`` must be cheap: a 10-minute rollout is 18 000 calls.
+
+Models register themselves in ``lab.models.MODEL_REGISTRY`` (by class name) so
+``lab.models.load_checkpoint`` can rebuild any of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from ..motion import FEATURE_DIM, TRANS_DIM
+
+__all__ = [
+    "ModelOutput",
+    "SequenceModel",
+    "Swish",
+    "mlp",
+    "alpha_residual",
+    "velocity_repr",
+    "integrate_velocity_repr",
+    "normalize_6d",
+    "MODEL_REGISTRY",
+    "register_model",
+]
+
+
+class Swish(nn.SiLU):
+    """Swish (Ramachandran et al. 2017), sigma(x) = x * sigmoid(x); the paper's activation.
+
+    Identical to ``nn.SiLU``; the subclass only gives it the paper's name in printed models.
+    """
+
+
+def mlp(sizes: list[int], final_activation: bool = False) -> nn.Sequential:
+    """Linear layers with Swish between them: sizes [a, b, c] -> Linear(a,b), Swish, Linear(b,c)."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2 or final_activation:
+            layers.append(Swish())
+    return nn.Sequential(*layers)
+
+
+def alpha_residual(x_prev: Tensor, f: Tensor, alpha: float) -> Tensor:
+    """The paper's alpha-residual (Sec. 3.2): x_i = alpha * x_{i-1} + (1 - alpha) * f.
+
+    An exponential moving average of the network output ``f``; alpha = 0 gives no residual.
+    ``alpha`` is a fixed hyper-parameter, never a learned parameter: learned, it runs to 1 and
+    the network stops being trained (the paper's observation).
+    """
+    if alpha == 0.0:
+        return f
+    return torch.lerp(f, x_prev, alpha)  # f + alpha (x_prev - f), one fused op
+
+
+def velocity_repr(x: Tensor) -> Tensor:
+    """Features (..., T, 135) -> the same with pelvis x, y replaced by their frame-to-frame change.
+
+    r_t = [x_t - x_{t-1}, y_t - y_{t-1}, z_t, pose_t], with the change set to 0 at t = 0 (a
+    rollout seeded from one frame does not know its velocity either, so training sees the same).
+    Why: a perpetual rollout wanders arbitrarily far from the origin; an RNN fed absolute x, y
+    would leave its training range within seconds, while velocities and the height stay in it.
+    """
+    d = torch.zeros_like(x[..., :2])
+    d[..., 1:, :] = x[..., 1:, :2] - x[..., :-1, :2]
+    return torch.cat([d, x[..., 2:]], dim=-1)
+
+
+def integrate_velocity_repr(r_next: Tensor, x_prev: Tensor) -> Tensor:
+    """One step back from the velocity representation: x_next = r_next with x, y += x_prev's."""
+    return torch.cat([x_prev[..., :2] + r_next[..., :2], r_next[..., 2:]], dim=-1)
+
+
+def normalize_6d(r6: Tensor, eps: float = 1e-8) -> Tensor:
+    """Make 6D rotations (..., 6) exactly orthonormal (Gram-Schmidt, then back to 6D).
+
+    Same as ``matrix_to_rot6d(rot6d_to_matrix(r6))`` without building the third column.
+    """
+    a, b = r6[..., :3], r6[..., 3:]
+    a = a / a.norm(dim=-1, keepdim=True).clamp_min(eps)
+    b = b - (a * b).sum(-1, keepdim=True) * a
+    b = b / b.norm(dim=-1, keepdim=True).clamp_min(eps)
+    return torch.cat([a, b], dim=-1)
+
+
+@dataclass
+class ModelOutput:
+    """What ``SequenceModel.forward`` returns.
+
+    pred:       (B, T-1, 135) predictions of x[:, 1:] in raw feature units (metres, 6D).
+    posteriors: one (mu, logvar) pair per stochastic stream, each (B, T-1, D_stream);
+                empty for deterministic models (then the KL term is 0).
+    extras:     anything else a model wants to report (not used by the generic loss).
+    """
+
+    pred: Tensor
+    posteriors: list[tuple[Tensor, Tensor]] = field(default_factory=list)
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+class SequenceModel(nn.Module):
+    """Base class of the lab's autoregressive motion models (see the module docstring).
+
+    Subclasses set ``config_class`` (a dataclass type), call ``super().__init__(config)``, and
+    implement ``forward``, ``init_state`` and ``step``. The normalisation buffers
+    ``feat_mean``/``feat_std`` (135,) are statistics of ``self.representation(x)``, which by
+    default is ``x`` itself; a model that works on another representation (e.g. velocities,
+    ``velocity_repr``) overrides ``representation``.
+    """
+
+    config_class: type = object
+    noise_dim: int = 0
+    std_floor: float = 1e-2  # features that barely vary (e.g. locked joints) must not blow up
+
+    def __init__(self, config):
+        super().__init__()
+        if not dataclasses.is_dataclass(config):
+            raise TypeError(f"{type(self).__name__} needs a dataclass config, got {type(config).__name__}")
+        self.config = config
+        self.register_buffer("feat_mean", torch.zeros(FEATURE_DIM))
+        self.register_buffer("feat_std", torch.ones(FEATURE_DIM))
+
+    # --- normalisation ----------------------------------------------------------------
+    def representation(self, x: Tensor) -> Tensor:
+        """(..., T, 135) features -> the (..., T, 135) representation the network normalises."""
+        return x
+
+    @torch.no_grad()
+    def fit_normalization(self, clips: list[Tensor]) -> None:
+        """Set feat_mean/feat_std from training clips, each (T_k, 135) canonical features."""
+        if not clips:
+            raise ValueError("fit_normalization needs at least one clip")
+        r = torch.cat([self.representation(c.to(self.feat_mean)) for c in clips], dim=0)
+        self.feat_mean.copy_(r.mean(0))
+        self.feat_std.copy_(r.std(0).clamp_min(self.std_floor))
+
+    def normalize(self, r: Tensor) -> Tensor:
+        return (r - self.feat_mean) / self.feat_std
+
+    def denormalize(self, n: Tensor) -> Tensor:
+        return n * self.feat_std + self.feat_mean
+
+    # --- interface --------------------------------------------------------------------
+    def forward(self, x: Tensor, eps: Tensor | None = None) -> ModelOutput:  # pragma: no cover
+        raise NotImplementedError
+
+    def init_state(self, batch: int, device: torch.device | str | None = None) -> Any:  # pragma: no cover
+        raise NotImplementedError
+
+    def step(self, x_prev: Tensor, state: Any, eps: Tensor | None = None) -> tuple[Tensor, Any]:  # pragma: no cover
+        """One generation step: (B, 135) frame -> (B, 135) next frame, new state.
+
+        ``eps`` is (B, noise_dim) standard-normal noise (None only for deterministic models).
+        """
+        raise NotImplementedError
+
+    def warm_up(self, prefix: Tensor, eps: Tensor | None = None) -> Any:
+        """Run the model over a given prefix (B, P, 135) so that the returned state is ready
+        for ``step(prefix[:, -1], state, ...)``, which predicts frame P+1.
+
+        Default: step teacher-forced through frames 1..P-1, discarding the predictions.
+        ``eps``: (P-1, B, noise_dim) noise for those steps, or None (drawn from the global RNG
+        only if the model is stochastic; ``rollout`` always passes it).
+        """
+        B, P = prefix.shape[:2]
+        state = self.init_state(B, prefix.device)
+        for t in range(P - 1):
+            e = eps[t] if eps is not None else (
+                torch.randn(B, self.noise_dim, device=prefix.device) if self.noise_dim else None
+            )
+            _, state = self.step(prefix[:, t], state, e)
+        return state
+
+    # --- helpers ----------------------------------------------------------------------
+    @staticmethod
+    def split(x: Tensor) -> tuple[Tensor, Tensor]:
+        """(..., 135) -> translation (..., 3), pose (..., 132)."""
+        return x[..., :TRANS_DIM], x[..., TRANS_DIM:]
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+
+# Registry of model classes by name, so a checkpoint can name its class and
+# ``lab.models.load_checkpoint`` can rebuild it. Re-exported as ``lab.models.MODEL_REGISTRY``.
+MODEL_REGISTRY: dict[str, type[SequenceModel]] = {}
+
+
+def register_model(cls: type[SequenceModel]) -> type[SequenceModel]:
+    """Class decorator: ``@register_model class MyModel(SequenceModel): ...``."""
+    if not (isinstance(cls, type) and issubclass(cls, SequenceModel)):
+        raise TypeError(f"register_model expects a SequenceModel subclass, got {cls!r}")
+    if not dataclasses.is_dataclass(cls.config_class):
+        raise TypeError(f"{cls.__name__}.config_class must be a dataclass")
+    MODEL_REGISTRY[cls.__name__] = cls
+    return cls

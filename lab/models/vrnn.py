@@ -1,0 +1,224 @@
+"""The paper's C-model: a cross-conditional two-stream variational RNN (Sec. 3.2, Fig. 2).
+
+Wiring (one frame i -> prediction of frame i+1; t = translation stream, p = pose stream;
+[a, b] is concatenation; sigma = Swish; every quantity below is per batch element):
+
+    input        r_i = representation of x_i (135): [dx_i, dy_i, z_i | 22 x 6D]   (see below)
+    normalise    n_i = (r_i - mean) / std                       (training-data statistics)
+    embed        e^t_i = sigma(W^t n^t_i),   e^p_i = sigma(W^p n^p_i)
+    encoder      h^t_i = RNN^t_enc([e^t_i, e^p_i], h^t_{i-1})    <- each stream sees the other
+                 h^p_i = RNN^p_enc([e^p_i, e^t_i], h^p_{i-1})
+    posterior    (mu^s_i, logvar^s_i) = Linear(h^s_i)            q(z^s_{i+1} | X_{1:i})
+    sample       z^s_i = mu^s_i + exp(logvar^s_i / 2) * eps,  eps ~ N(0, I)
+    decoder      d^t_i = sigma(V^t [z^t_i, z^p_i]),   d^p_i = sigma(V^p [z^p_i, z^t_i])
+                 g^s_i = RNN^s_dec(d^s_i, g^s_{i-1})            <- "latent sequence up to now"
+                 f^s_i = Linear(sigma(Linear(g^s_i)))
+    alpha-res.   n^s_{i+1} = alpha n^s_i + (1 - alpha) f^s_i     (fixed alpha, 0.9 default)
+    output       r_{i+1} = n_{i+1} * std + mean;  pose 6D as is (orthonormalised when it
+                 becomes a rotation, and in ``step`` before it is fed back); translation back
+                 from the representation.
+
+The cross-conditioning is by concatenation in both the encoders (the other stream's frame
+embedding) and the decoders (the other stream's latent sample).
+
+Translation representation (``trans_input``): ``"velocity"`` (default) feeds the pelvis's
+horizontal displacement since the previous frame (dx, dy) and its height z instead of the
+absolute x, y; the alpha-residual then acts on (dx, dy, z) and x, y are integrated. A
+perpetual rollout drifts arbitrarily far from the origin, and absolute x, y would leave the
+training range within seconds. ``"absolute"`` is the paper read literally (the alpha-residual
+acts on the pelvis position in the canonical frame).
+
+Generation (Sec. 3.3): z is drawn from the *inference posterior* computed on the model's own
+previous output; there is no separate prior network.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ..motion import POSE_DIM, TRANS_DIM
+from .common import ModelOutput, SequenceModel, Swish, alpha_residual, normalize_6d, register_model, velocity_repr
+
+__all__ = ["VRNNConfig", "TwoStreamVRNN"]
+
+
+@dataclass
+class VRNNConfig:
+    """Hyper-parameters of ``TwoStreamVRNN``. The defaults are the lab's small CPU model.
+
+    ``VRNNConfig.paper_scale()`` gives widths at the paper's scale: the paper states widths only
+    for its QuaterNet baselines (GRU hidden 1000, noise 32, A.1); we use those for both streams.
+    """
+
+    rnn: str = "gru"  # "gru" or "lstm"
+    alpha: float = 0.9  # alpha-residual; 0 = none. Fixed, not learned.
+    trans_input: str = "velocity"  # "velocity" or "absolute" (see module docstring)
+    trans_embed: int = 32
+    pose_embed: int = 128
+    trans_hidden: int = 64
+    pose_hidden: int = 256
+    trans_latent: int = 8
+    pose_latent: int = 32
+    project_6d: bool = True  # orthonormalise fed-back 6D in step()
+
+    @classmethod
+    def paper_scale(cls, **kw) -> "VRNNConfig":
+        base = dict(trans_embed=256, pose_embed=512, trans_hidden=1000, pose_hidden=1000,
+                    trans_latent=32, pose_latent=32)
+        base.update(kw)
+        return cls(**base)
+
+    def __post_init__(self):
+        if self.rnn not in ("gru", "lstm"):
+            raise ValueError(f"VRNNConfig.rnn must be 'gru' or 'lstm', got {self.rnn!r}")
+        if self.trans_input not in ("velocity", "absolute"):
+            raise ValueError(f"VRNNConfig.trans_input must be 'velocity' or 'absolute', got {self.trans_input!r}")
+        if not 0.0 <= self.alpha < 1.0:
+            raise ValueError(f"VRNNConfig.alpha must be in [0, 1), got {self.alpha}")
+
+
+def _rnn(kind: str, inp: int, hidden: int) -> nn.RNNBase:
+    return (nn.GRU if kind == "gru" else nn.LSTM)(inp, hidden, batch_first=True)
+
+
+def _cell(rnn: nn.RNNBase, x: Tensor, h):
+    """One step of a one-layer nn.GRU/nn.LSTM with its own weights, without the sequence
+    machinery (much less overhead at batch 1 than calling the module on a length-1 sequence)."""
+    w = (rnn.weight_ih_l0, rnn.weight_hh_l0, rnn.bias_ih_l0, rnn.bias_hh_l0)
+    if isinstance(rnn, nn.GRU):
+        return torch.gru_cell(x, h, *w)
+    return torch.lstm_cell(x, h, *w)  # h = (h, c) -> (h', c')
+
+
+@register_model
+class TwoStreamVRNN(SequenceModel):
+    """Cross-conditional two-stream VRNN with alpha-residual (see the module docstring)."""
+
+    config_class = VRNNConfig
+
+    def __init__(self, config: VRNNConfig | None = None):
+        config = config or VRNNConfig()
+        super().__init__(config)
+        c = config
+        self.noise_dim = c.trans_latent + c.pose_latent
+        E = c.trans_embed + c.pose_embed
+        self.embed_t = nn.Sequential(nn.Linear(TRANS_DIM, c.trans_embed), Swish())
+        self.embed_p = nn.Sequential(nn.Linear(POSE_DIM, c.pose_embed), Swish())
+        self.enc_t = _rnn(c.rnn, E, c.trans_hidden)
+        self.enc_p = _rnn(c.rnn, E, c.pose_hidden)
+        self.post_t = nn.Linear(c.trans_hidden, 2 * c.trans_latent)
+        self.post_p = nn.Linear(c.pose_hidden, 2 * c.pose_latent)
+        Z = self.noise_dim
+        self.dec_in_t = nn.Sequential(nn.Linear(Z, c.trans_embed), Swish())
+        self.dec_in_p = nn.Sequential(nn.Linear(Z, c.pose_embed), Swish())
+        self.dec_t = _rnn(c.rnn, c.trans_embed, c.trans_hidden)
+        self.dec_p = _rnn(c.rnn, c.pose_embed, c.pose_hidden)
+        self.out_t = nn.Sequential(nn.Linear(c.trans_hidden, c.trans_hidden), Swish(), nn.Linear(c.trans_hidden, TRANS_DIM))
+        self.out_p = nn.Sequential(nn.Linear(c.pose_hidden, c.pose_hidden), Swish(), nn.Linear(c.pose_hidden, POSE_DIM))
+
+    def representation(self, x: Tensor) -> Tensor:
+        return velocity_repr(x) if self.config.trans_input == "velocity" else x
+
+    def _from_repr(self, r_next: Tensor, x_prev: Tensor) -> Tensor:
+        if self.config.trans_input == "velocity":
+            return torch.cat([x_prev[..., :2] + r_next[..., :2], r_next[..., 2:]], dim=-1)
+        return r_next
+
+    # --- teacher forcing ---------------------------------------------------------------
+    def forward(self, x: Tensor, eps: Tensor | None = None) -> ModelOutput:
+        """x (B, T, 135) canonical features -> ModelOutput with pred (B, T-1, 135) and the two
+        streams' posteriors [(mu_t, logvar_t) (B, T-1, trans_latent), (mu_p, logvar_p)].
+
+        eps: optional (B, T-1, noise_dim) noise (translation dims first); drawn if None.
+        """
+        if x.dim() != 3 or x.shape[-1] != TRANS_DIM + POSE_DIM or x.shape[1] < 2:
+            raise ValueError(f"TwoStreamVRNN.forward expects (B, T>=2, 135) features, got {tuple(x.shape)}")
+        c = self.config
+        n = self.normalize(self.representation(x))[:, :-1]  # inputs frames 1..T-1
+        e_t, e_p = self.embed_t(n[..., :TRANS_DIM]), self.embed_p(n[..., TRANS_DIM:])
+        h_t, _ = self.enc_t(torch.cat([e_t, e_p], -1))
+        h_p, _ = self.enc_p(torch.cat([e_p, e_t], -1))
+        mu_t, lv_t = self.post_t(h_t).chunk(2, dim=-1)
+        mu_p, lv_p = self.post_p(h_p).chunk(2, dim=-1)
+        if eps is None:
+            eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
+        z_t = mu_t + torch.exp(0.5 * lv_t) * eps[..., : c.trans_latent]
+        z_p = mu_p + torch.exp(0.5 * lv_p) * eps[..., c.trans_latent :]
+        g_t, _ = self.dec_t(self.dec_in_t(torch.cat([z_t, z_p], -1)))
+        g_p, _ = self.dec_p(self.dec_in_p(torch.cat([z_p, z_t], -1)))
+        f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
+        r_next = self.denormalize(alpha_residual(n, f, c.alpha))
+        pred = self._from_repr(r_next, x[:, :-1])
+        return ModelOutput(pred, [(mu_t, lv_t), (mu_p, lv_p)])
+
+    # --- generation ----------------------------------------------------------------------
+    def init_state(self, batch: int, device=None):
+        """Zero RNN states (4 RNNs; LSTM ones as (h, c)) and 'no previous frame'."""
+        device = device if device is not None else self.feat_mean.device
+        c = self.config
+
+        def zeros(h):
+            z = torch.zeros(batch, h, device=device, dtype=self.feat_mean.dtype)
+            return z if c.rnn == "gru" else (z, z.clone())
+
+        return [zeros(c.trans_hidden), zeros(c.pose_hidden), zeros(c.trans_hidden), zeros(c.pose_hidden), None]
+
+    def step(self, x_prev: Tensor, state, eps: Tensor | None = None):
+        """x_prev (B, 135) -> x_next (B, 135), new state. eps (B, noise_dim) standard normal.
+
+        Same computation as one time step of ``forward`` (a test checks it), with the fed-back
+        6D made orthonormal when ``config.project_6d``.
+        """
+        c = self.config
+        s_et, s_ep, s_dt, s_dp, prev_xy = state
+        if c.trans_input == "velocity":
+            d = torch.zeros_like(x_prev[:, :2]) if prev_xy is None else x_prev[:, :2] - prev_xy
+            r = torch.cat([d, x_prev[:, 2:]], -1)
+        else:
+            r = x_prev
+        n = (r - self.feat_mean) / self.feat_std
+        l0 = self.embed_t[0]
+        e_t = F.silu(F.linear(n[:, :TRANS_DIM], l0.weight, l0.bias))
+        l0 = self.embed_p[0]
+        e_p = F.silu(F.linear(n[:, TRANS_DIM:], l0.weight, l0.bias))
+        s_et = _cell(self.enc_t, torch.cat([e_t, e_p], -1), s_et)
+        s_ep = _cell(self.enc_p, torch.cat([e_p, e_t], -1), s_ep)
+        h_t = s_et if c.rnn == "gru" else s_et[0]
+        h_p = s_ep if c.rnn == "gru" else s_ep[0]
+        mu_t, lv_t = F.linear(h_t, self.post_t.weight, self.post_t.bias).chunk(2, dim=-1)
+        mu_p, lv_p = F.linear(h_p, self.post_p.weight, self.post_p.bias).chunk(2, dim=-1)
+        if eps is None:
+            eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=n.dtype)
+        z_t = torch.addcmul(mu_t, torch.exp(0.5 * lv_t), eps[:, : c.trans_latent])
+        z_p = torch.addcmul(mu_p, torch.exp(0.5 * lv_p), eps[:, c.trans_latent :])
+        l0 = self.dec_in_t[0]
+        d_t = F.silu(F.linear(torch.cat([z_t, z_p], -1), l0.weight, l0.bias))
+        l0 = self.dec_in_p[0]
+        d_p = F.silu(F.linear(torch.cat([z_p, z_t], -1), l0.weight, l0.bias))
+        s_dt = _cell(self.dec_t, d_t, s_dt)
+        s_dp = _cell(self.dec_p, d_p, s_dp)
+        g_t = s_dt if c.rnn == "gru" else s_dt[0]
+        g_p = s_dp if c.rnn == "gru" else s_dp[0]
+        f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
+        r_next = self.denormalize(alpha_residual(n, f, c.alpha))
+        x_next = self._from_repr(r_next, x_prev)
+        if c.project_6d:
+            B = x_next.shape[0]
+            pose = normalize_6d(x_next[:, TRANS_DIM:].reshape(B, -1, 6)).reshape(B, -1)
+            x_next = torch.cat([x_next[:, :TRANS_DIM], pose], -1)
+        return x_next, [s_et, s_ep, s_dt, s_dp, x_prev[:, :2]]
+
+    def flops_per_frame(self) -> int:
+        """Multiply-adds x 2 of one generation step at batch 1 (Linear and RNN matmuls only)."""
+        total = 0
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                total += 2 * m.in_features * m.out_features
+            elif isinstance(m, nn.RNNBase):
+                g = 3 if isinstance(m, nn.GRU) else 4
+                total += 2 * g * m.hidden_size * (m.input_size + m.hidden_size)
+        return total

@@ -1,0 +1,197 @@
+"""Model shapes, alpha-residual math, cross-conditioning, step == forward, losses, KL modes."""
+
+import math
+
+import pytest
+import torch
+
+from lab.kl import kl_loss
+from lab.losses import LossConfig, kl_term, reconstruction_loss, total_loss
+from lab.models import MODEL_REGISTRY, ModelOutput, PosePrior, SequenceModel, TwoStreamVRNN, VRNNConfig
+from lab.models.common import alpha_residual, normalize_6d, velocity_repr
+from lab.models.pose_prior import pose_prior_loss
+from lab.rotations import matrix_to_rot6d, rot6d_to_matrix
+
+TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=24, trans_latent=4, pose_latent=6)
+
+
+def _model(**kw):
+    torch.manual_seed(0)
+    m = TwoStreamVRNN(VRNNConfig(**{**TINY, **kw}))
+    # non-trivial statistics, so normalisation is exercised
+    m.feat_mean.uniform_(-0.1, 0.1)
+    m.feat_std.uniform_(0.5, 1.5)
+    return m.eval()
+
+
+def _x(B=3, T=7):
+    g = torch.Generator().manual_seed(1)
+    return torch.randn(B, T, 135, generator=g) * 0.3
+
+
+def test_registry_and_interface():
+    assert MODEL_REGISTRY["TwoStreamVRNN"] is TwoStreamVRNN
+    m = _model()
+    assert isinstance(m, SequenceModel) and m.noise_dim == 10
+
+
+@pytest.mark.parametrize("rnn", ["gru", "lstm"])
+def test_forward_shapes(rnn):
+    m = _model(rnn=rnn)
+    out = m(_x())
+    assert isinstance(out, ModelOutput)
+    assert out.pred.shape == (3, 6, 135)
+    (mu_t, lv_t), (mu_p, lv_p) = out.posteriors
+    assert mu_t.shape == lv_t.shape == (3, 6, 4) and mu_p.shape == lv_p.shape == (3, 6, 6)
+    with pytest.raises(ValueError, match=r"\(B, T>=2, 135\)"):
+        m(torch.zeros(3, 1, 135))
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="rnn"):
+        VRNNConfig(rnn="rnn")
+    with pytest.raises(ValueError, match="alpha"):
+        VRNNConfig(alpha=1.0)
+    paper = VRNNConfig.paper_scale()
+    assert paper.pose_hidden == 1000 and TwoStreamVRNN(paper).num_parameters() > 10 * TwoStreamVRNN().num_parameters()
+
+
+def test_alpha_residual_math():
+    x, f = torch.randn(5), torch.randn(5)
+    assert torch.allclose(alpha_residual(x, f, 0.9), 0.9 * x + 0.1 * f)
+    assert torch.equal(alpha_residual(x, f, 0.0), f)
+    # In the model: same weights, alpha = 0.9 vs alpha = 0 -> pred_0.9 = 0.9 x_prev + 0.1 pred_0
+    # (absolute translation: the residual acts on the raw features; the normalisation is affine)
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    m9 = _model(alpha=0.9, trans_input="absolute")
+    m0 = _model(alpha=0.0, trans_input="absolute")
+    m0.load_state_dict(m9.state_dict())
+    p9, p0 = m9(x, eps).pred, m0(x, eps).pred
+    assert torch.allclose(p9, 0.9 * x[:, :-1] + 0.1 * p0, atol=1e-5)
+    assert not torch.allclose(p9, p0)
+    # velocity input: the pose part obeys the same identity, the translation does it on (dx, dy, z)
+    v9 = _model(alpha=0.9)
+    v0 = _model(alpha=0.0)
+    v0.load_state_dict(v9.state_dict())
+    q9, q0 = v9(x, eps).pred, v0(x, eps).pred
+    assert torch.allclose(q9[..., 3:], 0.9 * x[:, :-1, 3:] + 0.1 * q0[..., 3:], atol=1e-5)
+    r = velocity_repr(x)[:, :-1, :3]
+    d9 = q9[..., :2] - x[:, :-1, :2]
+    d0 = q0[..., :2] - x[:, :-1, :2]
+    assert torch.allclose(d9, 0.9 * r[..., :2] + 0.1 * d0, atol=1e-5)
+    assert torch.allclose(q9[..., 2], 0.9 * x[:, :-1, 2] + 0.1 * q0[..., 2], atol=1e-5)
+
+
+def test_cross_conditioning_is_wired():
+    m = _model()
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    base = m(x, eps).pred
+    xt = x.clone()
+    xt[:, :, :3] += 0.5  # change only the translation input
+    out_t = m(xt, eps).pred
+    assert (out_t[..., 3:] - base[..., 3:]).abs().max() > 1e-4  # pose output changed
+    xp = x.clone()
+    xp[:, :, 3:] += 0.5  # change only the pose input
+    out_p = m(xp, eps).pred
+    # translation output changed beyond the alpha-residual's direct dependence on its own input
+    assert (out_p[..., :3] - base[..., :3]).abs().max() > 1e-4
+
+
+@pytest.mark.parametrize("rnn", ["gru", "lstm"])
+@pytest.mark.parametrize("trans_input", ["velocity", "absolute"])
+def test_step_matches_forward(rnn, trans_input):
+    m = _model(rnn=rnn, trans_input=trans_input, project_6d=False)
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    ref = m(x, eps).pred
+    state = m.init_state(3)
+    with torch.no_grad():
+        steps = []
+        for t in range(6):
+            y, state = m.step(x[:, t], state, eps[:, t])
+            steps.append(y)
+    assert torch.allclose(torch.stack(steps, 1), ref, atol=1e-5)
+
+
+def test_step_projects_6d():
+    m = _model()
+    y, _ = m.step(_x()[:, 0], m.init_state(3), torch.randn(3, 10))
+    r6 = y[:, 3:].reshape(3, 22, 6)
+    assert torch.allclose(r6, matrix_to_rot6d(rot6d_to_matrix(r6)), atol=1e-5)
+    assert torch.allclose(normalize_6d(r6), r6, atol=1e-6)
+
+
+def test_fit_normalization_floor():
+    m = TwoStreamVRNN(VRNNConfig(**TINY))
+    clip = torch.zeros(20, 135)
+    clip[:, 5] = torch.linspace(0, 1, 20)
+    m.fit_normalization([clip])
+    assert m.feat_std[5] > 0.1 and (m.feat_std >= m.std_floor).all()
+    assert torch.allclose(m.feat_mean[5], torch.tensor(0.5))
+
+
+# ------------------------------------------------------------------------------ losses
+def test_reconstruction_loss_hand_made():
+    target = torch.zeros(1, 3, 135)
+    pred = target.clone()
+    pred[..., 0] += 0.1  # constant translation error: frame-wise 3 x 0.1, time difference 0
+    pred[0, 2, 10] = 0.2  # one pose error in the last frame: frame-wise 0.2, difference 0.2
+    out = reconstruction_loss(pred, target, lambda_ts=5.0)
+    assert math.isclose(out["trans"].item(), 0.3, rel_tol=1e-5)
+    assert math.isclose(out["trans_ts"].item(), 0.0, abs_tol=1e-7)
+    assert math.isclose(out["pose"].item(), 0.2, rel_tol=1e-5)
+    assert math.isclose(out["pose_ts"].item(), 0.2, rel_tol=1e-5)
+    assert math.isclose(out["rec"].item(), 0.3 + 0.2 + 5 * 0.2, rel_tol=1e-5)
+    mean = reconstruction_loss(pred, target, lambda_ts=5.0, reduction="mean")
+    assert math.isclose(mean["trans"].item(), 0.3 / 9, rel_tol=1e-5)
+    assert math.isclose(mean["pose_ts"].item(), 0.2 / (2 * 132), rel_tol=1e-5)
+    # lambda_ts really weighs the difference term
+    assert math.isclose(reconstruction_loss(pred, target, lambda_ts=0.0)["rec"].item(), 0.5, rel_tol=1e-5)
+    with pytest.raises(ValueError):
+        reconstruction_loss(pred[:, :2], target)
+
+
+def test_kl_modes_wired():
+    mu1, lv1 = torch.ones(2, 3, 2), torch.zeros(2, 3, 2)  # KL 0.5 per element, 3 per sequence
+    mu2, lv2 = torch.zeros(2, 3, 4), torch.zeros(2, 3, 4)  # KL 0
+    post = [(mu1, lv1), (mu2, lv2)]
+    assert math.isclose(kl_term(post, "standard").item(), (3 + 0) / 2, rel_tol=1e-6)
+    assert math.isclose(kl_term(post, "charbonnier_sequence").item(), (math.sqrt(10) - 1) / 2, rel_tol=1e-6)
+    assert math.isclose(kl_term(post, "charbonnier_mean").item(), (math.sqrt(1.25) - 1) / 2, rel_tol=1e-6)
+    for mode in ("standard", "charbonnier_sequence", "charbonnier_mean"):
+        assert torch.allclose(kl_term(post, mode), (kl_loss(mu1, lv1, mode) + kl_loss(mu2, lv2, mode)) / 2)
+    assert kl_term([]).item() == 0.0
+    assert LossConfig().kl_mode == "charbonnier_sequence"
+    with pytest.raises(ValueError, match="kl_mode"):
+        LossConfig(kl_mode="nope")
+
+
+def test_total_loss_combines_terms():
+    m = _model()
+    x = _x()
+    out = m(x)
+    prior = PosePrior().eval()
+    parts = total_loss(out, x[:, 1:], LossConfig(lambda_vp=1e-4), prior)
+    expect = parts["rec"] + parts["kl"] + 1e-4 * parts["vp"]
+    assert torch.allclose(parts["loss"], expect)
+    assert parts["vp"] > 0
+    parts["loss"].backward()  # gradients flow through the pose prior into the model
+    assert m.out_p[-1].weight.grad.abs().sum() > 0
+    # a deterministic model (no posteriors) has KL 0
+    det = total_loss(ModelOutput(out.pred.detach()), x[:, 1:])
+    assert det["kl"].item() == 0.0
+
+
+def test_pose_prior_shapes_and_loss():
+    torch.manual_seed(0)
+    prior = PosePrior().eval()
+    aa = torch.randn(5, 21, 3) * 0.3
+    mean, scale = prior.encode(aa)
+    assert mean.shape == scale.shape == (5, 32) and (scale > 0).all()
+    assert prior.decode(mean).shape == (5, 21, 3, 3)
+    pose6d = torch.randn(2, 4, 132)
+    assert pose_prior_loss(prior, pose6d).shape == (2, 4)
+    small = sum(p.numel() for p in prior.parameters())
+    assert small < 100_000
