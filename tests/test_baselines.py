@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from lab.kl import kl_normal
-from lab.models import MODEL_REGISTRY, load_checkpoint, save_checkpoint
+from lab.models import MODEL_REGISTRY, load_checkpoint
 from lab.models.baselines import STCN, QuaterNetConfig, QuaterNetRNN, STCNConfig
 
 

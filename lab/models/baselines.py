@@ -53,8 +53,16 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ..motion import FEATURE_DIM, POSE_DIM, TRANS_DIM
-from .common import ModelOutput, SequenceModel, Swish, alpha_residual, mlp, normalize_6d, register_model, velocity_repr
+from ..motion import FEATURE_DIM, TRANS_DIM
+from .common import (
+    ModelOutput,
+    SequenceModel,
+    alpha_residual,
+    mlp,
+    normalize_6d,
+    register_model,
+    velocity_repr,
+)
 
 __all__ = ["QuaterNetConfig", "QuaterNetRNN", "STCNConfig", "STCN"]
 
@@ -221,7 +229,7 @@ class STCN(_ReprMixin, SequenceModel):
         K, Dz = c.latent_layers, c.latent
         self.noise_dim = K * Dz
         self.inp = nn.Linear(FEATURE_DIM, c.channels)
-        self.convs = nn.ModuleList(nn.Conv1d(c.channels, c.channels, 2, dilation=2**l) for l in range(c.levels))
+        self.convs = nn.ModuleList(nn.Conv1d(c.channels, c.channels, 2, dilation=2**i) for i in range(c.levels))
         # latent network, top-down; index k = 0 is the top (last conv layer)
         self.q_nets = nn.ModuleList(mlp([c.channels + (Dz if k else 0), c.latent_hidden, 2 * Dz]) for k in range(K))
         self.p_nets = nn.ModuleList(mlp([c.channels + (Dz if k else 0), c.latent_hidden, 2 * Dz]) for k in range(K))
@@ -232,8 +240,8 @@ class STCN(_ReprMixin, SequenceModel):
         """n (B, T, 135) -> the last K hidden sequences, top first, each (B, T, C); causal."""
         d = F.silu(self.inp(n)).transpose(1, 2)  # (B, C, T)
         hs = []
-        for l, conv in enumerate(self.convs):
-            d = d + F.silu(conv(F.pad(d, (2**l, 0))))  # left pad: output t sees t and t - 2^l
+        for i, conv in enumerate(self.convs):
+            d = d + F.silu(conv(F.pad(d, (2**i, 0))))  # left pad: output t sees t and t - 2^l
             hs.append(d)
         return [h.transpose(1, 2) for h in hs[::-1][: self.config.latent_layers]]
 
@@ -272,10 +280,10 @@ class STCN(_ReprMixin, SequenceModel):
 
     # --- generation ----------------------------------------------------------------------
     def init_state(self, batch: int, device=None):
-        """Per conv layer l, a queue (B, 2^l, C) of its last 2^l inputs (zeros = the pad)."""
+        """Per conv layer i, a queue (B, 2^i, C) of its last 2^i inputs (zeros = the pad)."""
         device = device if device is not None else self.feat_mean.device
         C = self.config.channels
-        q = [torch.zeros(batch, 2**l, C, device=device, dtype=self.feat_mean.dtype) for l in range(self.config.levels)]
+        q = [torch.zeros(batch, 2**i, C, device=device, dtype=self.feat_mean.dtype) for i in range(self.config.levels)]
         return [q, None]
 
     def step(self, x_prev: Tensor, state, eps: Tensor | None = None):
@@ -284,11 +292,11 @@ class STCN(_ReprMixin, SequenceModel):
         n = self.normalize(self._frame_repr(x_prev, prev_xy))
         d = F.silu(self.inp(n))  # (B, C)
         hs, new_q = [], []
-        for l, conv in enumerate(self.convs):
-            old = queues[l][:, 0]  # the input 2^l steps ago
-            w = conv.weight  # (C_out, C_in, 2): tap 0 multiplies t - 2^l, tap 1 multiplies t
+        for i, conv in enumerate(self.convs):
+            old = queues[i][:, 0]  # the input 2^l steps ago
+            w = conv.weight  # (C_out, C_in, 2): tap 0 multiplies t - 2^i, tap 1 multiplies t
             out = F.linear(old, w[:, :, 0]) + F.linear(d, w[:, :, 1], conv.bias)
-            new_q.append(torch.cat([queues[l][:, 1:], d[:, None]], 1))
+            new_q.append(torch.cat([queues[i][:, 1:], d[:, None]], 1))
             d = d + F.silu(out)
             hs.append(d)
         hs = hs[::-1][: self.config.latent_layers]
