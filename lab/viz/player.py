@@ -34,17 +34,24 @@ _TRAIL_POINTS = 4000  # longer trails are subsampled: the line only has to look 
 _SPEEDS = (("0.25×", 0.25), ("0.5×", 0.5), ("1×", 1.0), ("2×", 2.0), ("4×", 4.0))
 
 
-def _disc_texture(n: int = 64) -> p3.DataTexture:
-    """An RGBA texture of a white disc, so ``Points`` render as round joints, not squares."""
+_DISC: p3.DataTexture | None = None
+
+
+def _disc_texture(n: int = 32) -> p3.DataTexture:
+    """An RGBA texture of a white disc, so ``Points`` render as round joints, not squares.
+
+    One texture widget is shared by every player (it is the same picture)."""
+    global _DISC
+    if _DISC is not None and _DISC.comm is not None:  # (a closed widget has no comm)
+        return _DISC
     yy, xx = np.mgrid[:n, :n]
     r = np.hypot(xx - (n - 1) / 2, yy - (n - 1) / 2) / (n / 2)
     img = np.zeros((n, n, 4), dtype=np.uint8)
-    img[..., :3] = 255
-    # a light edge ring gives the disc a bit of depth
-    img[..., :3] = np.where(r > 0.75, 200, 255)[..., None]
+    img[..., :3] = np.where(r > 0.75, 200, 255)[..., None]  # a light edge ring gives some depth
     img[..., 3] = np.where(r <= 1.0, 255, 0)
-    return p3.DataTexture(data=img, format="RGBAFormat", type="UnsignedByteType",
-                          magFilter="LinearFilter", minFilter="LinearFilter")
+    _DISC = p3.DataTexture(data=img, format="RGBAFormat", type="UnsignedByteType",
+                           magFilter="LinearFilter", minFilter="LinearFilter")
+    return _DISC
 
 
 class MotionPlayer(widgets.VBox):
@@ -175,10 +182,16 @@ class MotionPlayer(widgets.VBox):
         size = 2 * math.ceil(size / 2)  # whole metres, even so the grid lines fall on metres
         grid = p3.GridHelper(size, size, colorCenterLine="#888888", colorGrid="#cccccc",
                              position=(float(centre[0]), float(centre[1]), 0.0),
-                             rotation=(math.pi / 2, 0, 0, "XYZ"))  # three.js grids lie in XZ
+                             # three.js grids lie in XZ; turn 90° about X into the z = 0 plane.
+                             # Set the quaternion too: pythreejs syncs both and the default
+                             # quaternion would otherwise undo the rotation in the browser.
+                             rotation=(math.pi / 2, 0, 0, "XYZ"),
+                             quaternion=(math.sin(math.pi / 4), 0, 0, math.cos(math.pi / 4)))
         objects.append(grid)
 
-        dist = float(np.clip(0.8 * (size - 4.0) + 3.5, 3.5, 25.0))
+        joints = np.concatenate([p.reshape(-1, 3) for p in self.positions])
+        extent = float((joints.max(0) - joints.min(0))[:2].max())  # horizontal span of the scene
+        dist = float(np.clip(0.75 * extent + 1.8, 3.0, 25.0))
         target = tuple(float(v) for v in centre)
         cam_pos = (target[0] + 0.3 * dist, target[1] - 0.92 * dist, target[2] + 0.25 * dist)
         self.camera = p3.PerspectiveCamera(position=cam_pos, up=(0, 0, 1), fov=45,

@@ -1,7 +1,8 @@
 """Static matplotlib figures of motions: stick figures, frame strips, top-view paths, GIFs.
 
-All positions are world metres, Z up. ``plane`` picks a 2D view: ``"xz"`` (front, looking
-along +Y), ``"yz"`` (side, looking along −X), ``"xy"`` (top), or ``"3d"``.
+All positions are world metres, Z up. ``plane`` picks a 2D view: ``"xz"`` (looking along the
+Y axis), ``"yz"`` (looking along X), ``"xy"`` (top), or ``"3d"``. In the canonical frame the
+body faces +Y, so ``"yz"`` is a side view and ``"xz"`` a view from behind.
 """
 
 from __future__ import annotations
@@ -76,12 +77,13 @@ def plot_skeleton(joints, skeleton: Skeleton = SMPL22, ax=None, color: str = PAL
 
 def plot_frames(motion: Motion, frames: Sequence[int] | int = 6, ax=None, plane: str = "xz",
                 spacing: float | None = None, centre: bool = True, color: str = PALETTE[0],
-                given_frames: int | None = None, title: str | None = None, ground: bool = True):
+                given_frames: int | None = None, title: str | None = None, ground: float | None = 0.0):
     """A strip of stick figures of ``motion`` at ``frames`` (indices, or a count spread evenly).
 
     With ``centre=True`` each figure is moved so its pelvis sits at ``i * spacing`` along the
     horizontal plot axis (the clip's own travel is removed); ``given_frames`` colours frames
-    before it grey and later ones red. Returns the axes.
+    before it grey and later ones red. ``ground`` is the floor height drawn as a line (``None``:
+    no line; in a canonical frame the floor is at minus the first pelvis height). Returns the axes.
     """
     _check_plane(plane)
     if plane in ("xy", "3d"):
@@ -101,16 +103,17 @@ def plot_frames(motion: Motion, frames: Sequence[int] | int = 6, ax=None, plane:
         spacing = float(width) + 0.3
     ax = _new_ax(ax, plane, figsize=(1.3 * len(frames) + 1, 3))
     cols = frame_colors(T, color, given_frames)
+    top = joints[:, :, 2].max()
     for i, f in enumerate(frames):
-        shift = i * spacing - (joints[f, 0, u] if centre else 0.0)
+        shift = i * spacing - joints[f, 0, u] if centre else 0.0
         plot_skeleton(joints[f], motion.skeleton, ax=ax, color=cols[f], plane=plane, offset=shift)
-        ax.text(i * spacing if centre else joints[f, 0, u], joints[:, :, 2].min() - 0.12,
-                f"{f}\n{f / motion.fps:.2f}s", ha="center", va="top", fontsize=8)
-    if ground:
-        ax.axhline(0.0, color="#999999", lw=0.8, zorder=0)
+        if centre:  # true positions overlap too much to label each figure
+            ax.text(i * spacing, top + 0.08, f"{f} · {f / motion.fps:.2f}s", ha="center", va="bottom", fontsize=8)
+    if ground is not None:
+        ax.axhline(float(ground), color="#999999", lw=0.8, zorder=0)
     ax.set_xlabel(f"{'xyz'[u]} (m, figures shifted)" if centre else f"{'xyz'[u]} (m)")
     ax.set_ylabel("z (m)")
-    ax.set_ylim(min(0.0, joints[:, :, 2].min()) - 0.35, joints[:, :, 2].max() + 0.1)
+    ax.set_ylim(min(ground or 0.0, joints[:, :, 2].min()) - 0.1, top + 0.35)
     ax.set_title(title if title is not None else (motion.name or "motion"))
     return ax
 
