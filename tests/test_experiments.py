@@ -1,0 +1,93 @@
+"""lab.experiments: model family, claims logic, a tiny end-to-end run, the stored results."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lab import experiments as E
+
+
+def test_build_model_family():
+    cfg = E.ExperimentConfig.quick()
+    expect = {  # name -> (class, alpha, rnn or None, kl_mode)
+        "C-aRes-GRU": ("TwoStreamVRNN", 0.9, "gru", "charbonnier_sequence"),
+        "C-aRes-LSTM": ("TwoStreamVRNN", 0.9, "lstm", "charbonnier_sequence"),
+        "C-LSTM": ("TwoStreamVRNN", 0.0, "lstm", "charbonnier_sequence"),
+        "C-aRes-GRU-stdKL": ("TwoStreamVRNN", 0.9, "gru", "standard"),
+        "VQ-aRes": ("QuaterNetRNN", 0.9, None, "charbonnier_sequence"),
+        "VQ": ("QuaterNetRNN", 0.0, None, "charbonnier_sequence"),
+        "Q": ("QuaterNetRNN", 0.9, None, "charbonnier_sequence"),
+        "S": ("STCN", 0.9, None, "standard"),
+    }
+    assert set(expect) == set(E.MODEL_NAMES)
+    for name, (cls, alpha, rnn, kl) in expect.items():
+        m, tc = E.build_model(name, cfg)
+        assert type(m).__name__ == cls and m.config.alpha == alpha and tc.kl_mode == kl, name
+        if rnn:
+            assert m.config.rnn == rnn
+    q, tq = E.build_model("Q", cfg)
+    assert q.noise_dim == 0 and tq.lambda_vp == 0.0
+    assert E.build_model("VQ", cfg)[0].noise_dim == cfg.q_noise
+    with pytest.raises(ValueError, match="unknown model"):
+        E.ExperimentConfig(models=("C-nope",))
+
+
+def _fake(table2=None, gen=None):
+    models = {}
+    for n, er in (table2 or {}).items():
+        models.setdefault(n, {})["table2"] = {"e_rec": er}
+    for n, (pser, div) in (gen or {}).items():
+        models.setdefault(n, {})["table3_4"] = {p: {"pser": pser, "diversity": div} for p in E.PREFIXES}
+    return {"models": models}
+
+
+def test_claims_logic():
+    r = _fake({"C-aRes-LSTM": 0.01, "C-LSTM": 0.2, "VQ-aRes": 0.02, "VQ": 0.3},
+              {"C-aRes-GRU": (-0.1, 0.2), "C-aRes-LSTM": (0.2, 0.3), "VQ-aRes": (-0.5, 0.1), "S": (0.6, 0.05)})
+    c = {x["claim"].split(" (")[0]: x for x in E.check_claims(r)}
+    assert c["α-residual lowers e_rec"]["reproduced"] is True
+    assert c["C-models have PSER nearer 0 than VQ and S"]["reproduced"] is True  # |-0.1| < |-0.5|, |0.6|
+    assert c["C-models are more diverse than VQ and S"]["reproduced"] is True
+    r = _fake({"C-aRes-LSTM": 0.3, "C-LSTM": 0.2},
+              {"C-aRes-GRU": (-0.9, 0.01), "C-aRes-LSTM": (-0.9, 0.01), "VQ-aRes": (-0.5, 0.1)})
+    c = {x["claim"].split(" (")[0]: x for x in E.check_claims(r)}
+    assert c["α-residual lowers e_rec"]["reproduced"] is False
+    assert c["C-models have PSER nearer 0 than VQ and S"]["reproduced"] is False
+    assert c["C-models are more diverse than VQ and S"]["reproduced"] is False
+    assert E.check_claims({"models": {}})[0]["reproduced"] is None  # nothing to compare
+
+
+def test_quick_run_end_to_end(tmp_path):
+    cfg = E.ExperimentConfig.quick(models=("C-aRes-GRU", "VQ-aRes", "Q", "S"), steps=5, long_s=8.0, keep_s=1.0)
+    res = E.run(cfg, tmp_path, progress=False)
+    j = json.loads((tmp_path / "experiments_quick.json").read_text())
+    md = (tmp_path / "experiments_quick.md").read_text()
+    assert set(j["models"]) == set(cfg.models) and j["seeds"] == {"train": 0, "eval": 1}
+    for name, m in j["models"].items():
+        t2 = m["table2"]
+        assert np.isfinite([t2["e_rec"], t2["e_trec"]]).all() and t2["e_rec"] > 0
+        assert (t2["neg_log_p"] is None) == (name == "Q")
+        for p in E.PREFIXES:
+            g = m["table3_4"][p]
+            assert g["pser"] is not None and g["pskld"] >= 0 and g["pskld_reverse"] >= 0
+            assert (g["diversity"] == 0) == (name == "Q")  # Q is deterministic, the rest sample
+        assert m["long"]["rollouts"] == 3
+    assert j["models"]["Q"]["table3_4"]["1-frame"]["apd_m"] == 0.0
+    for header in ("Table 2", "Table 3", "Table 4", "Beyond the paper", "claims"):
+        assert header in md
+    assert md == E.to_markdown(res)
+    z = np.load(tmp_path / "rollouts_quick.npz", allow_pickle=False)
+    assert z["C-aRes-GRU"].shape == (3, 30, 135) and list(z["clips"]) == ["run", "dance_b", "spinkick"]
+
+
+def test_stored_results_are_consistent():
+    """The committed results: Markdown regenerated from the JSON, every model present."""
+    path = E.RESULTS_DIR / "experiments.json"
+    if not path.exists():
+        pytest.skip("results/experiments.json not produced yet (python -m lab experiments)")
+    j = json.loads(path.read_text())
+    assert set(j["models"]) == set(E.MODEL_NAMES)
+    assert (E.RESULTS_DIR / "experiments.md").read_text() == E.to_markdown(j)
+    assert j["config"]["long_s"] == 600.0 and j["command"].startswith("python -m lab experiments")
+    assert (E.RESULTS_DIR / "rollouts.npz").exists()
