@@ -204,6 +204,8 @@ def run_notebook_and_check_player(notebook: str, notebooks_dir: Path, tmp: Path,
 def test_notebook_02_player_renders_and_plays(tmp_path, artifacts_dir):
     reason = _requirements()
     if reason:
+        if os.environ.get("LAB_REQUIRE_BROWSER") == "1":  # set by .ci/run: in CI a skip would hide a broken install
+            pytest.fail(f"LAB_REQUIRE_BROWSER=1 but {reason}")
         pytest.skip(reason)
     r = run_notebook_and_check_player(NOTEBOOK, ROOT / "notebooks", tmp_path, artifacts_dir)
     before, after = r["before"], r["after"]
