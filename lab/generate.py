@@ -1,0 +1,99 @@
+"""Autoregressive generation ("perpetual motion") with any ``SequenceModel`` (Sec. 3.3).
+
+``rollout`` takes a seed (one frame or a prefix) in any world frame, takes it into the
+canonical frame of its first frame, warms the model up on the prefix, then feeds each output
+back as the next input. For the VRNN, z is drawn from the *inference posterior* computed on
+the model's own previous outputs (there is no separate prior). All samples run as one batch,
+under ``torch.inference_mode``; the result goes back to the seed's original world frame.
+"""
+
+from __future__ import annotations
+
+import torch
+from tqdm.auto import tqdm
+
+from .canonical import canonicalize
+from .motion import Motion
+
+__all__ = ["rollout", "rollout_features"]
+
+_CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
+
+
+def _model_fps(model, default: float) -> float:
+    info = getattr(model, "checkpoint_info", None) or {}
+    tc = info.get("train_config") or {}
+    return float(tc.get("fps", default))
+
+
+@torch.inference_mode()
+def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torch.Generator,
+                     progress: bool = False) -> torch.Tensor:
+    """Canonical-frame rollout: prefix (B, P, 135) -> generated (B, n_frames, 135).
+
+    The prefix frames are fed teacher-forced (``model.warm_up``); then ``n_frames`` steps.
+    """
+    B, P, _ = prefix.shape
+    dev = prefix.device
+    nd = model.noise_dim
+
+    def noise(n):
+        return torch.randn(n, B, nd, generator=generator, device=dev, dtype=prefix.dtype) if nd else None
+
+    state = model.warm_up(prefix, noise(P - 1) if P > 1 else None)
+    x = prefix[:, -1]
+    out = torch.empty(n_frames, B, prefix.shape[-1], device=dev, dtype=prefix.dtype)
+    bar = tqdm(total=n_frames, desc="rollout", disable=not progress, mininterval=1.0)
+    for start in range(0, n_frames, _CHUNK):
+        n = min(_CHUNK, n_frames - start)
+        eps = noise(n)
+        for j in range(n):
+            x, state = model.step(x, state, eps[j] if eps is not None else None)
+            out[start + j] = x
+        bar.update(n)
+    bar.close()
+    return out.transpose(0, 1)
+
+
+def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed: int | None = None,
+            device: str | torch.device | None = None, progress: bool = False) -> list[Motion]:
+    """Generate ``n_samples`` continuations of ``seed_motion``, each ``n_frames`` new frames.
+
+    Args:
+        model: a trained ``SequenceModel`` (e.g. ``lab.models.load_pretrained()``).
+        seed_motion: ``Motion`` with P >= 1 frames, any world frame (Z up); resampled to the
+            model's training fps if it differs.
+        n_frames: frames to generate after the seed.
+        seed: integer for reproducible noise (same seed -> same motion); None -> random.
+        device: where to run (default: the model's device).
+    Returns:
+        list of ``n_samples`` Motions of P + n_frames frames each (the seed frames first,
+        unchanged, then the generated ones), in the seed's original world frame.
+    """
+    if not isinstance(seed_motion, Motion) or len(seed_motion) < 1:
+        raise ValueError("rollout needs a seed Motion with at least one frame")
+    if n_frames < 0 or n_samples < 1:
+        raise ValueError(f"rollout: n_frames must be >= 0 and n_samples >= 1, got {n_frames}, {n_samples}")
+    model.eval()
+    p = next(model.parameters())
+    device = torch.device(device) if device is not None else p.device
+    model.to(device)
+    fps = _model_fps(model, seed_motion.fps)
+    seed_m = seed_motion.to(torch.float32)
+    if seed_m.fps != fps:
+        seed_m = seed_m.resample(fps)
+    canon, frame = canonicalize(seed_m)
+    prefix = canon.to_features().to(device=device, dtype=p.dtype)[None].expand(n_samples, -1, -1).contiguous()
+    g = torch.Generator(device=device)
+    g.manual_seed(int(seed) if seed is not None else int(torch.randint(0, 2**62, ()).item()))
+    gen = rollout_features(model, prefix, n_frames, g, progress=progress).float().cpu()
+    out = []
+    for k in range(n_samples):
+        feats = torch.cat([prefix[k].float().cpu(), gen[k]], 0)
+        m = Motion.from_features(feats, fps, seed_m.skeleton, name=f"{seed_motion.name} sample {k}".strip())
+        m = frame.invert(m)
+        # keep the given seed frames bit-exact (canonicalise/invert round-trips to ~1e-7)
+        m.trans[: len(seed_m)] = seed_m.trans
+        m.rot[: len(seed_m)] = seed_m.rot
+        out.append(m)
+    return out

@@ -1,0 +1,238 @@
+"""Training any ``SequenceModel`` with teacher forcing (Sec. 3.3), nanoGPT style.
+
+    clips  = lab.data.load_split("train", fps=30.0)          # list[Motion], world frame
+    model  = TwoStreamVRNN(VRNNConfig())
+    result = train(model, clips, TrainConfig(steps=2000))    # fits normalisation, trains
+    save_checkpoint("m.pt", model, ...) / result.save("m.pt")
+
+Data: each clip is taken into the paper's canonical frame (``lab.canonical.canonicalize``),
+turned into (T, 135) features, and its mirror image is added (augmentation). A batch is
+``batch_size`` random sub-sequences of ``seq_len`` frames (clips drawn in proportion to their
+length), optionally rotated about the vertical axis by a random angle (``rotate_z``; a
+10-minute rollout turns to every heading, while 15 short clips cover only a few: without it
+the root orientation leaves the training distribution).
+
+Everything random (batches, rotations, the model's sampling noise) comes from one
+``torch.Generator`` seeded with ``TrainConfig.seed`` and saved in checkpoints, so a run is
+reproducible and a resumed run continues exactly as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+from torch import Tensor
+from tqdm.auto import tqdm
+
+from .losses import LossConfig, total_loss
+from .motion import Motion
+
+__all__ = ["TrainConfig", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged"]
+
+
+class TrainingDiverged(FloatingPointError):
+    """Raised when the loss or the gradient becomes NaN/inf."""
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 2000
+    batch_size: int = 32
+    seq_len: int = 90  # frames per sub-sequence (3 s at 30 fps)
+    lr: float = 1e-3
+    lr_final: float = 1e-4  # cosine decay from lr to lr_final over ``steps``
+    weight_decay: float = 0.0
+    grad_clip: float = 10.0  # max global gradient norm (the summed loss is ~10^2 per sequence)
+    seed: int = 0
+    mirror: bool = True
+    rotate_z: bool = True
+    fps: float = 30.0
+    # loss (see lab.losses.LossConfig)
+    lambda_ts: float = 5.0
+    lambda_kl: float = 1.0
+    lambda_vp: float = 1e-4
+    kl_mode: str = "charbonnier_sequence"
+    reduction: str = "sum"
+    device: str = "cpu"
+
+    def loss_config(self) -> LossConfig:
+        return LossConfig(self.lambda_ts, self.lambda_kl, self.lambda_vp, self.kl_mode, self.reduction)
+
+
+@dataclass
+class TrainResult:
+    model: torch.nn.Module
+    config: TrainConfig
+    history: dict[str, list[float]] = field(default_factory=dict)
+    optimizer: torch.optim.Optimizer | None = None
+    generator: torch.Generator | None = None
+    step: int = 0
+
+    def save(self, path) -> None:
+        from .models import save_checkpoint
+
+        save_checkpoint(path, self.model, train_config=self.config, optimizer=self.optimizer,
+                        step=self.step, history=self.history, generator=self.generator)
+
+
+# ----------------------------------------------------------------------------------- data
+def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True) -> list[Tensor]:
+    """Motions (any world frame) -> list of (T, 135) float32 canonical feature tensors.
+
+    Each clip is resampled to ``fps``, canonicalised at its first frame, and (if ``mirror``)
+    its left/right mirror image, canonicalised the same way, is appended.
+    """
+    from .canonical import canonicalize
+
+    out = []
+    for m in motions:
+        if not isinstance(m, Motion):
+            raise TypeError(f"prepare_clips expects lab.motion.Motion clips, got {type(m).__name__}")
+        m = m.to(torch.float32)
+        if m.fps != fps:
+            m = m.resample(fps)
+        variants = [m, m.mirror()] if mirror else [m]
+        for v in variants:
+            c, _ = canonicalize(v)
+            out.append(c.to_features().float())
+    return out
+
+
+def _rotate_z(x: Tensor, angle: Tensor) -> Tensor:
+    """Rotate (B, T, 135) features about the vertical axis by angle (B,) radians: the pelvis
+    position and the root orientation (joint 0's two 6D columns) turn; local joints do not."""
+    c, s = torch.cos(angle)[:, None], torch.sin(angle)[:, None]
+
+    def rot(v):  # (B, T, 3) about Z
+        return torch.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], -1)
+
+    return torch.cat([rot(x[..., 0:3]), rot(x[..., 3:6]), rot(x[..., 6:9]), x[..., 9:]], -1)
+
+
+def sample_batch(clips: list[Tensor], batch_size: int, seq_len: int, generator: torch.Generator,
+                 rotate_z: bool = True) -> Tensor:
+    """(batch_size, seq_len, 135) random sub-sequences; clips drawn in proportion to the number
+    of windows they contain, starts uniform; each rotated about Z if ``rotate_z``."""
+    lens = torch.tensor([len(c) - seq_len + 1 for c in clips], dtype=torch.float64)
+    if (lens <= 0).all():
+        raise ValueError(f"no clip has {seq_len} frames (longest: {max(len(c) for c in clips)}); lower seq_len")
+    w = lens.clamp_min(0)
+    ci = torch.multinomial(w, batch_size, replacement=True, generator=generator)
+    u = torch.rand(batch_size, generator=generator, dtype=torch.float64)
+    ang = torch.rand(batch_size, generator=generator) * (2 * math.pi)
+    batch = torch.stack([clips[i][int(uu * lens[i]) : int(uu * lens[i]) + seq_len] for i, uu in zip(ci.tolist(), u)])
+    return _rotate_z(batch, ang) if rotate_z else batch
+
+
+# ------------------------------------------------------------------------------ training
+def _lr_at(cfg: TrainConfig, step: int) -> float:
+    t = min(step / max(cfg.steps, 1), 1.0)
+    return cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1 + math.cos(math.pi * t))
+
+
+def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resume: str | Path | None = None,
+          progress: bool = True, callback=None, until: int | None = None) -> TrainResult:
+    """Train ``model`` (any ``SequenceModel``) on ``clips`` for ``config.steps`` steps.
+
+    Args:
+        clips: list of ``Motion`` (world frame; canonicalised and mirrored here) or of already
+            prepared (T, 135) canonical feature tensors.
+        pose_prior: a ``PosePrior`` for L_vp; ``None`` with lambda_vp > 0 loads the shipped one.
+        resume: a checkpoint written by ``save_checkpoint``/``TrainResult.save``; model weights,
+            optimiser, generator state, step and history are restored and training continues
+            to ``config.steps``. The checkpoint's model config must equal ``model.config``.
+        callback: optional ``f(step, parts_dict)`` called after every step.
+        until: stop after this many steps in total (the lr schedule still spans ``config.steps``);
+            for interrupting a run that is later resumed.
+    Returns:
+        TrainResult with the model (trained in place, left in eval mode) and loss history.
+    Raises:
+        TrainingDiverged if the loss or gradient norm becomes non-finite.
+    """
+    from .models import check_config, load_pose_prior
+
+    cfg = config or TrainConfig()
+    device = torch.device(cfg.device)
+    if clips and isinstance(clips[0], Motion):
+        clips = prepare_clips(clips, cfg.fps, cfg.mirror)
+    clips = [c.float() for c in clips]
+    if not clips:
+        raise ValueError("train: no clips")
+    model.to(device)
+    loss_cfg = cfg.loss_config()
+    if pose_prior is None and cfg.lambda_vp > 0:
+        pose_prior = load_pose_prior()
+    if pose_prior is not None:
+        pose_prior.to(device).eval()
+
+    g = torch.Generator().manual_seed(cfg.seed)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    history: dict[str, list[float]] = {}
+    step = 0
+    if resume is not None:
+        ck = torch.load(resume, map_location=device, weights_only=True)
+        check_config(ck, model)
+        model.load_state_dict(ck["state_dict"])
+        if ck.get("optimizer") is not None:
+            opt.load_state_dict(ck["optimizer"])
+        if ck.get("rng_state") is not None:
+            g.set_state(ck["rng_state"])
+        history = {k: list(v) for k, v in ck.get("history", {}).items()}
+        step = int(ck.get("step", 0))
+    else:
+        # Statistics of what the model will actually see: augmented windows (with rotate_z the
+        # root orientation and the horizontal velocity spread over every heading, which the
+        # raw clips' statistics would not cover). A separate generator keeps ``g`` untouched.
+        g_stats = torch.Generator().manual_seed(cfg.seed + 1)
+        model.fit_normalization(list(sample_batch(clips, 512, cfg.seq_len, g_stats, cfg.rotate_z)))
+
+    model.train()
+    end = cfg.steps if until is None else min(until, cfg.steps)
+    bar = tqdm(range(step, end), desc=f"train {type(model).__name__}", disable=not progress,
+               initial=step, total=cfg.steps)
+    for step in bar:
+        for group in opt.param_groups:
+            group["lr"] = _lr_at(cfg, step)
+        x = sample_batch(clips, cfg.batch_size, cfg.seq_len, g, cfg.rotate_z).to(device)
+        eps = None
+        if model.noise_dim:
+            eps = torch.randn(x.shape[0], x.shape[1] - 1, model.noise_dim, generator=g).to(device)
+        out = model(x, eps=eps)
+        parts = total_loss(out, x[:, 1:], loss_cfg, pose_prior)
+        loss = parts["loss"]
+        if not torch.isfinite(loss):
+            bad = {k: float(v) for k, v in parts.items()}
+            raise TrainingDiverged(
+                f"non-finite loss at step {step}: {bad}. Lower TrainConfig.lr (now {cfg.lr}) or "
+                f"grad_clip, or check the data for NaN (any non-finite input: {not torch.isfinite(x).all().item()})."
+            )
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        gnorm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        if not torch.isfinite(gnorm):
+            raise TrainingDiverged(f"non-finite gradient norm at step {step} (loss {loss.item():.4g}); lower the learning rate")
+        opt.step()
+        rec = {k: float(v.detach()) for k, v in parts.items()}
+        rec["grad_norm"] = float(gnorm)
+        for i, (mu, lv) in enumerate(out.posteriors):  # raw KL (nats per sequence) per stream
+            rec[f"kl_raw_{i}"] = float((0.5 * (lv.exp() + mu * mu - 1 - lv)).detach().sum((1, 2)).mean())
+        for k, v in rec.items():
+            history.setdefault(k, []).append(v)
+        if step % 10 == 0:
+            bar.set_postfix(loss=f"{rec['loss']:.3g}", rec=f"{rec['rec']:.3g}", kl=f"{rec['kl']:.3g}")
+        if callback is not None:
+            callback(step, rec)
+    model.eval()
+    return TrainResult(model, cfg, history, opt, g, end)
+
+
+def train_config_from_dict(d: dict) -> TrainConfig:
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    return TrainConfig(**{k: v for k, v in d.items() if k in names})
+
+
+__all__ += ["train_config_from_dict"]

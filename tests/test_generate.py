@@ -1,0 +1,80 @@
+"""Rollouts: shapes, finite, seeded, different seeds differ, back in the seed's world frame."""
+
+import pytest
+import torch
+
+from lab.data import load_sample
+from lab.generate import rollout
+from lab.models import TwoStreamVRNN, VRNNConfig, load_pretrained
+from lab.motion import Motion
+from lab.rotations import geodesic_angle, rotation_about_z
+from lab.train import prepare_clips
+
+TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8)
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return load_sample("walk").resample(30.0) if load_sample("walk").fps != 30.0 else load_sample("walk")
+
+
+@pytest.fixture(scope="module")
+def model(walk):
+    torch.manual_seed(0)
+    m = TwoStreamVRNN(VRNNConfig(**TINY))
+    m.fit_normalization(prepare_clips([walk]))
+    return m.eval()
+
+
+def _moved(m: Motion, angle=1.0, shift=(5.0, -3.0, 0.0)) -> Motion:
+    R = rotation_about_z(torch.tensor(angle)).to(m.rot.dtype)
+    rot = m.rot.clone()
+    rot[:, 0] = R @ m.rot[:, 0]
+    return Motion(m.trans @ R.T + torch.tensor(shift, dtype=m.trans.dtype), rot, m.fps, m.skeleton, m.name)
+
+
+def test_rollout_shapes_finite_seeded(model, walk):
+    seed = walk[:1]
+    a = rollout(model, seed, 40, n_samples=3, seed=7)
+    b = rollout(model, seed, 40, n_samples=3, seed=7)
+    c = rollout(model, seed, 40, n_samples=3, seed=8)
+    assert len(a) == 3 and all(len(m) == 41 for m in a)
+    assert all(torch.isfinite(m.trans).all() and torch.isfinite(m.rot).all() for m in a)
+    for x, y in zip(a, b):
+        assert torch.equal(x.trans, y.trans) and torch.equal(x.rot, y.rot)
+    assert not torch.allclose(a[0].trans, c[0].trans)
+    assert not torch.allclose(a[0].trans[1:], a[1].trans[1:])  # samples in a batch differ
+    # rotations stay rotations
+    eye = torch.eye(3).expand(41, 22, 3, 3)
+    assert torch.allclose(a[0].rot @ a[0].rot.transpose(-1, -2), eye, atol=1e-4)
+
+
+def test_rollout_with_prefix(model, walk):
+    out = rollout(model, walk[:10], 5, n_samples=2, seed=0)
+    assert len(out[0]) == 15
+    assert torch.equal(out[0].trans[:10], walk.trans[:10].float())
+
+
+def test_rollout_back_in_original_world(model, walk):
+    moved = _moved(walk[:1])
+    out = rollout(model, moved, 5, n_samples=2, seed=1)[0]
+    # first generated frame is close to the seed frame in the ORIGINAL world (5 m away from 0)
+    assert (out.trans[1] - moved.trans[0]).norm() < 0.3
+    assert geodesic_angle(out.rot[1, 0], moved.rot[0, 0]).item() < 0.5
+    # and the same as the unmoved rollout, moved
+    ref = _moved(rollout(model, walk[:1], 5, n_samples=2, seed=1)[0])
+    assert torch.allclose(out.trans, ref.trans, atol=1e-3)
+    assert torch.allclose(out.rot, ref.rot, atol=1e-3)
+
+
+def test_rollout_errors(model, walk):
+    with pytest.raises(ValueError):
+        rollout(model, walk[:1], 5, n_samples=0)
+
+
+def test_pretrained_loads_and_rolls_out(walk):
+    m = load_pretrained()
+    assert type(m).__name__ == "TwoStreamVRNN" and m.config.rnn == "gru" and m.config.alpha == 0.9
+    out = rollout(m, walk[:1], 60, n_samples=2, seed=0)
+    assert all(torch.isfinite(o.trans).all() for o in out)
+    assert (out[0].trans[-1] - out[1].trans[-1]).norm() > 1e-4
