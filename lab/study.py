@@ -28,6 +28,7 @@ The pieces, in the order a class uses them:
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
@@ -228,6 +229,16 @@ def _token(rng: random.Random, taken: set[str], prefix: str = "c") -> str:
             return t
 
 
+def _study_digest(seed: int, n_frames: int, plan: list) -> str:
+    """``study-`` + 7 hex digits of a hash of the study's design (models, seed clips, prefixes,
+    rollout seeds, showing order). Two studies built with the same seed but other models or
+    clips get different ids, so a CSV of one is refused by the other; rebuilding the same
+    study gives the same id. (Not the motions themselves: their float bits may differ
+    across CPUs, and the id should not.)"""
+    design = [seed, n_frames, [(src, clip.name, len(clip), p, k, s) for src, clip, p, k, s in plan]]
+    return "study-" + hashlib.sha256(json.dumps(design).encode()).hexdigest()[:7]
+
+
 def build_study(
     seed_clips: Sequence[Motion],
     generators: Mapping[str, Generator],
@@ -262,6 +273,8 @@ def build_study(
         prefix_frames(10, p)  # validates the name
     if GROUND_TRUTH in generators:
         raise ValueError(f"{GROUND_TRUTH!r} is reserved for the real clips")
+    if study_id is not None and not _RATER_RE.match(study_id):  # it goes into every CSV's first line
+        raise ValueError(f"study id {study_id!r} is not 1-64 letters, digits or _ . @ + -")
     rng = random.Random(seed)
     plan = []  # (source, clip, prefix, sample, rollout seed)
     for clip in seed_clips:
@@ -275,7 +288,7 @@ def build_study(
                     plan.append((model, clip, p, k, rng.randrange(2**31)))
     rng.shuffle(plan)
     taken: set[str] = set()
-    study_id = study_id or _token(rng, taken, "study-")
+    study_id = study_id or _study_digest(seed, n_frames, plan)
     clips, key, motions = [], {}, {}
     for source, clip, p, k, gen_seed in tqdm(plan, desc="study clips", leave=False):
         L = min(n_frames, len(clip))
@@ -413,6 +426,8 @@ def append_ratings(path: str | os.PathLike, study: Study, ratings: Iterable[Rati
 
     The existing file is checked first (header, study id, every row), so nothing is ever
     added to a foreign or damaged file; the new ratings are checked before anything is written.
+    A rater's second, *different* score for a clip is refused (scores are never changed); the
+    same score again is kept as a harmless duplicate that ``merge_ratings`` drops.
     """
     path = Path(path)
     ratings = list(ratings)
@@ -420,8 +435,18 @@ def append_ratings(path: str | os.PathLike, study: Study, ratings: Iterable[Rati
         problem = _check_rating(r, study)
         if problem:
             raise ValueError(f"{path}: refusing to append {r}: {problem}")
-    if path.exists() and path.stat().st_size > 0:
-        read_ratings(path, study)
+    nonempty = path.exists() and path.stat().st_size > 0
+    existing = read_ratings(path, study) if nonempty else []
+    # a rating is never changed: a second, different score for the same (rater, clip) would
+    # make the file one that merge_ratings must refuse, so it is refused here, before writing
+    scored = {(r.rater_id, r.clip_id): r for r in existing}
+    for r in ratings:
+        before = scored.setdefault((r.rater_id, r.clip_id), r)
+        if before.score != r.score:
+            where = before.where or "the same batch"
+            raise ValueError(f"{path}: refusing to append {r}: rater {r.rater_id!r} already scored clip "
+                             f"{r.clip_id!r} {before.score} ({where}); ratings are never changed")
+    if nonempty:
         mode, prefix = "a", ("" if path.read_bytes().endswith(b"\n") else "\n")
     else:
         # "x" (exclusive create) cannot clobber a file that appeared meanwhile; an empty file

@@ -114,6 +114,20 @@ def test_seeded_shuffle_is_reproducible(test_clips, study):
     assert sorted(study.order_for("ana")) == sorted(study.ids)
 
 
+def test_study_id_depends_on_the_design(test_clips, study, tmp_path):
+    """Same seed, other models (or clips): another study id, so its CSVs are refused."""
+    other = S.build_study(test_clips, {"statue": S.zero_velocity}, seed=3)
+    assert other.study_id != study.study_id
+    fewer = S.build_study(test_clips[:2], {"zero-velocity": S.zero_velocity}, seed=3)
+    assert fewer.study_id not in (study.study_id, other.study_id)
+    p = S.append_ratings(tmp_path / "other.csv", other, [Rating("ana", other.ids[0], 3, _now())])
+    with pytest.raises(StudyFormatError, match="other.csv, line 1: ratings of study"):
+        S.read_ratings(p, study)
+    assert S.build_study(test_clips, {}, seed=3, study_id="class-2024").study_id == "class-2024"
+    with pytest.raises(ValueError, match="study id 'class 2024'"):
+        S.build_study(test_clips, {}, study_id="class 2024")
+
+
 def test_control_prefixes_are_random(test_clips):
     st = S.build_study(test_clips, {}, controls=10, seed=0)
     prefixes = [e.prefix for e in st.key.values()]
@@ -205,9 +219,24 @@ def test_merge_detects_duplicates_and_conflicts(study, tmp_path):
                                  f"ana/{b}: ana.csv, line 4 = ana_copy.csv, line 4"]
     S.append_ratings(copy, study, [Rating("ana", c, 3, _now())])  # the copy goes on, still consistent
     assert len(S.merge_ratings([ana, copy], study).ratings) == 3
-    S.append_ratings(copy, study, [Rating("ana", a, 1, _now())])  # ana re-scores clip a: conflict
-    with pytest.raises(StudyFormatError, match=rf"ana_copy.csv: rater 'ana' scored clip '{a}' 1 here but 4 in ana.csv, line 3"):
-        S.merge_ratings([ana, copy], study)
+    # ana re-scores clip a on another laptop: each file is consistent, together they conflict
+    laptop = S.append_ratings(tmp_path / "ana_laptop.csv", study, [Rating("ana", a, 1, _now())])
+    with pytest.raises(StudyFormatError, match=rf"ana_laptop.csv: rater 'ana' scored clip '{a}' 1 here but 4 in ana.csv, line 3"):
+        S.merge_ratings([ana, copy, laptop], study)
+
+
+def test_append_refuses_to_change_a_score(study, tmp_path):
+    a, b = study.ids[:2]
+    p = S.append_ratings(tmp_path / "ana.csv", study, [Rating("ana", a, 4, _now())])
+    before = p.read_bytes()
+    with pytest.raises(ValueError, match=rf"rater 'ana' already scored clip '{a}' 4 \(ana.csv, line 3\); ratings are never changed"):
+        S.append_ratings(p, study, [Rating("ana", b, 3, _now()), Rating("ana", a, 2, _now())])
+    assert p.read_bytes() == before  # nothing of the refused batch was written
+    with pytest.raises(ValueError, match="the same batch"):
+        S.append_ratings(p, study, [Rating("ana", b, 3, _now()), Rating("ana", b, 5, _now())])
+    # the same score again is a harmless duplicate; another rater may score the clip differently
+    S.append_ratings(p, study, [Rating("ana", a, 4, _now()), Rating("ben", a, 1, _now())])
+    assert len(S.read_ratings(p, study)) == 3 and len(S.merge_ratings([p], study).ratings) == 2
 
 
 # ----------------------------------------------------------------------------- analysis
