@@ -1,0 +1,366 @@
+"""The lab's command line: ``python -m lab {train, generate, experiments, ablations} ...``.
+
+    python -m lab train --steps 2000 --out runs/c_gru.pt          # train a C-model on the samples
+    python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz --gif walk10.gif
+    python -m lab experiments --quick                             # the paper's tables (lab.experiments)
+
+Every subcommand has ``--help``. Bad input (an unknown seed clip, a missing checkpoint, a seed
+frame out of range, ...) ends with a one-line ``error:`` message on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main", "build_parser", "CliError", "MODEL_PRESETS", "output_paths"]
+
+PROG = "python -m lab"
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+# Model widths per --config. "small" is VRNNConfig's default (CPU training in minutes), "paper"
+# VRNNConfig.paper_scale() (the paper's GRU widths, A.1), "tiny" a toy for tests and quick demos.
+MODEL_PRESETS: dict[str, dict] = {
+    "tiny": dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8),
+    "small": {},
+    "paper": dict(trans_embed=256, pose_embed=512, trans_hidden=1000, pose_hidden=1000,
+                  trans_latent=32, pose_latent=32),
+}
+
+TRAIN_EPILOG = """\
+examples:
+  # the lab's small C-model (alpha-residual, GRU), about 2000 steps (tens of minutes on 2 CPU cores)
+  python -m lab train --out runs/c_gru.pt
+  # a quick look: 200 steps of smaller batches
+  python -m lab train --steps 200 --batch-size 16 --seq-len 60 --out /tmp/quick.pt
+  # the LSTM variant without the alpha-residual, plain KL instead of the Charbonnier one
+  python -m lab train --rnn lstm --alpha 0 --kl standard --out runs/c_lstm_noares.pt
+  # continue a run to 4000 steps (model and training settings come from the checkpoint)
+  python -m lab train --resume runs/c_gru.pt --steps 4000 --out runs/c_gru_4k.pt
+
+Options left out take their value from --config (model widths) and lab.train.TrainConfig
+(training), or from the checkpoint with --resume. The data are the training split of the
+shipped samples (lab.data.load_split("train")), canonicalised and mirrored.
+"""
+
+GENERATE_EPILOG = """\
+examples:
+  # 10 minutes from the first frame of the walk clip with the shipped pretrained model
+  python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz
+  # also a BVH for Blender and a GIF of the first 10 seconds
+  python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz --bvh walk10.bvh --gif walk10.gif
+  # three samples from a 30-frame prefix of the dance, with your own checkpoint
+  python -m lab generate --checkpoint runs/c_gru.pt --seed-clip dance_a --seed-frame 40 \\
+      --prefix-frames 30 --frames 900 --samples 3 --out dance.npz      # -> dance_sample0.npz ...
+  # seed from your own AMASS .npz or BVH file
+  python -m lab generate --seed-clip my_clip.bvh --frames 600 --out mine.npz
+
+Seed clips: the shipped samples (walk, run, jump, ...; see lab.data.list_samples()) or a path
+to an AMASS .npz / .bvh file. Frame numbers count at the model's frame rate (30 fps for the
+shipped model). The outputs hold the seed frames first, then the generated ones, in the seed
+clip's world frame (Z up, metres). With --samples > 1, sample k goes to NAME_sample<k>.EXT.
+"""
+
+
+# ------------------------------------------------------------------------------ parser
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Perpetual Motion Lab: train the two-stream VRNN, generate unbounded motion, "
+                    "run the paper's experiments.",
+        epilog="Run `python -m lab COMMAND --help` for the options of each command.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    t = sub.add_parser("train", help="train a C-model (two-stream VRNN) on the shipped samples",
+                       description="Train the cross-conditional two-stream VRNN (paper Sec. 3.2-3.3) "
+                                   "on the training split and save a checkpoint.",
+                       epilog=TRAIN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    t.add_argument("--out", required=True, metavar="PATH", help="where to write the checkpoint (.pt)")
+    m = t.add_argument_group("model")
+    m.add_argument("--config", choices=sorted(MODEL_PRESETS), default=None,
+                   help="model widths: small (default; CPU minutes), paper (the paper's widths), tiny (tests)")
+    m.add_argument("--rnn", choices=("gru", "lstm"), default=None, help="recurrent cell (default gru)")
+    m.add_argument("--alpha", type=float, default=None,
+                   help="alpha-residual x_i = a x_(i-1) + (1-a) f(.), fixed; 0 = none (default 0.9)")
+    tr = t.add_argument_group("training")
+    tr.add_argument("--kl", choices=("charbonnier_sequence", "charbonnier_mean", "standard"), default=None,
+                    help="KL term: Psi of each sequence's KL (Eq. 7, default), Psi of the averaged KL, or plain KL")
+    tr.add_argument("--lambda-kl", type=float, default=None, help="weight of L_KL (default 1)")
+    tr.add_argument("--lambda-vp", type=float, default=None,
+                    help="weight of the pose-prior loss L_vp (default 1e-4; 0 skips the pose prior)")
+    tr.add_argument("--steps", type=int, default=None, help="optimisation steps in total (default 2000)")
+    tr.add_argument("--batch-size", type=int, default=None, help="sub-sequences per step (default 32)")
+    tr.add_argument("--seq-len", type=int, default=None, help="frames per sub-sequence (default 90 = 3 s)")
+    tr.add_argument("--lr", type=float, default=None, help="Adam learning rate, cosine-decayed (default 1e-3)")
+    tr.add_argument("--seed", type=int, default=None, help="seed of weights, batches and noise (default 0)")
+    tr.add_argument("--fps", type=float, default=None, help="frame rate the clips are resampled to (default 30)")
+    tr.add_argument("--device", default=None, help="cpu (default) or cuda")
+    tr.add_argument("--resume", metavar="CKPT", default=None,
+                    help="continue from a checkpoint written by this command (to --steps in total)")
+    tr.add_argument("--threads", type=int, default=None,
+                    help="torch CPU threads (default: torch's choice; 1 is fastest for small models)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    g = sub.add_parser("generate", help="roll out a trained model from a seed clip (perpetual motion)",
+                       description="Generate motion autoregressively from one frame (or a prefix) of a "
+                                   "seed clip (paper Sec. 3.3) and write it as AMASS .npz (and BVH/GIF).",
+                       epilog=GENERATE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    g.add_argument("--checkpoint", metavar="PATH", default=None,
+                   help="a checkpoint from `python -m lab train` (default: the shipped pretrained model)")
+    g.add_argument("--seed-clip", default="walk", metavar="NAME",
+                   help="a shipped sample name or an AMASS .npz / .bvh path (default walk)")
+    g.add_argument("--seed-frame", type=int, default=0, metavar="N", help="first seed frame, at the model's fps (default 0)")
+    g.add_argument("--prefix-frames", type=int, default=1, metavar="N", help="how many seed frames the model sees (default 1)")
+    n = g.add_mutually_exclusive_group(required=True)
+    n.add_argument("--minutes", type=float, metavar="M", help="length of the generated motion in minutes")
+    n.add_argument("--frames", type=int, metavar="N", help="length of the generated motion in frames")
+    g.add_argument("--samples", type=int, default=1, metavar="K", help="independent samples from the same seed (default 1)")
+    g.add_argument("--seed", type=int, default=0, help="random seed; same seed -> same motion (default 0)")
+    g.add_argument("--out", required=True, metavar="PATH", help="AMASS-format .npz to write")
+    g.add_argument("--bvh", metavar="PATH", default=None, help="also write a BVH file")
+    g.add_argument("--gif", metavar="PATH", default=None, help="also write a GIF of the first --gif-seconds")
+    g.add_argument("--gif-seconds", type=float, default=10.0, metavar="S", help="seconds shown in the GIF (default 10)")
+    g.add_argument("--gif-fps", type=float, default=15.0, metavar="F",
+                   help="GIF frame rate; every k-th frame is drawn, k = model fps / F (default 15)")
+    g.add_argument("--device", default=None, help="cpu (default) or cuda")
+    g.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    sub.add_parser("experiments", add_help=False, help="the paper's experiments and tables (lab.experiments; "
+                   "see `python -m lab experiments --help`)")
+    sub.add_parser("ablations", add_help=False, help="ablation studies (lab.ablation; "
+                   "see `python -m lab ablations --help`)")
+    return p
+
+
+# ------------------------------------------------------------------------------- train
+def _model_and_train_configs(args):
+    """(VRNNConfig, TrainConfig) from --config / --resume, then the explicitly given options."""
+    from .models import VRNNConfig, _read
+    from .train import TrainConfig, train_config_from_dict
+
+    if args.resume is not None:
+        ck = _read(args.resume)  # FileNotFoundError / CheckpointError with the path in the message
+        if ck.get("model_class") != "TwoStreamVRNN":
+            raise CliError(f"{args.resume}: holds a {ck.get('model_class')}; `train` trains TwoStreamVRNN")
+        model_kw = dict(ck["model_config"])
+        if args.config is not None:
+            model_kw.update(MODEL_PRESETS[args.config])
+        tcfg = train_config_from_dict(ck.get("train_config") or {})
+    else:
+        model_kw = dict(MODEL_PRESETS[args.config or "small"])
+        tcfg = TrainConfig()
+    for name in ("rnn", "alpha"):
+        if getattr(args, name) is not None:
+            model_kw[name] = getattr(args, name)
+    overrides = {"kl_mode": args.kl, "lambda_kl": args.lambda_kl, "lambda_vp": args.lambda_vp, "steps": args.steps,
+                 "batch_size": args.batch_size, "seq_len": args.seq_len, "lr": args.lr, "seed": args.seed,
+                 "fps": args.fps, "device": args.device}
+    tcfg = dataclasses.replace(tcfg, **{k: v for k, v in overrides.items() if v is not None})
+    try:
+        mcfg = VRNNConfig(**model_kw)
+    except ValueError as e:
+        raise CliError(str(e)) from e
+    for name in ("steps", "batch_size", "seq_len"):
+        if getattr(tcfg, name) < (2 if name == "seq_len" else 1):
+            raise CliError(f"--{name.replace('_', '-')} must be at least {2 if name == 'seq_len' else 1}, "
+                           f"got {getattr(tcfg, name)}")
+    if not tcfg.lr > 0:
+        raise CliError(f"--lr must be positive, got {tcfg.lr}")
+    return mcfg, tcfg
+
+
+def cmd_train(args) -> int:
+    import torch
+
+    from .data import load_split
+    from .models import TwoStreamVRNN, load_pose_prior
+    from .train import train
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    mcfg, tcfg = _model_and_train_configs(args)
+    pose_prior = None
+    if tcfg.lambda_vp > 0:
+        try:
+            pose_prior = load_pose_prior()
+        except FileNotFoundError as e:
+            raise CliError(f"{e}; or train without the pose prior: --lambda-vp 0") from e
+    torch.manual_seed(tcfg.seed)  # the initial weights
+    model = TwoStreamVRNN(mcfg)
+    clips = load_split("train", fps=tcfg.fps)
+    n_params = sum(p.numel() for p in model.parameters())
+    print(f"training TwoStreamVRNN ({mcfg.rnn}, alpha={mcfg.alpha}, {n_params / 1e6:.2f} M parameters) on "
+          f"{len(clips)} training clips (+ mirrors) for {tcfg.steps} steps of {tcfg.batch_size} x {tcfg.seq_len} "
+          f"frames, KL {tcfg.kl_mode}, seed {tcfg.seed}", flush=True)
+    start = time.perf_counter()
+    result = train(model, clips, tcfg, pose_prior=pose_prior, resume=args.resume, progress=not args.no_progress)
+    seconds = time.perf_counter() - start
+    out = Path(args.out)
+    result.save(out)
+    print(summarize_history(result.history, result.step, seconds))
+    print(f"wrote {out}")
+    return 0
+
+
+def summarize_history(history: dict[str, list[float]], step: int, seconds: float, last: int = 20) -> str:
+    """One-paragraph summary of a training history: the losses averaged over the last steps."""
+    h = {k: v[-last:] for k, v in history.items() if v}
+    if not h:
+        return f"no training steps run (already at step {step}); {seconds:.1f} s"
+
+    def avg(k):
+        return sum(h[k]) / len(h[k]) if k in h else float("nan")
+
+    n = len(h.get("loss", []))
+    parts = [f"loss {avg('loss'):.4g}", f"rec {avg('rec'):.4g}", f"KL term {avg('kl'):.4g}"]
+    if "kl_raw_0" in h:
+        parts.append(f"raw KL per sequence: translation {avg('kl_raw_0'):.3g}, pose {avg('kl_raw_1'):.3g} nats")
+    if "vp" in h:
+        parts.append(f"vp {avg('vp'):.3g}")
+    return f"step {step}: mean of the last {n} steps: " + ", ".join(parts) + f"; {seconds:.1f} s"
+
+
+# ---------------------------------------------------------------------------- generate
+def output_paths(path: str | Path, n_samples: int) -> list[Path]:
+    """``m.npz`` -> [m.npz] for one sample, [m_sample0.npz, m_sample1.npz, ...] for several."""
+    path = Path(path)
+    if n_samples == 1:
+        return [path]
+    return [path.with_name(f"{path.stem}_sample{k}{path.suffix}") for k in range(n_samples)]
+
+
+def _load_seed(name: str, fps: float):
+    """The seed clip at the model's fps: a shipped sample name or an .npz/.bvh path."""
+    from .data import list_samples, load_sample
+    from .io import load_amass, load_bvh
+
+    p = Path(name)
+    if p.suffix.lower() in (".npz", ".bvh"):
+        if not p.is_file():
+            raise CliError(f"seed clip file {p} not found")
+        m = load_amass(p) if p.suffix.lower() == ".npz" else load_bvh(p)
+    elif name in list_samples():
+        m = load_sample(name)
+    else:
+        raise CliError(f"unknown seed clip {name!r}; available: {', '.join(list_samples())} "
+                       f"(or a path to an AMASS .npz / .bvh file)")
+    return m.resample(fps) if m.fps != fps else m
+
+
+def cmd_generate(args) -> int:
+    import torch
+
+    from .generate import _model_fps, rollout
+    from .io import save_amass, save_bvh
+    from .models import load_checkpoint, load_pretrained
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.samples < 1:
+        raise CliError(f"--samples must be at least 1, got {args.samples}")
+    if args.prefix_frames < 1:
+        raise CliError(f"--prefix-frames must be at least 1, got {args.prefix_frames}")
+    if args.gif is not None and not (args.gif_seconds > 0 and args.gif_fps > 0):
+        raise CliError(f"--gif-seconds and --gif-fps must be positive, got {args.gif_seconds}, {args.gif_fps}")
+    for flag, path, ext in (("--out", args.out, ".npz"), ("--bvh", args.bvh, ".bvh"), ("--gif", args.gif, ".gif")):
+        if path is not None and Path(path).suffix.lower() != ext:
+            raise CliError(f"{flag} {path}: the file name must end in {ext}")
+    device = args.device or "cpu"
+    model = load_pretrained(device) if args.checkpoint is None else load_checkpoint(args.checkpoint, device=device)
+    source = "the pretrained model" if args.checkpoint is None else args.checkpoint
+    fps = _model_fps(model, 30.0)
+    n_frames = args.frames if args.frames is not None else int(round(args.minutes * 60 * fps))
+    if n_frames < 1:
+        raise CliError(f"nothing to generate: {n_frames} frames (use --frames N or --minutes M > 0)")
+
+    clip = _load_seed(args.seed_clip, fps)
+    T, s, P = len(clip), args.seed_frame, args.prefix_frames
+    if not 0 <= s < T:
+        raise CliError(f"--seed-frame {s} out of range: {clip.name} has {T} frames at {fps:g} fps (0..{T - 1})")
+    if s + P > T:
+        raise CliError(f"--seed-frame {s} with --prefix-frames {P} needs frames {s}..{s + P - 1}, "
+                       f"but {clip.name} has {T} frames at {fps:g} fps")
+    seed_motion = clip[s : s + P]
+    print(f"generating {args.samples} x {n_frames} frames ({n_frames / fps / 60:.3g} min at {fps:g} fps) with "
+          f"{source}, seeded by {clip.name} frames {s}..{s + P - 1}, seed {args.seed}", flush=True)
+    start = time.perf_counter()
+    motions = rollout(model, seed_motion, n_frames, n_samples=args.samples, seed=args.seed, device=device,
+                      progress=not args.no_progress)
+    seconds = time.perf_counter() - start
+    print(f"generated {args.samples * n_frames} frames in {seconds:.1f} s "
+          f"({args.samples * n_frames / max(seconds, 1e-9):.0f} frames/s)")
+    for m in motions:
+        if not (torch.isfinite(m.trans).all() and torch.isfinite(m.rot).all()):
+            raise CliError(f"{m.name}: the rollout produced NaN/inf; nothing written")
+
+    written = []
+    for m, p in zip(motions, output_paths(args.out, args.samples)):
+        p.parent.mkdir(parents=True, exist_ok=True)
+        written.append(save_amass(m, p))
+    if args.bvh is not None:
+        for m, p in zip(motions, output_paths(args.bvh, args.samples)):
+            p.parent.mkdir(parents=True, exist_ok=True)
+            written.append(save_bvh(m, p))
+    if args.gif is not None:
+        from .viz import save_gif
+
+        # drawing a 3D frame takes ~0.1-0.3 s: a GIF of the first seconds, every k-th frame
+        n_gif = min(len(motions[0]), P + int(round(args.gif_seconds * fps)))
+        stride = max(1, int(round(fps / args.gif_fps)))
+        for m, p in zip(motions, output_paths(args.gif, args.samples)):
+            p.parent.mkdir(parents=True, exist_ok=True)
+            written.append(save_gif(m[:n_gif], p, given_frames=P, stride=stride))
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+# -------------------------------------------------------------------------- delegation
+def _delegate(module: str, argv: list[str]) -> int:
+    if importlib.util.find_spec(f"lab.{module}") is None:
+        print(f"{PROG} {'ablations' if module == 'ablation' else module}: error: lab.{module} is not part of "
+              f"this checkout yet, so this command is unavailable", file=sys.stderr)
+        return 2
+    try:
+        return int(importlib.import_module(f"lab.{module}").main(argv) or 0)
+    except SystemExit as e:  # argparse's --help / usage errors inside the delegate
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m lab``; returns the exit status (0 ok, 2 bad input)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "experiments":
+        return _delegate("experiments", argv[1:])
+    if argv and argv[0] == "ablations":
+        return _delegate("ablation", argv[1:])
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help (0) or a usage error (2, message already printed)
+        return int(e.code or 0)
+    from .io import MotionFormatError
+    from .models import CheckpointError
+    from .train import TrainingDiverged
+
+    try:
+        return {"train": cmd_train, "generate": cmd_generate}[args.command](args)
+    except (CliError, FileNotFoundError, CheckpointError, MotionFormatError, TrainingDiverged) as e:
+        print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,145 @@
+"""``python -m lab``: help texts, a tiny train -> generate round trip through the files, resume, bad input."""
+
+import importlib.util
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from lab.cli import main, output_paths
+from lab.data import load_sample
+from lab.io import load_amass, load_bvh
+from lab.models import load_checkpoint
+
+TINY_TRAIN = ["--config", "tiny", "--steps", "3", "--batch-size", "2", "--seq-len", "16", "--lambda-vp", "0",
+              "--threads", "1", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    torch.set_num_threads(1)
+    path = tmp_path_factory.mktemp("cli") / "tiny.pt"
+    assert main(["train", *TINY_TRAIN, "--out", str(path)]) == 0
+    return path
+
+
+@pytest.mark.parametrize("cmd", [[], ["train"], ["generate"]])
+def test_help(cmd, capsys):
+    assert main([*cmd, "--help"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: python -m lab")
+    if cmd == []:
+        assert all(c in out for c in ("train", "generate", "experiments", "ablations"))
+    else:
+        assert "examples:" in out and "--out" in out and "--seed" in out
+    if cmd == ["generate"]:
+        assert all(o in out for o in ("--seed-clip", "--minutes", "--frames", "--bvh", "--gif", "--checkpoint"))
+
+
+def test_entry_point_subprocess():
+    r = subprocess.run([sys.executable, "-m", "lab", "generate", "--help"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "--seed-clip" in r.stdout
+
+
+def test_delegates(capsys):
+    assert main(["experiments", "--help"]) == 0
+    assert "usage: python -m lab experiments" in capsys.readouterr().out
+    rc = main(["ablations", "--help"])
+    if importlib.util.find_spec("lab.ablation") is None:
+        assert rc == 2 and "lab.ablation is not part of this checkout" in capsys.readouterr().err
+    else:
+        assert rc == 0
+
+
+def test_train_writes_a_loadable_checkpoint(ckpt, capsys):
+    model = load_checkpoint(ckpt)
+    assert type(model).__name__ == "TwoStreamVRNN" and model.config.pose_hidden == 32  # the tiny preset
+    info = model.checkpoint_info
+    assert info["step"] == 3 and len(info["history"]["loss"]) == 3
+    assert info["train_config"]["batch_size"] == 2 and info["train_config"]["seq_len"] == 16
+    assert all(np.isfinite(info["history"]["loss"]))
+
+
+def test_resume_continues_and_refuses_a_mismatch(ckpt, tmp_path, capsys):
+    out = tmp_path / "more.pt"
+    assert main(["train", "--resume", str(ckpt), "--steps", "5", "--no-progress", "--out", str(out)]) == 0
+    info = load_checkpoint(out).checkpoint_info
+    assert info["step"] == 5 and len(info["history"]["loss"]) == 5
+    assert info["train_config"]["batch_size"] == 2  # taken from the checkpoint, not the defaults
+    assert "step 5" in capsys.readouterr().out
+    rc = main(["train", "--resume", str(ckpt), "--rnn", "lstm", "--steps", "5", "--out", str(tmp_path / "x.pt")])
+    assert rc == 2 and "does not match" in capsys.readouterr().err
+
+
+def test_generate_writes_npz_bvh_gif_that_load_back(ckpt, tmp_path, capsys):
+    out, bvh, gif = tmp_path / "g.npz", tmp_path / "g.bvh", tmp_path / "g.gif"
+    args = ["generate", "--checkpoint", str(ckpt), "--seed-clip", "walk", "--seed-frame", "5", "--prefix-frames", "2",
+            "--frames", "60", "--samples", "2", "--seed", "1", "--threads", "1", "--no-progress"]
+    assert main([*args, "--out", str(out), "--bvh", str(bvh), "--gif", str(gif), "--gif-seconds", "0.5"]) == 0
+    printed = capsys.readouterr().out
+    npz, bvhs, gifs = output_paths(out, 2), output_paths(bvh, 2), output_paths(gif, 2)
+    assert [p.name for p in npz] == ["g_sample0.npz", "g_sample1.npz"]
+    walk = load_sample("walk").resample(30.0)
+    motions = [load_amass(p) for p in npz]
+    for m, b, g in zip(motions, bvhs, gifs):
+        assert f"wrote {b}" in printed and f"wrote {g}" in printed
+        assert len(m) == 62 and m.fps == 30.0 and torch.isfinite(m.rot).all()
+        # the two seed frames come first, unchanged, in the clip's world frame
+        assert torch.allclose(m.trans[:2], walk.trans[5:7], atol=1e-5)
+        assert torch.allclose(m.rot[:2], walk.rot[5:7], atol=1e-5)
+        back = load_bvh(b)
+        assert len(back) == 62 and torch.allclose(back.trans, m.trans, atol=1e-4)
+        assert torch.allclose(back.rot, m.rot, atol=1e-4)
+        with Image.open(g) as im:  # 2 seed + 15 generated frames, every 2nd drawn at 15 fps
+            assert im.n_frames == 9
+    assert not torch.allclose(motions[0].trans[2:], motions[1].trans[2:])  # two different samples
+    # same seed -> the same motion
+    again = tmp_path / "again.npz"
+    assert main([*args, "--out", str(again)]) == 0
+    assert torch.equal(load_amass(output_paths(again, 2)[1]).rot, motions[1].rot)
+
+
+def test_generate_minutes_single_sample(ckpt, tmp_path):
+    out = tmp_path / "one.npz"
+    assert main(["generate", "--checkpoint", str(ckpt), "--minutes", "0.05", "--no-progress", "--out", str(out)]) == 0
+    assert len(load_amass(out)) == 1 + 90  # 0.05 min at 30 fps after the one seed frame
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--seed-clip", "moonwalk"], "unknown seed clip 'moonwalk'; available: walk, run"),
+    (["--seed-frame", "100000"], "--seed-frame 100000 out of range"),
+    (["--seed-frame", "-1"], "out of range"),
+    (["--prefix-frames", "100000"], "needs frames"),
+    (["--checkpoint", "/nonexistent/model.pt"], "/nonexistent/model.pt not found"),
+    (["--seed-clip", "/nonexistent/clip.bvh"], "seed clip file /nonexistent/clip.bvh not found"),
+    (["--out", "motion.txt"], "must end in .npz"),
+])
+def test_generate_bad_input(ckpt, tmp_path, capsys, extra, message):
+    args = ["generate", "--checkpoint", str(ckpt), "--frames", "5", "--no-progress", "--out", str(tmp_path / "m.npz")]
+    assert main(args + extra) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.startswith("python -m lab generate: error:") and err.count("\n") == 1
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_bad_input_exits_2_without_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "lab", "generate", "--checkpoint", str(tmp_path / "missing.pt"),
+                        "--frames", "5", "--out", str(tmp_path / "m.npz")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "missing.pt not found" in r.stderr
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    r = subprocess.run([sys.executable, "-m", "lab", "train", "--resume", str(bad), "--out", str(tmp_path / "o.pt")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and str(bad) in r.stderr
+
+
+def test_train_bad_options(capsys, tmp_path):
+    assert main(["train", "--alpha", "1.5", "--out", str(tmp_path / "m.pt")]) == 2
+    assert "alpha must be in [0, 1)" in capsys.readouterr().err
+    assert main(["train", "--steps", "0", "--lambda-vp", "0", "--out", str(tmp_path / "m.pt")]) == 2
+    assert "--steps must be at least 1" in capsys.readouterr().err
+    assert main(["train", "--rnn", "transformer", "--out", str(tmp_path / "m.pt")]) == 2  # argparse choices
+    assert "invalid choice" in capsys.readouterr().err
