@@ -276,16 +276,18 @@ def _joints(feats: torch.Tensor, fps: float) -> np.ndarray:
 
 @torch.no_grad()
 def evaluate_generation(model, clips, n_samples: int = 3, fps: float = 30.0,
-                        generator: torch.Generator | None = None) -> dict:
+                        generator: torch.Generator | None = None, prefixes: tuple[str, ...] = PREFIXES) -> dict:
     """Tables 3 and 4 for one model: per prefix, PSER / PSKLD (both directions) of the generated
     rest of each clip against the real rest, and the diversity (std) and APD (joint positions,
-    metres) of ``n_samples`` continuations; averaged over samples and clips."""
+    metres) of ``n_samples`` continuations; averaged over samples and clips.
+
+    prefixes: a subset of ``PREFIXES`` ("1-frame", "10%", "50%") to evaluate."""
     from .generate import rollout_features
     from .study import prefix_frames
 
     g = generator or torch.Generator().manual_seed(0)
     res = {}
-    for pre in PREFIXES:
+    for pre in prefixes:
         rows = []
         for name, x in clips:
             P = prefix_frames(len(x), pre)
