@@ -8,8 +8,9 @@
   :meth:`AR1SSM.step_model` gives the per-step latent model of Eq. 2.
 - 1-D toy VAE objective (:func:`toy_vae_objective`, :func:`toy_vae_optimum`): one data point,
   q = N(mu, s^2), decoder x ~ N(z, sigma^2); shows how lambda_KL and Psi move the optimum.
-- :class:`SeqVAE`, :func:`sine_sequences`, :func:`train_seq_vae`: a tiny predictive sequence
-  VAE for the posterior-collapse experiment of notebook 04.
+- :class:`SeqVAE`, :func:`sine_sequences`, :func:`motion_windows`, :func:`train_seq_vae`: a tiny
+  predictive sequence VAE for the posterior-collapse experiment of notebook 04, on synthetic
+  sequences or on windows of the real motion samples.
 
 Everything exact is float64; the neural parts are float32.
 """
@@ -102,6 +103,21 @@ class LinearGaussian:
     def elbo(self, x: Tensor, q_mean: Tensor, q_cov: Tensor) -> Tensor:
         """Exact ELBO = E_q[log p(x | z)] - KL(q || p(z)) for q = N(q_mean, q_cov)."""
         return self.expected_log_lik(x, q_mean, q_cov) - gaussian_kl(q_mean, q_cov, self.m0, self.P0)
+
+    def expected_elbo(self, q_mean: Tensor, q_cov: Tensor) -> Tensor:
+        """E_{x ~ p(x)}[ELBO(x; q)] for one q that does not depend on x, in closed form.
+
+        Only E_q[log p(x | z)] depends on x, and E_x log N(x; H m, R) = log N(E x; H m, R)
+        - 0.5 tr(R^-1 Cov x), so this is the ELBO at the mean observation minus that trace.
+        """
+        x_mean, x_cov = self.marginal()
+        return self.elbo(x_mean, q_mean, q_cov) - 0.5 * torch.trace(torch.linalg.solve(self.R, x_cov))
+
+    def expected_log_marginal(self) -> Tensor:
+        """E_{x ~ p(x)}[log p(x)] = minus the entropy of p(x) = N(H m0, S)."""
+        _, S = self.marginal()
+        k = S.shape[-1]
+        return -0.5 * (k * (LOG2PI + 1) + torch.logdet(S))
 
     def elbo_mc(
         self, x: Tensor, q_mean: Tensor, q_cov: Tensor, n_samples: int, generator: torch.Generator
@@ -268,6 +284,32 @@ def sine_sequences(n: int, T: int, x_dim: int = 6, n_waves: int = 2, noise: floa
     return x + noise * torch.randn(x.shape, generator=g)
 
 
+def motion_windows(clips: list[Tensor], T: int, stride: int = 1) -> Tensor:
+    """Cut real motion feature clips into overlapping windows for :class:`SeqVAE`.
+
+    Args:
+        clips: list of (T_c, 135) feature tensors (e.g. ``lab.train.prepare_clips``: 3 pelvis
+            position in metres + 22 x 6D rotations).
+        T: window length in frames; stride: frames between window starts.
+    Returns:
+        (N, T, 135) float32. The pelvis x, y of each window are taken relative to its first
+        frame (a window should not be told where in the room it started); height and
+        rotations are unchanged. Clips shorter than T contribute nothing.
+    """
+    if T < 2 or stride < 1:
+        raise ValueError(f"motion_windows needs T >= 2 and stride >= 1, got T={T}, stride={stride}")
+    out = []
+    for c in clips:
+        for start in range(0, c.shape[0] - T + 1, stride):
+            w = c[start : start + T].float().clone()
+            w[:, :2] -= w[0, :2].clone()
+            out.append(w)
+    if not out:
+        longest = max((c.shape[0] for c in clips), default=0)
+        raise ValueError(f"motion_windows: no clip has {T} frames (longest has {longest})")
+    return torch.stack(out)
+
+
 class SeqVAE(nn.Module):
     """A tiny *predictive* sequence VAE in the spirit of the paper's model (Eq. 2, Fig. 2).
 
@@ -357,5 +399,5 @@ def train_seq_vae(
 __all__ = [
     "gaussian_logpdf", "gaussian_kl", "LinearGaussian", "AR1SSM",
     "toy_vae_objective", "toy_vae_optimum",
-    "sine_sequences", "SeqVAE", "seq_vae_log_lik", "train_seq_vae",
+    "sine_sequences", "motion_windows", "SeqVAE", "seq_vae_log_lik", "train_seq_vae",
 ]

@@ -14,6 +14,7 @@ from lab.toy import (
     SeqVAE,
     gaussian_kl,
     gaussian_logpdf,
+    motion_windows,
     sine_sequences,
     toy_vae_objective,
     toy_vae_optimum,
@@ -164,3 +165,44 @@ def test_seq_vae_shapes_and_training_smoke():
     assert hist["step"] == [0, 2, 4]
     assert len(hist["kl_per_dim"]) == 3 and hist["kl_per_dim"][0].shape == (3,)
     assert all(0 <= a <= 3 for a in hist["active_units"])
+
+
+def test_expected_elbo_and_log_marginal_match_averages_over_x(step):
+    model, _ = step
+    g = torch.Generator().manual_seed(5)
+    x_mean, x_cov = model.marginal()
+    xs = x_mean + torch.randn(4000, 1, generator=g, dtype=torch.float64) @ torch.linalg.cholesky(x_cov).T
+    n = model.m0.shape[0]
+    qm = model.m0 + 0.2 * torch.randn(n, generator=g, dtype=torch.float64)
+    qS = 0.05 * _random_spd(n, g)
+    for fn, avg in [
+        (lambda: model.expected_elbo(qm, qS), torch.stack([model.elbo(x, qm, qS) for x in xs])),
+        (model.expected_log_marginal, model.log_marginal(xs)),
+    ]:
+        assert abs(fn().item() - avg.mean().item()) < 4 * avg.std().item() / math.sqrt(len(xs))
+    # the best x-independent q is the posterior at the mean observation (notebook 03, Exercise 3)
+    pm, pS = model.posterior(x_mean)
+    best = model.expected_elbo(pm, pS).item()
+    for _ in range(5):
+        assert model.expected_elbo(pm + 0.1 * torch.randn(n, generator=g, dtype=torch.float64), pS).item() < best
+        assert model.expected_elbo(pm, pS * (1.3 + torch.rand(1, generator=g, dtype=torch.float64))).item() < best
+    assert model.expected_elbo(pm, pS).item() < model.expected_log_marginal().item()
+
+
+def test_motion_windows_on_real_clips():
+    from lab.data import load_sample
+    from lab.train import prepare_clips
+
+    clips = prepare_clips([load_sample("walk")], mirror=False)  # (T, 135) canonical features
+    n_frames = clips[0].shape[0]
+    w = motion_windows(clips, T=10, stride=3)
+    assert w.shape == (len(range(0, n_frames - 10 + 1, 3)), 10, 135) and w.dtype == torch.float32
+    assert torch.equal(w[:, 0, :2], torch.zeros(w.shape[0], 2))  # every window starts at x = y = 0
+    k = 2  # window 2 starts at frame 6: same motion, pelvis x, y shifted by frame 6's
+    torch.testing.assert_close(w[k, :, 2:], clips[0][6:16, 2:])
+    torch.testing.assert_close(w[k, :, :2], clips[0][6:16, :2] - clips[0][6, :2])
+    assert w[:, -1, :2].abs().max() > 0.1  # the walker does move within a window
+    with pytest.raises(ValueError, match="no clip has"):
+        motion_windows(clips, T=n_frames + 1)
+    with pytest.raises(ValueError, match="T >= 2"):
+        motion_windows(clips, T=1)
