@@ -556,9 +556,10 @@ class StudyResults:
             ax.bar(xs, [c.mean for c in cs], w, yerr=[0 if c.n < 2 else c.std for c in cs],
                    capsize=3, label=r)
         ax.set_xticks(range(len(cols)), [f"{c} given" for c in cols])
-        ax.set_ylim(0, 5.5)
+        ax.set_ylim(0, 6.6)  # headroom above 5 (+ error bars) for the legend
+        ax.set_yticks(range(6))
         ax.set_ylabel("naturalness score (1-5)")
-        ax.legend(fontsize=8, loc="upper left", ncols=len(self.rows))
+        ax.legend(fontsize=8, loc="upper center", ncols=len(self.rows), frameon=False)
         return ax
 
 

@@ -1,5 +1,8 @@
-"""Write notebooks/09_naturalness_study.ipynb (unexecuted); then execute it in place with
-``jupyter nbconvert --to notebook --execute --inplace notebooks/09_naturalness_study.ipynb``."""
+"""Write notebooks/09_naturalness_study.ipynb (unexecuted); then execute it in place:
+
+    .venv/bin/python scripts/make_nb_09.py
+    .venv/bin/python -m lab.notebooks 09_naturalness_study.ipynb
+"""
 
 from pathlib import Path
 
@@ -22,15 +25,15 @@ def code(text):
 md(r"""
 # 09 · A naturalness study you can run on yourselves
 
-Numbers such as PSKLD or diversity (notebooks before this one) do not say whether motion *looks*
+Numbers such as PSKLD or diversity (earlier notebooks) do not say whether motion *looks*
 natural. The paper therefore asks people (Sec. 4.4.3, Appendix A.2):
 
 - every generated clip is shown with the **given** frames painted **grey** and the **generated**
   frames painted **red**;
 - ground-truth clips are shown the same way, as a **control**, split at random after the first
   frame, the first 10 % or the first 50 % of frames;
-- raters score each clip from **1 (unnatural)** to **5 (very natural)**, or **0** if the video would
-  not play (those 6.9 % are excluded); Table 5 reports **mean ± std** per model and prefix.
+- 3 raters score each clip from **1 (unnatural)** to **5 (very natural)**, or **0** if the video
+  would not play (those 6.9 % are excluded); Table 5 reports **mean ± std** per model and prefix.
 
 `lab.study` turns this into something a class can run: a **blinded**, shuffled set of clips, a
 rating widget that appends to a CSV per student, a merge of everybody's CSVs, and the
@@ -48,6 +51,7 @@ import tempfile
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import torch
 from IPython.display import Markdown, display
 
 import lab.data
@@ -56,6 +60,7 @@ from lab import study as S
 from lab.utils import seed_everything
 from lab.viz import MotionPlayer, plot_frames
 
+torch.set_num_threads(1)
 seed_everything(0)
 WORK = Path(tempfile.mkdtemp(prefix="naturalness-study-"))  # study folder and CSVs: outside the repo
 """)
@@ -79,7 +84,12 @@ Two "models" are compared: the lab's pretrained C-model (two-stream VRNN with α
 `lab.models.load_pretrained()`, rolled out by `lab.generate.rollout`) and the **zero-velocity**
 baseline, which holds the last given pose (a statue). For every test clip and prefix
 (1 frame / 10 % / 50 %) each model makes 2 rollouts; each test clip also appears 3 times as
-ground truth, each time split at a random prefix. Everything is seeded.
+ground truth, each time split at a random prefix. With $n$ frames the given prefix is
+
+$$g(n) = 1,\qquad g(n) = \max\!\left(1, \left\lfloor \tfrac{10\,n}{100} \right\rfloor\right),\qquad
+g(n) = \max\!\left(1, \left\lfloor \tfrac{50\,n}{100} \right\rfloor\right)$$
+
+frames (integer arithmetic: 10 % of 240 is exactly 24). Everything is seeded.
 """)
 
 code(r"""
@@ -87,16 +97,18 @@ model = lab.models.load_pretrained().eval()
 generators = {"C-model (pretrained)": S.rollout_generator(model), "zero-velocity": S.zero_velocity}
 study = S.build_study(test, generators, samples=2, controls=3, seed=0)
 print(f"{study.study_id}: {len(study.clips)} clips, models {study.models}")
+print("given frames per prefix:", {m.name: [S.prefix_frames(len(m), p) for p in S.PREFIXES] for m in test})
 """)
 
 md(r"""
 What a rater sees is only an opaque id, the clip and where grey turns red. The **key** (which
 model, which test clip, which prefix) is stored separately, in `key.json`, which the instructor
-keeps. The ids are random tokens, so they say nothing either.
+keeps. The clip ids are random tokens, so they say nothing either; the study id is a hash of the
+study's design (models, clips, prefixes, seeds), so a study built with other models gets another id.
 """)
 
 code(r"""
-print("rater's view            | instructor's key")
+print("rater's view                | instructor's key")
 for c in study.clips[:8]:
     e = study.key[c.id]
     print(f"{c.id}  {c.n_frames:2d} frames, {c.given_frames:2d} grey | {e.source:20s} {e.seed_clip:9s} {e.prefix}")
@@ -104,15 +116,19 @@ for c in study.clips[:8]:
 
 code(r"""
 folder = study.save(WORK / "study")
+public = (folder / "study.json").read_text()
 print(sorted(p.name for p in folder.iterdir()), "-", len(list((folder / "clips").glob("*.npz"))), "clip files")
+print("study.json names no model, clip or prefix:",
+      not any(w in public for w in ["C-model", "zero", "ground", *[m.name for m in test], "10%", "50%"]))
 """)
 
 md(r"""
 ## 2 · Grey = given, red = generated
 
-The colouring is the `given_frames` option of the lab's player and of `plot_frames`, so it can be
-used anywhere. Here one clip of each source, from a 50 % prefix where there is one. Can you tell
-which is the real one before reading the titles?
+The colouring is the `given_frames` option of the lab's 3D player (`MotionPlayer`) and of the
+matplotlib figures (`plot_frames`, `plot_trajectory`, `save_gif`), so it can be used anywhere.
+Here one clip of each source, from a 50 % prefix where there is one. Can you tell which is the
+real one before reading the titles?
 """)
 
 code(r"""
@@ -129,10 +145,16 @@ fig.tight_layout()
 plt.show()
 """)
 
+md(r"""
+The 3D player, as a rater sees a clip (drag to orbit, press play; the body turns from grey to red
+where the model takes over):
+""")
+
 code(r"""
 # NBVAL_IGNORE_OUTPUT
 c = first("C-model (pretrained)", "10%")
-MotionPlayer(study.motion(c.id), labels=[c.id], given_frames=c.given_frames)
+player = MotionPlayer(study.motion(c.id), labels=[c.id], given_frames=c.given_frames)
+player
 """)
 
 md(r"""
@@ -141,7 +163,8 @@ md(r"""
 Raters get the study folder **without** `key.json` and load it blinded. The widget shows the clips
 in your own shuffled order (so order effects average out over raters), with the 3D player,
 buttons 0-5 and **next**. Every rating is appended to your CSV at once, so nothing is lost if the
-kernel dies, and re-running the cell resumes where you stopped. The file is never overwritten.
+kernel dies, and re-running the cell resumes where you stopped. The file is never overwritten,
+and a score once given is never changed (a second, different score for the same clip is refused).
 
 Run this notebook live and rate a few clips before going on: your file `you.csv` is merged with
 the others in Section 5. (In the executed notebook nobody clicked, so it has no ratings.)
@@ -153,6 +176,20 @@ blind = S.Study.load(WORK / "study", with_key=False)
 (WORK / "ratings").mkdir()
 you = S.RatingWidget(blind, WORK / "ratings" / "you.csv", rater_id="you")
 you.view
+""")
+
+md(r"""
+What a click does, shown on a scratch widget whose file is *not* merged: choose a score, press
+**next**, and one line is appended and the next clip comes up.
+""")
+
+code(r"""
+scratch = S.RatingWidget(blind, WORK / "scratch.csv", rater_id="sim-clicker")
+shown = scratch.current
+scratch.buttons.value = 4
+scratch.next_button.click()
+print("next clip shown:", scratch.current != shown, "| left:", len(scratch.queue), "of", scratch.total)
+print("file holds:", [(r.rater_id, r.clip_id == shown, r.score) for r in S.read_ratings(WORK / "scratch.csv", blind)])
 """)
 
 md(r"""
@@ -168,24 +205,30 @@ does; it computes three statistics of the clip's joint motion (`S.motion_statist
 | mean joint acceleration (m/s²) | jitter, pops |
 | foot skating (m/s, `lab.metrics.foot_skating`) | feet sliding while on the ground |
 
-and compares each with the 5-95 % band of the same statistic over 1-s windows of the **training**
-clips. The plausibility is $\exp(-\sum_s d_s)$, where $d_s$ is how far (in log units) statistic $s$
-falls outside its band (0 inside). A rater's score is
-$\mathrm{round}(1 + 4\,\text{plausibility} + \text{bias} + \text{noise})$ clipped to 1..5, with a
-per-rater bias ~ N(0, 0.3²), noise ~ N(0, 0.7²) per clip, and a 5 % chance of 0 ("could not play").
+and compares each with the 5-95 % band $[\ell_s, h_s]$ of the same statistic over 1-s windows of
+the **training** clips. With $v_s$ the clip's value of statistic $s$,
+
+$$d_s = \max\!\left(0,\ \log\frac{\ell_s}{v_s},\ \log\frac{v_s}{h_s}\right),\qquad
+\text{plausibility} = \exp\Big(-\sum_s d_s\Big) \in (0, 1],$$
+
+so $d_s = 0$ inside the band and grows with the log-distance outside it. A rater's score is
+$\mathrm{round}(1 + 4\,\text{plausibility} + b + \varepsilon)$ clipped to 1..5, with a per-rater
+bias $b \sim \mathcal N(0, 0.3^2)$, noise $\varepsilon \sim \mathcal N(0, 0.7^2)$ per clip, and a 5 %
+chance of 0 ("could not play").
 """)
 
 code(r"""
 bands = S.reference_bands(lab.data.load_split("train", fps=30.0), window=30)
 for s, (lo, hi) in bands.items():
-    print(f"{s:18s} real 5-95 %: {lo:6.2f} .. {hi:6.2f}")
+    print(f"{s:18s} real 5-95 %: {lo:.3g} .. {hi:.3g}")
 """)
 
 code(r"""
-for c in study.clips[:6]:
+print(f"{'source':20s} {'prefix':7s} {'speed':>6s} {'accel':>6s} {'skate':>6s}  plausibility")
+for c in study.clips[:8]:
     e, m = study.key[c.id], study.motion(c.id)
-    stats = "  ".join(f"{v:6.2f}" for v in S.motion_statistics(m).values())
-    print(f"{e.source:20s} {e.prefix:7s} speed/accel/skate {stats}   plausibility {S.plausibility(m, bands):.2f}")
+    stats = " ".join(f"{round(v, 3):6.3g}" for v in S.motion_statistics(m).values())  # a statue's 1e-9 is 0
+    print(f"{e.source:20s} {e.prefix:7s} {stats}  {S.plausibility(m, bands):.2f}")
 """)
 
 md(r"""
@@ -212,7 +255,7 @@ md(r"""
 
 The instructor collects all CSVs and merges them. A file handed in twice is harmless (each
 (rater, clip) pair is kept once and the duplicates are listed); the same rater giving the same
-clip two different scores is refused, with both places named.
+clip two different scores (in two files) is refused, with both places named.
 """)
 
 code(r"""
@@ -224,27 +267,36 @@ print(" ", merged.duplicates[0])
 
 md(r"""
 Files that do not belong are refused with the file, the line and the problem: a CSV of another
-class's study, and a hand-edited file with an impossible score.
+class's study (same seed, other models), a hand-edited file with an impossible score, a file that
+is not a ratings file at all, and a rater who changed their mind on another laptop.
 """)
 
 code(r"""
-other = S.build_study(test, {}, seed=1)  # another class's study
+other = S.build_study(test, {"zero-velocity": S.zero_velocity}, seed=0)  # another class's study
 S.append_ratings(WORK / "other_class.csv", other, S.SimulatedRater("sim-x", bands).rate(other))
 edited = WORK / "edited.csv"
 edited.write_text(csvs[1].read_text() + f"sim-2,{study.ids[0]},7,2024-05-01T10:00:00+00:00\n")
-for path in [WORK / "other_class.csv", edited]:
+notes = WORK / "notes.csv"
+notes.write_text("name,clip,how natural\nana,run,quite\n")
+first_score = next(r for r in S.read_ratings(csvs[2], study) if r.clip_id == study.ids[0])
+laptop = S.append_ratings(WORK / "sim-3_laptop.csv", blind,
+                          [S.Rating("sim-3", study.ids[0], 1 + first_score.score % 5, S.Rating.now())])
+for path in [WORK / "other_class.csv", edited, notes, laptop]:
     try:
-        S.merge_ratings([csvs[0], path], study)
+        S.merge_ratings([csvs[2], path], study)
     except S.StudyFormatError as e:
-        print(f"refused {Path(e.path).name}, line {e.line}: {e.problem}")
+        print(f"refused {Path(e.path).name}" + (f", line {e.line}" if e.line else "") + f":\n    {e.problem}")
 """)
 
 md(r"""
 ## 6 · Results, as in Table 5
 
-Mean ± standard deviation (and the number of valid ratings) per model and given prefix; "all"
-pools the prefixes (for the ground truth, whose prefixes are random, that is the paper's single
-number). Scores of 0 are excluded.
+Mean ± sample standard deviation, and the number $n$ of valid ratings, per model and given prefix:
+
+$$\bar s = \frac1n\sum_{k=1}^n s_k,\qquad \hat\sigma = \sqrt{\frac{1}{n-1}\sum_{k=1}^n (s_k-\bar s)^2}.$$
+
+"all" pools the prefixes (for the ground truth, whose prefixes are random, that is the paper's
+single number). Scores of 0 are excluded, as in the paper.
 """)
 
 code(r"""
@@ -261,10 +313,17 @@ plt.show()
 md(r"""
 **Is the difference real?** The scores are *ordinal* (is the step from 3 to 4 the same as from 1
 to 2?), bounded and full of ties, so a t-test's assumptions do not hold; the **Mann-Whitney U**
-test uses only the order of the scores. `P(a>b)` = U/(n_a n_b) is the chance that a random score of
-`a` beats one of `b` (ties count half; 0.5 = no difference). Several pairs are tested at once, so
-the p-values are also Holm-corrected. Caveat: one rater scores many clips, so the scores are not
-fully independent; with few raters take the p-values as a guide.
+test uses only the order of the scores. For scores $a_1..a_{n_a}$ and $b_1..b_{n_b}$,
+
+$$U = \sum_{i=1}^{n_a}\sum_{j=1}^{n_b} \Big([a_i > b_j] + \tfrac12 [a_i = b_j]\Big),\qquad
+P(a>b) = \frac{U}{n_a n_b},$$
+
+the chance that a random score of $a$ beats one of $b$ (ties count half; 0.5 = no difference);
+the p-value (scipy, tie-corrected) asks how surprising $U$ is if both come from one distribution.
+Several pairs are tested at once, so the p-values are also **Holm**-corrected: sorted
+$p_{(1)} \le \dots \le p_{(m)}$ become $\tilde p_{(k)} = \max_{j \le k} \min\big(1, (m-j+1)\,p_{(j)}\big)$.
+Caveat: one rater scores many clips, so the scores are not fully independent; with few raters
+take the p-values as a guide.
 """)
 
 code(r"""
@@ -277,26 +336,107 @@ for prefix in S.PREFIXES:
 """)
 
 md(r"""
+Checks: the table's numbers are those of the merged ratings, and the U statistic is the double sum
+above.
+""")
+
+code(r"""
+import numpy as np
+
+key = study.key
+valid = [r for r in merged.ratings if r.score > 0]
+zv = [r.score for r in valid if key[r.clip_id].source == "zero-velocity" and key[r.clip_id].prefix == "1-frame"]
+cell = results.cells[("zero-velocity", "1-frame")]
+print("zero-velocity 1-frame cell matches the ratings:",
+      cell.n == len(zv) and np.isclose(cell.mean, np.mean(zv)) and np.isclose(cell.std, np.std(zv, ddof=1)))
+print("valid + excluded = all ratings:", results.n_valid + results.n_invalid == len(merged.ratings))
+a, b = results.scores[(S.GROUND_TRUTH, "all")], results.scores[("zero-velocity", "all")]
+U = sum((x > y) + 0.5 * (x == y) for x in a for y in b)
+print("U by the double sum = scipy's U:", U == S.mann_whitney(a, b).U)
+""")
+
+md(r"""
 ### Reading it
 
 - In the paper (Table 5, HumanEva) real clips score 3.77 ± 1.22 and the C-models 3.0-3.5; even
   real motion rarely gets a 5. Compare your own class's numbers with that, not with 5.
-- The simulated raters only reward statistics that look like the training data. They punish the
-  zero-velocity statue hard once it is frozen for most of the clip (1-frame and 10 % prefixes) and
-  hardly at all from a 50 % prefix, where half the clip is real. Real people were kinder to
-  near-static motion: the paper's "standing still" SO-model scored 3.3. That the simulated table
-  separates the models says something about the *statistics*, not about perception.
+- The simulated raters only reward statistics that look like the training data: a statue is far
+  outside the band of real joint speeds, so the zero-velocity baseline is punished wherever most
+  of the clip is frozen, and less from a 50 % prefix, where half the clip is real. Real people
+  were kinder to near-static motion: the paper's "standing still" SO-model scored 3.3. That the
+  simulated table separates the models says something about the *statistics*, not about perception.
 - What the simulated raters cannot see at all: whether the motion means anything (a dance that
   turns into a stumble), the body's balance, or the continuity at the grey-to-red switch.
+- The test clips are short (0.8-2.6 s), so a "1-frame" clip here is at most 2.5 s of generated
+  motion; the paper's clips were longer.
 
 ## 7 · Running it with your class
 
 1. Instructor: `S.build_study(...)` and `study.save(folder)`; hand out `study.json` and `clips/`,
    keep `key.json`.
 2. Each student: `S.RatingWidget(S.Study.load(folder, with_key=False), "<name>.csv", rater_id="<name>")`
-   and rate every clip (about 10 s each).
+   and rate every clip (about 10 s each; 45 clips ≈ 8 minutes).
 3. Instructor: `S.merge_ratings(all_csvs, S.Study.load(folder))`, then `S.analyse` and
    `S.pairwise_tests`.
+
+## Exercises
+
+**1.** Why are the ground-truth controls painted grey/red at all, and why at a *random* prefix?
+
+<details><summary>Solution</summary>
+
+If only generated clips had a red part, the colour alone would say "this one is generated", and
+raters would rate the label, not the motion. With the controls coloured the same way (and their
+split point drawn from the same three prefixes), colour and split point carry no information about
+the source. The control then measures what "natural" means to *these* raters on *these* clips: the
+paper's real motion gets only 3.77, which is the ceiling to compare models with.
+</details>
+
+**2.** Add a third "model" to the study: the real clip played **backwards** after the given
+prefix. Do the simulated raters notice? Would people?
+
+<details><summary>Solution</summary>
+
+```python
+from dataclasses import replace
+
+def backwards(prefix, n_total, seed):
+    g = len(prefix)
+    real = next(m for m in test if m.name == prefix.name)[:n_total]  # the prefix keeps its clip's name
+    return replace(real, trans=torch.cat([prefix.trans, real.trans[g:].flip(0)]),
+                   rot=torch.cat([prefix.rot, real.rot[g:].flip(0)]))
+
+st = S.build_study(test, {"backwards": backwards}, controls=3, seed=0)
+print(S.analyse(S.SimulatedRater("sim-b", bands, seed=0, p_invalid=0).rate(st), st))
+```
+Reversing a clip leaves its speeds, the size of its accelerations and its foot sliding unchanged,
+so the reversal itself is invisible to the simulated raters. They still score "backwards" below the
+ground truth, for another reason: where the reversed part starts, the body jumps from the last
+given pose to the clip's last pose in one frame, a huge spike in speed and acceleration. People
+would notice the reversal itself at once: feet push the body the wrong way, a spin kick unwinds.
+Statistics of the motion do not replace a perceptual study.
+</details>
+
+**3.** How many ratings per group would a class need to tell the C-model from the ground truth?
+Subsample the merged ratings and see how often the p-value drops below 0.05.
+
+<details><summary>Solution</summary>
+
+```python
+rng = np.random.default_rng(0)
+a, b = results.scores[(S.GROUND_TRUTH, "all")], results.scores[("C-model (pretrained)", "all")]
+for n in [5, 10, 20, len(min(a, b, key=len))]:
+    ps = [S.mann_whitney(rng.choice(a, n), rng.choice(b, n)).p for _ in range(200)]
+    print(n, "ratings each: significant (p < 0.05) in", np.mean(np.array(ps) < 0.05), "of draws")
+```
+This is a power estimate under the *simulated* raters' score distributions; with humans, measure
+the spread first (a pilot with a few students), since the needed $n$ grows with
+$(\hat\sigma/\Delta)^2$ for a difference $\Delta$ of means.
+</details>
+""")
+
+code(r"""
+display(Markdown("**The table this notebook made (SIMULATED raters, not humans):**\n\n" + results.to_markdown()))
 """)
 
 nb = new_notebook(cells=cells, metadata={
