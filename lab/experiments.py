@@ -47,10 +47,12 @@ from .motion import Motion
 __all__ = [
     "ExperimentConfig", "MODEL_NAMES", "PAPER", "PAPER_SCALE", "build_model", "evaluate_representation",
     "evaluate_generation", "evaluate_long", "run", "check_claims", "to_markdown", "main", "RESULTS_DIR",
+    "load_results", "load_rollouts", "markdown_sections",
 ]
 
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
 PREFIXES = ("1-frame", "10%", "50%")
+SAMPLE_CLIP = "dance_b"  # the test clip whose 3 generated continuations (1-frame prefix) are stored
 
 # name -> (model family, short description). α in the Markdown, "a" in names you can type.
 MODEL_NAMES: dict[str, str] = {
@@ -146,7 +148,7 @@ class ExperimentConfig:
     n_samples: int = 3  # samples per initial condition (the paper: 3)
     n_draws: int = 3  # posterior noise draws averaged in Table 2
     long_s: float = 600.0  # length of the beyond-paper rollouts (seconds)
-    keep_s: float = 8.0  # seconds of each long rollout stored for the notebooks
+    keep_s: float = 6.0  # seconds of each long rollout stored for the notebooks (keeps rollouts.npz < 5 MB)
     fps: float = 30.0
     threads: int = 1  # torch threads: on a shared 2-core machine 1 is many times faster than 2
     # widths
@@ -276,12 +278,15 @@ def _joints(feats: torch.Tensor, fps: float) -> np.ndarray:
 
 @torch.no_grad()
 def evaluate_generation(model, clips, n_samples: int = 3, fps: float = 30.0,
-                        generator: torch.Generator | None = None, prefixes: tuple[str, ...] = PREFIXES) -> dict:
+                        generator: torch.Generator | None = None, prefixes: tuple[str, ...] = PREFIXES,
+                        samples: dict | None = None) -> dict:
     """Tables 3 and 4 for one model: per prefix, PSER / PSKLD (both directions) of the generated
     rest of each clip against the real rest, and the diversity (std) and APD (joint positions,
     metres) of ``n_samples`` continuations; averaged over samples and clips.
 
-    prefixes: a subset of ``PREFIXES`` ("1-frame", "10%", "50%") to evaluate."""
+    prefixes: a subset of ``PREFIXES`` ("1-frame", "10%", "50%") to evaluate.
+    samples: if a dict, ``samples[(prefix, clip)]`` receives the generated continuations,
+        (n_samples, T - P, 135) float32 NumPy arrays (for the notebooks' plots)."""
     from .generate import rollout_features
     from .study import prefix_frames
 
@@ -294,6 +299,8 @@ def evaluate_generation(model, clips, n_samples: int = 3, fps: float = 30.0,
             prefix = x[:P][None].expand(n_samples, -1, -1).contiguous()
             gen = rollout_features(model, prefix, len(x) - P, g)
             real = x[P:]
+            if samples is not None:
+                samples[(pre, name)] = gen.numpy().astype(np.float32)
             if not torch.isfinite(gen).all():
                 rows.append({"clip": name, "diverged": True})
                 continue
@@ -405,11 +412,14 @@ def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progres
             t1 = time.time()
             g = torch.Generator().manual_seed(cfg.eval_seed)
             rep = evaluate_representation(model, test, cfg.n_draws, g, tc.lambda_ts, tc.lambda_kl)
-            gen = evaluate_generation(model, test, cfg.n_samples, cfg.fps, g)
+            samples = {}
+            gen = evaluate_generation(model, test, cfg.n_samples, cfg.fps, g, samples=samples)
             t2 = time.time()
             long, excerpt = evaluate_long(model, test, cfg.long_s, cfg.fps, cfg.keep_s, g)
             t3 = time.time()
             excerpts[name] = excerpt
+            if ("1-frame", SAMPLE_CLIP) in samples:
+                excerpts[f"gen__{name}"] = samples[("1-frame", SAMPLE_CLIP)]
             hist = res.history
             results["models"][name] = {
                 "description": MODEL_NAMES[name], "class": type(model).__name__,
@@ -430,8 +440,64 @@ def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progres
         (out / f"experiments{suffix}.json").write_text(json.dumps(results, indent=1, default=_json_default) + "\n")
         (out / f"experiments{suffix}.md").write_text(to_markdown(results))
         np.savez_compressed(out / f"rollouts{suffix}.npz", fps=np.float32(cfg.fps),
-                            clips=np.array([n for n, _ in test]), **excerpts)
+                            clips=np.array([n for n, _ in test]), sample_clip=np.array(SAMPLE_CLIP),
+                            real=dict(test)[SAMPLE_CLIP].numpy().astype(np.float32), **excerpts)
     return results
+
+
+def load_results(path: Path | str | None = None) -> dict:
+    """The stored results (default ``results/experiments.json``) as a dict."""
+    path = Path(path) if path is not None else RESULTS_DIR / "experiments.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: run `python -m lab experiments` (or --quick) first")
+    try:
+        res = json.loads(path.read_text())
+    except ValueError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from e
+    missing = [k for k in ("command", "config", "models", "claims") if k not in res]
+    if missing:
+        raise ValueError(f"{path}: not an experiments file (missing {missing})")
+    return res
+
+
+def load_rollouts(path: Path | str | None = None) -> dict:
+    """The stored rollouts (default ``results/rollouts.npz``) as Motions.
+
+    Returns {"fps", "clips": [test clip names], "long": {model: [Motion per clip]} (the first
+    ``keep_s`` seconds of each long rollout from the clip's first frame, canonical frame; frame 0
+    is real), "samples": {model: (S, T, 135) array} (the continuations of ``sample_clip`` from its
+    first frame), "sample_clip", "real": (T, 135) that clip's real features}.
+    """
+    path = Path(path) if path is not None else RESULTS_DIR / "rollouts.npz"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: run `python -m lab experiments` (or --quick) first")
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    for k in ("fps", "clips", "sample_clip", "real"):
+        if k not in arrays:
+            raise ValueError(f"{path}: not a rollouts file (no {k!r} array)")
+    fps, clips = float(arrays.pop("fps")), [str(c) for c in arrays.pop("clips")]
+    out = {"fps": fps, "clips": clips, "sample_clip": str(arrays.pop("sample_clip")),
+           "real": arrays.pop("real"), "long": {}, "samples": {}}
+    for k, v in arrays.items():
+        if k.startswith("gen__"):
+            out["samples"][k[5:]] = v
+        else:
+            out["long"][k] = [Motion.from_features(torch.from_numpy(f), fps, name=f"{_disp(k)} · {c}")
+                              for f, c in zip(v, clips)]
+    return out
+
+
+def markdown_sections(results: dict) -> dict[str, str]:
+    """``to_markdown`` split at its "## " headings: {"header", "Table 2", "Table 3", "Table 4",
+    "Beyond the paper", "claims"} -> Markdown text, for showing one table at a time."""
+    parts = to_markdown(results).split("\n## ")
+    out = {"header": parts[0]}
+    for p in parts[1:]:
+        title = p.split("\n", 1)[0]
+        key = next((k for k in ("Table 2", "Table 3", "Table 4", "Beyond the paper") if title.startswith(k)), "claims")
+        out[key] = "## " + p
+    return out
 
 
 def load_split_names(split: str) -> list[str]:

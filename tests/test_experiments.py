@@ -58,10 +58,14 @@ def test_claims_logic():
     assert E.check_claims({"models": {}})[0]["reproduced"] is None  # nothing to compare
 
 
-def test_quick_run_end_to_end(tmp_path):
-    cfg = E.ExperimentConfig.quick(models=("C-aRes-GRU", "VQ-aRes", "Q", "S"), steps=5, long_s=8.0, keep_s=1.0)
-    res = E.run(cfg, tmp_path, progress=False)
+def test_quick_run_end_to_end(tmp_path, capsys):
+    """The CI configuration itself: ``python -m lab experiments --quick`` (all models, ~30 s)."""
+    assert E.main(["--quick", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    cfg = E.ExperimentConfig.quick()
     j = json.loads((tmp_path / "experiments_quick.json").read_text())
+    res = j
+    assert j["command"] == f"python -m lab experiments --quick --out {tmp_path} --no-progress"
     md = (tmp_path / "experiments_quick.md").read_text()
     assert set(j["models"]) == set(cfg.models) and j["seeds"] == {"train": 0, "eval": 1}
     for name, m in j["models"].items():
@@ -78,7 +82,32 @@ def test_quick_run_end_to_end(tmp_path):
         assert header in md
     assert md == E.to_markdown(res)
     z = np.load(tmp_path / "rollouts_quick.npz", allow_pickle=False)
-    assert z["C-aRes-GRU"].shape == (3, 30, 135) and list(z["clips"]) == ["run", "dance_b", "spinkick"]
+    assert z["C-aRes-GRU"].shape == (3, 60, 135) and list(z["clips"]) == ["run", "dance_b", "spinkick"]
+    T = j["data"]["test_frames"]["dance_b"]
+    assert z["gen__S"].shape == (3, T - 1, 135) and z["real"].shape == (T, 135)
+
+    # the loaders the notebooks use
+    assert E.load_results(tmp_path / "experiments_quick.json")["models"].keys() == j["models"].keys()
+    ro = E.load_rollouts(tmp_path / "rollouts_quick.npz")
+    assert set(ro["long"]) == set(ro["samples"]) == set(cfg.models) and ro["sample_clip"] == "dance_b"
+    first = ro["long"]["Q"][1]
+    assert len(first) == 60 and np.allclose(first.to_features()[0].numpy(), z["real"][0], atol=1e-5)
+    assert np.allclose(ro["samples"]["Q"][0], ro["samples"]["Q"][1])  # deterministic Q: 3 identical samples
+    secs = E.markdown_sections(res)
+    assert set(secs) == {"header", "Table 2", "Table 3", "Table 4", "Beyond the paper", "claims"}
+    assert secs["Table 2"].startswith("## Table 2") and "C-αRes-GRU" in secs["Table 2"]
+
+
+def test_loaders_reject_bad_files(tmp_path):
+    with pytest.raises(FileNotFoundError, match="python -m lab experiments"):
+        E.load_results(tmp_path / "nope.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(ValueError, match="bad.json: not an experiments file"):
+        E.load_results(bad)
+    np.savez(tmp_path / "r.npz", fps=np.float32(30))
+    with pytest.raises(ValueError, match="r.npz: not a rollouts file"):
+        E.load_rollouts(tmp_path / "r.npz")
 
 
 def test_stored_results_are_consistent():
