@@ -1,0 +1,139 @@
+"""Widget-driven rollouts (notebook 06): pick a seed clip and frame, samples, length, seed; Generate.
+
+    app = RolloutApp(lab.models.load_pretrained())
+    display(app.widget)
+    app.generate()            # what the Generate button calls; also returns the motions
+
+The player shows the real clip from the seed frame on (the ground truth, blue) next to the
+samples; in every sample the given seed frames are grey and the generated ones red.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .motion import Motion
+from .viz.colors import GENERATED_RED
+
+__all__ = ["RolloutRequest", "make_rollouts", "RolloutApp", "GROUND_TRUTH_COLOR"]
+
+GROUND_TRUTH_COLOR = "#1f77b4"
+
+
+@dataclass
+class RolloutRequest:
+    """What to generate. Frame numbers count at the model's frame rate."""
+
+    clip: str = "walk"
+    seed_frame: int = 0
+    prefix_frames: int = 1
+    samples: int = 3
+    seconds: float = 8.0
+    seed: int = 0
+
+
+def make_rollouts(model, req: RolloutRequest, fps: float | None = None) -> tuple[Motion, list[Motion]]:
+    """(ground truth, samples) for ``req``.
+
+    The ground truth is the real clip from ``seed_frame`` on, at most as long as the samples
+    (``prefix_frames`` + round(seconds * fps) frames; real clips are short, so usually shorter).
+    Raises ValueError (naming the clip) for a seed frame or prefix outside the clip.
+    """
+    from .data import load_sample
+    from .generate import _model_fps, rollout
+
+    fps = fps or _model_fps(model, 30.0)
+    clip = load_sample(req.clip)
+    clip = clip.resample(fps) if clip.fps != fps else clip
+    T, s, P = len(clip), int(req.seed_frame), int(req.prefix_frames)
+    if not (0 <= s and P >= 1 and s + P <= T):
+        raise ValueError(f"{req.clip}: seed frames {s}..{s + P - 1} outside the clip's {T} frames at {fps:g} fps")
+    n = max(1, int(round(req.seconds * fps)))
+    samples = rollout(model, clip[s : s + P], n, n_samples=int(req.samples), seed=int(req.seed))
+    for k, m in enumerate(samples):
+        m.name = f"sample {k}"
+    truth = clip[s : s + P + n]
+    truth.name = f"{req.clip} (real)"
+    return truth, samples
+
+
+class RolloutApp:
+    """Controls + Generate button + player for rollouts of ``model`` (see the module docstring).
+
+    Attributes: ``widget`` (the box to display), the controls ``clip``, ``seed_frame``,
+    ``prefix_frames``, ``samples``, ``seconds``, ``seed``, ``button``; ``player`` (the last
+    ``MotionPlayer``), ``truth`` and ``motions`` (the last rollouts).
+    """
+
+    def __init__(self, model, request: RolloutRequest | None = None, width: int = 720, height: int = 360):
+        import ipywidgets as W
+
+        from .data import list_samples
+        from .generate import _model_fps
+
+        self.model, self.width, self.height = model, width, height
+        self.fps = _model_fps(model, 30.0)
+        r = request or RolloutRequest()
+        style = {"description_width": "110px"}
+        self.clip = W.Dropdown(options=list_samples(), value=r.clip, description="seed clip", style=style)
+        self.seed_frame = W.IntSlider(value=r.seed_frame, min=0, max=self._last_frame(r.clip), description="seed frame",
+                                      style=style)
+        self.prefix_frames = W.IntSlider(value=r.prefix_frames, min=1, max=30, description="given frames", style=style)
+        self.samples = W.IntSlider(value=r.samples, min=1, max=6, description="samples", style=style)
+        self.seconds = W.FloatSlider(value=r.seconds, min=1.0, max=60.0, step=1.0, description="seconds", style=style)
+        self.seed = W.IntText(value=r.seed, description="random seed", style=style)
+        self.button = W.Button(description="Generate", button_style="primary", icon="play")
+        self.status = W.Output()
+        self.view = W.Output()
+        self.clip.observe(self._on_clip, names="value")
+        self.button.on_click(lambda _: self.generate())
+        self.widget = W.VBox([
+            W.HBox([W.VBox([self.clip, self.seed_frame, self.prefix_frames]),
+                    W.VBox([self.samples, self.seconds, self.seed]), self.button]),
+            self.status, self.view,
+        ])
+        self.player = self.truth = None
+        self.motions: list[Motion] = []
+
+    def _last_frame(self, clip: str) -> int:
+        from .data import load_sample
+
+        m = load_sample(clip)
+        return max(0, int(round(m.duration * self.fps)))  # frames at the model's fps, minus one
+
+    def _on_clip(self, change) -> None:
+        last = self._last_frame(change["new"])
+        self.seed_frame.value = min(self.seed_frame.value, last)
+        self.seed_frame.max = last
+
+    def request(self) -> RolloutRequest:
+        """The request the controls show; the prefix is clipped to what the clip has left."""
+        s = self.seed_frame.value
+        P = max(1, min(self.prefix_frames.value, self._last_frame(self.clip.value) + 1 - s))
+        return RolloutRequest(self.clip.value, s, P, self.samples.value, self.seconds.value, self.seed.value)
+
+    def generate(self) -> list[Motion]:
+        """Roll out the request the controls show and play it (the button's action)."""
+        from IPython.display import display
+
+        from .viz import MotionPlayer
+
+        req = self.request()
+        self.button.disabled = True
+        self.status.clear_output()
+        try:
+            with self.status:
+                print(f"{req.samples} sample(s) of {req.seconds:g} s from {req.clip} frames "
+                      f"{req.seed_frame}..{req.seed_frame + req.prefix_frames - 1}, seed {req.seed}")
+            self.truth, self.motions = make_rollouts(self.model, req, self.fps)
+        finally:
+            self.button.disabled = False
+        motions = [self.truth, *self.motions]
+        self.player = MotionPlayer(motions, labels=[m.name for m in motions],
+                                   colors=[GROUND_TRUTH_COLOR] + [GENERATED_RED] * len(self.motions),
+                                   given_frames=[None] + [req.prefix_frames] * len(self.motions),
+                                   width=self.width, height=self.height)
+        self.view.clear_output(wait=True)
+        with self.view:
+            display(self.player)
+        return self.motions

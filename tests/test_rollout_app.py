@@ -1,0 +1,57 @@
+"""lab.rollout_app: the widget panel of notebook 06 drives real rollouts."""
+
+import pytest
+import torch
+
+from lab.data import load_sample
+from lab.models import TwoStreamVRNN, VRNNConfig
+from lab.rollout_app import RolloutApp, RolloutRequest, make_rollouts
+from lab.train import TrainConfig, train
+from lab.viz import MotionPlayer
+
+TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8)
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    m = TwoStreamVRNN(VRNNConfig(**TINY))
+    return train(m, [load_sample("walk").resample(30.0)], TrainConfig(steps=2, batch_size=2, seq_len=16,
+                                                                        lambda_vp=0.0), progress=False).model
+
+
+def test_make_rollouts(model):
+    truth, samples = make_rollouts(model, RolloutRequest("walk", seed_frame=3, prefix_frames=2, samples=2, seconds=1.0))
+    walk = load_sample("walk").resample(30.0)
+    assert len(samples) == 2 and all(len(m) == 2 + 30 for m in samples)
+    assert torch.allclose(samples[0].rot[:2], walk.rot[3:5]) and torch.allclose(truth.rot[:2], walk.rot[3:5])
+    assert len(truth) == min(32, len(walk) - 3) and truth.name == "walk (real)"
+    with pytest.raises(ValueError, match="walk: seed frames"):
+        make_rollouts(model, RolloutRequest("walk", seed_frame=len(walk)))
+
+
+def test_app_generate_is_what_the_button_does(model):
+    app = RolloutApp(model, RolloutRequest("walk", samples=2, seconds=1.0))
+    out = app.generate()
+    assert len(out) == 2 and isinstance(app.player, MotionPlayer)
+    assert app.player.given == [None, 1, 1] and app.player.labels == ["walk (real)", "sample 0", "sample 1"]
+    # same controls, same seed -> the same motion; the button runs the same function
+    first = out[0].rot.clone()
+    app.button.click()
+    assert torch.equal(app.motions[0].rot, first)
+    app.seed.value = 1
+    app.button.click()
+    assert not torch.equal(app.motions[0].rot, first)
+
+
+def test_app_clip_change_bounds_the_seed_frame(model):
+    app = RolloutApp(model)
+    long_max = app.seed_frame.max
+    app.seed_frame.value = long_max
+    app.clip.value = "jump"
+    jump = load_sample("jump").resample(30.0)
+    assert app.seed_frame.max == len(jump) - 1 and app.seed_frame.value <= len(jump) - 1
+    app.seed_frame.value = app.seed_frame.max
+    app.prefix_frames.value = 10
+    assert app.request().prefix_frames == 1  # only one frame left after the last seed frame
