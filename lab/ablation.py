@@ -128,10 +128,10 @@ def config_key(cfg: AblationConfig) -> str:
 def _data(fps: float):
     """(training feature clips incl. mirrors, [(name, (T, 135))] canonical test clips)."""
     from .data import load_split
-    from .experiments import _test_features
+    from .experiments import test_features
     from .train import prepare_clips
 
-    return prepare_clips(load_split("train", fps=fps), fps, mirror=True), _test_features(fps)
+    return prepare_clips(load_split("train", fps=fps), fps, mirror=True), test_features(fps)
 
 
 # ------------------------------------------------------------------------------- one run

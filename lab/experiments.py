@@ -47,7 +47,8 @@ from .motion import Motion
 __all__ = [
     "ExperimentConfig", "MODEL_NAMES", "PAPER", "PAPER_SCALE", "build_model", "evaluate_representation",
     "evaluate_generation", "evaluate_long", "run", "check_claims", "to_markdown", "main", "RESULTS_DIR",
-    "load_results", "load_rollouts", "markdown_sections",
+    "load_results", "load_rollouts", "markdown_sections", "test_features", "mean_spectrum", "plot_comparison",
+    "plot_spectra", "plot_samples",
 ]
 
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
@@ -213,8 +214,8 @@ def build_model(name: str, cfg: ExperimentConfig):
 
 
 # ------------------------------------------------------------------------------ evaluation
-def _test_features(fps: float) -> list[tuple[str, torch.Tensor]]:
-    """[(name, (T, 135) canonical features)] of the test split."""
+def test_features(fps: float = 30.0) -> list[tuple[str, torch.Tensor]]:
+    """[(name, (T, 135) canonical features)] of the test split, each clip canonicalised at its first frame."""
     from .canonical import canonicalize
     from .data import load_split
 
@@ -223,6 +224,9 @@ def _test_features(fps: float) -> list[tuple[str, torch.Tensor]]:
         c, _ = canonicalize(m.to(torch.float32))
         out.append((m.name, c.to_features().float()))
     return out
+
+
+_test_features = test_features
 
 
 def _per_element_kl(posteriors) -> float:
@@ -673,6 +677,106 @@ def to_markdown(results: dict) -> str:
     return "\n".join(L)
 
 
+# -------------------------------------------------------------------------------- plots
+def mean_spectrum(x, fps: float = 30.0, reference=None) -> tuple[np.ndarray, np.ndarray]:
+    """(frequencies in Hz, mean over features of the normalised power spectrum) for the
+    non-negative frequencies of a (T, D) clip, as ``lab.metrics.power_spectrum`` computes it
+    (DC included). Features inactive in ``reference`` (default: ``x``) are left out."""
+    x = M._np(x)
+    mask = M.active_features(x if reference is None else reference)
+    p = M.power_spectrum(x[:, mask]).mean(axis=1)
+    f = np.fft.fftfreq(len(x), d=1.0 / fps)
+    keep = f >= 0
+    return f[keep], p[keep]
+
+
+def plot_spectra(clips: dict, fps: float = 30.0, reference=None, ax=None, styles: dict | None = None):
+    """Mean normalised power spectrum of each (T, D) clip in ``clips`` ({label: array}), log scale."""
+    import matplotlib.pyplot as plt
+
+    ax = ax or plt.subplots(figsize=(6, 3.5))[1]
+    for label, x in clips.items():
+        f, p = mean_spectrum(x, fps, reference)
+        ax.semilogy(f, p, **({"marker": ".", "label": label} | (styles or {}).get(label, {})))
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("mean normalised power")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def _paper_values(metric: str, name: str):
+    pk = _paper_key(name)
+    if metric == "e_rec":
+        v = PAPER["table2"]["H"].get(pk or "")
+        return None if v is None else [v[0]]
+    if metric == "pser":
+        v = PAPER["table3"]["H"].get(pk or "")
+        return None if v is None else [x["pser"] for x in v]
+    v = PAPER["table4"]["H"].get(pk or "")
+    return None if v is None else list(v)
+
+
+def plot_comparison(results: dict, metric: str, ax=None, log: bool = False):
+    """Ours (solid) next to the paper's ACCAD/HumanEva numbers (hatched) for every model.
+
+    metric: "e_rec" (Table 2), "pser" (Table 3, 3 prefixes) or "diversity" (Table 4, 3 prefixes).
+    """
+    import matplotlib.pyplot as plt
+
+    if metric not in ("e_rec", "pser", "diversity"):
+        raise ValueError(f"metric must be 'e_rec', 'pser' or 'diversity', got {metric!r}")
+    names = list(results["models"])
+    ax = ax or plt.subplots(figsize=(9, 3.2))[1]
+    groups = ["teacher-forced"] if metric == "e_rec" else list(PREFIXES)
+    w = 0.8 / (2 * len(groups))
+    for i, n in enumerate(names):
+        r = results["models"][n]
+        ours = [r["table2"]["e_rec"]] if metric == "e_rec" else [r["table3_4"][p][metric] for p in PREFIXES]
+        paper = _paper_values(metric, n)
+        for k, g in enumerate(groups):
+            x0 = i - 0.4 + w * (2 * k + 0.5)
+            ax.bar(x0, ours[k] if ours[k] is not None else np.nan, w, color=f"C{k}", label=f"ours {g}" if i == 0 else None)
+            if paper is not None:
+                ax.bar(x0 + w, paper[k], w, color=f"C{k}", alpha=0.35, hatch="//", edgecolor=f"C{k}",
+                       label=f"paper {g}" if n == "C-aRes-GRU" else None)
+    ax.set_xticks(range(len(names)), [_disp(n) for n in names], rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel({"e_rec": "e_rec", "pser": "PSER (0 best)", "diversity": "diversity (std)"}[metric])
+    if log:
+        ax.set_yscale("log")
+    if metric == "pser":
+        ax.axhline(0, color="grey", lw=0.8)
+    ax.legend(fontsize=7, ncol=2)
+    return ax
+
+
+def plot_samples(samples: dict, real: np.ndarray, feature: int = 2, fps: float = 30.0, axes=None,
+                 ylabel: str = "pelvis z, canonical frame (m)"):
+    """One feature over time of each model's generated samples (colours) against the real clip (black).
+
+    samples: {model: (S, T-1, 135)} continuations from the first frame of ``real`` (T, 135).
+    """
+    import matplotlib.pyplot as plt
+
+    names = list(samples)
+    if axes is None:
+        cols = min(4, len(names))
+        _, axes = plt.subplots(-(-len(names) // cols), cols, figsize=(3 * cols, 2.2 * -(-len(names) // cols)),
+                               sharex=True, sharey=True, squeeze=False)
+    axes = np.asarray(axes).reshape(-1)
+    t = np.arange(len(real)) / fps
+    for ax, n in zip(axes, names):
+        ax.plot(t, real[:, feature], color="k", lw=2, label="real")
+        for s in samples[n]:
+            ax.plot(t, np.concatenate([real[:1, feature], s[:, feature]]), lw=1)
+        ax.set_title(_disp(n), fontsize=9)
+    for ax in axes[len(names):]:
+        ax.axis("off")
+    axes[0].set_ylabel(ylabel)
+    axes[0].legend(fontsize=7)
+    axes[0].figure.tight_layout()
+    return axes
+
+
 # -------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="small CI configuration (a few minutes)")
@@ -695,7 +799,8 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
     cmd = "python -m lab experiments" + ("" if argv is None else " " + " ".join(argv))
     res = run(cfg, args.out, progress=not args.no_progress, command=cmd.strip())
     for c in res["claims"]:
-        print(f"[{ {True: 'yes', False: 'no', None: '--'}[c['reproduced']] }] {c['claim']}")
+        mark = "partly" if c.get("partly") else {True: "yes", False: "no", None: "--"}[c["reproduced"]]
+        print(f"[{mark}] {c['claim']}")
     print(f"wrote {args.out}/experiments{'' if cfg.name == 'full' else '_' + cfg.name}.{{json,md}} in {res['timings_s']['total']:.0f} s")
     return 0
 

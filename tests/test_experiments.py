@@ -120,3 +120,28 @@ def test_stored_results_are_consistent():
     assert (E.RESULTS_DIR / "experiments.md").read_text() == E.to_markdown(j)
     assert j["config"]["long_s"] == 600.0 and j["command"].startswith("python -m lab experiments")
     assert (E.RESULTS_DIR / "rollouts.npz").exists()
+
+
+def test_mean_spectrum_finds_the_frequency():
+    fps, T = 30.0, 90
+    t = np.arange(T) / fps
+    x = np.stack([np.sin(2 * np.pi * 2.0 * t), np.cos(2 * np.pi * 2.0 * t), np.zeros(T)], 1)  # 2 Hz; a zero feature
+    f, p = E.mean_spectrum(x, fps)
+    assert f[0] == 0 and f[1] == pytest.approx(fps / T) and np.all(f >= 0)
+    assert f[np.argmax(p)] == pytest.approx(2.0)
+    assert p[np.argmax(p)] == pytest.approx(0.5, abs=1e-6)  # half the power at +2 Hz, half at -2 Hz
+
+
+def test_comparison_plot_has_ours_and_the_papers_bars():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    models = {n: {"table2": {"e_rec": 0.1}, "table3_4": {p: {"pser": -0.2, "diversity": 0.01} for p in E.PREFIXES}}
+              for n in ("C-aRes-GRU", "C-aRes-GRU-stdKL", "Q")}
+    ax = E.plot_comparison({"models": models}, "e_rec")
+    # 3 of ours + the paper's C-aRes-GRU-ACCAD and Q-ACCAD (stdKL has no paper row)
+    assert len(ax.patches) == 5
+    ax = E.plot_comparison({"models": models}, "pser")
+    assert len(ax.patches) == 3 * 3 + 3  # 3 prefixes; of the three, only C-aRes-GRU has a Table-3 row in the paper
+    with pytest.raises(ValueError, match="metric"):
+        E.plot_comparison({"models": models}, "e_trec")

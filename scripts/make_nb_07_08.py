@@ -1,0 +1,538 @@
+"""Build notebooks/07_evaluation.ipynb and notebooks/08_ablations.ipynb from this script.
+
+The notebooks are written here as lists of cells, so their text can be reviewed as code.
+07 reads the stored results (``results/experiments.json``, ``results/rollouts.npz``, written by
+``python -m lab experiments``) and retrains nothing; 08 trains one small model per configuration
+(``lab.ablation``). Build, then execute in place (outputs are committed):
+
+    .venv/bin/python scripts/make_nb_07_08.py
+    .venv/bin/python -m lab.notebooks 07_evaluation.ipynb 08_ablations.ipynb
+"""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+import textwrap
+
+import nbformat
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def md(text: str):
+    return nbformat.v4.new_markdown_cell(textwrap.dedent(text).strip("\n"))
+
+
+def code(text: str):
+    return nbformat.v4.new_code_cell(textwrap.dedent(text).strip("\n"))
+
+
+def write(cells, name: str) -> None:
+    nb = nbformat.v4.new_notebook()
+    nb.cells = cells
+    nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
+    nb.metadata["language_info"] = {"name": "python"}
+    path = ROOT / "notebooks" / name
+    path.parent.mkdir(exist_ok=True)
+    nbformat.write(nb, path)
+    print("wrote", path.relative_to(ROOT))
+
+
+# ====================================================================== 07_evaluation
+NB07 = [
+    md(r"""
+    # 07 · Evaluating perpetual motion (Sec. 4.3–4.4, and the limits of Sec. 5)
+
+    A generated motion has no single right answer: from one standing pose, walking left and
+    walking right are both fine. So the paper evaluates its models from several sides:
+
+    | question | metric | paper |
+    | --- | --- | --- |
+    | does the model *represent* real motion well? | $e_{rec}$, $e_{trec}$, $-\log P$ (teacher forcing) | Sec. 4.3, Tab. 2 |
+    | are generated motions as *lively* as real ones? | power-spectrum entropy ratio (PSER) and KL (PSKLD) | Sec. 4.4.1, Tab. 3 |
+    | do samples from the same start *differ*? | diversity (std of 3 samples), APD | Sec. 4.4.2, Tab. 4 |
+    | do people find them *natural*? | blinded user study | Sec. 4.4.3 (notebook 09) |
+
+    and Sec. 5 names failures no table measures: feet that slide, motion that **freezes**, and
+    motion that falls into an **infinite loop**. We add a metric for each.
+
+    Plan: every metric on small examples whose answer we know (real, noisy, frozen motion),
+    then the **stored** results of the whole model family (`python -m lab experiments`,
+    `results/experiments.json`) beside the paper's numbers, and the rollouts in the 3D player.
+    Nothing is trained in this notebook.
+    """),
+    code(r"""
+    import math
+
+    import matplotlib.pyplot as plt
+    import numpy as np
+    import torch
+    from IPython.display import Markdown, display
+
+    from lab import experiments as E
+    from lab import metrics as M
+    from lab.motion import Motion
+    from lab.utils import seed_everything
+
+    torch.set_num_threads(1)
+    gen = seed_everything(0)
+    FPS = 30.0
+    test = dict(E.test_features(FPS))  # name -> (T, 135) canonical features (pelvis + 22 x 6D)
+    print({n: tuple(x.shape) for n, x in test.items()})
+    """),
+    md(r"""
+    ## 1 · Representation power: $e_{rec}$, $e_{trec}$, $-\log P$
+
+    Feed a test clip $\mathbf{X}_{1:T}$ into the model frame by frame (teacher forcing) and let it
+    predict the next frame, $\hat{\mathbf{x}}_{i+1}$ from $\mathbf{X}_{1:i}$. With the frame split
+    into the pelvis translation $T$ and the pose $\Theta$ (22 × 6D),
+
+    $$
+    e_{rec} = \overline{|\hat T - T|} + \overline{|\hat\Theta - \Theta|}, \qquad
+    e_{trec} = \overline{|\Delta\hat T - \Delta T|} + \overline{|\Delta\hat\Theta - \Delta\Theta|},
+    \quad \Delta y_i = y_{i+1} - y_i ,
+    $$
+
+    (bars: means over frames and the stream's features), and the negative ELBO with the loss
+    weights but without the VPoser term, $-\log P = e_{rec} + \lambda_{ts}\, e_{trec} + \lambda_{KL}\,\mathrm{KL}$.
+
+    A useful yardstick costs nothing: the **copy-the-last-frame** predictor
+    $\hat{\mathbf{x}}_{i+1} = \mathbf{x}_i$. At 30 fps consecutive frames are close, so it is
+    hard to beat on $e_{rec}$ — and a model with the α-residual,
+    $\hat{\mathbf{x}}_{i+1} = \alpha\,\mathbf{x}_i + (1-\alpha)\,f(\cdot)$ with $\alpha = 0.9$, *starts* as 90 % of it.
+    """),
+    code(r"""
+    x = test["dance_b"][None]  # (1, T, 135)
+    target = x[:, 1:]
+    copy_last = x[:, :-1]
+    noisy = target + 0.01 * torch.randn(target.shape, generator=gen)  # a 1 cm / 0.01 error everywhere
+    print("perfect prediction:  e_rec =", M.e_rec(target, target), " e_trec =", M.e_trec(target, target))
+    print(f"1 cm noise:          e_rec = {M.e_rec(noisy, target):.4f}  (2 x 0.01 x sqrt(2/pi) = {2 * 0.01 * math.sqrt(2 / math.pi):.4f})")
+    print(f"copy the last frame: e_rec = {M.e_rec(copy_last, target):.4f}  e_trec = {M.e_trec(copy_last, target):.4f}")
+    copy_all = np.mean([M.e_rec(v[:-1], v[1:]) for v in test.values()])
+    print(f"copy the last frame, mean over the 3 test clips: e_rec = {copy_all:.3f}")
+    """),
+    md(r"""
+    Noise of standard deviation σ has mean absolute value $\sigma\sqrt{2/\pi}$, once per stream —
+    the printed check. Keep the copy-last-frame number in mind for Table 2 below: a model whose
+    $e_{rec}$ is not below it has learned nothing a one-line rule does not do.
+
+    ## 2 · Motion frequency: PSER and PSKLD (Sec. 4.4.1)
+
+    After Hernandez et al. (ICCV 2019; reference code `compute_ent_metrics` in MotionGAN): for
+    each feature $d$ of a clip $x$ ($T$ frames), the normalised power spectrum over all $T$ FFT bins,
+    its entropy, and the two scores against the real clip,
+
+    $$
+    p_d(f) = \frac{|\mathcal{F}_t(x_{:,d})(f)|^2 + 10^{-8}}{\sum_{f'} \left(|\mathcal{F}_t(x_{:,d})(f')|^2 + 10^{-8}\right)},
+    \qquad H_d = -\sum_f p_d(f)\log p_d(f),
+    $$
+    $$
+    \mathrm{PSER} = \frac{\overline{H_d}(\text{gen})}{\overline{H_d}(\text{real})} - 1, \qquad
+    \mathrm{PSKLD} = \overline{\mathrm{KL}\!\left(p_d(\text{gen})\,\|\,p_d(\text{real})\right)} .
+    $$
+
+    PSER is 0 for the same spectral entropy, **> 0 for noise** (a flatter spectrum) and
+    **< 0 for lack of variation** (a frozen pose has all its power at $f=0$: $H \approx 0$,
+    PSER $\approx -1$). We use the 135-D feature vector the models predict (the paper's "each
+    feature dimension"), leave out features that are identically zero in the real clip (joints
+    DeepMimic does not drive), and, as the reference code, keep the mean (the DC bin).
+
+    Three versions of the dance clip: real, with noise, and frozen at its first frame.
+    """),
+    code(r"""
+    real = test["dance_b"]
+    examples = {
+        "real": real,
+        "noisy (σ = 0.05)": real + 0.05 * torch.randn(real.shape, generator=gen),
+        "frozen": real[:1].expand(len(real), -1),
+    }
+    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    E.plot_spectra(examples, FPS, reference=real, ax=ax)
+    ax.set_title("dance_b: mean normalised power spectrum of the 135-D features")
+    plt.show()
+    for name, clip in examples.items():
+        f = M.frequency_metrics(clip, real)
+        print(f"{name:18s} PSER {f['pser']:+.2f}   PSKLD(gen‖real) {f['pskld']:.3f}   PSKLD(real‖gen) {f['pskld_reverse']:.3g}")
+    """),
+    code(r"""
+    f_real = M.frequency_metrics(real, real)
+    print("identical spectra -> PSER = PSKLD = 0:", abs(f_real["pser"]) < 1e-12 and abs(f_real["pskld"]) < 1e-12)
+    print("noise  -> PSER > 0:", M.pser(examples["noisy (σ = 0.05)"], real) > 0)
+    print("frozen -> PSER < 0:", M.pser(examples["frozen"], real) < 0)
+    print("the tables use KL(gen ‖ real); the reverse direction is stored too")
+    """),
+    md(r"""
+    The real spectrum falls off steeply — human motion is smooth; the noisy one has a floor at
+    high frequencies (flatter: higher entropy), the frozen one only its DC bin. The two KL
+    directions differ by orders of magnitude on the frozen clip: $\mathrm{KL}(\text{real}\|\text{gen})$
+    weighs every frequency the real clip has by $\log(p_{real}/10^{-8})$ where the frozen clip has
+    nothing. The paper does not say which direction it reports; our tables use
+    $\mathrm{KL}(\text{gen}\|\text{real})$, as Hernandez et al.'s code does for its "PSKL(gen, gt)".
+
+    Note also: the spectra depend on the clip length (the FFT resolution is $f_s/T$), which is why
+    the paper warns not to compare the 1-frame, 10 % and 50 % columns of Table 3 with each other.
+
+    ## 3 · Diversity (Sec. 4.4.2)
+
+    From the same initial condition, generate $S = 3$ sequences; the paper's diversity is the
+    standard deviation across them, averaged over frames and features,
+
+    $$
+    \mathrm{div} = \frac{1}{TD}\sum_{t,d} \sqrt{\tfrac{1}{S}\textstyle\sum_s \left(x_{s,t,d} - \bar x_{t,d}\right)^2},
+    \qquad
+    \mathrm{APD} = \frac{2}{S(S-1)} \sum_{i<j} \frac{1}{T}\sum_t \lVert x_{i,t} - x_{j,t} \rVert_2 ,
+    $$
+
+    and the average pairwise distance (APD, DLow and later work) uses joint positions (metres).
+    If the samples differ by independent noise of std σ, the expected population std of 3 draws is
+    $\sigma\sqrt{2/3}\,\Gamma(3/2)/\Gamma(1) \approx 0.724\,\sigma$:
+    """),
+    code(r"""
+    for sigma in (0.0, 0.01, 0.1):
+        s = real[None] + sigma * torch.randn((3, *real.shape), generator=gen)
+        joints = np.stack([Motion.from_features(v, FPS).joint_positions().reshape(len(v), -1).numpy() for v in s])
+        print(f"σ = {sigma:<5}  diversity {M.diversity(s):.4f}  (0.724 σ = {0.724 * sigma:.4f})   APD {M.apd(joints):.3f} m")
+    """),
+    md(r"""
+    A deterministic model (Q) has diversity exactly 0, whatever its quality; and noise is
+    "diverse". Diversity only means something next to PSER (is the variation motion-like?) and
+    the naturalness study.
+
+    ## 4 · Beyond the paper: sliding feet, freezing, looping (Sec. 5)
+
+    * **Foot skating**: the mean horizontal speed of the feet (ankles and balls) while they touch
+      the ground (within 3 cm of their lowest height). A planted foot should not move.
+    * **Freeze score**: the fraction of 1-s windows in which the mean joint speed is below 5 cm/s.
+    * **Loop score**: the largest autocorrelation of the pose *velocity* at lags of 3 s or more
+      (up to half the clip); 1 means the motion repeats itself exactly.
+
+    Known answers: a frozen pose gliding at 1 m/s skates at 1 m/s and is not "frozen" by joint
+    speed; the same pose standing still is frozen; the cyclic `run` clip repeated end to end is
+    an exact loop; a random walk in pose space never repeats.
+    """),
+    code(r"""
+    from lab.data import load_sample
+
+    dance = Motion.from_features(real, FPS)
+    T = 300  # 10 s
+    still = Motion(dance.trans[:1].repeat(T, 1), dance.rot[:1].repeat(T, 1, 1, 1), FPS)
+    glide = Motion(still.trans + torch.tensor([1.0, 0, 0]) * torch.arange(T)[:, None] / FPS, still.rot, FPS)
+    run = load_sample("run").resample(FPS).to(torch.float32).to_features()
+    looped = run.repeat(12, 1)  # the run cycle 12 times (~10 s)
+    walk = real[:1] + 0.01 * torch.randn((T, 135), generator=gen).cumsum(0)  # random walk from the first frame
+    P = lambda m: m.joint_positions().numpy()  # noqa: E731
+    print(f"foot skating  real dance {M.foot_skating(P(dance), FPS):.2f} m/s   glide {M.foot_skating(P(glide), FPS):.2f} m/s")
+    print(f"freeze        still {M.freeze_score(P(still), FPS):.2f}   glide {M.freeze_score(P(glide), FPS):.2f}")
+    print(f"loop          run x 12 {M.loop_score(looped[:, 3:], FPS)['score']:.2f}   random walk {M.loop_score(walk[:, 3:], FPS)['score']:.2f}")
+    """),
+    md(r"""
+    Real motion does not score 0 on foot skating: the retargeted DeepMimic clips pivot and slide
+    a little (spins, the dance), so models are compared with the data, not with 0. Likewise
+    cyclic real actions (running) score high on the loop score; what the paper fears is a
+    *ten-minute* rollout that settles into one short cycle.
+
+    ## 5 · The stored experiment
+
+    `python -m lab experiments` trained the model family on the 12 training clips (plus their
+    mirror images) and evaluated it on the 3 test clips; it wrote the JSON/Markdown read below.
+    How it was run:
+    """),
+    code(r"""
+    res = E.load_results()
+    cfg = res["config"]
+    print("command:", res["command"])
+    print("seeds:", res["seeds"], "| versions:", {k: res["versions"][k] for k in ("python", "torch", "numpy")})
+    print(f"{cfg['steps']} Adam steps, batch {cfg['batch_size']} x {cfg['seq_len']} frames; "
+          f"long rollouts {cfg['long_s']:g} s; total {res['timings_s']['total'] / 60:.0f} min on {cfg['threads']} CPU thread")
+    print("models:", ", ".join(f"{n} ({r['parameters'] / 1e3:.0f} k params)" for n, r in res["models"].items()))
+    tables = E.markdown_sections(res)
+    """),
+    md(r"""
+    ### Table 2: representation power
+
+    Ours beside the paper's ACCAD-trained models on HumanEva (the paper's CMU and MPI-Mosh
+    columns are in `E.PAPER`). The data differ by orders of magnitude (15 short DeepMimic clips
+    vs. thousands of AMASS sequences), so compare **orderings**, not values.
+    """),
+    code(r"""
+    display(Markdown(tables["Table 2"]))
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    E.plot_comparison(res, "e_rec", ax=ax)
+    ax.axhline(copy_all, color="k", ls="--", lw=1, label="copy the last frame")
+    ax.legend(fontsize=7)
+    plt.show()
+    """),
+    md(r"""
+    ### Table 3: motion frequency, and the spectra behind it
+
+    From the first frame, the first 10 % and the first 50 % of each test clip, each model generates
+    the rest of the clip 3 times; PSER/PSKLD compare each continuation with the real rest.
+    """),
+    code(r"""
+    display(Markdown(tables["Table 3"]))
+    E.plot_comparison(res, "pser")
+    plt.show()
+    """),
+    code(r"""
+    ro = E.load_rollouts()
+    clip, real_b = ro["sample_clip"], ro["real"]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
+    for ax, group in zip(axes, (["C-aRes-GRU", "C-aRes-LSTM", "C-LSTM", "C-aRes-GRU-stdKL"], ["VQ-aRes", "VQ", "Q", "S"])):
+        spectra = {"real": real_b[1:]} | {n: ro["samples"][n][0] for n in group if n in ro["samples"]}
+        E.plot_spectra(spectra, ro["fps"], reference=real_b[1:], ax=ax, styles={"real": {"color": "k", "lw": 2.5}})
+        ax.set_title(f"{clip}, generated from its first frame (sample 0)")
+    plt.show()
+    """),
+    md(r"""
+    ### Table 4: diversity, and the samples behind it
+
+    Three continuations of the same first frame; the plot shows one feature (the pelvis height)
+    of each model's three samples against the real clip.
+    """),
+    code(r"""
+    display(Markdown(tables["Table 4"]))
+    E.plot_comparison(res, "diversity", log=True)
+    plt.show()
+    E.plot_samples(ro["samples"], real_b, feature=2, fps=ro["fps"])
+    plt.show()
+    """),
+    md(r"""
+    ### Beyond the paper: ten-minute rollouts
+    """),
+    code(r"""
+    display(Markdown(tables["Beyond the paper"]))
+    """),
+    md(r"""
+    ## 6 · The rollouts, side by side
+
+    The first seconds of each model's long rollout from the first frame of `dance_b` (grey: the
+    given frame, red: generated), in the canonical frame of that frame. Press play; the slider
+    scrubs.
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    from lab.viz import MotionPlayer
+
+    k = ro["clips"].index("dance_b")
+    motions = [ro["long"][n][k] for n in ro["long"]]
+    MotionPlayer(motions, labels=[E._disp(n) for n in ro["long"]], given_frames=1, width=900, height=360)
+    """),
+    md(r"""
+    ## 7 · Which of the paper's claims reproduce on the samples?
+
+    Each claim is judged on the stored numbers by `E.check_claims` (the same text ends
+    `results/experiments.md`):
+    """),
+    code(r"""
+    for c in res["claims"]:
+        verdict = "partly" if c.get("partly") else {True: "reproduces", False: "does not reproduce", None: "not tested"}[c["reproduced"]]
+        print(f"- {c['claim']}\n    -> {verdict}")
+    """),
+    md("{CLAIMS_DISCUSSION}"),
+    md(r"""
+    ## Exercises
+
+    1. Play `dance_b` backwards (`real.flip(0)`). What PSER and PSKLD does it get against the real
+       clip, and why? What does that say about what the frequency metrics can and cannot see?
+    2. Q has diversity exactly 0 in Table 4 yet a good $e_{rec}$ in Table 2. Why does the paper leave
+       it out of Tables 3 and 4, and what would its PSER be if its rollout converged to a still pose?
+    3. Compute PSKLD in both directions for the *noisy* example. Which direction punishes noise
+       more, and which punishes freezing more?
+    """),
+    md(r"""
+    <details><summary>Solution 1</summary>
+
+    Reversing time conjugates the Fourier coefficients up to a phase, $|\mathcal{F}(x_{T-1-t})(f)| =
+    |\mathcal{F}(x_t)(f)|$, so every power spectrum is unchanged: PSER = PSKLD = 0 (up to rounding).
+    `M.frequency_metrics(real.flip(0), real)` confirms it. The metrics see *which frequencies* a
+    motion has, not their order or phase: a dance played backwards, or its frames' phases
+    scrambled, is "perfect". That is why the paper adds diversity and a user study.
+    </details>
+
+    <details><summary>Solution 2</summary>
+
+    Without sampling, the three "samples" are identical (diversity 0), and the paper found Q's
+    rollouts leave the space of plausible poses quickly (Sec. 4.4), so it compared only models
+    with the α-residual and sampling. Teacher forcing hides this: each step starts from a real
+    frame. A rollout converged to a still pose has only DC power, $H \approx 0$, PSER $\approx -1$,
+    the worst value on the "lack of variation" side.
+    </details>
+
+    <details><summary>Solution 3</summary>
+
+    `M.frequency_metrics(examples["noisy (σ = 0.05)"], real)`: noise *adds* high-frequency power;
+    $\mathrm{KL}(\text{gen}\|\text{real})$ weighs it by $\log(p_{gen}/p_{real})$ where the real
+    clip has almost none, so the forward direction grows faster for noise, while the reverse
+    direction explodes for freezing (the real clip's power where the frozen clip has $10^{-8}$).
+    </details>
+    """),
+]
+
+# The discussion of the verdicts, written after reading the stored results/experiments.md.
+CLAIMS_DISCUSSION = r"""
+*(Discussion written after the stored run.)*
+"""
+
+# ====================================================================== 08_ablations
+NB08 = [
+    md(r"""
+    # 08 · Ablations: α-residual, KL weight, Charbonnier KL, GRU vs LSTM
+
+    Four design choices of the paper's C-model, each one knob here:
+
+    * the **α-residual** (Sec. 3.2): the network predicts a correction to the current frame,
+      $\mathbf{n}_{i+1} = \alpha\,\mathbf{n}_i + (1-\alpha)\,f(\cdot)$ (normalised features); $\alpha = 0$
+      is a plain autoregressive output, the paper uses $\alpha = 0.9$;
+    * the **KL weight** $\lambda_{KL}$ in $\mathcal{L} = L_{rec} + \lambda_{KL}\,L_{KL} (+\lambda_{vp} L_{vp})$;
+    * the **KL term** (Sec. 3.3, Eq. 7): the standard $\mathrm{KL}(q\|\mathcal{N}(0, I))$ or the
+      paper's Charbonnier-penalised
+      $\Psi\big(\sum_t \mathrm{KL}_t\big)$, $\Psi(s) = \sqrt{1+s^2}-1$, which pushes less once the KL is
+      large and is meant to avoid **posterior collapse** (latent units the decoder ignores);
+    * the **RNN cell**, GRU or LSTM (Tab. 2–4 compare both).
+
+    Set them with the sliders and press **Train**: a small two-stream VRNN (≈ 0.1 M parameters)
+    trains on the 12 training clips for 250 steps (well under a minute on one CPU thread), is
+    evaluated on the 3 test clips with the metrics of notebook 07, and its rollouts play below.
+    Every configuration is cached on disk (`.cache/ablations/`), so going back to one you
+    trained is instant. Instructors can fill the cache before class with
+    `python -m lab ablations --grid` (48 configurations, about 40 minutes), and list it with
+    `python -m lab ablations --list`.
+    """),
+    code(r"""
+    import matplotlib.pyplot as plt
+    import numpy as np
+    import torch
+    from IPython.display import Markdown, display
+
+    from lab import ablation as A
+    from lab import experiments as E
+    from lab.utils import seed_everything
+
+    torch.set_num_threads(1)
+    seed_everything(0)
+    cfg = A.AblationConfig()
+    print(cfg)
+    print("cache key:", len(A.config_key(cfg)), "hex digits; cache folder:", A.CACHE_DIR.relative_to(A.ROOT))
+    """),
+    md(r"""
+    Besides the four knobs, the configuration fixes the run size (steps, batch, widths, seeds):
+    the key hashes all of it **and** the source of the training and evaluation code, so an
+    edited model never serves a stale cached row.
+
+    ## The controls
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    app = A.AblationApp()
+    app.widget
+    """),
+    md(r"""
+    Pressing **Train** calls `app.train()`. Here the notebook calls it once itself, with the
+    default configuration (the paper's: α = 0.9, λ_KL = 1, Charbonnier KL, GRU), so the views
+    above fill in even when the notebook runs unattended. (On a fresh clone this trains; later it
+    is read from the cache. The numbers depend slightly on the CPU, hence no comparison of this
+    cell's output in CI.)
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    row = app.train()
+    display(Markdown(A.rows_to_markdown(app.rows)))
+    print(f"trained in {row['train_s']:.0f} s" if not row["cached"] else "from the cache")
+    """),
+    code(r"""
+    metrics = ("e_rec", "e_trec", "pser", "pskld", "diversity", "apd_m", "foot_skating_mps", "freeze", "loop")
+    print("configuration as set:", (row["alpha"], row["lambda_kl"], row["kl"], row["cell"]) == (0.9, 1.0, "charbonnier", "gru"))
+    print("all metrics finite:", all(np.isfinite(row[k]) for k in metrics))
+    print("rollouts finite:", row["finite"] == row["rollouts"] == 3)
+    again = A.run_config(app.config())
+    print("pressing Train again reads the cache:", again["cached"])
+    print("same row:", all(again[k] == row[k] for k in metrics + ("active_units", "key")))
+    print("frames per cached rollout:", [len(m) for m in A.load_rollout(again)])
+    """),
+    md(r"""
+    The running table and the metrics against α (top) and λ_KL (bottom), one point per trained
+    configuration (circles: Charbonnier KL, crosses: standard KL; blue GRU, red LSTM). Train a
+    few more with the controls and watch the points appear:
+    """),
+    code(r"""
+    A.plot_rows(app.rows)
+    plt.show()
+    """),
+    md(r"""
+    ## What the bigger stored run says
+
+    `python -m lab experiments` (notebook 07) trained the same model at these widths for longer,
+    with the paper's knob settings and the three ablations the paper reports. Its rows for the
+    C-models:
+    """),
+    code(r"""
+    res = E.load_results()
+    for n in ("C-aRes-GRU", "C-aRes-LSTM", "C-LSTM", "C-aRes-GRU-stdKL"):
+        r = res["models"][n]
+        t2, g = r["table2"], r["table3_4"]["1-frame"]
+        print(f"{E._disp(n):18s} e_rec {t2['e_rec']:.3f}  active units {t2['active_units']}/{t2['latent_dim']}  "
+              f"PSER {g['pser']:+.2f}  diversity {g['diversity']:.2g}")
+    """),
+    md(r"""
+    ## Things to try
+
+    * **α = 0** (no residual) against α = 0.9 and 0.99: $e_{rec}$, and the first generated frames in
+      the player (the paper's "first-frame jump").
+    * **Standard KL, λ_KL = 10** against Charbonnier at the same weight: how many active units are
+      left?
+    * **λ_KL = 0.001**: the KL barely constrains the posterior. Does diversity go up or down, and
+      does the rollout stay plausible?
+    * GRU against LSTM at the paper's setting.
+
+    ## Exercises
+
+    1. With α close to 1, $e_{rec}$ falls. Show that for α → 1 teacher-forced $e_{rec}$ tends to the
+       copy-the-last-frame error of notebook 07, whatever the network does. Why is a low $e_{rec}$ then
+       no evidence of a good *generator*?
+    2. Why can a larger λ_KL *lower* diversity? Relate it to the active-unit count.
+    3. The Charbonnier penalty's gradient is $\Psi'(s) = s/\sqrt{1+s^2} < 1$. For a sequence KL of
+       $s = 50$ nats, how much weaker is the push on the KL than with the standard term, and how does
+       that help against collapse?
+    """),
+    md(r"""
+    <details><summary>Solution 1</summary>
+
+    The prediction is $\hat{\mathbf{n}}_{i+1} = \alpha\mathbf{n}_i + (1-\alpha) f$; as α → 1 it
+    tends to $\mathbf{n}_i$ for any bounded $f$, i.e. to the input frame, and $e_{rec}$ tends to
+    the mean |frame difference| (≈ the copy-last-frame value). Under teacher forcing every step
+    restarts from a real frame, so the model is never asked to keep a motion going; in a rollout
+    the same model can slow down and freeze (see the freeze score), since each step keeps
+    90 % of the previous frame and the network must supply all the motion through $1-\alpha$.
+    </details>
+
+    <details><summary>Solution 2</summary>
+
+    A large λ_KL makes it expensive for the posterior to move away from $\mathcal{N}(0, I)$; the
+    cheapest solution sets $q(z\mid\cdot) = \mathcal{N}(0, I)$ for most units (their mean no longer
+    depends on the data: inactive units) and lets the RNN carry the motion deterministically.
+    The samples then differ only through units the decoder ignores, so they are alike.
+    </details>
+
+    <details><summary>Solution 3</summary>
+
+    $\Psi'(50) = 50/\sqrt{2501} \approx 0.9998$ — almost the same as the standard term (gradient 1)
+    at 50 nats; the difference is at *small* KL: $\Psi'(s) \approx s$ for $s \ll 1$, so a posterior
+    that carries little information is hardly pushed further towards the prior, and the last nats
+    of information are cheap to keep. The standard KL pushes with weight 1 all the way to 0
+    (collapse). `lab.kl.charbonnier_grad` computes it; notebook 04 plots it.
+    </details>
+    """),
+]
+
+
+def main(argv=None) -> int:
+    cells = [md(CLAIMS_DISCUSSION) if c.source == "{CLAIMS_DISCUSSION}" else c for c in NB07]
+    write(cells, "07_evaluation.ipynb")
+    write(NB08, "08_ablations.ipynb")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
