@@ -406,7 +406,7 @@ def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progres
             "data": {"train": [n for n in load_split_names("train")], "test": [n for n, _ in test],
                      "test_frames": {n: len(x) for n, x in test}, "fps": cfg.fps,
                      "reference": data_reference(test, cfg.fps)},
-            "models": {}, "timings_s": {},
+            "paper": PAPER, "models": {}, "timings_s": {},
         }
         excerpts = {}
         for name in tqdm(cfg.models, desc="experiments", disable=not progress):

@@ -68,6 +68,7 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     assert j["command"] == f"python -m lab experiments --quick --out {tmp_path} --no-progress"
     md = (tmp_path / "experiments_quick.md").read_text()
     assert set(j["models"]) == set(cfg.models) and j["seeds"] == {"train": 0, "eval": 1}
+    assert j["paper"]["table2"]["H"]["C-aRes-GRU-ACCAD"] == [0.031, 0.002, 0.043]  # the paper's numbers ride along
     for name, m in j["models"].items():
         t2 = m["table2"]
         assert np.isfinite([t2["e_rec"], t2["e_trec"]]).all() and t2["e_rec"] > 0
