@@ -304,7 +304,7 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_f
 
     if axes is None:
         _, axes = plt.subplots(2, len(metrics), figsize=(3.2 * len(metrics), 5.2), squeeze=False)
-    names = {"e_rec": "e_rec", "pser": "PSER (0 best)", "diversity": "diversity (std)", "active_frac": "active units",
+    names = {"e_rec": "e_rec", "pser": "PSER (0 best)", "diversity": "diversity (std)", "active_frac": "active units (fraction)",
              "pskld": "PSKLD", "foot_skating_mps": "foot skating (m/s)", "apd_m": "APD (m)", "freeze": "freeze"}
     marker = {"charbonnier": "o", "standard": "x"}
     color = {"gru": "C0", "lstm": "C3"}
@@ -319,8 +319,13 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_f
                     ys = [r["active_units"] / r["latent_dim"] if m == "active_frac" else r[m] for r in sel]
                     ax.scatter([r[x] for r in sel], ys, marker=marker[kl], color=color[cell],
                                label=f"{kl}, {cell.upper()}")
-            if x == "lambda_kl":
+            if x == "lambda_kl":  # the slider ranges, so points land where the knobs are
                 ax.set_xscale("log")
+                ax.set_xlim(10 ** -3.2, 10 ** 1.2)
+            else:
+                ax.set_xlim(-0.04, 1.03)
+            if m == "active_frac":
+                ax.set_ylim(-0.05, 1.05)
             ax.set_xlabel(xl)
             ax.set_ylabel(names.get(m, m))
             if m == "pser":
