@@ -317,6 +317,7 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_f
                     if not sel:
                         continue
                     ys = [r["active_units"] / r["latent_dim"] if m == "active_frac" else r[m] for r in sel]
+                    ys = [np.nan if y is None else y for y in ys]  # None: every rollout diverged
                     ax.scatter([r[x] for r in sel], ys, marker=marker[kl], color=color[cell],
                                label=f"{kl}, {cell.upper()}")
             if x == "lambda_kl":  # the slider ranges, so points land where the knobs are
@@ -358,13 +359,20 @@ class AblationApp:
                              value=b.kl, description="KL")
         self.cell = W.Dropdown(options=[("GRU", "gru"), ("LSTM", "lstm")], value=b.cell, description="cell")
         self.button = W.Button(description="Train", button_style="primary", icon="play")
-        self.button.on_click(lambda _: self.train())
+        self.button.on_click(self._on_click)
         self.log = W.Output()
         self.player = W.Output()
         self.table = W.Output()
         self.plot = W.Output()
         self.widget = W.VBox([W.HBox([W.VBox([self.alpha, self.lambda_kl]), W.VBox([self.kl, self.cell]), self.button]),
                               self.log, self.player, self.table, self.plot])
+
+    def _on_click(self, _button) -> None:
+        try:
+            self.train()
+        except Exception as e:  # a widget callback has nowhere to raise to: say it in the log
+            with self.log:
+                print(f"training failed: {type(e).__name__}: {e}")
 
     def config(self) -> AblationConfig:
         return replace(self.base, alpha=self.alpha.value, lambda_kl=self.lambda_kl.value, kl=self.kl.value,
@@ -388,10 +396,13 @@ class AblationApp:
         finally:
             self.button.disabled = False
         self.rows = [r for r in self.rows if r["key"] != row["key"]] + [row]
-        motions = load_rollout(row, self.cache_dir or CACHE_DIR)
+        motions = [m for m in load_rollout(row, self.cache_dir or CACHE_DIR) if torch.isfinite(m.trans).all()]
         self.player.clear_output()
         with self.player:
-            display(MotionPlayer(motions, labels=[m.name for m in motions], given_frames=1, width=640, height=300))
+            if motions:
+                display(MotionPlayer(motions, labels=[m.name for m in motions], given_frames=1, width=640, height=300))
+            else:
+                print("every rollout of this configuration diverged (non-finite): nothing to play")
         self.table.clear_output()
         with self.table:
             display(Markdown(rows_to_markdown(self.rows)))

@@ -133,3 +133,16 @@ def test_app_trains_the_widget_configuration(tmp_path):
     app.alpha.value = 0.0
     app.train()
     assert [r["alpha"] for r in app.rows] == [0.3, 0.0] and not app.button.disabled
+
+
+def test_button_reports_a_failed_run(tmp_path, monkeypatch, capsys):
+    from lab.train import TrainingDiverged
+
+    def diverge(*a, **k):
+        raise TrainingDiverged("non-finite loss at step 7")
+
+    monkeypatch.setattr(A, "run_config", diverge)
+    app = A.AblationApp(base=tiny(), cache_dir=tmp_path)
+    app.button.click()  # what pressing Train does
+    assert "training failed: TrainingDiverged: non-finite loss at step 7" in capsys.readouterr().out
+    assert app.rows == [] and not app.button.disabled
