@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from .motion import Motion
 from .viz.colors import GENERATED_RED
 
-__all__ = ["RolloutRequest", "make_rollouts", "RolloutApp", "GROUND_TRUTH_COLOR"]
+__all__ = ["RolloutRequest", "make_rollouts", "rollout_each", "RolloutApp", "GROUND_TRUTH_COLOR"]
 
 GROUND_TRUTH_COLOR = "#1f77b4"
 
@@ -55,6 +55,37 @@ def make_rollouts(model, req: RolloutRequest, fps: float | None = None) -> tuple
     truth = clip[s : s + P + n]
     truth.name = f"{req.clip} (real)"
     return truth, samples
+
+
+def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progress: bool = False) -> list[Motion]:
+    """One rollout of ``n_frames`` from each of several seed motions, run as one batch.
+
+    Like ``lab.generate.rollout`` with one sample (and for a single seed motion exactly equal to
+    it), but every seed has its own canonical frame; all seeds need the same number of frames.
+    Returns one Motion per seed (seed frames first), each in its seed's world frame.
+    """
+    import torch
+
+    from .canonical import canonicalize
+    from .generate import _model_fps, rollout_features
+
+    fps = _model_fps(model, 30.0)
+    seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
+    if not seeds or len({len(m) for m in seeds}) != 1 or len(seeds[0]) < 1:
+        raise ValueError(f"rollout_each needs seed motions of one common length >= 1, got {[len(m) for m in seeds]}")
+    model.eval()
+    p = next(model.parameters())
+    canon = [canonicalize(m) for m in seeds]
+    prefix = torch.stack([c.to_features() for c, _ in canon]).to(device=p.device, dtype=p.dtype)
+    g = torch.Generator(device=p.device).manual_seed(int(seed))
+    gen = rollout_features(model, prefix, n_frames, g, progress=progress).float().cpu()
+    out = []
+    for k, (m, (_, frame)) in enumerate(zip(seeds, canon)):
+        full = Motion.from_features(torch.cat([prefix[k].float().cpu(), gen[k]], 0), fps, m.skeleton, name=m.name)
+        full = frame.invert(full)
+        full.trans[: len(m)], full.rot[: len(m)] = m.trans, m.rot
+        out.append(full)
+    return out
 
 
 class RolloutApp:

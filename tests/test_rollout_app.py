@@ -55,3 +55,20 @@ def test_app_clip_change_bounds_the_seed_frame(model):
     app.seed_frame.value = app.seed_frame.max
     app.prefix_frames.value = 10
     assert app.request().prefix_frames == 1  # only one frame left after the last seed frame
+
+
+def test_rollout_each_matches_rollout_and_keeps_each_world_frame(model):
+    from lab.generate import rollout
+    from lab.rollout_app import rollout_each
+
+    seeds = [load_sample(n).resample(30.0)[:1] for n in ("walk", "run", "jump")]
+    one = rollout_each(model, seeds[:1], 20, seed=4)[0]
+    ref = rollout(model, seeds[0], 20, seed=4)[0]
+    assert torch.allclose(one.trans, ref.trans, atol=1e-5) and torch.allclose(one.rot, ref.rot, atol=1e-5)
+    many = rollout_each(model, seeds, 20, seed=4)
+    assert [len(m) for m in many] == [21, 21, 21]
+    for m, s in zip(many, seeds):
+        assert torch.equal(m.rot[:1], s.rot) and torch.equal(m.trans[:1], s.trans)
+        assert (m.trans[1] - s.trans[0]).norm() < 0.2  # the first step starts from its own seed's position
+    with pytest.raises(ValueError, match="common length"):
+        rollout_each(model, [seeds[0], load_sample("walk")[:2]], 5)
