@@ -567,6 +567,11 @@ def check_claims(results: dict) -> list[dict]:
         add("Charbonnier KL avoids posterior collapse (Sec. 3.3; fraction of active latent units, "
             "Ψ(KL) vs standard KL)", [("C-aRes-GRU", "C-aRes-GRU-stdKL", au("C-aRes-GRU"), au("C-aRes-GRU-stdKL"))],
             lambda x, y: x > y)
+        kls = [_get(results, n, "table2", "kl") for n in ("C-aRes-GRU", "C-aRes-GRU-stdKL")]
+        if claims[-1]["reproduced"] is not None and None not in kls:
+            claims[-1]["evidence"] += f" (KL per latent element {kls[0]:.2g} vs {kls[1]:.2g} nats)"
+            if au("C-aRes-GRU") == 0 and au("C-aRes-GRU-stdKL") == 0:
+                claims[-1]["evidence"] += "; both posteriors collapsed"
     return claims
 
 

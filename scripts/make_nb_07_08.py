@@ -162,6 +162,9 @@ NB07 = [
     print("noise  -> PSER > 0:", M.pser(examples["noisy (σ = 0.05)"], real) > 0)
     print("frozen -> PSER < 0:", M.pser(examples["frozen"], real) < 0)
     print("the tables use KL(gen ‖ real); the reverse direction is stored too")
+    h = len(real) // 2
+    f_halves = M.frequency_metrics(real[:h], real[h : 2 * h])
+    print(f"first vs second half of the real dance: PSER {f_halves['pser']:+.2f}  PSKLD {f_halves['pskld']:.2f}")
     """),
     md(r"""
     The real spectrum falls off steeply — human motion is smooth; the noisy one has a floor at
@@ -173,6 +176,12 @@ NB07 = [
 
     Note also: the spectra depend on the clip length (the FFT resolution is $f_s/T$), which is why
     the paper warns not to compare the 1-frame, 10 % and 50 % columns of Table 3 with each other.
+    The last line is the **scale** to read our PSKLD values against: two halves of the *same*
+    real dance already differ by a few tenths of a nat. Our test clips are 1–3 s at 30 fps, so a
+    spectrum has a few dozen bins and each carries a large share of the power; the paper's
+    PSKLD values (about $10^{-3}$) come from long AMASS sequences (HumanEva, MPI-Mosh) at a higher
+    frame rate, with far more, mostly near-empty, bins. Compare our models with each other and
+    with this real-vs-real floor, not with the paper's values.
 
     ## 3 · Diversity (Sec. 4.4.2)
 

@@ -146,3 +146,15 @@ def test_comparison_plot_has_ours_and_the_papers_bars():
     assert len(ax.patches) == 3 * 3 + 3  # 3 prefixes; of the three, only C-aRes-GRU has a Table-3 row in the paper
     with pytest.raises(ValueError, match="metric"):
         E.plot_comparison({"models": models}, "e_trec")
+
+
+def test_collapse_claim_uses_active_units():
+    def r(au_psi, au_std):
+        return {"models": {"C-aRes-GRU": {"table2": {"active_units": au_psi, "latent_dim": 24, "kl": 0.01}},
+                           "C-aRes-GRU-stdKL": {"table2": {"active_units": au_std, "latent_dim": 24, "kl": 0.001}}}}
+
+    claim = lambda res: [c for c in E.check_claims(res) if c["claim"].startswith("Charbonnier")][0]  # noqa: E731
+    assert claim(r(10, 2))["reproduced"] is True
+    c = claim(r(0, 0))
+    assert c["reproduced"] is False and "both posteriors collapsed" in c["evidence"]
+    assert claim(r(1, 3))["reproduced"] is False
