@@ -35,7 +35,7 @@ from .motion import Motion
 from .rotations import geodesic_angle
 
 __all__ = ["ReferenceStats", "reference_stats", "pose_std", "pelvis_height", "horizontal_speed",
-           "angular_speed", "per_window_stats", "verdict", "format_verdict"]
+           "angular_speed", "per_window_stats", "verdict", "format_verdict", "plot_summary"]
 
 BODY = slice(1, 22)  # the 21 body joints (joint 0 is the root)
 
@@ -182,3 +182,42 @@ def format_verdict(v: dict) -> str:
         f"no exploding joints: {v['not_exploding_ok']}  ({v['angular_ok_frac']:.3f} of frames within 1.5 x data's p99.9)",
         f"ok: {v['ok']}",
     ])
+
+
+def plot_summary(motion: Motion, ref: ReferenceStats, window_s: float = 60.0, axes=None):
+    """Four panels of a long rollout over time: pose std per window (with the data's and 25% of it),
+    pelvis height (with the data's range +- 0.2 m), horizontal speed (1-s average), top-view path.
+    ``axes``: four matplotlib axes, or None for a new 2 x 2 figure. Returns the axes (flat list)."""
+    import matplotlib.pyplot as plt
+
+    from .viz import plot_trajectory
+
+    if axes is None:
+        _, axes = plt.subplots(2, 2, figsize=(13, 8))
+    axes = list(np.ravel(axes))
+    unit = 60.0 if motion.duration >= 120 else 1.0
+    uname = "minute" if unit == 60.0 else "second"
+    s = per_window_stats(motion, window_s)
+    ax = axes[0]
+    ax.bar((s["t_start"] + window_s / 2) / unit, s["pose_std"], width=0.8 * window_s / unit, color="C3",
+           label=f"rollout, per {window_s:g} s")
+    ax.axhline(ref.pose_std, color="k", label="training data")
+    ax.axhline(0.25 * ref.pose_std, color="k", ls="--", label="25% of the data's")
+    ax.set(xlabel=uname, ylabel="pose std", title="pose variation")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    t = np.arange(len(motion)) / motion.fps / unit
+    ax.plot(t, pelvis_height(motion), color="C3", lw=0.6)
+    ax.axhspan(ref.height_min, ref.height_max, color="C0", alpha=0.15, label="training data range")
+    ax.axhspan(ref.height_max, ref.height_max + 0.2, color="C0", alpha=0.05, label="+- 0.2 m")
+    ax.axhspan(ref.height_min - 0.2, ref.height_min, color="C0", alpha=0.05)
+    ax.set(xlabel=uname, ylabel="m", title="pelvis height")
+    ax.legend(fontsize=8)
+    ax = axes[2]
+    w = max(1, int(round(motion.fps)))
+    v = np.convolve(horizontal_speed(motion), np.ones(w) / w, mode="valid")  # 1-s moving average
+    ax.plot(t[w // 2 : w // 2 + len(v)], v, color="C3", lw=0.6)
+    ax.set(xlabel=uname, ylabel="m/s", title="horizontal pelvis speed (1 s average)")
+    plot_trajectory(motion, labels=[motion.name or "rollout"], ax=axes[3], arrows=12)
+    axes[3].set_title("top view of the pelvis path")
+    return axes

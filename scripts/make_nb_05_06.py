@@ -489,7 +489,7 @@ NB06 = [
     from lab.models import load_checkpoint, load_pretrained
     from lab.rollout_app import RolloutApp, RolloutRequest, rollout_each
     from lab.rollout_stats import (angular_speed, format_verdict, horizontal_speed, pelvis_height,
-                                   per_window_stats, reference_stats, verdict)
+                                   per_window_stats, plot_summary, reference_stats, verdict)
     from lab.utils import seed_everything
     from lab.viz import plot_frames, plot_trajectory
 
@@ -510,6 +510,8 @@ NB06 = [
     choice runs once without a click (the button calls this same `app.generate()`).
     """),
     code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    # (the app prints into its own output area; outside a browser nbval sees that as plain output)
     app = RolloutApp(model, RolloutRequest(clip="walk", seed_frame=0, prefix_frames=1, samples=3, seconds=8.0, seed=0))
     motions = app.generate()
     """),
@@ -527,8 +529,8 @@ NB06 = [
     code(r"""
     fig, ax = plt.subplots(figsize=(6, 5))
     plot_trajectory([app.truth, *motions], labels=[app.truth.name] + [m.name for m in motions],
-                    colors=["#1f77b4", "C1", "C2", "C4"], ax=ax)
-    ax.set_title("top view: the samples part ways")
+                    colors=["#1f77b4", "C1", "C2", "C4", "C5", "C6", "C7"][: len(motions) + 1], ax=ax, arrows=4)
+    ax.set_title("top view of the pelvis paths")
     plt.show()
     """),
     md(r"""
@@ -555,30 +557,7 @@ NB06 = [
     code(r"""
     ref = reference_stats(load_split("train", fps=FPS), fps=FPS)
     per_min = per_window_stats(long, window_s=60.0)
-    t = np.arange(len(long)) / FPS / 60  # minutes
-    h = pelvis_height(long)
-    v = horizontal_speed(long)
-    v1s = np.convolve(v, np.ones(30) / 30, mode="valid")  # 1-s moving average
-
-    fig, axes = plt.subplots(2, 2, figsize=(13, 8))
-    ax = axes[0, 0]
-    ax.bar(per_min["t_start"] / 60 + 0.5, per_min["pose_std"], width=0.8, color="C3", label="rollout, per minute")
-    ax.axhline(ref.pose_std, color="k", label="training data")
-    ax.axhline(0.25 * ref.pose_std, color="k", ls="--", label="25% of the data's")
-    ax.set(xlabel="minute", ylabel="pose std", title="pose variation per minute")
-    ax.legend(fontsize=8)
-    ax = axes[0, 1]
-    ax.plot(t, h, color="C3", lw=0.6)
-    ax.axhspan(ref.height_min, ref.height_max, color="C0", alpha=0.15, label="training data range")
-    ax.axhspan(ref.height_max, ref.height_max + 0.2, color="C0", alpha=0.05, label="+- 0.2 m")
-    ax.axhspan(ref.height_min - 0.2, ref.height_min, color="C0", alpha=0.05)
-    ax.set(xlabel="minute", ylabel="m", title="pelvis height")
-    ax.legend(fontsize=8)
-    ax = axes[1, 0]
-    ax.plot(t[15 : 15 + len(v1s)], v1s, color="C3", lw=0.6)
-    ax.set(xlabel="minute", ylabel="m/s", title="horizontal pelvis speed (1 s average)")
-    plot_trajectory(long, labels=["10-min rollout"], ax=axes[1, 1], arrows=12)
-    axes[1, 1].set_title("top view of the pelvis path")
+    plot_summary(long, ref)
     plt.tight_layout()
     plt.show()
     """),

@@ -112,3 +112,20 @@ def test_verdict_needs_a_long_enough_motion(ref):
     with pytest.raises(TypeError):
         pose_std(torch.zeros(3))
     assert isinstance(ref, ReferenceStats) and set(ref.to_dict()) >= {"height_min", "pose_std"}
+
+
+def test_plot_summary_draws_the_four_panels(ref):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lab.rollout_stats import plot_summary
+
+    m = _tiled_walk(130.0)
+    axes = plot_summary(m, ref)
+    assert len(axes) == 4 and [a.get_title() for a in axes][:2] == ["pose variation", "pelvis height"]
+    bars = axes[0].patches
+    assert len(bars) == 2 and abs(bars[0].get_height() - pose_std(m[: 60 * 30])) < 1e-9  # two whole minutes
+    assert axes[0].get_xlabel() == "minute"
+    plt.close("all")
