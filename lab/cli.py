@@ -91,24 +91,24 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--config", choices=sorted(MODEL_PRESETS), default=None,
                    help="model widths: small (default; CPU minutes), paper (the paper's widths), tiny (tests)")
     m.add_argument("--rnn", choices=("gru", "lstm"), default=None, help="recurrent cell (default gru)")
-    m.add_argument("--alpha", type=float, default=None,
+    m.add_argument("--alpha", type=float, default=None, metavar="A",
                    help="alpha-residual x_i = a x_(i-1) + (1-a) f(.), fixed; 0 = none (default 0.9)")
     tr = t.add_argument_group("training")
     tr.add_argument("--kl", choices=("charbonnier_sequence", "charbonnier_mean", "standard"), default=None,
                     help="KL term: Psi of each sequence's KL (Eq. 7, default), Psi of the averaged KL, or plain KL")
-    tr.add_argument("--lambda-kl", type=float, default=None, help="weight of L_KL (default 1)")
-    tr.add_argument("--lambda-vp", type=float, default=None,
+    tr.add_argument("--lambda-kl", type=float, default=None, metavar="X", help="weight of L_KL (default 1)")
+    tr.add_argument("--lambda-vp", type=float, default=None, metavar="X",
                     help="weight of the pose-prior loss L_vp (default 1e-4; 0 skips the pose prior)")
-    tr.add_argument("--steps", type=int, default=None, help="optimisation steps in total (default 2000)")
-    tr.add_argument("--batch-size", type=int, default=None, help="sub-sequences per step (default 32)")
-    tr.add_argument("--seq-len", type=int, default=None, help="frames per sub-sequence (default 90 = 3 s)")
-    tr.add_argument("--lr", type=float, default=None, help="Adam learning rate, cosine-decayed (default 1e-3)")
-    tr.add_argument("--seed", type=int, default=None, help="seed of weights, batches and noise (default 0)")
-    tr.add_argument("--fps", type=float, default=None, help="frame rate the clips are resampled to (default 30)")
-    tr.add_argument("--device", default=None, help="cpu (default) or cuda")
+    tr.add_argument("--steps", type=int, default=None, metavar="N", help="optimisation steps in total (default 2000)")
+    tr.add_argument("--batch-size", type=int, default=None, metavar="N", help="sub-sequences per step (default 32)")
+    tr.add_argument("--seq-len", type=int, default=None, metavar="N", help="frames per sub-sequence (default 90 = 3 s)")
+    tr.add_argument("--lr", type=float, default=None, metavar="LR", help="Adam learning rate, cosine-decayed (default 1e-3)")
+    tr.add_argument("--seed", type=int, default=None, metavar="N", help="seed of weights, batches and noise (default 0)")
+    tr.add_argument("--fps", type=float, default=None, metavar="FPS", help="frame rate the clips are resampled to (default 30)")
+    tr.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
     tr.add_argument("--resume", metavar="CKPT", default=None,
                     help="continue from a checkpoint written by this command (to --steps in total)")
-    tr.add_argument("--threads", type=int, default=None,
+    tr.add_argument("--threads", type=int, default=None, metavar="N",
                     help="torch CPU threads (default: torch's choice; 1 is fastest for small models)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -133,8 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--gif-seconds", type=float, default=10.0, metavar="S", help="seconds shown in the GIF (default 10)")
     g.add_argument("--gif-fps", type=float, default=15.0, metavar="F",
                    help="GIF frame rate; every k-th frame is drawn, k = model fps / F (default 15)")
-    g.add_argument("--device", default=None, help="cpu (default) or cuda")
-    g.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    g.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
+    g.add_argument("--threads", type=int, default=None, metavar="N", help="torch CPU threads (default: torch's choice)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     sub.add_parser("experiments", add_help=False, help="the paper's experiments and tables (lab.experiments; "

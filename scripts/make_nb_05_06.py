@@ -264,15 +264,18 @@ NB05 = [
 
     `lab.train.train` does what Sec. 3.3 describes: random windows of the canonical training
     clips, teacher forcing, Adam with a cosine learning-rate decay, gradient clipping, NaN
-    detection, seeded so a run repeats exactly. To finish in about a minute on a laptop CPU we
-    use narrower layers than the default (hidden 32 / 128 instead of 64 / 256), windows of
-    48 frames (1.6 s) and 400 steps. Besides the training loss (a new random batch each step,
-    so it is noisy) we track the loss on one **fixed** batch of windows with fixed noise every
-    25 steps: a curve without batch-to-batch noise.
+    detection, seeded so a run repeats exactly. We train **the same architecture as the shipped
+    pretrained model** (its config travels with its checkpoint), from scratch, for 400 steps of
+    16 windows of 32 frames: about a minute on a laptop CPU, where the shipped model had
+    thousands of steps. Besides the training loss (a new random batch each step, so it is
+    noisy) we track the loss on one **fixed** batch of windows with fixed noise every 25 steps:
+    a curve without batch-to-batch noise.
     """),
     code(r"""
-    small = VRNNConfig(trans_embed=16, pose_embed=64, trans_hidden=32, pose_hidden=128, trans_latent=8, pose_latent=16)
-    tcfg = TrainConfig(steps=400, batch_size=16, seq_len=48, lr=2e-3, lambda_vp=0.0, seed=0)
+    pretrained = load_pretrained()
+    small = pretrained.config
+    print(small)
+    tcfg = TrainConfig(steps=400, batch_size=16, seq_len=32, lr=3e-3, lambda_vp=0.0, seed=0)
     fixed = sample_batch(feats, 64, tcfg.seq_len, torch.Generator().manual_seed(1))
     fixed_eps = torch.randn(64, tcfg.seq_len - 1, small.trans_latent + small.pose_latent,
                             generator=torch.Generator().manual_seed(2))
@@ -346,13 +349,12 @@ NB05 = [
     training settings travel with the checkpoint.
     """),
     code(r"""
-    pretrained = load_pretrained()
     info = pretrained.checkpoint_info
     tc = info["train_config"]
     print(f"pretrained: {type(pretrained).__name__}, {pretrained.config.rnn}, alpha {pretrained.config.alpha}, "
           f"hidden {pretrained.config.trans_hidden}/{pretrained.config.pose_hidden}; trained {info['step']} steps of "
           f"{tc['batch_size']} x {tc['seq_len']} frames, KL {tc['kl_mode']}")
-    print(f"ours:       hidden {small.trans_hidden}/{small.pose_hidden}; trained {result.step} steps of "
+    print(f"ours:       the same architecture; trained {result.step} steps of "
           f"{tcfg.batch_size} x {tcfg.seq_len} frames")
     """),
     md(r"""
@@ -365,7 +367,7 @@ NB05 = [
     ours = rollout(model, walk_m[:1], seconds_out * 30, seed=0)[0]
     theirs = rollout(pretrained, walk_m[:1], seconds_out * 30, seed=0)[0]
     fig, axes = plt.subplots(2, 1, figsize=(14, 7))
-    for ax, m, name in [(axes[0], ours, "ours (1 minute of training)"), (axes[1], theirs, "pretrained")]:
+    for ax, m, name in [(axes[0], ours, f"ours ({result.step} steps)"), (axes[1], theirs, "pretrained")]:
         plot_frames(m, frames=list(range(0, len(m), 30)), ax=ax, given_frames=1, title=name)
     plt.tight_layout()
     plt.show()
