@@ -401,12 +401,12 @@ NB08 = [
       large and is meant to avoid **posterior collapse** (latent units the decoder ignores);
     * the **RNN cell**, GRU or LSTM (Tab. 2–4 compare both).
 
-    Set them with the sliders and press **Train**: a small two-stream VRNN (≈ 0.1 M parameters)
+    Set them with the sliders and press **Train**: a small two-stream VRNN (≈ 0.2 M parameters)
     trains on the 12 training clips for 250 steps (well under a minute on one CPU thread), is
     evaluated on the 3 test clips with the metrics of notebook 07, and its rollouts play below.
     Every configuration is cached on disk (`.cache/ablations/`), so going back to one you
     trained is instant. Instructors can fill the cache before class with
-    `python -m lab ablations --grid` (48 configurations, about 40 minutes), and list it with
+    `python -m lab ablations --grid` (48 configurations, about half an hour), and list it with
     `python -m lab ablations --list`.
     """),
     code(r"""
