@@ -47,13 +47,13 @@ def draw_vrnn(config: VRNNConfig | None = None, ax=None):
     width = {"t": dict(emb=c.trans_embed, hid=c.trans_hidden, lat=c.trans_latent, out=3),
              "p": dict(emb=c.pose_embed, hid=c.pose_hidden, lat=c.pose_latent, out=132)}
     inputs = {"t": "$r^t_i$ (3)\n$[dx, dy, z]$", "p": "$r^p_i$ (132)\n22 x 6D"}
-    HALF = dict(inp=0.67, emb=0.77, cat1=0.13, enc=0.67, post=0.77, z=0.67, cat2=0.13, dec=0.77, out=0.77,
+    HALF = dict(inp=0.67, emb=0.84, cat1=0.13, enc=0.67, post=0.77, z=0.67, cat2=0.13, dec=0.77, out=0.77,
                 res=0.79, nxt=0.69)  # half widths incl. the rounded pad, where arrows start/end
     X = dict(inp=0.0, emb=1.7, cat1=2.85, enc=3.9, post=5.5, z=7.0, cat2=8.1, dec=9.3, out=11.0, res=12.6, nxt=14.1)
     for s, y in rows.items():
         col, k, o = STREAM_COLORS[s], width[s], "p" if s == "t" else "t"
         _box(ax, X["inp"], y, inputs[s], col)
-        _box(ax, X["emb"], y, f"normalise\n$e^{s}=\\sigma(W^{s}n^{s}_i)$ ({k['emb']})", col, w=1.45)
+        _box(ax, X["emb"], y, f"normalise\n$e^{s}=\\sigma(W^{s}n^{s}_i)$ ({k['emb']})", col, w=1.6)
         _circle(ax, X["cat1"], y, col)
         _box(ax, X["enc"], y, f"{cell}$^{s}_{{enc}}$ ({k['hid']})\n$h^{s}_i$", col)
         _box(ax, X["post"], y, f"Linear\n$\\mu^{s}_i, \\log\\sigma^{{2,{s}}}_i$ ({k['lat']})", col, w=1.45)
