@@ -358,7 +358,30 @@ NB05 = [
           f"{tcfg.batch_size} x {tcfg.seq_len} frames")
     """),
     md(r"""
-    Both models continue the first frame of the walk clip for 10 seconds (seed 0). Strips show
+    First the one-step view (the quantity the loss trains): teacher-forced $e_{rec}$ (frame-wise
+    L1, Sec. 4.3) on the three **held-out test clips**, against copying the last frame and the
+    untrained model.
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    test_feats = prepare_clips(load_split("test", fps=30.0), mirror=False)
+
+
+    @torch.no_grad()
+    def test_error(m):
+        torch.manual_seed(0)  # the sampled z
+        return np.mean([metrics.e_rec(m(x[None]).pred, x[None, 1:]) for x in test_feats])
+
+
+    torch.manual_seed(0)
+    untrained = TwoStreamVRNN(small)
+    untrained.fit_normalization(list(sample_batch(feats, 512, tcfg.seq_len, torch.Generator().manual_seed(1))))
+    print(f"copy the last frame  {np.mean([metrics.e_rec(x[None, :-1], x[None, 1:]) for x in test_feats]):.4f}")
+    for name, m in [("untrained", untrained), (f"ours, {result.step} steps", model), ("pretrained", pretrained)]:
+        print(f"{name:20s} {test_error(m):.4f}")
+    """),
+    md(r"""
+    Then the real use: both models continue the first frame of the walk clip for 10 seconds (seed 0). Strips show
     every second; the given frame is grey, generated ones red.
     """),
     code(r"""
