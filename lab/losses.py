@@ -13,9 +13,29 @@
 Reduction. The paper writes |.| without saying how it is reduced. Eq. 7 sums the KL over time
 and latent dimensions per sequence, so by default (``reduction="sum"``) the reconstruction and
 pose-prior terms are also summed over time and feature dimensions per sequence and averaged
-over the batch: every term is then "per sequence" and lambda_KL = 1 weighs them as in an ELBO
-(a Laplace likelihood of unit scale). ``reduction="mean"`` averages over every element
-instead (pair it with ``kl_mode="charbonnier_mean"``, whose KL is per element too).
+over the batch: every term is then "per sequence" and lambda_KL = 1 weighs them as in an ELBO.
+``reduction="mean"`` averages over every element instead (pair it with
+``kl_mode="charbonnier_mean"``, whose KL is per element too).
+
+Units of the L1 (``rec_units``) -- the lab's one deviation from a literal reading, and why.
+Summed L1 = the negative log-likelihood of a Laplace p(x | z) (up to a constant), whose scale
+is set by the units the error is measured in. The paper does not state them.
+
+- ``"raw"``: metres and 6D entries, i.e. a Laplace of scale 1 m / 1 unit of 6D per feature.
+  The one-step errors are ~0.01 in those units, so this likelihood is ~100x too broad, and the
+  ELBO's optimum is a *collapsed* posterior: passing the current pose to the decoder through
+  z costs more nats of KL than it can ever save in L1. Measured on the samples (default
+  model, 800 steps): KL ~13 nats per sequence and the model no better than extrapolating the
+  velocity (rec 561 vs 552 for constant velocity, 591 for zero velocity); Psi does not help,
+  because Psi(s) ~ s - 1 for any KL worth having (its small gradient only acts once the KL
+  per sequence is < ~1 nat, i.e. after collapse).
+- ``"step"`` (the lab's default for training): each feature's error is divided by that
+  feature's mean one-step change in the training windows (``step_scale``), i.e. a Laplace whose
+  scale is the zero-velocity predictor's error. That trivial model then scores exactly 1 per
+  element, the KL stays Eq. 7 with lambda_KL = 1, and the posterior carries information
+  (hundreds of nats per sequence instead of ~10): the model learns. ``lab.train.train``
+  computes the scale once from the training windows and passes it; ``total_loss`` called
+  without one estimates it from the target windows themselves.
 
 Shapes: pred, target (B, T, 135) raw features (metres, 6D); posteriors [(mu, logvar) (B, T, D)].
 """
@@ -30,7 +50,7 @@ from torch import Tensor
 from .kl import KL_MODES, kl_loss
 from .motion import TRANS_DIM
 
-__all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss"]
+__all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale"]
 
 
 @dataclass
@@ -40,12 +60,15 @@ class LossConfig:
     lambda_vp: float = 1e-4
     kl_mode: str = "charbonnier_sequence"
     reduction: str = "sum"  # "sum" (per sequence, default) or "mean" (per element)
+    rec_units: str = "step"  # "step" (errors / per-feature one-step scale) or "raw" (metres, 6D)
 
     def __post_init__(self):
         if self.kl_mode not in KL_MODES:
             raise ValueError(f"LossConfig.kl_mode must be one of {KL_MODES}, got {self.kl_mode!r}")
         if self.reduction not in ("sum", "mean"):
             raise ValueError(f"LossConfig.reduction must be 'sum' or 'mean', got {self.reduction!r}")
+        if self.rec_units not in ("raw", "step"):
+            raise ValueError(f"LossConfig.rec_units must be 'raw' or 'step', got {self.rec_units!r}")
 
 
 def _l1(a: Tensor, reduction: str) -> Tensor:
@@ -54,7 +77,22 @@ def _l1(a: Tensor, reduction: str) -> Tensor:
     return a.sum(dim=tuple(range(1, a.dim()))).mean() if reduction == "sum" else a.mean()
 
 
-def reconstruction_loss(pred: Tensor, target: Tensor, lambda_ts: float = 5.0, reduction: str = "sum") -> dict[str, Tensor]:
+def step_scale(windows: Tensor, floor_frac: float = 0.1) -> Tensor:
+    """Per-feature scale of the one-step prediction error: mean |x_{t+1} - x_t| over (N, T, 135)
+    training windows (raw units), floored at ``floor_frac`` x its median so that features that
+    never move (locked joints) do not get an unbounded weight. Shape (135,).
+
+    It is the error of the zero-velocity predictor (x_{t+1} = x_t), so in these units that
+    trivial model scores 1 per element and a useful one scores below 1.
+    """
+    if windows.dim() != 3 or windows.shape[1] < 2:
+        raise ValueError(f"step_scale expects (N, T>=2, D) windows, got {tuple(windows.shape)}")
+    s = (windows[:, 1:] - windows[:, :-1]).abs().mean(dim=(0, 1))
+    return s.clamp_min(floor_frac * s.median().item())
+
+
+def reconstruction_loss(pred: Tensor, target: Tensor, lambda_ts: float = 5.0, reduction: str = "sum",
+                        scale: Tensor | None = None) -> dict[str, Tensor]:
     """Eq. 3 for (B, T, 135) predictions and targets (the paper's T_hat_{2:i}, Theta_hat_{2:i}).
 
     Returns a dict with ``trans``, ``pose`` (frame-wise L1), ``trans_ts``, ``pose_ts`` (L1 of
@@ -63,6 +101,8 @@ def reconstruction_loss(pred: Tensor, target: Tensor, lambda_ts: float = 5.0, re
     if pred.shape != target.shape or pred.dim() != 3:
         raise ValueError(f"reconstruction_loss: pred {tuple(pred.shape)} and target {tuple(target.shape)} must be equal (B, T, 135)")
     err = pred - target
+    if scale is not None:  # per-feature Laplace scale (135,): errors in those units
+        err = err / scale
     d_err = err[:, 1:] - err[:, :-1]  # (p_{t+1} - p_t) - (x_{t+1} - x_t)
     out = {
         "trans": _l1(err[..., :TRANS_DIM], reduction),
@@ -81,8 +121,12 @@ def kl_term(posteriors: list[tuple[Tensor, Tensor]], mode: str = "charbonnier_se
     return torch.stack([kl_loss(mu, lv, mode) for mu, lv in posteriors]).mean()
 
 
-def total_loss(output, target: Tensor, config: LossConfig | None = None, pose_prior=None) -> dict[str, Tensor]:
+def total_loss(output, target: Tensor, config: LossConfig | None = None, pose_prior=None,
+               scale: Tensor | None = None) -> dict[str, Tensor]:
     """The full loss for any ``SequenceModel``'s ``ModelOutput`` and target x[:, 1:].
+
+    ``scale``: (135,) per-feature L1 scale for ``rec_units="step"`` (``step_scale`` of the
+    training windows; ``lab.train.train`` passes it); None -> ``step_scale(target)``.
 
     ``pose_prior``: a ``PosePrior`` (eval mode) for L_vp, or None to skip it (then "vp" = 0).
     Returns a dict of scalar tensors: the Eq. 3 parts, ``rec``, ``kl``, ``vp`` and ``loss``.
@@ -90,7 +134,9 @@ def total_loss(output, target: Tensor, config: LossConfig | None = None, pose_pr
     from .models.pose_prior import pose_prior_loss
 
     c = config or LossConfig()
-    out = reconstruction_loss(output.pred, target, c.lambda_ts, c.reduction)
+    if c.rec_units == "step" and scale is None:
+        scale = step_scale(target)  # no training-set scale given: the target windows' own
+    out = reconstruction_loss(output.pred, target, c.lambda_ts, c.reduction, scale if c.rec_units == "step" else None)
     out["kl"] = kl_term(output.posteriors, c.kl_mode).to(target.device)
     if pose_prior is not None and c.lambda_vp > 0:
         vp = pose_prior_loss(pose_prior, output.pred[..., TRANS_DIM:])  # (B, T)

@@ -12,6 +12,10 @@ length), optionally rotated about the vertical axis by a random angle (``rotate_
 10-minute rollout turns to every heading, while 15 short clips cover only a few: without it
 the root orientation leaves the training distribution).
 
+The L1 of L_rec is measured in units of each feature's mean one-step change in the training
+windows (``TrainConfig.rec_units="step"``, computed once per run; ``lab.losses`` explains why
+raw units make the posterior collapse).
+
 Everything random (batches, rotations, the model's sampling noise) comes from one
 ``torch.Generator`` seeded with ``TrainConfig.seed`` and saved in checkpoints, so a run is
 reproducible and a resumed run continues exactly as an uninterrupted one.
@@ -21,14 +25,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from .losses import LossConfig, total_loss
+from .losses import LossConfig, step_scale, total_loss
 from .motion import Motion
 
 __all__ = ["TrainConfig", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged"]
@@ -42,11 +46,14 @@ class TrainingDiverged(FloatingPointError):
 class TrainConfig:
     steps: int = 2000
     batch_size: int = 32
-    seq_len: int = 90  # frames per sub-sequence (3 s at 30 fps)
+    seq_len: int = 32  # frames per sub-sequence (~1 s at 30 fps; 8 of the 12 training clips are < 90 frames)
     lr: float = 1e-3
     lr_final: float = 1e-4  # cosine decay from lr to lr_final over ``steps``
     weight_decay: float = 0.0
-    grad_clip: float = 10.0  # max global gradient norm (the summed loss is ~10^2 per sequence)
+    # max global gradient norm. The summed loss is ~10^4 per sequence in "step" units, so this
+    # is active on most steps (Adam hardly cares about a gradient's overall scale) and mainly
+    # keeps a rare RNN gradient spike from throwing the weights far.
+    grad_clip: float = 10.0
     seed: int = 0
     mirror: bool = True
     rotate_z: bool = True
@@ -57,10 +64,11 @@ class TrainConfig:
     lambda_vp: float = 1e-4
     kl_mode: str = "charbonnier_sequence"
     reduction: str = "sum"
+    rec_units: str = "step"  # L1 in units of each feature's one-step change (see lab.losses)
     device: str = "cpu"
 
     def loss_config(self) -> LossConfig:
-        return LossConfig(self.lambda_ts, self.lambda_kl, self.lambda_vp, self.kl_mode, self.reduction)
+        return LossConfig(self.lambda_ts, self.lambda_kl, self.lambda_vp, self.kl_mode, self.reduction, self.rec_units)
 
 
 @dataclass
@@ -190,6 +198,12 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         g_stats = torch.Generator().manual_seed(cfg.seed + 1)
         model.fit_normalization(list(sample_batch(clips, 512, cfg.seq_len, g_stats, cfg.rotate_z)))
 
+    # the per-feature Laplace scale of L_rec when rec_units="step" (see lab.losses): a fixed
+    # function of the data and the seed, so a resumed run recomputes the same one
+    rec_scale = None
+    if cfg.rec_units == "step":
+        rec_scale = step_scale(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 2),
+                                            cfg.rotate_z)).to(device)
     model.train()
     end = cfg.steps if until is None else min(until, cfg.steps)
     bar = tqdm(range(step, end), desc=f"train {type(model).__name__}", disable=not progress,
@@ -202,7 +216,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         if model.noise_dim:
             eps = torch.randn(x.shape[0], x.shape[1] - 1, model.noise_dim, generator=g).to(device)
         out = model(x, eps=eps)
-        parts = total_loss(out, x[:, 1:], loss_cfg, pose_prior)
+        parts = total_loss(out, x[:, 1:], loss_cfg, pose_prior, scale=rec_scale)
         loss = parts["loss"]
         if not torch.isfinite(loss):
             bad = {k: float(v) for k, v in parts.items()}

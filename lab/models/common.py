@@ -97,10 +97,9 @@ def normalize_6d(r6: Tensor, eps: float = 1e-8) -> Tensor:
 
     Same as ``matrix_to_rot6d(rot6d_to_matrix(r6))`` without building the third column.
     """
-    a, b = r6[..., :3], r6[..., 3:]
-    a = a / a.norm(dim=-1, keepdim=True).clamp_min(eps)
-    b = b - (a * b).sum(-1, keepdim=True) * a
-    b = b / b.norm(dim=-1, keepdim=True).clamp_min(eps)
+    a = torch.nn.functional.normalize(r6[..., :3], dim=-1, eps=eps)  # a / max(|a|, eps)
+    b = r6[..., 3:]
+    b = torch.nn.functional.normalize(b - (a * b).sum(-1, keepdim=True) * a, dim=-1, eps=eps)
     return torch.cat([a, b], dim=-1)
 
 

@@ -29,7 +29,16 @@ training range within seconds. ``"absolute"`` is the paper read literally (the a
 acts on the pelvis position in the canonical frame).
 
 Generation (Sec. 3.3): z is drawn from the *inference posterior* computed on the model's own
-previous output; there is no separate prior network.
+previous output; there is no separate prior network. ``step`` runs the same computation with
+the two streams fused into block-diagonal matmuls (fewer, larger ops: a 10-minute rollout is
+18 000 steps); a test checks it against ``forward``.
+
+Training note. The decoder sees only z, so everything about the current frame that the
+prediction needs beyond the alpha-residual's 0.9 n_i must pass through the posterior -- and
+pays KL for it. With the L1 of Eq. 3 in raw units (metres, 6D) the KL wins and the posterior
+collapses (the model then does ~0.9 n_i + 0.1 f, worse than copying the last frame); the lab
+therefore measures the L1 in units of each feature's one-step change (``lab.losses``,
+``rec_units="step"``), keeping lambda_KL = 1, Psi of Eq. 7 and no annealing.
 """
 
 from __future__ import annotations
@@ -41,7 +50,15 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..motion import POSE_DIM, TRANS_DIM
-from .common import ModelOutput, SequenceModel, Swish, alpha_residual, normalize_6d, register_model, velocity_repr
+from .common import (
+    ModelOutput,
+    SequenceModel,
+    Swish,
+    alpha_residual,
+    normalize_6d,
+    register_model,
+    velocity_repr,
+)
 
 __all__ = ["VRNNConfig", "TwoStreamVRNN"]
 
@@ -83,15 +100,6 @@ class VRNNConfig:
 
 def _rnn(kind: str, inp: int, hidden: int) -> nn.RNNBase:
     return (nn.GRU if kind == "gru" else nn.LSTM)(inp, hidden, batch_first=True)
-
-
-def _cell(rnn: nn.RNNBase, x: Tensor, h):
-    """One step of a one-layer nn.GRU/nn.LSTM with its own weights, without the sequence
-    machinery (much less overhead at batch 1 than calling the module on a length-1 sequence)."""
-    w = (rnn.weight_ih_l0, rnn.weight_hh_l0, rnn.bias_ih_l0, rnn.bias_hh_l0)
-    if isinstance(rnn, nn.GRU):
-        return torch.gru_cell(x, h, *w)
-    return torch.lstm_cell(x, h, *w)  # h = (h, c) -> (h', c')
 
 
 @register_model
@@ -156,61 +164,118 @@ class TwoStreamVRNN(SequenceModel):
         return ModelOutput(pred, [(mu_t, lv_t), (mu_p, lv_p)])
 
     # --- generation ----------------------------------------------------------------------
+    # ``step`` computes exactly one time step of ``forward`` but with the two streams fused into
+    # single matmuls: block-diagonal weights (the streams stay independent; the concatenation
+    # order of the cross-conditioning becomes a column permutation), and the normalisation
+    # folded into the first and last layers (W (r - m)/s = (W/s) r - W m/s; the alpha-residual
+    # in normalised units, alpha n + (1-alpha) f, is alpha r + (1-alpha)(s f + m) in raw ones).
+    # At batch 1 a step is ~20 small ops instead of ~60, which is what makes a 10-minute
+    # rollout (18 000 steps) take seconds. The fused weights are built once per
+    # ``init_state`` and travel in the state, so a state always matches the weights it was
+    # made with; ``step`` is for generation only (no gradients to the parameters).
+
+    @torch.no_grad()
+    def _fused_weights(self) -> dict[str, Tensor]:
+        c = self.config
+        Et, Ep, Ht, Hp, Zt, Zp = c.trans_embed, c.pose_embed, c.trans_hidden, c.pose_hidden, c.trans_latent, c.pose_latent
+        G = 3 if c.rnn == "gru" else 4  # gates, stacked [r, z, n] (GRU) or [i, f, g, o] (LSTM)
+        inv_std, mean = 1.0 / self.feat_std, self.feat_mean
+
+        def gates_cat(wt: Tensor, wp: Tensor, block: bool) -> Tensor:
+            """Per gate, the translation rows then the pose rows; block-diagonal columns if block."""
+            out = []
+            for a, b in zip(wt.chunk(G, 0), wp.chunk(G, 0)):
+                if block and a.dim() == 2:
+                    out.append(torch.block_diag(a, b))
+                else:
+                    out.append(torch.cat([a, b], 0))
+            return torch.cat(out, 0)
+
+        def swap_cols(w: Tensor, first: int) -> Tensor:  # input [other, own] -> [own..] order fix
+            return torch.cat([w[:, first:], w[:, :first]], 1)
+
+        W_emb = torch.block_diag(self.embed_t[0].weight, self.embed_p[0].weight)  # (Et+Ep, 135)
+        b_emb = torch.cat([self.embed_t[0].bias, self.embed_p[0].bias])
+        # encoders: enc_t sees [e_t, e_p] (the fused order), enc_p sees [e_p, e_t]
+        enc_ih = gates_cat(self.enc_t.weight_ih_l0, swap_cols(self.enc_p.weight_ih_l0, Ep), block=False)
+        enc_hh = gates_cat(self.enc_t.weight_hh_l0, self.enc_p.weight_hh_l0, block=True)
+        enc_bih = gates_cat(self.enc_t.bias_ih_l0, self.enc_p.bias_ih_l0, block=False)
+        enc_bhh = gates_cat(self.enc_t.bias_hh_l0, self.enc_p.bias_hh_l0, block=False)
+        # posterior heads -> [mu_t, mu_p, logvar_t / 2, logvar_p / 2]
+        pt, pp = self.post_t, self.post_p
+        W_post = torch.cat([torch.block_diag(pt.weight[:Zt], pp.weight[:Zp]),
+                            0.5 * torch.block_diag(pt.weight[Zt:], pp.weight[Zp:])], 0)
+        b_post = torch.cat([pt.bias[:Zt], pp.bias[:Zp], 0.5 * pt.bias[Zt:], 0.5 * pp.bias[Zp:]])
+        # decoder inputs: dec_in_t sees [z_t, z_p] (the fused order), dec_in_p sees [z_p, z_t]
+        W_din = torch.cat([self.dec_in_t[0].weight, swap_cols(self.dec_in_p[0].weight, Zp)], 0)
+        b_din = torch.cat([self.dec_in_t[0].bias, self.dec_in_p[0].bias])
+        dec_ih = gates_cat(self.dec_t.weight_ih_l0, self.dec_p.weight_ih_l0, block=True)
+        dec_hh = gates_cat(self.dec_t.weight_hh_l0, self.dec_p.weight_hh_l0, block=True)
+        dec_bih = gates_cat(self.dec_t.bias_ih_l0, self.dec_p.bias_ih_l0, block=False)
+        dec_bhh = gates_cat(self.dec_t.bias_hh_l0, self.dec_p.bias_hh_l0, block=False)
+        W_h = torch.block_diag(self.out_t[0].weight, self.out_p[0].weight)
+        b_h = torch.cat([self.out_t[0].bias, self.out_p[0].bias])
+        W_o = torch.block_diag(self.out_t[2].weight, self.out_p[2].weight)  # (135, Ht+Hp)
+        b_o = torch.cat([self.out_t[2].bias, self.out_p[2].bias])
+        assert W_emb.shape == (Et + Ep, TRANS_DIM + POSE_DIM) and W_o.shape[1] == Ht + Hp
+        return {
+            "W_emb": W_emb * inv_std, "b_emb": b_emb - W_emb @ (mean * inv_std),
+            "enc": (enc_ih, enc_hh, enc_bih, enc_bhh), "W_post": W_post, "b_post": b_post,
+            "W_din": W_din, "b_din": b_din, "dec": (dec_ih, dec_hh, dec_bih, dec_bhh),
+            "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o, "b_o": self.feat_std * b_o + mean,
+            "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
+        }
+
     def init_state(self, batch: int, device=None):
-        """Zero RNN states (4 RNNs; LSTM ones as (h, c)) and 'no previous frame'."""
+        """[encoder state, decoder state, xy of the previous frame, fused weights].
+
+        RNN states are zero (B, trans_hidden + pose_hidden), LSTM ones as (h, c); the previous
+        xy is None ('no previous frame') or (B, 135) with x, y in the first two entries, 0 elsewhere.
+        """
         device = device if device is not None else self.feat_mean.device
         c = self.config
+        w = {k: (tuple(t.to(device) for t in v) if isinstance(v, tuple) else v.to(device))
+             for k, v in self._fused_weights().items()}
 
-        def zeros(h):
-            z = torch.zeros(batch, h, device=device, dtype=self.feat_mean.dtype)
+        def zeros():
+            z = torch.zeros(batch, c.trans_hidden + c.pose_hidden, device=device, dtype=self.feat_mean.dtype)
             return z if c.rnn == "gru" else (z, z.clone())
 
-        return [zeros(c.trans_hidden), zeros(c.pose_hidden), zeros(c.trans_hidden), zeros(c.pose_hidden), None]
+        return [zeros(), zeros(), None, w]
 
     def step(self, x_prev: Tensor, state, eps: Tensor | None = None):
         """x_prev (B, 135) -> x_next (B, 135), new state. eps (B, noise_dim) standard normal.
 
-        Same computation as one time step of ``forward`` (a test checks it), with the fed-back
-        6D made orthonormal when ``config.project_6d``.
+        Same computation as one time step of ``forward`` (a test checks it; see the comment
+        above for the fusing), with the fed-back 6D made orthonormal when ``config.project_6d``.
         """
         c = self.config
-        s_et, s_ep, s_dt, s_dp, prev_xy = state
-        if c.trans_input == "velocity":
-            d = torch.zeros_like(x_prev[:, :2]) if prev_xy is None else x_prev[:, :2] - prev_xy
-            r = torch.cat([d, x_prev[:, 2:]], -1)
+        s_enc, s_dec, prev_xy, w = state
+        cell = torch.gru_cell if c.rnn == "gru" else torch.lstm_cell
+        if c.trans_input == "velocity":  # displacement since the previous frame (0 at the first)
+            r = x_prev - (x_prev * w["xy_mask"] if prev_xy is None else prev_xy)
         else:
             r = x_prev
-        n = (r - self.feat_mean) / self.feat_std
-        l0 = self.embed_t[0]
-        e_t = F.silu(F.linear(n[:, :TRANS_DIM], l0.weight, l0.bias))
-        l0 = self.embed_p[0]
-        e_p = F.silu(F.linear(n[:, TRANS_DIM:], l0.weight, l0.bias))
-        s_et = _cell(self.enc_t, torch.cat([e_t, e_p], -1), s_et)
-        s_ep = _cell(self.enc_p, torch.cat([e_p, e_t], -1), s_ep)
-        h_t = s_et if c.rnn == "gru" else s_et[0]
-        h_p = s_ep if c.rnn == "gru" else s_ep[0]
-        mu_t, lv_t = F.linear(h_t, self.post_t.weight, self.post_t.bias).chunk(2, dim=-1)
-        mu_p, lv_p = F.linear(h_p, self.post_p.weight, self.post_p.bias).chunk(2, dim=-1)
+        e = F.silu(F.linear(r, w["W_emb"], w["b_emb"]))
+        s_enc = cell(e, s_enc, *w["enc"])
+        mu, half_lv = F.linear(s_enc if c.rnn == "gru" else s_enc[0], w["W_post"], w["b_post"]).chunk(2, dim=-1)
         if eps is None:
-            eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=n.dtype)
-        z_t = torch.addcmul(mu_t, torch.exp(0.5 * lv_t), eps[:, : c.trans_latent])
-        z_p = torch.addcmul(mu_p, torch.exp(0.5 * lv_p), eps[:, c.trans_latent :])
-        l0 = self.dec_in_t[0]
-        d_t = F.silu(F.linear(torch.cat([z_t, z_p], -1), l0.weight, l0.bias))
-        l0 = self.dec_in_p[0]
-        d_p = F.silu(F.linear(torch.cat([z_p, z_t], -1), l0.weight, l0.bias))
-        s_dt = _cell(self.dec_t, d_t, s_dt)
-        s_dp = _cell(self.dec_p, d_p, s_dp)
-        g_t = s_dt if c.rnn == "gru" else s_dt[0]
-        g_p = s_dp if c.rnn == "gru" else s_dp[0]
-        f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
-        r_next = self.denormalize(alpha_residual(n, f, c.alpha))
-        x_next = self._from_repr(r_next, x_prev)
+            eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=x_prev.dtype)
+        z = torch.addcmul(mu, torch.exp(half_lv), eps)
+        d = F.silu(F.linear(z, w["W_din"], w["b_din"]))
+        s_dec = cell(d, s_dec, *w["dec"])
+        g = F.silu(F.linear(s_dec if c.rnn == "gru" else s_dec[0], w["W_h"], w["b_h"]))
+        r_next = torch.lerp(F.linear(g, w["W_o"], w["b_o"]), r, c.alpha)  # alpha r + (1-alpha) f
+        if c.trans_input == "velocity":
+            prev_xy = x_prev * w["xy_mask"]
+            x_next = r_next + prev_xy  # integrate the displacement
+        else:
+            x_next = r_next
         if c.project_6d:
             B = x_next.shape[0]
             pose = normalize_6d(x_next[:, TRANS_DIM:].reshape(B, -1, 6)).reshape(B, -1)
             x_next = torch.cat([x_next[:, :TRANS_DIM], pose], -1)
-        return x_next, [s_et, s_ep, s_dt, s_dp, x_prev[:, :2]]
+        return x_next, [s_enc, s_dec, prev_xy, w]
 
     def flops_per_frame(self) -> int:
         """Multiply-adds x 2 of one generation step at batch 1 (Linear and RNN matmuls only)."""
