@@ -3,7 +3,8 @@
 One *configuration* is the four knobs the paper discusses (Sec. 3.2-3.3, 4.3):
 
     alpha       the α-residual, n_{i+1} = α n_i + (1 - α) f_i            (0 = none, paper 0.9)
-    lambda_kl   the weight of the KL term in the loss                      (paper 1)
+    lambda_kl   the weight of the KL term in the loss                      (paper 1; the slider spans
+                1e-3 .. 1e3, since L_rec, summed over a window in lab.train's "step" units, is ~1e4)
     kl          "charbonnier" (Ψ(KL) per sequence, Eq. 7, the paper's) or "standard" (plain KL)
     cell        "gru" or "lstm"
 
@@ -25,7 +26,7 @@ already trained is instant. The hash covers the configuration, the torch version
 of the code that trains and evaluates (so an edited model or loss never serves stale rows).
 
 Instructors precompute a grid before class: ``python -m lab ablations --grid`` (default grid
-4 α × 3 λ_KL × 2 KL × 2 cells = 48 configurations, about a minute each).
+4 α × 3 λ_KL × 2 KL × 2 cells = 48 configurations, 30-60 s each).
 """
 
 from __future__ import annotations
@@ -72,9 +73,9 @@ class AblationConfig:
     kl: str = "charbonnier"
     cell: str = "gru"
     # training (a smaller ``ExperimentConfig.full``: same widths, fewer steps, shorter windows)
-    steps: int = 250
+    steps: int = 400
     batch_size: int = 16
-    seq_len: int = 48
+    seq_len: int = 32  # ~1 s windows: every training clip is longer (walk, the shortest, has 39 frames)
     lr: float = 2e-3
     seed: int = 0
     fps: float = 30.0
@@ -265,7 +266,7 @@ def cached_rows(cache_dir: Path | str = CACHE_DIR, current_code_only: bool = Tru
     return rows
 
 
-def grid(alphas=(0.0, 0.5, 0.9, 0.99), lambdas=(0.1, 1.0, 10.0), kls=tuple(KL_CHOICES), cells=CELL_CHOICES,
+def grid(alphas=(0.0, 0.5, 0.9, 0.99), lambdas=(0.01, 1.0, 100.0), kls=tuple(KL_CHOICES), cells=CELL_CHOICES,
          base: AblationConfig | None = None) -> list[AblationConfig]:
     """The product of the knob values, on top of ``base``'s run sizes."""
     base = base or AblationConfig()
@@ -322,7 +323,7 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_f
                                label=f"{kl}, {cell.upper()}")
             if x == "lambda_kl":  # the slider ranges, so points land where the knobs are
                 ax.set_xscale("log")
-                ax.set_xlim(10 ** -3.2, 10 ** 1.2)
+                ax.set_xlim(10 ** -3.3, 10 ** 3.3)
             else:
                 ax.set_xlim(-0.04, 1.03)
             if m == "active_frac":
@@ -353,7 +354,7 @@ class AblationApp:
         self.rows: list[dict] = []
         b = self.base
         self.alpha = W.FloatSlider(value=b.alpha, min=0.0, max=0.99, step=0.01, description="α", readout_format=".2f")
-        self.lambda_kl = W.FloatLogSlider(value=b.lambda_kl, base=10, min=-3, max=1, step=0.25, description="λ_KL",
+        self.lambda_kl = W.FloatLogSlider(value=b.lambda_kl, base=10, min=-3, max=3, step=0.5, description="λ_KL",
                                           readout_format=".3g")
         self.kl = W.Dropdown(options=[("Charbonnier Ψ(KL) (paper)", "charbonnier"), ("standard KL", "standard")],
                              value=b.kl, description="KL")
@@ -419,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m lab ablations", description=__doc__.split("\n")[0])
     p.add_argument("--grid", action="store_true", help="precompute the product of --alphas, --lambdas, --kl, --cells")
     p.add_argument("--alphas", type=float, nargs="+", default=None, help="α values (grid default: 0 0.5 0.9 0.99)")
-    p.add_argument("--lambdas", type=float, nargs="+", default=None, help="λ_KL values (grid default: 0.1 1 10)")
+    p.add_argument("--lambdas", type=float, nargs="+", default=None, help="λ_KL values (grid default: 0.01 1 100)")
     p.add_argument("--kl", nargs="+", choices=list(KL_CHOICES), default=None, help="KL modes (grid default: both)")
     p.add_argument("--cells", nargs="+", choices=list(CELL_CHOICES), default=None, help="cells (grid default: both)")
     p.add_argument("--steps", type=int, default=None, help=f"training steps (default {AblationConfig.steps})")
@@ -435,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
     base_kw = {k: v for k, v in (("steps", a.steps), ("long_s", a.long_s)) if v is not None}
     base = AblationConfig(**base_kw)
     if a.grid:
-        cfgs = grid(a.alphas or (0.0, 0.5, 0.9, 0.99), a.lambdas or (0.1, 1.0, 10.0), a.kl or tuple(KL_CHOICES),
+        cfgs = grid(a.alphas or (0.0, 0.5, 0.9, 0.99), a.lambdas or (0.01, 1.0, 100.0), a.kl or tuple(KL_CHOICES),
                     a.cells or CELL_CHOICES, base)
     else:  # one configuration: the first value of each option, else the default
         cfgs = [replace(base, alpha=(a.alphas or [base.alpha])[0], lambda_kl=(a.lambdas or [base.lambda_kl])[0],

@@ -21,8 +21,8 @@ The results (JSON + Markdown, with the command, seeds, versions and timings) go 
 seconds of every model's long rollout from each test clip's first frame (for notebook 07).
 
 Scale. The stored run is CPU-sized (widths in ``ExperimentConfig.full``: about 0.1-0.3 M
-parameters per model, a few hundred Adam steps on batches of 16 three-second windows, one torch
-thread). The paper's scale (GRU width 1000, noise 32, AMASS ACCAD/CMU, many epochs) is
+parameters per model, 1200 Adam steps on batches of 16 one-second windows, one torch thread;
+about 15-25 minutes for the whole family on a shared 2-core CPU). The paper's scale (GRU width 1000, noise 32, AMASS ACCAD/CMU, many epochs) is
 documented in ``PAPER_SCALE`` and not run here.
 """
 
@@ -139,9 +139,9 @@ class ExperimentConfig:
 
     name: str = "full"
     models: tuple[str, ...] = tuple(MODEL_NAMES)
-    steps: int = 600
+    steps: int = 1200
     batch_size: int = 16
-    seq_len: int = 60
+    seq_len: int = 32  # ~1 s windows: with 60, 5 of the 12 training clips (< 60 frames at 30 fps) were never sampled
     lr: float = 2e-3
     lambda_vp: float = 0.0  # the lab's pose prior is optional; -log P excludes it anyway (Sec. 4.3)
     train_seed: int = 0

@@ -402,7 +402,7 @@ NB08 = [
     * the **RNN cell**, GRU or LSTM (Tab. 2–4 compare both).
 
     Set them with the sliders and press **Train**: a small two-stream VRNN (≈ 0.2 M parameters)
-    trains on the 12 training clips for 250 steps (well under a minute on one CPU thread), is
+    trains on the 12 training clips for 400 steps (under a minute on one CPU thread), is
     evaluated on the 3 test clips with the metrics of notebook 07, and its rollouts play below.
     Every configuration is cached on disk (`.cache/ablations/`), so going back to one you
     trained is instant. Instructors can fill the cache before class with
@@ -489,8 +489,9 @@ NB08 = [
 
     * **α = 0** (no residual) against α = 0.9 and 0.99: $e_{rec}$, and the first generated frames in
       the player (the paper's "first-frame jump").
-    * **Standard KL, λ_KL = 10** against Charbonnier at the same weight: how many active units are
-      left?
+    * **λ_KL = 100**, standard KL and Charbonnier: how many active units are left, and what happens
+      to the rollout? (The reconstruction term, summed over a 32-frame window in `lab.train`'s
+      "step" units, is of order $10^4$, which is why the slider reaches $10^3$.)
     * **λ_KL = 0.001**: the KL barely constrains the posterior. Does diversity go up or down, and
       does the rollout stay plausible?
     * GRU against LSTM at the paper's setting.
