@@ -97,10 +97,12 @@ NB07 = [
     (bars: means over frames and the stream's features), and the negative ELBO with the loss
     weights but without the VPoser term, $-\log P = e_{rec} + \lambda_{ts}\, e_{trec} + \lambda_{KL}\,\mathrm{KL}$.
 
-    A useful yardstick costs nothing: the **copy-the-last-frame** predictor
-    $\hat{\mathbf{x}}_{i+1} = \mathbf{x}_i$. At 30 fps consecutive frames are close, so it is
-    hard to beat on $e_{rec}$ — and a model with the α-residual,
-    $\hat{\mathbf{x}}_{i+1} = \alpha\,\mathbf{x}_i + (1-\alpha)\,f(\cdot)$ with $\alpha = 0.9$, *starts* as 90 % of it.
+    Two yardsticks cost nothing: the **copy-the-last-frame** predictor
+    $\hat{\mathbf{x}}_{i+1} = \mathbf{x}_i$ and the **constant-velocity** predictor
+    $\hat{\mathbf{x}}_{i+1} = 2\mathbf{x}_i - \mathbf{x}_{i-1}$. At 30 fps consecutive frames are
+    close, so they are hard to beat on $e_{rec}$ — and a model with the α-residual,
+    $\hat{\mathbf{x}}_{i+1} = \alpha\,\mathbf{x}_i + (1-\alpha)\,f(\cdot)$ with $\alpha = 0.9$, *starts*
+    as 90 % of the first.
     """),
     code(r"""
     x = test["dance_b"][None]  # (1, T, 135)
@@ -111,12 +113,13 @@ NB07 = [
     print(f"1 cm noise:          e_rec = {M.e_rec(noisy, target):.4f}  (2 x 0.01 x sqrt(2/pi) = {2 * 0.01 * math.sqrt(2 / math.pi):.4f})")
     print(f"copy the last frame: e_rec = {M.e_rec(copy_last, target):.4f}  e_trec = {M.e_trec(copy_last, target):.4f}")
     copy_all = np.mean([M.e_rec(v[:-1], v[1:]) for v in test.values()])
-    print(f"copy the last frame, mean over the 3 test clips: e_rec = {copy_all:.3f}")
+    const_vel = np.mean([M.e_rec(2 * v[1:-1] - v[:-2], v[2:]) for v in test.values()])
+    print(f"mean over the 3 test clips: copy the last frame e_rec = {copy_all:.3f}, constant velocity e_rec = {const_vel:.3f}")
     """),
     md(r"""
     Noise of standard deviation σ has mean absolute value $\sigma\sqrt{2/\pi}$, once per stream —
-    the printed check. Keep the copy-last-frame number in mind for Table 2 below: a model whose
-    $e_{rec}$ is not below it has learned nothing a one-line rule does not do.
+    the printed check. Keep the two yardsticks in mind for Table 2 below: a model whose $e_{rec}$
+    is not below them has learned nothing a one-line rule does not do.
 
     ## 2 · Motion frequency: PSER and PSKLD (Sec. 4.4.1)
 
@@ -270,6 +273,7 @@ NB07 = [
     fig, ax = plt.subplots(figsize=(9, 3.2))
     E.plot_comparison(res, "e_rec", ax=ax)
     ax.axhline(copy_all, color="k", ls="--", lw=1, label="copy the last frame")
+    ax.axhline(const_vel, color="k", ls=":", lw=1, label="constant velocity")
     ax.legend(fontsize=7)
     plt.show()
     """),
