@@ -223,6 +223,8 @@ NB03 = [
         rows.append((step.elbo(xi, q_mean, q_cov).item(), mc, se, gaussian_kl(q_mean, q_cov, post_mean, post_cov).item()))
     elbo, mc, se, kl = (torch.tensor(v, dtype=torch.float64) for v in zip(*rows))
 
+    """),
+    code(r"""
     print(f"{len(rows)} posteriors, {S} Monte Carlo samples each, log p(x_i | x_<i) = {log_p:.3g}")
     print("exact ELBO < log p for every q              :", bool((elbo < log_p).all()))
     print("MC ELBO <= log p + 3 SE for every q         :", bool((mc <= log_p + 3 * se).all()))
@@ -267,6 +269,8 @@ NB03 = [
         print(f"lambda = {lams[j].item():.1f}: exact ELBO = {p_exact[j].item():6.3f}   "
               f"gap = {round(log_p - p_exact[j].item(), 3) + 0.0:.3f}   MC SE = {round(p_se[j].item(), 3) + 0.0:.3f}")  # + 0.0: no "-0.000"
 
+    """),
+    code(r"""
     plt.figure(figsize=(6, 3.4))
     plt.errorbar(lams, p_mc, yerr=2 * p_se, fmt="o", ms=3, capsize=2, label=r"MC ELBO $\pm$ 2 SE (500 samples)")
     plt.plot(lams, p_exact, "-", label="exact ELBO")
@@ -355,6 +359,8 @@ NB03 = [
         print(f"  {name:36s} E[ELBO] = {e:6.3f}   E[gap] = {avg_log_p - e:.3f}")
     print(f"  {'q(Z | x_i, x_<i) = true posterior':36s} E[ELBO] = {avg_log_p:6.3f}   E[gap] = 0 (Section 2)")
 
+    """),
+    code(r"""
     x_draws = pred_mean + pred_cov.sqrt() * torch.randn(2000, 1, generator=gen, dtype=torch.float64)
     gaps = torch.stack([step.log_marginal(xd) - step.elbo(xd, q_star_mean, q_star_cov) for xd in x_draws])
     exact_gap = avg_log_p - step.expected_elbo(q_star_mean, q_star_cov).item()
@@ -389,6 +395,8 @@ NB03 = [
     print(f"sample Z from the prior, decode (VRNN) : {var_prior:.3f}")
     print(f"sample Z from q*, decode (this paper)  : {var_encoder:.3f}  ({var_encoder / var_true:.0%} of the truth)")
 
+    """),
+    code(r"""
     xs = torch.linspace(pred_mean.item() - 3, pred_mean.item() + 3, 300)
     def npdf(u, m, v):
         return torch.exp(-0.5 * (u - m) ** 2 / v) / math.sqrt(2 * math.pi * v)
@@ -496,7 +504,7 @@ NB04 = [
     plt.tight_layout(); plt.show()
     """),
     md(r"""
-    ### A small sequence VAE for the experiments
+    ## Setup: a small sequence VAE for the experiments
 
     Several claims are about training. Rather than take them on trust we train a small predictive
     sequence VAE (`lab.toy.SeqVAE`: a GRU encoder reads $\mathbf{x}_{1:t}$ and gives $q(\mathbf{z}_t\mid\mathbf{x}_{1:t})$, a GRU
@@ -772,6 +780,8 @@ NB04 = [
         a.set_xlabel("training step")
     plt.tight_layout(); plt.show()
 
+    """),
+    code(r"""
     fig, ax = plt.subplots(2, 4, figsize=(14, 6), sharey=True, sharex=True)
     for row, runs in enumerate((results, real)):
         for a, (name, (_, hist)) in zip(ax[row], runs.items()):
@@ -843,7 +853,6 @@ NB04 = [
     print(f"Psi is evaluated on B = {B} scalars; the KL itself on B*T*D = {B * T * Dt:,} elements")
     """),
     code(r"""
-    # NBVAL_IGNORE_OUTPUT
     mu_t = torch.randn(B, T, Dt, requires_grad=True)
     logvar_t = (0.1 * torch.randn(B, T, Dt)).requires_grad_(True)
     prior_net = torch.nn.GRU(Dt, 64, batch_first=True)  # a VRNN/STCN-style learned prior p(z_t | past)
@@ -855,16 +864,20 @@ NB04 = [
         kl = 0.5 * (plv - logvar_t + (logvar_t.exp() + (mu_t - pm) ** 2) / plv.exp() - 1)
         return kl.sum((1, 2)).mean()
 
-    def bench(fn, reps=20):
+    def bench(fn, reps=30, warmup=3):
+        # median wall time of forward + backward, in ms (the first calls pay for allocation, so they are skipped)
         times = []
-        for _ in range(reps):
+        for _ in range(warmup + reps):
             t0 = time.perf_counter(); fn().backward(); times.append(time.perf_counter() - t0)
-        return 1e3 * sorted(times)[reps // 2]
+        return 1e3 * sorted(times[warmup:])[reps // 2]
 
-    base = bench(lambda: kl_loss(mu_t, logvar_t, "standard"))
-    for name, fn in [(m, (lambda m=m: kl_loss(mu_t, logvar_t, m))) for m in KL_MODES] + [("learned prior (GRU)", learned_prior_kl)]:
-        t_ms = bench(fn)
-        print(f"{name:22s}: {t_ms:7.3f} ms  ({t_ms / base:5.2f} x standard)")
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    fns = {m: (lambda m=m: kl_loss(mu_t, logvar_t, m)) for m in KL_MODES} | {"learned prior (GRU)": learned_prior_kl}
+    t_ms = {name: bench(fn) for name, fn in fns.items()}
+    for name, t in t_ms.items():
+        print(f"{name:22s}: {t:7.2f} ms  ({t / t_ms['standard']:5.2f} x standard)")
     """),
     md(r"""
     ## 5 · Critically: is $\Psi(D_{KL}(q\,\|\,\mathcal{N}(0,I)))$ a KL to *some* prior?
@@ -929,6 +942,8 @@ NB04 = [
     avg = lambda f: sum(f(xd) for xd in xs) / len(xs)  # noqa: E731
     log_p_test = avg(lambda xd: test_model.log_marginal(xd).item())
     rec = avg(lambda xd: step.expected_log_lik(xd, q_mean, q_cov).item())
+    """),
+    code(r"""
     psi_K = charbonnier(K).item()
     print(f"KL(q || N(0, I)) = {K.item():.2f},  Psi(KL) = {psi_K:.2f}   (averages over {len(xs)} draws of x_i)")
     print(f"log p_test(x_i) = log E_q p(x_i | Z)    : {log_p_test:6.2f}")
