@@ -1,0 +1,126 @@
+"""Training: loss goes down, seeded reproducibility, NaN detection, checkpoints, resume."""
+
+import pytest
+import torch
+
+from lab.data import load_split
+from lab.models import CheckpointError, TwoStreamVRNN, VRNNConfig, load_checkpoint
+from lab.train import TrainConfig, TrainingDiverged, prepare_clips, sample_batch, train
+
+TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8)
+
+
+@pytest.fixture(scope="module")
+def clips():
+    torch.set_num_threads(1)
+    return prepare_clips(load_split("train", fps=30.0)[:4])  # 4 real clips + mirrors
+
+
+def _cfg(**kw):
+    base = dict(steps=12, batch_size=8, seq_len=24, lambda_vp=0.0, seed=3)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def _model(seed=0, **kw):
+    torch.manual_seed(seed)
+    return TwoStreamVRNN(VRNNConfig(**{**TINY, **kw}))
+
+
+def test_prepare_clips_and_batches(clips):
+    assert len(clips) == 8 and all(c.shape[1] == 135 for c in clips)
+    assert torch.allclose(clips[0][0, :3], torch.zeros(3), atol=1e-5)  # canonical: pelvis at origin
+    g = torch.Generator().manual_seed(0)
+    b = sample_batch(clips, 5, 24, g)
+    assert b.shape == (5, 24, 135) and torch.isfinite(b).all()
+    with pytest.raises(ValueError, match="seq_len"):
+        sample_batch(clips, 5, 10_000, g)
+
+
+def test_training_learns_beyond_collapse(clips):
+    """Fitting 8 fixed windows, the C-model (alpha-residual 0.9) learns to pass the pose through
+    z: it predicts the next frame better than copying the current one, which a collapsed
+    posterior cannot (the decoder sees only z, so with q(z) = N(0, I) the best it can do is
+    ~0.9 n_i + 0.1 const, ``collapsed`` below). Judged on those windows with fixed posterior
+    noise in raw units, so the check does not depend on the loss's scale. With the L1 in raw
+    units instead of per-feature step units the posterior collapses (the reason for
+    ``rec_units="step"``, see lab.losses)."""
+    from lab.losses import reconstruction_loss
+
+    L = 16
+    windows = torch.stack([c[:L] for c in clips])  # 4 clips + mirrors, fixed windows
+    eps = torch.randn(len(windows), L - 1, 40, generator=torch.Generator().manual_seed(5))
+
+    def pose_l1(pred):
+        return float(reconstruction_loss(pred, windows[:, 1:], reduction="sum")["pose"])
+
+    def fit(units):
+        m = _model(trans_embed=16, pose_embed=32, trans_hidden=32, pose_hidden=64, trans_latent=8, pose_latent=32)
+        cfg = _cfg(steps=200, batch_size=8, seq_len=L, lr=1e-2, lr_final=3e-3, rotate_z=False, rec_units=units)
+        return m, train(m, list(windows), cfg, progress=False).history
+
+    m, h = fit("step")
+    assert len(h["loss"]) == 200 and all(torch.isfinite(torch.tensor(h["loss"])))
+    assert sum(h["loss"][-20:]) < 0.85 * sum(h["loss"][:20])
+    with torch.no_grad():
+        n = m.normalize(m.representation(windows))[:, :-1]
+        collapsed = pose_l1(m._from_repr(m.denormalize(0.9 * n), windows[:, :-1]))
+        trained = pose_l1(m(windows, eps).pred)
+    zero_velocity = pose_l1(windows[:, :-1])
+    assert trained < 0.95 * zero_velocity < collapsed, (trained, zero_velocity, collapsed)
+    kl_step = sum(h["kl_raw_1"][-20:]) / 20  # nats per sequence
+    assert kl_step > 20.0
+
+    _, h_raw = fit("raw")
+    assert sum(h_raw["kl_raw_1"][-20:]) / 20 < 0.25 * kl_step  # raw units: (nearly) collapsed
+
+
+def test_training_is_reproducible(clips):
+    a = train(_model(), clips, _cfg(), progress=False).history["loss"]
+    b = train(_model(), clips, _cfg(), progress=False).history["loss"]
+    c = train(_model(), clips, _cfg(seed=4), progress=False).history["loss"]
+    assert a == b
+    assert a != c
+
+
+def test_nan_detection(clips):
+    bad = [c.clone() for c in clips]
+    for c in bad:
+        c[5, 10] = float("nan")
+    with pytest.raises(TrainingDiverged, match="non-finite loss at step 0"):
+        train(_model(), bad, _cfg(), progress=False)
+
+
+def test_checkpoint_round_trip_and_mismatch(clips, tmp_path):
+    r = train(_model(), clips, _cfg(steps=3), progress=False)
+    path = tmp_path / "m.pt"
+    r.save(path)
+    ck = torch.load(path, weights_only=True)  # plain data only
+    assert ck["model_class"] == "TwoStreamVRNN" and ck["model_config"]["pose_hidden"] == 32
+    assert len(ck["data_stats"]["feat_mean"]) == 135 and isinstance(ck["data_stats"]["feat_std"][0], float)
+    m2 = load_checkpoint(path)
+    for k, v in r.model.state_dict().items():
+        assert torch.equal(v, m2.state_dict()[k]), k
+    x = clips[0][None, :10]
+    eps = torch.randn(1, 9, m2.noise_dim)
+    assert torch.allclose(r.model(x, eps).pred, m2(x, eps).pred)
+    with pytest.raises(CheckpointError, match="pose_hidden: checkpoint 32 vs model 64"):
+        load_checkpoint(path, config=VRNNConfig(**{**TINY, "pose_hidden": 64}))
+    with pytest.raises(CheckpointError, match="pose_hidden"):
+        train(_model(pose_hidden=64), clips, _cfg(steps=5), resume=path, progress=False)
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="junk.pt"):
+        load_checkpoint(tmp_path / "junk.pt")
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_resume_continues_identically(clips, tmp_path):
+    cfg = _cfg(steps=10)
+    full = train(_model(), clips, cfg, progress=False)
+    half = train(_model(), clips, cfg, progress=False, until=5)
+    half.save(tmp_path / "half.pt")
+    resumed = train(_model(seed=99), clips, cfg, resume=tmp_path / "half.pt", progress=False)
+    assert resumed.history["loss"] == full.history["loss"]
+    for k, v in full.model.state_dict().items():
+        assert torch.allclose(v, resumed.model.state_dict()[k], atol=1e-6), k
