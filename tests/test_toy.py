@@ -157,6 +157,7 @@ def test_sine_sequences_shape_determinism_and_shared_mixing():
 
 
 def test_seq_vae_shapes_and_training_smoke():
+    torch.set_num_threads(1)  # tiny GRUs: one thread is faster, and the test machine is shared
     x = sine_sequences(32, 12, generator=torch.Generator().manual_seed(0))
     model = SeqVAE(6, z_dim=3, hidden=8)
     pred, mu, logvar = model(x)
