@@ -15,6 +15,7 @@ TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans
 
 @pytest.fixture(scope="module")
 def walk():
+    torch.set_num_threads(1)
     return load_sample("walk").resample(30.0) if load_sample("walk").fps != 30.0 else load_sample("walk")
 
 
