@@ -28,8 +28,11 @@ class CliError(Exception):
 
 
 # Model widths per --config. "small" is VRNNConfig's default (CPU training in minutes), "paper"
-# VRNNConfig.paper_scale() (the paper's GRU widths, A.1), "tiny" a toy for tests and quick demos.
+# VRNNConfig.paper_scale() (the paper's GRU widths, A.1), "tiny" a toy for tests and quick demos,
+# "shipped" the recipe of the pretrained model (model *and* training settings, read from
+# lab.pretrained.train_shipped so that they cannot drift apart).
 MODEL_PRESETS: dict[str, dict] = {
+    "shipped": {},  # filled from lab.pretrained.train_shipped.MODEL_CONFIG in _model_and_train_configs
     "tiny": dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8),
     "small": {},
     "paper": dict(trans_embed=256, pose_embed=512, trans_hidden=1000, pose_hidden=1000,
@@ -38,10 +41,12 @@ MODEL_PRESETS: dict[str, dict] = {
 
 TRAIN_EPILOG = """\
 examples:
-  # the lab's small C-model (alpha-residual, GRU), about 2000 steps (tens of minutes on 2 CPU cores)
+  # the lab's small C-model (alpha-residual, GRU) with the library's defaults (tens of minutes on 2 CPU cores)
   python -m lab train --out runs/c_gru.pt
   # a quick look: 200 steps of smaller batches
-  python -m lab train --steps 200 --batch-size 16 --seq-len 60 --out /tmp/quick.pt
+  python -m lab train --steps 200 --batch-size 16 --out /tmp/quick.pt
+  # the recipe of the shipped pretrained model (lab/pretrained/README.md), into your own file
+  python -m lab train --config shipped --out runs/c_shipped.pt
   # the LSTM variant without the alpha-residual, plain KL instead of the Charbonnier one
   python -m lab train --rnn lstm --alpha 0 --kl standard --out runs/c_lstm_noares.pt
   # continue a run to 4000 steps (model and training settings come from the checkpoint)
@@ -73,6 +78,9 @@ clip's world frame (Z up, metres). With --samples > 1, sample k goes to NAME_sam
 
 # ------------------------------------------------------------------------------ parser
 def build_parser() -> argparse.ArgumentParser:
+    from .train import TrainConfig
+
+    d = TrainConfig()  # the defaults shown in --help are the library's
     p = argparse.ArgumentParser(
         prog=PROG,
         description="Perpetual Motion Lab: train the two-stream VRNN, generate unbounded motion, "
@@ -89,22 +97,27 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", required=True, metavar="PATH", help="where to write the checkpoint (.pt)")
     m = t.add_argument_group("model")
     m.add_argument("--config", choices=sorted(MODEL_PRESETS), default=None,
-                   help="model widths: small (default; CPU minutes), paper (the paper's widths), tiny (tests)")
+                   help="model widths: small (default; CPU minutes), paper (the paper's widths), tiny (tests), "
+                        "shipped (the pretrained model's recipe: its widths and training settings)")
     m.add_argument("--rnn", choices=("gru", "lstm"), default=None, help="recurrent cell (default gru)")
     m.add_argument("--alpha", type=float, default=None, metavar="A",
                    help="alpha-residual x_i = a x_(i-1) + (1-a) f(.), fixed; 0 = none (default 0.9)")
     tr = t.add_argument_group("training")
     tr.add_argument("--kl", choices=("charbonnier_sequence", "charbonnier_mean", "standard"), default=None,
                     help="KL term: Psi of each sequence's KL (Eq. 7, default), Psi of the averaged KL, or plain KL")
-    tr.add_argument("--lambda-kl", type=float, default=None, metavar="X", help="weight of L_KL (default 1)")
+    tr.add_argument("--lambda-kl", type=float, default=None, metavar="X", help=f"weight of L_KL (default {d.lambda_kl:g})")
     tr.add_argument("--lambda-vp", type=float, default=None, metavar="X",
-                    help="weight of the pose-prior loss L_vp (default 1e-4; 0 skips the pose prior)")
-    tr.add_argument("--steps", type=int, default=None, metavar="N", help="optimisation steps in total (default 2000)")
-    tr.add_argument("--batch-size", type=int, default=None, metavar="N", help="sub-sequences per step (default 32)")
-    tr.add_argument("--seq-len", type=int, default=None, metavar="N", help="frames per sub-sequence (default 90 = 3 s)")
-    tr.add_argument("--lr", type=float, default=None, metavar="LR", help="Adam learning rate, cosine-decayed (default 1e-3)")
-    tr.add_argument("--seed", type=int, default=None, metavar="N", help="seed of weights, batches and noise (default 0)")
-    tr.add_argument("--fps", type=float, default=None, metavar="FPS", help="frame rate the clips are resampled to (default 30)")
+                    help=f"weight of the pose-prior loss L_vp (default {d.lambda_vp:g}; 0 skips the pose prior)")
+    if hasattr(d, "rec_units"):
+        tr.add_argument("--rec-units", choices=("step", "raw"), default=None,
+                        help=f"units of the L1 of Eq. 3: step (each feature's mean one-step change; see lab.losses) "
+                             f"or raw (metres, 6D) (default {d.rec_units})")
+    tr.add_argument("--steps", type=int, default=None, metavar="N", help=f"optimisation steps in total (default {d.steps})")
+    tr.add_argument("--batch-size", type=int, default=None, metavar="N", help=f"sub-sequences per step (default {d.batch_size})")
+    tr.add_argument("--seq-len", type=int, default=None, metavar="N", help=f"frames per sub-sequence (default {d.seq_len})")
+    tr.add_argument("--lr", type=float, default=None, metavar="LR", help=f"Adam learning rate, cosine-decayed to {d.lr_final:g} (default {d.lr:g})")
+    tr.add_argument("--seed", type=int, default=None, metavar="N", help=f"seed of weights, batches and noise (default {d.seed})")
+    tr.add_argument("--fps", type=float, default=None, metavar="FPS", help=f"frame rate the clips are resampled to (default {d.fps:g})")
     tr.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
     tr.add_argument("--resume", metavar="CKPT", default=None,
                     help="continue from a checkpoint written by this command (to --steps in total)")
@@ -155,9 +168,14 @@ def _model_and_train_configs(args):
         if ck.get("model_class") != "TwoStreamVRNN":
             raise CliError(f"{args.resume}: holds a {ck.get('model_class')}; `train` trains TwoStreamVRNN")
         model_kw = dict(ck["model_config"])
-        if args.config is not None:
+        if args.config is not None and args.config != "shipped":
             model_kw.update(MODEL_PRESETS[args.config])
         tcfg = train_config_from_dict(ck.get("train_config") or {})
+    elif args.config == "shipped":
+        from .pretrained import train_shipped
+
+        model_kw = dataclasses.asdict(train_shipped.MODEL_CONFIG)
+        tcfg = train_shipped.TRAIN_CONFIG
     else:
         model_kw = dict(MODEL_PRESETS[args.config or "small"])
         tcfg = TrainConfig()
@@ -166,7 +184,7 @@ def _model_and_train_configs(args):
             model_kw[name] = getattr(args, name)
     overrides = {"kl_mode": args.kl, "lambda_kl": args.lambda_kl, "lambda_vp": args.lambda_vp, "steps": args.steps,
                  "batch_size": args.batch_size, "seq_len": args.seq_len, "lr": args.lr, "seed": args.seed,
-                 "fps": args.fps, "device": args.device}
+                 "fps": args.fps, "device": args.device, "rec_units": getattr(args, "rec_units", None)}
     tcfg = dataclasses.replace(tcfg, **{k: v for k, v in overrides.items() if v is not None})
     try:
         mcfg = VRNNConfig(**model_kw)

@@ -143,3 +143,15 @@ def test_train_bad_options(capsys, tmp_path):
     assert "--steps must be at least 1" in capsys.readouterr().err
     assert main(["train", "--rnn", "transformer", "--out", str(tmp_path / "m.pt")]) == 2  # argparse choices
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_shipped_preset_is_the_pretrained_recipe():
+    import dataclasses
+
+    from lab.cli import _model_and_train_configs, build_parser
+    from lab.pretrained import train_shipped
+
+    args = build_parser().parse_args(["train", "--config", "shipped", "--steps", "7", "--out", "x.pt"])
+    mcfg, tcfg = _model_and_train_configs(args)
+    assert mcfg == train_shipped.MODEL_CONFIG
+    assert tcfg == dataclasses.replace(train_shipped.TRAIN_CONFIG, steps=7)  # explicit options still win
