@@ -72,7 +72,7 @@ NB05 = [
     from lab.diagrams import draw_vrnn
     from lab.generate import rollout
     from lab.kl import charbonnier, kl_loss
-    from lab.losses import LossConfig, reconstruction_loss, total_loss
+    from lab.losses import LossConfig, reconstruction_loss, step_scale, total_loss
     from lab.models import TwoStreamVRNN, VRNNConfig, load_checkpoint, load_pretrained
     from lab.rollout_stats import pose_std, reference_stats
     from lab.train import TrainConfig, prepare_clips, sample_batch, train
@@ -227,11 +227,30 @@ NB05 = [
               f"L_rec {parts['rec']:.2f}")
     """),
     md(r"""
-    By default every term is **summed over time and features per sequence** and averaged over
-    the batch (`LossConfig.reduction = "sum"`), the scale on which Eq. 7 writes the KL, so that
+    Every term is **summed over time and features per sequence** and averaged over the batch
+    (`LossConfig.reduction = "sum"`), the scale on which Eq. 7 writes the KL, so that
     $\lambda_{KL} = 1$ weighs the terms as an ELBO does: here $10 \times 132 \times 0.01 = 13.2$
     for the offset's frame-wise term.
 
+    **Units.** A summed L1 is the negative log-likelihood of a Laplace distribution, and its
+    scale is set by the units of the error, which the paper does not state. In metres and raw
+    6D entries (`rec_units="raw"`) one-step errors are ~0.01, the likelihood is far too broad,
+    and the cheapest ELBO is a *collapsed* posterior: carrying the pose through $z$ costs more
+    KL than it saves. The lab therefore measures each feature's error in units of that feature's
+    mean one-step change in the training windows (`rec_units="step"`, the default;
+    `lab.losses.step_scale`). In those units the "stand still" predictor
+    $\hat{\mathbf{x}}_{i+1} = \mathbf{x}_i$ scores 1 on every feature that moves (the joints
+    the DeepMimic skeleton never drives sit at a floor scale and add 0, so the pose average is
+    below 1):
+    """),
+    code(r"""
+    windows = sample_batch(feats, 256, 32, torch.Generator().manual_seed(0))
+    scale = step_scale(windows)  # (135,) mean |x_{t+1} - x_t| per feature
+    still = reconstruction_loss(windows[:, :-1], windows[:, 1:], reduction="mean", scale=scale)
+    print(f"stand-still predictor, per element: frame-wise pose {still['pose']:.3f}, translation {still['trans']:.3f}")
+    print(f"typical one-step change: pelvis {scale[:3].mean():.4f} (m or m/frame), 6D entries {scale[3:].median():.4f}")
+    """),
+    md(r"""
     **Pose prior (Eq. 4)**, $\mathcal{L}_{vp} = |\phi(\hat\Theta^p_{2:i})|^2$ with $\phi$ the
     encoder mean of a pose VAE. VPoser's weights are licence-gated, so the lab ships its own
     VAE with VPoser's architecture (`lab.models.PosePrior`). With $\lambda_{vp} = 10^{-4}$ it is
@@ -277,6 +296,8 @@ NB05 = [
     print(small)
     tcfg = TrainConfig(steps=400, batch_size=16, seq_len=32, lr=3e-3, lambda_vp=0.0, seed=0)
     fixed = sample_batch(feats, 64, tcfg.seq_len, torch.Generator().manual_seed(1))
+    # the L1 scale train() uses (lab.train: step_scale of 512 windows drawn with seed + 2)
+    train_scale = step_scale(sample_batch(feats, 512, tcfg.seq_len, torch.Generator().manual_seed(tcfg.seed + 2)))
     fixed_eps = torch.randn(64, tcfg.seq_len - 1, small.trans_latent + small.pose_latent,
                             generator=torch.Generator().manual_seed(2))
     torch.manual_seed(0)
@@ -286,7 +307,7 @@ NB05 = [
     @torch.no_grad()
     def fixed_loss(model):
         out = model(fixed, eps=fixed_eps)
-        return {k: float(v) for k, v in total_loss(out, fixed[:, 1:], tcfg.loss_config()).items()}
+        return {k: float(v) for k, v in total_loss(out, fixed[:, 1:], tcfg.loss_config(), scale=train_scale).items()}
 
 
     curve = {}  # step -> loss parts on the fixed batch
@@ -331,8 +352,6 @@ NB05 = [
     print("all training losses finite:", bool(np.isfinite(h["loss"]).all()))
     print("fixed-batch loss decreased:", last["loss"] < first["loss"])
     print("fixed-batch reconstruction decreased:", last["rec"] < first["rec"])
-    print("KL of both streams fell below its start:", bool(h["kl_raw_0"][-20:].mean() < h["kl_raw_0"][0]
-                                                          and h["kl_raw_1"][-20:].mean() < h["kl_raw_1"][0]))
     """),
     md(r"""
     Read the curves with care. The α-residual start is already a fair predictor (section 2), so
@@ -358,27 +377,29 @@ NB05 = [
           f"{tcfg.batch_size} x {tcfg.seq_len} frames")
     """),
     md(r"""
-    First the one-step view (the quantity the loss trains): teacher-forced $e_{rec}$ (frame-wise
-    L1, Sec. 4.3) on the three **held-out test clips**, against copying the last frame and the
-    untrained model.
+    First the one-step view, the quantity the loss trains: teacher-forced predictions on windows
+    of the three **held-out test clips**, $\mathcal{L}_{rec}$'s frame-wise pose term per element
+    in the training's units (stand still = 1), and $e_{rec}$ of Sec. 4.3 (frame-wise L1 in
+    metres and 6D, averaged over elements).
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    test_feats = prepare_clips(load_split("test", fps=30.0), mirror=False)
-
-
-    @torch.no_grad()
-    def test_error(m):
-        torch.manual_seed(0)  # the sampled z
-        return np.mean([metrics.e_rec(m(x[None]).pred, x[None, 1:]) for x in test_feats])
-
-
+    test_windows = sample_batch(prepare_clips(load_split("test", fps=30.0)), 128, 32, torch.Generator().manual_seed(0))
     torch.manual_seed(0)
     untrained = TwoStreamVRNN(small)
     untrained.fit_normalization(list(sample_batch(feats, 512, tcfg.seq_len, torch.Generator().manual_seed(1))))
-    print(f"copy the last frame  {np.mean([metrics.e_rec(x[None, :-1], x[None, 1:]) for x in test_feats]):.4f}")
+
+
+    @torch.no_grad()
+    def one_step(pred):
+        parts = reconstruction_loss(pred, test_windows[:, 1:], reduction="mean", scale=train_scale)
+        return f"pose L1 {parts['pose']:.3f} (steps)   e_rec {metrics.e_rec(pred, test_windows[:, 1:]):.4f}"
+
+
+    print(f"{'stand still':18s}", one_step(test_windows[:, :-1]))
     for name, m in [("untrained", untrained), (f"ours, {result.step} steps", model), ("pretrained", pretrained)]:
-        print(f"{name:20s} {test_error(m):.4f}")
+        torch.manual_seed(0)  # the sampled z
+        print(f"{name:18s}", one_step(m(test_windows).pred))
     """),
     md(r"""
     Then the real use: both models continue the first frame of the walk clip for 10 seconds (seed 0). Strips show
