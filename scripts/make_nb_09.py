@@ -353,6 +353,9 @@ print("valid + excluded = all ratings:", results.n_valid + results.n_invalid == 
 a, b = results.scores[(S.GROUND_TRUTH, "all")], results.scores[("zero-velocity", "all")]
 U = sum((x > y) + 0.5 * (x == y) for x in a for y in b)
 print("U by the double sum = scipy's U:", U == S.mann_whitney(a, b).U)
+zv_means = [results.cells[("zero-velocity", p)].mean for p in S.PREFIXES]
+print("zero-velocity (a statue after the prefix) scores higher the more of the clip is real:",
+      zv_means == sorted(zv_means))
 """)
 
 md(r"""
@@ -365,6 +368,8 @@ md(r"""
   of the clip is frozen, and less from a 50 % prefix, where half the clip is real. Real people
   were kinder to near-static motion: the paper's "standing still" SO-model scored 3.3. That the
   simulated table separates the models says something about the *statistics*, not about perception.
+- A p-value above 0.05 in the tests says the ratings do not *separate* two sources, not that they
+  are equally natural: with about 18 ratings per cell only large differences show (Exercise 3).
 - What the simulated raters cannot see at all: whether the motion means anything (a dance that
   turns into a stumble), the body's balance, or the continuity at the grey-to-red switch.
 - The test clips are short (0.8-2.6 s), so a "1-frame" clip here is at most 2.5 s of generated
