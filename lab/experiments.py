@@ -21,8 +21,8 @@ The results (JSON + Markdown, with the command, seeds, versions and timings) go 
 seconds of every model's long rollout from each test clip's first frame (for notebook 07).
 
 Scale. The stored run is CPU-sized (widths in ``ExperimentConfig.full``: about 0.1-0.3 M
-parameters per model, 1200 Adam steps on batches of 16 one-second windows, one torch thread;
-about 15-25 minutes for the whole family on a shared 2-core CPU). The paper's scale (GRU width 1000, noise 32, AMASS ACCAD/CMU, many epochs) is
+parameters per model, 2400 Adam steps on batches of 16 one-second windows, one torch thread;
+about 15 minutes for the whole family on a shared 2-core CPU). The paper's scale (GRU width 1000, noise 32, AMASS ACCAD/CMU, many epochs) is
 documented in ``PAPER_SCALE`` and not run here.
 """
 
@@ -139,7 +139,7 @@ class ExperimentConfig:
 
     name: str = "full"
     models: tuple[str, ...] = tuple(MODEL_NAMES)
-    steps: int = 1200
+    steps: int = 2400
     batch_size: int = 16
     seq_len: int = 32  # ~1 s windows: with 60, 5 of the 12 training clips (< 60 frames at 30 fps) were never sampled
     lr: float = 2e-3
