@@ -1,0 +1,80 @@
+"""The shipped models: they load with weights_only, are configured as documented, and roll out.
+
+Behaviour only (no timings: ``benchmarks/perpetual_rollout.py`` prints those).
+"""
+
+import pytest
+import torch
+
+from lab.data import load_sample, load_split
+from lab.generate import rollout
+from lab.models import TwoStreamVRNN, load_pose_prior, load_pretrained
+from lab.pretrained import C_MODEL_PATH, POSE_PRIOR_PATH
+from lab.rollout_stats import pelvis_height, pose_std, reference_stats
+
+N = 300  # 10 s at 30 fps
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.set_num_threads(1)
+    return load_pretrained()
+
+
+@pytest.fixture(scope="module")
+def seed_run():
+    return load_sample("run").resample(30.0)[:1]
+
+
+@pytest.fixture(scope="module")
+def ref():
+    return reference_stats(load_split("train", fps=30.0))
+
+
+def test_files_are_plain_data_and_small():
+    for path in (C_MODEL_PATH, POSE_PRIOR_PATH):
+        ck = torch.load(path, map_location="cpu", weights_only=True)  # raises on pickled objects
+        assert isinstance(ck, dict)
+    assert C_MODEL_PATH.stat().st_size <= 10e6
+    ck = torch.load(C_MODEL_PATH, weights_only=True)
+    assert ck["model_class"] == "TwoStreamVRNN" and len(ck["data_stats"]["feat_std"]) == 135
+    assert (C_MODEL_PATH.parent / "README.md").read_text().count("python -m lab.pretrained.train_shipped") >= 1
+
+
+def test_config_as_documented(model):
+    assert isinstance(model, TwoStreamVRNN) and not model.training
+    c = model.config
+    assert c.rnn == "gru" and c.alpha == 0.9
+    tc = model.checkpoint_info["train_config"]
+    assert tc["fps"] == 30.0 and tc["lambda_kl"] == 1.0 and tc["kl_mode"] == "charbonnier_sequence"
+    assert tc["mirror"] and tc["seed"] == 0
+    prior = load_pose_prior()
+    assert prior.config.latent == 32 and prior.encoder_net[2].in_features == 63  # 21 joints x 3
+
+
+def _in_range(m, ref) -> float:
+    h = pelvis_height(m)
+    return float(((h >= ref.height_min - 0.2) & (h <= ref.height_max + 0.2)).mean())
+
+
+def test_short_rollout_finite_seeded_moving(model, seed_run, ref):
+    a = rollout(model, seed_run, N, n_samples=2, seed=11)
+    b = rollout(model, seed_run, N, n_samples=2, seed=11)
+    c = rollout(model, seed_run, N, n_samples=2, seed=12)
+    for x, y in zip(a, b):
+        assert torch.equal(x.trans, y.trans) and torch.equal(x.rot, y.rot)
+    assert (a[0].rot - c[0].rot).abs().max() > 1e-2  # another seed, another motion
+    assert (a[0].rot - a[1].rot).abs().max() > 1e-2  # two samples of one batch differ
+    for m in a + c:
+        assert len(m) == N + 1
+        assert torch.isfinite(m.trans).all() and torch.isfinite(m.rot).all()
+        assert pose_std(m[-150:]) > 0.25 * ref.pose_std  # still moving in the last 5 s
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation of the shipped model: its pelvis height is not tied to "
+                   "the pose (from run's first frame every sample rises to ~1.6 m within ~1.2 s; over 10 "
+                   "minutes ~10% of frames are above the data's range + 0.2 m); benchmarks/perpetual_rollout.py")
+def test_ten_seconds_stay_in_height_range(model, ref):
+    for seed in ("run", "dance_b", "spinkick"):
+        m = rollout(model, load_sample(seed).resample(30.0)[:1], N, n_samples=4, seed=11)
+        assert min(_in_range(x, ref) for x in m) >= 0.99, seed
