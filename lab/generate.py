@@ -20,6 +20,12 @@ __all__ = ["rollout", "rollout_features"]
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 
 
+def _train_setting(model, name: str, default):
+    """A TrainConfig field recorded in the model's checkpoint (``default`` if absent)."""
+    info = getattr(model, "checkpoint_info", None) or {}
+    return (info.get("train_config") or {}).get(name, default)
+
+
 def _model_fps(model, default: float) -> float:
     info = getattr(model, "checkpoint_info", None) or {}
     tc = info.get("train_config") or {}
@@ -83,13 +89,18 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
     if seed_m.fps != fps:
         seed_m = seed_m.resample(fps)
     canon, frame = canonicalize(seed_m)
-    prefix = canon.to_features().to(device=device, dtype=p.dtype)[None].expand(n_samples, -1, -1).contiguous()
+    feats0 = canon.to_features()
+    # a model trained with TrainConfig.floor_height sees the pelvis height above the floor
+    lift = float(frame.origin[2]) if _train_setting(model, "floor_height", False) else 0.0
+    feats0[:, 2] += lift
+    prefix = feats0.to(device=device, dtype=p.dtype)[None].expand(n_samples, -1, -1).contiguous()
     g = torch.Generator(device=device)
     g.manual_seed(int(seed) if seed is not None else int(torch.randint(0, 2**62, ()).item()))
     gen = rollout_features(model, prefix, n_frames, g, progress=progress).float().cpu()
     out = []
     for k in range(n_samples):
         feats = torch.cat([prefix[k].float().cpu(), gen[k]], 0)
+        feats[:, 2] -= lift
         m = Motion.from_features(feats, fps, seed_m.skeleton, name=f"{seed_motion.name} sample {k}".strip())
         m = frame.invert(m)
         # keep the given seed frames bit-exact (canonicalise/invert round-trips to ~1e-7)

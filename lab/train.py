@@ -58,6 +58,14 @@ class TrainConfig:
     mirror: bool = True
     rotate_z: bool = True
     fps: float = 30.0
+    # Keep the pelvis height above the floor (world z = 0) in the features instead of the height
+    # relative to the clip's first-frame pelvis (the paper's canonical origin). Why: in the
+    # samples, crawl/getup clips start lying (pelvis 0.1-0.2 m) and roll starts standing, so with
+    # the canonical origin z = 0 means "standing" in some clips and "lying" in others and the
+    # model cannot tie the pelvis height to the pose; its long rollouts then float or sink.
+    # Off by default (the paper's frame); the shipped model turns it on. ``rollout`` reads it
+    # from the checkpoint's train_config.
+    floor_height: bool = False
     # loss (see lab.losses.LossConfig)
     lambda_ts: float = 5.0
     lambda_kl: float = 1.0
@@ -88,11 +96,14 @@ class TrainResult:
 
 
 # ----------------------------------------------------------------------------------- data
-def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True) -> list[Tensor]:
+def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True,
+                  floor_height: bool = False) -> list[Tensor]:
     """Motions (any world frame) -> list of (T, 135) float32 canonical feature tensors.
 
     Each clip is resampled to ``fps``, canonicalised at its first frame, and (if ``mirror``)
-    its left/right mirror image, canonicalised the same way, is appended.
+    its left/right mirror image, canonicalised the same way, is appended. With ``floor_height``
+    the pelvis z feature is the height above the world floor (z = 0) rather than relative to the
+    first-frame pelvis (see ``TrainConfig.floor_height``).
     """
     from .canonical import canonicalize
 
@@ -105,8 +116,11 @@ def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True)
             m = m.resample(fps)
         variants = [m, m.mirror()] if mirror else [m]
         for v in variants:
-            c, _ = canonicalize(v)
-            out.append(c.to_features().float())
+            c, frame = canonicalize(v)
+            f = c.to_features().float()
+            if floor_height:
+                f[:, 2] += float(frame.origin[2])
+            out.append(f)
     return out
 
 
@@ -166,7 +180,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     cfg = config or TrainConfig()
     device = torch.device(cfg.device)
     if clips and isinstance(clips[0], Motion):
-        clips = prepare_clips(clips, cfg.fps, cfg.mirror)
+        clips = prepare_clips(clips, cfg.fps, cfg.mirror, cfg.floor_height)
     clips = [c.float() for c in clips]
     if not clips:
         raise ValueError("train: no clips")

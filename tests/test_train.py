@@ -124,3 +124,17 @@ def test_resume_continues_identically(clips, tmp_path):
     assert resumed.history["loss"] == full.history["loss"]
     for k, v in full.model.state_dict().items():
         assert torch.allclose(v, resumed.model.state_dict()[k], atol=1e-6), k
+
+
+def test_prepare_clips_floor_height_keeps_the_pelvis_height_above_the_floor():
+    walk, crawl = load_split("train", fps=30.0)[0], [m for m in load_split("train", fps=30.0) if m.name == "crawl"][0]
+    for m in (walk, crawl):
+        rel = prepare_clips([m], mirror=False)[0]
+        abs_ = prepare_clips([m], mirror=False, floor_height=True)[0]
+        h = m.trans[:, 2].float()
+        assert torch.allclose(abs_[:, 2], h, atol=1e-4)  # world floor is z = 0
+        assert torch.allclose(rel[:, 2], h - h[0], atol=1e-4)  # the paper's frame: relative to frame 0
+        assert torch.equal(abs_[:, 3:], rel[:, 3:]) and torch.equal(abs_[:, :2], rel[:, :2])
+    # the point of it: a lying crawl and a standing walk no longer share z = 0
+    assert prepare_clips([crawl], mirror=False, floor_height=True)[0][0, 2] < 0.3
+    assert prepare_clips([walk], mirror=False, floor_height=True)[0][0, 2] > 0.8
