@@ -385,7 +385,33 @@ NB07 = [
 
 # The discussion of the verdicts, written after reading the stored results/experiments.md.
 CLAIMS_DISCUSSION = r"""
-*(Discussion written after the stored run.)*
+How to read these verdicts (numbers from the stored run above; one training seed, three test clips
+of 0.8–2.6 s, models of ~0.2 M parameters — a sanity check of the paper's *orderings*, not a
+replication):
+
+* **α-residual lowers $e_{rec}$ — reproduces**, in both families (C-LSTM 0.151 → C-αRes-LSTM
+  0.039; VQ 0.144 → VQ-αRes 0.036). But every α-residual model lands at 0.036–0.042, between the
+  copy-the-last-frame (0.049) and constant-velocity (0.022) yardsticks of Sec. 1: the residual
+  pulls each prediction towards the real input frame, which lowers teacher-forced $e_{rec}$
+  whatever the network learns (the paper's own explanation). No model here beats constant
+  velocity on $e_{rec}$.
+* **C-models have PSER nearer 0 than VQ and S — partly.** All PSER are negative (too little
+  high-frequency motion), as in the paper, and the C-models beat VQ-αRes; but S is nearer 0 than
+  both C-models here (|PSER| 0.23 vs 0.31). This verdict is fragile: the same run with
+  `--steps 1200` (not stored) had S at 0.39, behind both C-models.
+* **C-models are more diverse than VQ and S — reproduces**, by a wide margin (std 0.007–0.012 vs
+  VQ-αRes 0.0003 and S 0.002) — partly for a reason the paper does not report: VQ-αRes's posterior
+  collapsed (2 of 32 active units), so its three samples are nearly identical. All our diversities
+  are ~10× below the paper's (0.1), with 15 clips of data.
+* **Charbonnier KL avoids posterior collapse — does not reproduce**: neither model collapsed at
+  λ_KL = 1 (19/24 active units with Ψ(KL), 22/24 with the standard KL), so there is no collapse
+  for Ψ to avoid. With λ_KL = 100 both collapse in notebook 08's small runs. Per sequence, the KL
+  is hundreds of nats (≈ 0.4 nats per element × 24 × 31 steps), where $\Psi(s) \approx s - 1$ and
+  $\Psi'(s) \approx 1$: the two terms push almost equally hard.
+* **Beyond the paper**, the failures of Sec. 5 show up: VQ-αRes freezes (freeze score 1.00) and
+  C-αRes-GRU freezes in 65 % of its 1-s windows; C-αRes-LSTM and S keep moving but fall into
+  3–5 s cycles (loop score 0.63 and 0.50); most models' feet slide faster than the real clips'
+  (0.53 m/s), up to 2.4 m/s for C-LSTM.
 """
 
 # ====================================================================== 08_ablations
