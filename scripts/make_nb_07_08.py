@@ -5,7 +5,7 @@ The notebooks are written here as lists of cells, so their text can be reviewed 
 ``python -m lab experiments``) and retrains nothing; 08 trains one small model per configuration
 (``lab.ablation``). Build, then execute in place (outputs are committed):
 
-    .venv/bin/python scripts/make_nb_07_08.py
+    .venv/bin/python scripts/make_nb_07_08.py [07] [08]     # default: both
     .venv/bin/python -m lab.notebooks 07_evaluation.ipynb 08_ablations.ipynb
 """
 
@@ -299,6 +299,11 @@ NB07 = [
     plt.show()
     """),
     md(r"""
+    Read the spectra against the PSER column: the generated dances put more of their power at
+    $f = 0$ and less at 1–4 Hz (the dance's beat) than the real one — too little motion, hence
+    PSER < 0 — while carrying a faint high-frequency floor (frame-to-frame jitter) that the real
+    clip does not have. One number per clip hides both.
+
     ### Table 4: diversity, and the samples behind it
 
     Three continuations of the same first frame; the plot shows one feature (the pelvis height)
@@ -568,9 +573,12 @@ NB08 = [
 
 
 def main(argv=None) -> int:
-    cells = [md(CLAIMS_DISCUSSION) if c.source == "{CLAIMS_DISCUSSION}" else c for c in NB07]
-    write(cells, "07_evaluation.ipynb")
-    write(NB08, "08_ablations.ipynb")
+    """Write both notebooks, or only those named (``07`` / ``08``) on the command line."""
+    which = set(sys.argv[1:] if argv is None else argv) or {"07", "08"}
+    if "07" in which:
+        write([md(CLAIMS_DISCUSSION) if c.source == "{CLAIMS_DISCUSSION}" else c for c in NB07], "07_evaluation.ipynb")
+    if "08" in which:
+        write(NB08, "08_ablations.ipynb")
     return 0
 
 
