@@ -354,12 +354,13 @@ NB05 = [
     print("fixed-batch reconstruction decreased:", last["rec"] < first["rec"])
     """),
     md(r"""
-    Read the curves with care. The α-residual start is already a fair predictor (section 2), so
-    $\mathcal{L}_{rec}$ moves only a little in 400 steps. The KL falls fast: an untrained encoder
-    sends an arbitrary posterior, and the cheapest first move is to bring it towards
-    $\mathcal{N}(0, I)$. Whether the latent is then *used* again (the KL rising to the level where
-    it buys a better reconstruction) takes many more steps: that is what the pretrained model
-    had. Next, what a minute of training buys in a rollout.
+    Read the curves with care. The training-batch loss jumps with the windows drawn; the fixed
+    batch shows the trend. The raw KL per stream shows what the latent does: the untrained
+    encoder starts with an arbitrary posterior, the KL first drops towards $\mathcal{N}(0, I)$,
+    and then rises again where the posterior starts to carry information that the decoder
+    uses (with the L1 in step units this is worth its nats; with raw units it would not be,
+    see above). 400 steps are only a start; the pretrained model had many more. Next, what
+    they buy in a rollout.
     """),
     md(r"""
     ## 5 · First rollouts, next to the pretrained model
@@ -402,6 +403,11 @@ NB05 = [
         print(f"{name:18s}", one_step(m(test_windows).pred))
     """),
     md(r"""
+    What this does and does not show: a stochastic model pays for its sampled $z$ in one-step
+    error, and the lab's models learn from one minute of mocap, so a one-step score on clips
+    they have never seen says little about the motion they generate. (The paper's Table 2
+    compares such scores *between* models trained on the same data.)
+
     Then the real use: both models continue the first frame of the walk clip for 10 seconds (seed 0). Strips show
     every second; the given frame is grey, generated ones red.
     """),
@@ -438,6 +444,12 @@ NB05 = [
     for name, m in [("ours", ours), ("pretrained", theirs)]:
         print(f"{name:11s} last-5-s pose std = {pose_std(m[-150:]) / ref.pose_std:.2f} x the data's; "
               f"pelvis height {float(m.trans[:, 2].min()):.2f}..{float(m.trans[:, 2].max()):.2f} m")
+    """),
+    md(r"""
+    Things to look for, in the strips and the player: does each model keep moving or settle into
+    a still pose; do the feet stay on the ground (the model has no contact term, and nothing
+    but the data holds the pelvis at a plausible height); does the pose stay human? Notebook 06
+    asks the same over ten minutes, with numbers.
     """),
     code(r"""
     print("both rollouts finite:", all(bool(torch.isfinite(m.rot).all() and torch.isfinite(m.trans).all())
@@ -625,6 +637,12 @@ NB06 = [
     print("per-minute mean speed (m/s):", np.round(per_min["speed_mean"], 2).tolist())
     """),
     md(r"""
+    The verdict is a report card, not a goal the notebook was tuned to pass: the shipped model
+    is small and learned from one minute of motion on a CPU. Where a check fails, the plots
+    above show how: a pelvis height outside the band means floating or sinking (the model has
+    no ground-contact term; the paper's Sec. 5 names foot skating as a limitation), a pose
+    spread that shrinks minute by minute means the motion is dying out.
+
     Snapshots, one per minute: the body after 1, 2, ... 10 minutes of its own output.
     """),
     code(r"""
