@@ -71,9 +71,6 @@ def test_short_rollout_finite_seeded_moving(model, seed_run, ref):
         assert pose_std(m[-150:]) > 0.25 * ref.pose_std  # still moving in the last 5 s
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation of the shipped model: its pelvis height is not tied to "
-                   "the pose (from run's first frame every sample rises to ~1.6 m within ~1.2 s; over 10 "
-                   "minutes ~10% of frames are above the data's range + 0.2 m); benchmarks/perpetual_rollout.py")
 def test_ten_seconds_stay_in_height_range(model, ref):
     for seed in ("run", "dance_b", "spinkick"):
         m = rollout(model, load_sample(seed).resample(30.0)[:1], N, n_samples=4, seed=11)

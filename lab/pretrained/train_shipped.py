@@ -48,7 +48,8 @@ MODEL_CONFIG = VRNNConfig(rnn="gru", alpha=0.9, trans_input="velocity", trans_em
                           trans_hidden=32, pose_hidden=128, trans_latent=8, pose_latent=32)
 TRAIN_CONFIG = TrainConfig(steps=6000, batch_size=32, seq_len=32, lr=3e-3, lr_final=1e-4, grad_clip=10.0, seed=SEED,
                            mirror=True, rotate_z=True, fps=FPS, lambda_ts=5.0, lambda_kl=1.0, lambda_vp=1e-4,
-                           kl_mode="charbonnier_sequence", reduction="sum", rec_units="step")
+                           kl_mode="charbonnier_sequence", reduction="sum", rec_units="step",
+                           floor_height=True)
 
 
 def training_poses(clips) -> torch.Tensor:
