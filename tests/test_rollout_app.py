@@ -72,3 +72,19 @@ def test_rollout_each_matches_rollout_and_keeps_each_world_frame(model):
         assert (m.trans[1] - s.trans[0]).norm() < 0.2  # the first step starts from its own seed's position
     with pytest.raises(ValueError, match="common length"):
         rollout_each(model, [seeds[0], load_sample("walk")[:2]], 5)
+
+
+def test_rollout_each_follows_a_floor_height_model(model):
+    from lab.generate import rollout
+    from lab.rollout_app import rollout_each
+
+    seed = load_sample("walk").resample(30.0)[:1]
+    model.checkpoint_info = {"train_config": {"fps": 30.0, "floor_height": True}}
+    try:
+        a = rollout_each(model, [seed], 15, seed=2)[0]
+        b = rollout(model, seed, 15, seed=2)[0]
+    finally:
+        del model.checkpoint_info
+    c = rollout_each(model, [seed], 15, seed=2)[0]  # without: the height is fed relative to the seed
+    assert torch.allclose(a.trans, b.trans, atol=1e-5) and torch.allclose(a.rot, b.rot, atol=1e-5)
+    assert not torch.allclose(a.trans, c.trans, atol=1e-4)
