@@ -292,6 +292,7 @@ NB05 = [
     """),
     code(r"""
     pretrained = load_pretrained()
+    info = pretrained.checkpoint_info
     small = pretrained.config
     print(small)
     tcfg = TrainConfig(steps=400, batch_size=16, seq_len=32, lr=3e-3, lambda_vp=0.0, seed=0)
@@ -369,7 +370,6 @@ NB05 = [
     training settings travel with the checkpoint.
     """),
     code(r"""
-    info = pretrained.checkpoint_info
     tc = info["train_config"]
     print(f"pretrained: {type(pretrained).__name__}, {pretrained.config.rnn}, alpha {pretrained.config.alpha}, "
           f"hidden {pretrained.config.trans_hidden}/{pretrained.config.pose_hidden}; trained {info['step']} steps of "
@@ -385,22 +385,27 @@ NB05 = [
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    test_windows = sample_batch(prepare_clips(load_split("test", fps=30.0)), 128, 32, torch.Generator().manual_seed(0))
+    test_clips = load_split("test", fps=30.0)
+    test_windows = sample_batch(prepare_clips(test_clips), 128, 32, torch.Generator().manual_seed(0))
+    # the same windows as the pretrained model was trained to see them (pelvis z above the floor)
+    floor = bool(info["train_config"].get("floor_height", False))
+    test_windows_p = sample_batch(prepare_clips(test_clips, floor_height=floor), 128, 32, torch.Generator().manual_seed(0))
     torch.manual_seed(0)
     untrained = TwoStreamVRNN(small)
     untrained.fit_normalization(list(sample_batch(feats, 512, tcfg.seq_len, torch.Generator().manual_seed(1))))
 
 
     @torch.no_grad()
-    def one_step(pred):
-        parts = reconstruction_loss(pred, test_windows[:, 1:], reduction="mean", scale=train_scale)
-        return f"pose L1 {parts['pose']:.3f} (steps)   e_rec {metrics.e_rec(pred, test_windows[:, 1:]):.4f}"
+    def one_step(pred, w):
+        parts = reconstruction_loss(pred, w[:, 1:], reduction="mean", scale=train_scale)
+        return f"pose L1 {parts['pose']:.3f} (steps)   e_rec {metrics.e_rec(pred, w[:, 1:]):.4f}"
 
 
-    print(f"{'stand still':18s}", one_step(test_windows[:, :-1]))
-    for name, m in [("untrained", untrained), (f"ours, {result.step} steps", model), ("pretrained", pretrained)]:
+    print(f"{'stand still':18s}", one_step(test_windows[:, :-1], test_windows))
+    for name, m, w in [("untrained", untrained, test_windows), (f"ours, {result.step} steps", model, test_windows),
+                       ("pretrained", pretrained, test_windows_p)]:
         torch.manual_seed(0)  # the sampled z
-        print(f"{name:18s}", one_step(m(test_windows).pred))
+        print(f"{name:18s}", one_step(m(w).pred, w))
     """),
     md(r"""
     What this does and does not show: a stochastic model pays for its sampled $z$ in one-step
