@@ -112,6 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
         tr.add_argument("--rec-units", choices=("step", "raw"), default=None,
                         help=f"units of the L1 of Eq. 3: step (each feature's mean one-step change; see lab.losses) "
                              f"or raw (metres, 6D) (default {d.rec_units})")
+    if hasattr(d, "floor_height"):
+        tr.add_argument("--floor-height", action=argparse.BooleanOptionalAction, default=None,
+                        help=f"feed the pelvis height above the floor instead of relative to the first frame "
+                             f"(default {'on' if d.floor_height else 'off'}; the shipped recipe: on)")
     tr.add_argument("--steps", type=int, default=None, metavar="N", help=f"optimisation steps in total (default {d.steps})")
     tr.add_argument("--batch-size", type=int, default=None, metavar="N", help=f"sub-sequences per step (default {d.batch_size})")
     tr.add_argument("--seq-len", type=int, default=None, metavar="N", help=f"frames per sub-sequence (default {d.seq_len})")
@@ -184,7 +188,8 @@ def _model_and_train_configs(args):
             model_kw[name] = getattr(args, name)
     overrides = {"kl_mode": args.kl, "lambda_kl": args.lambda_kl, "lambda_vp": args.lambda_vp, "steps": args.steps,
                  "batch_size": args.batch_size, "seq_len": args.seq_len, "lr": args.lr, "seed": args.seed,
-                 "fps": args.fps, "device": args.device, "rec_units": getattr(args, "rec_units", None)}
+                 "fps": args.fps, "device": args.device, "rec_units": getattr(args, "rec_units", None),
+                 "floor_height": getattr(args, "floor_height", None)}
     tcfg = dataclasses.replace(tcfg, **{k: v for k, v in overrides.items() if v is not None})
     try:
         mcfg = VRNNConfig(**model_kw)
