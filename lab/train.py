@@ -255,6 +255,9 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         if callback is not None:
             callback(step, rec)
     model.eval()
+    # what load_checkpoint would attach, so rollout() of the in-memory model reads the same
+    # settings (fps, floor_height) as rollout() of its saved checkpoint
+    model.checkpoint_info = {"train_config": dataclasses.asdict(cfg), "step": end, "history": history}
     return TrainResult(model, cfg, history, opt, g, end)
 
 

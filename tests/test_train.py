@@ -138,3 +138,13 @@ def test_prepare_clips_floor_height_keeps_the_pelvis_height_above_the_floor():
     # the point of it: a lying crawl and a standing walk no longer share z = 0
     assert prepare_clips([crawl], mirror=False, floor_height=True)[0][0, 2] < 0.3
     assert prepare_clips([walk], mirror=False, floor_height=True)[0][0, 2] > 0.8
+
+
+def test_trained_model_carries_its_train_config_for_rollout(clips, tmp_path):
+    """rollout() reads fps and floor_height from model.checkpoint_info: a freshly trained model
+    must carry the same as its saved and reloaded checkpoint."""
+    motions = load_split("train", fps=30.0)[:3]
+    r = train(_model(), motions, _cfg(steps=2, floor_height=True), progress=False)
+    assert r.model.checkpoint_info["train_config"]["floor_height"] is True
+    r.save(tmp_path / "m.pt")
+    assert load_checkpoint(tmp_path / "m.pt").checkpoint_info["train_config"] == r.model.checkpoint_info["train_config"]
