@@ -233,7 +233,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         parts = total_loss(out, x[:, 1:], loss_cfg, pose_prior, scale=rec_scale)
         loss = parts["loss"]
         if not torch.isfinite(loss):
-            bad = {k: float(v) for k, v in parts.items()}
+            bad = {k: float(v.detach()) for k, v in parts.items()}
             raise TrainingDiverged(
                 f"non-finite loss at step {step}: {bad}. Lower TrainConfig.lr (now {cfg.lr}) or "
                 f"grad_clip, or check the data for NaN (any non-finite input: {not torch.isfinite(x).all().item()})."
