@@ -10,32 +10,7 @@ Run, then execute them in place (outputs are committed):
 
 from __future__ import annotations
 
-import pathlib
-import textwrap
-
-import nbformat
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def md(text: str):
-    return nbformat.v4.new_markdown_cell(textwrap.dedent(text).strip("\n"))
-
-
-def code(text: str):
-    return nbformat.v4.new_code_cell(textwrap.dedent(text).strip("\n"))
-
-
-def write(cells, name: str) -> None:
-    nb = nbformat.v4.new_notebook()
-    nb.cells = cells
-    nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
-    nb.metadata["language_info"] = {"name": "python"}
-    path = ROOT / "notebooks" / name
-    path.parent.mkdir(exist_ok=True)
-    nbformat.write(nb, path)
-    print("wrote", path.relative_to(ROOT))
-
+from nbgen import code, md, write  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
 # ======================================================================== 01_rotations
 NB01 = [

@@ -14,30 +14,11 @@ from __future__ import annotations
 
 import argparse
 import pathlib
-import textwrap
 
 import nbformat
+from nbgen import ROOT, code, md, write  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 PRETRAINED_LOAD = "load_pretrained()"
-
-
-def md(text: str):
-    return nbformat.v4.new_markdown_cell(textwrap.dedent(text).strip("\n"))
-
-
-def code(text: str):
-    return nbformat.v4.new_code_cell(textwrap.dedent(text).strip("\n"))
-
-
-def write(cells, path: pathlib.Path) -> None:
-    nb = nbformat.v4.new_notebook()
-    nb.cells = cells
-    nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
-    nb.metadata["language_info"] = {"name": "python"}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    nbformat.write(nb, path)
-    print("wrote", path)
 
 
 # ====================================================================== 05_train_vrnn
