@@ -15,7 +15,7 @@ from tqdm.auto import tqdm
 from .canonical import canonicalize
 from .motion import Motion
 
-__all__ = ["rollout", "rollout_features"]
+__all__ = ["rollout", "rollout_features", "seed_features", "to_world"]
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 
@@ -88,23 +88,37 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
     seed_m = seed_motion.to(torch.float32)
     if seed_m.fps != fps:
         seed_m = seed_m.resample(fps)
-    canon, frame = canonicalize(seed_m)
-    feats0 = canon.to_features()
-    # a model trained with TrainConfig.floor_height sees the pelvis height above the floor
-    lift = float(frame.origin[2]) if _train_setting(model, "floor_height", False) else 0.0
-    feats0[:, 2] += lift
+    feats0, frame, lift = seed_features(model, seed_m)
     prefix = feats0.to(device=device, dtype=p.dtype)[None].expand(n_samples, -1, -1).contiguous()
     g = torch.Generator(device=device)
     g.manual_seed(int(seed) if seed is not None else int(torch.randint(0, 2**62, ()).item()))
     gen = rollout_features(model, prefix, n_frames, g, progress=progress).float().cpu()
-    out = []
-    for k in range(n_samples):
-        feats = torch.cat([prefix[k].float().cpu(), gen[k]], 0)
-        feats[:, 2] -= lift
-        m = Motion.from_features(feats, fps, seed_m.skeleton, name=f"{seed_motion.name} sample {k}".strip())
-        m = frame.invert(m)
-        # keep the given seed frames bit-exact (canonicalise/invert round-trips to ~1e-7)
-        m.trans[: len(seed_m)] = seed_m.trans
-        m.rot[: len(seed_m)] = seed_m.rot
-        out.append(m)
-    return out
+    return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), seed_m, frame, lift,
+                     name=f"{seed_motion.name} sample {k}".strip())
+            for k in range(n_samples)]
+
+
+def seed_features(model, seed_m: Motion):
+    """A seed motion (at the model's fps) -> (its (P, 135) model-space features, the
+    CanonicalFrame of its first frame, the height ``lift`` added to the pelvis z).
+
+    Model space is the canonical frame, except that a model trained with
+    ``TrainConfig.floor_height`` sees the pelvis height above the floor (lift = the first
+    frame's pelvis height; 0 otherwise). ``to_world`` undoes it.
+    """
+    canon, frame = canonicalize(seed_m)
+    feats = canon.to_features()
+    lift = float(frame.origin[2]) if _train_setting(model, "floor_height", False) else 0.0
+    feats[:, 2] += lift
+    return feats, frame, lift
+
+
+def to_world(feats: torch.Tensor, seed_m: Motion, frame, lift: float, name: str) -> Motion:
+    """(P + N, 135) model-space features (seed frames first) -> a Motion in the seed's world
+    frame, with the seed frames copied bit-exact (canonicalise/invert round-trips to ~1e-7)."""
+    feats = feats.clone()
+    feats[:, 2] -= lift
+    m = frame.invert(Motion.from_features(feats, seed_m.fps, seed_m.skeleton, name=name))
+    m.trans[: len(seed_m)] = seed_m.trans
+    m.rot[: len(seed_m)] = seed_m.rot
+    return m

@@ -66,8 +66,7 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     """
     import torch
 
-    from .canonical import canonicalize
-    from .generate import _model_fps, _train_setting, rollout_features
+    from .generate import _model_fps, rollout_features, seed_features, to_world
 
     fps = _model_fps(model, 30.0)
     seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
@@ -75,24 +74,12 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
         raise ValueError(f"rollout_each needs seed motions of one common length >= 1, got {[len(m) for m in seeds]}")
     model.eval()
     p = next(model.parameters())
-    canon = [canonicalize(m) for m in seeds]
-    # as in lab.generate.rollout: a model trained with floor_height sees the height above the floor
-    floor = bool(_train_setting(model, "floor_height", False))
-    lift = [float(frame.origin[2]) if floor else 0.0 for _, frame in canon]
-    prefix = torch.stack([c.to_features() for c, _ in canon])
-    prefix[..., 2] += torch.tensor(lift)[:, None]
-    prefix = prefix.to(device=p.device, dtype=p.dtype)
+    prepared = [seed_features(model, m) for m in seeds]  # (features, frame, lift) per seed
+    prefix = torch.stack([f for f, _, _ in prepared]).to(device=p.device, dtype=p.dtype)
     g = torch.Generator(device=p.device).manual_seed(int(seed))
     gen = rollout_features(model, prefix, n_frames, g, progress=progress).float().cpu()
-    out = []
-    for k, (m, (_, frame)) in enumerate(zip(seeds, canon)):
-        feats = torch.cat([prefix[k].float().cpu(), gen[k]], 0)
-        feats[:, 2] -= lift[k]
-        full = Motion.from_features(feats, fps, m.skeleton, name=m.name)
-        full = frame.invert(full)
-        full.trans[: len(m)], full.rot[: len(m)] = m.trans, m.rot
-        out.append(full)
-    return out
+    return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), m, frame, lift, name=m.name)
+            for k, (m, (_, frame, lift)) in enumerate(zip(seeds, prepared))]
 
 
 class RolloutApp:
