@@ -163,7 +163,7 @@ def test_bvhio_agrees_with_our_parser_and_fk_on_cmu_fixture():
 
 
 def test_cmu_fixture_retargets_to_known_bone_directions():
-    m = load_bvh(CMU)  # detects CMU units, drops the T-pose frame 0
+    m = load_bvh(CMU, scale_root=False, floor=None)  # CMU units detected, T-pose frame 0 dropped, raw root
     assert len(m) == 3 and m.fps == 120.0 and m.skeleton is SMPL22
     world = lambda R, offset: A @ R @ unit(offset)  # a source bone in the lab world
 
@@ -221,7 +221,7 @@ def test_real_clip_under_mixamo_names_retargets_back_to_itself(tmp_path, clip):
         text = re.sub(rf"(ROOT|JOINT) {smpl}\n", rf"\1 mixamorig:{src}\n", text)
     assert "LeftUpLeg" in text and "left_" not in text and "spine" not in text
     (tmp_path / "mixamo.bvh").write_text(text)
-    back = load_bvh(tmp_path / "mixamo.bvh")
+    back = load_bvh(tmp_path / "mixamo.bvh", floor=None)  # same legs: scale_root is the identity
     assert len(back) == len(m)
     assert 1000 * (back.joint_positions() - m.joint_positions()).norm(dim=-1).max() < 1.0
     assert geodesic_angle(back.rot.double(), m.rot.double()).max() < 1e-4
@@ -275,10 +275,11 @@ def test_unit_detection_gives_the_same_body(tmp_path, unit, metres):
     path.write_text(_rescale(CMU.read_text(), CMU_UNIT / metres))
     assert detect_scale(read_bvh(path)) == (pytest.approx(metres), unit)
     ref, m = load_bvh(CMU), load_bvh(path)
-    assert float(m.trans[0, 2]) == pytest.approx(16.0 * CMU_UNIT, abs=1e-6)  # pelvis height ~0.9 m
+    raw = load_bvh(path, scale_root=False, floor=None)
+    assert float(raw.trans[0, 2]) == pytest.approx(16.0 * CMU_UNIT, abs=1e-6)  # pelvis height ~0.9 m
     np.testing.assert_allclose(m.joint_positions(), ref.joint_positions(), atol=1e-5)
     explicit = load_bvh(path, scale=metres)
-    np.testing.assert_allclose(explicit.trans, m.trans, atol=1e-7)
+    np.testing.assert_allclose(explicit.trans, m.trans, atol=1e-6)
 
 
 @pytest.mark.filterwarnings("ignore:Gimbal lock detected")

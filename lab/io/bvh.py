@@ -26,9 +26,14 @@ Conventions of ``load_bvh`` (each one an argument):
   smoothly). Files written by ``save_bvh`` are never trimmed by ``"auto"``.
 - **Retargeting** (``joint_map``). A file whose joints are exactly the SMPL22 joints (by name,
   case-insensitive, same tree) is the lab's own format: its local rotations are taken directly.
-  Any other skeleton is retargeted onto SMPL22 through a name map source -> SMPL22 joint
-  (``DEFAULT_JOINT_MAP`` covers CMU, SFU, Mixamo and LAFAN-style names; a ``namespace:`` prefix
-  such as ``mixamorig:`` is ignored), see ``retarget_to_smpl22`` for the method.
+  Any other skeleton is retargeted onto SMPL22 (``lab.io.retarget``): the naming family
+  (MotionBuilder/Mixamo/SFU/LAFAN, CMU's 3ds-Max names, DAZ, Unity- and Unreal-style game
+  rigs) is detected from the joint names, or ``joint_map`` gives source name -> SMPL22 joint.
+- **Size and floor** (``scale_root``, ``floor``). A retargeted motion's pelvis path is scaled by
+  SMPL22's leg length over the source's, and the motion is put on the floor z = 0 (the 5th
+  percentile of its lowest joint's height; ``lab.io.retarget.fit_root``). ``floor=None`` keeps
+  the file's own height, ``scale_root=False`` its own stride. The lab's own files are taken as
+  they are.
 """
 
 from __future__ import annotations
@@ -44,9 +49,10 @@ import torch
 from torch import Tensor
 
 from ..motion import Motion
-from ..rotations import axis_angle_to_matrix, euler_to_matrix, matrix_to_euler
+from ..rotations import euler_to_matrix, matrix_to_euler
 from ..skeleton import SMPL22, SMPL22_NAMES, Skeleton
 from .errors import MotionFormatError
+from .retarget import DEFAULT_JOINT_MAP, fit_root, resolve_joint_map, retarget_to_smpl22
 
 __all__ = [
     "BvhData",
@@ -57,21 +63,6 @@ __all__ = [
     "load_bvh",
     "save_bvh",
 ]
-
-# Source joint name (lower case, namespace stripped) -> SMPL22 joint. Joints not listed
-# (CMU's LHipJoint, LowerBack, Neck1, fingers, ...) are ignored; they still move their children.
-DEFAULT_JOINT_MAP: dict[str, str] = {
-    "hips": "pelvis",
-    "spine": "spine1",
-    "spine1": "spine2",
-    "spine2": "spine3",
-    "neck": "neck",
-    "head": "head",
-    **{f"{side}{src}": f"{side}_{dst}" for side in ("left", "right") for src, dst in (
-        ("upleg", "hip"), ("leg", "knee"), ("foot", "ankle"), ("toebase", "foot"), ("toe", "foot"),
-        ("shoulder", "collar"), ("arm", "shoulder"), ("forearm", "elbow"), ("hand", "wrist"),
-    )},
-}
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_BY_LOWER = {c.lower(): c for c in _CHANNELS}
@@ -419,115 +410,6 @@ def detect_scale(data: BvhData, up: str = "y") -> tuple[float, str]:
     return _UNITS[unit], unit
 
 
-# --- retargeting onto SMPL22 --------------------------------------------------------------
-
-
-def _normalize(v: Tensor) -> Tensor:
-    return v / v.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-
-
-def _swing(a: Tensor, b: Tensor) -> Tensor:
-    """Smallest rotation (..., 3, 3) taking direction a (..., 3) onto direction b (..., 3)."""
-    a, b = _normalize(a), _normalize(b)
-    axis = torch.linalg.cross(a, b, dim=-1)
-    s, c = axis.norm(dim=-1, keepdim=True), (a * b).sum(-1, keepdim=True)
-    # a ≈ -b: any axis perpendicular to a will do for the half turn
-    helper = torch.where(a[..., :1].abs() < 0.9, torch.tensor([1.0, 0, 0], dtype=a.dtype), torch.tensor([0, 1.0, 0], dtype=a.dtype))
-    axis = torch.where(s > 1e-9, axis / s.clamp_min(1e-12), _normalize(torch.linalg.cross(a, helper, dim=-1)))
-    return axis_angle_to_matrix(axis * torch.atan2(s, c))
-
-
-def _frame(left: Tensor, up: Tensor) -> Tensor:
-    """Body frame (..., 3, 3) with columns (left, up', forward) from a left and a rough up vector."""
-    x = _normalize(left)
-    z = _normalize(torch.linalg.cross(x, up, dim=-1))
-    return torch.stack([x, torch.linalg.cross(z, x, dim=-1), z], dim=-1)
-
-
-def _primary_child(j: int) -> int | None:
-    """The SMPL22 child that continues j's chain (spine3 -> neck; pelvis is handled apart)."""
-    kids = SMPL22.children(j)
-    if j == SMPL22.index("spine3"):
-        return SMPL22.index("neck")
-    return kids[0] if len(kids) == 1 else None
-
-
-def _resolve_map(data: BvhData, joint_map: dict[str, str]) -> list[int]:
-    """SMPL22 joint -> source joint index (-1 when unmapped). The first file joint of a target wins."""
-    bad = sorted(set(joint_map.values()) - set(SMPL22_NAMES))
-    if bad:
-        raise ValueError(f"joint_map targets must be SMPL22 joint names; not: {', '.join(bad)}")
-    lower = {k.split(":")[-1].lower(): v for k, v in joint_map.items()}
-    src = [-1] * SMPL22.num_joints
-    for i, name in enumerate(data.names):
-        target = lower.get(name.split(":")[-1].lower())
-        if target is not None and src[SMPL22.index(target)] < 0:
-            src[SMPL22.index(target)] = i
-    return src
-
-
-def retarget_to_smpl22(glob: Tensor, pos: Tensor, rest: Tensor, src: list[int], *,
-                       path: str | os.PathLike = "<motion>") -> tuple[Tensor, Tensor]:
-    """Retarget a source skeleton's motion onto SMPL22 by matching bone directions.
-
-    Args:
-        glob: (T, Js, 3, 3) source global joint rotations, rest frame -> lab world.
-        pos:  (T, Js, 3) source joint positions, lab world, metres.
-        rest: (Js, 3) source rest-pose joint positions in the source rest frame (any unit).
-        src:  22 source joint indices, one per SMPL22 joint, -1 where unmapped.
-
-    Returns:
-        rot (T, 22, 3, 3) SMPL22 local rotations (root global) and pelvis positions (T, 3).
-
-    Method. Root: a body frame (left = left hip − right hip, up = pelvis -> first mapped spine
-    joint) is built for the source at every frame and for the SMPL22 rest pose; the pelvis
-    rotation maps one onto the other (two directions fix all three angles). The same frame in
-    the source *rest* pose gives B, the constant rotation from SMPL's rest frame to the source's.
-    Other mapped joint j, source s, with c its next mapped joint down the chain: the constant
-    rest correction C_j = swing(B·d_smpl -> d_src_rest) · B turns SMPL's rest bone onto the
-    source's rest bone (this absorbs T-pose vs A-pose); the estimate G_s(t)·C_j keeps the source
-    joint's twist, and a final swing makes the bone point exactly along the source bone
-    p_c(t) − p_s(t). Mapped leaves (head, feet, wrists) and zero-length source bones keep
-    G_s(t)·C_parent. Unmapped joints get the identity local rotation.
-    """
-    need = [n for n in ("pelvis", "left_hip", "right_hip") if src[SMPL22.index(n)] < 0]
-    spine = [SMPL22.index(n) for n in ("spine1", "spine2", "spine3", "neck", "head")]
-    up_j = next((j for j in spine if src[j] >= 0 and (rest[src[j]] - rest[src[0]]).norm() > 1e-9), None)
-    if need or up_j is None:
-        missing = need + ([] if up_j is not None else ["a spine, neck or head joint above the hips"])
-        raise MotionFormatError(path, f"cannot retarget onto SMPL22: no source joint for {', '.join(missing)}; "
-                                      "pass joint_map= (source name -> SMPL22 name)")
-    dt = glob.dtype
-    tgt = SMPL22.rest_positions().to(dt)
-    lh, rh = SMPL22.index("left_hip"), SMPL22.index("right_hip")
-    F_t = _frame(tgt[lh] - tgt[rh], tgt[up_j] - tgt[0])
-    B = _frame(rest[src[lh]] - rest[src[rh]], rest[src[up_j]] - rest[src[0]]) @ F_t.T
-    G = [_frame(pos[:, src[lh]] - pos[:, src[rh]], pos[:, src[up_j]] - pos[:, src[0]]) @ F_t.T]
-    C = [B]
-    for j in range(1, SMPL22.num_joints):
-        p, s = SMPL22.parents[j], src[j]
-        if s < 0:
-            G.append(G[p])
-            C.append(C[p])
-            continue
-        c = _primary_child(j)
-        while c is not None and src[c] < 0:
-            c = _primary_child(c)
-        d_src = rest[src[c]] - rest[s] if c is not None else None
-        if c is None or d_src.norm() < 1e-9:
-            C.append(C[p])
-            G.append(glob[:, s] @ C[p])
-            continue
-        d_t = tgt[c] - tgt[j]  # SMPL rest chain j -> c, unmapped joints in between at identity
-        C.append(_swing(B @ d_t, d_src) @ B)
-        est = glob[:, s] @ C[j]
-        G.append(_swing(est @ d_t, pos[:, src[c]] - pos[:, s]) @ est)
-    G = torch.stack(G, 1)
-    parents = list(SMPL22.parents)
-    rot = torch.cat([G[:, :1], G[:, parents[1:]].transpose(-1, -2) @ G[:, 1:]], dim=1)
-    return rot, pos[:, src[0]]
-
-
 # --- load / save --------------------------------------------------------------------------
 
 
@@ -555,7 +437,8 @@ def _leading_rest_frame(data: BvhData) -> bool:
 
 def load_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "y",
              skip_first_frame: bool | str = "auto", joint_map: dict[str, str] | None = None,
-             retarget: bool = True, name: str | None = None) -> Motion:
+             retarget: bool = True, scale_root: bool = True, floor: str | None = "auto",
+             name: str | None = None) -> Motion:
     """Load a BVH file as a ``Motion`` (float32), by default on ``SMPL22``.
 
     Args:
@@ -564,11 +447,13 @@ def load_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "
         up:               ``"y"`` (usual BVH) or ``"z"``: the file's up axis.
         skip_first_frame: ``"auto"``, ``True`` or ``False``: drop a leading rest-pose frame
                           (see the module docstring for the ``"auto"`` test).
-        joint_map:        source joint name -> SMPL22 joint name; replaces ``DEFAULT_JOINT_MAP``
-                          (extend it with ``{**DEFAULT_JOINT_MAP, "MyHips": "pelvis"}``).
+        joint_map:        source joint name -> SMPL22 joint name; replaces the detected naming
+                          family (extend one: ``{**JOINT_MAP_FAMILIES["daz"], "MyHips": "pelvis"}``).
         retarget:         ``False`` returns the file's own skeleton instead (offsets in metres,
                           rest frame = the file's axes); non-root position channels are then
                           dropped, as ``Motion`` has no per-joint translations.
+        scale_root:       scale the pelvis path by SMPL22's leg length over the source's.
+        floor:            ``"auto"`` puts the floor at z = 0, ``None`` keeps the file's height.
         name:             ``Motion.name`` (default: the file stem).
 
     Returns:
@@ -601,10 +486,11 @@ def load_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "
         rot[:, 0] = A @ rot[:, 0]
         return Motion((trans[:, 0] @ A.T * scale).float(), rot.float(), data.fps, SMPL22, name)
 
-    src = _resolve_map(data, DEFAULT_JOINT_MAP if joint_map is None else joint_map)
+    src, _ = resolve_joint_map(data.names, joint_map)
     glob, pos = _fk(data.parents, rot, trans)
     rest, _ = _rest_positions(data)
     rot22, pelvis = retarget_to_smpl22(A @ glob, pos @ A.T * scale, rest, src, path=data.path)
+    pelvis = fit_root(rot22, pelvis, rest, src, scale, scale_root=scale_root, floor=floor)
     return Motion(pelvis.float(), rot22.float(), data.fps, SMPL22, name)
 
 
