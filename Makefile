@@ -9,7 +9,7 @@ LAB_ARGS ?=
 # Jupyter refuses to run as root without --allow-root (containers, CI)
 ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
 
-.PHONY: lab test venv notebooks samples pretrained benchmark constraints clean
+.PHONY: lab test venv notebooks samples corpus pretrained benchmark constraints clean
 
 venv: $(VENV)/.installed
 
@@ -32,6 +32,10 @@ notebooks: venv
 # Rebuild data_samples/ from the raw DeepMimic clips committed in data_samples/raw/.
 samples: venv
 	$(PY) -m lab.data.build_samples
+
+# Rebuild data_corpus/cmu/ from the CMU FBX archives in ../shared/mocap/cmu_fbx/ (about 4 min on 2 cores).
+corpus: venv
+	$(PY) -m lab.data.corpus
 
 # Retrain the shipped pretrained model (the exact command is in lab/pretrained/README.md).
 pretrained: venv

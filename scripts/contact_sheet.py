@@ -1,6 +1,7 @@
 """Contact sheet of the shipped samples: stick figures, a few frames per clip, Z up.
 
     python scripts/contact_sheet.py --out artifacts/contact_sheet.png [--frames 6] [--source] [--clips walk,run]
+    python scripts/contact_sheet.py --corpus 2 --out data_corpus/contact_sheet.png   # CMU corpus, 2 clips per category
 
 One row per clip (train clips first, then the held-out test clips), ``--frames`` evenly spaced
 frames as side views (world x horizontal, z up, seen from -y, so a body facing +x shows its
@@ -53,15 +54,29 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=6)
     ap.add_argument("--source", action="store_true", help="overlay the DeepMimic skeleton in grey")
     ap.add_argument("--clips", default=None, help="comma-separated subset (default: all, train then test)")
+    ap.add_argument("--corpus", type=int, default=0, metavar="N",
+                    help="draw the CMU corpus instead: the N longest clips of each category")
     args = ap.parse_args(argv)
 
     names = list(lab.data.TRAIN) + list(lab.data.TEST)
+    labels = {n: f"{n}\n({'test' if n in lab.data.TEST else 'train'})" for n in names}
     if args.clips:
         names = args.clips.split(",")
+    corpus = {}
+    if args.corpus:
+        man = lab.data.corpus_manifest()
+        motions = {m.name: m for m in lab.data.load_corpus(None)}
+        names = []
+        for cat in sorted({c["category"] for c in man["clips"]}):
+            clips = sorted((c for c in man["clips"] if c["category"] == cat), key=lambda c: -c["frames"])
+            for c in clips[:args.corpus]:
+                names.append(c["clip"])
+                corpus[c["clip"]] = motions[c["clip"]]
+                labels[c["clip"]] = f"{c['clip']} {cat}\n{c['description'][:22]}\n({c['split']})"
     K = args.frames
     fig, axes = plt.subplots(len(names), K + 1, figsize=(1.45 * (K + 1), 1.6 * len(names)), squeeze=False)
     for r, name in enumerate(names):
-        m = lab.data.load_sample(name)
+        m = corpus[name] if corpus else lab.data.load_sample(name)
         pos = m.joint_positions()
         src = None
         if args.source:
@@ -94,9 +109,9 @@ def main(argv=None):
             ax.tick_params(labelsize=6)
             ax.set_title(title, fontsize=7, pad=2)
             if k == 0:
-                split = "test" if name in lab.data.TEST else "train"
-                ax.set_ylabel(f"{name}\n({split}, {m.fps:g} fps)", fontsize=8)
-    fig.suptitle("data_samples on SMPL22 (side views from -y, z up; left blue, right red)", fontsize=10)
+                ax.set_ylabel(labels[name], fontsize=7)
+    what = "the CMU corpus" if corpus else "data_samples"
+    fig.suptitle(f"{what} on SMPL22 (side views from -y, z up; left blue, right red)", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.985))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,9 @@ onto SMPL22 (Z up, ground at z = 0) in the AMASS ``.npz`` layout, each at its ow
     ['walk', 'run', 'jump']
     >>> train = lab.data.load_split("train", fps=30.0)   # list[Motion], 12 clips
 
+The CMU corpus (``load_corpus``, ``lab.data.corpus``) is the training data at scale: about two
+hours of CMU motion capture on SMPL22, split by subject into train / val / test.
+
 The test clips (``TEST`` = run, dance_b, spinkick) are held out like the paper's HumanEva and
 MPI-Mosh sets; each has a training sibling (walk; dance_a; kick and spin).
 """
@@ -20,9 +23,11 @@ import json
 
 from ..io import load_amass
 from ..motion import Motion
+from .corpus import CORPUS_DIR, build_corpus, corpus_manifest, load_corpus
 from .splits import CLIPS, SAMPLES_DIR, TEST, TRAIN
 
-__all__ = ["SAMPLES_DIR", "TRAIN", "TEST", "list_samples", "load_sample", "load_split", "manifest"]
+__all__ = ["SAMPLES_DIR", "TRAIN", "TEST", "list_samples", "load_sample", "load_split", "manifest",
+           "CORPUS_DIR", "build_corpus", "load_corpus", "corpus_manifest"]
 
 
 def manifest() -> dict:
