@@ -45,6 +45,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .utils import atomic_path, atomic_write
+
 __all__ = [
     "AblationConfig", "CACHE_DIR", "KL_CHOICES", "CELL_CHOICES", "config_key", "run_config", "load_cached",
     "load_rollout", "cached_rows", "grid", "rows_to_markdown", "plot_rows", "AblationApp", "main",
@@ -227,8 +229,9 @@ def run_config(cfg: AblationConfig | None = None, cache_dir: Path | str | None =
     if cache_dir is not None:
         js, nz = _paths(key, Path(cache_dir))
         js.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(nz, features=excerpt, clips=np.array([n for n, _ in test]), fps=np.float32(cfg.fps))
-        js.write_text(json.dumps(row, indent=1) + "\n")  # written last: a row on disk means a complete entry
+        with atomic_path(nz) as tmp:
+            np.savez_compressed(tmp, features=excerpt, clips=np.array([n for n, _ in test]), fps=np.float32(cfg.fps))
+        atomic_write(js, json.dumps(row, indent=1) + "\n")  # written last: a row on disk means a complete entry
     row["cached"] = False
     row["_rollout"] = excerpt  # in memory only, so an uncached run can still be played
     return row
@@ -417,14 +420,16 @@ class AblationApp:
 # -------------------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
     """``python -m lab ablations``: one configuration, or ``--grid`` to precompute many."""
+    from .cli import COUNT, NONNEG, POSITIVE, number
+
     p = argparse.ArgumentParser(prog="python -m lab ablations", description=__doc__.split("\n")[0])
     p.add_argument("--grid", action="store_true", help="precompute the product of --alphas, --lambdas, --kl, --cells")
-    p.add_argument("--alphas", type=float, nargs="+", default=None, help="α values (grid default: 0 0.5 0.9 0.99)")
-    p.add_argument("--lambdas", type=float, nargs="+", default=None, help="λ_KL values (grid default: 0.01 1 100)")
+    p.add_argument("--alphas", type=number(float, 0, 1, hi_open=True), nargs="+", default=None, help="α values (grid default: 0 0.5 0.9 0.99)")
+    p.add_argument("--lambdas", type=NONNEG, nargs="+", default=None, help="λ_KL values (grid default: 0.01 1 100)")
     p.add_argument("--kl", nargs="+", choices=list(KL_CHOICES), default=None, help="KL modes (grid default: both)")
     p.add_argument("--cells", nargs="+", choices=list(CELL_CHOICES), default=None, help="cells (grid default: both)")
-    p.add_argument("--steps", type=int, default=None, help=f"training steps (default {AblationConfig.steps})")
-    p.add_argument("--long-s", type=float, default=None, help=f"rollout seconds (default {AblationConfig.long_s:g})")
+    p.add_argument("--steps", type=COUNT, default=None, help=f"training steps (default {AblationConfig.steps})")
+    p.add_argument("--long-s", type=POSITIVE, default=None, help=f"rollout seconds (default {AblationConfig.long_s:g})")
     p.add_argument("--cache-dir", default=str(CACHE_DIR), help="cache folder (default .cache/ablations/)")
     p.add_argument("--list", action="store_true", help="print the cached rows (current code) and exit")
     p.add_argument("--no-progress", action="store_true")

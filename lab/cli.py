@@ -14,17 +14,59 @@ import argparse
 import dataclasses
 import importlib
 import importlib.util
+import math
 import sys
 import time
 from pathlib import Path
 
-__all__ = ["main", "build_parser", "CliError", "MODEL_PRESETS", "output_paths"]
+__all__ = ["main", "build_parser", "CliError", "MODEL_PRESETS", "output_paths", "number", "MAX_FRAMES"]
 
 PROG = "python -m lab"
 
 
 class CliError(Exception):
     """A user error: printed as one line, exit status 2."""
+
+
+# The most frames one `generate` may ask for, samples together: 2 M frames of 135 float32 features
+# and 22 rotation matrices are ~2.6 GB in memory; --minutes 1e9 must be an error, not an OOM kill.
+MAX_FRAMES = 2_000_000
+
+
+def number(kind: type = float, lo: float | None = None, hi: float | None = None, *,
+           lo_open: bool = False, hi_open: bool = False):
+    """An argparse ``type=``: a finite ``kind`` (int or float) in [lo, hi] (``*_open``: excluded).
+
+    ``--fps 0``, ``--minutes nan``, ``--lambda-kl -5`` or ``--steps 2.5`` are then refused by
+    argparse with one line naming the option (``argument --fps: '0' must be > 0``).
+    """
+    def parse(text: str):
+        try:
+            value = kind(text)  # int("2.5") raises: a count is never rounded silently
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        below = lo is not None and (value < lo or (lo_open and value == lo))
+        above = hi is not None and (value > hi or (hi_open and value == hi))
+        if below or above:
+            raise argparse.ArgumentTypeError(f"{text!r} must be {_range_text(lo, hi, lo_open, hi_open)}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in some messages
+    return parse
+
+
+def _range_text(lo, hi, lo_open, hi_open) -> str:
+    if hi is None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    if lo is None:
+        return f"{'<' if hi_open else '<='} {hi:g}"
+    return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
+COUNT, POSITIVE, NONNEG = number(int, 1), number(float, 0, lo_open=True), number(float, 0)
+FPS = number(float, 0, 1000, lo_open=True)  # mocap is 24-480 fps; 1e6 would only exhaust memory
 
 
 # Model widths per --config. "small" is VRNNConfig's default (CPU training in minutes), "paper"
@@ -77,11 +119,19 @@ clip's world frame (Z up, metres). With --samples > 1, sample k goes to NAME_sam
 
 
 # ------------------------------------------------------------------------------ parser
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors, like every other error of the CLI (the full usage
+    is one ``--help`` away and would bury the line that matters)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .train import TrainConfig
 
     d = TrainConfig()  # the defaults shown in --help are the library's
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog=PROG,
         description="Perpetual Motion Lab: train the two-stream VRNN, generate unbounded motion, "
                     "run the paper's experiments.",
@@ -100,13 +150,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="model widths: small (default; CPU minutes), paper (the paper's widths), tiny (tests), "
                         "shipped (the pretrained model's recipe: its widths and training settings)")
     m.add_argument("--rnn", choices=("gru", "lstm"), default=None, help="recurrent cell (default gru)")
-    m.add_argument("--alpha", type=float, default=None, metavar="A",
+    m.add_argument("--alpha", type=number(float, 0, 1, hi_open=True), default=None, metavar="A",
                    help="alpha-residual x_i = a x_(i-1) + (1-a) f(.), fixed; 0 = none (default 0.9)")
     tr = t.add_argument_group("training")
     tr.add_argument("--kl", choices=("charbonnier_sequence", "charbonnier_mean", "standard"), default=None,
                     help="KL term: Psi of each sequence's KL (Eq. 7, default), Psi of the averaged KL, or plain KL")
-    tr.add_argument("--lambda-kl", type=float, default=None, metavar="X", help=f"weight of L_KL (default {d.lambda_kl:g})")
-    tr.add_argument("--lambda-vp", type=float, default=None, metavar="X",
+    tr.add_argument("--lambda-kl", type=NONNEG, default=None, metavar="X", help=f"weight of L_KL (default {d.lambda_kl:g})")
+    tr.add_argument("--lambda-vp", type=NONNEG, default=None, metavar="X",
                     help=f"weight of the pose-prior loss L_vp (default {d.lambda_vp:g}; 0 skips the pose prior)")
     if hasattr(d, "rec_units"):
         tr.add_argument("--rec-units", choices=("step", "raw"), default=None,
@@ -116,17 +166,18 @@ def build_parser() -> argparse.ArgumentParser:
         tr.add_argument("--floor-height", action=argparse.BooleanOptionalAction, default=None,
                         help=f"feed the pelvis height above the floor instead of relative to the first frame "
                              f"(default {'on' if d.floor_height else 'off'}; the shipped recipe: on)")
-    tr.add_argument("--steps", type=int, default=None, metavar="N", help=f"optimisation steps in total (default {d.steps})")
-    tr.add_argument("--batch-size", type=int, default=None, metavar="N", help=f"sub-sequences per step (default {d.batch_size})")
-    tr.add_argument("--seq-len", type=int, default=None, metavar="N", help=f"frames per sub-sequence (default {d.seq_len})")
-    tr.add_argument("--lr", type=float, default=None, metavar="LR", help=f"Adam learning rate, cosine-decayed to {d.lr_final:g} (default {d.lr:g})")
-    tr.add_argument("--seed", type=int, default=None, metavar="N", help=f"seed of weights, batches and noise (default {d.seed})")
-    tr.add_argument("--fps", type=float, default=None, metavar="FPS", help=f"frame rate the clips are resampled to (default {d.fps:g})")
+    tr.add_argument("--steps", type=COUNT, default=None, metavar="N", help=f"optimisation steps in total (default {d.steps})")
+    tr.add_argument("--batch-size", type=COUNT, default=None, metavar="N", help=f"sub-sequences per step (default {d.batch_size})")
+    tr.add_argument("--seq-len", type=number(int, 2), default=None, metavar="N", help=f"frames per sub-sequence (default {d.seq_len})")
+    tr.add_argument("--lr", type=POSITIVE, default=None, metavar="LR", help=f"Adam learning rate, cosine-decayed to {d.lr_final:g} (default {d.lr:g})")
+    tr.add_argument("--seed", type=number(int, 0), default=None, metavar="N", help=f"seed of weights, batches and noise (default {d.seed})")
+    tr.add_argument("--fps", type=FPS, default=None, metavar="FPS", help=f"frame rate the clips are resampled to (default {d.fps:g})")
     tr.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
     tr.add_argument("--resume", metavar="CKPT", default=None,
                     help="continue from a checkpoint written by this command (to --steps in total)")
-    tr.add_argument("--threads", type=int, default=None, metavar="N",
+    tr.add_argument("--threads", type=COUNT, default=None, metavar="N",
                     help="torch CPU threads (default: torch's choice; 1 is fastest for small models)")
+    t.add_argument("--force", action="store_true", help="replace --out if it exists (always atomically)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     g = sub.add_parser("generate", help="roll out a trained model from a seed clip (perpetual motion)",
@@ -137,21 +188,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a checkpoint from `python -m lab train` (default: the shipped pretrained model)")
     g.add_argument("--seed-clip", default="walk", metavar="NAME",
                    help="a shipped sample name or an AMASS .npz / .bvh path (default walk)")
-    g.add_argument("--seed-frame", type=int, default=0, metavar="N", help="first seed frame, at the model's fps (default 0)")
-    g.add_argument("--prefix-frames", type=int, default=1, metavar="N", help="how many seed frames the model sees (default 1)")
+    g.add_argument("--seed-frame", type=number(int, 0), default=0, metavar="N", help="first seed frame, at the model's fps (default 0)")
+    g.add_argument("--prefix-frames", type=COUNT, default=1, metavar="N", help="how many seed frames the model sees (default 1)")
     n = g.add_mutually_exclusive_group(required=True)
-    n.add_argument("--minutes", type=float, metavar="M", help="length of the generated motion in minutes")
-    n.add_argument("--frames", type=int, metavar="N", help="length of the generated motion in frames")
-    g.add_argument("--samples", type=int, default=1, metavar="K", help="independent samples from the same seed (default 1)")
-    g.add_argument("--seed", type=int, default=0, help="random seed; same seed -> same motion (default 0)")
+    n.add_argument("--minutes", type=POSITIVE, metavar="M", help="length of the generated motion in minutes")
+    n.add_argument("--frames", type=number(int, 1, MAX_FRAMES), metavar="N", help="length of the generated motion in frames")
+    g.add_argument("--samples", type=number(int, 1, 1000), default=1, metavar="K", help="independent samples from the same seed (default 1)")
+    g.add_argument("--seed", type=number(int, 0), default=0, help="random seed; same seed -> same motion (default 0)")
     g.add_argument("--out", required=True, metavar="PATH", help="AMASS-format .npz to write")
     g.add_argument("--bvh", metavar="PATH", default=None, help="also write a BVH file")
     g.add_argument("--gif", metavar="PATH", default=None, help="also write a GIF of the first --gif-seconds")
-    g.add_argument("--gif-seconds", type=float, default=10.0, metavar="S", help="seconds shown in the GIF (default 10)")
-    g.add_argument("--gif-fps", type=float, default=15.0, metavar="F",
+    g.add_argument("--gif-seconds", type=POSITIVE, default=10.0, metavar="S", help="seconds shown in the GIF (default 10)")
+    g.add_argument("--gif-fps", type=FPS, default=15.0, metavar="F",
                    help="GIF frame rate; every k-th frame is drawn, k = model fps / F (default 15)")
     g.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
-    g.add_argument("--threads", type=int, default=None, metavar="N", help="torch CPU threads (default: torch's choice)")
+    g.add_argument("--threads", type=COUNT, default=None, metavar="N", help="torch CPU threads (default: torch's choice)")
+    g.add_argument("--force", action="store_true", help="replace output files that exist (always atomically)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     sub.add_parser("experiments", add_help=False, help="the paper's experiments and tables (lab.experiments; "
@@ -213,6 +265,7 @@ def cmd_train(args) -> int:
 
     if args.threads:
         torch.set_num_threads(args.threads)
+    _check_outputs([("--out", Path(args.out))], args.force)  # before minutes of training, not after
     mcfg, tcfg = _model_and_train_configs(args)
     pose_prior = None
     if tcfg.lambda_vp > 0:
@@ -231,7 +284,7 @@ def cmd_train(args) -> int:
     result = train(model, clips, tcfg, pose_prior=pose_prior, resume=args.resume, progress=not args.no_progress)
     seconds = time.perf_counter() - start
     out = Path(args.out)
-    result.save(out)
+    result.save(out)  # atomic: with --resume a.pt --out a.pt a failed write keeps the old a.pt
     print(summarize_history(result.history, result.step, seconds))
     print(f"wrote {out}")
     return 0
@@ -264,6 +317,27 @@ def output_paths(path: str | Path, n_samples: int) -> list[Path]:
     return [path.with_name(f"{path.stem}_sample{k}{path.suffix}") for k in range(n_samples)]
 
 
+def _check_outputs(outputs: list[tuple[str, Path]], force: bool, inputs: tuple = ()) -> None:
+    """Refuse, before any work, outputs that cannot be written, exist (without ``--force``), are
+    named twice, or are one of the command's ``inputs`` (replacing the seed clip or the
+    checkpoint the motion comes from is never what was meant)."""
+    from .utils import check_writable
+
+    ins = {Path(p).resolve() for p in inputs if p is not None}
+    seen: dict[Path, str] = {}
+    for flag, path in outputs:
+        key = path.resolve()
+        if key in ins:
+            raise CliError(f"{flag} {path} is also an input of this command; write the output elsewhere")
+        if key in seen:
+            raise CliError(f"{flag} {path}: the same file as {seen[key]}")
+        seen[key] = flag
+        try:
+            check_writable(path, what=flag, force=force)
+        except OSError as e:
+            raise CliError(str(e)) from None
+
+
 def _load_seed(name: str, fps: float):
     """The seed clip at the model's fps: a shipped sample name or an .npz/.bvh path."""
     from .data import list_samples, load_sample
@@ -291,15 +365,14 @@ def cmd_generate(args) -> int:
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    if args.samples < 1:
-        raise CliError(f"--samples must be at least 1, got {args.samples}")
-    if args.prefix_frames < 1:
-        raise CliError(f"--prefix-frames must be at least 1, got {args.prefix_frames}")
-    if args.gif is not None and not (args.gif_seconds > 0 and args.gif_fps > 0):
-        raise CliError(f"--gif-seconds and --gif-fps must be positive, got {args.gif_seconds}, {args.gif_fps}")
+    outputs = []
     for flag, path, ext in (("--out", args.out, ".npz"), ("--bvh", args.bvh, ".bvh"), ("--gif", args.gif, ".gif")):
         if path is not None and Path(path).suffix.lower() != ext:
             raise CliError(f"{flag} {path}: the file name must end in {ext}")
+        if path is not None:
+            outputs += [(flag, p) for p in output_paths(path, args.samples)]
+    seed_file = args.seed_clip if Path(args.seed_clip).suffix.lower() in (".npz", ".bvh") else None
+    _check_outputs(outputs, args.force, inputs=(seed_file, args.checkpoint))
     device = args.device or "cpu"
     model = load_pretrained(device) if args.checkpoint is None else load_checkpoint(args.checkpoint, device=device)
     source = "the pretrained model" if args.checkpoint is None else args.checkpoint
@@ -307,6 +380,9 @@ def cmd_generate(args) -> int:
     n_frames = args.frames if args.frames is not None else int(round(args.minutes * 60 * fps))
     if n_frames < 1:
         raise CliError(f"nothing to generate: {n_frames} frames (use --frames N or --minutes M > 0)")
+    if n_frames * args.samples > MAX_FRAMES:
+        raise CliError(f"{args.samples} x {n_frames} frames is more than this command generates at once "
+                       f"({MAX_FRAMES} frames, {MAX_FRAMES / fps / 3600:.1f} h at {fps:g} fps)")
 
     clip = _load_seed(args.seed_clip, fps)
     T, s, P = len(clip), args.seed_frame, args.prefix_frames
@@ -330,11 +406,9 @@ def cmd_generate(args) -> int:
 
     written = []
     for m, p in zip(motions, output_paths(args.out, args.samples)):
-        p.parent.mkdir(parents=True, exist_ok=True)
         written.append(save_amass(m, p))
     if args.bvh is not None:
         for m, p in zip(motions, output_paths(args.bvh, args.samples)):
-            p.parent.mkdir(parents=True, exist_ok=True)
             written.append(save_bvh(m, p))
     if args.gif is not None:
         from .viz import save_gif
@@ -343,7 +417,6 @@ def cmd_generate(args) -> int:
         n_gif = min(len(motions[0]), P + int(round(args.gif_seconds * fps)))
         stride = max(1, int(round(fps / args.gif_fps)))
         for m, p in zip(motions, output_paths(args.gif, args.samples)):
-            p.parent.mkdir(parents=True, exist_ok=True)
             written.append(save_gif(m[:n_gif], p, given_frames=P, stride=stride))
     for p in written:
         print(f"wrote {p}")

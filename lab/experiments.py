@@ -43,6 +43,7 @@ from tqdm.auto import tqdm
 
 from . import metrics as M
 from .motion import Motion
+from .utils import atomic_path, atomic_write
 
 __all__ = [
     "ExperimentConfig", "MODEL_NAMES", "PAPER", "PAPER_SCALE", "build_model", "evaluate_representation",
@@ -441,11 +442,12 @@ def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progres
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         suffix = "" if cfg.name == "full" else f"_{cfg.name}"
-        (out / f"experiments{suffix}.json").write_text(json.dumps(results, indent=1, default=_json_default) + "\n")
-        (out / f"experiments{suffix}.md").write_text(to_markdown(results))
-        np.savez_compressed(out / f"rollouts{suffix}.npz", fps=np.float32(cfg.fps),
-                            clips=np.array([n for n, _ in test]), sample_clip=np.array(SAMPLE_CLIP),
-                            real=dict(test)[SAMPLE_CLIP].numpy().astype(np.float32), **excerpts)
+        atomic_write(out / f"experiments{suffix}.json", json.dumps(results, indent=1, default=_json_default) + "\n")
+        atomic_write(out / f"experiments{suffix}.md", to_markdown(results))
+        with atomic_path(out / f"rollouts{suffix}.npz") as tmp:
+            np.savez_compressed(tmp, fps=np.float32(cfg.fps),
+                                clips=np.array([n for n, _ in test]), sample_clip=np.array(SAMPLE_CLIP),
+                                real=dict(test)[SAMPLE_CLIP].numpy().astype(np.float32), **excerpts)
     return results
 
 
@@ -784,11 +786,13 @@ def plot_samples(samples: dict, real: np.ndarray, feature: int = 2, fps: float =
 
 # -------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from .cli import COUNT, POSITIVE
+
     p.add_argument("--quick", action="store_true", help="small CI configuration (a few minutes)")
     p.add_argument("--out", default=str(RESULTS_DIR), help="output folder (default: results/)")
     p.add_argument("--models", nargs="+", default=None, choices=list(MODEL_NAMES), help="subset of models")
-    p.add_argument("--steps", type=int, default=None, help="override the training steps")
-    p.add_argument("--long-s", type=float, default=None, help="override the long-rollout length (seconds)")
+    p.add_argument("--steps", type=COUNT, default=None, help="override the training steps")
+    p.add_argument("--long-s", type=POSITIVE, default=None, help="override the long-rollout length (seconds)")
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -802,6 +806,13 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
         kw["long_s"] = args.long_s
     cfg = ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig.full(**kw)
     cmd = "python -m lab experiments" + ("" if argv is None else " " + " ".join(argv))
+    from .utils import check_writable
+
+    try:  # the results are written after minutes of training: find an unwritable --out now
+        check_writable(Path(args.out) / "experiments.json", what="--out folder")
+    except OSError as e:
+        print(f"python -m lab experiments: error: {e}", file=sys.stderr)
+        return 2
     res = run(cfg, args.out, progress=not args.no_progress, command=cmd.strip())
     for c in res["claims"]:
         mark = "partly" if c.get("partly") else {True: "yes", False: "no", None: "--"}[c["reproduced"]]

@@ -23,7 +23,10 @@ def execute(path: pathlib.Path, timeout: int = 900) -> float:
     start = time.perf_counter()
     NotebookClient(nb, timeout=timeout, kernel_name="python3",
                    resources={"metadata": {"path": str(path.parent)}}).execute()
-    nbformat.write(nb, path)
+    from .utils import atomic_path
+
+    with atomic_path(path) as tmp:  # an interrupted run keeps the committed notebook intact
+        nbformat.write(nb, tmp)
     return time.perf_counter() - start
 
 

@@ -45,6 +45,7 @@ import torch
 
 from .io import load_amass, save_amass
 from .motion import Motion
+from .utils import atomic_write
 
 __all__ = [
     "PREFIXES", "GROUND_TRUTH", "StudyFormatError", "StudyClip", "KeyEntry", "Study",
@@ -170,14 +171,14 @@ class Study:
         folder = Path(folder)
         (folder / "clips").mkdir(parents=True, exist_ok=True)
         for cid in self.ids:
-            save_amass(self.motion(cid), folder / "clips" / f"{cid}.npz")
+            save_amass(self.motion(cid), folder / "clips" / f"{cid}.npz")  # each one atomic
         public = {"format": STUDY_FORMAT, "version": FORMAT_VERSION, "study_id": self.study_id,
                   "seed": self.seed, "fps": self.fps, "clips": [asdict(c) for c in self.clips]}
-        (folder / "study.json").write_text(json.dumps(public, indent=1))
+        atomic_write(folder / "study.json", json.dumps(public, indent=1))
         if self.key is not None:
             key = {"format": KEY_FORMAT, "version": FORMAT_VERSION, "study_id": self.study_id,
                    "models": self.models, "key": {cid: asdict(e) for cid, e in self.key.items()}}
-            (folder / "key.json").write_text(json.dumps(key, indent=1))
+            atomic_write(folder / "key.json", json.dumps(key, indent=1))
         self.folder = folder
         return folder
 

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import os
 import random
+import stat
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -20,3 +25,78 @@ def seed_everything(seed: int = 0) -> torch.Generator:
     torch.manual_seed(seed)
     os.environ.setdefault("PYTHONHASHSEED", str(seed))
     return torch.Generator().manual_seed(seed)
+
+
+# ------------------------------------------------------------------------- atomic outputs
+def _new_file_mode(path: Path) -> int:
+    """Permission bits for a file that replaces ``path``: the old file's, or what a plain
+    ``open(path, "w")`` would give (0o666 minus the umask). mkstemp's own 0o600 would make
+    every output private."""
+    try:
+        return stat.S_IMODE(path.stat().st_mode)
+    except FileNotFoundError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike, *, fsync: bool = True) -> Iterator[Path]:
+    """A temporary path next to ``path`` to write to; moved onto ``path`` only on success.
+
+        with atomic_path("m.npz") as tmp:
+            np.savez(tmp, ...)      # any writer that takes a path
+
+    The temporary file is in the same folder (so ``os.replace`` is an atomic rename on one
+    file system) and keeps ``path``'s extension (``np.savez`` appends ``.npz`` otherwise, and
+    matplotlib picks the format by extension). If the body raises anything, a failing writer, a
+    full disk or Ctrl-C (``KeyboardInterrupt``), the temporary file is removed and ``path`` is
+    untouched: readers see the old file or the complete new one, never a fragment. The parent
+    folder must exist.
+    """
+    path = Path(path)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        if fsync:  # the data on disk before the rename, so a power cut cannot leave an empty file
+            with open(tmp, "rb") as f:
+                os.fsync(f.fileno())
+        os.chmod(tmp, _new_file_mode(path))
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write(path: str | os.PathLike, data: str | bytes, *, fsync: bool = True) -> Path:
+    """Write ``data`` (text as UTF-8, or bytes) to ``path`` atomically (see ``atomic_path``)."""
+    path = Path(path)
+    with atomic_path(path, fsync=fsync) as tmp:
+        tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
+    return path
+
+
+def check_writable(path: str | os.PathLike, *, what: str = "output", force: bool = True) -> Path:
+    """Fail early, before any expensive work, if ``path`` cannot be written.
+
+    Creates the parent folder if needed and writes (then removes) a probe file in it, which
+    catches read-only folders and file systems as well as a parent that is a file. Raises
+    ``OSError`` subclasses with a message naming ``what`` and the path: ``IsADirectoryError``
+    if ``path`` is a folder, ``FileExistsError`` if it exists and ``force`` is false.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{what} {path} is a folder, not a file")
+    if path.exists() and not force:
+        raise FileExistsError(f"{what} {path} exists; pass --force to replace it")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".probe")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise PermissionError(f"{what} {path}: cannot write to the folder {path.parent} "
+                              f"({e.strerror or e})") from None
+    return path

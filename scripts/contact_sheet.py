@@ -100,7 +100,10 @@ def main(argv=None):
     fig.tight_layout(rect=(0, 0, 1, 0.985))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    from lab.utils import atomic_path
+
+    with atomic_path(out) as tmp:  # the format follows tmp's extension, the same as out's
+        fig.savefig(tmp, dpi=110)
     print("wrote", out)
 
 

@@ -32,5 +32,8 @@ def write(cells, path: str | pathlib.Path) -> None:
     nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
     nb.metadata["language_info"] = {"name": "python"}
     path.parent.mkdir(parents=True, exist_ok=True)
-    nbformat.write(nb, path)
+    from lab.utils import atomic_path
+
+    with atomic_path(path) as tmp:
+        nbformat.write(nb, tmp)
     print("wrote", path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)

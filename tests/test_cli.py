@@ -111,7 +111,7 @@ def test_generate_minutes_single_sample(ckpt, tmp_path):
 @pytest.mark.parametrize("extra, message", [
     (["--seed-clip", "moonwalk"], "unknown seed clip 'moonwalk'; available: walk, run"),
     (["--seed-frame", "100000"], "--seed-frame 100000 out of range"),
-    (["--seed-frame", "-1"], "out of range"),
+    (["--seed-frame", "-1"], "argument --seed-frame: '-1' must be >= 0"),
     (["--prefix-frames", "100000"], "needs frames"),
     (["--checkpoint", "/nonexistent/model.pt"], "/nonexistent/model.pt not found"),
     (["--seed-clip", "/nonexistent/clip.bvh"], "seed clip file /nonexistent/clip.bvh not found"),
@@ -138,9 +138,9 @@ def test_bad_input_exits_2_without_traceback(tmp_path):
 
 def test_train_bad_options(capsys, tmp_path):
     assert main(["train", "--alpha", "1.5", "--out", str(tmp_path / "m.pt")]) == 2
-    assert "alpha must be in [0, 1)" in capsys.readouterr().err
+    assert "argument --alpha: '1.5' must be in [0, 1)" in capsys.readouterr().err
     assert main(["train", "--steps", "0", "--lambda-vp", "0", "--out", str(tmp_path / "m.pt")]) == 2
-    assert "--steps must be at least 1" in capsys.readouterr().err
+    assert "argument --steps: '0' must be >= 1" in capsys.readouterr().err
     assert main(["train", "--rnn", "transformer", "--out", str(tmp_path / "m.pt")]) == 2  # argparse choices
     assert "invalid choice" in capsys.readouterr().err
 
@@ -157,3 +157,37 @@ def test_shipped_preset_is_the_pretrained_recipe():
     assert tcfg == dataclasses.replace(train_shipped.TRAIN_CONFIG, steps=7)  # explicit options still win
     args = build_parser().parse_args(["train", "--config", "shipped", "--no-floor-height", "--out", "x.pt"])
     assert _model_and_train_configs(args)[1].floor_height is False
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["train", "--fps", "0"], "argument --fps: '0' must be in (0, 1000]"),
+    (["train", "--fps", "1e6"], "argument --fps: '1e6' must be in (0, 1000]"),
+    (["train", "--lambda-kl", "-5"], "argument --lambda-kl: '-5' must be >= 0"),
+    (["train", "--lambda-vp", "inf"], "argument --lambda-vp: 'inf' is not a finite number"),
+    (["train", "--lr", "nan"], "argument --lr: 'nan' is not a finite number"),
+    (["train", "--seq-len", "1"], "argument --seq-len: '1' must be >= 2"),
+    (["train", "--batch-size", "2.5"], "argument --batch-size: '2.5' is not an integer"),
+    (["train", "--threads", "0"], "argument --threads: '0' must be >= 1"),
+    (["generate", "--minutes", "nan"], "argument --minutes: 'nan' is not a finite number"),
+    (["generate", "--minutes", "-1"], "argument --minutes: '-1' must be > 0"),
+    (["generate", "--frames", "0"], "argument --frames: '0' must be in [1, 2e+06]"),
+    (["generate", "--frames", "10.5"], "argument --frames: '10.5' is not an integer"),
+    (["generate", "--frames", "5", "--samples", "0"], "argument --samples: '0' must be in [1, 1000]"),
+    (["generate", "--frames", "5", "--gif-fps", "0"], "argument --gif-fps: '0' must be in (0, 1000]"),
+    (["generate", "--frames", "5", "--gif-seconds=-inf"], "argument --gif-seconds: '-inf' is not a finite number"),
+    (["ablations", "--alphas", "0.5", "1.5"], "argument --alphas: '1.5' must be in [0, 1)"),
+    (["ablations", "--lambdas", "-5"], "argument --lambdas: '-5' must be >= 0"),
+    (["experiments", "--long-s", "0"], "argument --long-s: '0' must be > 0"),
+])
+def test_numeric_options_are_checked_by_argparse(argv, message, tmp_path, capsys):
+    out = ["--out", str(tmp_path / ("m.pt" if argv[0] == "train" else "m.npz"))] if argv[0] in ("train", "generate") else []
+    assert main(argv + out) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    if argv[0] in ("train", "generate"):
+        assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_huge_minutes_are_refused_before_any_work(ckpt, tmp_path, capsys):
+    assert main(["generate", "--checkpoint", str(ckpt), "--minutes", "1e9", "--out", str(tmp_path / "m.npz")]) == 2
+    assert "more than this command generates at once" in capsys.readouterr().err

@@ -20,6 +20,7 @@ import torch
 from ..motion import Motion
 from ..rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from ..skeleton import SMPL22
+from ..utils import atomic_path
 from .errors import MotionFormatError
 
 __all__ = ["load_amass", "save_amass", "read_npz"]
@@ -108,13 +109,20 @@ def save_amass(motion: Motion, path: str | os.PathLike, gender: str = "neutral",
     poses = np.zeros((T, 156), dtype=np.float64)
     poses[:, : 22 * 3] = matrix_to_axis_angle(motion.rot.double()).reshape(T, -1).numpy()
     trans = (motion.trans.double() - motion.skeleton.root_offset.double()).numpy()
+    final = path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")  # np.savez's naming
+    with atomic_path(final) as tmp:
+        _write_npz(tmp, poses, trans, betas, gender, motion.fps)
+    return final
+
+
+def _write_npz(path: Path, poses: np.ndarray, trans: np.ndarray, betas, gender: str, fps: float) -> None:
+    """The AMASS keys of ``save_amass`` into ``path`` (a name ending in .npz)."""
     np.savez(
         path,
         poses=poses,
         trans=trans,
         betas=np.zeros(16) if betas is None else np.asarray(betas, dtype=np.float64),
         gender=np.array(gender),
-        mocap_framerate=np.array(float(motion.fps)),
-        mocap_frame_rate=np.array(float(motion.fps)),
+        mocap_framerate=np.array(float(fps)),
+        mocap_frame_rate=np.array(float(fps)),
     )
-    return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")

@@ -652,5 +652,6 @@ def save_bvh(motion: Motion, path: str | os.PathLike) -> Path:
     values = torch.cat([root_cm, euler], dim=1).numpy()
     lines += ["MOTION", f"Frames: {len(motion)}", f"Frame Time: {1.0 / motion.fps:.9g}"]
     lines += [" ".join(f"{v:.6f}" for v in row) for row in values]
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    from ..utils import atomic_write  # written whole or not at all
+
+    return atomic_write(path, "\n".join(lines) + "\n")

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import torch
 
+from ..utils import atomic_path
 from .common import MODEL_REGISTRY, ModelOutput, SequenceModel, register_model
 from .pose_prior import PosePrior, PosePriorConfig, load_pose_prior, save_pose_prior
 from .vrnn import TwoStreamVRNN, VRNNConfig
@@ -69,7 +70,8 @@ def save_checkpoint(path, model: SequenceModel, train_config=None, optimizer=Non
         "rng_state": generator.get_state() if generator is not None else None,
     }
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    torch.save(ck, path)
+    with atomic_path(path) as tmp:  # `train --resume a.pt --out a.pt` must never lose a.pt
+        torch.save(ck, tmp)
 
 
 def _read(path) -> dict:

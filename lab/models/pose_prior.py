@@ -157,7 +157,10 @@ def train_pose_prior(
 
 
 def save_pose_prior(prior: PosePrior, path) -> None:
-    torch.save({"config": asdict(prior.config), "state_dict": prior.state_dict()}, path)
+    from ..utils import atomic_path
+
+    with atomic_path(path) as tmp:
+        torch.save({"config": asdict(prior.config), "state_dict": prior.state_dict()}, tmp)
 
 
 def load_pose_prior(path=None) -> PosePrior:

@@ -38,6 +38,7 @@ from ..models import TwoStreamVRNN, VRNNConfig, save_checkpoint
 from ..models.pose_prior import PosePriorConfig, save_pose_prior, train_pose_prior
 from ..rotations import matrix_to_axis_angle
 from ..train import TrainConfig, train
+from ..utils import atomic_write
 from . import PRETRAINED_DIR
 
 SEED = 0
@@ -129,7 +130,7 @@ def write_readme(path: Path, info: dict) -> None:
         "(`benchmarks/perpetual_rollout.py`).",
         "",
     ]
-    path.write_text("\n".join(lines))
+    atomic_write(path, "\n".join(lines))
 
 
 def main(argv: list[str] | None = None) -> int:

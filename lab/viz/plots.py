@@ -17,6 +17,7 @@ import torch
 
 from ..motion import Motion
 from ..skeleton import SMPL22, Skeleton
+from ..utils import atomic_path
 from .colors import GENERATED_RED, GIVEN_GREY, PALETTE, as_given_list, frame_colors
 
 __all__ = ["plot_skeleton", "plot_frames", "plot_trajectory", "plot_frame_axes", "save_gif"]
@@ -239,7 +240,10 @@ def save_gif(motion: Motion, path: str | os.PathLike, fps: float | None = None, 
         ax.set_title(f"{motion.name}  {f / motion.fps:.2f} s", fontsize=9)
 
     anim = FuncAnimation(fig, draw, frames=frames)
-    anim.save(path, writer=PillowWriter(fps=fps))
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:  # a GIF is written frame by frame: never leave half of one
+            anim.save(tmp, writer=PillowWriter(fps=fps))
+    finally:
+        plt.close(fig)
     return path
 
