@@ -208,15 +208,25 @@ def matrix_to_euler(R: Tensor, order: str = "XYZ") -> Tensor:
     """R (..., 3, 3) -> intrinsic Euler angles (..., 3) in ``order`` (inverse of ``euler_to_matrix``).
 
     The middle angle lies in [-π/2, π/2]; at gimbal lock (middle angle ±π/2) the split between
-    the first and last angle is arbitrary, as it must be.
+    the first and last angle is arbitrary, as it must be, but the three angles always compose
+    back to R: the last angle is read from (R_first R_mid)ᵀ R, so it absorbs whatever the first
+    one got. (Reading first and last independently, as from two different pairs of entries,
+    gives two angles that near the lock are each dominated by rounding and need not add up;
+    a float32 elbow at 90° came back 70° off.)
     """
     order = order.upper()
+    if sorted(order) != ["X", "Y", "Z"]:
+        raise ValueError(f"Euler order must be a permutation of XYZ, got {order!r}")
     i, j, k = (_AXES[c] for c in order)
     # parity of the permutation decides the signs (Shoemake, Graphics Gems IV)
     sign = 1.0 if (j - i) % 3 == 1 else -1.0
-    mid = torch.asin((sign * R[..., i, k]).clamp(-1, 1))
     first = torch.atan2(-sign * R[..., j, k], R[..., k, k])
-    last = torch.atan2(-sign * R[..., i, j], R[..., i, i])
+    # atan2(sin, cos) rather than asin(sin): asin(1 - d) has an error of ~sqrt(d), 0.03° for
+    # float32 rounding at the lock; |cos(mid)| comes from the two entries that carry it
+    mid = torch.atan2(sign * R[..., i, k], torch.hypot(R[..., j, k], R[..., k, k]))
+    rest = (_elementary(order[0], first) @ _elementary(order[1], mid)).transpose(-1, -2) @ R  # = R_k(last)
+    p, q = (k + 1) % 3, (k + 2) % 3  # R_k(c) has cos(c) at [p, p] and sin(c) at [q, p]
+    last = torch.atan2(rest[..., q, p], rest[..., p, p])
     return torch.stack([first, mid, last], dim=-1)
 
 

@@ -66,6 +66,38 @@ def test_euler_matches_scipy_intrinsic(order):
     np.testing.assert_allclose(rt.euler_to_matrix(rt.matrix_to_euler(R, order), order), R, atol=1e-10)
 
 
+ORDERS = ["XYZ", "ZXY", "ZYX", "YXZ", "XZY", "YZX"]
+
+
+def _near_lock(n, seed):
+    """(n, 3) Euler angles whose middle angle is exactly ±90° or within 1e-9..1e-2 rad of it,
+    the first and last uniform in (-π, π] (the existing cases only had those at zero)."""
+    g = torch.Generator().manual_seed(seed)
+    outer = (torch.rand(n, 2, generator=g, dtype=torch.float64) * 2 - 1) * math.pi
+    side = torch.where(torch.rand(n, generator=g) < 0.5, -1.0, 1.0).double()
+    off = 10 ** (-9 + 7 * torch.rand(n, generator=g, dtype=torch.float64))
+    off = torch.where(torch.arange(n) % 4 == 0, 0.0, off * side.neg())  # a quarter exactly at the lock
+    mid = side * math.pi / 2 + off
+    return torch.stack([outer[:, 0], mid, outer[:, 1]], dim=-1)
+
+
+@pytest.mark.parametrize("order", ORDERS)
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_euler_round_trip_at_and_near_gimbal_lock(order, dtype):
+    # R is built in `dtype` (float32: what a Motion holds) and converted in float64, as save_bvh does
+    R = rt.euler_to_matrix(_near_lock(3000, seed=ORDERS.index(order)).to(dtype), order).double()
+    e = rt.matrix_to_euler(R, order)
+    err = torch.rad2deg(rt.geodesic_angle(rt.euler_to_matrix(e, order), R)).max().item()
+    limit = 1e-8 if dtype == torch.float64 else 1e-4  # degrees; float32 rounding of R is ~1e-5°
+    assert err < limit, f"{order} {dtype}: max round-trip error {err:.3g}° at the gimbal lock"
+    assert (e[..., 1].abs() <= math.pi / 2 + 1e-12).all()
+
+
+def test_matrix_to_euler_rejects_a_bad_order():
+    with pytest.raises(ValueError, match="permutation of XYZ"):
+        rt.matrix_to_euler(torch.eye(3), "XXY")
+
+
 def test_rot6d_layout_is_columns():
     """The lab's 6D is the first two COLUMNS of R (Zhou et al.), not rows (pytorch3d)."""
     R = torch.arange(9.0).reshape(3, 3)
