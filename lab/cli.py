@@ -216,11 +216,11 @@ def build_parser() -> argparse.ArgumentParser:
 # ------------------------------------------------------------------------------- train
 def _model_and_train_configs(args):
     """(VRNNConfig, TrainConfig) from --config / --resume, then the explicitly given options."""
-    from .models import VRNNConfig, _read
+    from .models import VRNNConfig, read_checkpoint
     from .train import TrainConfig, train_config_from_dict
 
     if args.resume is not None:
-        ck = _read(args.resume)  # FileNotFoundError / CheckpointError with the path in the message
+        ck, _ = read_checkpoint(args.resume)  # validated; FileNotFoundError / CheckpointError naming the file
         if ck.get("model_class") != "TwoStreamVRNN":
             raise CliError(f"{args.resume}: holds a {ck.get('model_class')}; `train` trains TwoStreamVRNN")
         model_kw = dict(ck["model_config"])

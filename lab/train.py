@@ -175,7 +175,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     Raises:
         TrainingDiverged if the loss or gradient norm becomes non-finite.
     """
-    from .models import check_config, load_pose_prior
+    from .models import CheckpointError, check_config, load_pose_prior, read_checkpoint
 
     cfg = config or TrainConfig()
     device = torch.device(cfg.device)
@@ -196,13 +196,16 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     history: dict[str, list[float]] = {}
     step = 0
     if resume is not None:
-        ck = torch.load(resume, map_location=device, weights_only=True)
-        check_config(ck, model)
+        ck, _ = read_checkpoint(resume)  # validated like load_checkpoint: CheckpointError names the file
+        check_config(ck, model, resume)
         model.load_state_dict(ck["state_dict"])
-        if ck.get("optimizer") is not None:
-            opt.load_state_dict(ck["optimizer"])
-        if ck.get("rng_state") is not None:
-            g.set_state(ck["rng_state"])
+        try:
+            if ck.get("optimizer") is not None:
+                opt.load_state_dict(ck["optimizer"])
+            if ck.get("rng_state") is not None:
+                g.set_state(ck["rng_state"])
+        except (ValueError, RuntimeError, KeyError, TypeError) as e:
+            raise CheckpointError(resume, f"cannot restore the training state ({e})") from None
         history = {k: list(v) for k, v in ck.get("history", {}).items()}
         step = int(ck.get("step", 0))
     else:

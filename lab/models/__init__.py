@@ -13,6 +13,7 @@ Checkpoint format (a dict, loadable with ``torch.load(..., weights_only=True)``)
     model_class   registry name, e.g. "TwoStreamVRNN"
     model_config  dataclasses.asdict(model.config)      (plain values)
     state_dict    model.state_dict()                    (includes feat_mean/feat_std buffers)
+    state_sha256  lab.models.validate.state_sha256(state_dict)   (absent in older files)
     data_stats    {"feat_mean": [135 floats], "feat_std": [135 floats]}   (plain data copy)
     train_config  dataclasses.asdict(TrainConfig) or None
     step, history {name: [floats]}, optimizer (state dict or None), rng_state (uint8 tensor or None)
@@ -28,6 +29,17 @@ import torch
 from ..utils import atomic_path
 from .common import MODEL_REGISTRY, ModelOutput, SequenceModel, register_model
 from .pose_prior import PosePrior, PosePriorConfig, load_pose_prior, save_pose_prior
+from .validate import (
+    CheckpointError,
+    build_checked,
+    check_sha,
+    check_shipped,
+    check_train_state,
+    config_from_dict,
+    load_file,
+    require,
+    state_sha256,
+)
 from .vrnn import TwoStreamVRNN, VRNNConfig
 
 try:  # the evaluation engineer's baselines (Q, VQ, S) register themselves on import
@@ -39,7 +51,7 @@ __all__ = [
     "MODEL_REGISTRY", "ModelOutput", "SequenceModel", "register_model",
     "TwoStreamVRNN", "VRNNConfig", "PosePrior", "PosePriorConfig", "load_pose_prior", "save_pose_prior",
     "save_checkpoint", "load_checkpoint", "check_config", "load_pretrained", "PRETRAINED_DIR",
-    "CheckpointError",
+    "CheckpointError", "read_checkpoint",
 ]
 
 FORMAT = "perpetual-motion-lab/1"
@@ -47,21 +59,20 @@ PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 PRETRAINED_MODEL = PRETRAINED_DIR / "vrnn_c_ares_gru.pt"
 
 
-class CheckpointError(ValueError):
-    """A checkpoint file that cannot be used: wrong format, unknown class, config mismatch."""
-
-
 def save_checkpoint(path, model: SequenceModel, train_config=None, optimizer=None, step: int = 0,
                     history: dict | None = None, generator: torch.Generator | None = None) -> None:
-    """Write ``model`` (and optionally the training state for resuming) to ``path``."""
+    """Write ``model`` (and optionally the training state for resuming) to ``path``, atomically,
+    with the sha256 of its weights (``state_sha256``) so a damaged file is caught on load."""
     name = type(model).__name__
     if MODEL_REGISTRY.get(name) is not type(model):
         raise CheckpointError(f"{name} is not in lab.models.MODEL_REGISTRY; decorate it with @register_model")
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     ck = {
         "format": FORMAT,
         "model_class": name,
         "model_config": dataclasses.asdict(model.config),
-        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "state_dict": state,
+        "state_sha256": state_sha256(state),
         "data_stats": {"feat_mean": model.feat_mean.tolist(), "feat_std": model.feat_std.tolist()},
         "train_config": dataclasses.asdict(train_config) if train_config is not None else None,
         "step": int(step),
@@ -74,49 +85,49 @@ def save_checkpoint(path, model: SequenceModel, train_config=None, optimizer=Non
         torch.save(ck, tmp)
 
 
-def _read(path) -> dict:
+def read_checkpoint(path) -> tuple[dict, SequenceModel]:
+    """Read and validate a lab checkpoint (see ``lab.models.validate``): the raw dict and the
+    model rebuilt from it (train mode, CPU). Every problem is a CheckpointError naming the file."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"checkpoint {path} not found")
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # corrupted file, or pickled objects that weights_only refuses
-        raise CheckpointError(f"{path}: cannot be read as a lab checkpoint with weights_only=True ({e})") from e
-    if not isinstance(ck, dict) or ck.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not a lab checkpoint (format {ck.get('format') if isinstance(ck, dict) else type(ck)})")
-    return ck
+    ck = load_file(path)
+    if ck.get("format") != FORMAT:
+        raise CheckpointError(path, f"not a lab checkpoint (format {ck.get('format')!r}, expected {FORMAT!r})")
+    require(path, ck, {"model_class": str, "model_config": dict, "state_dict": dict})
+    cls = MODEL_REGISTRY.get(ck["model_class"])
+    if cls is None:
+        raise CheckpointError(path, f"unknown model class {ck['model_class']!r}; registered: {sorted(MODEL_REGISTRY)}")
+    check_train_state(path, ck)
+    cfg = config_from_dict(path, cls.config_class, ck["model_config"])
+    model = build_checked(path, cls, cfg, ck["state_dict"])
+    check_sha(path, ck, ck["state_dict"])
+    return ck, model
 
 
-def check_config(ck: dict, model: SequenceModel) -> None:
+_read = read_checkpoint  # the name lab.cli used before
+
+
+def check_config(ck: dict, model: SequenceModel, path=None) -> None:
     """Raise CheckpointError if the checkpoint ``ck`` was written for another class or config."""
+    where = f"{path}: " if path is not None else ""
     if ck.get("model_class") != type(model).__name__:
-        raise CheckpointError(f"checkpoint holds a {ck.get('model_class')}, not a {type(model).__name__}")
+        raise CheckpointError(f"{where}checkpoint holds a {ck.get('model_class')}, not a {type(model).__name__}")
     mine = dataclasses.asdict(model.config)
-    theirs = ck["model_config"]
+    theirs = dataclasses.asdict(config_from_dict(Path(path or "checkpoint"), type(model.config), ck["model_config"]))
     diff = {k: (theirs.get(k), mine.get(k)) for k in set(mine) | set(theirs) if theirs.get(k) != mine.get(k)}
     if diff:
         lines = ", ".join(f"{k}: checkpoint {a!r} vs model {b!r}" for k, (a, b) in sorted(diff.items()))
-        raise CheckpointError(f"checkpoint config does not match the model's ({lines})")
+        raise CheckpointError(f"{where}checkpoint config does not match the model's ({lines})")
 
 
 def load_checkpoint(path, config=None, device: str | torch.device = "cpu") -> SequenceModel:
     """Rebuild any registered model from a lab checkpoint, in eval mode on ``device``.
 
     ``config``: if given, the checkpoint's config must equal it (else CheckpointError).
+    Any damaged, foreign or implausible file raises CheckpointError naming it (``lab.models.validate``).
     """
-    ck = _read(path)
-    cls = MODEL_REGISTRY.get(ck["model_class"])
-    if cls is None:
-        raise CheckpointError(f"{path}: unknown model class {ck['model_class']!r}; registered: {sorted(MODEL_REGISTRY)}")
-    cfg = cls.config_class(**ck["model_config"])
-    model = cls(cfg)
-    if config is not None:
-        if dataclasses.asdict(config) != ck["model_config"]:
-            check_config(ck, cls(config))
-    try:
-        model.load_state_dict(ck["state_dict"])
-    except RuntimeError as e:
-        raise CheckpointError(f"{path}: weights do not fit {cls.__name__}({cfg}): {e}") from e
+    ck, model = read_checkpoint(path)
+    if config is not None and dataclasses.asdict(config) != dataclasses.asdict(model.config):
+        check_config(ck, type(model)(config), path)
     model.checkpoint_info = {k: ck.get(k) for k in ("train_config", "step", "history")}
     return model.to(device).eval()
 
@@ -125,4 +136,5 @@ def load_pretrained(device: str | torch.device = "cpu") -> SequenceModel:
     """The shipped C-model (alpha-residual, GRU), trained by ``python -m lab.pretrained.train_shipped``."""
     if not PRETRAINED_MODEL.exists():
         raise FileNotFoundError(f"{PRETRAINED_MODEL} missing; run `make pretrained` to train it")
+    check_shipped(PRETRAINED_MODEL)  # the recorded sha256: a damaged file must not load silently
     return load_checkpoint(PRETRAINED_MODEL, device=device)

@@ -157,23 +157,36 @@ def train_pose_prior(
 
 
 def save_pose_prior(prior: PosePrior, path) -> None:
+    """Write ``prior`` to ``path`` atomically, with the sha256 of its weights."""
     from ..utils import atomic_path
+    from .validate import state_sha256
 
+    state = {k: v.detach().cpu() for k, v in prior.state_dict().items()}
     with atomic_path(path) as tmp:
-        torch.save({"config": asdict(prior.config), "state_dict": prior.state_dict()}, tmp)
+        torch.save({"config": asdict(prior.config), "state_dict": state, "state_sha256": state_sha256(state)}, tmp)
 
 
 def load_pose_prior(path=None) -> PosePrior:
     """Load a PosePrior saved by ``save_pose_prior`` (default: the shipped one), in eval mode,
-    with gradients disabled for its parameters (it is a fixed loss network)."""
+    with gradients disabled for its parameters (it is a fixed loss network).
+
+    The file is validated like every checkpoint (``lab.models.validate``): a damaged or foreign
+    one raises ``CheckpointError`` naming it; the shipped one must match its recorded sha256.
+    """
     from pathlib import Path
 
+    from .validate import build_checked, check_sha, check_shipped, config_from_dict, load_file, require
+
+    shipped = path is None
     path = Path(path) if path is not None else Path(__file__).resolve().parents[1] / "pretrained" / "pose_prior.pt"
     if not path.exists():
         raise FileNotFoundError(f"pose prior checkpoint {path} not found (make pretrained builds it)")
-    ck = torch.load(path, map_location="cpu", weights_only=True)
-    prior = PosePrior(PosePriorConfig(**ck["config"]))
-    prior.load_state_dict(ck["state_dict"])
+    if shipped:
+        check_shipped(path)
+    ck = load_file(path, "pose prior checkpoint")
+    require(path, ck, {"config": dict, "state_dict": dict})
+    prior = build_checked(path, PosePrior, config_from_dict(path, PosePriorConfig, ck["config"]), ck["state_dict"])
+    check_sha(path, ck, ck["state_dict"])
     prior.eval()
     for p in prior.parameters():
         p.requires_grad_(False)
