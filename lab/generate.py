@@ -9,6 +9,8 @@ under ``torch.inference_mode``; the result goes back to the seed's original worl
 
 from __future__ import annotations
 
+import numbers
+
 import torch
 from tqdm.auto import tqdm
 
@@ -78,8 +80,12 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
     """
     if not isinstance(seed_motion, Motion) or len(seed_motion) < 1:
         raise ValueError("rollout needs a seed Motion with at least one frame")
-    if n_frames < 0 or n_samples < 1:
-        raise ValueError(f"rollout: n_frames must be >= 0 and n_samples >= 1, got {n_frames}, {n_samples}")
+    n_frames, n_samples = _count("n_frames", n_frames), _count("n_samples", n_samples)
+    if not (torch.isfinite(seed_motion.trans).all() and torch.isfinite(seed_motion.rot).all()):
+        # one NaN in the seed spreads through the recurrent state into every generated frame
+        raise ValueError(f"rollout: seed motion {seed_motion.name!r} contains NaN or inf")
+    if seed is not None:
+        seed = _count("seed", seed, minimum=0)
     model.eval()
     p = next(model.parameters())
     device = torch.device(device) if device is not None else p.device
@@ -96,6 +102,13 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
     return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), seed_m, frame, lift,
                      name=f"{seed_motion.name} sample {k}".strip())
             for k in range(n_samples)]
+
+
+def _count(name: str, value, minimum: int = 1) -> int:
+    """``value`` as an int >= ``minimum``; 10.5, True, "3" or -1 are a ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise ValueError(f"rollout: {name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def seed_features(model, seed_m: Motion):

@@ -59,9 +59,11 @@ def _finite_float(arr: np.ndarray, key: str, path) -> np.ndarray:
     if not np.issubdtype(arr.dtype, np.number):
         raise MotionFormatError(path, f"key {key!r} has dtype {arr.dtype}; expected numbers")
     arr = arr.astype(np.float64)
-    if not np.isfinite(arr).all():
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise MotionFormatError(path, f"key {key!r} contains NaN or inf (first at index {tuple(bad)})")
+    # the motion is kept in float32: 1e39 is finite here but inf after the cast, so check that range
+    bad = ~np.isfinite(arr) | (np.abs(arr) > np.finfo(np.float32).max)
+    if bad.any():
+        raise MotionFormatError(path, f"key {key!r} contains NaN or inf in float32 "
+                                      f"(first at index {tuple(int(i) for i in np.argwhere(bad)[0])})")
     return arr
 
 
@@ -87,8 +89,8 @@ def load_amass(path: str | os.PathLike, name: str | None = None) -> Motion:
     if fps_key is None:
         raise MotionFormatError(path, f"missing frame rate (neither {' nor '.join(map(repr, _FPS_KEYS))})")
     fps_arr = _finite_float(data[fps_key], fps_key, path)
-    if fps_arr.size != 1 or not fps_arr.item() > 0:
-        raise MotionFormatError(path, f"key {fps_key!r} must be one positive number, got {fps_arr!r}")
+    if fps_arr.size != 1 or not 0 < fps_arr.item() <= 1000:  # 1e6 fps resampled to 30 would be all memory
+        raise MotionFormatError(path, f"key {fps_key!r} must be one frame rate in (0, 1000] fps, got {fps_arr!r}")
     aa = torch.from_numpy(poses[:, : 22 * 3].reshape(-1, 22, 3))
     rot = axis_angle_to_matrix(aa).float()
     pelvis = torch.from_numpy(trans).float() + SMPL22.root_offset

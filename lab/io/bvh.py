@@ -80,6 +80,14 @@ _CHANNEL_BY_LOWER = {c.lower(): c for c in _CHANNELS}
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.0254 / 0.45}
 _NOMINAL_EXTENT_M = 1.6  # toes to head top of an adult rest skeleton
 
+# Bounds of what read_bvh accepts, so that a hostile header is an error rather than an OOM kill
+# (Frame Time: 1e6 resampled to 30 fps asked for 3e7 frames per frame). Mocap runs at 24-480 fps.
+_FPS_RANGE = (1.0, 1000.0)
+_MAX_FRAMES = 2_000_000
+_MAX_SECONDS = 4 * 3600.0
+_MAX_DEPTH = 200  # joints nested deeper than any body (and Python's recursion limit)
+_FLOAT32_MAX = float(np.finfo(np.float32).max)  # values load as float32: beyond this they become inf
+
 # save_bvh writes every joint with these rotation channels, the root with positions first.
 _SAVE_ORDER = "ZXY"
 # End sites of the SMPL22 leaves (SMPL rest frame, metres): head top, toe tips, hand centres.
@@ -144,6 +152,7 @@ class _HierarchyParser:
         self.offsets: list[tuple[float, float, float]] = []
         self.channels: list[tuple[str, ...]] = []
         self.end_sites: list[tuple[int, np.ndarray]] = []
+        self.depths: list[int] = []  # nesting depth of each joint (root 1)
 
     def fail(self, problem: str, line: int | None = None):
         raise MotionFormatError(self.path, f"line {line}: {problem}" if line else problem)
@@ -164,8 +173,8 @@ class _HierarchyParser:
                 vals.append(float(tok))
             except ValueError:
                 self.fail(f"{what}: {tok!r} is not a number", n)
-            if not math.isfinite(vals[-1]):
-                self.fail(f"{what}: {tok!r} is not finite", n)
+            if not math.isfinite(vals[-1]) or abs(vals[-1]) > _FLOAT32_MAX:
+                self.fail(f"{what}: {tok!r} is not finite in float32", n)
         if self.i < len(self.toks) and self.toks[self.i][1] == line:
             self.fail(f"{what} needs exactly {k} numbers, found more", line)
         return vals
@@ -199,6 +208,10 @@ class _HierarchyParser:
         if name in self.names:
             self.fail(f"duplicate joint name {name!r}", line)
         j = len(self.names)
+        depth = 1 + (self.depths[parent] if parent >= 0 else 0)
+        if depth > _MAX_DEPTH:
+            self.fail(f"joint {name!r} is nested {depth} levels deep (more than {_MAX_DEPTH})", line)
+        self.depths.append(depth)
         self.names.append(name)
         self.parents.append(parent)
         self.offsets.append(None)
@@ -241,7 +254,7 @@ class _HierarchyParser:
 
     def channel_list(self, name: str, line: int) -> tuple[str, ...]:
         tok, n = self.next("a channel count")
-        if not tok.isdigit() or int(tok) > 6:
+        if not re.fullmatch(r"[0-6]", tok):  # ASCII only: "²".isdigit() is True
             self.fail(f"CHANNELS of {name!r}: count {tok!r} is not an integer 0..6", n)
         chans = []
         for _ in range(int(tok)):
@@ -276,9 +289,12 @@ def _parse_motion(path: Path, lines: list[str], first: int, num_channels: int) -
     m = re.fullmatch(r"Frames:\s*(\S+)", body[0][1]) if body else None
     if m is None:
         raise MotionFormatError(path, f"line {body[0][0] if body else first}: expected 'Frames: <count>' after MOTION")
-    if not m.group(1).isdigit():
-        raise MotionFormatError(path, f"line {body[0][0]}: frame count {m.group(1)!r} is not a whole number")
+    if not re.fullmatch(r"[0-9]{1,9}", m.group(1)):  # ASCII digits: "²".isdigit() is True, int("²") fails
+        raise MotionFormatError(path, f"line {body[0][0]}: frame count {m.group(1)!r} is not a whole number"
+                                      f"{' of at most 9 digits' if m.group(1).isdigit() else ''}")
     count = int(m.group(1))
+    if count > _MAX_FRAMES:
+        raise MotionFormatError(path, f"line {body[0][0]}: Frames: {count} is more than {_MAX_FRAMES} frames")
     m = re.fullmatch(r"Frame\s+Time:\s*(\S+)", body[1][1]) if len(body) > 1 else None
     if m is None:
         raise MotionFormatError(path, f"line {body[1][0] if len(body) > 1 else first}: expected 'Frame Time: <seconds>'")
@@ -288,6 +304,12 @@ def _parse_motion(path: Path, lines: list[str], first: int, num_channels: int) -
         raise MotionFormatError(path, f"line {body[1][0]}: Frame Time {m.group(1)!r} is not a number") from None
     if not (math.isfinite(frame_time) and frame_time > 0):
         raise MotionFormatError(path, f"line {body[1][0]}: Frame Time must be a positive number of seconds, got {m.group(1)}")
+    if not _FPS_RANGE[0] <= 1.0 / frame_time <= _FPS_RANGE[1]:
+        raise MotionFormatError(path, f"line {body[1][0]}: Frame Time {m.group(1)} s is {1.0 / frame_time:.3g} fps; "
+                                      f"expected {_FPS_RANGE[0]:g}-{_FPS_RANGE[1]:g} fps")
+    if count * frame_time > _MAX_SECONDS:
+        raise MotionFormatError(path, f"{count} frames of {m.group(1)} s is {count * frame_time / 3600:.3g} h; "
+                                      f"at most {_MAX_SECONDS / 3600:g} h are read")
     rows = body[2:]
     if num_channels == 0:
         raise MotionFormatError(path, "the hierarchy declares no channels, so frames cannot hold anything")
@@ -309,9 +331,11 @@ def _parse_motion(path: Path, lines: list[str], first: int, num_channels: int) -
                 except ValueError:
                     raise MotionFormatError(path, f"line {n}: {v!r} is not a number") from None
         raise  # pragma: no cover - numpy and float() disagree
-    if not np.isfinite(frames).all():
-        r, c = np.argwhere(~np.isfinite(frames))[0]
-        raise MotionFormatError(path, f"line {rows[r][0]}: value {split[r][c]!r} (column {c + 1}) is NaN or inf")
+    bad = ~np.isfinite(frames) | (np.abs(frames) > _FLOAT32_MAX)  # what float32 would turn into inf
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise MotionFormatError(path, f"line {rows[r][0]}: value {split[r][c]!r} (column {c + 1}) is NaN or inf "
+                                      "(in float32)")
     return frame_time, frames
 
 
@@ -336,10 +360,16 @@ def read_bvh(path: str | os.PathLike) -> BvhData:
     motion_at = next((k for k, ln in enumerate(lines) if ln.split()[:1] == ["MOTION"]), None)
     hier = lines if motion_at is None else lines[:motion_at]
     parser = _HierarchyParser(path, _tokenize(hier), len(hier) + 1)
-    parser.parse()
+    try:
+        parser.parse()
+    except (RecursionError, MemoryError, OverflowError) as e:  # a hostile file, not a lab bug
+        raise MotionFormatError(path, f"hierarchy cannot be parsed ({type(e).__name__})") from None
     if motion_at is None:
         raise MotionFormatError(path, "no MOTION section after the hierarchy")
-    frame_time, frames = _parse_motion(path, lines[motion_at + 1:], motion_at + 2, sum(map(len, parser.channels)))
+    try:
+        frame_time, frames = _parse_motion(path, lines[motion_at + 1:], motion_at + 2, sum(map(len, parser.channels)))
+    except (MemoryError, OverflowError) as e:
+        raise MotionFormatError(path, f"MOTION section cannot be read ({type(e).__name__})") from None
     return BvhData(path, parser.names, parser.parents, np.array(parser.offsets, dtype=np.float64),
                    parser.channels, parser.end_sites, frame_time, frames)
 
