@@ -28,13 +28,16 @@ The pieces, in the order a class uses them:
 from __future__ import annotations
 
 import csv
+import fcntl
 import hashlib
+import io
 import json
 import math
 import os
 import random
 import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime, timezone
 from itertools import combinations
@@ -62,7 +65,10 @@ STUDY_FORMAT, KEY_FORMAT, FORMAT_VERSION = "perpetual-motion-lab study", "perpet
 RATINGS_MARKER = "# perpetual-motion-lab ratings"
 RATINGS_VERSION = 1
 COLUMNS = ("rater_id", "clip_id", "score", "timestamp")
-_RATER_RE = re.compile(r"^[\w.@+-]{1,64}$")
+# ids go into file names, CSV fields and the header line: ASCII only, matched in full (with
+# re.match, "$" also matches before a final newline, so "eve\n" used to pass)
+_RATER_RE = re.compile(r"[A-Za-z0-9_.@+-]{1,64}")
+_CLIP_RE = re.compile(r"[A-Za-z0-9_-]{1,64}")  # a clip id names clips/<id>.npz: no separators, no ".."
 _HEADER_RE = re.compile(r"^# perpetual-motion-lab ratings v(\d+); study=(\S+)$")
 
 # (given prefix, total frames, seed) -> a clip of exactly `total frames` starting with the prefix
@@ -148,7 +154,7 @@ class Study:
             self.clip(clip_id)  # a clear error for unknown ids
             if self.folder is None:
                 raise ValueError(f"study {self.study_id!r} has no motion for {clip_id!r} and no folder")
-            self._motions[clip_id] = load_amass(self.folder / "clips" / f"{clip_id}.npz")
+            self._motions[clip_id] = load_amass(_clip_path(self.folder, clip_id))
         return self._motions[clip_id]
 
     def order_for(self, rater_id: str) -> list[str]:
@@ -171,7 +177,7 @@ class Study:
         folder = Path(folder)
         (folder / "clips").mkdir(parents=True, exist_ok=True)
         for cid in self.ids:
-            save_amass(self.motion(cid), folder / "clips" / f"{cid}.npz")  # each one atomic
+            save_amass(self.motion(cid), _clip_path(folder, cid))  # each one atomic
         public = {"format": STUDY_FORMAT, "version": FORMAT_VERSION, "study_id": self.study_id,
                   "seed": self.seed, "fps": self.fps, "clips": [asdict(c) for c in self.clips]}
         atomic_write(folder / "study.json", json.dumps(public, indent=1))
@@ -192,6 +198,10 @@ class Study:
             study = cls(str(public["study_id"]), int(public["seed"]), float(public["fps"]), clips, [], None, folder)
         except (KeyError, TypeError, ValueError) as e:
             raise StudyFormatError(folder / "study.json", f"malformed study description ({e!r})") from None
+        for c in clips:  # ids name files: "../../outside" must not reach outside the folder
+            _clip_path(folder, c.id)
+        if len(set(study.ids)) != len(clips):
+            raise StudyFormatError(folder / "study.json", "a clip id is listed twice")
         if with_key and (folder / "key.json").exists():
             raw = _read_json(folder / "key.json", KEY_FORMAT)
             if raw.get("study_id") != study.study_id:
@@ -205,6 +215,13 @@ class Study:
             if set(study.key) != set(study.ids):
                 raise StudyFormatError(folder / "key.json", "its clip ids do not match study.json")
         return study
+
+
+def _clip_path(folder: Path, clip_id: str) -> Path:
+    """``folder/clips/<clip_id>.npz``, refusing ids that could point anywhere else."""
+    if not isinstance(clip_id, str) or not _CLIP_RE.fullmatch(clip_id):
+        raise StudyFormatError(folder / "study.json", f"clip id {clip_id!r} is not 1-64 ASCII letters, digits, _ or -")
+    return folder / "clips" / f"{clip_id}.npz"
 
 
 def _read_json(path: Path, fmt: str) -> dict:
@@ -274,8 +291,8 @@ def build_study(
         prefix_frames(10, p)  # validates the name
     if GROUND_TRUTH in generators:
         raise ValueError(f"{GROUND_TRUTH!r} is reserved for the real clips")
-    if study_id is not None and not _RATER_RE.match(study_id):  # it goes into every CSV's first line
-        raise ValueError(f"study id {study_id!r} is not 1-64 letters, digits or _ . @ + -")
+    if study_id is not None and not _RATER_RE.fullmatch(study_id):  # it goes into every CSV's first line
+        raise ValueError(f"study id {study_id!r} is not 1-64 ASCII letters, digits or _ . @ + -")
     rng = random.Random(seed)
     plan = []  # (source, clip, prefix, sample, rollout seed)
     for clip in seed_clips:
@@ -362,8 +379,8 @@ class Rating:
 
 def _check_rating(r: Rating, study: Study) -> str | None:
     """The problem with a rating, or None."""
-    if not isinstance(r.rater_id, str) or not _RATER_RE.match(r.rater_id):
-        return (f"rater id {r.rater_id!r} is not 1-64 letters, digits or _ . @ + - "
+    if not isinstance(r.rater_id, str) or not _RATER_RE.fullmatch(r.rater_id):
+        return (f"rater id {r.rater_id!r} is not 1-64 ASCII letters, digits or _ . @ + - "
                 "(no spaces or commas)")
     if r.clip_id not in set(study.ids):
         return f"clip id {r.clip_id!r} is not in study {study.study_id!r} (ratings for another study?)"
@@ -381,7 +398,11 @@ def _header(study: Study) -> str:
 
 
 def read_ratings(path: str | os.PathLike, study: Study) -> list[Rating]:
-    """Read and check a ratings CSV of ``study``; any problem raises ``StudyFormatError``."""
+    """Read and check a ratings CSV of ``study``; any problem raises ``StudyFormatError``.
+
+    Each (rater, clip) comes back once: a row repeated with the same score is dropped; two
+    different scores for one (rater, clip) in one file are refused with both lines.
+    """
     path = Path(path)
     if not path.exists():
         raise StudyFormatError(path, "file not found")
@@ -402,6 +423,7 @@ def read_ratings(path: str | os.PathLike, study: Study) -> list[Rating]:
         raise StudyFormatError(path, f"ratings of study {m.group(2)!r}, not of {study.study_id!r} "
                                      "(a file from another study?)", 1)
     reader = csv.reader(lines[1:])
+    seen: dict[tuple[str, str], Rating] = {}
     cols = next(reader, None)
     if cols is None or tuple(c.strip() for c in cols) != COLUMNS:
         raise StudyFormatError(path, f"columns are {cols}; expected {','.join(COLUMNS)}", 2)
@@ -418,17 +440,28 @@ def read_ratings(path: str | os.PathLike, study: Study) -> list[Rating]:
         problem = _check_rating(r, study)
         if problem:
             raise StudyFormatError(path, problem, line)
-        out.append(r)
+        before = seen.setdefault((r.rater_id, r.clip_id), r)
+        if before is r:
+            out.append(r)
+        elif before.score != r.score:  # a file that holds two scores for one (rater, clip) is damaged
+            raise StudyFormatError(path, f"rater {r.rater_id!r} scored clip {r.clip_id!r} {r.score} here but "
+                                         f"{before.score} in {before.where}; fix one by hand", line)
+        # else: the same score again (an append repeated by hand, a line pasted twice): kept once
     return out
 
 
 def append_ratings(path: str | os.PathLike, study: Study, ratings: Iterable[Rating]) -> Path:
-    """Append ratings to a CSV, creating it (with its header) if needed; never overwrites.
+    """Append ratings to a CSV, creating it (with its header) if needed; never loses a rating.
+
+    Several processes may append to one file at once (two widgets, a notebook and a script):
+    the read-check-write runs under an exclusive lock (``fcntl.flock`` on ``.<name>.lock``
+    beside the file), and the file is replaced atomically with its old content plus the new
+    rows, so a crash or a full disk leaves the previous file, never a truncated one.
 
     The existing file is checked first (header, study id, every row), so nothing is ever
     added to a foreign or damaged file; the new ratings are checked before anything is written.
     A rater's second, *different* score for a clip is refused (scores are never changed); the
-    same score again is kept as a harmless duplicate that ``merge_ratings`` drops.
+    same score again is not written twice (the call is idempotent).
     """
     path = Path(path)
     ratings = list(ratings)
@@ -436,29 +469,50 @@ def append_ratings(path: str | os.PathLike, study: Study, ratings: Iterable[Rati
         problem = _check_rating(r, study)
         if problem:
             raise ValueError(f"{path}: refusing to append {r}: {problem}")
-    nonempty = path.exists() and path.stat().st_size > 0
-    existing = read_ratings(path, study) if nonempty else []
-    # a rating is never changed: a second, different score for the same (rater, clip) would
-    # make the file one that merge_ratings must refuse, so it is refused here, before writing
+    with _locked(path):
+        nonempty = path.exists() and path.stat().st_size > 0
+        existing = read_ratings(path, study) if nonempty else []
+        new = _new_ratings(path, existing, ratings)
+        # an empty file left behind holds nothing, so it gets the header like a new one
+        text = path.read_text(encoding="utf-8") if nonempty else _header(study) + "\n" + ",".join(COLUMNS) + "\n"
+        if new or not nonempty:
+            atomic_write(path, text + ("" if text.endswith("\n") else "\n") + _rows(new))
+    return path
+
+
+def _new_ratings(path: Path, existing: list[Rating], ratings: list[Rating]) -> list[Rating]:
+    """The ratings not yet in the file; a *different* score for a scored (rater, clip) is a
+    ValueError. A rating is never changed: a second score would make the file one that
+    read_ratings and merge_ratings must refuse, so it is refused here, before writing."""
     scored = {(r.rater_id, r.clip_id): r for r in existing}
+    new = []
     for r in ratings:
         before = scored.setdefault((r.rater_id, r.clip_id), r)
-        if before.score != r.score:
+        if before is r:
+            new.append(r)
+        elif before.score != r.score:
             where = before.where or "the same batch"
             raise ValueError(f"{path}: refusing to append {r}: rater {r.rater_id!r} already scored clip "
                              f"{r.clip_id!r} {before.score} ({where}); ratings are never changed")
-    if nonempty:
-        mode, prefix = "a", ("" if path.read_bytes().endswith(b"\n") else "\n")
-    else:
-        # "x" (exclusive create) cannot clobber a file that appeared meanwhile; an empty file
-        # left behind is replaced only because it holds nothing
-        mode, prefix = ("w" if path.exists() else "x"), _header(study) + "\n" + ",".join(COLUMNS) + "\n"
-    with open(path, mode, newline="", encoding="utf-8") as f:
-        f.write(prefix)
-        w = csv.writer(f, lineterminator="\n")
-        for r in ratings:
-            w.writerow([r.rater_id, r.clip_id, r.score, r.timestamp])
-    return path
+    return new
+
+
+def _rows(ratings: list[Rating]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    for r in ratings:
+        w.writerow([r.rater_id, r.clip_id, r.score, r.timestamp])
+    return buf.getvalue()
+
+
+@contextmanager
+def _locked(path: Path):
+    """An exclusive ``flock`` on ``.<name>.lock`` next to ``path`` for the ``with`` body. A lock
+    file of its own because the CSV itself is replaced (a new inode) on every append."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(f".{path.name}.lock"), "a") as lock:
+        fcntl.flock(lock.fileno(), fcntl.LOCK_EX)  # released when the file is closed
+        yield
 
 
 @dataclass
@@ -569,14 +623,27 @@ def _cell(scores: list[int]) -> Cell:
     return Cell(float(a.mean()), float(a.std(ddof=1)) if len(a) > 1 else math.nan, len(a))
 
 
+def _unique(ratings: Iterable[Rating]) -> list[Rating]:
+    """Each (rater, clip) once: a doubled row counts once (n is the number of ratings, not of
+    lines); two different scores for one (rater, clip) are a ValueError (merge_ratings says where)."""
+    seen: dict[tuple[str, str], Rating] = {}
+    for r in ratings:
+        before = seen.setdefault((r.rater_id, r.clip_id), r)
+        if before.score != r.score:
+            raise ValueError(f"rater {r.rater_id!r} scored clip {r.clip_id!r} both {before.score} and {r.score}; "
+                             "merge the files with merge_ratings, which names both places")
+    return list(seen.values())
+
+
 def analyse(ratings: Iterable[Rating], study: Study) -> StudyResults:
     """Mean ± std (n) of the valid scores per source and prefix, plus an "all" column.
 
+    Each (rater, clip) counts once, however often it was passed in.
     Scores of 0 ("could not play") are excluded, as in the paper. The ground-truth controls
     have random prefixes, so their "all" column is the paper's single ground-truth number.
     """
     key = study.require_key()
-    ratings = list(ratings)
+    ratings = _unique(ratings)
     scores: dict[tuple[str, str], list[int]] = {}
     n_invalid = 0
     for r in ratings:
@@ -743,8 +810,8 @@ class RatingWidget:
     def __init__(self, study: Study, csv_path: str | os.PathLike, rater_id: str, **player_kwargs):
         import ipywidgets as widgets
 
-        if not _RATER_RE.match(rater_id):
-            raise ValueError(f"rater id {rater_id!r} is not 1-64 letters, digits or _ . @ + -")
+        if not _RATER_RE.fullmatch(rater_id):
+            raise ValueError(f"rater id {rater_id!r} is not 1-64 ASCII letters, digits or _ . @ + -")
         self.study, self.csv_path, self.rater_id = study, Path(csv_path), rater_id
         self.player_kwargs = {"height": 360, "width": 640, **player_kwargs}
         done = _rated_by(self.csv_path, study, rater_id)

@@ -1,6 +1,8 @@
 """lab.study: blinding, seeded shuffle, prefix splits, the ratings CSV, analysis and tests."""
 
+import json
 import math
+import multiprocessing
 
 import numpy as np
 import pytest
@@ -234,9 +236,11 @@ def test_append_refuses_to_change_a_score(study, tmp_path):
     assert p.read_bytes() == before  # nothing of the refused batch was written
     with pytest.raises(ValueError, match="the same batch"):
         S.append_ratings(p, study, [Rating("ana", b, 3, _now()), Rating("ana", b, 5, _now())])
-    # the same score again is a harmless duplicate; another rater may score the clip differently
+    # the same score again is not written twice; another rater may score the clip differently
     S.append_ratings(p, study, [Rating("ana", a, 4, _now()), Rating("ben", a, 1, _now())])
-    assert len(S.read_ratings(p, study)) == 3 and len(S.merge_ratings([p], study).ratings) == 2
+    assert len(S.read_ratings(p, study)) == 2 and len(p.read_text().splitlines()) == 2 + 2
+    S.append_ratings(p, study, [Rating("ana", a, 4, _now())])  # idempotent
+    assert len(p.read_text().splitlines()) == 4
 
 
 # ----------------------------------------------------------------------------- analysis
@@ -320,3 +324,83 @@ def test_rating_widget_appends_and_resumes(study, tmp_path):
     assert again.current == study.order_for("ana")[2] and len(again.queue) == len(study.ids) - 2
     with pytest.raises(ValueError, match="choose a score"):
         again.submit()
+
+
+# ----------------------------------------------------------------------------- many writers
+def _append_one_by_one(path, study, rater, barrier, scores):
+    """A child process: wait for the others, then append one rating per call, like a widget."""
+    barrier.wait()
+    for cid, score in zip(study.ids, scores):
+        S.append_ratings(path, study, [Rating(rater, cid, score, _now())])
+
+
+def test_concurrent_appends_keep_every_rating_exactly_once(study, tmp_path):
+    path = tmp_path / "shared.csv"
+    ctx = multiprocessing.get_context("fork")  # the children only write CSVs (no torch work)
+    barrier = ctx.Barrier(4)
+    procs = [ctx.Process(target=_append_one_by_one, args=(path, study, f"p{k}", barrier, [1 + k] * len(study.ids)))
+             for k in range(4)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=60)
+    assert [p.exitcode for p in procs] == [0, 0, 0, 0]
+    got = S.read_ratings(path, study)
+    assert len(got) == 4 * len(study.ids) == len(path.read_text().splitlines()) - 2
+    assert {(r.rater_id, r.clip_id, r.score) for r in got} == {
+        (f"p{k}", cid, 1 + k) for k in range(4) for cid in study.ids}
+    assert not [f for f in tmp_path.iterdir() if f.name.startswith(".shared.csv.") and f.suffix != ".lock"]
+
+
+def _rate_first_clip(path, study, score, barrier):
+    barrier.wait()
+    try:
+        S.append_ratings(path, study, [Rating("eve", study.ids[0], score, _now())])
+    except ValueError:
+        raise SystemExit(3) from None  # refused: the other process scored it first
+
+
+def test_concurrent_conflicting_scores_one_wins(study, tmp_path):
+    path = tmp_path / "eve.csv"
+    ctx = multiprocessing.get_context("fork")
+    barrier = ctx.Barrier(2)
+    procs = [ctx.Process(target=_rate_first_clip, args=(path, study, score, barrier)) for score in (2, 5)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=60)
+    assert sorted(p.exitcode for p in procs) == [0, 3]
+    (r,) = S.read_ratings(path, study)
+    assert r.score == (2 if procs[0].exitcode == 0 else 5)
+
+
+def test_doubled_rows_count_once_and_conflicts_in_a_file_are_refused(study, tmp_path):
+    a, b = study.ids[:2]
+    rows = [f"ana,{a},4,{_now()}", f"ana,{b},2,{_now()}"]
+    doubled = _csv(tmp_path / "doubled.csv", study, rows + rows)
+    got = S.read_ratings(doubled, study)
+    assert [(r.clip_id, r.score) for r in got] == [(a, 4), (b, 2)]
+    assert S.analyse(got + got, study).n_valid == 2  # passed in twice: still 2 ratings
+    conflict = _csv(tmp_path / "conflict.csv", study, rows + [f"ana,{a},1,{_now()}"])
+    with pytest.raises(StudyFormatError, match=rf"conflict.csv, line 5: rater 'ana' scored clip '{a}' 1 here "
+                                               r"but 4 in conflict.csv, line 3"):
+        S.read_ratings(conflict, study)
+    with pytest.raises(ValueError, match="both 4 and 1"):
+        S.analyse([Rating("ana", a, 4, _now()), Rating("ana", a, 1, _now())], study)
+
+
+@pytest.mark.parametrize("rater", ["eve\n", "eve ", "zoë", "a,b", "", "x" * 65, "../eve"])
+def test_rater_ids_are_strict(study, tmp_path, rater):
+    with pytest.raises(ValueError, match="is not 1-64 ASCII letters"):
+        S.append_ratings(tmp_path / "r.csv", study, [Rating(rater, study.ids[0], 3, _now())])
+    assert not (tmp_path / "r.csv").exists()
+
+
+@pytest.mark.parametrize("bad_id", ["../../../outside", "clips/x", "..", "a.b", "c\\d", ""])
+def test_clip_ids_cannot_leave_the_study_folder(study, tmp_path, bad_id):
+    folder = study.save(tmp_path / "s")
+    public = json.loads((folder / "study.json").read_text())
+    public["clips"][0]["id"] = bad_id
+    (folder / "study.json").write_text(json.dumps(public))
+    with pytest.raises(StudyFormatError, match="study.json: clip id .* is not 1-64 ASCII letters"):
+        S.Study.load(folder, with_key=False)
