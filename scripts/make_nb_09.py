@@ -163,19 +163,28 @@ md(r"""
 Raters get the study folder **without** `key.json` and load it blinded. The widget shows the clips
 in your own shuffled order (so order effects average out over raters), with the 3D player,
 buttons 0-5 and **next**. Every rating is appended to your CSV at once, so nothing is lost if the
-kernel dies, and re-running the cell resumes where you stopped. The file is never overwritten,
-and a score once given is never changed (a second, different score for the same clip is refused).
+kernel dies, and re-running the cell resumes where you stopped. A rating once written is never
+lost (each append takes a lock and replaces the file atomically with its old rows plus the new
+one, so two widgets on one file do not drop each other's ratings), and a score once given is
+never changed (a second, different score for the same clip is refused).
 
-Run this notebook live and rate a few clips before going on: your file `you.csv` is merged with
-the others in Section 5. (In the executed notebook nobody clicked, so it has no ratings.)
+Run this notebook live and rate a few clips before going on. First set `RATER_ID` to an id of
+your own, unique in the class (letters, digits, `_ . @ + -`; e.g. your university login): the
+analysis counts one score per rater and clip, so two students sharing an id would overwrite each
+other's votes or block the merge. Your file `<RATER_ID>.csv` is merged with the others in
+Section 5. (In the executed notebook nobody set an id or clicked, so it has no ratings.)
 """)
 
 code(r"""
 # NBVAL_IGNORE_OUTPUT
 blind = S.Study.load(WORK / "study", with_key=False)
 (WORK / "ratings").mkdir()
-you = S.RatingWidget(blind, WORK / "ratings" / "you.csv", rater_id="you")
-you.view
+RATER_ID = ""  # <- your own id, unique in the class, e.g. "ana.k"; no shared default
+if RATER_ID:
+    you = S.RatingWidget(blind, WORK / "ratings" / f"{RATER_ID}.csv", rater_id=RATER_ID)
+    display(you.view)
+else:
+    print("Set RATER_ID above to your own id (unique in the class) and run this cell again to rate.")
 """)
 
 md(r"""
@@ -448,5 +457,8 @@ nb = new_notebook(cells=cells, metadata={
     "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
     "language_info": {"name": "python"},
 })
-nbformat.write(nb, OUT)
+from lab.utils import atomic_path  # noqa: E402 - only the writing needs the lab
+
+with atomic_path(OUT) as tmp:
+    nbformat.write(nb, tmp)
 print(f"wrote {OUT}")
