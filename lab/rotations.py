@@ -14,6 +14,8 @@ Conventions (pinned by ``tests/test_rotations.py``):
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 
@@ -227,7 +229,19 @@ def matrix_to_euler(R: Tensor, order: str = "XYZ") -> Tensor:
     rest = (_elementary(order[0], first) @ _elementary(order[1], mid)).transpose(-1, -2) @ R  # = R_k(last)
     p, q = (k + 1) % 3, (k + 2) % 3  # R_k(c) has cos(c) at [p, p] and sin(c) at [q, p]
     last = torch.atan2(rest[..., q, p], rest[..., p, p])
+    # Where the direct readings agree with these to rounding (everywhere but near the lock) keep
+    # them, so that angles away from the lock are bit-identical to what the lab always produced.
+    tol = 100 * torch.finfo(R.dtype).eps
+    mid_direct = torch.asin((sign * R[..., i, k]).clamp(-1, 1))
+    last_direct = torch.atan2(-sign * R[..., i, j], R[..., i, i])
+    mid = torch.where(_wrapped(mid_direct - mid).abs() <= tol, mid_direct, mid)
+    last = torch.where(_wrapped(last_direct - last).abs() <= tol, last_direct, last)
     return torch.stack([first, mid, last], dim=-1)
+
+
+def _wrapped(a: Tensor) -> Tensor:
+    """Angles (radians) wrapped into [-π, π)."""
+    return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
 
 
 def geodesic_angle(R1: Tensor, R2: Tensor) -> Tensor:
