@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import numbers
 
+import numpy as np
 import torch
 from tqdm.auto import tqdm
 
 from .canonical import canonicalize
 from .motion import Motion
 
-__all__ = ["rollout", "rollout_features", "seed_features", "to_world"]
+__all__ = ["rollout", "rollout_features", "sample_seed", "seed_features", "to_world"]
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 
@@ -35,18 +36,26 @@ def _model_fps(model, default: float) -> float:
 
 
 @torch.inference_mode()
-def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torch.Generator,
+def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torch.Generator | list[torch.Generator],
                      progress: bool = False) -> torch.Tensor:
     """Canonical-frame rollout: prefix (B, P, 135) -> generated (B, n_frames, 135).
 
     The prefix frames are fed teacher-forced (``model.warm_up``); then ``n_frames`` steps.
+    ``generator``: one ``torch.Generator`` for the whole batch, or a list of B generators, one
+    per sample (then sample k's noise does not depend on how many samples run beside it).
     """
     B, P, _ = prefix.shape
     dev = prefix.device
     nd = model.noise_dim
+    if isinstance(generator, (list, tuple)) and len(generator) != B:
+        raise ValueError(f"rollout_features: {len(generator)} generators for a batch of {B}")
 
     def noise(n):
-        return torch.randn(n, B, nd, generator=generator, device=dev, dtype=prefix.dtype) if nd else None
+        if not nd:
+            return None
+        if isinstance(generator, (list, tuple)):
+            return torch.stack([torch.randn(n, nd, generator=gk, device=dev, dtype=prefix.dtype) for gk in generator], 1)
+        return torch.randn(n, B, nd, generator=generator, device=dev, dtype=prefix.dtype)
 
     state = model.warm_up(prefix, noise(P - 1) if P > 1 else None)
     x = prefix[:, -1]
@@ -96,12 +105,18 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
         seed_m = seed_m.resample(fps)
     feats0, frame, lift = seed_features(model, seed_m)
     prefix = feats0.to(device=device, dtype=p.dtype)[None].expand(n_samples, -1, -1).contiguous()
-    g = torch.Generator(device=device)
-    g.manual_seed(int(seed) if seed is not None else int(torch.randint(0, 2**62, ()).item()))
-    gen = rollout_features(model, prefix, n_frames, g, progress=progress).float().cpu()
+    base = int(seed) if seed is not None else int(torch.randint(0, 2**62, ()).item())
+    gens = [torch.Generator(device=device).manual_seed(sample_seed(base, k)) for k in range(n_samples)]
+    gen = rollout_features(model, prefix, n_frames, gens, progress=progress).float().cpu()
     return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), seed_m, frame, lift,
                      name=f"{seed_motion.name} sample {k}".strip())
             for k in range(n_samples)]
+
+
+def sample_seed(seed: int, k: int) -> int:
+    """The noise seed of sample k of a rollout seeded with ``seed`` (independent of how many
+    samples are drawn; numpy's SeedSequence mixes the pair so nearby seeds give unrelated noise)."""
+    return int(np.random.SeedSequence([seed, k]).generate_state(1, np.uint64)[0] >> 1)
 
 
 def _count(name: str, value, minimum: int = 1) -> int:

@@ -7,6 +7,8 @@ convert to and from that 135-D vector.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field, replace
 
 import torch
@@ -55,8 +57,13 @@ class Motion:
                 f"Motion {self.name!r}: expected trans (T,3) and rot (T,{J},3,3), got "
                 f"{tuple(self.trans.shape)} and {tuple(self.rot.shape)}"
             )
-        if not self.fps > 0:
-            raise ValueError(f"Motion {self.name!r}: fps must be positive, got {self.fps}")
+        fps_ok = isinstance(self.fps, numbers.Real) and not isinstance(self.fps, bool)
+        if not (fps_ok and math.isfinite(float(self.fps)) and float(self.fps) > 0):
+            raise ValueError(f"Motion {self.name!r}: fps must be a positive finite number, got {self.fps!r}")
+        for what, t in (("trans", self.trans), ("rot", self.rot)):
+            if t.is_floating_point() and not torch.isfinite(t).all():
+                bad = torch.nonzero(~torch.isfinite(t))[0].tolist()
+                raise ValueError(f"Motion {self.name!r}: {what} holds NaN or inf (first at index {bad})")
 
     # --- basic properties -------------------------------------------------------------
     def __len__(self) -> int:

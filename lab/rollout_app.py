@@ -66,7 +66,7 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     """
     import torch
 
-    from .generate import _model_fps, rollout_features, seed_features, to_world
+    from .generate import _model_fps, rollout_features, sample_seed, seed_features, to_world
 
     fps = _model_fps(model, 30.0)
     seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
@@ -76,8 +76,9 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     p = next(model.parameters())
     prepared = [seed_features(model, m) for m in seeds]  # (features, frame, lift) per seed
     prefix = torch.stack([f for f, _, _ in prepared]).to(device=p.device, dtype=p.dtype)
-    g = torch.Generator(device=p.device).manual_seed(int(seed))
-    gen = rollout_features(model, prefix, n_frames, g, progress=progress).float().cpu()
+    # seed motion k draws the noise of rollout's sample k (so one seed motion equals rollout's)
+    gens = [torch.Generator(device=p.device).manual_seed(sample_seed(int(seed), k)) for k in range(len(seeds))]
+    gen = rollout_features(model, prefix, n_frames, gens, progress=progress).float().cpu()
     return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), m, frame, lift, name=m.name)
             for k, (m, (_, frame, lift)) in enumerate(zip(seeds, prepared))]
 

@@ -45,6 +45,11 @@ def test_rollout_shapes_finite_seeded(model, walk):
         assert torch.equal(x.trans, y.trans) and torch.equal(x.rot, y.rot)
     assert not torch.allclose(a[0].trans, c[0].trans)
     assert not torch.allclose(a[0].trans[1:], a[1].trans[1:])  # samples in a batch differ
+    # sample k of a seed does not depend on how many samples were asked for
+    one = rollout(model, seed, 40, n_samples=1, seed=7)[0]
+    five = rollout(model, seed, 40, n_samples=5, seed=7)
+    assert torch.allclose(one.trans, a[0].trans, atol=1e-6) and torch.allclose(five[2].trans, a[2].trans, atol=1e-6)
+    assert torch.allclose(one.rot, five[0].rot, atol=1e-6)
     # rotations stay rotations
     eye = torch.eye(3).expand(41, 22, 3, 3)
     assert torch.allclose(a[0].rot @ a[0].rot.transpose(-1, -2), eye, atol=1e-4)

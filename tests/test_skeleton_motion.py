@@ -114,3 +114,18 @@ def test_motion_validates_shapes_and_slices():
         Motion(torch.zeros(5, 3), torch.zeros(4, 22, 3, 3), 30)
     with pytest.raises(ValueError, match="fps"):
         Motion(torch.zeros(4, 3), torch.eye(3).repeat(4, 22, 1, 1), 0)
+
+
+@pytest.mark.parametrize("what", ["trans", "rot"])
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_motion_refuses_non_finite_values(what, value):
+    trans, rot = torch.zeros(4, 3), torch.eye(3).expand(4, 22, 3, 3).clone()
+    (trans if what == "trans" else rot)[2].view(-1)[0] = value
+    with pytest.raises(ValueError, match=f"{what} holds NaN or inf"):
+        Motion(trans, rot, 30.0, name="bad")
+
+
+@pytest.mark.parametrize("fps", [0, -30, float("nan"), float("inf"), "30", None, True])
+def test_motion_refuses_bad_fps(fps):
+    with pytest.raises(ValueError, match="fps must be a positive finite number"):
+        Motion(torch.zeros(2, 3), torch.eye(3).expand(2, 22, 3, 3), fps)
