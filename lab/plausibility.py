@@ -1,0 +1,729 @@
+"""Does a motion look like a person moving? Plausibility measures, calibrated thresholds, a verdict.
+
+A generated motion can be finite, keep "moving" and stay inside a wide height band while the
+body floats in mid-air, head down, crumpled. The measures here look at what a viewer sees, on
+SMPL22 joint positions in the world (``Motion.joint_positions()``: Z up, metres, floor z = 0),
+and each has a threshold calibrated on real held-out motion so that real motion passes:
+
+    measure          what                                                          pass if
+    finite           every value of trans and rot is finite                         true
+    ground_contact   fraction of frames whose lowest joint is within ±10 cm of z = 0 >= threshold
+    airborne_s       longest stretch (s) with the lowest joint > 10 cm above z = 0   <= threshold
+    penetration_m    1st percentile of the lowest joint's height (m; < 0: below)     >= threshold
+    upright          fraction of frames with the head above the pelvis              >= threshold
+    skating          median speed of the most planted foot joint on the floor,      <= threshold
+                     relative to the training corpus's (x corpus)
+    jitter           joint acceleration over 1 frame / over 2 frames (~1 smooth,    <= threshold
+                     ~4 noise)
+    nearest_pose     p95 distance to the nearest training pose, relative to         <= threshold
+                     held-out real motion's (x held-out)
+    frozen_s         longest stretch (s) whose 1-s windows average < 5 cm/s         <= threshold
+    speed_w1         Wasserstein-1 distance (m/s) of the pelvis speed distribution  <= threshold
+                     to the training corpus's (motions of >= 300 s)
+    spread_m         smallest per-minute spread (m) of the root-relative pose       >= threshold
+                     (motions of >= 60 s)
+    loop             largest fraction of moving frames whose pose recurs, within    <= threshold
+                     2 cm, after one fixed lag of 0.5-5 s (motions of >= 60 s)
+
+Per-clip measures are calibrated on real clips of at least 10 s. The last three (and frozen_s
+too) ask about a long rollout: a real 10-s clip of one person walking has neither the corpus's
+mix of speeds nor the variety of a minute, so they apply to motions of at least 60 s (300 s for
+the speed distribution, which needs several activities) and are calibrated on windows of that
+length of real clips played back to back (``concatenate``). The thresholds live in
+``THRESHOLDS`` (the real-data figures they come from in its comments; ``RULES`` says how each
+follows from the validation split's worst figure); ``calibrate()`` recomputes the figures and
+``lab/plausibility_calibration.json`` records them clip by clip (``python -m lab.plausibility
+--write``, about two minutes).
+
+The reference data (``corpus_reference``: the training corpus's poses in a KD-tree, its foot
+skating, its pelvis speeds; the validation split's own nearest-pose distance) are built once per
+process from ``lab.data.load_corpus`` in a few seconds and kept in memory.
+
+    >>> v = assess(motion)            # a Motion of any fps, >= 1 s
+    >>> v.ok, v.failed()
+    >>> print(v.table())
+
+Heading-free pose. Several measures compare body *poses* regardless of where the body stands
+and which way it faces: q_{t,j} = Rz(-ψ_t) (p_{t,j} - p_{t,pelvis}) for the 21 non-root joints,
+(T, 21, 3) metres, with ψ_t the root's heading (the rotation about Z of its facing direction).
+The distance between two poses is the RMS over joints, d(q, q') = sqrt(mean_j |q_j - q'_j|²), m.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+from scipy.stats import wasserstein_distance
+
+from .data import corpus_manifest, load_corpus
+from .metrics import motion_energy
+from .motion import Motion
+from .skeleton import SMPL22
+from .utils import atomic_write
+
+__all__ = [
+    "FPS", "LONG_S", "SPEED_LONG_S", "MIN_SECONDS", "Threshold", "THRESHOLDS", "RULES", "KNOWN_FAILURES", "Measure", "Verdict", "Reference",
+    "joints", "lowest_joint_height", "heading", "heading_free_pose", "ground_contact", "longest_airborne",
+    "floor_penetration", "upright_fraction", "foot_skating", "jitter", "nearest_pose_distances",
+    "nearest_pose_p95", "longest_frozen", "pelvis_speed", "speed_distance", "pose_spread", "loop_fraction",
+    "build_reference", "corpus_reference", "assess", "concatenate", "windows", "calibration_figures",
+    "worst_figure", "rule_threshold", "calibrate",
+]
+
+FPS = 30.0  # the corpus's rate; assess() resamples other rates to it
+MIN_SECONDS = 1.0  # assess() needs at least this much motion
+LONG_S = 60.0  # spread_m and loop apply to motions at least this long
+SPEED_LONG_S = 300.0  # speed_w1 applies to motions at least this long
+
+FLOOR_TOL = 0.10  # m: "on the floor" for the lowest joint (ground contact, airborne)
+PENETRATION_PERCENTILE = 1.0  # floor penetration: this percentile of the lowest joint's height
+HEAD, PELVIS = SMPL22.index("head"), 0
+# foot joint -> the height (m) below which it is on the floor: its planted height in the corpus
+# (toes 0.00-0.02 m, ankles 0.06-0.08 m: the 5th-30th percentiles over the training frames) + 2-3 cm
+FOOT_CONTACT = {SMPL22.index("left_ankle"): 0.09, SMPL22.index("right_ankle"): 0.09,
+                SMPL22.index("left_foot"): 0.04, SMPL22.index("right_foot"): 0.04}
+FREEZE_SPEED = 0.05  # m/s: a 1-s window whose mean joint speed is below this is frozen
+FREEZE_WINDOW_S = 1.0
+SPEED_LAG_S = 0.5  # pelvis speed = horizontal displacement over 0.5 s / 0.5 s
+SPREAD_WINDOW_S = 60.0
+LOOP_LAGS_S = (0.5, 5.0)  # the "short cycles" looked for
+LOOP_TOL = 0.02  # m: a pose "recurs" if it comes back within this RMS distance
+NN_CORPUS_STRIDE = 3  # the KD-tree holds every 3rd training frame
+NN_MAX_QUERIES = 600  # nearest_pose queries at most this many evenly spaced frames (and every 3rd at most)
+NN_HELDOUT_STRIDE = 15  # the held-out reference distance: every 15th validation frame
+NN_CAP = 0.5  # m: distances are searched up to this; farther poses count as NN_CAP
+
+
+# ------------------------------------------------------------------------------- helpers
+def _check(motion: Motion, min_frames: int = 2, what: str = "this measure") -> None:
+    if not isinstance(motion, Motion):
+        raise TypeError(f"expected a lab.motion.Motion, got {type(motion).__name__}")
+    if motion.skeleton.names != SMPL22.names:
+        raise ValueError(f"motion {motion.name!r}: plausibility measures need the SMPL22 skeleton, got "
+                         f"{motion.skeleton.num_joints} joints")
+    if len(motion) < min_frames:
+        raise ValueError(f"motion {motion.name!r} has {len(motion)} frames ({motion.duration:.2f} s at "
+                         f"{motion.fps:g} fps); {what} needs at least {min_frames}")
+
+
+def _check_long(motion: Motion, seconds: float, what: str) -> None:
+    _check(motion, 2, what)
+    if motion.duration < seconds - 1e-9:
+        raise ValueError(f"motion {motion.name!r} lasts {motion.duration:.1f} s; {what} needs at least {seconds:g} s")
+
+
+def joints(motion: Motion) -> np.ndarray:
+    """(T, 22, 3) SMPL22 joint positions in world metres (float64), by forward kinematics."""
+    _check(motion, 1)
+    return motion.joint_positions().double().numpy()
+
+
+def _runs(mask: np.ndarray) -> int:
+    """Length of the longest run of True in a 1-D boolean array (0 if none)."""
+    if not mask.any():
+        return 0
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    return int((np.flatnonzero(d == -1) - np.flatnonzero(d == 1)).max())
+
+
+# ------------------------------------------------------------------------------- floor
+def lowest_joint_height(motion: Motion) -> np.ndarray:
+    """(T,) h_t = min_j z_{t,j}, the lowest joint's height above the floor z = 0 (m)."""
+    return joints(motion)[..., 2].min(axis=1)
+
+
+def ground_contact(motion: Motion, tol: float = FLOOR_TOL) -> float:
+    """Fraction of frames on the floor: mean_t [ |h_t| <= tol ], h_t = ``lowest_joint_height`` (m).
+
+    1 for a person standing, walking or lying; low for a body floating in the air or sunk into
+    the floor. Unitless, in [0, 1].
+    """
+    return float((np.abs(lowest_joint_height(motion)) <= tol).mean())
+
+
+def longest_airborne(motion: Motion, tol: float = FLOOR_TOL) -> float:
+    """Longest stretch in the air, seconds: (longest run of frames with h_t > tol) / fps.
+
+    A real jump leaves the floor for well under a second; a floating body for as long as it floats.
+    """
+    return _runs(lowest_joint_height(motion) > tol) / motion.fps
+
+
+def floor_penetration(motion: Motion, percentile: float = PENETRATION_PERCENTILE) -> float:
+    """How far the body sinks into the floor: the ``percentile``-th (default 1st) percentile of
+    h_t, metres (negative: below z = 0). A sunk body gives about minus its depth."""
+    return float(np.percentile(lowest_joint_height(motion), percentile))
+
+
+def upright_fraction(motion: Motion) -> float:
+    """Uprightness: mean_t [ z_{t,head} > z_{t,pelvis} ], fraction of frames in [0, 1].
+
+    1 for standing, walking, sitting, crawling on hands and knees; 0 for a body upside down.
+    """
+    p = joints(motion)
+    return float((p[:, HEAD, 2] > p[:, PELVIS, 2]).mean())
+
+
+# ------------------------------------------------------------------------------- feet, smoothness
+def _support_speeds(p: np.ndarray, fps: float) -> np.ndarray:
+    """(K,) s_t of ``foot_skating`` for the K steps t -> t+1 with some foot joint on the floor
+    at both frames, from joint positions p (T, 22, 3) metres; m/s."""
+    speed, on = [], []
+    for j, h in FOOT_CONTACT.items():
+        below = p[:, j, 2] < h
+        on.append(below[1:] & below[:-1])
+        speed.append(np.linalg.norm(np.diff(p[:, j, :2], axis=0), axis=1) * fps)
+    speed, on = np.stack(speed, axis=1), np.stack(on, axis=1)  # (T-1, 4)
+    return np.where(on, speed, np.inf).min(axis=1)[on.any(axis=1)]
+
+
+def foot_skating(motion: Motion) -> float:
+    """How fast the body's support slides on the floor, m/s: the median over steps of
+
+        s_t = min over the foot joints j on the floor at t and t+1 of |xy_{t+1,j} - xy_{t,j}| · fps,
+
+    where a foot joint (ankles, toes) is on the floor below its contact height c_j
+    (``FOOT_CONTACT``: 9 cm for the ankles, 4 cm for the toes, a few cm above their planted
+    heights), over the steps t -> t+1 where some foot joint is on the floor at both frames.
+
+    The minimum picks the most firmly planted point: a walker's swing foot may brush the floor
+    and a wounded leg may drag, but the supporting foot stays put; a body that glides moves all
+    its feet. Heel-toe roll and pivots keep real motion above 0, so ``assess`` divides by the
+    training corpus's own value (``Reference.skate``). 0 if no foot joint is ever on the floor
+    (that body fails ``ground_contact``).
+    """
+    _check(motion, 2, "foot_skating")
+    s = _support_speeds(joints(motion), motion.fps)
+    return float(np.median(s)) if len(s) else 0.0
+
+
+JITTER_FLOOR = 0.1  # m/s², added to both accelerations of ``jitter`` (a still body: 0/0)
+
+
+def _acceleration(p: np.ndarray, fps: float, k: int) -> float:
+    """median_t mean_j |p_{t+k} - 2 p_t + p_{t-k}| (fps / k)², m/s², of p (T, J, 3) metres."""
+    a = np.linalg.norm(p[2 * k :] - 2 * p[k:-k] + p[: -2 * k], axis=-1).mean(axis=1) * (fps / k) ** 2
+    return float(np.median(a))
+
+
+def jitter(motion: Motion) -> float:
+    """Frame-to-frame noise, unitless: the joints' acceleration measured over one frame against
+    the same measured over two frames,
+
+        a_k = median_t mean_j |p_{t+k,j} - 2 p_{t,j} + p_{t-k,j}| · (fps / k)²   (m/s², world joints)
+        jitter = (a_1 + 0.1) / (a_2 + 0.1).
+
+    For smooth motion both estimate the same acceleration (jitter ≈ 1, fast or slow: a sprint
+    has large a_1 and a_2 alike); per-frame noise of σ metres adds about sqrt(6) σ fps² to a_1
+    and a quarter of that to a_2, so noise drives jitter towards 4. The 0.1 m/s² keeps a still
+    body at 1.
+    """
+    _check(motion, 5, "jitter")
+    p = joints(motion)
+    return (_acceleration(p, motion.fps, 1) + JITTER_FLOOR) / (_acceleration(p, motion.fps, 2) + JITTER_FLOOR)
+
+
+# ------------------------------------------------------------------------------- poses
+def heading(motion: Motion) -> np.ndarray:
+    """(T,) the root's heading ψ_t (radians): the angle about Z of the body's facing direction.
+
+    In SMPL's rest frame the body faces +Z and its left is +X; with R the root's global rotation,
+    the facing direction is f = R e_z, and R e_x (the left) turned by -90° about Z is a second
+    reading of it that stays good when the body bends forward (f near vertical). ψ_t =
+    atan2 of (f_xy + Rz(-90°)(R e_x)_xy).
+    """
+    R = motion.rot[:, 0].double().numpy()
+    f, left = R[:, :, 2], R[:, :, 0]
+    x = f[:, 0] + left[:, 1]
+    y = f[:, 1] - left[:, 0]
+    return np.arctan2(y, x)
+
+
+def heading_free_pose(motion: Motion) -> np.ndarray:
+    """(T, 21, 3) root-relative, heading-free joint positions q_{t,j} = Rz(-ψ_t)(p_{t,j} - p_{t,0}),
+    j = 1..21, metres (see the module docstring)."""
+    p = joints(motion)
+    rel = p[:, 1:] - p[:, :1]
+    psi = heading(motion)
+    c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+    x = c * rel[..., 0] + s * rel[..., 1]
+    y = -s * rel[..., 0] + c * rel[..., 1]
+    return np.stack([x, y, rel[..., 2]], axis=-1)
+
+
+def _query_frames(n: int, stride: int, max_queries: int) -> np.ndarray:
+    step = max(stride, math.ceil(n / max_queries))
+    return np.arange(0, n, step)
+
+
+def nearest_pose_distances(motion: Motion, reference: Reference | None = None,
+                           max_queries: int = NN_MAX_QUERIES) -> np.ndarray:
+    """(Q,) distance (m, RMS over the 21 joints) from the heading-free pose of Q evenly spaced
+    frames (every 3rd frame, at most ``max_queries``) to the nearest training pose of
+    ``reference`` (a KD-tree of every 3rd frame of the training corpus). Capped at ``NN_CAP``."""
+    _check(motion, 1, "nearest_pose_distances")
+    ref = corpus_reference() if reference is None else reference
+    q = heading_free_pose(motion)
+    q = q[_query_frames(len(q), NN_CORPUS_STRIDE, max_queries)].reshape(-1, 63)
+    return ref.nearest(q)
+
+
+def nearest_pose_p95(motion: Motion, reference: Reference | None = None) -> float:
+    """95th percentile over frames of ``nearest_pose_distances`` (m). ``assess`` reports it
+    divided by the same figure of held-out real motion (``Reference.nn_heldout_p95``): a body
+    in poses no person takes (crumpled, folded through itself, upside down) is far from every
+    real pose."""
+    return float(np.percentile(nearest_pose_distances(motion, reference), 95))
+
+
+# ------------------------------------------------------------------------------- over time
+def longest_frozen(motion: Motion, speed: float = FREEZE_SPEED, window_s: float = FREEZE_WINDOW_S) -> float:
+    """Longest frozen stretch, seconds. With e_k the mean joint speed (world positions, m/s)
+    averaged over the window of w = round(window_s · fps) frames starting at frame k
+    (``lab.metrics.motion_energy``), a run of n consecutive windows with e_k < ``speed`` spans
+    (n - 1) / fps + window_s seconds. 0 if no window is frozen."""
+    w = max(1, int(round(window_s * motion.fps)))
+    _check(motion, w + 1, f"longest_frozen (with {window_s:g}-s windows)")
+    n = _runs(motion_energy(joints(motion), motion.fps, window_s) < speed)
+    return (n - 1) / motion.fps + window_s if n else 0.0
+
+
+def pelvis_speed(motion: Motion, lag_s: float = SPEED_LAG_S) -> np.ndarray:
+    """(T - k,) horizontal pelvis speed (m/s) over k = round(lag_s · fps) frames:
+    |xy_{t+k} - xy_t| / (k / fps). Averaging over half a second keeps mocap and sampling noise
+    out of the figure."""
+    k = max(1, int(round(lag_s * motion.fps)))
+    _check(motion, k + 1, "pelvis_speed")
+    xy = motion.trans[:, :2].double().numpy()
+    return np.linalg.norm(xy[k:] - xy[:-k], axis=1) * motion.fps / k
+
+
+def speed_distance(motion: Motion, reference: Reference | None = None) -> float:
+    """Wasserstein-1 distance (m/s) between the distribution of ``pelvis_speed`` over the motion
+    and over the training corpus: W1 = ∫ |F_motion(v) - F_corpus(v)| dv, the average amount by
+    which the speeds must change to match. A body that stands still where the corpus walks and
+    runs is about the corpus's mean speed away; a glide at 3x walking speed farther."""
+    ref = corpus_reference() if reference is None else reference
+    return float(wasserstein_distance(pelvis_speed(motion), ref.speeds))
+
+
+def pose_spread(motion: Motion, window_s: float = SPREAD_WINDOW_S) -> float:
+    """Smallest spread of the pose over consecutive ``window_s``-second windows, metres:
+
+        spread(W) = sqrt(mean_j Σ_axis Var_{t ∈ W}(q_{t,j,axis})),   pose_spread = min_W spread(W)
+
+    with q the heading-free pose (T, 21, 3). A rollout that settles into one pose (or a small
+    wobble about it) has a small spread in its later minutes even while it is not quite frozen.
+    The last, shorter window is dropped."""
+    _check_long(motion, window_s, "pose_spread")
+    q = heading_free_pose(motion)
+    w = int(round(window_s * motion.fps))
+    n = max(1, len(q) // w)
+    return float(min(math.sqrt(q[i * w : (i + 1) * w].var(axis=0).sum(axis=-1).mean()) for i in range(n)))
+
+
+def loop_fraction(motion: Motion, lags_s: tuple[float, float] = LOOP_LAGS_S, tol: float = LOOP_TOL) -> float:
+    """Does the motion repeat a short cycle? max over lags L ∈ [0.5 s, 5 s] (in frames) of
+
+        loop(L) = #{t moving : d(q_t, q_{t+L}) < tol} / #{t moving},
+
+    the fraction of the moving frames (the 1-s window at t is not frozen, see ``longest_frozen``)
+    whose heading-free pose comes back within ``tol`` (2 cm RMS) exactly L frames later. Real
+    walking repeats its gait, but never so exactly for long; a rollout stuck in a limit cycle
+    does. 0 if the body never moves (that is ``longest_frozen``'s failure)."""
+    _check_long(motion, 2 * lags_s[1], "loop_fraction")
+    q = heading_free_pose(motion).reshape(len(motion), -1)
+    fps = motion.fps
+    moving = np.zeros(len(q), bool)
+    moving[: len(q) - int(round(FREEZE_WINDOW_S * fps))] = motion_energy(joints(motion), fps, FREEZE_WINDOW_S) >= FREEZE_SPEED
+    best = 0.0
+    for L in range(max(1, int(round(lags_s[0] * fps))), int(round(lags_s[1] * fps)) + 1):
+        m = moving[:-L]
+        if not m.any():
+            continue
+        d = np.sqrt(((q[L:] - q[:-L]) ** 2).sum(axis=1) / 21)
+        best = max(best, float((d[m] < tol).sum() / m.sum()))
+    return best
+
+
+# ------------------------------------------------------------------------------- reference
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """What real motion looks like, for the measures that compare with it.
+
+    tree:            KD-tree of heading-free training poses, (N, 63) metres (every 3rd frame)
+    nn_heldout_p95:  m, 95th percentile of held-out (validation) frames' nearest-pose distance
+    skate:           m/s, ``foot_skating`` of all training clips pooled (the median of all their s_t)
+    speeds:          (M,) m/s, ``pelvis_speed`` of all training frames (every 3rd)
+    fps, clips, frames, heldout_clips: what it was built from
+    """
+
+    tree: cKDTree = field(repr=False)
+    nn_heldout_p95: float
+    skate: float
+    speeds: np.ndarray = field(repr=False)
+    fps: float
+    clips: int
+    frames: int
+    heldout_clips: int
+
+    def nearest(self, q: np.ndarray) -> np.ndarray:
+        """(Q,) RMS-over-joints distance (m) of heading-free poses q (Q, 63) to the nearest tree pose."""
+        d, _ = self.tree.query(q, k=1, distance_upper_bound=NN_CAP * math.sqrt(21))
+        return np.minimum(d / math.sqrt(21), NN_CAP)
+
+
+def build_reference(train: list[Motion], heldout: list[Motion], fps: float = FPS) -> Reference:
+    """The ``Reference`` of real clips: ``train`` (the KD-tree, skating, speeds) and ``heldout``
+    clips of other people (the nearest-pose distance that real unseen motion has)."""
+    if not train or not heldout:
+        raise ValueError("build_reference needs training clips and held-out clips")
+    train = [m if m.fps == fps else m.resample(fps) for m in train]
+    heldout = [m if m.fps == fps else m.resample(fps) for m in heldout]
+    poses = np.concatenate([heading_free_pose(m)[::NN_CORPUS_STRIDE] for m in train]).reshape(-1, 63)
+    tree = cKDTree(poses)
+    skate = float(np.median(np.concatenate([_support_speeds(joints(m), fps) for m in train if len(m) > 1])))
+    k = max(1, int(round(SPEED_LAG_S * fps)))
+    speeds = np.concatenate([pelvis_speed(m)[::NN_CORPUS_STRIDE] for m in train if len(m) > k])
+    ref = Reference(tree, float("nan"), skate, np.sort(speeds), float(fps), len(train),
+                    sum(len(m) for m in train), len(heldout))
+    q = np.concatenate([heading_free_pose(m)[::NN_HELDOUT_STRIDE] for m in heldout]).reshape(-1, 63)
+    p95 = float(np.percentile(ref.nearest(q), 95))
+    return Reference(tree, p95, ref.skate, ref.speeds, ref.fps, ref.clips, ref.frames, ref.heldout_clips)
+
+
+@functools.lru_cache(maxsize=2)
+def corpus_reference(fps: float = FPS) -> Reference:
+    """The ``Reference`` of the CMU corpus (``lab.data.load_corpus``): training split against the
+    validation split. Built once per process (a few seconds) and cached."""
+    clips = load_corpus(None, fps=fps)
+    split = {c["clip"]: c["split"] for c in corpus_manifest()["clips"]}
+    return build_reference([m for m in clips if split[m.name] == "train"],
+                           [m for m in clips if split[m.name] == "val"], fps)
+
+
+# ------------------------------------------------------------------------------- thresholds
+@dataclass(frozen=True)
+class Threshold:
+    """Pass if ``value op threshold`` (op ">=" or "<="); ``why`` says where the number comes from."""
+
+    name: str
+    op: str
+    value: float
+    unit: str
+    why: str
+
+    def passes(self, x: float) -> bool:
+        if self.op == ">=":
+            return bool(x >= self.value)
+        if self.op == "<=":
+            return bool(x <= self.value)
+        raise ValueError(f"threshold {self.name}: op must be '>=' or '<=', got {self.op!r}")
+
+
+# What each measure is calibrated on and how its threshold follows from the worst validation
+# figure w (``calibrate``): "clips" = validation clips of >= 10 s, "60s" / "300s" = windows of
+# that length of all validation clips played back to back (``concatenate``); the margin is
+# w + a ("plus"), w * a ("times"); the result is rounded outwards to 2 significant digits.
+RULES: dict[str, tuple[tuple[str, ...], str, float]] = {
+    "ground_contact": (("clips",), "plus", -0.15),
+    "airborne_s": (("clips",), "times", 2.0),
+    "penetration_m": (("clips",), "times", 2.0),
+    "upright": (("clips",), "plus", -0.2),
+    "skating": (("clips",), "times", 2.5),
+    "jitter": (("clips",), "times", 1.5),
+    "nearest_pose": (("clips",), "times", 1.75),
+    "frozen_s": (("clips", "60s"), "times", 3.0),
+    "speed_w1": (("300s",), "times", 1.5),
+    "spread_m": (("60s",), "times", 0.5),
+    "loop": (("60s",), "times", 2.0),
+}
+# The calibrated thresholds (``calibrate()`` derives them; ``lab/plausibility_calibration.json``
+# records every figure). In the comments: the worst figure on the validation split (17 clips of
+# >= 10 s; 13 windows of 60 s; 9 windows of 300 s, 60 s apart), then the same on the test split
+# (37 clips, 17 and 13 windows).
+THRESHOLDS: dict[str, Threshold] = {t.name: t for t in (
+    Threshold("finite", ">=", 1.0, "", "every value finite"),
+    # val 0.946 (56_06 vignettes), test 0.967 (120_15 Mickey surprised)
+    Threshold("ground_contact", ">=", 0.79, "", "worst real validation clip - 0.15"),
+    # val 0.47 s (56_06 vignettes with skips and leaps), test 0.33 s (133_03 walk jump)
+    Threshold("airborne_s", "<=", 0.94, "s", "2 x the worst real validation clip"),
+    # val -0.052 m (15_01 walk/wander), test -0.028 m (103_02 range of motion)
+    Threshold("penetration_m", ">=", -0.11, "m", "2 x the worst real validation clip"),
+    # val 1.0 (every clip), test 0.927 (120_02 gorilla walk)
+    Threshold("upright", ">=", 0.8, "", "worst real validation clip - 0.2"),
+    # val 1.90 (56_01 walk around), test 2.96 (139_13 run in circles); 90_26/90_27 fail (KNOWN_FAILURES)
+    Threshold("skating", "<=", 4.8, "x corpus", "2.5 x the worst real validation clip"),
+    # val 1.90 (56_02 vignettes), test 1.40 (139_21 range of motion); per-frame noise of 1° on every joint: 3.8
+    Threshold("jitter", "<=", 2.9, "", "1.5 x the worst real validation clip"),
+    # val 1.74 (124_07 baseball swing), test 2.15 (120_03 Mickey cast spell)
+    Threshold("nearest_pose", "<=", 3.1, "x held-out", "1.75 x the worst real validation clip"),
+    # val 2.87 s (window 600-660 s), test 7.27 s (120_21 robot, standing still)
+    Threshold("frozen_s", "<=", 8.6, "s", "3 x the worst real validation clip or 60-s window"),
+    # val 0.276 m/s (window 60-360 s), test 0.294 m/s (0-300 s); a still body: 0.557 (the corpus's mean speed)
+    Threshold("speed_w1", "<=", 0.42, "m/s", "1.5 x the worst real validation 300-s window"),
+    # val 0.071 m (window 600-660 s), test 0.090 m (660-720 s)
+    Threshold("spread_m", ">=", 0.035, "m", "half the worst real validation 60-s window"),
+    # val 0.175 (window 600-660 s), test 0.089 (660-720 s); a 1-s segment tiled: ~1
+    Threshold("loop", "<=", 0.36, "", "2 x the worst real validation 60-s window"),
+)}
+# Real test clips of >= 10 s that fail a calibrated threshold, and why the threshold stays.
+KNOWN_FAILURES: dict[str, tuple[str, str]] = {
+    "90_26": ("skating", "'fwd ball walk' (subject 90 also performs a moonwalk): the body glides on the balls of the "
+                         "feet, its most planted foot joint sliding at 0.7 m/s (8.2 x corpus); a threshold above it "
+                         "would pass a standing pose glided at 1 m/s"),
+    "90_27": ("skating", "'bwk ball walk', the same glide backwards (10 x corpus)"),
+}
+LONG_MEASURES = {"speed_w1": SPEED_LONG_S, "spread_m": LONG_S, "loop": LONG_S}  # measure -> needs >= s
+
+
+# ------------------------------------------------------------------------------- verdict
+@dataclass
+class Measure:
+    """One row of a ``Verdict``: the measured value, its threshold, whether it applies and passes."""
+
+    name: str
+    value: float
+    threshold: Threshold
+    applies: bool = True
+    passed: bool = True
+    note: str = ""
+
+
+@dataclass
+class Verdict:
+    """``assess``'s answer: every measure with its threshold; ``ok`` if every one that applies passes."""
+
+    motion: str
+    seconds: float
+    fps: float
+    measures: dict[str, Measure]
+
+    @property
+    def ok(self) -> bool:
+        return all(m.passed for m in self.measures.values() if m.applies)
+
+    def failed(self) -> list[str]:
+        """Names of the measures that apply and fail."""
+        return [n for n, m in self.measures.items() if m.applies and not m.passed]
+
+    def __getitem__(self, name: str) -> Measure:
+        return self.measures[name]
+
+    def to_dict(self) -> dict:
+        return {"motion": self.motion, "seconds": self.seconds, "fps": self.fps, "ok": self.ok,
+                "measures": {n: asdict(m) for n, m in self.measures.items()}}
+
+    def table(self) -> str:
+        """The verdict as aligned text lines: measure, value, threshold, PASS/FAIL/n/a."""
+        lines = [f"plausibility of {self.motion or 'motion'} ({self.seconds:.1f} s): {'PASS' if self.ok else 'FAIL'}"]
+        for m in self.measures.values():
+            t = m.threshold
+            status = "n/a " if not m.applies else ("PASS" if m.passed else "FAIL")
+            value = "-" if not np.isfinite(m.value) else f"{m.value:.3g}"
+            lines.append(f"  {status}  {m.name:<15} {value:>8} {t.op} {t.value:g} {t.unit}".rstrip()
+                         + (f"  ({m.note})" if m.note else ""))
+        return "\n".join(lines)
+
+
+def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[str, Threshold] | None = None) -> Verdict:
+    """Every plausibility measure of ``motion`` against ``THRESHOLDS`` (or ``thresholds``).
+
+    ``motion``: SMPL22, Z up, floor z = 0, at least ``MIN_SECONDS`` long; other rates than the
+    reference's (30 fps) are resampled to it first. ``reference``: default the CMU corpus
+    (``corpus_reference()``). The measures of ``LONG_MEASURES`` apply only to motions at least as
+    long as it says (60 s, 300 s for ``speed_w1``; marked n/a otherwise). A motion with NaN/inf fails ``finite`` and the
+    others are not computed.
+    """
+    _check(motion, 2, "assess")
+    if motion.duration < MIN_SECONDS:
+        raise ValueError(f"assess: motion {motion.name!r} lasts {motion.duration:.2f} s; needs at least {MIN_SECONDS:g} s")
+    th = THRESHOLDS if thresholds is None else thresholds
+    missing = set(THRESHOLDS) - set(th)
+    if missing:
+        raise ValueError(f"assess: thresholds missing for {sorted(missing)}")
+    ref = corpus_reference() if reference is None else reference
+    seconds, fps = motion.duration, motion.fps
+    finite = bool(torch.isfinite(motion.trans).all() and torch.isfinite(motion.rot).all())
+    rows = {"finite": Measure("finite", float(finite), th["finite"], passed=finite)}
+    if not finite:
+        for n in THRESHOLDS:
+            if n != "finite":
+                rows[n] = Measure(n, float("nan"), th[n], applies=False, passed=False, note="not computed: NaN/inf")
+        return Verdict(motion.name, seconds, fps, rows)
+    m = motion if motion.fps == ref.fps else motion.resample(ref.fps)
+    values = {
+        "ground_contact": ground_contact(m),
+        "airborne_s": longest_airborne(m),
+        "penetration_m": floor_penetration(m),
+        "upright": upright_fraction(m),
+        "skating": foot_skating(m) / ref.skate,
+        "jitter": jitter(m),
+        "nearest_pose": nearest_pose_p95(m, ref) / ref.nn_heldout_p95,
+        "frozen_s": longest_frozen(m),
+    }
+    long = {"speed_w1": speed_distance, "spread_m": pose_spread, "loop": loop_fraction}
+    for n, f in long.items():
+        if m.duration >= LONG_MEASURES[n] - 1e-9:
+            values[n] = f(m, ref) if n == "speed_w1" else f(m)
+    for n in THRESHOLDS:
+        if n == "finite":
+            continue
+        if n in values:
+            rows[n] = Measure(n, float(values[n]), th[n], passed=th[n].passes(values[n]))
+        else:
+            rows[n] = Measure(n, float("nan"), th[n], applies=False, passed=True,
+                              note=f"needs >= {LONG_MEASURES[n]:g} s")
+    return Verdict(motion.name, seconds, fps, rows)
+
+
+# ------------------------------------------------------------------------------- calibration
+CALIBRATION_JSON = Path(__file__).with_name("plausibility_calibration.json")
+CALIBRATION_MIN_S = 10.0  # clips of at least this long calibrate the per-clip measures
+WINDOWS = {"60s": (LONG_S, LONG_S), "300s": (SPEED_LONG_S, 60.0)}  # kind -> (length, stride) in s
+WINDOW_MEASURES = {"60s": ("frozen_s", "spread_m", "loop"), "300s": ("speed_w1",)}
+
+
+def concatenate(motions: list[Motion], name: str = "") -> Motion:
+    """Clips played back to back (same fps, SMPL22): each clip is moved horizontally so that it
+    starts where the previous one ended (no jump of the pelvis); its height and heading are kept.
+    The pose still changes abruptly at each seam (one frame)."""
+    if not motions:
+        raise ValueError("concatenate needs at least one motion")
+    fps = motions[0].fps
+    if any(m.fps != fps for m in motions):
+        raise ValueError(f"concatenate: clips at different rates {sorted({m.fps for m in motions})}")
+    trans, rot, end = [], [], None
+    for m in motions:
+        _check(m, 1, "concatenate")
+        t = m.trans.double().clone()
+        if end is not None:
+            t[:, :2] += end - t[0, :2]
+        end = t[-1, :2]
+        trans.append(t)
+        rot.append(m.rot.double())
+    return Motion(torch.cat(trans).to(motions[0].trans.dtype), torch.cat(rot).to(motions[0].rot.dtype), fps,
+                  SMPL22, name)
+
+
+def windows(motion: Motion, seconds: float, stride_s: float) -> list[Motion]:
+    """Windows of ``motion`` lasting ``seconds`` (round(seconds · fps) + 1 frames), starting every
+    ``stride_s`` seconds; named "<name> <start>-<end> s"."""
+    w, step = int(round(seconds * motion.fps)), int(round(stride_s * motion.fps))
+    out = []
+    for a in range(0, len(motion) - w, step):
+        seg = motion[a : a + w + 1]
+        seg.name = f"{motion.name} {a / motion.fps:.0f}-{(a + w) / motion.fps:.0f} s"
+        out.append(seg)
+    return out
+
+
+def calibration_figures(split: str, reference: Reference | None = None) -> dict[str, dict[str, dict[str, float]]]:
+    """The real-data figures of ``split`` ("val" or "test" of the CMU corpus):
+
+        {"clips": {clip: {measure: value}}      every measure that applies, clips >= 10 s
+         "60s":   {window: {measure: value}}    frozen_s, spread_m, loop on 60-s windows
+         "300s":  {window: {measure: value}}}   speed_w1 on 300-s windows, 60 s apart
+
+    of all the split's clips played back to back (``concatenate``, in the corpus's order).
+    """
+    if split not in ("val", "test"):
+        raise ValueError(f"calibration_figures: split must be 'val' or 'test', got {split!r}")
+    ref = corpus_reference() if reference is None else reference
+    clips = load_corpus(split, fps=ref.fps)
+    out: dict[str, dict[str, dict[str, float]]] = {"clips": {}}
+    for m in clips:
+        if m.duration >= CALIBRATION_MIN_S:
+            v = assess(m, ref)
+            out["clips"][m.name] = {n: r.value for n, r in v.measures.items() if r.applies and n != "finite"}
+    whole = concatenate(clips, split)
+    funcs = {"frozen_s": longest_frozen, "spread_m": pose_spread, "loop": loop_fraction,
+             "speed_w1": lambda m: speed_distance(m, ref)}
+    for kind, (seconds, stride) in WINDOWS.items():
+        out[kind] = {w.name: {n: float(funcs[n](w)) for n in WINDOW_MEASURES[kind]}
+                     for w in windows(whole, seconds, stride)}
+    return out
+
+
+def _round_out(x: float, op: str) -> float:
+    """``x`` rounded to 2 significant digits, away from the passing side's boundary (looser)."""
+    if x == 0:
+        return 0.0
+    e = 10.0 ** (math.floor(math.log10(abs(x))) - 1)
+    return float(round((math.ceil(x / e - 1e-9) if op == "<=" else math.floor(x / e + 1e-9)) * e, 12))
+
+
+def worst_figure(name: str, figures: dict[str, dict[str, dict[str, float]]]) -> tuple[float, str]:
+    """(value, label) of the least plausible figure of measure ``name`` in ``figures``
+    (``calibration_figures``) over the sources its rule names."""
+    op = THRESHOLDS[name].op
+    vals = [(v[name], label) for kind in RULES[name][0] for label, v in figures[kind].items() if name in v]
+    if not vals:
+        raise ValueError(f"no figure of {name} to calibrate on")
+    return min(vals) if op == ">=" else max(vals)
+
+
+def rule_threshold(name: str, worst: float) -> float:
+    """The threshold ``RULES`` gives measure ``name`` from the worst validation figure."""
+    _, how, a = RULES[name]
+    x = worst + a if how == "plus" else worst * a
+    return _round_out(x, THRESHOLDS[name].op)
+
+
+def calibrate(reference: Reference | None = None, write: bool = False) -> dict:
+    """Recompute the real-data figures of the validation and test splits, the thresholds
+    ``RULES`` derives from the validation figures, and whether the test figures pass them.
+
+    Returns {"figures": {"val": ..., "test": ...} (``calibration_figures``), "thresholds":
+    {measure: {"worst_val", "worst_val_at", "threshold", "stored", "worst_test", "worst_test_at",
+    "test_failures": [labels]}}}. ``write=True`` also writes it to ``CALIBRATION_JSON``.
+    """
+    ref = corpus_reference() if reference is None else reference
+    figures = {s: calibration_figures(s, ref) for s in ("val", "test")}
+    rows = {}
+    for name, th in THRESHOLDS.items():
+        if name == "finite":
+            continue
+        w, at = worst_figure(name, figures["val"])
+        tw, tat = worst_figure(name, figures["test"])
+        value = rule_threshold(name, w)
+        fails = [label for kind in RULES[name][0] for label, v in figures["test"][kind].items()
+                 if name in v and not Threshold(name, th.op, value, th.unit, th.why).passes(v[name])]
+        rows[name] = {"op": th.op, "worst_val": w, "worst_val_at": at, "threshold": value, "stored": th.value,
+                      "worst_test": tw, "worst_test_at": tat, "test_failures": fails}
+    result = {"reference": {"nn_heldout_p95_m": ref.nn_heldout_p95, "skate_m_s": ref.skate,
+                            "mean_speed_m_s": float(ref.speeds.mean()), "train_clips": ref.clips,
+                            "heldout_clips": ref.heldout_clips},
+              "thresholds": rows, "figures": figures}
+    if write:
+        atomic_write(CALIBRATION_JSON, json.dumps(result, indent=1, sort_keys=False) + "\n")
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m lab.plausibility [--write]``: recompute the calibration and print it."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m lab.plausibility", description=calibrate.__doc__.split("\n")[0])
+    ap.add_argument("--write", action="store_true", help=f"write {CALIBRATION_JSON.name}")
+    args = ap.parse_args(argv)
+    res = calibrate(write=args.write)
+    print(f"reference: {res['reference']}")
+    for name, r in res["thresholds"].items():
+        flag = "" if r["threshold"] == r["stored"] else f"  (stored {r['stored']:g})"
+        print(f"{name:<15} {r['op']} {r['threshold']:<8g}{flag} val worst {r['worst_val']:.4g} ({r['worst_val_at']}), "
+              f"test worst {r['worst_test']:.4g} ({r['worst_test_at']})"
+              + (f", test fails: {', '.join(r['test_failures'])}" if r["test_failures"] else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
