@@ -1,0 +1,335 @@
+"""lab.plausibility: every measure passes on real held-out motion (CMU test and validation
+subjects, DeepMimic samples) and fails, each for its own reason, on bad motion built from a real
+clip; the thresholds are the ones the calibration rule derives from the recorded real figures."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import lab.plausibility as P
+from lab.data import corpus_manifest, list_samples, load_corpus, load_sample
+from lab.motion import Motion
+from lab.rotations import axis_angle_to_matrix, rotation_about_z
+from lab.skeleton import SMPL22
+
+torch.set_num_threads(1)
+
+MANIFEST = {c["clip"]: c for c in corpus_manifest()["clips"]}
+LONG_CLIPS = {s: [n for n, c in MANIFEST.items() if c["split"] == s and c["seconds"] >= P.CALIBRATION_MIN_S]
+              for s in ("val", "test")}
+# DeepMimic samples every per-clip measure applies to; the others (``DEEPMIMIC_FAIL``) are seconds
+# of acrobatics, of mostly flight, of lying on the floor, or (dance_b) a retargeting whose feet
+# glide; "run" lasts 0.8 s, less than assess() needs.
+DEEPMIMIC_OK = ("walk", "jump", "kick", "punch", "spin", "dance_a")
+DEEPMIMIC_FAIL = {"spinkick": {"ground_contact"}, "backflip": {"ground_contact", "nearest_pose"},
+                  "cartwheel": {"upright"}, "crawl": {"upright", "nearest_pose"}, "dance_b": {"skating"},
+                  "getup_facedown": {"nearest_pose"}, "getup_faceup": {"upright"}, "roll": {"upright", "skating"}}
+SAMPLES = list_samples()
+WALK = "139_28"  # a test-subject clip, "Walking", 24.7 s
+
+
+@pytest.fixture(scope="module")
+def ref():
+    return P.corpus_reference()
+
+
+@pytest.fixture(scope="module")
+def clips():
+    return {m.name: m for m in load_corpus(None) if m.name in set(LONG_CLIPS["val"] + LONG_CLIPS["test"])}
+
+
+@pytest.fixture(scope="module")
+def walk(clips):
+    return clips[WALK]
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    return json.loads(P.CALIBRATION_JSON.read_text())
+
+
+def _held(m: Motion, frame: int, n: int) -> Motion:
+    """Frame ``frame`` of ``m`` repeated ``n`` times (a frozen body)."""
+    return Motion(m.trans[frame].repeat(n, 1), m.rot[frame].repeat(n, 1, 1, 1), m.fps, SMPL22, "frozen")
+
+
+def _values(v: P.Verdict) -> dict[str, float]:
+    return {n: r.value for n, r in v.measures.items() if r.applies}
+
+
+# --------------------------------------------------------------------------- real motion passes
+@pytest.mark.parametrize("name", LONG_CLIPS["val"])
+def test_real_validation_clip_passes_and_matches_the_recorded_figures(name, clips, ref, calibration):
+    v = P.assess(clips[name], ref)
+    assert v.ok, v.table()
+    recorded = calibration["figures"]["val"]["clips"][name]
+    got = {n: x for n, x in _values(v).items() if n != "finite"}
+    assert got.keys() == recorded.keys()
+    for n, x in recorded.items():
+        assert got[n] == pytest.approx(x, rel=1e-4, abs=1e-6), n
+
+
+@pytest.mark.parametrize("name", LONG_CLIPS["test"])
+def test_real_test_clip_passes_every_measure(name, clips, ref):
+    v = P.assess(clips[name], ref)
+    known = P.KNOWN_FAILURES.get(name)
+    if known is None:
+        assert v.ok, v.table()
+    else:  # documented: fails exactly that measure, and only it
+        assert v.failed() == [known[0]], v.table()
+
+
+@pytest.mark.parametrize("split", ["val", "test"])
+def test_real_long_windows_pass_the_long_measures(split, ref):
+    whole = P.concatenate(load_corpus(split), split)
+    assert whole.duration > 600
+    for w in P.windows(whole, P.LONG_S, P.LONG_S):
+        assert P.pose_spread(w) >= P.THRESHOLDS["spread_m"].value, w.name
+        assert P.loop_fraction(w) <= P.THRESHOLDS["loop"].value, w.name
+        assert P.longest_frozen(w) <= P.THRESHOLDS["frozen_s"].value, w.name
+    for w in P.windows(whole, P.SPEED_LONG_S, 60.0):
+        assert P.speed_distance(w, ref) <= P.THRESHOLDS["speed_w1"].value, w.name
+
+
+@pytest.mark.parametrize("name", DEEPMIMIC_OK)
+def test_deepmimic_samples_pass(name, ref):
+    m = load_sample(name)
+    v = P.assess(m, ref)
+    assert v.ok, v.table()
+    assert v.fps == m.fps and v.seconds == pytest.approx(m.duration)  # reported at the motion's own rate
+
+
+def test_deepmimic_samples_that_fail_say_why(ref):
+    """The other samples fail the measures their content explains (and nothing else)."""
+    assert set(DEEPMIMIC_OK) | set(DEEPMIMIC_FAIL) | {"run"} == set(SAMPLES)
+    for name, failed in DEEPMIMIC_FAIL.items():
+        assert set(P.assess(load_sample(name), ref).failed()) == failed, name
+
+
+# --------------------------------------------------------------------------- calibration
+def test_thresholds_are_the_ones_the_rule_derives_from_the_validation_figures(calibration):
+    val, test = calibration["figures"]["val"], calibration["figures"]["test"]
+    assert len(val["clips"]) == len(LONG_CLIPS["val"]) == 17 and len(test["clips"]) == len(LONG_CLIPS["test"])
+    assert set(P.THRESHOLDS) == set(P.RULES) | {"finite"}
+    for name, th in P.THRESHOLDS.items():
+        if name == "finite":
+            continue
+        worst, _ = P.worst_figure(name, val)
+        assert th.value == P.rule_threshold(name, worst), name
+        assert calibration["thresholds"][name]["threshold"] == th.value, name
+        # every real validation figure passes its threshold, with the margin the rule adds
+        for kind in P.RULES[name][0]:
+            assert all(th.passes(v[name]) for v in val[kind].values() if name in v), name
+        # and every test figure too, but for the documented exceptions
+        fails = {label for kind in P.RULES[name][0] for label, v in test[kind].items()
+                 if name in v and not th.passes(v[name])}
+        assert fails == {c for c, (m, _) in P.KNOWN_FAILURES.items() if m == name}, name
+
+
+def test_threshold_rounding_and_rule():
+    assert P._round_out(0.7957, ">=") == 0.79 and P._round_out(0.933, "<=") == 0.94
+    assert P._round_out(-0.1033, ">=") == -0.11 and P._round_out(4.755, "<=") == 4.8
+    assert P._round_out(0.56, "<=") == 0.56 and P._round_out(10.03, "<=") == 11
+    assert P.rule_threshold("upright", 1.0) == 0.8 and P.rule_threshold("loop", 0.1752) == 0.36
+    with pytest.raises(ValueError, match="op must be"):
+        P.Threshold("x", "<", 1.0, "", "").passes(0.5)
+
+
+def test_reference_is_cached_and_its_figures_are_real(ref):
+    assert P.corpus_reference() is ref
+    assert ref.clips == sum(c["split"] == "train" for c in MANIFEST.values())
+    assert 0.05 < ref.nn_heldout_p95 < 0.2  # m: held-out people are a few cm from a training pose
+    assert 0.02 < ref.skate < 0.2  # m/s
+    assert 0.3 < ref.speeds.mean() < 1.0 and np.all(np.diff(ref.speeds) >= 0)
+    assert ref.tree.n == sum(math.ceil(c["frames"] / 3) for c in MANIFEST.values() if c["split"] == "train")
+
+
+# --------------------------------------------------------------------------- bad motion fails
+def _fails(m: Motion, own: str, ref) -> P.Verdict:
+    v = P.assess(m, ref)
+    assert own in v.failed(), v.table()
+    assert not v.ok
+    return v
+
+
+def test_floating_body_fails_ground_contact_and_airborne(walk, ref):
+    t = walk.trans.clone()
+    t[:, 2] += 0.5
+    v = _fails(Motion(t, walk.rot, walk.fps, SMPL22, "floating"), "ground_contact", ref)
+    assert "airborne_s" in v.failed() and v["ground_contact"].value == 0
+    assert v["airborne_s"].value == pytest.approx(len(walk) / walk.fps)
+
+
+def test_sunk_body_fails_floor_penetration(walk, ref):
+    t = walk.trans.clone()
+    t[:, 2] -= 0.3
+    v = _fails(Motion(t, walk.rot, walk.fps, SMPL22, "sunk"), "penetration_m", ref)
+    assert v["penetration_m"].value < -0.25
+
+
+def test_upside_down_body_fails_uprightness(walk, ref):
+    rot = walk.rot.clone()
+    flip = axis_angle_to_matrix(torch.tensor([math.pi, 0.0, 0.0]))
+    rot[:, 0] = flip @ rot[:, 0]
+    t = walk.trans.clone()
+    t[:, 2] += 0.1  # head (now lowest) near the floor
+    v = _fails(Motion(t, rot, walk.fps, SMPL22, "upside down"), "upright", ref)
+    assert v["upright"].value == 0
+
+
+def test_frozen_body_fails_freezing(walk, ref):
+    v = _fails(_held(walk, 100, 600), "frozen_s", ref)
+    assert v["frozen_s"].value == pytest.approx(20.0, abs=0.1)
+    assert not v["speed_w1"].applies and not v["loop"].applies  # 20 s: too short for those
+
+
+def test_long_frozen_rollout_fails_speed_distribution_and_spread(walk, ref):
+    v = _fails(_held(walk, 100, int(P.SPEED_LONG_S * walk.fps) + 1), "speed_w1", ref)
+    assert {"frozen_s", "spread_m"} <= set(v.failed())
+    assert v["speed_w1"].value == pytest.approx(ref.speeds.mean(), rel=1e-6)  # W1 to a point mass at 0
+    assert v["loop"].passed  # a still body is frozen, not looping
+
+
+def test_wobbling_body_is_not_frozen_but_fails_pose_spread(walk, ref):
+    """A body that keeps swaying its arms a little: moving (not frozen), but it never varies its pose."""
+    T = int(70 * walk.fps)
+    m = _held(walk, 100, T)
+    t = torch.arange(T) / walk.fps
+    for j in (SMPL22.index("left_shoulder"), SMPL22.index("right_shoulder")):
+        m.rot[:, j] = m.rot[:, j] @ axis_angle_to_matrix(torch.stack([0 * t, 0 * t, 0.1 * torch.sin(15 * t)], -1))
+    v = _fails(m, "spread_m", ref)
+    assert v["frozen_s"].passed and v["jitter"].passed
+
+
+def test_jittering_body_fails_jitter(walk, ref):
+    g = torch.Generator().manual_seed(0)
+    noise = axis_angle_to_matrix(torch.randn(len(walk), 22, 3, generator=g) * 0.03)  # ~1.7° per joint per frame
+    v = _fails(Motion(walk.trans, walk.rot @ noise, walk.fps, SMPL22, "jitter"), "jitter", ref)
+    assert v["jitter"].value > 3
+
+
+def test_gliding_body_fails_foot_skating(walk, ref):
+    """A standing pose carried across the floor at 1 m/s: every foot joint on the floor slides."""
+    m = _held(walk, 0, 300)
+    m.trans[:, 0] += torch.arange(300) / walk.fps
+    v = _fails(m, "skating", ref)
+    assert v["skating"].value * ref.skate == pytest.approx(1.0, rel=0.02)  # m/s
+
+
+def test_walk_on_a_fast_trajectory_fails_foot_skating(walk, ref):
+    t = walk.trans.clone()
+    t[:, :2] = t[:1, :2] + 3 * (t[:, :2] - t[:1, :2])
+    _fails(Motion(t, walk.rot, walk.fps, SMPL22, "walk x3"), "skating", ref)
+
+
+def test_short_loop_fails_loops(walk, ref):
+    seg = walk[60:90]  # 1 s of walking, tiled for 60 s
+    n = 61
+    rot = seg.rot.repeat(n, 1, 1, 1)
+    step = seg.trans[-1] - seg.trans[0] + (seg.trans[1] - seg.trans[0])
+    trans = torch.cat([seg.trans + k * step * torch.tensor([1.0, 1.0, 0.0]) for k in range(n)])
+    m = Motion(trans, rot, walk.fps, SMPL22, "loop")
+    v = _fails(m, "loop", ref)
+    assert v["loop"].value > 0.9
+    assert P.assess(walk, ref)["loop"].applies is False  # 25 s: too short to judge
+
+
+def test_crumpled_body_fails_nearest_pose(walk, ref):
+    g = torch.Generator().manual_seed(0)
+    axes = torch.nn.functional.normalize(torch.randn(21, 3, generator=g), dim=-1)
+    folded = axis_angle_to_matrix(axes * 2.5)  # every joint bent 143° about a random axis
+    rot = walk.rot.clone()
+    rot[:, 1:] = folded
+    v = _fails(Motion(walk.trans, rot, walk.fps, SMPL22, "crumpled"), "nearest_pose", ref)
+    # random extreme poses sit 3.1-4.2 x as far from the corpus as held-out people (seeds 0-3,
+    # 1.5-3 rad); real lying or crawling poses reach 3.5-4 x (DeepMimic crawl, getup_facedown)
+    assert v["nearest_pose"].value > 3.5
+
+
+def test_non_finite_motion_fails_finite_and_skips_the_rest(walk, ref):
+    t = walk.trans.clone()
+    t[10, 1] = float("nan")
+    v = P.assess(Motion(t, walk.rot, walk.fps, SMPL22, "nan"), ref)
+    assert v.failed() == ["finite"] and not v.ok
+    assert "not computed" in v.table()
+
+
+# --------------------------------------------------------------------------- definitions
+def test_measures_are_fps_aware(walk, ref):
+    """The same motion at 60 fps: the same seconds airborne and frozen, the same verdict."""
+    t = walk.trans.clone()
+    t[90:120, 2] += 0.4  # a 1-s hop, 30 frames at 30 fps
+    m = Motion(t, walk.rot, walk.fps, SMPL22, "hop")
+    fast = m.resample(60.0)
+    assert P.longest_airborne(m) == pytest.approx(1.0, abs=0.1)
+    assert P.longest_airborne(fast) == pytest.approx(P.longest_airborne(m), abs=0.05)
+    assert P.foot_skating(fast) == pytest.approx(P.foot_skating(m), rel=0.3)
+    a, b = P.assess(m, ref), P.assess(fast, ref)
+    assert a.failed() == b.failed() == ["airborne_s"]
+
+
+def test_heading_free_pose_ignores_position_and_facing(walk):
+    R = rotation_about_z(torch.tensor(1.1)).to(walk.rot.dtype)
+    rot = walk.rot.clone()
+    rot[:, 0] = R @ rot[:, 0]
+    moved = Motion(walk.trans @ R.T + torch.tensor([3.0, -2.0, 0.0]), rot, walk.fps, SMPL22)
+    assert np.abs(P.heading_free_pose(moved) - P.heading_free_pose(walk)).max() < 1e-4
+    assert np.abs(np.angle(np.exp(1j * (P.heading(moved) - P.heading(walk) - 1.1)))).max() < 1e-4
+
+
+def test_measure_formulas_on_known_signals(walk):
+    m = _held(walk, 0, 61)  # 2 s standing
+    h = P.lowest_joint_height(m)
+    assert h.shape == (61,) and abs(h[0]) < 0.1
+    for dz, contact, air in ((0.0, 1.0, 0.0), (0.2, 0.0, 61 / 30), (-0.2, 0.0, 0.0)):
+        t = m.trans.clone()
+        t[:, 2] += dz
+        lifted = Motion(t, m.rot, m.fps, SMPL22)
+        assert P.ground_contact(lifted) == contact and P.longest_airborne(lifted) == pytest.approx(air)
+        assert P.floor_penetration(lifted) == pytest.approx(h[0] + dz, abs=1e-5)
+    assert P.upright_fraction(m) == 1.0 and P.longest_frozen(m) == pytest.approx(m.duration)
+    assert P.foot_skating(m) < 1e-4 and P.jitter(m) == pytest.approx(1.0, abs=1e-3)
+    assert P.pelvis_speed(m).shape == (61 - 15,) and P.pelvis_speed(m).max() < 1e-6
+
+
+def test_concatenate_joins_clips_without_a_jump(clips):
+    a, b = clips[WALK], clips["139_30"]
+    c = P.concatenate([a, b], "ab")
+    assert len(c) == len(a) + len(b) and c.name == "ab"
+    seam = (c.trans[len(a), :2] - c.trans[len(a) - 1, :2]).norm()
+    assert seam < 1e-5
+    assert torch.allclose(c.trans[len(a):, 2], b.trans[:, 2])
+    ws = P.windows(c, 10.0, 5.0)
+    assert all(w.duration == pytest.approx(10.0) for w in ws) and ws[1].name == "ab 5-15 s"
+
+
+# --------------------------------------------------------------------------- bad input
+def test_bad_input_is_refused_with_the_reason(walk, ref):
+    with pytest.raises(ValueError, match=r"lasts 0.50 s; needs at least 1 s"):
+        P.assess(walk[:16], ref)
+    with pytest.raises(ValueError, match=r"loop_fraction needs at least 10 s"):
+        P.loop_fraction(walk[:100])
+    with pytest.raises(ValueError, match=r"pose_spread needs at least 60 s"):
+        P.pose_spread(walk)
+    with pytest.raises(ValueError, match=r"has 1 frames .* foot_skating needs at least 2"):
+        P.foot_skating(walk[:1])
+    with pytest.raises(TypeError, match="expected a lab.motion.Motion"):
+        P.assess(walk.trans, ref)
+    with pytest.raises(ValueError, match="thresholds missing for \\['loop'\\]"):
+        P.assess(walk, ref, {k: v for k, v in P.THRESHOLDS.items() if k != "loop"})
+    with pytest.raises(ValueError, match="split must be 'val' or 'test'"):
+        P.calibration_figures("train", ref)
+
+
+def test_verdict_table_and_dict(walk, ref):
+    v = P.assess(walk, ref)
+    text = v.table()
+    assert text.splitlines()[0] == f"plausibility of {WALK} ({walk.duration:.1f} s): PASS"
+    assert len(text.splitlines()) == 1 + len(P.THRESHOLDS)
+    assert "n/a" in text and "needs >= 60 s" in text and "<= 3.1 x held-out" in text
+    d = v.to_dict()
+    assert d["ok"] is True and d["measures"]["upright"]["threshold"]["value"] == 0.8
+    json.dumps(d)
