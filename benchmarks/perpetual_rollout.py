@@ -4,18 +4,19 @@
 
 From the first frame of each test clip (run, dance_b, spinkick) the pretrained model
 (``lab.models.load_pretrained``) generates a ``--minutes``-long rollout at its training fps,
-batch 1. For each rollout it prints PASS/FAIL for the criteria of issue 4 (definitions in
-``lab.rollout_stats``):
+batch 1. For each rollout it prints every plausibility measure of ``lab.plausibility.assess``
+(ground contact, airborne, floor penetration, uprightness, foot skating, jitter, nearest real
+pose, freezing, speed distribution, pose spread, loops) with its threshold, calibrated on the
+CMU corpus's validation subjects so that real motion passes (definitions and the real-data
+figures in ``lab.plausibility``), and
 
-    finite         every value finite
-    height         pelvis height within the training data's range +- 0.2 m for >= 99% of frames
-    moving         joint-rotation std over the last minute >= 25% of the training data's and
-                   >= 25% of the rollout's first minute
-    not exploding  >= 99% of frames have every joint's angular speed <= 1.5 x the training
-                   data's 99.9th percentile
     speed          the 10-minute rollout at batch 1 takes <= 10 s (wall clock, this machine)
 
-then the batched throughput (frames/s with 32 samples), the model's FLOPs per frame, and the
+A rollout passes if every measure and the speed pass. For comparison, the same measures of two
+trivial baselines: the first test clip's first frame held for the whole length ("frozen") and
+the clip itself played over and over ("replayed").
+
+It then prints the batched throughput (frames/s with 32 samples), the model's FLOPs per frame, and the
 achieved fraction of this machine's matmul peak (measured with a large float32 torch matmul
 on the same number of threads). Timings are printed, never asserted by the test suite.
 """
@@ -30,10 +31,11 @@ import time
 
 import torch
 
-from lab.data import load_sample, load_split
+from lab.data import load_sample
 from lab.generate import rollout
 from lab.models import load_pretrained
-from lab.rollout_stats import reference_stats, verdict
+from lab.motion import Motion
+from lab.plausibility import THRESHOLDS, assess, corpus_reference
 
 TEST_CLIPS = ("run", "dance_b", "spinkick")
 SPEED_LIMIT_S = 10.0  # for a 10-minute rollout; scaled with --minutes
@@ -62,6 +64,18 @@ def cpu_name() -> str:
     return platform.processor() or "unknown CPU"
 
 
+def baselines(clip, n_frames: int) -> list:
+    """The trivial baselines: ``clip``'s first frame held, and ``clip`` replayed, ``n_frames`` long."""
+    frozen = Motion(clip.trans[:1].repeat(n_frames, 1), clip.rot[:1].repeat(n_frames, 1, 1, 1), clip.fps,
+                    clip.skeleton, "frozen")
+    k = -(-n_frames // len(clip))
+    step = clip.trans[-1] - clip.trans[0] + (clip.trans[1] - clip.trans[0])  # one frame's step across the seam
+    step[2] = 0
+    trans = torch.cat([clip.trans + i * step for i in range(k)])[:n_frames]
+    replayed = Motion(trans, clip.rot.repeat(k, 1, 1, 1)[:n_frames], clip.fps, clip.skeleton, "replayed")
+    return [frozen, replayed]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="rollout length per test clip (default 10)")
@@ -75,12 +89,14 @@ def main(argv: list[str] | None = None) -> int:
     fps = float(model.checkpoint_info["train_config"]["fps"])
     n_frames = int(round(args.minutes * 60 * fps))
     limit = SPEED_LIMIT_S * args.minutes / 10.0
-    ref = reference_stats(load_split("train", fps=fps), fps=fps)
+    t = time.perf_counter()
+    ref = corpus_reference()
     print(f"machine: {cpu_name()}, {os.cpu_count()} logical CPUs, torch {torch.__version__}, "
           f"{torch.get_num_threads()} thread(s), Python {platform.python_version()}")
     print(f"model: {type(model).__name__} {model.config}, {model.num_parameters()} parameters, {fps:g} fps")
-    print(f"training data: pelvis height [{ref.height_min:.3f}, {ref.height_max:.3f}] m, pose std {ref.pose_std:.4f}, "
-          f"angular speed p99.9 {ref.angular_speed_p999:.2f} rad/s")
+    print(f"reference: CMU corpus, {ref.clips} training clips ({ref.frames / ref.fps / 60:.0f} min), held-out "
+          f"nearest-pose p95 {ref.nn_heldout_p95:.3f} m, foot skating {ref.skate:.3f} m/s "
+          f"(built in {time.perf_counter() - t:.1f} s)")
     print(f"rollouts: {args.minutes:g} min = {n_frames} frames from the first frame of each test clip, seed {args.seed}\n")
 
     rows, all_pass = [], True
@@ -90,28 +106,17 @@ def main(argv: list[str] | None = None) -> int:
         t = time.perf_counter()
         m = rollout(model, seed_clip[:1], n_frames, n_samples=1, seed=args.seed)[0]
         seconds = time.perf_counter() - t
-        v = verdict(m, ref)
-        checks = {
-            "finite": v["finite"],
-            "height": v["height_ok"],
-            "moving": v["moving_ok"],
-            "not exploding": v["not_exploding_ok"],
-            "speed": seconds <= limit,
-        }
+        m.name = name
+        v = assess(m, ref)
+        checks = {"plausible": v.ok, "speed": seconds <= limit}
         all_pass &= all(checks.values())
-        print(f"{name}:")
-        print(f"  finite         {'PASS' if checks['finite'] else 'FAIL'}")
-        if v["finite"]:
-            print(f"  height         {'PASS' if checks['height'] else 'FAIL'}  {100 * v['height_in_range_frac']:.2f}% of "
-                  f"frames in [{ref.height_min - 0.2:.2f}, {ref.height_max + 0.2:.2f}] m (need >= 99%)")
-            print(f"  moving         {'PASS' if checks['moving'] else 'FAIL'}  last-minute pose std {v['pose_std_last']:.4f}"
-                  f" = {100 * v['last_vs_data']:.0f}% of data's, {100 * v['last_vs_first']:.0f}% of first minute's "
-                  f"(need >= 25% of both)")
-            print(f"  not exploding  {'PASS' if checks['not exploding'] else 'FAIL'}  {100 * v['angular_ok_frac']:.2f}% "
-                  f"of frames with all joints <= {1.5 * ref.angular_speed_p999:.1f} rad/s (need >= 99%)")
-        print(f"  speed          {'PASS' if checks['speed'] else 'FAIL'}  {seconds:.2f} s for {n_frames} frames "
-              f"({n_frames / seconds:.0f} frames/s; need <= {limit:g} s)")
+        print(v.table())
+        print(f"  {'PASS' if checks['speed'] else 'FAIL'}  speed           {seconds:.2f} s for {n_frames} frames "
+              f"({n_frames / seconds:.0f} frames/s; need <= {limit:g} s)\n")
         rows.append((name, v, seconds, checks))
+    seed_clip = load_sample(TEST_CLIPS[0])
+    seed_clip = seed_clip.resample(fps) if seed_clip.fps != fps else seed_clip
+    base = [assess(b, ref) for b in baselines(seed_clip, n_frames)]
 
     # batched throughput
     B, n_b = args.batch, int(round(60 * fps))
@@ -124,16 +129,19 @@ def main(argv: list[str] | None = None) -> int:
     peak = matmul_peak_flops()
     single_fps = sum(n_frames / r[2] for r in rows) / len(rows)
 
-    print("\n| clip | finite | height in range | last-min std / data | last / first min | angular ok | seconds "
-          "| verdict |")
-    print("|---|---|---|---|---|---|---|---|")
-    for name, v, seconds, checks in rows:
-        if v["finite"]:
-            print(f"| {name} | yes | {100 * v['height_in_range_frac']:.2f}% | {100 * v['last_vs_data']:.0f}% | "
-                  f"{100 * v['last_vs_first']:.0f}% | {100 * v['angular_ok_frac']:.2f}% | {seconds:.2f} | "
-                  f"{'PASS' if all(checks.values()) else 'FAIL'} |")
-        else:
-            print(f"| {name} | NO | - | - | - | - | {seconds:.2f} | FAIL |")
+    names = [r[0] for r in rows] + [f"{b.motion} ({TEST_CLIPS[0]})" for b in base]
+    print("\n| measure | threshold | " + " | ".join(names) + " |")
+    print("|---|---|" + "---|" * len(names))
+    for key, th in THRESHOLDS.items():
+        cells = []
+        for v in [r[1] for r in rows] + base:
+            r = v[key]
+            cells.append("n/a" if not r.applies else f"{r.value:.3g} {'PASS' if r.passed else '**FAIL**'}")
+        print(f"| {key} | {th.op} {th.value:g} {th.unit} | " + " | ".join(cells) + " |")
+    cells = [f"{r[2]:.2f} {'PASS' if r[3]['speed'] else '**FAIL**'}" for r in rows] + ["-"] * len(base)
+    print(f"| seconds (batch 1) | <= {limit:g} s | " + " | ".join(cells) + " |")
+    print("| verdict | | " + " | ".join("PASS" if all(r[3].values()) else "FAIL" for r in rows) + " | "
+          + " | ".join("PASS" if b.ok else "FAIL" for b in base) + " |")
     print()
     print(f"batch 1 speed:        {single_fps:.0f} frames/s ({n_frames / single_fps:.2f} s per {args.minutes:g} min)")
     print(f"batched throughput:   {batched_fps:.0f} frames/s ({B} samples x {n_b} frames)")
