@@ -115,6 +115,9 @@ Seed clips: the shipped samples (walk, run, jump, ...; see lab.data.list_samples
 to an AMASS .npz / .bvh file. Frame numbers count at the model's frame rate (30 fps for the
 shipped model). The outputs hold the seed frames first, then the generated ones, in the seed
 clip's world frame (Z up, metres). With --samples > 1, sample k goes to NAME_sample<k>.EXT.
+Motions of 10 s or more end with the plausibility verdict of lab.plausibility.assess (each
+measure, its threshold calibrated on real held-out clips, PASS/FAIL); the files are written
+either way.
 """
 
 
@@ -420,7 +423,30 @@ def cmd_generate(args) -> int:
             written.append(save_gif(m[:n_gif], p, given_frames=P, stride=stride))
     for p in written:
         print(f"wrote {p}")
+    _print_plausibility(motions)
     return 0
+
+
+def _print_plausibility(motions) -> None:
+    """The ``lab.plausibility.assess`` verdict: the table for the first sample, one line for the others."""
+    from .plausibility import CALIBRATION_MIN_S, assess, corpus_reference
+
+    if motions[0].duration < CALIBRATION_MIN_S:
+        print(f"plausibility: not assessed (the motion lasts {motions[0].duration:.1f} s; the thresholds are "
+              f"calibrated on real clips of >= {CALIBRATION_MIN_S:g} s)")
+        return
+    try:
+        ref = corpus_reference()
+    except (FileNotFoundError, OSError) as e:
+        print(f"plausibility: not assessed (no reference corpus: {e})")
+        return
+    for i, m in enumerate(motions):
+        v = assess(m, ref)
+        if i == 0:
+            print(v.table())
+        else:
+            print(f"plausibility of {m.name}: {'PASS' if v.ok else 'FAIL'}"
+                  + (f" ({', '.join(v.failed())})" if v.failed() else ""))
 
 
 # -------------------------------------------------------------------------- delegation

@@ -333,3 +333,18 @@ def test_verdict_table_and_dict(walk, ref):
     d = v.to_dict()
     assert d["ok"] is True and d["measures"]["upright"]["threshold"]["value"] == 0.8
     json.dumps(d)
+
+
+# --------------------------------------------------------------------------- the CLI's summary
+def test_cli_generate_prints_the_verdict(tmp_path, capsys, ref):
+    from lab.cli import main
+
+    args = ["generate", "--seed-clip", "walk", "--no-progress", "--threads", "1", "--samples", "2"]
+    assert main([*args, "--frames", "360", "--out", str(tmp_path / "m.npz")]) == 0  # 12 s: assessed
+    out = capsys.readouterr().out
+    table = out[out.index("plausibility of walk sample 0 (12.0 s): "):].splitlines()
+    assert table[0].endswith(("PASS", "FAIL")) and len(table) == 1 + len(P.THRESHOLDS) + 1
+    assert any(line.split()[1:2] == ["ground_contact"] for line in table[1:])
+    assert table[-1].startswith("plausibility of walk sample 1: ")
+    assert main([*args, "--frames", "60", "--out", str(tmp_path / "s.npz")]) == 0  # 2 s: not assessed
+    assert "plausibility: not assessed (the motion lasts 2.0 s" in capsys.readouterr().out
