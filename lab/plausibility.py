@@ -377,8 +377,14 @@ class Reference:
 
     def nearest(self, q: np.ndarray) -> np.ndarray:
         """(Q,) RMS-over-joints distance (m) of heading-free poses q (Q, 63) to the nearest tree pose."""
-        d, _ = self.tree.query(q, k=1, distance_upper_bound=NN_CAP * math.sqrt(21))
-        return np.minimum(d / math.sqrt(21), NN_CAP)
+        return _nearest(self.tree, q)
+
+
+def _nearest(tree: cKDTree, q: np.ndarray) -> np.ndarray:
+    """(Q,) min over tree poses of sqrt(mean_j |q_j - x_j|²), m, capped at ``NN_CAP`` (the search
+    stops there, which keeps far-off poses as fast as near ones)."""
+    d, _ = tree.query(q, k=1, distance_upper_bound=NN_CAP * math.sqrt(21))
+    return np.minimum(d / math.sqrt(21), NN_CAP)
 
 
 def build_reference(train: list[Motion], heldout: list[Motion], fps: float = FPS) -> Reference:
@@ -393,11 +399,10 @@ def build_reference(train: list[Motion], heldout: list[Motion], fps: float = FPS
     skate = float(np.median(np.concatenate([_support_speeds(joints(m), fps) for m in train if len(m) > 1])))
     k = max(1, int(round(SPEED_LAG_S * fps)))
     speeds = np.concatenate([pelvis_speed(m)[::NN_CORPUS_STRIDE] for m in train if len(m) > k])
-    ref = Reference(tree, float("nan"), skate, np.sort(speeds), float(fps), len(train),
-                    sum(len(m) for m in train), len(heldout))
     q = np.concatenate([heading_free_pose(m)[::NN_HELDOUT_STRIDE] for m in heldout]).reshape(-1, 63)
-    p95 = float(np.percentile(ref.nearest(q), 95))
-    return Reference(tree, p95, ref.skate, ref.speeds, ref.fps, ref.clips, ref.frames, ref.heldout_clips)
+    p95 = float(np.percentile(_nearest(tree, q), 95))
+    return Reference(tree, p95, skate, np.sort(speeds), float(fps), len(train), sum(len(m) for m in train),
+                     len(heldout))
 
 
 @functools.lru_cache(maxsize=2)

@@ -68,8 +68,9 @@ def test_real_validation_clip_passes_and_matches_the_recorded_figures(name, clip
     recorded = calibration["figures"]["val"]["clips"][name]
     got = {n: x for n, x in _values(v).items() if n != "finite"}
     assert got.keys() == recorded.keys()
-    for n, x in recorded.items():
-        assert got[n] == pytest.approx(x, rel=1e-4, abs=1e-6), n
+    for n, x in recorded.items():  # frame counts may flip by a frame or two on another CPU's rounding
+        tol = {"airborne_s": 0.07, "frozen_s": 0.07, "ground_contact": 0.01, "upright": 0.01, "loop": 0.01}.get(n, 1e-6)
+        assert got[n] == pytest.approx(x, rel=1e-4, abs=tol), n
 
 
 @pytest.mark.parametrize("name", LONG_CLIPS["test"])
