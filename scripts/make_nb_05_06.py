@@ -532,8 +532,8 @@ NB06 = [
     from lab.generate import rollout
     from lab.models import load_checkpoint, load_pretrained
     from lab.rollout_app import RolloutApp, RolloutRequest, rollout_each
-    from lab.rollout_stats import (angular_speed, format_verdict, horizontal_speed, pelvis_height,
-                                   per_window_stats, plot_summary, reference_stats, verdict)
+    from lab.plausibility import assess
+    from lab.rollout_stats import angular_speed, pelvis_height, per_window_stats, plot_summary, reference_stats
     from lab.utils import seed_everything
     from lab.viz import plot_frames, plot_trajectory
 
@@ -606,28 +606,33 @@ NB06 = [
     plt.show()
     """),
     md(r"""
-    The verdict applies the criteria of issue 4: every value finite; the pelvis height within the
-    data's range ± 0.2 m for at least 99% of frames; the pose spread of the last minute at least
-    25% of the data's and of the first minute's; at least 99% of frames with every joint's
-    angular speed within 1.5 × the data's 99.9th percentile.
+    **Does it look like a person?** Finite numbers and a pelvis inside a height band are not
+    enough: a body can float in mid-air, head down, crumpled, and pass them. The verdict below
+    (`lab.plausibility.assess`) looks at what a viewer sees: ground contact (the lowest joint
+    within 10 cm of the floor), the longest airborne stretch, floor penetration, the head above
+    the pelvis, foot skating, jitter, the distance from each pose to the nearest real pose of
+    the CMU training corpus, freezing, the pelvis-speed distribution, the pose spread per
+    minute and loops. Every threshold was calibrated on real held-out CMU clips, so real motion
+    passes (`lab/plausibility_calibration.json` has the figures), and each one fails on
+    constructed bad motion (`tests/test_plausibility.py`).
     """),
     code(r"""
-    verdict_walk = verdict(long, ref)
-    for key in ("finite", "height_ok", "moving_ok", "not_exploding_ok", "ok"):
-        print(f"{key}: {verdict_walk[key]}")
+    v_walk = assess(long)
+    print(v_walk.table())
+    print("plausible:", v_walk.ok, "| fails:", ", ".join(v_walk.failed()))
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    print(format_verdict(verdict_walk))
     print("per-minute pose std / data's:", np.round(per_min["pose_std"] / ref.pose_std, 2).tolist())
     print("per-minute mean speed (m/s):", np.round(per_min["speed_mean"], 2).tolist())
     """),
     md(r"""
-    The verdict is a report card, not a goal the notebook was tuned to pass: the shipped model
-    is small and learned from one minute of motion on a CPU. Where a check fails, the plots
-    above show how: a pelvis height outside the band means floating or sinking (the model has
-    no ground-contact term; the paper's Sec. 5 names foot skating as a limitation), a pose
-    spread that shrinks minute by minute means the motion is dying out.
+    **The shipped model fails.** It learned from 29 seconds of motion (the DeepMimic samples),
+    and within a minute its rollout leaves the ground: the snapshots below show a crumpled body
+    hanging in mid-air, barely moving. The verdict says so measure by measure. This is the
+    paper's central claim (unbounded, varied, natural motion from one frame) *not* holding for
+    this model; retraining on the CMU corpus (notebook 10) is the open work. The notebook used
+    to print a verdict of "ok" here, from checks that could not see any of this.
 
     Snapshots, one per minute: the body after 1, 2, ... 10 minutes of its own output.
     """),
@@ -648,14 +653,11 @@ NB06 = [
     start = time.perf_counter()
     tests = dict(zip(TEST, rollout_each(model, [load_sample(n).resample(FPS)[:1] for n in TEST], int(10 * 60 * FPS))))
     print(f"3 x 10 min in {time.perf_counter() - start:.1f} s")
-    for name, m in tests.items():
-        v_ = verdict(m, ref)
-        print(f"{name:9s} ok {v_['ok']}: height in range {v_['height_in_range_frac']:.3f}, last-minute pose std "
-              f"{v_['last_vs_data']:.2f} x data / {v_['last_vs_first']:.2f} x first minute, "
-              f"angular ok {v_['angular_ok_frac']:.3f}")
     """),
     code(r"""
-    print("all test-clip rollouts finite:", all(verdict(m, ref)["finite"] for m in tests.values()))
+    for name, m in tests.items():
+        v_ = assess(m)
+        print(f"{name:9s} plausible {v_.ok}; fails: {', '.join(v_.failed())}")
     fig, axes = plt.subplots(1, 2, figsize=(13, 3.5))
     for name, m in tests.items():
         s = per_window_stats(m, 60.0)
@@ -675,7 +677,7 @@ NB06 = [
        `app.seconds.value = 20`, then `app.generate()`). After how many seconds do their pelvis
        paths differ by more than a metre?
     2. **A harder seed.** Start from the middle of `cartwheel` or `getup_facedown`. Does the model
-       recover a standing motion? Compute `verdict` on a 2-minute rollout.
+       recover a standing motion? Compute `assess` on a 2-minute rollout.
     3. **Angular speeds.** Plot a histogram of `angular_speed(long).max(axis=1)` against the same
        quantity on the training clips. Where does the 1.5 × p99.9 threshold sit?
     """),
@@ -700,7 +702,7 @@ NB06 = [
     ```python
     seed_m = load_sample("cartwheel").resample(FPS)
     m = rollout(model, seed_m[len(seed_m) // 2 : len(seed_m) // 2 + 1], 2 * 60 * 30, seed=0)[0]
-    print(format_verdict(verdict(m, ref)))
+    print(assess(m).table())
     ```
 
     From an upside-down frame the model has to leave an unusual pose: the pelvis height is the
