@@ -253,7 +253,11 @@ def test_crumpled_body_fails_nearest_pose(walk, ref):
 def test_non_finite_motion_fails_finite_and_skips_the_rest(walk, ref):
     t = walk.trans.clone()
     t[10, 1] = float("nan")
-    v = P.assess(Motion(t, walk.rot, walk.fps, SMPL22, "nan"), ref)
+    with pytest.raises(ValueError, match="NaN"):  # a Motion refuses it when built ...
+        Motion(t, walk.rot, walk.fps, SMPL22, "nan")
+    bad = Motion(walk.trans.clone(), walk.rot, walk.fps, SMPL22, "nan")
+    bad.trans[10, 1] = float("nan")  # ... but one written into afterwards is caught by assess
+    v = P.assess(bad, ref)
     assert v.failed() == ["finite"] and not v.ok
     assert "not computed" in v.table()
 
