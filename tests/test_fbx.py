@@ -13,6 +13,9 @@ from lab.io.bvh import detect_scale, read_bvh
 from lab.io.fbx import FBX_TICKS_PER_SECOND, load_fbx, read_fbx
 from lab.rotations import geodesic_angle
 
+# scipy's as_euler warns at the fixture's exact 90° angles; the angles still compose to R
+pytestmark = pytest.mark.filterwarnings("ignore:Gimbal lock detected")
+
 CMU = ROOT / "tests" / "data" / "bvh" / "cmu_like.bvh"
 ORDERS = {0: "XYZ", 1: "XZY", 2: "YZX", 3: "YXZ", 4: "ZXY", 5: "ZYX"}  # FBX enum -> extrinsic order
 
@@ -93,7 +96,6 @@ def _same(a, b, tol_m=1e-5, tol_rad=1e-5):
     assert geodesic_angle(a.rot.double(), b.rot.double()).max() < tol_rad
 
 
-@pytest.mark.filterwarnings("ignore:Gimbal lock detected")
 @pytest.mark.parametrize("variant", ["plain", "orders", "pre_rotations"])
 def test_fbx_written_from_bvh_loads_like_the_bvh(tmp_path, variant):
     J = len(read_bvh(CMU).names)
