@@ -17,7 +17,7 @@ NB10 = [
     a corpus built from the **CMU Graphics Lab Motion Capture Database** instead: its FBX
     conversion (the "Huge FBX Mocap Library") is read by `lab.io.load_fbx`, retargeted onto the
     lab's SMPL22 skeleton, resampled to the 30 fps the models train at and stored compactly in
-    `data_corpus/cmu/` (`lab.data.corpus`; rebuild with `make corpus`).
+    `data_samples/cmu/` (`lab.data.corpus`; rebuild with `make corpus`).
 
     This notebook shows what is in it: categories and minutes, the split by **subject**, a
     contact sheet, clips playing in 3D, and the checks every clip passed.
@@ -109,12 +109,12 @@ NB10 = [
 
     Two of the longest clips of each category, as stick figures seen from the side (left limbs
     blue, right red; the last column from the front). Made by
-    `python scripts/contact_sheet.py --corpus 2 --out data_corpus/contact_sheet.png`.
+    `python scripts/contact_sheet.py --corpus 2 --out data_samples/cmu/contact_sheet.png`.
     """),
     code(r"""
     from IPython.display import Image
 
-    Image(filename=str(lab.data.CORPUS_DIR.parent / "contact_sheet.png"), width=900)
+    Image(filename=str(lab.data.CORPUS_DIR / "contact_sheet.png"), width=900)
     """),
     code(r"""
     by_name = {m.name: m for m in clips}

@@ -57,8 +57,10 @@ def test_notice_carries_the_licences_and_the_cmu_acknowledgment():
 
 
 def test_samples_stay_small():
-    total = sum(p.stat().st_size for p in lab.data.SAMPLES_DIR.rglob("*") if p.is_file())
-    assert total < 5e6, f"data_samples/ is {total / 1e6:.1f} MB"
+    # the DeepMimic samples; the CMU corpus in data_samples/cmu/ has its own budget (test_corpus)
+    files = [p for p in lab.data.SAMPLES_DIR.rglob("*") if p.is_file() and lab.data.CORPUS_DIR not in p.parents]
+    total = sum(p.stat().st_size for p in files)
+    assert total < 5e6, f"data_samples/ (without cmu/) is {total / 1e6:.1f} MB"
 
 
 def test_load_sample():

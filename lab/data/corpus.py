@@ -9,7 +9,7 @@ Mocap Library", ``../shared/mocap/cmu_fbx/``, one ``subject_NN.tar.xz`` each). `
 reads every clip with ``lab.io.load_fbx`` (retargeted onto SMPL22, pelvis path scaled to
 SMPL22's legs, floor at z = 0), resamples it to ``CORPUS_FPS`` (the rate the models train at),
 checks it (``check_clip``), labels it from CMU's description (``categorize``), and writes the
-kept clips to ``data_corpus/cmu/``:
+kept clips to ``data_samples/cmu/``:
 
 - ``motion.npz``: all frames of all kept clips, back to back. ``quat`` (N, 22, 4) int16 and
   ``trans`` (N, 3) int32 are integers, stored as second differences along each clip's time
@@ -61,8 +61,8 @@ __all__ = [
 ]
 
 REPO = SAMPLES_DIR.parent
-CORPUS_DIR = REPO / "data_corpus" / "cmu"
-INDEX_CSV = REPO / "data_corpus" / "cmu_index.csv"  # CMU's descriptions of the clips (committed)
+CORPUS_DIR = SAMPLES_DIR / "cmu"
+INDEX_CSV = CORPUS_DIR / "cmu_index.csv"  # CMU's descriptions of the clips (committed)
 SOURCE_DIR = REPO.parent / "shared" / "mocap" / "cmu_fbx"
 CORPUS_FPS = 30.0  # lab.train.TrainConfig.fps
 QUAT_UNIT = 8192  # stored quaternion components are integers in units of 1/QUAT_UNIT
