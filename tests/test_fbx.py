@@ -170,3 +170,23 @@ def test_the_root_position_and_frame_rate_come_from_the_keys(tmp_path):
     ref = load_bvh(CMU, skip_first_frame=False, scale_root=False, floor=None)
     np.testing.assert_allclose(raw.trans, ref.trans, atol=1e-6)
     assert torch.isfinite(raw.rot).all()
+
+
+def test_sparse_linear_and_constant_keys_are_sampled_between_keys(tmp_path):
+    # keep every key of the root's X translation at frames 0 and 3 only: linear keys interpolate,
+    # constant keys hold the earlier value (frame times are set by the other channels' keys)
+    text = bvh_to_fbx(CMU)
+    start = text.index('Channel: "T"')
+    seg_start = text.index("Key: ", start)
+    seg_end = text.index("\n", seg_start)
+    keys = text[seg_start + 5:seg_end].split(",")
+    rows = [keys[i:i + 3] for i in range(0, len(keys), 3)]
+    x0, x3 = float(rows[0][1]), float(rows[3][1])
+    for interp, want in (("L", [x0, x0 + (x3 - x0) / 3, x0 + 2 * (x3 - x0) / 3, x3]), ("C", [x0, x0, x0, x3])):
+        extra = ",n" if interp == "C" else ""
+        sparse = f"{rows[0][0]},{x0:.12f},{interp}{extra},{rows[3][0]},{x3:.12f},{interp}{extra}"
+        path = tmp_path / f"{interp}.fbx"
+        path.write_text(text[:seg_start + 5] + sparse + text[seg_end:])
+        skel = read_fbx(path)
+        got = skel.local[:, 0, 0, 3]  # the root's local X translation, cm
+        np.testing.assert_allclose(got, want, atol=1e-9)

@@ -19,13 +19,14 @@ The format, as far as this reader needs it. An ASCII FBX file is a tree of nodes
 - ``Connections/Connect: "OO", "Model::child", "Model::parent"`` give the tree.
 - ``Takes/Take/Model: "Model::hip"/Channel: "Transform"/Channel: "T"|"R"|"S"/Channel: "X"``
   hold the animation: ``Key: time, value, L, time, value, L, ...`` with time in FBX ticks
-  (46,186,158,000 per second). A channel without keys keeps its ``Default``.
+  (46,186,158,000 per second); between keys ``L`` interpolates linearly and ``C`` holds the
+  earlier key's value. A channel without keys keeps the node's ``Properties60`` value.
 
 The local transform of a node (FBX SDK documentation, "Computing transformation matrix") is
 ``T · Roff · Rp · Rpre · R · Rpost⁻¹ · Rp⁻¹ · Soff · Sp · S · Sp⁻¹``, and a node's world
 transform is its parent's times its own. ``load_fbx`` samples every animated node at the clip's
 frame times (the take's ``LocalTime`` span, stepped by the keys' spacing), evaluates the
-skeleton in the file's axes (Y up), and retargets it onto SMPL22 exactly as ``load_bvh`` does
+skeleton in the file's axes (``GlobalSettings/UpAxis``, Y or Z), and retargets it onto SMPL22 exactly as ``load_bvh`` does
 (``lab.io.retarget``: naming family detected from the joint names, pelvis path scaled to
 SMPL22's legs, floor at z = 0). The rest pose is the nodes' ``Properties60`` transform, which
 in these exports is the T-pose the skeleton was built in; a first frame equal to it (within
@@ -225,13 +226,14 @@ class _Model:
         return _translation(t + self.roff) @ rot_part @ _translation(self.soff) @ scale_part
 
 
-def _keys(channel: FbxNode, path, where: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """(times in ticks, values) of one scalar channel, or None when it has no keys."""
+def _keys(channel: FbxNode, path, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(times in ticks, values, held) of one scalar channel, or None when it has no keys;
+    ``held[k]`` is True for a constant ('C') key, whose value holds until the next key."""
     key = channel.first("Key")
     if key is None or not key.values:
         return None
     v = key.values
-    times, vals, i = [], [], 0
+    times, vals, held, i = [], [], [], 0
     while i < len(v):
         if i + 2 >= len(v) or not isinstance(v[i], int) or not isinstance(v[i + 1], (int, float)):
             raise MotionFormatError(path, f"{where}: key {len(times)} is not 'time, value, interpolation'")
@@ -245,19 +247,26 @@ def _keys(channel: FbxNode, path, where: str) -> tuple[np.ndarray, np.ndarray] |
                                           "(only linear 'L' and constant 'C'; bake the animation at every frame)")
         times.append(v[i])
         vals.append(float(v[i + 1]))
+        held.append(interp == "C")
         i += step
     t, x = np.asarray(times, dtype=np.int64), np.asarray(vals)
     if not np.isfinite(x).all():
         raise MotionFormatError(path, f"{where}: a key value is NaN or inf")
     if (np.diff(t) <= 0).any():
         raise MotionFormatError(path, f"{where}: key times do not increase")
-    return t, x
+    return t, x, np.asarray(held)
 
 
-def _sample(keys: tuple[np.ndarray, np.ndarray] | None, default: float, times: np.ndarray) -> np.ndarray:
+def _sample(keys: tuple[np.ndarray, np.ndarray, np.ndarray] | None, default: float, times: np.ndarray) -> np.ndarray:
+    """A channel's values at ``times`` (ticks): linear between keys, held after constant keys."""
     if keys is None:
         return np.full(len(times), default)
-    return np.interp(times.astype(np.float64), keys[0].astype(np.float64), keys[1])
+    t, x, held = keys
+    out = np.interp(times.astype(np.float64), t.astype(np.float64), x)
+    k = np.clip(np.searchsorted(t, times, side="right") - 1, 0, len(t) - 1)
+    hold = held[k] & (times > t[k])
+    out[hold] = x[k[hold]]
+    return out
 
 
 def read_fbx(path: str | os.PathLike) -> FbxSkeleton:
@@ -316,7 +325,7 @@ def read_fbx(path: str | os.PathLike) -> FbxSkeleton:
     names = tree
     parents = [-1 if parent_of.get(n) not in names else names.index(parent_of[n]) for n in names]
 
-    channels: dict[tuple[str, str, str], tuple[np.ndarray, np.ndarray] | None] = {}
+    channels: dict[tuple[str, str, str], tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
     for n in names:
         tr = animated[n].first("Channel") if n in animated else None
         for trs in tr.all("Channel") if tr is not None else []:
