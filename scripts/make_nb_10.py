@@ -43,7 +43,11 @@ NB10 = [
     clips = lab.data.load_corpus(None)           # every clip, list[Motion] at 30 fps
     seconds = time.perf_counter() - start
     print(f"{len(clips)} clips, {man['minutes']:.1f} minutes at {man['fps']:g} fps; {len(man['excluded'])} source clips excluded")
-    print("the whole corpus decodes in under 10 s:", seconds < 10)
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    # (a time: about 2 s on a 2-core laptop, more on a busy machine)
+    print(f"decoded in {seconds:.1f} s")
     """),
     md(r"""
     ## 1 · What is in it
