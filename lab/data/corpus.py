@@ -48,7 +48,7 @@ import torch
 from tqdm.auto import tqdm
 
 from ..io import MotionFormatError
-from ..io.fbx import load_fbx
+from ..io.fbx import read_fbx, retarget_fbx
 from ..motion import Motion
 from ..rotations import matrix_to_quat, quat_to_matrix
 from ..skeleton import SMPL22
@@ -57,7 +57,7 @@ from .splits import SAMPLES_DIR
 __all__ = [
     "CORPUS_DIR", "CORPUS_FPS", "SOURCE_DIR", "CATEGORIES", "SPLIT_SUBJECTS", "EXCLUDE_WORDS",
     "categorize", "exclusion_reason", "check_clip", "ClipCheck",
-    "build_corpus", "load_corpus", "corpus_manifest", "encode_motions", "decode_motions",
+    "build_corpus", "load_corpus", "corpus_manifest", "minutes_by", "encode_motions", "decode_motions",
 ]
 
 REPO = SAMPLES_DIR.parent
@@ -262,16 +262,11 @@ def _convert_subject(args) -> list[tuple[str, Motion | None, str | None]]:
         members = sorted((m for m in tar.getmembers() if m.name.endswith(".fbx")), key=lambda m: m.name)
         for mem in members:
             clip = Path(mem.name).stem
-            data = tar.extractfile(mem).read()
-            tmp = Path(os.environ.get("TMPDIR", "/tmp")) / f"lab_corpus_{os.getpid()}_{clip}.fbx"
-            tmp.write_bytes(data)
             try:
-                m = load_fbx(tmp, name=clip)
+                m, _ = retarget_fbx(read_fbx(Path(archive.name) / mem.name, data=tar.extractfile(mem).read()), name=clip)
                 out.append((clip, m.resample(fps) if m.fps != fps else m, None))
             except MotionFormatError as e:
                 out.append((clip, None, e.problem))
-            finally:
-                tmp.unlink(missing_ok=True)
     return out
 
 

@@ -52,7 +52,7 @@ from ..motion import Motion
 from ..rotations import euler_to_matrix, matrix_to_euler
 from ..skeleton import SMPL22, SMPL22_NAMES, Skeleton
 from .errors import MotionFormatError
-from .retarget import DEFAULT_JOINT_MAP, fit_root, resolve_joint_map, retarget_to_smpl22
+from .retarget import DEFAULT_JOINT_MAP, fit_root, resolve_joint_map, retarget_to_smpl22, up_to_lab
 
 __all__ = [
     "BvhData",
@@ -414,15 +414,6 @@ def _rest_positions(data: BvhData) -> tuple[Tensor, Tensor]:
     return pos[0], torch.stack(ends) if ends else pos.new_zeros(0, 3)
 
 
-def _up_matrix(up: str) -> Tensor:
-    """A (3, 3): BVH axes -> lab world (Z up). Y up: +90° about X, (x, y, z) -> (x, -z, y)."""
-    if up == "y":
-        return torch.tensor([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=torch.float64)
-    if up == "z":
-        return torch.eye(3, dtype=torch.float64)
-    raise ValueError(f"up must be 'y' or 'z', got {up!r}")
-
-
 def detect_scale(data: BvhData, up: str = "y") -> tuple[float, str]:
     """Guess the unit: (metres per BVH unit, unit name).
 
@@ -492,7 +483,7 @@ def load_bvh(path: str | os.PathLike, *, scale: float | None = None, up: str = "
     """
     if skip_first_frame not in ("auto", True, False):
         raise ValueError(f"skip_first_frame must be 'auto', True or False, got {skip_first_frame!r}")
-    A = _up_matrix(up)
+    A = up_to_lab(up)
     data = read_bvh(path)
     if scale is None:
         scale, _ = detect_scale(data, up)
@@ -538,7 +529,7 @@ def save_bvh(motion: Motion, path: str | os.PathLike) -> Path:
     if not (torch.isfinite(motion.rot).all() and torch.isfinite(motion.trans).all()):
         raise ValueError(f"motion {motion.name!r} contains NaN or inf")
     path = Path(path)
-    A = _up_matrix("y")
+    A = up_to_lab("y")
     offsets_cm = SMPL22.offsets.double() * 100.0
     rot = motion.rot.double().clone()
     rot[:, 0] = A.T @ rot[:, 0]  # lab world -> Y-up BVH world

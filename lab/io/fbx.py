@@ -49,7 +49,7 @@ from ..motion import Motion
 from ..rotations import euler_to_matrix, geodesic_angle
 from ..skeleton import SMPL22
 from .errors import MotionFormatError
-from .retarget import fit_root, resolve_joint_map, retarget_to_smpl22
+from .retarget import fit_root, resolve_joint_map, retarget_to_smpl22, up_to_lab
 
 __all__ = ["FBX_TICKS_PER_SECOND", "FbxNode", "FbxSkeleton", "parse_fbx_ascii", "read_fbx", "retarget_fbx", "load_fbx"]
 
@@ -148,7 +148,7 @@ class FbxSkeleton:
 
     def positions(self) -> np.ndarray:
         """(T, J, 3) joint positions in the lab world (Z up), metres, as the file has them."""
-        return self.world(self.local)[..., :3, 3] @ _up_matrix(self.up).T * self.unit
+        return self.world(self.local)[..., :3, 3] @ up_to_lab(self.up).numpy().T * self.unit
 
     def world(self, local: np.ndarray) -> np.ndarray:
         """(..., J, 4, 4) local -> world transforms."""
@@ -269,16 +269,18 @@ def _sample(keys: tuple[np.ndarray, np.ndarray, np.ndarray] | None, default: flo
     return out
 
 
-def read_fbx(path: str | os.PathLike) -> FbxSkeleton:
+def read_fbx(path: str | os.PathLike, data: bytes | None = None) -> FbxSkeleton:
     """Parse and validate an ASCII FBX 6.x file's skeleton and its first take.
 
-    Raises ``MotionFormatError`` naming the file for: a missing or binary file, FBX 7.x, broken
-    syntax, no skeleton, no take or no keys, unsupported key interpolation, non-finite values.
+    ``data``: the file's bytes when they come from elsewhere (an archive member); ``path`` then
+    only names it. Raises ``MotionFormatError`` naming the file for: a missing or binary file,
+    FBX 7.x, broken syntax, no skeleton, no take or no keys, unsupported key interpolation,
+    non-finite values.
     """
     path = Path(path)
-    if not path.is_file():
+    if data is None and not path.is_file():
         raise MotionFormatError(path, "file not found" if not path.exists() else "not a file")
-    raw = path.read_bytes()
+    raw = path.read_bytes() if data is None else data
     if raw.startswith(b"Kaydara FBX Binary"):
         raise MotionFormatError(path, "binary FBX is not supported; export as ASCII FBX 6.1 or as BVH")
     try:
@@ -372,9 +374,10 @@ def read_fbx(path: str | os.PathLike) -> FbxSkeleton:
     return FbxSkeleton(path, names, parents, rest, local, fps, unit, "y" if up_axis == 1 else "z")
 
 
-def _up_matrix(up: str) -> np.ndarray:
-    """File axes -> lab world (Z up). Y up: +90° about X, (x, y, z) -> (x, -z, y)."""
-    return np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]) if up == "y" else np.eye(3)
+def _rotation_part(m: np.ndarray) -> np.ndarray:
+    """(..., 4, 4) transforms -> (..., 3, 3) rotations, the nodes' scale divided out of each column."""
+    r = m[..., :3, :3]
+    return r / np.linalg.norm(r, axis=-2, keepdims=True)
 
 
 def _leading_rest_frame(skel: FbxSkeleton, joints: list[int]) -> bool:
@@ -388,9 +391,8 @@ def _leading_rest_frame(skel: FbxSkeleton, joints: list[int]) -> bool:
     """
     if len(skel.local) < 3 or not joints:
         return False
-    unit_rot = lambda m: m / np.linalg.norm(m, axis=-2, keepdims=True)  # drop scale
-    R = torch.from_numpy(unit_rot(skel.local[:3, joints, :3, :3]))
-    rest = torch.from_numpy(unit_rot(skel.rest[joints, :3, :3]))
+    R = torch.from_numpy(_rotation_part(skel.local[:3, joints]))
+    rest = torch.from_numpy(_rotation_part(skel.rest[joints]))
     near_rest = math.degrees(float(geodesic_angle(R[0], rest).max())) < 15.0
     jump, after = (math.degrees(float(geodesic_angle(R[k + 1], R[k]).mean())) for k in (0, 1))
     return near_rest and jump > 10.0 and jump > 3.0 * after
@@ -411,13 +413,11 @@ def retarget_fbx(skel: FbxSkeleton, *, skip_first_frame: bool | str = "auto",
         if len(skel.local) < 2:
             raise MotionFormatError(skel.path, "only one frame, and skip_first_frame would drop it")
         skel.local = skel.local[1:]
-    A = _up_matrix(skel.up)
+    A = up_to_lab(skel.up).numpy()
     world = skel.world(skel.local)
     world_rest = skel.world(skel.rest)
     # rotations without the nodes' scale, relative to the rest orientation: rest frame -> world
-    Rw = world[..., :3, :3] / np.linalg.norm(world[..., :3, :3], axis=-2, keepdims=True)
-    R0 = world_rest[:, :3, :3] / np.linalg.norm(world_rest[:, :3, :3], axis=-2, keepdims=True)
-    glob = torch.from_numpy(A @ Rw @ np.swapaxes(R0, -1, -2))
+    glob = torch.from_numpy(A @ _rotation_part(world) @ np.swapaxes(_rotation_part(world_rest), -1, -2))
     pos = torch.from_numpy(world[..., :3, 3] @ A.T * skel.unit)
     rest = torch.from_numpy(world_rest[:, :3, 3])
     rot22, pelvis = retarget_to_smpl22(glob, pos, rest, src, path=skel.path)

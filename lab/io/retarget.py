@@ -47,6 +47,7 @@ __all__ = [
     "retarget_to_smpl22",
     "fit_root",
     "bone_direction_errors",
+    "up_to_lab",
 ]
 
 
@@ -146,6 +147,15 @@ def resolve_joint_map(names: list[str], joint_map: dict[str, str] | None = None)
         if target is not None and src[SMPL22.index(target)] < 0:
             src[SMPL22.index(target)] = i
     return src, label
+
+
+def up_to_lab(up: str) -> Tensor:
+    """A (3, 3) float64: a file's axes -> lab world (Z up). Y up: +90° about X, (x, y, z) -> (x, -z, y)."""
+    if up == "y":
+        return torch.tensor([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]], dtype=torch.float64)
+    if up == "z":
+        return torch.eye(3, dtype=torch.float64)
+    raise ValueError(f"up must be 'y' or 'z', got {up!r}")
 
 
 def _normalize(v: Tensor) -> Tensor:
