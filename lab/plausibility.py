@@ -65,7 +65,7 @@ from scipy.stats import wasserstein_distance
 from .data import corpus_manifest, load_corpus
 from .metrics import motion_energy
 from .motion import Motion
-from .skeleton import SMPL22
+from .skeleton import SMPL22, root_heading
 from .utils import atomic_write
 
 __all__ = [
@@ -233,18 +233,10 @@ def jitter(motion: Motion) -> float:
 
 # ------------------------------------------------------------------------------- poses
 def heading(motion: Motion) -> np.ndarray:
-    """(T,) the root's heading ψ_t (radians): the angle about Z of the body's facing direction.
-
-    In SMPL's rest frame the body faces +Z and its left is +X; with R the root's global rotation,
-    the facing direction is f = R e_z, and R e_x (the left) turned by -90° about Z is a second
-    reading of it that stays good when the body bends forward (f near vertical). ψ_t =
-    atan2 of (f_xy + Rz(-90°)(R e_x)_xy).
-    """
-    R = motion.rot[:, 0].double().numpy()
-    f, left = R[:, :, 2], R[:, :, 0]
-    x = f[:, 0] + left[:, 1]
-    y = f[:, 1] - left[:, 0]
-    return np.arctan2(y, x)
+    """(T,) the root's heading psi_t (radians): the angle about Z of the body's facing direction,
+    ``lab.skeleton.root_heading`` of the root's global rotation (its docstring has the formula)."""
+    h = root_heading(motion.rot[:, 0].double()).numpy()
+    return np.arctan2(h[:, 1], h[:, 0])
 
 
 def heading_free_pose(motion: Motion) -> np.ndarray:

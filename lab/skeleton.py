@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-__all__ = ["Skeleton", "SMPL22", "SMPL22_NAMES", "SMPL22_PARENTS", "forward_kinematics", "MIRROR_SMPL22"]
+__all__ = ["Skeleton", "SMPL22", "SMPL22_NAMES", "SMPL22_PARENTS", "forward_kinematics", "MIRROR_SMPL22",
+           "heading_direction", "root_heading"]
 
 
 SMPL22_NAMES: tuple[str, ...] = (
@@ -142,6 +143,26 @@ def forward_kinematics(skeleton: Skeleton, rot: Tensor, trans: Tensor) -> Tensor
         pos.append(pos[p] + (glob[p] @ offsets[j, :, None])[..., 0])
         glob.append(glob[p] @ rot[..., j, :, :])
     return torch.stack(pos, dim=-2)
+
+
+def heading_direction(left: Tensor, facing: Tensor, eps: float = 1e-8) -> Tensor:
+    """The body's heading as a unit horizontal vector (cos psi, sin psi), shape (..., 2).
+
+    ``left`` = R e_x and ``facing`` = R e_z (..., 3) are the root's left and facing axes in the
+    Z-up world (SMPL's rest frame faces +Z with the left on +X; R is the root's global rotation).
+    Two readings of the heading are summed, h = f_xy + Rz(-90 deg) l_xy = (f_x + l_y, f_y - l_x):
+    the facing axis alone fails when the body bends forward (f near vertical: crawling, lying
+    prone), the left axis alone when it lies on its side; the sum fails only if both are
+    vertical at once, which a rotation cannot do. psi = atan2(h_y, h_x).
+    """
+    h = torch.stack([facing[..., 0] + left[..., 1], facing[..., 1] - left[..., 0]], dim=-1)
+    return h / h.norm(dim=-1, keepdim=True).clamp_min(eps)
+
+
+def root_heading(R: Tensor) -> Tensor:
+    """(..., 3, 3) root global rotations -> (..., 2) unit heading (cos psi, sin psi); see
+    ``heading_direction``."""
+    return heading_direction(R[..., :, 0], R[..., :, 2])
 
 
 SMPL22 = Skeleton(SMPL22_NAMES, SMPL22_PARENTS, torch.tensor(_SMPL22_OFFSETS, dtype=torch.float32))

@@ -33,9 +33,11 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from .losses import LossConfig, step_scale, total_loss
+from .models.common import heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
 
-__all__ = ["TrainConfig", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged"]
+__all__ = ["TrainConfig", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged",
+           "own_rollout_targets"]
 
 
 class TrainingDiverged(FloatingPointError):
@@ -66,6 +68,15 @@ class TrainConfig:
     # Off by default (the paper's frame); the shipped model turns it on. ``rollout`` reads it
     # from the checkpoint's train_config.
     floor_height: bool = False
+    # Training on the model's own rollouts (scheduled sampling, Bengio et al. 2015; the lab's
+    # option, not the paper's). A fraction ``own_rollout`` of each batch's windows keeps its
+    # first P real frames (P uniform in 1..seq_len // 2) and continues with the model's own
+    # free-running generation; the targets of those frames are the real next frames placed at the
+    # generated body's position and heading (``own_rollout_targets``). Teacher forcing alone never
+    # shows the model its own errors, and a 10-minute rollout is nothing but its own errors.
+    # The fraction ramps up linearly from 0 over the first ``own_rollout_ramp`` of the steps.
+    own_rollout: float = 0.0
+    own_rollout_ramp: float = 0.5
     # loss (see lab.losses.LossConfig)
     lambda_ts: float = 5.0
     lambda_kl: float = 1.0
@@ -125,14 +136,9 @@ def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True,
 
 
 def _rotate_z(x: Tensor, angle: Tensor) -> Tensor:
-    """Rotate (B, T, 135) features about the vertical axis by angle (B,) radians: the pelvis
-    position and the root orientation (joint 0's two 6D columns) turn; local joints do not."""
-    c, s = torch.cos(angle)[:, None], torch.sin(angle)[:, None]
-
-    def rot(v):  # (B, T, 3) about Z
-        return torch.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], -1)
-
-    return torch.cat([rot(x[..., 0:3]), rot(x[..., 3:6]), rot(x[..., 6:9]), x[..., 9:]], -1)
+    """Rotate (B, T, 135) features about the vertical axis by angle (B,) radians (the pelvis
+    position and the root orientation turn; local joints do not)."""
+    return rotate_features_z(x, torch.cos(angle)[:, None], torch.sin(angle)[:, None])
 
 
 def sample_batch(clips: list[Tensor], batch_size: int, seq_len: int, generator: torch.Generator,
@@ -148,6 +154,39 @@ def sample_batch(clips: list[Tensor], batch_size: int, seq_len: int, generator: 
     ang = torch.rand(batch_size, generator=generator) * (2 * math.pi)
     batch = torch.stack([clips[i][int(uu * lens[i]) : int(uu * lens[i]) + seq_len] for i, uu in zip(ci.tolist(), u)])
     return _rotate_z(batch, ang) if rotate_z else batch
+
+
+def own_rollout_targets(real: Tensor, inputs: Tensor) -> Tensor:
+    """Targets for windows whose inputs are (partly) the model's own output: (B, T, 135) each.
+
+    target_{t+1} = the real frame t+1 as seen from the input frame t: the real local joint
+    rotations and pelvis height, the real step and heading change (``heading_repr``) applied
+    at the input frame's position and heading. Where inputs are real, target_{t+1} = real_{t+1};
+    where a generated body has drifted, it is asked for the real next pose and the real relative
+    root motion rather than to jump back to the real path. Returns targets of frames 1..T-1,
+    (B, T-1, 135).
+    """
+    return integrate_heading_repr(heading_repr(real)[:, 1:], inputs[:, :-1])
+
+
+def _own_rollout_inputs(model, x: Tensor, n: int, g: torch.Generator) -> Tensor:
+    """x (B, T, 135) with its first ``n`` windows continued by the model's own rollout after a
+    real prefix of P frames (P uniform in 1..T // 2)."""
+    from .generate import rollout_features
+
+    T = x.shape[1]
+    P = int(torch.randint(1, T // 2 + 1, (1,), generator=g))
+    was_training = model.training
+    model.eval()
+    gen = rollout_features(model, x[:n, :P], T - P, g)
+    model.train(was_training)
+    own = torch.cat([x[:n, :P], gen.clone()], dim=1)  # clone: out of inference mode
+    return torch.cat([own, x[n:]], dim=0)
+
+
+def _own_fraction(cfg: TrainConfig, step: int) -> float:
+    ramp = cfg.own_rollout_ramp * cfg.steps
+    return cfg.own_rollout * (min(step / ramp, 1.0) if ramp > 0 else 1.0)
 
 
 # ------------------------------------------------------------------------------ training
@@ -229,11 +268,17 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         for group in opt.param_groups:
             group["lr"] = _lr_at(cfg, step)
         x = sample_batch(clips, cfg.batch_size, cfg.seq_len, g, cfg.rotate_z).to(device)
+        target = x[:, 1:]
+        n_own = int(round(_own_fraction(cfg, step) * x.shape[0]))
+        if n_own:
+            real = x
+            x = _own_rollout_inputs(model, x, n_own, g)
+            target = own_rollout_targets(real, x)
         eps = None
         if model.noise_dim:
             eps = torch.randn(x.shape[0], x.shape[1] - 1, model.noise_dim, generator=g).to(device)
         out = model(x, eps=eps)
-        parts = total_loss(out, x[:, 1:], loss_cfg, pose_prior, scale=rec_scale)
+        parts = total_loss(out, target, loss_cfg, pose_prior, scale=rec_scale)
         loss = parts["loss"]
         if not torch.isfinite(loss):
             bad = {k: float(v.detach()) for k, v in parts.items()}

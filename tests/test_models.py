@@ -8,7 +8,8 @@ import torch
 from lab.kl import kl_loss
 from lab.losses import LossConfig, kl_term, reconstruction_loss, total_loss
 from lab.models import MODEL_REGISTRY, ModelOutput, PosePrior, SequenceModel, TwoStreamVRNN, VRNNConfig
-from lab.models.common import alpha_residual, normalize_6d, velocity_repr
+from lab.models.common import (alpha_residual, features_heading, heading_repr, integrate_heading_repr, normalize_6d,
+                               rotate_features_z, velocity_repr)
 from lab.models.pose_prior import pose_prior_loss
 from lab.rotations import matrix_to_rot6d, rot6d_to_matrix
 
@@ -100,9 +101,10 @@ def test_cross_conditioning_is_wired():
 
 
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
-@pytest.mark.parametrize("trans_input", ["velocity", "absolute"])
-def test_step_matches_forward(rnn, trans_input):
-    m = _model(rnn=rnn, trans_input=trans_input, project_6d=False)
+@pytest.mark.parametrize("trans_input", ["velocity", "heading", "absolute"])
+@pytest.mark.parametrize("decoder_sees_frame", [False, True])
+def test_step_matches_forward(rnn, trans_input, decoder_sees_frame):
+    m = _model(rnn=rnn, trans_input=trans_input, project_6d=False, decoder_sees_frame=decoder_sees_frame)
     x = _x()
     eps = torch.randn(3, 6, 10)
     ref = m(x, eps).pred
@@ -113,6 +115,57 @@ def test_step_matches_forward(rnn, trans_input):
             y, state = m.step(x[:, t], state, eps[:, t])
             steps.append(y)
     assert torch.allclose(torch.stack(steps, 1), ref, atol=1e-5)
+
+
+def _real_features(T=40):
+    from lab.data import load_sample
+    from lab.train import prepare_clips
+
+    return prepare_clips([load_sample("walk")], mirror=False)[0][:T].double()
+
+
+def test_heading_repr_is_heading_free_and_inverts():
+    x = _real_features()[None]
+    r = heading_repr(x)
+    for angle in (0.7, -2.0, 3.1):  # the same motion facing elsewhere has the same representation
+        c, s = torch.tensor(math.cos(angle)).double(), torch.tensor(math.sin(angle)).double()
+        assert torch.allclose(heading_repr(rotate_features_z(x, c, s)), r, atol=1e-9)
+    # integrating frame t+1's representation from frame t gives frame t+1 back
+    assert torch.allclose(integrate_heading_repr(r[:, 1:], x[:, :-1]), x[:, 1:], atol=1e-9)
+    # the displacement is 0 at the first frame, and the walk goes forward in the body frame
+    assert torch.all(r[:, 0, :2] == 0)
+    assert features_heading(x).shape == (*x.shape[:2], 2)
+    assert float(r[0, 1:, :2].norm(dim=-1).mean()) > 0.01  # ~0.04 m per frame at 30 fps
+
+
+def test_heading_of_real_walk_follows_the_path():
+    x = _real_features()
+    h = features_heading(x)
+    path = x[-1, :2] - x[0, :2]
+    mean_h = h.mean(0)
+    cosang = float((path @ mean_h) / (path.norm() * mean_h.norm()))
+    assert cosang > 0.9  # a forward walk goes where the body faces
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+def test_step_with_posterior_sees_next_decodes_prior_samples(trans_input):
+    """With posterior_sees_next, generation draws z from N(0, I): step(eps) == forward(z=eps)."""
+    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True)
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    ref = m(x, z=eps).pred
+    state = m.init_state(3)
+    with torch.no_grad():
+        steps = []
+        for t in range(6):
+            y, state = m.step(x[:, t], state, eps[:, t])
+            steps.append(y)
+    assert torch.allclose(torch.stack(steps, 1), ref, atol=1e-5)
+    # the posterior does see the next frame: changing only the last frame moves the last posterior
+    x2 = x.clone()
+    x2[:, -1, 10:] += 0.5
+    mu, mu2 = m(x).posteriors[1][0], m(x2).posteriors[1][0]
+    assert torch.allclose(mu[:, :-1], mu2[:, :-1]) and (mu[:, -1] - mu2[:, -1]).abs().max() > 1e-4
 
 
 def test_step_projects_6d():

@@ -148,3 +148,30 @@ def test_trained_model_carries_its_train_config_for_rollout(clips, tmp_path):
     assert r.model.checkpoint_info["train_config"]["floor_height"] is True
     r.save(tmp_path / "m.pt")
     assert load_checkpoint(tmp_path / "m.pt").checkpoint_info["train_config"] == r.model.checkpoint_info["train_config"]
+
+
+def test_own_rollout_targets_are_the_real_frames_where_the_inputs_are_real(clips):
+    from lab.models.common import rotate_features_z
+    from lab.train import own_rollout_targets
+
+    x = sample_batch(clips, 4, 24, torch.Generator().manual_seed(0)).double()
+    assert torch.allclose(own_rollout_targets(x, x), x[:, 1:], atol=1e-9)
+    # inputs that drifted (turned by 1 rad and moved 2 m from frame 10 on): the targets of those
+    # frames are the real next poses, moved and turned with the drifted body
+    c, s = torch.tensor(0.5403).double(), torch.tensor(0.8415).double()
+    drift = rotate_features_z(x, c, s)
+    drift[..., :2] += 2.0
+    inputs = torch.cat([x[:, :10], drift[:, 10:]], 1)
+    t = own_rollout_targets(x, inputs)
+    assert torch.allclose(t[:, 10:], drift[:, 11:], atol=1e-3)  # c, s rounded to 4 digits
+    assert torch.allclose(t[:, :9], x[:, 1:10], atol=1e-9)
+    assert torch.allclose(t[:, 10:, 9:], x[:, 11:, 9:], atol=1e-9)  # local joints: the real ones
+
+
+def test_own_rollout_training_runs_reproducibly(clips):
+    cfg = _cfg(own_rollout=0.5, own_rollout_ramp=0.0, steps=6)
+    a = train(_model(trans_input="heading"), clips, cfg, progress=False).history["loss"]
+    b = train(_model(trans_input="heading"), clips, cfg, progress=False).history["loss"]
+    plain = train(_model(trans_input="heading"), clips, _cfg(steps=6), progress=False).history["loss"]
+    assert a == b and all(map(torch.isfinite, torch.tensor(a)))
+    assert a[1:] != plain[1:]  # the own-rollout windows change the loss

@@ -30,6 +30,7 @@ import torch
 from torch import Tensor, nn
 
 from ..motion import FEATURE_DIM, TRANS_DIM
+from ..skeleton import heading_direction
 
 __all__ = [
     "ModelOutput",
@@ -38,6 +39,10 @@ __all__ = [
     "mlp",
     "alpha_residual",
     "velocity_repr",
+    "heading_repr",
+    "integrate_heading_repr",
+    "rotate_features_z",
+    "features_heading",
     "integrate_velocity_repr",
     "normalize_6d",
     "MODEL_REGISTRY",
@@ -90,6 +95,47 @@ def velocity_repr(x: Tensor) -> Tensor:
 def integrate_velocity_repr(r_next: Tensor, x_prev: Tensor) -> Tensor:
     """One step back from the velocity representation: x_next = r_next with x, y += x_prev's."""
     return torch.cat([x_prev[..., :2] + r_next[..., :2], r_next[..., 2:]], dim=-1)
+
+
+def rotate_features_z(x: Tensor, cos: Tensor, sin: Tensor) -> Tensor:
+    """Turn (..., 135) features about the vertical axis by the angle whose cosine and sine are
+    ``cos``, ``sin`` (broadcast against x[..., 0]): the pelvis x, y and the root orientation's
+    two 6D columns turn, z and the local joint rotations do not."""
+    head = x[..., :9].unflatten(-1, (3, 3))  # pelvis, column 1, column 2: (..., 3, xyz)
+    R_t = torch.stack([cos, sin, -sin, cos], -1).unflatten(-1, (2, 2))  # Rz(angle) transposed, (..., 2, 2)
+    xy = head[..., :2] @ R_t  # one small matmul instead of 12 elementwise ops (generation speed)
+    return torch.cat([torch.cat([xy, head[..., 2:]], -1).flatten(-2), x[..., 9:]], -1)
+
+
+def features_heading(x: Tensor) -> Tensor:
+    """(..., 135) features -> (..., 2) unit heading (cos psi, sin psi) of the root, from its 6D
+    columns a = R e_x and b = R e_y (facing R e_z = a x b); ``lab.skeleton.heading_direction``."""
+    a, b = x[..., 3:6], x[..., 6:9]
+    return heading_direction(a, torch.linalg.cross(a, b, dim=-1))
+
+
+def heading_repr(x: Tensor) -> Tensor:
+    """Features (..., T, 135) -> the root's motion in the body's own frame of the previous frame.
+
+    With psi_{t-1} the previous frame's heading (``features_heading``; psi_{-1} = psi_0):
+    r_t = [Rz(-psi_{t-1}) (p_t - p_{t-1})_xy, z_t, 6D(Rz(-psi_{t-1}) R_t), local joints_t]
+    (displacement 0 at t = 0). Why: walking forward is then the same few numbers whichever way
+    the body faces -- forward/sideways step and the heading *change* sit in the root's
+    columns -- while with world-frame ``velocity_repr`` the network must rotate every step by
+    the current heading (a product it learns poorly), and an alpha-residual pulling the world
+    velocity and root orientation towards their data mean (zero over all headings) slows the
+    walk and tips the root over.
+    """
+    v = velocity_repr(x)
+    h = features_heading(x)
+    h_prev = torch.cat([h[..., :1, :], h[..., :-1, :]], dim=-2)
+    return rotate_features_z(v, h_prev[..., 0], -h_prev[..., 1])
+
+
+def integrate_heading_repr(r_next: Tensor, x_prev: Tensor) -> Tensor:
+    """One step back from ``heading_repr``: turn r_next by x_prev's heading, then add x_prev's x, y."""
+    h = features_heading(x_prev)
+    return integrate_velocity_repr(rotate_features_z(r_next, h[..., 0], h[..., 1]), x_prev)
 
 
 def normalize_6d(r6: Tensor, eps: float = 1e-8) -> Tensor:

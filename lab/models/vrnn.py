@@ -25,8 +25,11 @@ Translation representation (``trans_input``): ``"velocity"`` (default) feeds the
 horizontal displacement since the previous frame (dx, dy) and its height z instead of the
 absolute x, y; the alpha-residual then acts on (dx, dy, z) and x, y are integrated. A
 perpetual rollout drifts arbitrarily far from the origin, and absolute x, y would leave the
-training range within seconds. ``"absolute"`` is the paper read literally (the alpha-residual
-acts on the pelvis position in the canonical frame).
+training range within seconds. ``"heading"`` (the lab's option) also turns that displacement
+and the root orientation into the body's own frame of the previous frame
+(``lab.models.common.heading_repr``): a forward walk is then the same numbers whichever way the
+body faces. ``"absolute"`` is the paper read literally (the alpha-residual acts on the pelvis
+position in the canonical frame).
 
 Generation (Sec. 3.3): z is drawn from the *inference posterior* computed on the model's own
 previous output; there is no separate prior network. ``step`` runs the same computation with
@@ -39,6 +42,17 @@ pays KL for it. With the L1 of Eq. 3 in raw units (metres, 6D) the KL wins and t
 collapses (the model then does ~0.9 n_i + 0.1 f, worse than copying the last frame); the lab
 therefore measures the L1 in units of each feature's one-step change (``lab.losses``,
 ``rec_units="step"``), keeping lambda_KL = 1, Psi of Eq. 7 and no annealing.
+
+What the paper's posterior cannot do. q(z_{i+1} | X_{1:i}) sees only the past (the paper's
+"the encoder performs prediction", Eq. 2), so a sample of z carries nothing about which of
+the possible next frames the data took: under an L1 loss the decoder learns to ignore the
+noise and predict the median next frame, and a rollout of median predictions settles into one
+pose. Two options of the lab (off by default, the paper's model) change that:
+``decoder_sees_frame`` gives the decoders the current frame directly (then nothing needs to
+pass through z, and the posterior collapses to the prior entirely), and
+``posterior_sees_next`` lets the posterior see the frame it predicts -- a conditional VAE whose
+z carries the part of the next frame the past does not determine, with generation drawing z
+from N(0, I). ``lab/pretrained/README.md`` has the ablation of each.
 """
 
 from __future__ import annotations
@@ -55,8 +69,13 @@ from .common import (
     SequenceModel,
     Swish,
     alpha_residual,
+    features_heading,
+    heading_repr,
+    integrate_heading_repr,
+    integrate_velocity_repr,
     normalize_6d,
     register_model,
+    rotate_features_z,
     velocity_repr,
 )
 
@@ -73,7 +92,7 @@ class VRNNConfig:
 
     rnn: str = "gru"  # "gru" or "lstm"
     alpha: float = 0.9  # alpha-residual; 0 = none. Fixed, not learned.
-    trans_input: str = "velocity"  # "velocity" or "absolute" (see module docstring)
+    trans_input: str = "velocity"  # "velocity", "heading" or "absolute" (see module docstring)
     trans_embed: int = 32
     pose_embed: int = 128
     trans_hidden: int = 64
@@ -81,6 +100,17 @@ class VRNNConfig:
     trans_latent: int = 8
     pose_latent: int = 32
     project_6d: bool = True  # orthonormalise fed-back 6D in step()
+    # The decoders also see the current frame's embeddings (the lab's option; the paper's
+    # decoders see only z, Fig. 2): d^t_i = sigma(V^t [z^t_i, z^p_i, e^t_i, e^p_i]) and likewise
+    # for the pose. See the module docstring's training note for why.
+    decoder_sees_frame: bool = False
+    # The posterior of z_{i+1} also sees the frame it is to predict, x_{i+1} (a conditional VAE,
+    # as in Ling et al. 2020's motion VAE; the lab's option): q(z_{i+1} | X_{1:i}, x_{i+1}) =
+    # N(mu, sigma^2) with (mu, log sigma^2) = Linear([h^s_i, e^t_{i+1}, e^p_{i+1}]). Generation
+    # then draws z from the prior N(0, I), the distribution the KL pulls the posterior to. The
+    # paper's posterior (False) sees only the past, so z cannot carry what happens next (see the
+    # module docstring).
+    posterior_sees_next: bool = False
 
     @classmethod
     def paper_scale(cls, **kw) -> "VRNNConfig":
@@ -92,10 +122,13 @@ class VRNNConfig:
     def __post_init__(self):
         if self.rnn not in ("gru", "lstm"):
             raise ValueError(f"VRNNConfig.rnn must be 'gru' or 'lstm', got {self.rnn!r}")
-        if self.trans_input not in ("velocity", "absolute"):
-            raise ValueError(f"VRNNConfig.trans_input must be 'velocity' or 'absolute', got {self.trans_input!r}")
+        if self.trans_input not in TRANS_INPUTS:
+            raise ValueError(f"VRNNConfig.trans_input must be one of {TRANS_INPUTS}, got {self.trans_input!r}")
         if not 0.0 <= self.alpha < 1.0:
             raise ValueError(f"VRNNConfig.alpha must be in [0, 1), got {self.alpha}")
+
+
+TRANS_INPUTS = ("velocity", "heading", "absolute")
 
 
 def _rnn(kind: str, inp: int, hidden: int) -> nn.RNNBase:
@@ -118,46 +151,62 @@ class TwoStreamVRNN(SequenceModel):
         self.embed_p = nn.Sequential(nn.Linear(POSE_DIM, c.pose_embed), Swish())
         self.enc_t = _rnn(c.rnn, E, c.trans_hidden)
         self.enc_p = _rnn(c.rnn, E, c.pose_hidden)
-        self.post_t = nn.Linear(c.trans_hidden, 2 * c.trans_latent)
-        self.post_p = nn.Linear(c.pose_hidden, 2 * c.pose_latent)
+        N = E if c.posterior_sees_next else 0
+        self.post_t = nn.Linear(c.trans_hidden + N, 2 * c.trans_latent)
+        self.post_p = nn.Linear(c.pose_hidden + N, 2 * c.pose_latent)
         Z = self.noise_dim
-        self.dec_in_t = nn.Sequential(nn.Linear(Z, c.trans_embed), Swish())
-        self.dec_in_p = nn.Sequential(nn.Linear(Z, c.pose_embed), Swish())
+        D = Z + (E if c.decoder_sees_frame else 0)
+        self.dec_in_t = nn.Sequential(nn.Linear(D, c.trans_embed), Swish())
+        self.dec_in_p = nn.Sequential(nn.Linear(D, c.pose_embed), Swish())
         self.dec_t = _rnn(c.rnn, c.trans_embed, c.trans_hidden)
         self.dec_p = _rnn(c.rnn, c.pose_embed, c.pose_hidden)
         self.out_t = nn.Sequential(nn.Linear(c.trans_hidden, c.trans_hidden), Swish(), nn.Linear(c.trans_hidden, TRANS_DIM))
         self.out_p = nn.Sequential(nn.Linear(c.pose_hidden, c.pose_hidden), Swish(), nn.Linear(c.pose_hidden, POSE_DIM))
 
     def representation(self, x: Tensor) -> Tensor:
-        return velocity_repr(x) if self.config.trans_input == "velocity" else x
+        return {"velocity": velocity_repr, "heading": heading_repr}.get(self.config.trans_input, lambda v: v)(x)
 
     def _from_repr(self, r_next: Tensor, x_prev: Tensor) -> Tensor:
         if self.config.trans_input == "velocity":
-            return torch.cat([x_prev[..., :2] + r_next[..., :2], r_next[..., 2:]], dim=-1)
+            return integrate_velocity_repr(r_next, x_prev)
+        if self.config.trans_input == "heading":
+            return integrate_heading_repr(r_next, x_prev)
         return r_next
 
     # --- teacher forcing ---------------------------------------------------------------
-    def forward(self, x: Tensor, eps: Tensor | None = None) -> ModelOutput:
+    def forward(self, x: Tensor, eps: Tensor | None = None, z: Tensor | None = None) -> ModelOutput:
         """x (B, T, 135) canonical features -> ModelOutput with pred (B, T-1, 135) and the two
         streams' posteriors [(mu_t, logvar_t) (B, T-1, trans_latent), (mu_p, logvar_p)].
 
         eps: optional (B, T-1, noise_dim) noise (translation dims first); drawn if None.
+        z: optional (B, T-1, noise_dim) latents to decode instead of posterior samples (what
+        ``step`` does with ``posterior_sees_next``: z = eps drawn from the prior).
         """
         if x.dim() != 3 or x.shape[-1] != TRANS_DIM + POSE_DIM or x.shape[1] < 2:
             raise ValueError(f"TwoStreamVRNN.forward expects (B, T>=2, 135) features, got {tuple(x.shape)}")
         c = self.config
-        n = self.normalize(self.representation(x))[:, :-1]  # inputs frames 1..T-1
-        e_t, e_p = self.embed_t(n[..., :TRANS_DIM]), self.embed_p(n[..., TRANS_DIM:])
+        n_all = self.normalize(self.representation(x))
+        n = n_all[:, :-1]  # inputs: frames 1..T-1
+        e_t_all, e_p_all = self.embed_t(n_all[..., :TRANS_DIM]), self.embed_p(n_all[..., TRANS_DIM:])
+        e_t, e_p = e_t_all[:, :-1], e_p_all[:, :-1]
         h_t, _ = self.enc_t(torch.cat([e_t, e_p], -1))
         h_p, _ = self.enc_p(torch.cat([e_p, e_t], -1))
+        if c.posterior_sees_next:  # ... and the frame to predict
+            h_t = torch.cat([h_t, e_t_all[:, 1:], e_p_all[:, 1:]], -1)
+            h_p = torch.cat([h_p, e_p_all[:, 1:], e_t_all[:, 1:]], -1)
         mu_t, lv_t = self.post_t(h_t).chunk(2, dim=-1)
         mu_p, lv_p = self.post_p(h_p).chunk(2, dim=-1)
-        if eps is None:
-            eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
-        z_t = mu_t + torch.exp(0.5 * lv_t) * eps[..., : c.trans_latent]
-        z_p = mu_p + torch.exp(0.5 * lv_p) * eps[..., c.trans_latent :]
-        g_t, _ = self.dec_t(self.dec_in_t(torch.cat([z_t, z_p], -1)))
-        g_p, _ = self.dec_p(self.dec_in_p(torch.cat([z_p, z_t], -1)))
+        if z is None:
+            if eps is None:
+                eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
+            z = torch.cat([mu_t + torch.exp(0.5 * lv_t) * eps[..., : c.trans_latent],
+                           mu_p + torch.exp(0.5 * lv_p) * eps[..., c.trans_latent :]], -1)
+        z_t, z_p = z[..., : c.trans_latent], z[..., c.trans_latent :]
+        d_t, d_p = [z_t, z_p], [z_p, z_t]
+        if c.decoder_sees_frame:
+            d_t, d_p = d_t + [e_t, e_p], d_p + [e_p, e_t]
+        g_t, _ = self.dec_t(self.dec_in_t(torch.cat(d_t, -1)))
+        g_p, _ = self.dec_p(self.dec_in_p(torch.cat(d_p, -1)))
         f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
         r_next = self.denormalize(alpha_residual(n, f, c.alpha))
         pred = self._from_repr(r_next, x[:, :-1])
@@ -201,13 +250,18 @@ class TwoStreamVRNN(SequenceModel):
         enc_hh = gates_cat(self.enc_t.weight_hh_l0, self.enc_p.weight_hh_l0, block=True)
         enc_bih = gates_cat(self.enc_t.bias_ih_l0, self.enc_p.bias_ih_l0, block=False)
         enc_bhh = gates_cat(self.enc_t.bias_hh_l0, self.enc_p.bias_hh_l0, block=False)
-        # posterior heads -> [mu_t, mu_p, logvar_t / 2, logvar_p / 2]
+        # posterior heads -> [mu_t, mu_p, logvar_t / 2, logvar_p / 2] (unused with
+        # posterior_sees_next: generation draws z from the prior)
         pt, pp = self.post_t, self.post_p
-        W_post = torch.cat([torch.block_diag(pt.weight[:Zt], pp.weight[:Zp]),
-                            0.5 * torch.block_diag(pt.weight[Zt:], pp.weight[Zp:])], 0)
+        W_post = torch.cat([torch.block_diag(pt.weight[:Zt, :Ht], pp.weight[:Zp, :Hp]),
+                            0.5 * torch.block_diag(pt.weight[Zt:, :Ht], pp.weight[Zp:, :Hp])], 0)
         b_post = torch.cat([pt.bias[:Zt], pp.bias[:Zp], 0.5 * pt.bias[Zt:], 0.5 * pp.bias[Zp:]])
-        # decoder inputs: dec_in_t sees [z_t, z_p] (the fused order), dec_in_p sees [z_p, z_t]
-        W_din = torch.cat([self.dec_in_t[0].weight, swap_cols(self.dec_in_p[0].weight, Zp)], 0)
+        # decoder inputs: dec_in_t sees [z_t, z_p] (the fused order), dec_in_p sees [z_p, z_t];
+        # with decoder_sees_frame they go on with [e_t, e_p] and [e_p, e_t]
+        Wp = self.dec_in_p[0].weight
+        Wp = torch.cat([swap_cols(Wp[:, :Zt + Zp], Zp), swap_cols(Wp[:, Zt + Zp:], Ep)], 1) if c.decoder_sees_frame \
+            else swap_cols(Wp, Zp)
+        W_din = torch.cat([self.dec_in_t[0].weight, Wp], 0)
         b_din = torch.cat([self.dec_in_t[0].bias, self.dec_in_p[0].bias])
         dec_ih = gates_cat(self.dec_t.weight_ih_l0, self.dec_p.weight_ih_l0, block=True)
         dec_hh = gates_cat(self.dec_t.weight_hh_l0, self.dec_p.weight_hh_l0, block=True)
@@ -227,10 +281,12 @@ class TwoStreamVRNN(SequenceModel):
         }
 
     def init_state(self, batch: int, device=None):
-        """[encoder state, decoder state, xy of the previous frame, fused weights].
+        """[encoder state, decoder state, previous frame, fused weights].
 
         RNN states are zero (B, trans_hidden + pose_hidden), LSTM ones as (h, c); the previous
-        xy is None ('no previous frame') or (B, 135) with x, y in the first two entries, 0 elsewhere.
+        frame is None ('no previous frame') or a tuple: (xy,) for ``trans_input="velocity"``,
+        (xy, heading) for ``"heading"``, with xy (B, 135) holding x, y in its first two entries
+        and 0 elsewhere, and heading (B, 2) the unit (cos, sin) of the previous frame's heading.
         """
         device = device if device is not None else self.feat_mean.device
         c = self.config
@@ -250,32 +306,41 @@ class TwoStreamVRNN(SequenceModel):
         above for the fusing), with the fed-back 6D made orthonormal when ``config.project_6d``.
         """
         c = self.config
-        s_enc, s_dec, prev_xy, w = state
+        s_enc, s_dec, prev, w = state
         cell = torch.gru_cell if c.rnn == "gru" else torch.lstm_cell
+        xy = x_prev * w["xy_mask"]
         if c.trans_input == "velocity":  # displacement since the previous frame (0 at the first)
-            r = x_prev - (x_prev * w["xy_mask"] if prev_xy is None else prev_xy)
+            r = x_prev - (xy if prev is None else prev[0])
+        elif c.trans_input == "heading":  # ... turned into the previous frame's heading
+            h = features_heading(x_prev)
+            prev_xy, h_prev = (xy, h) if prev is None else prev
+            r = rotate_features_z(x_prev - prev_xy, h_prev[:, 0], -h_prev[:, 1])
         else:
             r = x_prev
         e = F.silu(F.linear(r, w["W_emb"], w["b_emb"]))
-        s_enc = cell(e, s_enc, *w["enc"])
-        mu, half_lv = F.linear(s_enc if c.rnn == "gru" else s_enc[0], w["W_post"], w["b_post"]).chunk(2, dim=-1)
         if eps is None:
             eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=x_prev.dtype)
-        z = torch.addcmul(mu, torch.exp(half_lv), eps)
-        d = F.silu(F.linear(z, w["W_din"], w["b_din"]))
+        if c.posterior_sees_next:  # z from the prior; the encoder only serves the posterior
+            z = eps
+        else:
+            s_enc = cell(e, s_enc, *w["enc"])
+            mu, half_lv = F.linear(s_enc if c.rnn == "gru" else s_enc[0], w["W_post"], w["b_post"]).chunk(2, dim=-1)
+            z = torch.addcmul(mu, torch.exp(half_lv), eps)
+        d = F.silu(F.linear(torch.cat([z, e], -1) if c.decoder_sees_frame else z, w["W_din"], w["b_din"]))
         s_dec = cell(d, s_dec, *w["dec"])
         g = F.silu(F.linear(s_dec if c.rnn == "gru" else s_dec[0], w["W_h"], w["b_h"]))
         r_next = torch.lerp(F.linear(g, w["W_o"], w["b_o"]), r, c.alpha)  # alpha r + (1-alpha) f
         if c.trans_input == "velocity":
-            prev_xy = x_prev * w["xy_mask"]
-            x_next = r_next + prev_xy  # integrate the displacement
+            x_next, prev = r_next + xy, (xy,)  # integrate the displacement
+        elif c.trans_input == "heading":
+            x_next, prev = rotate_features_z(r_next, h[:, 0], h[:, 1]) + xy, (xy, h)
         else:
             x_next = r_next
         if c.project_6d:
             B = x_next.shape[0]
             pose = normalize_6d(x_next[:, TRANS_DIM:].reshape(B, -1, 6)).reshape(B, -1)
             x_next = torch.cat([x_next[:, :TRANS_DIM], pose], -1)
-        return x_next, [s_enc, s_dec, prev_xy, w]
+        return x_next, [s_enc, s_dec, prev, w]
 
     def flops_per_frame(self) -> int:
         """Multiply-adds x 2 of one generation step at batch 1 (Linear and RNN matmuls only)."""
