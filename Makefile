@@ -41,8 +41,10 @@ corpus: venv
 pretrained: venv
 	$(PY) -m lab.pretrained.train_shipped
 
+# `make benchmark BENCH_ARGS="--minutes 1 --max-clips 6"` for a quick look (the full run: ~20 min on one core)
+BENCH_ARGS ?=
 benchmark: venv
-	$(PY) benchmarks/perpetual_rollout.py
+	$(PY) benchmarks/perpetual_rollout.py $(BENCH_ARGS)
 
 constraints: venv
 	{ head -n 2 constraints.txt; $(PY) -m pip freeze --exclude-editable | sed 's/+cpu$$//'; } > constraints.new && mv constraints.new constraints.txt

@@ -1,44 +1,58 @@
-"""Does the shipped C-model perform perpetual motion, and how fast? (``make benchmark``)
+"""Does the model perform perpetual motion, and how fast? (``make benchmark``)
 
-    .venv/bin/python benchmarks/perpetual_rollout.py [--minutes 10] [--threads 1] [--seed 0]
+    .venv/bin/python benchmarks/perpetual_rollout.py [--checkpoint PATH] [--minutes 10] [--max-clips N]
+                                                     [--seed 0] [--threads 1] [--figure-dir artifacts/benchmark/]
 
-From the first frame of each test clip (run, dance_b, spinkick) the pretrained model
-(``lab.models.load_pretrained``) generates a ``--minutes``-long rollout at its training fps,
-batch 1. For each rollout it prints every plausibility measure of ``lab.plausibility.assess``
-(ground contact, airborne, floor penetration, uprightness, foot skating, jitter, nearest real
-pose, freezing, speed distribution, pose spread, loops) with its threshold, calibrated on the
-CMU corpus's validation subjects so that real motion passes (definitions and the real-data
-figures in ``lab.plausibility``), and
+From the first frame of every seed, the 154 clips of the CMU corpus's test subjects and the 15
+DeepMimic samples (``lab.evaluation.benchmark_seeds``; ``--max-clips N``: N of them, evenly
+spaced, for a quick look), the model (default: the shipped one, ``lab.models.load_pretrained``)
+generates a ``--minutes``-long rollout at its training fps, batch 1. The measures, their
+thresholds and how each was calibrated on real data are in ``lab.evaluation`` (and
+``lab.plausibility``); this script runs them and prints, each figure beside its threshold:
 
-    speed          the 10-minute rollout at batch 1 takes <= 10 s (wall clock, this machine)
+ 1. plausibility: per measure of ``lab.plausibility.assess``, the pass rate over the rollouts
+    (target >= 95 % each), beside the same measures of real motion (the test split played back
+    to back) and two trivial baselines (a frozen first frame, a clip replayed);
+ 2. walking: from walking seeds, median pelvis speed and turning rate against the training
+    corpus's walking range (10th-90th percentile of its walk clips);
+ 3. activities: a per-minute timeline of the nearest corpus category (figure: ``--figure-dir``
+    /timeline.png); target >= 2 categories in >= 50 % of the rollouts (needs >= 2 minutes);
+ 4. divergence: 3 samples from each of 6 seeds; target: the median time at which they are
+    farther apart than half the typical distance of two real poses <= 5 s;
+ 5. one-step: teacher-forced e_rec and joint error of the model on the test subjects' windows
+    against copy-the-last-frame and constant velocity (target: below both, both figures);
+ 6. speed: 10 minutes at batch 1 in <= 5 s (the median rollout; scaled with --minutes), and
+    the batched throughput, FLOPs per frame and the achieved fraction of the matmul peak.
 
-A rollout passes if every measure and the speed pass. For comparison, the same measures of two
-trivial baselines: the first test clip's first frame held for the whole length ("frozen") and
-the clip itself played over and over ("replayed").
-
-It then prints the batched throughput (frames/s with 32 samples), the model's FLOPs per frame, and the
-achieved fraction of this machine's matmul peak (measured with a large float32 torch matmul
-on the same number of threads). Timings are printed, never asserted by the test suite.
+A final OVERALL: PASS only if every target was measured and passes (exit status 0; else 1).
+The full run (169 ten-minute rollouts) takes about 20 minutes on one core; timings are printed,
+never asserted by the test suite.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import sys
 import time
+from pathlib import Path
 
+import numpy as np
 import torch
+from tqdm.auto import tqdm
 
-from lab.data import load_sample
+from lab import evaluation as E
+from lab.data import load_corpus
 from lab.generate import rollout
-from lab.models import load_pretrained
-from lab.motion import Motion
-from lab.plausibility import THRESHOLDS, assess, corpus_reference
+from lab.models import load_checkpoint, load_pretrained
+from lab.plausibility import concatenate
+from lab.utils import check_writable
 
-TEST_CLIPS = ("run", "dance_b", "spinkick")
-SPEED_LIMIT_S = 10.0  # for a 10-minute rollout; scaled with --minutes
+ROOT = Path(__file__).resolve().parents[1]
+ABBREV = {"walk": "W", "run": "R", "jump": "J", "dance": "D", "sport": "S", "everyday": "E", "acrobatics": "A",
+          "other": "O", "": "."}
 
 
 def matmul_peak_flops(n: int = 2048, repeats: int = 5) -> float:
@@ -64,93 +78,194 @@ def cpu_name() -> str:
     return platform.processor() or "unknown CPU"
 
 
-def baselines(clip, n_frames: int) -> list:
-    """The trivial baselines: ``clip``'s first frame held, and ``clip`` replayed, ``n_frames`` long."""
-    frozen = Motion(clip.trans[:1].repeat(n_frames, 1), clip.rot[:1].repeat(n_frames, 1, 1, 1), clip.fps,
-                    clip.skeleton, "frozen")
-    k = -(-n_frames // len(clip))
-    step = clip.trans[-1] - clip.trans[0] + (clip.trans[1] - clip.trans[0])  # one frame's step across the seam
-    step[2] = 0
-    trans = torch.cat([clip.trans + i * step for i in range(k)])[:n_frames]
-    replayed = Motion(trans, clip.rot.repeat(k, 1, 1, 1)[:n_frames], clip.fps, clip.skeleton, "replayed")
-    return [frozen, replayed]
+def pf(ok: bool | None) -> str:
+    return "n/a" if ok is None else ("PASS" if ok else "**FAIL**")
+
+
+def fmt(x: float, nd: int = 3) -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}g}"
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--minutes", type=float, default=10.0, help="rollout length per test clip (default 10)")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small model)")
+    ap.add_argument("--checkpoint", type=Path, default=None, help="a lab checkpoint (default: the shipped model)")
+    ap.add_argument("--minutes", type=float, default=10.0, help="rollout length per seed (default 10)")
+    ap.add_argument("--max-clips", type=int, default=None, help="only N seeds, evenly spaced (default: all 169)")
     ap.add_argument("--seed", type=int, default=0, help="rollout noise seed")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small model)")
+    ap.add_argument("--figure-dir", type=Path, default=ROOT / "artifacts" / "benchmark",
+                    help="where the timeline figure goes (default artifacts/benchmark/)")
     ap.add_argument("--batch", type=int, default=32, help="samples for the batched-throughput figure")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
+    if args.minutes <= 0 or (args.max_clips is not None and args.max_clips < 1):
+        ap.error("--minutes must be > 0 and --max-clips >= 1")
+    figure = check_writable(args.figure_dir / "timeline.png", what="timeline figure")
     torch.set_num_threads(args.threads)
 
-    model = load_pretrained()
+    model = load_checkpoint(args.checkpoint) if args.checkpoint else load_pretrained()
     fps = float(model.checkpoint_info["train_config"]["fps"])
     n_frames = int(round(args.minutes * 60 * fps))
-    limit = SPEED_LIMIT_S * args.minutes / 10.0
     t = time.perf_counter()
-    ref = corpus_reference()
+    ref = E.benchmark_reference()
+    p, w = ref.plausibility, ref.walking
     print(f"machine: {cpu_name()}, {os.cpu_count()} logical CPUs, torch {torch.__version__}, "
           f"{torch.get_num_threads()} thread(s), Python {platform.python_version()}")
-    print(f"model: {type(model).__name__} {model.config}, {model.num_parameters()} parameters, {fps:g} fps")
-    print(f"reference: CMU corpus, {ref.clips} training clips ({ref.frames / ref.fps / 60:.0f} min), held-out "
-          f"nearest-pose p95 {ref.nn_heldout_p95:.3f} m, foot skating {ref.skate:.3f} m/s "
+    print(f"model: {args.checkpoint or 'shipped (load_pretrained)'}: {type(model).__name__} {model.config}, "
+          f"{model.num_parameters()} parameters, {fps:g} fps")
+    print(f"reference: CMU corpus, {p.clips} training clips ({p.frames / p.fps / 60:.0f} min); held-out nearest-pose "
+          f"p95 {p.nn_heldout_p95:.3f} m, foot skating {p.skate:.3f} m/s; walking ({w.clips} walk clips >= "
+          f"{E.WALK_MIN_S:g} s): speed {w.speed_range[0]:.2f}-{w.speed_range[1]:.2f} m/s, turning "
+          f"{w.turning_range[0]:.0f}-{w.turning_range[1]:.0f} deg/min; two random real poses {ref.pose_median:.3f} m "
+          f"apart (divergence threshold {ref.divergence_threshold:.3f} m); classifier over "
+          f"{len(ref.classifier.labels)} windows of {', '.join(ref.classifier.categories)} "
           f"(built in {time.perf_counter() - t:.1f} s)")
-    print(f"rollouts: {args.minutes:g} min = {n_frames} frames from the first frame of each test clip, seed {args.seed}\n")
+    seeds = E.benchmark_seeds(fps, args.max_clips)
+    print(f"rollouts: {args.minutes:g} min = {n_frames} frames at batch 1 from the first frame of {len(seeds)} seeds "
+          f"({sum(s.source == 'cmu test' for s in seeds)} CMU test-subject clips, "
+          f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), noise seed {args.seed}\n")
 
-    rows, all_pass = [], True
-    for name in TEST_CLIPS:
-        seed_clip = load_sample(name)
-        seed_clip = seed_clip.resample(fps) if seed_clip.fps != fps else seed_clip
+    # ---- the rollouts, evaluated one by one (a 10-minute motion is not kept)
+    results = []
+    for s in tqdm(seeds, desc="rollouts", disable=args.no_progress):
         t = time.perf_counter()
-        m = rollout(model, seed_clip[:1], n_frames, n_samples=1, seed=args.seed)[0]
-        seconds = time.perf_counter() - t
-        m.name = name
-        v = assess(m, ref)
-        checks = {"plausible": v.ok, "speed": seconds <= limit}
-        all_pass &= all(checks.values())
-        print(v.table())
-        print(f"  {'PASS' if checks['speed'] else 'FAIL'}  speed           {seconds:.2f} s for {n_frames} frames "
-              f"({n_frames / seconds:.0f} frames/s; need <= {limit:g} s)\n")
-        rows.append((name, v, seconds, checks))
-    seed_clip = load_sample(TEST_CLIPS[0])
-    seed_clip = seed_clip.resample(fps) if seed_clip.fps != fps else seed_clip
-    base = [assess(b, ref) for b in baselines(seed_clip, n_frames)]
+        m = rollout(model, s.motion[:1], n_frames, n_samples=1, seed=args.seed)[0]
+        wall = time.perf_counter() - t
+        m.name = s.name
+        results.append(E.evaluate_rollout(m, s.category, ref, wall))
+        del m
 
-    # batched throughput
+    # ---- real motion and the trivial baselines, through the same evaluation
+    test_clips = load_corpus("test", fps=fps)
+    real = concatenate(test_clips, "real")
+    real = real[: n_frames + 1] if len(real) > n_frames + 1 else real
+    base_clip = seeds[0].motion
+    refs = [E.evaluate_rollout(real, "-", ref), E.evaluate_rollout(E.frozen(base_clip, n_frames + 1), "-", ref),
+            E.evaluate_rollout(E.replayed(base_clip, n_frames + 1), "-", ref)]
+    ref_names = [f"real (test split, {real.duration / 60:.3g} min)", f"frozen ({base_clip.name})",
+                 f"replayed ({base_clip.name})"]
+
+    # ---- divergence: 3 samples from a few seeds
+    n_div = int(round(min(E.DIVERGENCE_ROLLOUT_S, args.minutes * 60) * fps))
+    div = []
+    for s in tqdm(E.evenly(seeds, E.DIVERGENCE_SEEDS), desc="divergence", disable=args.no_progress):
+        samples = rollout(model, s.motion[:1], n_div, n_samples=E.DIVERGENCE_SAMPLES, seed=args.seed)
+        div.append((s.name, E.divergence_time(samples, ref.divergence_threshold)))
+
+    # ---- one-step prediction on the test subjects
+    windows = E.one_step_windows(model, test_clips)
+    errors = E.one_step_errors(model, windows)
+
+    # ---- speed
     B, n_b = args.batch, int(round(60 * fps))
-    seed_clip = load_sample(TEST_CLIPS[0])
-    seed_clip = seed_clip.resample(fps) if seed_clip.fps != fps else seed_clip
     t = time.perf_counter()
-    rollout(model, seed_clip[:1], n_b, n_samples=B, seed=args.seed)
+    rollout(model, seeds[0].motion[:1], n_b, n_samples=B, seed=args.seed)
     batched_fps = B * n_b / (time.perf_counter() - t)
     flops = model.flops_per_frame()
     peak = matmul_peak_flops()
-    single_fps = sum(n_frames / r[2] for r in rows) / len(rows)
+    walls = [r.wall_s for r in results]
+    single_fps = n_frames / float(np.median(walls))
 
-    names = [r[0] for r in rows] + [f"{b.motion} ({TEST_CLIPS[0]})" for b in base]
-    print("\n| measure | threshold | " + " | ".join(names) + " |")
-    print("|---|---|" + "---|" * len(names))
-    for key, th in THRESHOLDS.items():
+    # ---- per rollout
+    print("| seed | category | s (batch 1) | plausibility fails | median speed m/s | turning deg/min | categories | timeline |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        fails = [n for n, (_, a, ok) in r.measures.items() if a and not ok]
+        print(f"| {r.name} | {r.category} | {r.wall_s:.2f} | {', '.join(fails) or '-'} | {fmt(r.median_speed)} | "
+              f"{fmt(r.turning)} | {E.distinct_categories(r.timeline)} | {''.join(ABBREV.get(c, '?') for c in r.timeline)} |")
+    print("(timeline letters: " + ", ".join(f"{v} {k}" for k, v in ABBREV.items() if k) + ")\n")
+
+    # 1. plausibility
+    rows = E.plausibility_summary(results)
+    print(f"1. plausibility over {len(results)} rollouts (target: each measure passes in >= {E.PASS_RATE:.0%})\n")
+    print("| measure | threshold | rollouts | pass rate | median | target | " + " | ".join(ref_names) + " |")
+    print("|---|---|---|---|---|---|" + "---|" * len(ref_names))
+    for row in rows:
         cells = []
-        for v in [r[1] for r in rows] + base:
-            r = v[key]
-            cells.append("n/a" if not r.applies else f"{r.value:.3g} {'PASS' if r.passed else '**FAIL**'}")
-        print(f"| {key} | {th.op} {th.value:g} {th.unit} | " + " | ".join(cells) + " |")
-    cells = [f"{r[2]:.2f} {'PASS' if r[3]['speed'] else '**FAIL**'}" for r in rows] + ["-"] * len(base)
-    print(f"| seconds (batch 1) | <= {limit:g} s | " + " | ".join(cells) + " |")
-    print("| verdict | | " + " | ".join("PASS" if all(r[3].values()) else "FAIL" for r in rows) + " | "
-          + " | ".join("PASS" if b.ok else "FAIL" for b in base) + " |")
-    print()
-    print(f"batch 1 speed:        {single_fps:.0f} frames/s ({n_frames / single_fps:.2f} s per {args.minutes:g} min)")
+        for rr in refs:
+            v, a, ok = rr.measures[row["measure"]]
+            cells.append("n/a" if not a else f"{fmt(v)} {'PASS' if ok else '**FAIL**'}")
+        rate = "n/a" if row["applies"] == 0 else f"{row['rate']:.0%} ({row['passed']}/{row['applies']})"
+        print(f"| {row['measure']} | {row['threshold']} | {row['applies']} | {rate} | {fmt(row['median'])} | "
+              f"{pf(row['target'])} | " + " | ".join(cells) + " |")
+
+    # 2. walking
+    ws = E.walking_summary(results, w)
+    walk_clips = load_corpus("test", fps=fps, categories=["walk"])
+    walk_real = concatenate(walk_clips, "walks")
+    rw = E.walking_summary([E.walking_figures(walk_real, "walk")], w)
+    print(f"\n2. walking: {ws['n']} rollout(s) from walking seeds (corpus range: 10th-90th percentile of the training "
+          f"split's {w.clips} walk clips)\n")
+    print("| figure | median over walking seeds | corpus range | rollouts in range | target |")
+    print("|---|---|---|---|---|")
+    print(f"| median pelvis speed (m/s) | {fmt(ws['speed'])} | {w.speed_range[0]:.2f}-{w.speed_range[1]:.2f} | "
+          f"{fmt(100 * ws['speed_in'], 3)}% | {pf(ws['speed_target'])} |")
+    print(f"| turning (deg/min) | {fmt(ws['turning'], 4)} | {w.turning_range[0]:.0f}-{w.turning_range[1]:.0f} | "
+          f"{fmt(100 * ws['turning_in'], 3)}% | {pf(ws['turning_target'])} |")
+    print(f"keeps walking: {fmt(100 * ws['minutes_in'], 3)}% of the walking rollouts' minutes have their median speed "
+          f"in range")
+    print(f"calibration, real walking (the test split's {len(walk_clips)} walk clips back to back, {walk_real.duration / 60:.3g} "
+          f"min): median speed {fmt(rw['speed'])} m/s {pf(rw['speed_target'])}, turning {fmt(rw['turning'], 4)} "
+          f"deg/min {pf(rw['turning_target'])}, minutes in range {fmt(100 * rw['minutes_in'], 3)}%")
+
+    # 3. activities
+    ts = E.timeline_summary(results)
+    print(f"\n3. activities: per-minute nearest corpus category over {ts['n']} rollouts of {ts['minutes']} minute(s) "
+          f"(target: >= {E.CATEGORY_MIN} categories in >= {E.CATEGORY_FRACTION:.0%} of the rollouts"
+          + ("" if ts["target"] is not None else f"; n/a: needs >= {E.CATEGORY_MIN} minutes") + ")\n")
+    print(f"distinct categories per rollout: mean {fmt(ts['mean'])}; rollouts with >= {E.CATEGORY_MIN}: "
+          f"{fmt(100 * ts['fraction'], 3)}%  {pf(ts['target'])}")
+    print("minutes by category: " + ", ".join(f"{c} {n}" for c, n in ts["minutes_by"].most_common()))
+    for name, rr in zip(ref_names, refs):
+        print(f"calibration, {name}: {E.distinct_categories(rr.timeline)} categories, "
+              f"{''.join(ABBREV.get(c, '?') for c in rr.timeline)}")
+    E.plot_timeline(results, figure, ref.classifier.categories,
+                    title=f"nearest corpus category per minute, {len(results)} rollouts of {args.minutes:g} min")
+    print(f"timeline figure: {figure}")
+
+    # 4. divergence
+    ds = E.divergence_summary([d for _, d in div])
+    print(f"\n4. divergence: {E.DIVERGENCE_SAMPLES} samples from each of {len(div)} seeds, {n_div / fps:g} s; first time "
+          f"the mean pairwise pose distance > {ref.divergence_threshold:.3f} m (target: median <= "
+          f"{E.DIVERGENCE_LIMIT_S:g} s)\n")
+    print("  " + ", ".join(f"{n} {'never' if not math.isfinite(d) else f'{d:.2f} s'}" for n, d in div))
+    print(f"median {fmt(ds['median'])} s; diverged within {E.DIVERGENCE_LIMIT_S:g} s: "
+          f"{fmt(100 * ds['fraction'], 3)}%  {pf(ds['target'])}")
+
+    # 5. one step
+    os_ = E.one_step_summary(errors)
+    print(f"\n5. one-step prediction, teacher-forced, on {windows.shape[0]} windows of {windows.shape[1]} frames of the "
+          f"{len(test_clips)} test-subject clips (targets: frames 2..{windows.shape[1] - 1} of each window)\n")
+    print("| predictor | e_rec (lab.metrics.e_rec) | joint error (m) |")
+    print("|---|---|---|")
+    for k, v in errors.items():
+        print(f"| {k} | {v['e_rec']:.4f} | {v['joint_m']:.4f} |")
+    print(f"model below both baselines: e_rec {pf(os_['e_rec'])}, joint error {pf(os_['joint_m'])}")
+
+    # 6. speed
+    ss = E.speed_summary(walls, args.minutes)
+    print(f"\n6. speed (target: the median rollout of {args.minutes:g} min at batch 1 in <= {ss['limit']:g} s, "
+          f"i.e. 10 min in <= {E.SPEED_LIMIT_S:g} s)\n")
+    print(f"batch 1 speed:        median {ss['median']:.2f} s, max {ss['max']:.2f} s per {args.minutes:g} min "
+          f"({single_fps:.0f} frames/s); within the limit: {100 * ss['fraction']:.0f}%  {pf(ss['target'])}")
     print(f"batched throughput:   {batched_fps:.0f} frames/s ({B} samples x {n_b} frames)")
     print(f"FLOPs per frame:      {flops / 1e6:.3f} MFLOP (Linear + RNN matmuls, batch 1)")
     print(f"matmul peak:          {peak / 1e9:.1f} GFLOP/s (2048^3 float32, {torch.get_num_threads()} thread(s))")
     print(f"achieved fraction:    batch 1 {100 * single_fps * flops / peak:.2f}%, batch {B} "
           f"{100 * batched_fps * flops / peak:.2f}% of the matmul peak")
-    print(f"\nOVERALL: {'PASS' if all_pass else 'FAIL'}")
-    return 0 if all_pass else 1
+
+    # ---- verdict
+    targets = E.benchmark_targets(rows, ws, w, ts, ds, errors, ss, args.minutes)
+    print("\n| target | figure | threshold | verdict |")
+    print("|---|---|---|---|")
+    for tg in targets:
+        print(f"| {tg.name} | {tg.figure} | {tg.threshold} | {pf(tg.passed)} |")
+    ok = E.overall(targets)
+    na = [tg.name for tg in targets if tg.passed is None]
+    quick = [] if args.max_clips is None and args.minutes >= 10 else ["a quick run (--minutes/--max-clips), not the full protocol"]
+    notes = ([f"not measured: {', '.join(na)}"] if na else []) + quick
+    print(f"\nOVERALL: {'PASS' if ok else 'FAIL'}" + (f" ({'; '.join(notes)})" if notes else ""))
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

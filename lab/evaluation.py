@@ -64,6 +64,7 @@ posterior at step t seeing the frames up to t only, so it is a forecast, not a r
 from __future__ import annotations
 
 import functools
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,7 +102,7 @@ __all__ = [
     "BenchmarkReference", "build_benchmark_reference", "benchmark_reference",
     "RolloutResult", "walking_figures", "evaluate_rollout", "frozen", "replayed",
     "Target", "plausibility_summary", "walking_summary", "timeline_summary", "divergence_summary",
-    "one_step_summary", "speed_summary", "overall", "plot_timeline",
+    "one_step_summary", "speed_summary", "benchmark_targets", "overall", "plot_timeline",
 ]
 
 PASS_RATE = 0.95  # every plausibility measure passes in at least this fraction of the rollouts
@@ -659,6 +660,39 @@ def speed_summary(wall_s: list[float], minutes: float, limit_s: float = SPEED_LI
     med = float(np.median(wall_s))
     return {"limit": limit, "median": med, "max": float(np.max(wall_s)),
             "fraction": sum(s <= limit for s in wall_s) / len(wall_s), "target": bool(med <= limit)}
+
+
+def benchmark_targets(plausibility: list[dict], walking: dict, walking_ref: WalkingReference, timeline: dict,
+                      divergence: dict, one_step: dict[str, dict[str, float]], speed: dict, minutes: float) -> list[Target]:
+    """The benchmark's verdict lines, in order: one per plausibility measure
+    (``plausibility_summary``), walking speed and turning (``walking_summary`` against
+    ``walking_ref``), activities (``timeline_summary``), divergence (``divergence_summary``),
+    one-step e_rec and joint error (``one_step_errors``: below both trivial predictors) and speed
+    (``speed_summary`` of ``minutes``-long rollouts)."""
+    def f(x, nd=3):
+        return "-" if x is None or not math.isfinite(x) else f"{x:.{nd}g}"
+
+    sr, tr = walking_ref.speed_range, walking_ref.turning_range
+    base = {k: v for k, v in one_step.items() if k != "model"}
+    below = one_step_summary(one_step)
+    out = [Target(f"plausibility: {r['measure']}", "n/a" if not r["applies"] else f"{r['rate']:.0%}",
+                  f">= {PASS_RATE:.0%} of rollouts", r["target"]) for r in plausibility]
+    out += [
+        Target("walking speed (median, m/s)", f(walking["speed"]), f"{sr[0]:.2f}-{sr[1]:.2f}", walking["speed_target"]),
+        Target("walking turning (median, deg/min)", f(walking["turning"], 4), f"{tr[0]:.0f}-{tr[1]:.0f}",
+               walking["turning_target"]),
+        Target(f"activities (rollouts with >= {CATEGORY_MIN} categories)", f(100 * timeline["fraction"]) + "%",
+               f">= {CATEGORY_FRACTION:.0%}", timeline["target"]),
+        Target("divergence (median time, s)", f(divergence["median"]), f"<= {DIVERGENCE_LIMIT_S:g} s",
+               divergence["target"]),
+        Target("one-step e_rec: model < both baselines", f"{one_step['model']['e_rec']:.4f}",
+               f"< {min(v['e_rec'] for v in base.values()):.4f}", below["e_rec"]),
+        Target("one-step joint error: model < both baselines", f"{one_step['model']['joint_m']:.4f} m",
+               f"< {min(v['joint_m'] for v in base.values()):.4f} m", below["joint_m"]),
+        Target(f"speed ({minutes:g} min at batch 1, median, s)", f(speed["median"]), f"<= {speed['limit']:g} s",
+               speed["target"]),
+    ]
+    return out
 
 
 def overall(targets: list[Target]) -> bool:

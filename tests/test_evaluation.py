@@ -3,6 +3,7 @@ threshold, constructed bad motion fails it, and the formulas hold on known signa
 
 from __future__ import annotations
 
+import importlib.util
 import math
 
 import numpy as np
@@ -15,9 +16,11 @@ from lab import metrics as M
 from lab.data import corpus_manifest, load_corpus
 from lab.models import ModelOutput
 from lab.motion import Motion
-from lab.plausibility import concatenate, windows
+from lab.plausibility import THRESHOLDS, concatenate, windows
 from lab.rotations import axis_angle_to_matrix
 from lab.skeleton import SMPL22
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -320,3 +323,19 @@ def test_overall_and_speed():
     s = E.speed_summary([2.0, 3.0, 9.0], minutes=10)
     assert s["limit"] == 5.0 and s["median"] == 3.0 and s["fraction"] == pytest.approx(2 / 3) and s["target"]
     assert E.speed_summary([0.4, 0.6, 0.7], minutes=1)["target"] is False
+
+
+def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
+    spec = importlib.util.spec_from_file_location("perpetual_rollout", ROOT / "benchmarks" / "perpetual_rollout.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    rc = bench.main(["--minutes", "0.2", "--max-clips", "2", "--no-progress", "--batch", "2",
+                     "--figure-dir", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 1  # a quick run never passes: the activities target needs >= 2 minutes
+    for s in ("1. plausibility", "2. walking", "3. activities", "4. divergence", "5. one-step", "6. speed",
+              "batched throughput", "FLOPs per frame", "| target | figure | threshold | verdict |", "OVERALL: FAIL"):
+        assert s in out
+    assert "not the full protocol" in out and (tmp_path / "timeline.png").is_file()
+    verdict = out[out.index("| target | figure | threshold | verdict |"):].splitlines()
+    assert len([line for line in verdict if line.startswith("| ")]) == 1 + len(THRESHOLDS) + 7
