@@ -41,7 +41,7 @@ corpus: venv
 pretrained: venv
 	$(PY) -m lab.pretrained.train_shipped
 
-# `make benchmark BENCH_ARGS="--minutes 1 --max-clips 6"` for a quick look (the full run: ~20 min on one core)
+# `make benchmark BENCH_ARGS="--minutes 1 --max-clips 6"` for a quick look (the full run: ~15 min on one core, estimated)
 BENCH_ARGS ?=
 benchmark: venv
 	$(PY) benchmarks/perpetual_rollout.py $(BENCH_ARGS)

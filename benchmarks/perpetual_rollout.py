@@ -25,8 +25,9 @@ thresholds and how each was calibrated on real data are in ``lab.evaluation`` (a
     the batched throughput, FLOPs per frame and the achieved fraction of the matmul peak.
 
 A final OVERALL: PASS only if every target was measured and passes (exit status 0; else 1).
-The full run (169 ten-minute rollouts) takes about 20 minutes on one core; timings are printed,
-never asserted by the test suite.
+The full run (169 ten-minute rollouts) takes about 15 minutes on one idle core (estimated: a
+rollout ~2.6 s plus its evaluation ~2 s, each); timings are printed, never asserted by the test
+suite.
 """
 
 from __future__ import annotations

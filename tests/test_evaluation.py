@@ -330,6 +330,7 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
     rc = bench.main(["--minutes", "0.2", "--max-clips", "2", "--no-progress", "--batch", "2",
+                     "--checkpoint", str(ROOT / "lab" / "pretrained" / "vrnn_c_ares_gru.pt"),
                      "--figure-dir", str(tmp_path)])
     out = capsys.readouterr().out
     assert rc == 1  # a quick run never passes: the activities target needs >= 2 minutes
