@@ -49,7 +49,7 @@ from lab.data import load_corpus
 from lab.generate import rollout
 from lab.models import load_checkpoint, load_pretrained
 from lab.plausibility import concatenate
-from lab.utils import check_writable
+from lab.utils import atomic_write, check_writable
 
 ROOT = Path(__file__).resolve().parents[1]
 ABBREV = {"walk": "W", "run": "R", "jump": "J", "dance": "D", "sport": "S", "everyday": "E", "acrobatics": "A",
@@ -87,6 +87,23 @@ def fmt(x: float, nd: int = 3) -> str:
     return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}g}"
 
 
+PRETRAINED_README = ROOT / "lab" / "pretrained" / "README.md"
+RECORD_START, RECORD_END = "<!-- benchmark:start -->", "<!-- benchmark:end -->"
+
+
+def record_benchmark(readme: Path, lines: list[str]) -> Path:
+    """Replace (or append) the 'Measured by make benchmark' section of ``readme``, atomically."""
+    text = readme.read_text()
+    block = "\n".join([RECORD_START, "## Measured by `make benchmark`", "", *lines, RECORD_END])
+    if RECORD_START in text and RECORD_END in text:
+        head, rest = text.split(RECORD_START, 1)
+        text = head + block + rest.split(RECORD_END, 1)[1]
+    else:
+        text = text.rstrip("\n") + "\n\n" + block + "\n"
+    atomic_write(readme, text)
+    return readme
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", type=Path, default=None, help="a lab checkpoint (default: the shipped model)")
@@ -98,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the timeline figure goes (default artifacts/benchmark/)")
     ap.add_argument("--batch", type=int, default=32, help="samples for the batched-throughput figure")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    ap.add_argument("--record", action="store_true",
+                    help="write the target table into lab/pretrained/README.md (its 'Measured by make benchmark' section)")
     args = ap.parse_args(argv)
     if args.minutes <= 0 or (args.max_clips is not None and args.max_clips < 1):
         ap.error("--minutes must be > 0 and --max-clips >= 1")
@@ -257,15 +276,20 @@ def main(argv: list[str] | None = None) -> int:
 
     # ---- verdict
     targets = E.benchmark_targets(rows, ws, w, ts, ds, errors, ss, args.minutes)
-    print("\n| target | figure | threshold | verdict |")
-    print("|---|---|---|---|")
-    for tg in targets:
-        print(f"| {tg.name} | {tg.figure} | {tg.threshold} | {pf(tg.passed)} |")
+    table = ["| target | figure | threshold | verdict |", "|---|---|---|---|"]
+    table += [f"| {tg.name} | {tg.figure} | {tg.threshold} | {pf(tg.passed)} |" for tg in targets]
+    print("\n" + "\n".join(table))
     ok = E.overall(targets)
     na = [tg.name for tg in targets if tg.passed is None]
     quick = [] if args.max_clips is None and args.minutes >= 10 else ["a quick run (--minutes/--max-clips), not the full protocol"]
     notes = ([f"not measured: {', '.join(na)}"] if na else []) + quick
-    print(f"\nOVERALL: {'PASS' if ok else 'FAIL'}" + (f" ({'; '.join(notes)})" if notes else ""))
+    verdict = f"OVERALL: {'PASS' if ok else 'FAIL'}" + (f" ({'; '.join(notes)})" if notes else "")
+    print("\n" + verdict)
+    if args.record:
+        header = (f"Measured {time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC by `{' '.join(['benchmarks/perpetual_rollout.py', *(argv if argv is not None else sys.argv[1:])])}` "
+                  f"on {cpu_name()}, {torch.get_num_threads()} torch thread(s): {len(results)} rollouts of {args.minutes:g} min.")
+        path = record_benchmark(PRETRAINED_README, [header, "", *table, "", verdict])
+        print(f"recorded in {path}")
     return 0 if ok else 1
 
 

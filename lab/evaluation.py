@@ -430,8 +430,9 @@ def joint_error(pred: torch.Tensor, target: torch.Tensor) -> float:
 def one_step_errors(model, windows: torch.Tensor) -> dict[str, dict[str, float]]:
     """Teacher-forced one-step prediction on ``windows`` x (B, L, 135) (``one_step_windows``):
 
-        model              x^_{t+1} = model(x, eps = 0).pred[:, t]   (the posterior mean; the
-                           C-model's posterior q(z_{t+1} | x_{1:t}) sees the frames up to t only)
+        model              x^_{t+1} = model.predict(x, eps = 0)[:, t]   (the mean of what the
+                           generator would draw from the past x_{1:t}: the paper's posterior
+                           q(z_{t+1} | x_{1:t}), or the prior for a posterior that sees x_{t+1})
         copy last frame    x^_{t+1} = x_t
         constant velocity  x^_{t+1} = 2 x_t - x_{t-1}     (features, 6D extrapolated linearly)
 
@@ -444,7 +445,7 @@ def one_step_errors(model, windows: torch.Tensor) -> dict[str, dict[str, float]]
     x = windows.to(next(model.parameters()).dtype)
     nd = getattr(model, "noise_dim", 0)
     eps = torch.zeros(x.shape[0], x.shape[1] - 1, nd, dtype=x.dtype) if nd else None
-    pred = model(x, eps=eps).pred[:, 1:]  # predictions of frames 2..L-1
+    pred = model.predict(x, eps=eps)[:, 1:]  # predictions of frames 2..L-1
     target = x[:, 2:]
     preds = {"model": pred, "copy last frame": x[:, 1:-1], "constant velocity": 2 * x[:, 1:-1] - x[:, :-2]}
     return {k: {"e_rec": M.e_rec(p, target), "joint_m": joint_error(p, target)} for k, p in preds.items()}

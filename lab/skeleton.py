@@ -156,7 +156,7 @@ def heading_direction(left: Tensor, facing: Tensor, eps: float = 1e-8) -> Tensor
     vertical at once, which a rotation cannot do. psi = atan2(h_y, h_x).
     """
     h = torch.stack([facing[..., 0] + left[..., 1], facing[..., 1] - left[..., 0]], dim=-1)
-    return h / h.norm(dim=-1, keepdim=True).clamp_min(eps)
+    return torch.nn.functional.normalize(h, dim=-1, eps=eps)  # h / max(|h|, eps)
 
 
 def root_heading(R: Tensor) -> Tensor:

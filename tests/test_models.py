@@ -168,6 +168,24 @@ def test_step_with_posterior_sees_next_decodes_prior_samples(trans_input):
     assert torch.allclose(mu[:, :-1], mu2[:, :-1]) and (mu[:, -1] - mu2[:, -1]).abs().max() > 1e-4
 
 
+@pytest.mark.parametrize("posterior_sees_next", [False, True])
+def test_heading_step_reuses_its_own_output_exactly(posterior_sees_next):
+    """Fed its own output, step reuses the representation it computed; fed a copy, it recomputes
+    it from the frame: the two free-running rollouts agree."""
+    m = _model(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=posterior_sees_next)
+    x0 = _real_features()[:1].float()  # a real frame (orthonormal 6D), (1, 135)
+    eps = torch.randn(40, 1, 10, generator=torch.Generator().manual_seed(3))
+    runs = []
+    for copy in (False, True):
+        x, state, out = x0, m.init_state(1), []
+        with torch.no_grad():
+            for t in range(40):
+                x, state = m.step(x.clone() if copy else x, state, eps[t])
+                out.append(x)
+        runs.append(torch.stack(out))
+    assert torch.allclose(runs[0], runs[1], atol=1e-4)
+
+
 def test_step_projects_6d():
     m = _model()
     y, _ = m.step(_x()[:, 0], m.init_state(3), torch.randn(3, 10))

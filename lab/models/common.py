@@ -210,6 +210,13 @@ class SequenceModel(nn.Module):
     def forward(self, x: Tensor, eps: Tensor | None = None) -> ModelOutput:  # pragma: no cover
         raise NotImplementedError
 
+    def predict(self, x: Tensor, eps: Tensor | None = None) -> Tensor:
+        """One-step predictions of x[:, 1:] from x[:, :-1], (B, T-1, 135), made as the generator
+        makes them: from the past only. Default ``self(x, eps).pred`` (a posterior that sees only
+        the past); a model whose posterior also sees the frame it predicts overrides this to
+        draw z from its prior instead. ``eps``: (B, T-1, noise_dim), zeros for the mean."""
+        return self(x, eps=eps).pred
+
     def init_state(self, batch: int, device: torch.device | str | None = None) -> Any:  # pragma: no cover
         raise NotImplementedError
 

@@ -212,6 +212,15 @@ class TwoStreamVRNN(SequenceModel):
         pred = self._from_repr(r_next, x[:, :-1])
         return ModelOutput(pred, [(mu_t, lv_t), (mu_p, lv_p)])
 
+    def predict(self, x: Tensor, eps: Tensor | None = None) -> Tensor:
+        """One-step predictions from the past only (see ``SequenceModel.predict``): with
+        ``posterior_sees_next`` z is the prior sample eps (zeros = the prior mean), as in ``step``."""
+        if not self.config.posterior_sees_next:
+            return self(x, eps=eps).pred
+        if eps is None:
+            eps = torch.randn(x.shape[0], x.shape[1] - 1, self.noise_dim, device=x.device, dtype=x.dtype)
+        return self(x, z=eps).pred
+
     # --- generation ----------------------------------------------------------------------
     # ``step`` computes exactly one time step of ``forward`` but with the two streams fused into
     # single matmuls: block-diagonal weights (the streams stay independent; the concatenation
@@ -285,8 +294,10 @@ class TwoStreamVRNN(SequenceModel):
 
         RNN states are zero (B, trans_hidden + pose_hidden), LSTM ones as (h, c); the previous
         frame is None ('no previous frame') or a tuple: (xy,) for ``trans_input="velocity"``,
-        (xy, heading) for ``"heading"``, with xy (B, 135) holding x, y in its first two entries
-        and 0 elsewhere, and heading (B, 2) the unit (cos, sin) of the previous frame's heading.
+        (xy, heading, r_next, x_next) for ``"heading"``, with xy (B, 135) holding x, y in its
+        first two entries and 0 elsewhere, heading (B, 2) the unit (cos, sin) of the previous
+        frame's heading, and the step's output x_next with its representation r_next (reused
+        when the next call is fed that same tensor, as in a rollout).
         """
         device = device if device is not None else self.feat_mean.device
         c = self.config
@@ -313,8 +324,11 @@ class TwoStreamVRNN(SequenceModel):
             r = x_prev - (xy if prev is None else prev[0])
         elif c.trans_input == "heading":  # ... turned into the previous frame's heading
             h = features_heading(x_prev)
-            prev_xy, h_prev = (xy, h) if prev is None else prev
-            r = rotate_features_z(x_prev - prev_xy, h_prev[:, 0], -h_prev[:, 1])
+            if prev is not None and prev[3] is x_prev:  # our own last output: its representation is known
+                r = prev[2]
+            else:
+                prev_xy, h_prev = (xy, h) if prev is None else prev[:2]
+                r = rotate_features_z(x_prev - prev_xy, h_prev[:, 0], -h_prev[:, 1])
         else:
             r = x_prev
         e = F.silu(F.linear(r, w["W_emb"], w["b_emb"]))
@@ -330,17 +344,26 @@ class TwoStreamVRNN(SequenceModel):
         s_dec = cell(d, s_dec, *w["dec"])
         g = F.silu(F.linear(s_dec if c.rnn == "gru" else s_dec[0], w["W_h"], w["b_h"]))
         r_next = torch.lerp(F.linear(g, w["W_o"], w["b_o"]), r, c.alpha)  # alpha r + (1-alpha) f
+        if c.trans_input == "heading":
+            # orthonormalise before turning (the two commute): the projected r_next is then
+            # exactly the representation of x_next that the next step would compute
+            r_next = self._project(r_next) if c.project_6d else r_next
+            x_next = rotate_features_z(r_next, h[:, 0], h[:, 1]) + xy
+            return x_next, [s_enc, s_dec, (xy, h, r_next, x_next), w]
         if c.trans_input == "velocity":
             x_next, prev = r_next + xy, (xy,)  # integrate the displacement
-        elif c.trans_input == "heading":
-            x_next, prev = rotate_features_z(r_next, h[:, 0], h[:, 1]) + xy, (xy, h)
         else:
             x_next = r_next
         if c.project_6d:
-            B = x_next.shape[0]
-            pose = normalize_6d(x_next[:, TRANS_DIM:].reshape(B, -1, 6)).reshape(B, -1)
-            x_next = torch.cat([x_next[:, :TRANS_DIM], pose], -1)
+            x_next = self._project(x_next)
         return x_next, [s_enc, s_dec, prev, w]
+
+    @staticmethod
+    def _project(x: Tensor) -> Tensor:
+        """(B, 135) with every joint's 6D made orthonormal (``normalize_6d``)."""
+        B = x.shape[0]
+        pose = normalize_6d(x[:, TRANS_DIM:].reshape(B, -1, 6)).reshape(B, -1)
+        return torch.cat([x[:, :TRANS_DIM], pose], -1)
 
     def flops_per_frame(self) -> int:
         """Multiply-adds x 2 of one generation step at batch 1 (Linear and RNN matmuls only)."""
