@@ -32,16 +32,25 @@ NB05 = [
     latent sequence into the next frame; the streams see each other's features. An
     **α-residual** keeps each output close to the previous frame.
 
-    1. what the model sees: 135 numbers per frame, in the canonical frame;
-    2. the architecture, drawn from the code (`lab.models.vrnn`), and the α-residual;
+    The lab ships this model trained on the CMU corpus (notebook 10) with a few **documented
+    departures from the paper** (`lab/pretrained/train_shipped.py`); each is explained below where
+    it belongs, and `lab/pretrained/ABLATION.md` measures what each one buys.
+
+    1. what the model sees: 135 numbers per frame, in the canonical frame, and the root motion in
+       the body's own heading frame;
+    2. the architecture, drawn from the code (`lab.models.vrnn`): the paper's wiring, the
+       shipped variant (a conditional VAE), and the α-residual;
     3. the loss: Eq. 3 (reconstruction), Eq. 4 (pose prior), Eq. 5–7 (Charbonnier KL), with small
-       numeric examples (`lab.losses`, `lab.kl`);
-    4. training a small model from scratch on the lab's samples, in about a minute (`lab.train`);
-    5. its first rollouts next to the shipped pretrained model's (`lab.generate`).
+       numeric examples (`lab.losses`, `lab.kl`), and the $\lambda_{KL}$ the shipped model uses;
+    4. training a small model of the shipped architecture and recipe from scratch on a few walking
+       clips of the corpus, in about a minute (`lab.train`);
+    5. one-step predictions against trivial baselines, and first rollouts next to the shipped
+       model's (`lab.evaluation`, `lab.generate`).
 
     The same training runs from the command line: `python -m lab train --help`.
     """),
     code(r"""
+    import dataclasses
     import time
 
     import matplotlib.pyplot as plt
@@ -49,19 +58,24 @@ NB05 = [
     import torch
 
     from lab import metrics
-    from lab.data import load_sample, load_split
+    from lab.data import load_corpus, load_sample
     from lab.diagrams import draw_vrnn
+    from lab.evaluation import joint_error, one_step_errors, one_step_windows
     from lab.generate import rollout
     from lab.kl import charbonnier, kl_loss
     from lab.losses import LossConfig, reconstruction_loss, step_scale, total_loss
     from lab.models import TwoStreamVRNN, VRNNConfig, load_checkpoint, load_pretrained
+    from lab.models.common import heading_repr, rotate_features_z, velocity_repr
     from lab.rollout_stats import pose_std, reference_stats
-    from lab.train import TrainConfig, prepare_clips, sample_batch, train
+    from lab.train import prepare_clips, sample_batch, train, train_config_from_dict
     from lab.utils import seed_everything
     from lab.viz import MotionPlayer, plot_frames, plot_trajectory
 
     torch.set_num_threads(1)  # small models: one thread is faster here, and results do not depend on the core count
     gen = seed_everything(0)
+    pretrained = load_pretrained()  # the shipped C-model; its model and training configs travel with it
+    info = pretrained.checkpoint_info
+    ship_tc = train_config_from_dict(info["train_config"])
     """),
     md(r"""
     ## 1 · What the model sees
@@ -71,29 +85,57 @@ NB05 = [
     $\boldsymbol{\theta}_i \in \mathbb{R}^{132}$ (notebook 01). Every training clip is first moved
     into the **canonical frame** of its first frame (notebook 02) and its mirror image is added.
     Training batches are random windows of the clips, each turned by a random angle about the
-    vertical axis (a 10-minute rollout faces every direction; 12 short clips do not).
+    vertical axis. The shipped model keeps the pelvis height as the height above the floor
+    (`floor_height`; in the paper's canonical frame it is relative to the first frame's pelvis,
+    and "z = 0" would mean standing in one clip and lying in another).
 
-    One change from the paper read literally: the translation stream is fed the pelvis's
-    horizontal **displacement** $(dx_i, dy_i)$ and its height $z_i$ instead of the absolute
-    $(x_i, y_i)$ — a perpetual walker leaves any range of absolute positions within seconds; its
-    displacement per frame stays in range. $x, y$ are integrated back at the output.
+    The shipped model learned from the **CMU corpus's training subjects** (notebook 10), about
+    100 minutes of motion. Section 4 trains a small model in a minute, so it uses a few walking
+    clips of the same corpus.
     """),
     code(r"""
-    train_clips = load_split("train", fps=30.0)
-    feats = prepare_clips(train_clips)  # canonical (T, 135) tensors, clips + mirrors
+    corpus = load_corpus("train", fps=30.0)
+    print(f"CMU training subjects: {len(corpus)} clips, {sum(m.duration for m in corpus) / 60:.0f} min at 30 fps")
+    WALKS = ["69_06", "69_07", "69_08", "69_09", "69_10"]  # subject 69, 'walk and turn (repeated)'
+    train_clips = [m for m in corpus if m.name in WALKS]
+    feats = prepare_clips(train_clips, floor_height=ship_tc.floor_height)  # canonical (T, 135) tensors, clips + mirrors
     frames = sum(len(f) for f in feats)
-    print(f"{len(train_clips)} training clips -> {len(feats)} sequences with mirrors, {frames} frames "
-          f"({frames / 30 / 60:.1f} min at 30 fps)")
+    print(f"section 4 trains on {len(train_clips)} of them ({', '.join(WALKS)}) -> {len(feats)} sequences with mirrors, "
+          f"{frames} frames ({frames / 30 / 60:.1f} min)")
     print("one frame:", tuple(feats[0][0].shape), "= 3 (pelvis) + 22 x 6 (joint rotations)")
-    print("canonical: first pelvis at the origin:", bool(torch.allclose(feats[0][0, :2], torch.zeros(2), atol=1e-5)))
+    print("canonical: first pelvis at x = y = 0:", bool(torch.allclose(feats[0][0, :2], torch.zeros(2), atol=1e-5)),
+          f"| z = height above the floor: {float(feats[0][0, 2]):.2f} m")
+    """),
+    md(r"""
+    **What the translation stream is fed.** Not the absolute $(x_i, y_i)$ of the paper read
+    literally: a perpetual walker leaves any range of absolute positions within seconds. The lab's
+    default (`trans_input="velocity"`) feeds the pelvis's horizontal **displacement**
+    $(dx_i, dy_i)$ and its height $z_i$. The shipped model goes one step further
+    (`trans_input="heading"`, `lab.models.common.heading_repr`): the displacement *and the root
+    orientation* are expressed in the body's own **heading frame** of the previous frame, so
+    "one step forward, turning a little left" is the same few numbers whichever way the body
+    faces. In the world frame the network would have to rotate every step by the current heading,
+    and the α-residual below would pull the world velocity and root orientation towards their
+    data mean (zero, over all headings). The check: the same walk, turned by 90° about the
+    vertical, changes the world-frame root features but not the heading-frame ones. $x, y$ and the
+    heading are integrated back at the output.
+    """),
+    code(r"""
+    w = feats[0][None, :60]  # 2 s of walking, canonical
+    turned = rotate_features_z(w, torch.tensor(0.0), torch.tensor(1.0))  # the same walk, turned 90 degrees about z
+    for name, rep in [("velocity (world frame)", velocity_repr), ("heading (body frame)", heading_repr)]:
+        d = float((rep(turned) - rep(w))[..., :9].abs().max())
+        print(f"{name:24s} root features (step, height, root 6D) change by up to {d:.4f} when the walk is turned")
     """),
     md(r"""
     ## 2 · The architecture
 
-    The wiring below is the one implemented in `lab.models.vrnn` (its docstring is the reference).
-    $s \in \{t, p\}$ is the stream, $\bar s$ the other one, $[\cdot,\cdot]$ concatenation and
-    $\sigma(x) = x\,\mathrm{sigmoid}(x)$ the Swish activation. From frame $i$ to a prediction of
-    frame $i+1$:
+    ### The paper's wiring
+
+    The wiring below is the one implemented in `lab.models.vrnn` (its docstring is the reference)
+    with the options off (`VRNNConfig()`). $s \in \{t, p\}$ is the stream, $\bar s$ the other
+    one, $[\cdot,\cdot]$ concatenation and $\sigma(x) = x\,\mathrm{sigmoid}(x)$ the Swish
+    activation. From frame $i$ to a prediction of frame $i+1$:
 
     $$
     \begin{aligned}
@@ -116,23 +158,64 @@ NB05 = [
     posterior $q_\alpha(\mathbf{Z}_{2:i} \mid \mathbf{X}_{1:i-1})$ — the encoder *predicts*
     (the paper's assumption below Eq. 2). The decoder RNN runs over the latent sequence.
     There is no prior network: at test time $z$ is drawn from this same posterior, computed on
-    the model's own outputs (Sec. 3.3).
+    the model's own outputs (Sec. 3.3). The drawing shows this wiring:
     """),
     code(r"""
     draw_vrnn(VRNNConfig())
     plt.show()
     """),
     md(r"""
+    ### The shipped variant: a conditional VAE
+
+    **What the paper's posterior cannot do.** $q(z_{i+1} \mid \mathbf{X}_{1:i})$ sees only the
+    past, so a sample of $z$ carries nothing about *which* of the possible next frames the data
+    took. Under the L1 loss the decoder then learns to ignore the noise and predict the median next
+    frame, and a rollout of median predictions settles into one pose. The shipped model changes
+    two arrows of the drawing (`VRNNConfig` options, off by default):
+
+    $$
+    \begin{aligned}
+    (\mu^s_i, \log\sigma^{2,s}_i) &= \mathrm{Linear}\big([h^s_i,\, e^s_{i+1}, e^{\bar s}_{i+1}]\big)
+        && q(z^s_{i+1} \mid \mathbf{X}_{1:i}, \mathbf{x}_{i+1}) \quad \texttt{posterior\_sees\_next}\\
+    g^s_i &= \mathrm{RNN}^s_{dec}\big(\sigma(V^s [z^s_i, z^{\bar s}_i, e^s_i, e^{\bar s}_i]),\, g^s_{i-1}\big)
+        && \texttt{decoder\_sees\_frame}
+    \end{aligned}
+    $$
+
+    - `posterior_sees_next`: the posterior also sees the frame it is to predict, so $z$ can carry
+      the part of the next frame that the past does not determine, and the KL charges for exactly
+      that information. This is a **conditional VAE** (as in Ling et al. 2020's motion VAE). At
+      generation the next frame is not known, so $z$ is drawn from the **prior** $\mathcal{N}(0, I)$,
+      the distribution the KL pulls the posterior towards — not from the posterior as in the paper.
+    - `decoder_sees_frame`: the decoders also see the current frame's embeddings, so what the past
+      determines does not have to pass through $z$ (and pay KL) at all. On its own, with the paper's
+      posterior, this lets the posterior collapse onto the prior entirely; together with
+      `posterior_sees_next`, $z$ is left with the unpredictable part.
+
+    One consequence for every number below: with `posterior_sees_next`, `model(x).pred` decodes a
+    posterior that **saw the target**, a reconstruction, not a prediction. A one-step
+    prediction error must come from `model.predict(x, eps)`, which draws $z$ from the prior as the
+    generator does (`eps = 0`: the prior mean). `lab/pretrained/ABLATION.md` adds each option to the
+    paper's recipe in turn and measures the one-step error, the KL, the plausibility of rollouts
+    and whether samples from one seed diverge.
+    """),
+    code(r"""
+    for name, cfg in [("paper's wiring (VRNNConfig())", VRNNConfig()), ("shipped model", pretrained.config)]:
+        print(f"{name:30s} trans_input={cfg.trans_input!r:10s} decoder_sees_frame={cfg.decoder_sees_frame!s:5s} "
+              f"posterior_sees_next={cfg.posterior_sees_next}")
+    """),
+    md(r"""
     Parameters per stream (module names end in `_t` / `_p`) and the cost of one generated
-    frame, for the lab's small default and for the paper's widths (the paper gives widths only
-    for its QuaterNet baselines, hidden 1000; we use them for both streams).
+    frame, for the lab's small default, the shipped model, and the paper's widths (the paper gives
+    widths only for its QuaterNet baselines, hidden 1000; we use them for both streams).
     """),
     code(r"""
     def count(model, stream):
         return sum(p.numel() for n, p in model.named_parameters() if n.split(".")[0].endswith("_" + stream))
 
 
-    for name, cfg in [("small (default)", VRNNConfig()), ("paper scale", VRNNConfig.paper_scale())]:
+    for name, cfg in [("small (default)", VRNNConfig()), ("shipped", pretrained.config),
+                      ("paper scale", VRNNConfig.paper_scale())]:
         m = TwoStreamVRNN(cfg)
         print(f"{name:16s} translation {count(m, 't') / 1e3:6.0f} k  pose {count(m, 'p') / 1e3:6.0f} k  "
               f"total {sum(p.numel() for p in m.parameters()) / 1e6:.2f} M  {m.flops_per_frame() / 1e6:.2f} MFLOP/frame")
@@ -146,7 +229,7 @@ NB05 = [
     a time constant of $1/(1-\alpha) = 10$ frames. An untrained network's $f$ is arbitrary: with
     $\alpha = 0$ the first predicted frame jumps to it (the **first-frame jump**), with
     $\alpha = 0.9$ it moves only a tenth of the way. (Here the residual acts on the normalised
-    features $n$; for translation on the displacement, so "stay close" means "keep the
+    features $n$; for translation on the heading-frame step, so "stay close" means "keep the
     velocity".)
     """),
     code(r"""
@@ -161,18 +244,19 @@ NB05 = [
     plt.show()
     """),
     md(r"""
-    The same at initialisation, on a real clip: teacher-forced one-step predictions of the
-    untrained model, with and without the α-residual, against simply copying the last frame.
+    The same at initialisation, on a real clip: one-step predictions (`predict`, from the past
+    only) of the untrained shipped architecture, with and without the α-residual, against simply
+    copying the last frame.
     """),
     code(r"""
     walk = feats[0][None]  # (1, T, 135), canonical
     copy_err = metrics.e_rec(walk[:, :-1], walk[:, 1:])
     for a in (0.0, 0.9):
         torch.manual_seed(0)
-        m = TwoStreamVRNN(VRNNConfig(alpha=a))
+        m = TwoStreamVRNN(dataclasses.replace(pretrained.config, alpha=a))
         m.fit_normalization(feats)
         with torch.no_grad():
-            err = metrics.e_rec(m(walk).pred, walk[:, 1:])
+            err = metrics.e_rec(m.predict(walk), walk[:, 1:])
         print(f"untrained, alpha = {a}: e_rec = {err:.3g}   ({err / copy_err:.2g} x copying the last frame)")
     print(f"copying the last frame:    e_rec = {copy_err:.3g}")
     """),
@@ -182,7 +266,8 @@ NB05 = [
     Given the frames $\mathbf{X}_{1:i}$ the model is fed $\mathbf{X}_{1:i-1}$ and predicts
     $\hat{\mathbf{X}}_{2:i}$ (teacher forcing). The loss is
     $\mathcal{L} = \mathcal{L}_{rec} + \lambda_{vp}\mathcal{L}_{vp} + \lambda_{KL}\mathcal{L}_{KL}$
-    with $\lambda_{vp} = 10^{-4}$ and $\lambda_{KL} = 1$ (no annealing).
+    with $\lambda_{vp} = 10^{-4}$; the paper uses $\lambda_{KL} = 1$ (no annealing), the shipped
+    model $\lambda_{KL} = 0.1$ (below).
 
     **Reconstruction (Eq. 3)**, frame-wise L1 plus $\lambda_{ts} = 5$ times the L1 of the time
     differences:
@@ -220,9 +305,10 @@ NB05 = [
     KL than it saves. The lab therefore measures each feature's error in units of that feature's
     mean one-step change in the training windows (`rec_units="step"`, the default;
     `lab.losses.step_scale`). In those units the "stand still" predictor
-    $\hat{\mathbf{x}}_{i+1} = \mathbf{x}_i$ scores 1 on every feature that moves (the joints
-    the DeepMimic skeleton never drives sit at a floor scale and add 0, so the pose average is
-    below 1):
+    $\hat{\mathbf{x}}_{i+1} = \mathbf{x}_i$ scores 1 on every feature that moves (the joints the
+    corpus's retargeting to SMPL never turns — the spine2 joint, the toes, the collar bones — and the
+    6D entries that a hinge such as the knee never changes sit at a floor scale and add 0, so the
+    pose average is below 1):
     """),
     code(r"""
     windows = sample_batch(feats, 256, 32, torch.Generator().manual_seed(0))
@@ -234,20 +320,26 @@ NB05 = [
     md(r"""
     **Pose prior (Eq. 4)**, $\mathcal{L}_{vp} = |\phi(\hat\Theta^p_{2:i})|^2$ with $\phi$ the
     encoder mean of a pose VAE. VPoser's weights are licence-gated, so the lab ships its own
-    VAE with VPoser's architecture (`lab.models.PosePrior`). With $\lambda_{vp} = 10^{-4}$ it is
-    a small term; the training below leaves it out to save time.
+    VAE with VPoser's architecture, trained on the corpus's poses (`lab.models.PosePrior`). With
+    $\lambda_{vp} = 10^{-4}$ it is a small term; the training below leaves it out to save time.
 
     **KL (Eq. 5–7).** Per stream, the KL of the posterior to $\mathcal{N}(0, I)$ summed over the
-    sequence, $\sum_m \phi_{q,m}$ with $\phi_{q,m} = \tfrac12\sum_d(\sigma^2 + \mu^2 - 1 - \log\sigma^2)$,
+    sequence, $s = \sum_m \phi_{q,m}$ with $\phi_{q,m} = \tfrac12\sum_d(\sigma^2 + \mu^2 - 1 - \log\sigma^2)$,
     is replaced by its **Charbonnier penalty**
 
     $$
-    \Psi\Big(\sum_m \phi_{q,m}\Big) = \sqrt{1 + \Big(\sum_m \phi_{q,m}\Big)^2} - 1 \;\le\; \sum_m \phi_{q,m},
+    \Psi(s) = \sqrt{1 + s^2} - 1 \;\le\; s, \qquad \Psi'(s) = \frac{s}{\sqrt{1+s^2}},
     $$
 
-    and $\mathcal{L}_{KL}$ is the mean over the two streams. $\Psi(s) \approx s^2/2$ for small
-    $s$: its gradient vanishes as the KL goes to 0, which is how it keeps the posterior from
-    collapsing entirely (notebook 04). The lab offers three modes (`lab.kl.kl_loss`):
+    and $\mathcal{L}_{KL}$ is the mean over the two streams. For small $s$, $\Psi(s) \approx s^2/2$
+    and its gradient vanishes as the KL goes to 0: the paper's argument that $\Psi$ avoids posterior
+    collapse. But $\Psi'$ is noticeably below 1 only while the KL of a **whole sequence** is a few
+    nats or less, i.e. once nearly every latent unit has already collapsed. The models of this lab
+    carry hundreds to thousands of nats per sequence (printed below for the shipped model), where
+    $\Psi'(s) = 1 - O(s^{-2})$ and $\Psi(s) \approx s - 1$: $\Psi$ and the plain KL give the same
+    gradients and train the same way (notebook 04 shows it on its toy models). The lab keeps
+    $\Psi$ because the paper has it; what sets the balance between reconstruction and KL is
+    $\lambda_{KL}$. The three modes of `lab.kl.kl_loss`:
     """),
     code(r"""
     g = torch.Generator().manual_seed(0)
@@ -258,25 +350,43 @@ NB05 = [
     print("default:", LossConfig().kl_mode, "(Eq. 7: Psi of each sequence's summed KL, averaged over the batch)")
     s = torch.tensor([0.01, 0.1, 1.0, 10.0, 100.0], dtype=torch.float64)
     print("Psi(s) for s =", s.tolist(), "->", [float(f"{v:.3g}") for v in charbonnier(s)])
+    h_ship = info["history"]
+    for i, stream in enumerate(("translation", "pose")):
+        kl = float(np.mean(h_ship[f"kl_raw_{i}"][-100:]))  # nats per 32-frame sequence, last 100 training steps
+        print(f"shipped model, {stream:11s} stream: KL {kl:6.0f} nats/sequence -> Psi'(KL) = {kl / np.sqrt(1 + kl * kl):.6f}, "
+              f"KL - Psi(KL) = {kl - float(charbonnier(torch.tensor(kl, dtype=torch.float64))):.3f}")
+    """),
+    md(r"""
+    **Why $\lambda_{KL} = 0.1$.** With the conditional posterior, the KL is the price of the
+    information about the next frame that $z$ carries. At $\lambda_{KL} = 1$ that price is high and
+    the posterior carries little (a few tens of nats per sequence): the model is
+    nearly deterministic and its rollouts settle into one pose. At 0.1 the posterior carries the
+    hundreds to thousands of nats printed above. `lab/pretrained/ABLATION.md` has the row.
     """),
     md(r"""
     ## 4 · Training a small model from scratch
 
     `lab.train.train` does what Sec. 3.3 describes: random windows of the canonical training
     clips, teacher forcing, Adam with a cosine learning-rate decay, gradient clipping, NaN
-    detection, seeded so a run repeats exactly. We train **the same architecture as the shipped
-    pretrained model** (its config travels with its checkpoint), from scratch, for 400 steps of
-    16 windows of 32 frames: about a minute on a laptop CPU, where the shipped model had
-    thousands of steps. Besides the training loss (a new random batch each step, so it is
-    noisy) we track the loss on one **fixed** batch of windows with fixed noise every 25 steps:
-    a curve without batch-to-batch noise.
+    detection, seeded so a run repeats exactly. We train **the shipped architecture with the
+    shipped recipe** (`ship_tc`: $\lambda_{KL} = 0.1$, floor height, step units, and
+    `own_rollout = 0.5`: *scheduled sampling* — a growing fraction of the windows, up to half,
+    keeps a few real frames and continues with the model's own generation, so the model also
+    learns from its own errors, which are all a 10-minute rollout consists of), from scratch, on the
+    five walking clips, for 800 steps of 16 windows of 32 frames: about a minute on one CPU core,
+    where the shipped model had 16 000 steps of 32 windows on 100 minutes of motion.
+
+    Besides the training loss (a new random batch each step, so it is noisy) we track every 25
+    steps, on one **fixed** batch of real windows with fixed noise: the training objective
+    (whose posterior sees the targets) and the **forecast** error, the reconstruction term of
+    `predict` at the prior mean — what the generator would do.
     """),
     code(r"""
-    pretrained = load_pretrained()
-    info = pretrained.checkpoint_info
     small = pretrained.config
-    print(small)
-    tcfg = TrainConfig(steps=400, batch_size=16, seq_len=32, lr=3e-3, lambda_vp=0.0, seed=0)
+    tcfg = dataclasses.replace(ship_tc, steps=800, batch_size=16, seq_len=32, lambda_vp=0.0, seed=0)
+    print(f"recipe: lambda_KL {tcfg.lambda_kl}, own_rollout {tcfg.own_rollout} (ramped over the first "
+          f"{tcfg.own_rollout_ramp:.0%} of the steps), KL {tcfg.kl_mode}, L1 in {tcfg.rec_units} units, "
+          f"floor_height {tcfg.floor_height}, lr {tcfg.lr:g} -> {tcfg.lr_final:g}")
     fixed = sample_batch(feats, 64, tcfg.seq_len, torch.Generator().manual_seed(1))
     # the L1 scale train() uses (lab.train: step_scale of 512 windows drawn with seed + 2)
     train_scale = step_scale(sample_batch(feats, 512, tcfg.seq_len, torch.Generator().manual_seed(tcfg.seed + 2)))
@@ -289,7 +399,10 @@ NB05 = [
     @torch.no_grad()
     def fixed_loss(model):
         out = model(fixed, eps=fixed_eps)
-        return {k: float(v) for k, v in total_loss(out, fixed[:, 1:], tcfg.loss_config(), scale=train_scale).items()}
+        parts = {k: float(v) for k, v in total_loss(out, fixed[:, 1:], tcfg.loss_config(), scale=train_scale).items()}
+        forecast = model.predict(fixed, eps=torch.zeros_like(fixed_eps))
+        parts["forecast"] = float(reconstruction_loss(forecast, fixed[:, 1:], scale=train_scale)["rec"])
+        return parts
 
 
     curve = {}  # step -> loss parts on the fixed batch
@@ -314,12 +427,14 @@ NB05 = [
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.6))
     axes[0].plot(steps, h["rec"], color="#cccccc", lw=0.8, label="training batch")
     axes[0].plot(steps[19:], smooth(h["rec"]), color="k", lw=1.2, label="training batch, 20-step mean")
-    axes[0].plot(cs, [curve[s]["rec"] for s in cs], "o-", color="C3", ms=3, label="fixed batch")
+    axes[0].plot(cs, [curve[s]["rec"] for s in cs], "o-", color="C3", ms=3, label="fixed batch (posterior sees target)")
+    axes[0].plot(cs, [curve[s]["forecast"] for s in cs], "s-", color="C0", ms=3, label="fixed batch, forecast (prior mean)")
     axes[0].set_title("L_rec (per sequence)")
     axes[1].semilogy(steps, h["kl_raw_0"], color="C0", lw=0.8, label="translation stream")
     axes[1].semilogy(steps, h["kl_raw_1"], color="C1", lw=0.8, label="pose stream")
     axes[1].set_title("raw KL to N(0, I), nats per sequence")
-    axes[2].plot(cs, [curve[s]["kl"] for s in cs], "o-", color="C2", ms=3, label="L_KL = mean of Psi(KL)")
+    axes[2].plot(cs, [tcfg.lambda_kl * curve[s]["kl"] for s in cs], "o-", color="C2", ms=3,
+                 label="lambda_KL x L_KL (mean of Psi(KL))")
     axes[2].plot(cs, [curve[s]["loss"] - curve[0]["loss"] for s in cs], "o-", color="C3", ms=3,
                  label="total loss - its start")
     axes[2].set_title("fixed batch")
@@ -333,69 +448,105 @@ NB05 = [
     first, last = curve[0], curve[tcfg.steps]
     print("all training losses finite:", bool(np.isfinite(h["loss"]).all()))
     print("fixed-batch loss decreased:", last["loss"] < first["loss"])
-    print("fixed-batch reconstruction decreased:", last["rec"] < first["rec"])
-    """),
-    md(r"""
-    Read the curves with care. The training-batch loss jumps with the windows drawn; the fixed
-    batch shows the trend. The raw KL per stream shows what the latent does: the untrained
-    encoder starts with an arbitrary posterior, the KL first drops towards $\mathcal{N}(0, I)$,
-    and then rises again where the posterior starts to carry information that the decoder
-    uses (with the L1 in step units this is worth its nats; with raw units it would not be,
-    see above). 400 steps are only a start; the pretrained model had many more. Next, what
-    they buy in a rollout.
-    """),
-    md(r"""
-    ## 5 · First rollouts, next to the pretrained model
-
-    The shipped C-model was trained by the lab's own command (see `lab/pretrained/`); its
-    training settings travel with the checkpoint.
-    """),
-    code(r"""
-    tc = info["train_config"]
-    print(f"pretrained: {type(pretrained).__name__}, {pretrained.config.rnn}, alpha {pretrained.config.alpha}, "
-          f"hidden {pretrained.config.trans_hidden}/{pretrained.config.pose_hidden}; trained {info['step']} steps of "
-          f"{tc['batch_size']} x {tc['seq_len']} frames, KL {tc['kl_mode']}")
-    print(f"ours:       the same architecture; trained {result.step} steps of "
-          f"{tcfg.batch_size} x {tcfg.seq_len} frames")
-    """),
-    md(r"""
-    First the one-step view, the quantity the loss trains: teacher-forced predictions on windows
-    of the three **held-out test clips**, $\mathcal{L}_{rec}$'s frame-wise pose term per element
-    in the training's units (stand still = 1), and $e_{rec}$ of Sec. 4.3 (frame-wise L1 in
-    metres and 6D, averaged over elements).
+    print("fixed-batch forecast error decreased:", last["forecast"] < first["forecast"])
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    test_clips = load_split("test", fps=30.0)
-    test_windows = sample_batch(prepare_clips(test_clips), 128, 32, torch.Generator().manual_seed(0))
-    # the same windows as the pretrained model was trained to see them (pelvis z above the floor)
-    floor = bool(info["train_config"].get("floor_height", False))
-    test_windows_p = sample_batch(prepare_clips(test_clips, floor_height=floor), 128, 32, torch.Generator().manual_seed(0))
+    for k, name in [("kl_raw_0", "translation"), ("kl_raw_1", "pose")]:
+        print(f"raw KL, {name:11s} stream: first 20 steps {h[k][:20].mean():7.1f}, last 20 steps {h[k][-20:].mean():7.1f} nats/sequence")
+    print(f"fixed batch: L_rec {first['rec']:.0f} -> {last['rec']:.0f} (posterior sees the target), "
+          f"forecast {first['forecast']:.0f} -> {last['forecast']:.0f}")
+    """),
+    md(r"""
+    Read the curves with care. The **training-batch** $\mathcal{L}_{rec}$ (grey, black) hardly
+    falls, and that is expected: up to step 400 a growing share of each batch (then half) continues
+    with the model's *own* generation, whose targets (the real next frames, placed at the generated
+    body) are harder to meet, so the training loss measures a moving target. The **fixed batch** of
+    real windows shows the trend, and it splits in two: the reconstruction of the training
+    objective (red), decoded from a posterior that sees the target, keeps falling, while the
+    **forecast** at the prior mean (blue) stops improving after about 150 steps. The gap between
+    them is what $z$ has learned to carry about the next frame: information a forecast from the
+    past does not have. The raw KL shows the same from the latent side: after a transient at the
+    start it rises to hundreds of nats per sequence in each stream and levels off — the range where
+    $\Psi'(\mathrm{KL}) \approx 1$ (section 3) — and $\lambda_{KL} \mathcal{L}_{KL}$ (green) stays a
+    small part of the total. 800 steps on five clips are only a start; the shipped model had
+    16 000 steps of 32 windows on the whole corpus. Next, what they buy.
+    """),
+    md(r"""
+    ## 5 · One-step predictions, and first rollouts next to the shipped model
+
+    The shipped C-model was trained by the lab's own command (`lab/pretrained/train_shipped.py`,
+    `lab/pretrained/README.md`); its training settings travel with the checkpoint.
+    """),
+    code(r"""
+    tc = info["train_config"]
+    print(f"shipped: {type(pretrained).__name__}, {pretrained.config.rnn}, alpha {pretrained.config.alpha}, "
+          f"hidden {pretrained.config.trans_hidden}/{pretrained.config.pose_hidden}; trained {info['step']} steps of "
+          f"{tc['batch_size']} x {tc['seq_len']} frames, KL {tc['kl_mode']}, lambda_KL {tc['lambda_kl']}, "
+          f"own_rollout {tc['own_rollout']}")
+    print(f"ours:    the same architecture and recipe; trained {result.step} steps of "
+          f"{tcfg.batch_size} x {tcfg.seq_len} frames on {len(train_clips)} walking clips")
+    """),
+    md(r"""
+    First the one-step view: teacher-forced predictions on windows of the CMU corpus's **test
+    subjects** (never seen in training; `lab.evaluation.one_step_windows`), each frame predicted
+    from the real frames before it by `predict` at the prior mean, against two trivial
+    predictors: **copy the last frame** and **constant velocity** ($2\mathbf{x}_t - \mathbf{x}_{t-1}$).
+    Two figures (`lab.evaluation.one_step_errors`): $e_{rec}$ of Sec. 4.3 (frame-wise L1 in
+    metres and 6D, averaged over elements) and the mean joint-position error in cm. The last row is
+    what `model(x).pred` would report: the posterior that sees the target.
+    """),
+    code(r"""
+    test_corpus = load_corpus("test", fps=30.0)
+    test_windows = one_step_windows(pretrained, test_corpus, max_windows=256)  # (B, 32, 135), as rollout seeds them
+    rows = one_step_errors(pretrained, test_windows)  # model (prior mean), copy last frame, constant velocity
+    with torch.no_grad():
+        zeros = torch.zeros(len(test_windows), test_windows.shape[1] - 1, pretrained.noise_dim)
+        cheat = pretrained(test_windows, eps=zeros).pred[:, 1:]  # the posterior mean, having seen each target
+    target = test_windows[:, 2:]
+    table = {"copy last frame": rows["copy last frame"], "constant velocity": rows["constant velocity"],
+             "shipped, predict (prior mean)": rows["model"],
+             "shipped, model(x).pred (sees target)": {"e_rec": metrics.e_rec(cheat, target), "joint_m": joint_error(cheat, target)}}
+
+
+    def show(table):
+        print(f"{len(test_windows)} windows of {test_windows.shape[1]} frames from {len(test_corpus)} test-subject clips")
+        for name, r in table.items():
+            print(f"  {name:38s} e_rec {r['e_rec']:.4f}   joint error {100 * r['joint_m']:5.2f} cm")
+
+
+    show(table)
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
     torch.manual_seed(0)
     untrained = TwoStreamVRNN(small)
     untrained.fit_normalization(list(sample_batch(feats, 512, tcfg.seq_len, torch.Generator().manual_seed(1))))
-
-
-    @torch.no_grad()
-    def one_step(pred, w):
-        parts = reconstruction_loss(pred, w[:, 1:], reduction="mean", scale=train_scale)
-        return f"pose L1 {parts['pose']:.3f} (steps)   e_rec {metrics.e_rec(pred, w[:, 1:]):.4f}"
-
-
-    print(f"{'stand still':18s}", one_step(test_windows[:, :-1], test_windows))
-    for name, m, w in [("untrained", untrained, test_windows), (f"ours, {result.step} steps", model, test_windows),
-                       ("pretrained", pretrained, test_windows_p)]:
-        torch.manual_seed(0)  # the sampled z
-        print(f"{name:18s}", one_step(m(w).pred, w))
+    for name, m in [("untrained", untrained), (f"ours, {result.step} steps", model)]:
+        r = one_step_errors(m, test_windows)["model"]
+        print(f"  {name:38s} e_rec {r['e_rec']:.4f}   joint error {100 * r['joint_m']:5.2f} cm")
     """),
     md(r"""
-    What this does and does not show: a stochastic model pays for its sampled $z$ in one-step
-    error, and the lab's models learn from one minute of mocap, so a one-step score on clips
-    they have never seen says little about the motion they generate. (The paper's Table 2
-    compares such scores *between* models trained on the same data.)
+    Read this table plainly. From the past alone, at the prior mean, the shipped model predicts
+    the next frame **about three times worse than copying the last frame** ($e_{rec}$ 0.0680
+    against 0.0203, joint error 8.56 cm against 2.71 cm), and constant velocity (0.0076, 0.68 cm)
+    is better again by an order of magnitude: the benchmark's one-step target (the model below
+    both baselines, `make benchmark`) **fails**. The posterior that has seen the target (last row)
+    scores 0.0094 and 1.45 cm. The gap between the two shipped rows is the information about the
+    next frame that the model puts into $z$ (the thousands of nats per sequence of section 3);
+    decoding $z = 0$ is then not a good guess at all: in 40 dimensions the mean of
+    $\mathcal{N}(0, I)$ is far from a typical sample of it (norm 0 against about 6.3), and nothing in
+    training asked the decoder to do well there. Reporting `model(x).pred` instead of `predict`
+    would have turned a failing row into one that beats copying the last frame.
 
-    Then the real use: both models continue the first frame of the walk clip for 10 seconds (seed 0). Strips show
-    every second; the given frame is grey, generated ones red.
+    The second table (not checked: it depends on the run) shows the same on a smaller scale: after
+    800 steps our model forecasts slightly worse than copying, which the untrained model, kept near
+    the last frame by its α-residual, about matches. One-step scores compare models trained on the
+    same data (the paper's Table 2); they say little about the motion a model generates, which is
+    what the rollouts below and notebook 06 look at.
+
+    Then the real use: both models continue the first frame of the DeepMimic walk clip for
+    10 seconds (seed 0). Strips show every second; the given frame is grey, generated ones red.
     """),
     code(r"""
     walk_m = load_sample("walk").resample(30.0)
@@ -403,39 +554,43 @@ NB05 = [
     ours = rollout(model, walk_m[:1], seconds_out * 30, seed=0)[0]
     theirs = rollout(pretrained, walk_m[:1], seconds_out * 30, seed=0)[0]
     fig, axes = plt.subplots(2, 1, figsize=(14, 7))
-    for ax, m, name in [(axes[0], ours, f"ours ({result.step} steps)"), (axes[1], theirs, "pretrained")]:
+    for ax, m, name in [(axes[0], ours, f"ours ({result.step} steps, 5 walking clips)"), (axes[1], theirs, "shipped")]:
         plot_frames(m, frames=list(range(0, len(m), 30)), ax=ax, given_frames=1, title=name)
     plt.tight_layout()
     plt.show()
     """),
     code(r"""
     fig, ax = plt.subplots(figsize=(6, 5))
-    plot_trajectory([walk_m, ours, theirs], labels=["walk (real)", "ours", "pretrained"], ax=ax)
+    plot_trajectory([walk_m, ours, theirs], labels=["walk (real)", "ours", "shipped"], ax=ax)
     ax.set_title("top view of the pelvis path")
     plt.show()
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    MotionPlayer([walk_m, ours, theirs], labels=["walk (real)", "ours", "pretrained"],
+    MotionPlayer([walk_m, ours, theirs], labels=["walk (real)", "ours", "shipped"],
                  colors=["#1f77b4", "#d62728", "#d62728"], given_frames=[None, 1, 1], width=720, height=340)
     """),
     md(r"""
     A number for "does it keep moving": the pose standard deviation (`lab.rollout_stats.pose_std`,
     the spread of the body joints' 6D entries over time) of the last 5 seconds, relative to that
-    of the training data. A rollout that has settled into a still pose scores 0.
+    of the corpus's training clips. A rollout that has settled into a still pose scores 0.
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    ref = reference_stats(train_clips)
-    for name, m in [("ours", ours), ("pretrained", theirs)]:
-        print(f"{name:11s} last-5-s pose std = {pose_std(m[-150:]) / ref.pose_std:.2f} x the data's; "
+    ref = reference_stats(corpus)
+    for name, m in [("ours", ours), ("shipped", theirs)]:
+        print(f"{name:8s} last-5-s pose std = {pose_std(m[-150:]) / ref.pose_std:.2f} x the data's; "
               f"pelvis height {float(m.trans[:, 2].min()):.2f}..{float(m.trans[:, 2].max()):.2f} m")
     """),
     md(r"""
     Things to look for, in the strips and the player: does each model keep moving or settle into
-    a still pose; do the feet stay on the ground (the model has no contact term, and nothing
-    but the data holds the pelvis at a plausible height); does the pose stay human? Notebook 06
-    asks the same over ten minutes, with numbers.
+    a still pose; do the feet stay on the ground (the model has no contact term, and nothing but
+    the data holds the pelvis at a plausible height); does the pose stay human? Here, ours (800
+    steps on five clips) stands upright and walks slowly, a few metres in 10 s, with little arm
+    motion. The shipped model moves much more (its last-5-s pose spread is well above ours), but
+    it does not walk off like the seed: it steps about near where it started, in tight loops, with
+    bent knees and the feet often lifted off the floor. Notebook 06 asks the same over ten minutes,
+    with numbers; there the shipped model's feet leave the floor for good.
     """),
     code(r"""
     print("both rollouts finite:", all(bool(torch.isfinite(m.rot).all() and torch.isfinite(m.trans).all())
@@ -445,11 +600,14 @@ NB05 = [
     md(r"""
     ## Exercises
 
-    1. **No α-residual.** Train the same small model with `alpha=0.0` for 400 steps. How large is
+    1. **No α-residual.** Train the same small model with `alpha=0.0` for 800 steps. How large is
        the loss at the start, and how fast does it fall? Roll it out: is there a first-frame jump?
     2. **Standard vs Charbonnier KL.** Train with `kl_mode="standard"` and compare the raw KL
        curves (`result.history["kl_raw_0"]`, `["kl_raw_1"]`) with the run above.
-    3. **The command line.** Train the default small model for longer from a terminal and
+    3. **The paper's posterior.** Train the same small model with
+       `posterior_sees_next=False` (the paper's posterior, which sees only the past) and compare the
+       one-step table and a 10-s rollout with ours. Is `model(x).pred` still cheating?
+    4. **The command line.** Train the default small model for longer from a terminal and
        generate from it:
        `python -m lab train --steps 1000 --out /tmp/my_c.pt` then
        `python -m lab generate --checkpoint /tmp/my_c.pt --seed-clip walk --minutes 1 --out /tmp/walk.npz --gif /tmp/walk.gif`.
@@ -459,7 +617,7 @@ NB05 = [
 
     ```python
     torch.manual_seed(0)
-    m0 = TwoStreamVRNN(VRNNConfig(**{**small.__dict__, "alpha": 0.0}))
+    m0 = TwoStreamVRNN(dataclasses.replace(small, alpha=0.0))
     r0 = train(m0, feats, tcfg)
     print(r0.history["loss"][0], np.mean(r0.history["loss"][-20:]))
     x = rollout(m0, walk_m[:1], 90, seed=0)[0]
@@ -477,18 +635,46 @@ NB05 = [
     ```python
     torch.manual_seed(0)
     ms = TwoStreamVRNN(small)
-    rs = train(ms, feats, TrainConfig(**{**tcfg.__dict__, "kl_mode": "standard"}))
-    plt.semilogy(rs.history["kl_raw_1"], label="standard"); plt.semilogy(result.history["kl_raw_1"], label="Charbonnier")
+    rs = train(ms, feats, dataclasses.replace(tcfg, kl_mode="standard"))
+    for k in ("kl_raw_0", "kl_raw_1"):
+        plt.semilogy(rs.history[k], label=f"standard {k}"); plt.semilogy(result.history[k], "--", label=f"Charbonnier {k}")
     plt.legend(); plt.show()
     ```
 
-    With the plain KL the gradient on the KL is 1 however small it is, so the KL is pushed
-    all the way down (posterior collapse); $\Psi'(s) = s/\sqrt{1+s^2}$ goes to 0 with $s$, so the
-    Charbonnier version stops pushing once the KL per sequence is well below 1.
+    The two runs lie on top of each other: run with this notebook's settings, their raw KLs
+    differ by at most 3 % over the first 50 steps and by a few per cent at the end, where both
+    carry about 440 (translation) and 1 100 (pose) nats per sequence. The difference is the drift of
+    two runs whose gradients differ by the factor $\Psi'(\mathrm{KL}) = \mathrm{KL}/\sqrt{1+\mathrm{KL}^2}$,
+    which at such KLs is 1 to within $10^{-5}$. $\Psi$ would only ease the pressure on the
+    posterior once a whole sequence's KL is down to a few nats — after nearly every latent unit has
+    collapsed. At this scale it neither prevents nor causes collapse; $\lambda_{KL}$ decides how much
+    the posterior carries (notebook 04 shows the same on its toy models).
     </details>
     """),
     md(r"""
     <details><summary>Solution 3</summary>
+
+    ```python
+    torch.manual_seed(0)
+    mp = TwoStreamVRNN(dataclasses.replace(small, posterior_sees_next=False))
+    rp = train(mp, feats, tcfg)
+    print(one_step_errors(mp, test_windows)["model"])  # predict == model(x).pred for this posterior
+    xp = rollout(mp, walk_m[:1], 300, seed=0)[0]
+    plot_frames(xp, frames=list(range(0, 301, 30)), given_frames=1); plt.show()
+    ```
+
+    With the paper's posterior `predict` and `model(x).pred` are the same computation (the
+    posterior sees only the past), so there is nothing to cheat with. Run with this notebook's
+    settings, its posterior carries far less than ours (about 5 and 80 nats per sequence in the
+    two streams, against hundreds), its one-step forecast scores about like copying the last frame
+    (e_rec 0.020, joint error 2.5 cm), and its rollout stands nearly in place: 0.7 m of travel in
+    10 s, and two samples from the walk seed end within 0.02 of each other in every 6D entry. Its
+    $z$ carries little, so the noise changes little: the settling that section 2 describes.
+    `lab/pretrained/ABLATION.md` compares the wirings on the whole corpus with a longer schedule.
+    </details>
+    """),
+    md(r"""
+    <details><summary>Solution 4</summary>
 
     The first command prints a progress bar and a summary (the mean losses of the last steps
     and the time); the second writes `/tmp/walk.npz` (AMASS layout, loads with
@@ -505,44 +691,66 @@ NB06 = [
     # 06 · Perpetual rollouts
 
     Generation is what the model was built for: given one frame (or a few), produce motion for
-    as long as you like. At each step the encoder reads the model's **own** last output, the
-    latent is drawn from that posterior, and the decoder produces the next frame (Sec. 3.3):
+    as long as you like, one frame at a time, each new frame computed from the model's **own**
+    previous output. Where the latent $z$ of each step comes from depends on the wiring
+    (notebook 05, section 2):
+
+    - **the paper's model** (Sec. 3.3): the encoder reads the model's own last output and $z$ is
+      drawn from that posterior, $z_{i+1} \sim q_\alpha(z \mid \hat{\mathbf{X}}_{1:i}) = \mathcal{N}(\mu_i, \sigma_i^2)$;
+    - **the shipped model** (`posterior_sees_next`): its posterior also needs the frame it
+      predicts, which does not exist yet, so $z$ is drawn from the **prior**,
+      $z_{i+1} \sim \mathcal{N}(0, I)$, the distribution the KL pulled the posterior towards during
+      training, and the decoder, which also sees the current frame, turns it into the next frame:
 
     $$
-    z_{i+1} \sim q_\alpha(z \mid \hat{\mathbf{X}}_{1:i}) = \mathcal{N}(\mu_i, \sigma_i^2), \qquad
-    \hat{\mathbf{x}}_{i+1} = \alpha\,\hat{\mathbf{x}}_i + (1-\alpha)\, f(z_{2:i+1}).
+    \hat{\mathbf{x}}_{i+1} = \alpha\,\hat{\mathbf{x}}_i + (1-\alpha)\, f\big(z_{2:i+1}, \hat{\mathbf{X}}_{1:i}\big).
     $$
+
+    Whether $\mathcal{N}(0, I)$ stands in well for the posteriors the decoder saw in training,
+    over thousands of steps of its own output, is what this notebook measures.
 
     1. pick a seed clip, frame, number of samples, length and random seed, and play the samples
-       next to the real clip (`lab.rollout_app`);
-    2. a **10-minute** rollout, summarised over time: does it keep moving, does it stay on the
-       ground, does anything explode? (`lab.rollout_stats`).
+       next to the real clip (`lab.rollout_app`); how fast do samples from one frame part ways?
+    2. a **10-minute** rollout from the walk clip: the plausibility verdict, snapshots once a
+       minute, the nearest activity of the corpus per minute, and the whole rollout in the player;
+    3. the same from held-out clips: the DeepMimic test clips and clips of the CMU corpus's test
+       subjects;
+    4. what the verdicts say, including what still fails.
 
-    The same from a terminal: `python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz`.
+    The same from a terminal: `python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz`;
+    the full evaluation over every test seed is `make benchmark` (`benchmarks/perpetual_rollout.py`).
     """),
     code(r"""
+    import tempfile
     import time
+    from pathlib import Path
 
+    import matplotlib
     import matplotlib.pyplot as plt
     import numpy as np
     import torch
-    from IPython.display import display
+    from IPython.display import Image, display
 
-    from lab.data import TEST, load_sample, load_split
+    from lab.data import TEST, corpus_manifest, load_corpus, load_sample
+    from lab.evaluation import (benchmark_reference, deepmimic_category, distinct_categories, divergence_curve,
+                                divergence_time, evaluate_rollout, plot_timeline)
     from lab.generate import rollout
     from lab.models import load_checkpoint, load_pretrained
-    from lab.rollout_app import RolloutApp, RolloutRequest, rollout_each
     from lab.plausibility import assess
+    from lab.rollout_app import RolloutApp, RolloutRequest, rollout_each
     from lab.rollout_stats import angular_speed, pelvis_height, per_window_stats, plot_summary, reference_stats
     from lab.utils import seed_everything
-    from lab.viz import plot_frames, plot_trajectory
+    from lab.viz import MotionPlayer, plot_frames, plot_trajectory
 
     torch.set_num_threads(1)
     seed_everything(0)
     model = load_pretrained()
     FPS = 30.0
-    print("model:", type(model).__name__, model.config.rnn, "alpha", model.config.alpha,
+    c = model.config
+    print("model:", type(model).__name__, c.rnn, "alpha", c.alpha, "| trans_input", c.trans_input,
+          "| decoder_sees_frame", c.decoder_sees_frame, "| posterior_sees_next", c.posterior_sees_next,
           "| fps", model.checkpoint_info["train_config"]["fps"])
+    print("z at generation:", "the prior N(0, I)" if c.posterior_sees_next else "the posterior on the model's own output")
     """),
     md(r"""
     ## 1 · Rollouts you choose
@@ -578,6 +786,41 @@ NB06 = [
     plt.show()
     """),
     md(r"""
+    **Diversity.** Samples from one frame share everything but their noise. How far apart are
+    their *poses* over time? `lab.evaluation.divergence_curve` takes the heading-free poses (21
+    joints relative to the pelvis, turned to face one way) and gives the mean over pairs of
+    samples of the RMS joint distance at each frame. For scale: two random poses of the training
+    corpus from different clips are a median `ref.pose_median` apart; the benchmark counts the
+    samples as *diverged* once the curve passes half of that (`divergence_time`, target: within
+    5 s). A model that ignored its noise would stay at 0.
+    """),
+    code(r"""
+    ref = benchmark_reference()  # the CMU training corpus: plausibility reference, category classifier, distances
+    samples = rollout(model, walk[:1], int(30 * FPS), n_samples=4, seed=1)
+    d = divergence_curve(samples)
+    t_div = divergence_time(samples, ref.divergence_threshold)
+    t = np.arange(len(d)) / FPS
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4))
+    axes[0].plot(t, 100 * d, color="C3", label="mean pairwise pose distance of 4 samples")
+    axes[0].axhline(100 * ref.pose_median, color="k", ls=":", label="two random corpus poses (median)")
+    axes[0].axhline(100 * ref.divergence_threshold, color="k", ls="--", label="diverged (half of that)")
+    axes[0].set(xlabel="seconds after the seed frame", ylabel="cm", title="4 samples from the first frame of walk")
+    axes[0].legend(fontsize=8)
+    plot_trajectory(samples, labels=[f"sample {i}" for i in range(len(samples))], ax=axes[1])
+    axes[1].set_title("their pelvis paths, 30 s")
+    plt.tight_layout()
+    plt.show()
+    print(f"diverged after {t_div:.2f} s; pose distance at 1 / 5 / 30 s: "
+          + " / ".join(f"{100 * d[int(s * FPS)]:.1f}" for s in (1, 5, 29.9)) + " cm")
+    """),
+    md(r"""
+    The four samples part within half a second (0.40 s) and go four different ways; after that
+    their poses stay mostly 13–25 cm apart, about as far apart as two unrelated poses of the corpus
+    (19 cm). The noise drawn from $\mathcal{N}(0, I)$ changes the motion a great deal — there is no
+    settling into one shared motion. The paths are tight loops and wiggles, not the straight walk
+    of the seed; whether each sample is a plausible motion is the next section's question.
+    """),
+    md(r"""
     ## 2 · Ten minutes
 
     The real test of "perpetual": 10 minutes (18 000 frames at 30 fps) from the first frame of
@@ -593,19 +836,6 @@ NB06 = [
     print(f"{len(long) - 1} frames ({minutes} min) in {took:.1f} s = {(len(long) - 1) / took:.0f} frames/s at batch 1")
     """),
     md(r"""
-    What "plausible" means here is measured against the training data (`lab.rollout_stats`):
-    the range of pelvis heights it contains, the spread of its body poses (the std over time of
-    the body joints' 6D entries, averaged), and its 99.9th percentile of joint angular speed.
-    Per minute of the rollout we look at the pose spread, the pelvis height and the speed.
-    """),
-    code(r"""
-    ref = reference_stats(load_split("train", fps=FPS), fps=FPS)
-    per_min = per_window_stats(long, window_s=60.0)
-    plot_summary(long, ref)
-    plt.tight_layout()
-    plt.show()
-    """),
-    md(r"""
     **Does it look like a person?** Finite numbers and a pelvis inside a height band are not
     enough: a body can float in mid-air, head down, crumpled, and pass them. The verdict below
     (`lab.plausibility.assess`) looks at what a viewer sees: ground contact (the lowest joint
@@ -619,81 +849,196 @@ NB06 = [
     code(r"""
     v_walk = assess(long)
     print(v_walk.table())
-    print("plausible:", v_walk.ok, "| fails:", ", ".join(v_walk.failed()))
-    """),
-    code(r"""
-    # NBVAL_IGNORE_OUTPUT
-    print("per-minute pose std / data's:", np.round(per_min["pose_std"] / ref.pose_std, 2).tolist())
-    print("per-minute mean speed (m/s):", np.round(per_min["speed_mean"], 2).tolist())
+    print("plausible:", v_walk.ok, "| fails:", ", ".join(v_walk.failed()) or "none")
     """),
     md(r"""
-    **The shipped model fails.** It learned from 29 seconds of motion (the DeepMimic samples),
-    and within a minute its rollout leaves the ground: the snapshots below show a crumpled body
-    hanging in mid-air, barely moving. The verdict says so measure by measure. This is the
-    paper's central claim (unbounded, varied, natural motion from one frame) *not* holding for
-    this model; retraining on the CMU corpus (notebook 10) is the open work. The notebook used
-    to print a verdict of "ok" here, from checks that could not see any of this.
-
-    Snapshots, one per minute: the body after 1, 2, ... 10 minutes of its own output.
+    Snapshots, one per minute: the body after 0, 1, 2, ... 10 minutes of its own output, and
+    below, 1.6 s in the middle of the rollout (every 4th frame), to see the gait.
     """),
     code(r"""
-    fig, ax = plt.subplots(figsize=(15, 3))
-    plot_frames(long, frames=[int(m * 60 * FPS) for m in range(11)], ax=ax, given_frames=1,
+    fig, axes = plt.subplots(2, 1, figsize=(15, 6.5))
+    plot_frames(long, frames=[int(m * 60 * FPS) for m in range(11)], ax=axes[0], given_frames=1,
                 title="minutes 0, 1, ..., 10 of the rollout")
+    mid = int(5 * 60 * FPS)
+    plot_frames(long, frames=list(range(mid, mid + 48, 4)), ax=axes[1], given_frames=1,
+                title="1.6 s at minute 5, every 4th frame")
+    plt.tight_layout()
     plt.show()
     """),
     md(r"""
-    ### From the held-out clips
+    Over time: the pose spread per minute (against the training data's), the pelvis height, the
+    walking speed and the path seen from above (`lab.rollout_stats.plot_summary`).
+    """),
+    code(r"""
+    stats_ref = reference_stats(load_corpus("train", fps=FPS), fps=FPS)
+    per_min = per_window_stats(long, window_s=60.0)
+    plot_summary(long, stats_ref)
+    plt.tight_layout()
+    plt.show()
+    """),
+    code(r"""
+    print("per-minute pose std / data's:", np.round(per_min["pose_std"] / stats_ref.pose_std, 2).tolist())
+    print("per-minute mean speed (m/s):", np.round(per_min["speed_mean"], 2).tolist())
+    """),
+    md(r"""
+    **What is it doing, minute by minute?** `lab.evaluation.minute_categories` names each minute
+    by the activity category of the corpus (walk, run, dance, jump, sport, acrobatics, everyday)
+    whose short windows of motion lie nearest: one query per second, a weighted vote per minute
+    (the classifier and its calibration are described in `lab.evaluation`; on real test clips it
+    names 79 % of the minutes right). `evaluate_rollout` computes it with the verdict and the
+    walking figures.
+    """),
+    code(r"""
+    r_walk = evaluate_rollout(long, "walk", ref)
+    r_walk.name = "walk"
+    print("per-minute categories:", r_walk.timeline)
+    print(f"median walking speed {r_walk.median_speed:.2f} m/s (corpus walking: {ref.walking.speed_range[0]:.2f}-"
+          f"{ref.walking.speed_range[1]:.2f}); turning {r_walk.turning:.0f} deg/min "
+          f"(corpus: {ref.walking.turning_range[0]:.0f}-{ref.walking.turning_range[1]:.0f})")
+    """),
+    md(r"""
+    **The whole rollout in the player.** The player computes the joint positions once and sends
+    one frame at a time to the browser, so ten minutes play as smoothly as ten seconds (drag the
+    slider to any minute; the ground trail is the whole path). It needs a running kernel; the
+    committed notebook holds only the first frame.
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    MotionPlayer([long], labels=["walk seed, 10 min"], given_frames=[1], width=720, height=380)
+    """),
+    md(r"""
+    ## 3 · From held-out clips
 
-    The same from the first frame of each **test** clip (never seen in training): one 10-minute
-    rollout each, the three run as one batch (`lab.rollout_app.rollout_each`).
+    The same from the first frame of clips never seen in training: the three DeepMimic **test**
+    clips and six clips of the CMU corpus's **test subjects**, one per activity category. One
+    10-minute rollout each, all run as one batch (`lab.rollout_app.rollout_each`).
+    """),
+    code(r"""
+    CMU_TEST = ["16_15", "16_35", "103_03", "90_05", "16_01", "139_01"]  # walk, run, dance, sport, jump, everyday
+    category = {c_["clip"]: c_["category"] for c_ in corpus_manifest()["clips"]}
+    cmu = {m.name: m for m in load_corpus("test", fps=FPS) if m.name in CMU_TEST}
+    seeds = [(n, category[n], cmu[n]) for n in CMU_TEST] + [(n, deepmimic_category(n), load_sample(n).resample(FPS))
+                                                           for n in TEST]
+    for n, cat, m in seeds:
+        print(f"{n:9s} {cat:10s} {m.duration:5.1f} s")
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
     start = time.perf_counter()
-    tests = dict(zip(TEST, rollout_each(model, [load_sample(n).resample(FPS)[:1] for n in TEST], int(10 * 60 * FPS))))
-    print(f"3 x 10 min in {time.perf_counter() - start:.1f} s")
+    held = rollout_each(model, [m[:1] for _, _, m in seeds], int(10 * 60 * FPS))
+    print(f"{len(held)} x 10 min in {time.perf_counter() - start:.1f} s")
     """),
     code(r"""
-    for name, m in tests.items():
-        v_ = assess(m)
-        print(f"{name:9s} plausible {v_.ok}; fails: {', '.join(v_.failed())}")
-    fig, axes = plt.subplots(1, 2, figsize=(13, 3.5))
-    for name, m in tests.items():
+    results = [r_walk]
+    for (name, cat, _), m in zip(seeds, held):
+        r = evaluate_rollout(m, cat, ref)
+        r.name = name
+        results.append(r)
+    for r in results:
+        fails = [k for k, (_, applies, ok) in r.measures.items() if applies and not ok]
+        print(f"{r.name:9s} {r.category:10s} plausible {str(r.plausible):5s} fails: {', '.join(fails) or 'none'}")
+        print(f"{'':20s} median speed {r.median_speed:.2f} m/s | categories per minute "
+              f"({distinct_categories(r.timeline)} distinct): {' '.join(c_[:4] for c_ in r.timeline)}")
+    k = [distinct_categories(r.timeline) for r in results]
+    print(f"rollouts with >= 2 categories: {sum(v >= 2 for v in k)} of {len(k)}")
+    """),
+    code(r"""
+    backend = matplotlib.get_backend()
+    path = plot_timeline(results, Path(tempfile.mkdtemp()) / "timeline.png", categories=ref.classifier.categories,
+                         title="nearest corpus category per minute, 10-minute rollouts (row: the seed clip)")
+    matplotlib.use(backend)  # plot_timeline writes a file through matplotlib's Agg backend; back to inline figures
+    display(Image(filename=str(path)))
+    """),
+    code(r"""
+    fig, axes = plt.subplots(1, 2, figsize=(13, 3.8))
+    for (name, _, _), m in zip(seeds, held):
         s = per_window_stats(m, 60.0)
-        axes[0].plot(s["t_start"] / 60 + 0.5, s["pose_std"] / ref.pose_std, "o-", label=name)
+        axes[0].plot(s["t_start"] / 60 + 0.5, s["pose_std"] / stats_ref.pose_std, "o-", ms=3, label=name)
         axes[1].plot(np.arange(len(m)) / FPS / 60, pelvis_height(m), lw=0.5, label=name)
     axes[0].axhline(0.25, color="k", ls="--")
     axes[0].set(xlabel="minute", ylabel="pose std / data's", title="pose variation per minute")
     axes[1].set(xlabel="minute", ylabel="m", title="pelvis height")
     for ax in axes:
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, ncol=2)
     plt.show()
+    """),
+    code(r"""
+    fig, axes = plt.subplots(len(held), 1, figsize=(14, 3.0 * len(held)))
+    for ax, (name, cat, _), m in zip(axes, seeds, held):
+        plot_frames(m, frames=[int(k * 60 * FPS) for k in (0, 2, 4, 6, 8, 10)], ax=ax, given_frames=1,
+                    title=f"{name} ({cat}): minutes 0, 2, 4, 6, 8, 10")
+    plt.tight_layout()
+    plt.show()
+    """),
+    md(r"""
+    ## 4 · What the verdicts say
+
+    **The shipped model fails the verdict, and the figures show why.** From the walk seed, 5 of
+    the 12 measures fail:
+
+    - **it floats.** The lowest joint is within 10 cm of the floor in only 12 % of the frames
+      (`ground_contact` 0.124; real motion: at least 0.79), and the longest stretch without any
+      contact lasts 55 s (`airborne_s`; at most 0.94 s). The snapshots show it: after the first
+      minute the body hangs with bent knees, its lowest joint a median 15–20 cm above the floor
+      line and its pelvis at about 1.0 m (the pelvis-height panel), stepping in the air;
+    - **its feet skate**: `skating` 28 × the corpus's (at most 4.8 ×);
+    - **it jitters**: `jitter` 3.33 (at most 2.9);
+    - **its speed is wrong**: the pelvis-speed distribution is 0.73 m/s (`speed_w1`) from the
+      corpus's (at most 0.42), a median 1.25 m/s against 0.31–0.97 m/s for the corpus's walking,
+      while it turns 5 781 deg/min, more than twice the top of the corpus's walking range
+      (176–2 591): the path is a tangle of tight loops, not a walk somewhere.
+
+    What passes: the body stays upright (the head above the pelvis in practically every frame), each pose is
+    near a real one (`nearest_pose` 1.45 × the held-out clips'), it never freezes and never loops,
+    and it keeps moving for all ten minutes (a pose spread of 0.66–1.17 × the data's per minute,
+    far above the 0.25 line): it does not settle into one pose, which is what the paper's wiring
+    does on this corpus (`lab/pretrained/ABLATION.md`).
+
+    **From the held-out seeds** it is the same: none of the 10 rollouts is plausible;
+    `ground_contact`, `skating`, `jitter` and `speed_w1` fail in every one. They split into two
+    failure modes, visible in the pelvis-height panel and the snapshots: **floating** as above
+    (pelvis near 1.0 m: 16_35, 90_05, dance_b, spinkick) and **sinking** (pelvis near 0.65 m, the
+    feet 15–20 cm *below* the floor, `penetration_m` fails: 16_15, 103_03, 16_01, 139_01; these
+    also move too fast, a median of about 2 m/s); the run rollout sinks for minutes 2–4 and floats
+    from minute 5 on. Neither is a height the corpus's standing or walking bodies have.
+
+    **Activities.** The timeline is mostly "walk", with minutes named "dance" or "sport": 9 of the
+    10 rollouts have at least two categories, which meets the benchmark's activities target. Read
+    that with the snapshots in mind: the classifier names a minute by the nearest real motion,
+    and a body stepping in the air is nearer to some dance than to any walk; no rollout dances or
+    kicks the way its seed did.
+
+    So the paper's central claim — unbounded, varied, natural motion from one frame — holds only
+    in part for this model: its motion is unbounded (ten minutes, nothing explodes, nothing
+    freezes) and varied (samples diverge within half a second), but it is **not natural**: it
+    floats or sinks, skates and jitters. `make benchmark` measures the same over all 169 seeds;
+    `lab/pretrained/ABLATION.md` shows what each of the recipe's departures from the paper changes.
     """),
     md(r"""
     ## Exercises
 
-    1. **Diversity.** Generate 6 samples of 20 s from the same frame (`app.samples.value = 6`,
-       `app.seconds.value = 20`, then `app.generate()`). After how many seconds do their pelvis
-       paths differ by more than a metre?
+    1. **Diversity from a harder seed.** Generate 6 samples of 20 s from the middle of `dance_b`
+       (`app.clip.value = "dance_b"`, `app.seed_frame.value = 60`, `app.samples.value = 6`,
+       `app.seconds.value = 20`, then `app.generate()`). Plot their `divergence_curve`: do they part
+       ways as fast as from the walk?
     2. **A harder seed.** Start from the middle of `cartwheel` or `getup_facedown`. Does the model
        recover a standing motion? Compute `assess` on a 2-minute rollout.
     3. **Angular speeds.** Plot a histogram of `angular_speed(long).max(axis=1)` against the same
-       quantity on the training clips. Where does the 1.5 × p99.9 threshold sit?
+       quantity on the training corpus. Where does the 1.5 × p99.9 threshold sit?
     """),
     md(r"""
     <details><summary>Solution 1</summary>
 
     ```python
-    app.samples.value, app.seconds.value = 6, 20.0
+    app.clip.value, app.seed_frame.value, app.samples.value, app.seconds.value = "dance_b", 60, 6, 20.0
     ms = app.generate()
-    xy = torch.stack([m.trans[:, :2] for m in ms])            # (6, T, 2)
-    spread = (xy - xy.mean(0)).norm(dim=-1).max(0).values     # (T,) largest distance from the mean path
-    print(int((spread > 1.0).float().argmax()) / 30, "s")
+    d6 = divergence_curve(ms)
+    plt.plot(np.arange(len(d6)) / FPS, d6); plt.axhline(ref.divergence_threshold, ls="--"); plt.show()
+    print(divergence_time(ms, ref.divergence_threshold), "s")
     ```
 
-    The samples share the seed frame and the model's habits, so they stay together for the first
-    second or so and then part ways; they are different draws of $z$ at every step.
+    The samples share the seed frame and draw different $z$ at every step; how soon they part
+    depends on how much the seed pose constrains what comes next.
     </details>
     """),
     md(r"""
@@ -714,10 +1059,10 @@ NB06 = [
 
     ```python
     w_gen = angular_speed(long).max(axis=1)
-    w_data = np.concatenate([angular_speed(c).max(axis=1) for c in load_split("train", fps=FPS)])
-    plt.hist(w_data, bins=60, density=True, alpha=0.5, label="training data")
+    w_data = np.concatenate([angular_speed(c).max(axis=1) for c in load_corpus("train", fps=FPS)])
+    plt.hist(w_data, bins=60, density=True, alpha=0.5, label="training corpus")
     plt.hist(w_gen, bins=60, density=True, alpha=0.5, label="rollout")
-    plt.axvline(1.5 * ref.angular_speed_p999, color="k", ls="--"); plt.legend(); plt.show()
+    plt.axvline(1.5 * stats_ref.angular_speed_p999, color="k", ls="--"); plt.legend(); plt.show()
     ```
     </details>
     """),
