@@ -359,9 +359,11 @@ NB05 = [
     md(r"""
     **Why $\lambda_{KL} = 0.1$.** With the conditional posterior, the KL is the price of the
     information about the next frame that $z$ carries. At $\lambda_{KL} = 1$ that price is high and
-    the posterior carries little (a few tens of nats per sequence): the model is
-    nearly deterministic and its rollouts settle into one pose. At 0.1 the posterior carries the
-    hundreds to thousands of nats printed above. `lab/pretrained/ABLATION.md` has the row.
+    the posterior carries little (about 20 nats per sequence, `lab/pretrained/train_shipped.py`):
+    the model is nearly deterministic and its rollouts settle into one pose. At 0.1 the shipped
+    model's posterior carries the hundreds to thousands of nats printed above — and a model that
+    needs $z$ that much is the one whose forecast at $z = 0$ is poor (section 5).
+    `lab/pretrained/ABLATION.md` has the row.
     """),
     md(r"""
     ## 4 · Training a small model from scratch
@@ -528,12 +530,13 @@ NB05 = [
     """),
     md(r"""
     Read this table plainly. From the past alone, at the prior mean, the shipped model predicts
-    the next frame **about three times worse than copying the last frame** ($e_{rec}$ 0.0680
+    the next frame **more than three times worse than copying the last frame** ($e_{rec}$ 0.0680
     against 0.0203, joint error 8.56 cm against 2.71 cm), and constant velocity (0.0076, 0.68 cm)
-    is better again by an order of magnitude: the benchmark's one-step target (the model below
+    is about ten times better than the model: the benchmark's one-step target (the model below
     both baselines, `make benchmark`) **fails**. The posterior that has seen the target (last row)
     scores 0.0094 and 1.45 cm. The gap between the two shipped rows is the information about the
-    next frame that the model puts into $z$ (the thousands of nats per sequence of section 3);
+    next frame that the model puts into $z$ (the hundreds to thousands of nats per sequence of
+    section 3);
     decoding $z = 0$ is then not a good guess at all: in 40 dimensions the mean of
     $\mathcal{N}(0, I)$ is far from a typical sample of it (norm 0 against about 6.3), and nothing in
     training asked the decoder to do well there. Reporting `model(x).pred` instead of `predict`
@@ -790,7 +793,7 @@ NB06 = [
     their *poses* over time? `lab.evaluation.divergence_curve` takes the heading-free poses (21
     joints relative to the pelvis, turned to face one way) and gives the mean over pairs of
     samples of the RMS joint distance at each frame. For scale: two random poses of the training
-    corpus from different clips are a median `ref.pose_median` apart; the benchmark counts the
+    corpus from different clips are a median 0.19 m apart (the dotted line); the benchmark counts the
     samples as *diverged* once the curve passes half of that (`divergence_time`, target: within
     5 s). A model that ignored its noise would stay at 0.
     """),
@@ -988,11 +991,12 @@ NB06 = [
       while it turns 5 781 deg/min, more than twice the top of the corpus's walking range
       (176–2 591): the path is a tangle of tight loops, not a walk somewhere.
 
-    What passes: the body stays upright (the head above the pelvis in practically every frame), each pose is
-    near a real one (`nearest_pose` 1.45 × the held-out clips'), it never freezes and never loops,
-    and it keeps moving for all ten minutes (a pose spread of 0.66–1.17 × the data's per minute,
-    far above the 0.25 line): it does not settle into one pose, which is what the paper's wiring
-    does on this corpus (`lab/pretrained/ABLATION.md`).
+    What passes: the body stays upright (the head above the pelvis in practically every frame),
+    each pose is near a real one (`nearest_pose` 1.45 × the held-out clips'), it never freezes
+    and never loops, and it keeps moving for all ten minutes (a pose spread of 0.66–1.17 × the
+    data's per minute, far above the 0.25 line): it does not settle into one pose, which is what
+    the paper's wiring does (the `lab.models.vrnn` docstring; `lab/pretrained/ABLATION.md`
+    measures it on this corpus).
 
     **From the held-out seeds** it is the same: none of the 10 rollouts is plausible;
     `ground_contact`, `skating`, `jitter` and `speed_w1` fail in every one. They split into two
@@ -1005,8 +1009,8 @@ NB06 = [
     **Activities.** The timeline is mostly "walk", with minutes named "dance" or "sport": 9 of the
     10 rollouts have at least two categories, which meets the benchmark's activities target. Read
     that with the snapshots in mind: the classifier names a minute by the nearest real motion,
-    and a body stepping in the air is nearer to some dance than to any walk; no rollout dances or
-    kicks the way its seed did.
+    and a body stepping in the air, bent-kneed, may well lie nearer to some dance than to any walk;
+    no rollout dances or kicks the way its seed did (the snapshots of section 3).
 
     So the paper's central claim — unbounded, varied, natural motion from one frame — holds only
     in part for this model: its motion is unbounded (ten minutes, nothing explodes, nothing
