@@ -706,11 +706,10 @@ def plot_timeline(results: list[RolloutResult], path: str | Path, categories: tu
                   title: str = "") -> Path:
     """Write the rollouts x minutes timeline (one row per rollout, one cell per minute, coloured
     by ``minute_categories``) as an image at ``path`` (format from the extension), atomically."""
+    # a bare Figure (no pyplot): the caller's backend and open figures stay as they were
     import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
     rows = [r for r in results if r.timeline]
@@ -724,9 +723,10 @@ def plot_timeline(results: list[RolloutResult], path: str | Path, categories: tu
         for j, c in enumerate(r.timeline):
             if c:
                 grid[i, j] = cats.index(c)
-    colours = plt.get_cmap("tab10").colors
+    colours = matplotlib.colormaps["tab10"].colors
     cmap = ListedColormap([colours[i % len(colours)] for i in range(len(cats))]).with_extremes(bad="white")
-    fig, ax = plt.subplots(figsize=(max(6.0, 3.5 + 0.45 * width), 1.8 + 0.14 * len(rows)))
+    fig = Figure(figsize=(max(6.0, 3.5 + 0.45 * width), 1.8 + 0.14 * len(rows)))
+    ax = fig.subplots()
     ax.imshow(np.ma.masked_invalid(grid), aspect="auto", interpolation="nearest", cmap=cmap,
               vmin=-0.5, vmax=len(cats) - 0.5, extent=(0, width, len(rows), 0))
     ax.set_xticks(np.arange(width) + 0.5, [str(j + 1) for j in range(width)])
@@ -742,5 +742,4 @@ def plot_timeline(results: list[RolloutResult], path: str | Path, categories: tu
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120)
-    plt.close(fig)
     return path

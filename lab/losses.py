@@ -50,7 +50,11 @@ from torch import Tensor
 from .kl import KL_MODES, kl_loss
 from .motion import TRANS_DIM
 
-__all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale"]
+__all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss",
+           "FOOT_JOINTS", "CONTACT_STEP_M"]
+
+FOOT_JOINTS = (7, 8, 10, 11)  # SMPL22 left/right ankle, left/right foot (ball)
+CONTACT_STEP_M = 0.005  # a real foot that moves less than this per frame (horizontally) is planted
 
 
 @dataclass
@@ -145,3 +149,34 @@ def total_loss(output, target: Tensor, config: LossConfig | None = None, pose_pr
         out["vp"] = torch.zeros((), device=target.device)
     out["loss"] = out["rec"] + c.lambda_kl * out["kl"] + c.lambda_vp * out["vp"]
     return out
+
+
+def _feature_joints(x: Tensor) -> Tensor:
+    """(..., 135) features -> (..., 22, 3) SMPL22 joint positions (forward kinematics), metres."""
+    from .rotations import rot6d_to_matrix
+    from .skeleton import SMPL22, forward_kinematics
+
+    rot = rot6d_to_matrix(x[..., TRANS_DIM:].unflatten(-1, (-1, 6)))
+    return forward_kinematics(SMPL22, rot, x[..., :TRANS_DIM])
+
+
+def foot_contact_loss(pred: Tensor, inputs: Tensor, real: Tensor, unit_m: float = 0.01,
+                      reduction: str = "sum") -> Tensor:
+    """Planted feet stay planted (the lab's contact term, ``TrainConfig.lambda_contact``).
+
+    pred (B, T-1, 135) predictions of frames 2..T from ``inputs`` (B, T, 135) (what the model
+    was fed: real frames, or its own rollout); real (B, T, 135) the real window. For each foot
+    joint j (``FOOT_JOINTS``) and step t the foot is *planted* when the real foot moves less
+    than ``CONTACT_STEP_M`` horizontally, c_{t,j} = [|p^real_{t+1,j} - p^real_{t,j}|_xy < 5 mm];
+    the loss is sum_{t,j} c_{t,j} |p^pred_{t+1,j} - p^in_{t,j}|_xy / ``unit_m``: how far the
+    predicted foot slides from where the fed frame had it, in centimetres, summed per sequence
+    (``reduction="sum"``) and averaged over the batch, or averaged over elements ("mean").
+    """
+    f = list(FOOT_JOINTS)
+    with torch.no_grad():
+        pr = _feature_joints(real)[..., f, :2]
+        planted = ((pr[:, 1:] - pr[:, :-1]).norm(dim=-1) < CONTACT_STEP_M).to(pred.dtype)  # (B, T-1, 4)
+        p_in = _feature_joints(inputs[:, :-1])[..., f, :2]
+    slide = (_feature_joints(pred)[..., f, :2] - p_in).norm(dim=-1) / unit_m
+    a = planted * slide
+    return a.sum(dim=(1, 2)).mean() if reduction == "sum" else a.mean()

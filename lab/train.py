@@ -32,7 +32,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from .losses import LossConfig, step_scale, total_loss
+from .losses import LossConfig, foot_contact_loss, step_scale, total_loss
 from .models.common import heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
 
@@ -77,6 +77,9 @@ class TrainConfig:
     # The fraction ramps up linearly from 0 over the first ``own_rollout_ramp`` of the steps.
     own_rollout: float = 0.0
     own_rollout_ramp: float = 0.5
+    # weight of the lab's foot-contact term (``lab.losses.foot_contact_loss``: a foot the real
+    # motion keeps planted must not slide in the prediction; the paper has no contact term)
+    lambda_contact: float = 0.0
     # loss (see lab.losses.LossConfig)
     lambda_ts: float = 5.0
     lambda_kl: float = 1.0
@@ -279,6 +282,9 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
             eps = torch.randn(x.shape[0], x.shape[1] - 1, model.noise_dim, generator=g).to(device)
         out = model(x, eps=eps)
         parts = total_loss(out, target, loss_cfg, pose_prior, scale=rec_scale)
+        if cfg.lambda_contact > 0:
+            parts["contact"] = foot_contact_loss(out.pred, x, real if n_own else x, reduction=cfg.reduction)
+            parts["loss"] = parts["loss"] + cfg.lambda_contact * parts["contact"]
         loss = parts["loss"]
         if not torch.isfinite(loss):
             bad = {k: float(v.detach()) for k, v in parts.items()}

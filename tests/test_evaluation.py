@@ -185,7 +185,11 @@ def test_timeline_summary_needs_two_minutes_and_counts_categories():
 def test_plot_timeline_writes_a_png_atomically(tmp_path):
     rows = [E.RolloutResult(f"r{i}", "walk", 180, {}, 0, 0, [], [], t)
             for i, t in enumerate([["walk", "run", "jump"], ["walk", "walk", ""], ["dance"]])]
+    import matplotlib
+
+    backend = matplotlib.get_backend()
     out = E.plot_timeline(rows, tmp_path / "fig" / "timeline.png", ("walk", "run", "jump", "dance"))
+    assert matplotlib.get_backend() == backend  # a notebook's inline backend must survive
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in out.parent.iterdir()] == ["timeline.png"]
     with pytest.raises(ValueError):

@@ -175,3 +175,23 @@ def test_own_rollout_training_runs_reproducibly(clips):
     plain = train(_model(trans_input="heading"), clips, _cfg(steps=6), progress=False).history["loss"]
     assert a == b and all(map(torch.isfinite, torch.tensor(a)))
     assert a[1:] != plain[1:]  # the own-rollout windows change the loss
+
+
+def test_foot_contact_loss_sees_sliding_feet_only():
+    from lab.data import load_sample
+    from lab.losses import foot_contact_loss
+
+    x = prepare_clips([load_sample("walk")], mirror=False)[0][None].double()
+    exact = float(foot_contact_loss(x[:, 1:], x, x))
+    # the same prediction with the whole body pushed 3 cm further per frame: planted feet slide
+    glide = x[:, 1:].clone()
+    glide[..., 0] += 0.03
+    slid = float(foot_contact_loss(glide, x, x))
+    assert exact < 0.3 * slid
+    # a foot in the air (the real foot moves) may move: only planted frames count
+    assert float(foot_contact_loss(glide, x, x, reduction="mean")) > 0
+
+
+def test_training_with_the_contact_term_runs(clips):
+    r = train(_model(trans_input="heading"), clips, _cfg(lambda_contact=5.0, steps=4), progress=False)
+    assert len(r.history["contact"]) == 4 and all(v >= 0 for v in r.history["contact"])
