@@ -3,6 +3,8 @@
 Behaviour only (no timings: ``benchmarks/perpetual_rollout.py`` prints those).
 """
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -10,6 +12,7 @@ from lab.data import load_sample, load_split
 from lab.generate import rollout
 from lab.models import TwoStreamVRNN, load_pose_prior, load_pretrained
 from lab.pretrained import C_MODEL_PATH, POSE_PRIOR_PATH
+from lab.pretrained.train_shipped import MODEL_CONFIG, TRAIN_CONFIG
 from lab.rollout_stats import pelvis_height, pose_std, reference_stats
 
 N = 300  # 10 s at 30 fps
@@ -44,9 +47,11 @@ def test_files_are_plain_data_and_small():
 def test_config_as_documented(model):
     assert isinstance(model, TwoStreamVRNN) and not model.training
     c = model.config
+    assert c == MODEL_CONFIG  # the recipe in lab/pretrained/train_shipped.py is what was shipped
     assert c.rnn == "gru" and c.alpha == 0.9
     tc = model.checkpoint_info["train_config"]
-    assert tc["fps"] == 30.0 and tc["lambda_kl"] == 1.0 and tc["kl_mode"] == "charbonnier_sequence"
+    assert tc == dataclasses.asdict(TRAIN_CONFIG)
+    assert tc["fps"] == 30.0 and tc["kl_mode"] == "charbonnier_sequence" and tc["lambda_vp"] == 1e-4
     assert tc["mirror"] and tc["seed"] == 0
     prior = load_pose_prior()
     assert prior.config.latent == 32 and prior.encoder_net[2].in_features == 63  # 21 joints x 3

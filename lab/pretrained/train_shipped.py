@@ -3,10 +3,24 @@
 ``make pretrained`` runs this. It writes, next to this file:
 
 1. ``pose_prior.pt``: ``PosePrior`` (VPoser architecture, 21 body joints, 32-D latent) on every
-   pose of the training split and its mirror images;
+   pose of the CMU corpus's training subjects (``lab.data.load_corpus("train")``) and their
+   mirror images;
 2. ``vrnn_c_ares_gru.pt``: the C-model (two-stream VRNN, alpha-residual 0.9, GRU, Charbonnier
-   KL, lambda_KL = 1) trained with ``lab.train.train`` on the training split (mirrored,
-   rotated about the vertical), using that pose prior for L_vp;
+   KL) trained with ``lab.train.train`` on the same clips (mirrored), using that pose prior for
+   L_vp (lambda_vp = 1e-4), with the lab's documented departures from the paper, each of which
+   ``python -m lab.pretrained.recipe_ablation`` measures (``ABLATION.md``):
+   - ``trans_input="heading"``: root motion in the body's own heading frame;
+   - ``decoder_sees_frame`` and ``posterior_sees_next``: a conditional VAE (the paper's
+     posterior sees only the past, so its z cannot say what happens next; ``lab.models.vrnn``);
+   - ``lambda_kl = 0.1`` (at 1 the posterior carries ~20 nats per sequence: the model is
+     near-deterministic and its rollouts settle into one pose);
+   - ``own_rollout = 0.5``: half the windows continue with the model's own generation
+     (scheduled sampling, ``lab.train``);
+   - ``lambda_contact = 5``: a foot the real motion keeps planted must not slide
+     (``lab.losses.foot_contact_loss``; without it the body glides over the floor);
+   - 2500 steps: longer runs of this recipe were worse, not better (measured: 5000 steps float
+     6 cm above the floor, 16 000 steps float or sink and jitter; the KL, and with it the
+     noise the prior samples inject, keeps growing with lambda_KL = 0.1);
 3. ``README.md``: the exact command, seeds, configurations, steps, training time, machine,
    final losses and library versions.
 
@@ -33,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..data import load_split
+from ..data import load_corpus
 from ..models import TwoStreamVRNN, VRNNConfig, save_checkpoint
 from ..models.pose_prior import PosePriorConfig, save_pose_prior, train_pose_prior
 from ..rotations import matrix_to_axis_angle
@@ -45,12 +59,13 @@ SEED = 0
 FPS = 30.0
 POSE_PRIOR_CONFIG = PosePriorConfig(hidden=128, latent=32, dropout=0.1)
 POSE_PRIOR_TRAIN = dict(steps=3000, batch_size=256, lr=1e-3, kl_weight=5e-3)
-MODEL_CONFIG = VRNNConfig(rnn="gru", alpha=0.9, trans_input="velocity", trans_embed=16, pose_embed=64,
-                          trans_hidden=32, pose_hidden=128, trans_latent=8, pose_latent=32)
-TRAIN_CONFIG = TrainConfig(steps=6000, batch_size=32, seq_len=32, lr=3e-3, lr_final=1e-4, grad_clip=10.0, seed=SEED,
-                           mirror=True, rotate_z=True, fps=FPS, lambda_ts=5.0, lambda_kl=1.0, lambda_vp=1e-4,
+MODEL_CONFIG = VRNNConfig(rnn="gru", alpha=0.9, trans_input="heading", trans_embed=16, pose_embed=64,
+                          trans_hidden=32, pose_hidden=128, trans_latent=8, pose_latent=32,
+                          decoder_sees_frame=True, posterior_sees_next=True)
+TRAIN_CONFIG = TrainConfig(steps=2500, batch_size=32, seq_len=32, lr=3e-3, lr_final=1e-4, grad_clip=10.0, seed=SEED,
+                           mirror=True, rotate_z=True, fps=FPS, lambda_ts=5.0, lambda_kl=0.1, lambda_vp=1e-4,
                            kl_mode="charbonnier_sequence", reduction="sum", rec_units="step",
-                           floor_height=True)
+                           floor_height=True, own_rollout=0.5, own_rollout_ramp=0.5, lambda_contact=5.0)
 
 
 def training_poses(clips) -> torch.Tensor:
@@ -87,7 +102,9 @@ def write_readme(path: Path, info: dict) -> None:
     lines = [
         "# Shipped pretrained models",
         "",
-        "Written by `python -m lab.pretrained.train_shipped` (`make pretrained`); do not edit by hand.",
+        "Written by `python -m lab.pretrained.train_shipped` (`make pretrained`), except the section "
+        "'Measured by `make benchmark`', which `benchmarks/perpetual_rollout.py --record` writes; do not edit by hand. "
+        "What each departure from the paper's recipe buys: `ABLATION.md` (`python -m lab.pretrained.recipe_ablation`).",
         "",
         "## How they were made",
         "",
@@ -97,8 +114,9 @@ def write_readme(path: Path, info: dict) -> None:
         f"- date (UTC): {info['date']}",
         f"- machine: {info['machine']}; torch threads: {info['threads']}",
         f"- versions: Python {platform.python_version()}, torch {torch.__version__}, numpy {np.__version__}",
-        f"- data: the training split (`lab.data.load_split('train', fps={FPS:g})`: {info['n_clips']} clips, "
-        f"{info['n_frames']} frames), plus mirror images; test clips (run, dance_b, spinkick) never seen",
+        f"- data: the CMU corpus's training subjects (`lab.data.load_corpus('train', fps={FPS:g})`: {info['n_clips']} clips, "
+        f"{info['n_frames']} frames = {info['n_frames'] / FPS / 60:.1f} min), plus mirror images; the validation and "
+        "test subjects never seen",
         "",
         "## pose_prior.pt",
         "",
@@ -114,7 +132,8 @@ def write_readme(path: Path, info: dict) -> None:
         "",
         f"- `TwoStreamVRNN(VRNNConfig(**{mc}))`: {info['n_params']} parameters",
         f"- `TrainConfig(**{tc})`",
-        f"- steps: {info['steps']}; training time: {info['seconds'] / 60:.1f} min ({info['seconds'] / info['steps']:.3f} s/step)",
+        f"- steps: {info['steps']}; training time: {info['seconds'] / 60:.1f} min ({info['seconds'] / info['steps']:.3f} s/step); "
+        f"with the pose prior {(info['seconds'] + info['prior_seconds']) / 60:.1f} min in all (the recipe's limit: 45 min on 2 CPU cores)",
         "- final losses (mean of the last 100 steps; units as configured: "
         f"reduction `{tc['reduction']}`, reconstruction in `{tc['rec_units']}` units, KL mode `{tc['kl_mode']}`):",
         "",
@@ -144,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     command = "python -m lab.pretrained.train_shipped" + (" " + " ".join(argv if argv is not None else sys.argv[1:])).rstrip()
 
-    clips = load_split("train", fps=FPS)
+    clips = load_corpus("train", fps=FPS)
     poses = training_poses(clips)
     print(f"pose prior: {len(poses)} poses from {len(clips)} training clips and their mirrors", flush=True)
     t = time.perf_counter()

@@ -1,0 +1,151 @@
+"""What each of the shipped recipe's departures from the paper buys: ``python -m lab.pretrained.recipe_ablation``.
+
+The shipped C-model (``lab.pretrained.train_shipped``) differs from the paper's recipe in a few
+documented options. This script trains one row per option, adding them one at a time to the
+paper's recipe on the same corpus, with the same seed and a short schedule (``--steps``, default
+2500, ~6 min per row on one core), and measures each row the same way:
+
+    rec                teacher-forced L_rec of the one-step prediction from the past only
+                       (``model.predict`` at eps = 0) on validation-subject windows (step units,
+                       per sequence; lower is better)
+    KL pose            raw KL of the pose stream (nats per 32-frame sequence) on the same windows
+    plausible          fraction of ``--minutes``-long rollouts (batch 1, from the first frame of
+                       ``--seeds`` test-subject clips, one sample each) that pass every measure of
+                       ``lab.plausibility.assess``
+    failing            the measures that fail most often, with their counts
+    speed m/s          median horizontal pelvis speed over all rollouts
+    diverge 3 s (m)    mean distance between two samples' heading-free poses 3 s after the seed
+                       frame (0 = deterministic: samples from one seed never differ)
+
+The rows are written to ``lab/pretrained/ABLATION.md`` (atomically). They are a short-schedule
+comparison, not the shipped model's figures (those are in ``README.md`` and ``make benchmark``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from ..data import load_corpus
+from ..generate import rollout
+from ..losses import step_scale, total_loss
+from ..models import ModelOutput, TwoStreamVRNN
+from ..models.pose_prior import load_pose_prior
+from ..plausibility import assess, corpus_reference, heading_free_pose, pelvis_speed
+from ..train import prepare_clips, sample_batch, train
+from ..utils import atomic_write
+from . import PRETRAINED_DIR
+from .train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
+
+# the paper's recipe on the corpus (world-frame velocity input, decoder sees z only, posterior
+# sees the past only, lambda_KL = 1, teacher forcing), then the shipped options one at a time
+PAPER_MODEL = dict(trans_input="velocity", decoder_sees_frame=False, posterior_sees_next=False)
+PAPER_TRAIN = dict(lambda_kl=1.0, own_rollout=0.0, lambda_contact=0.0)
+ROWS: list[tuple[str, dict, dict]] = [
+    ("paper recipe (velocity input)", {}, {}),
+    ("+ heading-frame input", dict(trans_input="heading"), {}),
+    ("+ decoder sees the frame", dict(trans_input="heading", decoder_sees_frame=True), {}),
+    ("+ posterior sees the next frame", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True), {}),
+    ("+ lambda_KL as shipped", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
+     dict(lambda_kl=TRAIN_CONFIG.lambda_kl)),
+    ("+ own rollouts", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
+     dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout)),
+    ("+ foot-contact term (= shipped recipe)", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
+     dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout, lambda_contact=TRAIN_CONFIG.lambda_contact)),
+]
+
+
+@torch.no_grad()
+def teacher_forced(model, windows: torch.Tensor, tc, scale: torch.Tensor) -> tuple[float, float]:
+    """(L_rec per sequence in step units of the one-step prediction from the past only,
+    ``model.predict`` at eps = 0; raw pose-stream KL in nats per sequence) on (N, T, 135) windows."""
+    eps = torch.zeros(windows.shape[0], windows.shape[1] - 1, model.noise_dim)
+    out = model(windows, eps=eps)
+    pred = ModelOutput(model.predict(windows, eps=eps))
+    parts = total_loss(pred, windows[:, 1:], tc.loss_config(), None, scale=scale)
+    mu, lv = out.posteriors[1]
+    return float(parts["rec"]), float((0.5 * (lv.exp() + mu * mu - 1 - lv)).sum((1, 2)).mean())
+
+
+def evaluate(model, tc, windows, scale, seeds, minutes: float, ref) -> dict:
+    rec, kl = teacher_forced(model, windows, tc, scale)
+    n_frames = int(round(minutes * 60 * FPS))
+    passed, fails, speeds, gaps = 0, Counter(), [], []
+    for k, clip in enumerate(seeds):
+        a, b = rollout(model, clip[:1], n_frames, n_samples=2, seed=SEED + k)
+        v = assess(a, ref)
+        passed += v.ok
+        fails.update(v.failed())
+        speeds.append(pelvis_speed(a))
+        i = int(3 * FPS)
+        gaps.append(float(np.linalg.norm(heading_free_pose(a[i:i + 1]) - heading_free_pose(b[i:i + 1]), axis=-1).mean()))
+    return {"rec": rec, "kl_pose": kl, "plausible": passed / len(seeds), "failing": fails.most_common(3),
+            "speed": float(np.median(np.concatenate(speeds))), "diverge_3s": float(np.median(gaps))}
+
+
+def to_markdown(rows: list[dict], args) -> str:
+    lines = [
+        "# What each option of the shipped recipe buys",
+        "",
+        f"Written by `python -m lab.pretrained.recipe_ablation --steps {args.steps} --seeds {args.seeds} "
+        f"--minutes {args.minutes:g}`; do not edit by hand. Each row trains `TwoStreamVRNN` "
+        f"({MODEL_CONFIG.trans_hidden}/{MODEL_CONFIG.pose_hidden} hidden) for {args.steps} steps on the corpus's "
+        f"training subjects (seed {SEED}), adding one option to the row above. Rollouts: {args.minutes:g} min "
+        f"from the first frame of {args.seeds} test-subject clips; definitions in the module docstring. "
+        "A short schedule: compare rows with each other, not with the shipped model's figures.",
+        "",
+        "| recipe | rec (val) | KL pose (nats/seq) | plausible | most failed | speed m/s | diverge 3 s (m) | train s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        failing = ", ".join(f"{n} {c}" for n, c in r["failing"]) or "-"
+        lines.append(f"| {r['name']} | {r['rec']:.0f} | {r['kl_pose']:.1f} | {r['plausible']:.0%} | {failing} | "
+                     f"{r['speed']:.2f} | {r['diverge_3s']:.3f} | {r['seconds']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=2500)
+    ap.add_argument("--seeds", type=int, default=12, help="test-subject clips to roll out from (spread evenly)")
+    ap.add_argument("--minutes", type=float, default=3.0)
+    ap.add_argument("--out", type=Path, default=PRETRAINED_DIR / "ABLATION.md")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--pose-prior", type=Path, default=None, help="PosePrior file for L_vp (default: the shipped one)")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    train_clips = load_corpus("train", fps=FPS)
+    test = load_corpus("test", fps=FPS)
+    seeds = [test[i] for i in np.linspace(0, len(test) - 1, args.seeds).round().astype(int)]
+    val = prepare_clips(load_corpus("val", fps=FPS), FPS, mirror=False, floor_height=TRAIN_CONFIG.floor_height)
+    windows = sample_batch(val, 256, TRAIN_CONFIG.seq_len, torch.Generator().manual_seed(SEED), rotate_z=True)
+    scale = step_scale(windows)
+    prior = load_pose_prior(args.pose_prior)
+    ref = corpus_reference()
+    rows = []
+    for name, model_kw, train_kw in tqdm(ROWS, desc="recipe ablation"):
+        mc = dataclasses.replace(MODEL_CONFIG, **{**PAPER_MODEL, **model_kw})
+        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **{**PAPER_TRAIN, **train_kw})
+        torch.manual_seed(SEED)
+        model = TwoStreamVRNN(mc)
+        t = time.perf_counter()
+        train(model, train_clips, tc, pose_prior=prior, progress=False)
+        row = {"name": name, "seconds": time.perf_counter() - t,
+               **evaluate(model, tc, windows, scale, seeds, args.minutes, ref)}
+        rows.append(row)
+        print(row, flush=True)
+    atomic_write(args.out, to_markdown(rows, args))
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
