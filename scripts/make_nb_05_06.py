@@ -41,7 +41,8 @@ NB05 = [
     2. the architecture, drawn from the code (`lab.models.vrnn`): the paper's wiring, the
        shipped variant (a conditional VAE), and the α-residual;
     3. the loss: Eq. 3 (reconstruction), Eq. 4 (pose prior), Eq. 5–7 (Charbonnier KL), with small
-       numeric examples (`lab.losses`, `lab.kl`), and the $\lambda_{KL}$ the shipped model uses;
+       numeric examples (`lab.losses`, `lab.kl`), the $\lambda_{KL}$ the shipped model uses, and the
+       lab's own foot-contact term (not in the paper);
     4. training a small model of the shipped architecture and recipe from scratch on a few walking
        clips of the corpus, in about a minute (`lab.train`);
     5. one-step predictions against trivial baselines, and first rollouts next to the shipped
@@ -267,7 +268,8 @@ NB05 = [
     $\hat{\mathbf{X}}_{2:i}$ (teacher forcing). The loss is
     $\mathcal{L} = \mathcal{L}_{rec} + \lambda_{vp}\mathcal{L}_{vp} + \lambda_{KL}\mathcal{L}_{KL}$
     with $\lambda_{vp} = 10^{-4}$; the paper uses $\lambda_{KL} = 1$ (no annealing), the shipped
-    model $\lambda_{KL} = 0.1$ (below).
+    model $\lambda_{KL} = 0.1$ (below), and the shipped model adds a foot-contact term
+    $\lambda_{contact}\mathcal{L}_{contact}$ that the paper does not have (end of this section).
 
     **Reconstruction (Eq. 3)**, frame-wise L1 plus $\lambda_{ts} = 5$ times the L1 of the time
     differences:
@@ -335,7 +337,7 @@ NB05 = [
     and its gradient vanishes as the KL goes to 0: the paper's argument that $\Psi$ avoids posterior
     collapse. But $\Psi'$ is noticeably below 1 only while the KL of a **whole sequence** is a few
     nats or less, i.e. once nearly every latent unit has already collapsed. The models of this lab
-    carry hundreds to thousands of nats per sequence (printed below for the shipped model), where
+    carry hundreds to a thousand or more nats per sequence (printed below for the shipped model), where
     $\Psi'(s) = 1 - O(s^{-2})$ and $\Psi(s) \approx s - 1$: $\Psi$ and the plain KL give the same
     gradients and train the same way (notebook 04 shows it on its toy models). The lab keeps
     $\Psi$ because the paper has it; what sets the balance between reconstruction and KL is
@@ -361,9 +363,19 @@ NB05 = [
     information about the next frame that $z$ carries. At $\lambda_{KL} = 1$ that price is high and
     the posterior carries little (about 20 nats per sequence, `lab/pretrained/train_shipped.py`):
     the model is nearly deterministic and its rollouts settle into one pose. At 0.1 the shipped
-    model's posterior carries the hundreds to thousands of nats printed above — and a model that
-    needs $z$ that much is the one whose forecast at $z = 0$ is poor (section 5).
-    `lab/pretrained/ABLATION.md` has the row.
+    model's posterior carries the roughly 550 (translation) and 1 100 (pose) nats per sequence
+    printed above — information about the next frame that a forecast from the past, at $z = 0$, does
+    not have (section 5). `lab/pretrained/ABLATION.md` has the row.
+
+    **Foot contact (the lab's term, not the paper's).** Nothing in Eq. 3–7 knows where the floor
+    is or that a planted foot does not move: a model trained on them alone lets its feet glide over
+    the floor. The shipped model adds $\lambda_{contact}\mathcal{L}_{contact}$ with
+    $\lambda_{contact} = 5$ (`TrainConfig.lambda_contact`, `lab.losses.foot_contact_loss`): wherever
+    a foot of the *real* motion stays put (it moves less than 5 mm horizontally in that step), the
+    predicted foot pays for every centimetre it slides from where the fed frame had it, summed per
+    sequence like the other terms. It only constrains the feet the data keeps planted; it does not
+    say where the floor is (that comes from the floor-height input, section 1).
+    `lab/pretrained/ABLATION.md` holds the row for it as well.
     """),
     md(r"""
     ## 4 · Training a small model from scratch
@@ -371,12 +383,15 @@ NB05 = [
     `lab.train.train` does what Sec. 3.3 describes: random windows of the canonical training
     clips, teacher forcing, Adam with a cosine learning-rate decay, gradient clipping, NaN
     detection, seeded so a run repeats exactly. We train **the shipped architecture with the
-    shipped recipe** (`ship_tc`: $\lambda_{KL} = 0.1$, floor height, step units, and
+    shipped recipe** (`ship_tc`: $\lambda_{KL} = 0.1$, floor height, step units,
     `own_rollout = 0.5`: *scheduled sampling* — a growing fraction of the windows, up to half,
     keeps a few real frames and continues with the model's own generation, so the model also
-    learns from its own errors, which are all a 10-minute rollout consists of), from scratch, on the
-    five walking clips, for 800 steps of 16 windows of 32 frames: about a minute on one CPU core,
-    where the shipped model had 16 000 steps of 32 windows on 100 minutes of motion.
+    learns from its own errors, which are all a 10-minute rollout consists of — and the foot-contact
+    term, $\lambda_{contact} = 5$, which is the lab's option: the paper has no contact term), from
+    scratch, on the five walking clips, for 800 steps of 16 windows of 32 frames: about a minute on
+    one CPU core, where the shipped model had 2 500 steps of 32 windows on 100 minutes of motion.
+    (2 500 is deliberate: longer runs of this recipe floated above the floor or sank into it,
+    `lab/pretrained/train_shipped.py`.)
 
     Besides the training loss (a new random batch each step, so it is noisy) we track every 25
     steps, on one **fixed** batch of real windows with fixed noise: the training objective
@@ -387,7 +402,8 @@ NB05 = [
     small = pretrained.config
     tcfg = dataclasses.replace(ship_tc, steps=800, batch_size=16, seq_len=32, lambda_vp=0.0, seed=0)
     print(f"recipe: lambda_KL {tcfg.lambda_kl}, own_rollout {tcfg.own_rollout} (ramped over the first "
-          f"{tcfg.own_rollout_ramp:.0%} of the steps), KL {tcfg.kl_mode}, L1 in {tcfg.rec_units} units, "
+          f"{tcfg.own_rollout_ramp:.0%} of the steps), lambda_contact {tcfg.lambda_contact:g}, "
+          f"KL {tcfg.kl_mode}, L1 in {tcfg.rec_units} units, "
           f"floor_height {tcfg.floor_height}, lr {tcfg.lr:g} -> {tcfg.lr_final:g}")
     fixed = sample_batch(feats, 64, tcfg.seq_len, torch.Generator().manual_seed(1))
     # the L1 scale train() uses (lab.train: step_scale of 512 windows drawn with seed + 2)
@@ -466,13 +482,15 @@ NB05 = [
     body) are harder to meet, so the training loss measures a moving target. The **fixed batch** of
     real windows shows the trend, and it splits in two: the reconstruction of the training
     objective (red), decoded from a posterior that sees the target, keeps falling, while the
-    **forecast** at the prior mean (blue) stops improving after about 150 steps. The gap between
+    **forecast** at the prior mean (blue) stops improving after about 250 steps (it rises a little
+    while the share of own-rollout windows grows, then levels off). The gap between
     them is what $z$ has learned to carry about the next frame: information a forecast from the
     past does not have. The raw KL shows the same from the latent side: after a transient at the
-    start it rises to hundreds of nats per sequence in each stream and levels off — the range where
+    start it rises to several hundred (translation) and about a thousand (pose) nats per sequence
+    and levels off after about 400 steps — the range where
     $\Psi'(\mathrm{KL}) \approx 1$ (section 3) — and $\lambda_{KL} \mathcal{L}_{KL}$ (green) stays a
     small part of the total. 800 steps on five clips are only a start; the shipped model had
-    16 000 steps of 32 windows on the whole corpus. Next, what they buy.
+    2 500 steps of 32 windows on the whole corpus. Next, what they buy.
     """),
     md(r"""
     ## 5 · One-step predictions, and first rollouts next to the shipped model
@@ -485,7 +503,7 @@ NB05 = [
     print(f"shipped: {type(pretrained).__name__}, {pretrained.config.rnn}, alpha {pretrained.config.alpha}, "
           f"hidden {pretrained.config.trans_hidden}/{pretrained.config.pose_hidden}; trained {info['step']} steps of "
           f"{tc['batch_size']} x {tc['seq_len']} frames, KL {tc['kl_mode']}, lambda_KL {tc['lambda_kl']}, "
-          f"own_rollout {tc['own_rollout']}")
+          f"own_rollout {tc['own_rollout']}, lambda_contact {tc.get('lambda_contact', 0.0):g}")
     print(f"ours:    the same architecture and recipe; trained {result.step} steps of "
           f"{tcfg.batch_size} x {tcfg.seq_len} frames on {len(train_clips)} walking clips")
     """),
@@ -530,17 +548,17 @@ NB05 = [
     """),
     md(r"""
     Read this table plainly. From the past alone, at the prior mean, the shipped model predicts
-    the next frame **more than three times worse than copying the last frame** ($e_{rec}$ 0.0680
-    against 0.0203, joint error 8.56 cm against 2.71 cm), and constant velocity (0.0076, 0.68 cm)
-    is about ten times better than the model: the benchmark's one-step target (the model below
-    both baselines, `make benchmark`) **fails**. The posterior that has seen the target (last row)
-    scores 0.0094 and 1.45 cm. The gap between the two shipped rows is the information about the
-    next frame that the model puts into $z$ (the hundreds to thousands of nats per sequence of
-    section 3);
-    decoding $z = 0$ is then not a good guess at all: in 40 dimensions the mean of
-    $\mathcal{N}(0, I)$ is far from a typical sample of it (norm 0 against about 6.3), and nothing in
-    training asked the decoder to do well there. Reporting `model(x).pred` instead of `predict`
-    would have turned a failing row into one that beats copying the last frame.
+    the next frame **about as well as copying the last frame**: a little worse in $e_{rec}$ (0.0218
+    against 0.0203), a little better in joint position (2.24 cm against 2.71 cm). **Constant
+    velocity** (0.0076, 0.68 cm) is about three times better than the model on both figures: the
+    benchmark's one-step target (the model below both baselines, `make benchmark`) **fails**. The
+    posterior that has seen the target (last row) scores 0.0140 and 1.75 cm. The gap between the two
+    shipped rows is the information about the next frame that the model puts into $z$ (the roughly
+    550 and 1 100 nats per sequence of section 3); decoding $z = 0$ throws that away, and it is not a
+    typical value of $z$ either: in 40 dimensions the mean of $\mathcal{N}(0, I)$ is far from a
+    typical sample of it (norm 0 against about 6.3), and nothing in training asked the decoder to do
+    well there. Reporting `model(x).pred` instead of `predict` would have turned a row that does not
+    beat copying into one that beats it clearly.
 
     The second table (not checked: it depends on the run) shows the same on a smaller scale: after
     800 steps our model forecasts slightly worse than copying, which the untrained model, kept near
@@ -587,13 +605,15 @@ NB05 = [
     """),
     md(r"""
     Things to look for, in the strips and the player: does each model keep moving or settle into
-    a still pose; do the feet stay on the ground (the model has no contact term, and nothing but
-    the data holds the pelvis at a plausible height); does the pose stay human? Here, ours (800
-    steps on five clips) stands upright and walks slowly, a few metres in 10 s, with little arm
-    motion. The shipped model moves much more (its last-5-s pose spread is well above ours), but
-    it does not walk off like the seed: it steps about near where it started, in tight loops, with
-    bent knees and the feet often lifted off the floor. Notebook 06 asks the same over ten minutes,
-    with numbers; there the shipped model's feet leave the floor for good.
+    a still pose; do the feet stay on the ground (the shipped recipe's contact term only stops
+    planted feet from sliding; nothing but the data and the floor-height input holds the pelvis at
+    a plausible height); does the pose stay human? Here, ours (800 steps on five clips) stands
+    upright and walks slowly round a loop about 1.5 m across, a few metres in 10 s, with little arm
+    motion. The shipped model moves more (its last-5-s pose spread is about twice ours) and stays
+    on the floor and upright, stepping with slightly bent knees and lively arms; but it does not
+    walk off like the seed (0.93 m/s): its pelvis covers about 2 m in the 10 s, a slow, meandering
+    walk. Notebook 06 asks the same over ten minutes, with numbers; there the shipped model stays on
+    its feet but walks too slowly for the corpus's walking.
     """),
     code(r"""
     print("both rollouts finite:", all(bool(torch.isfinite(m.rot).all() and torch.isfinite(m.trans).all())
@@ -645,7 +665,7 @@ NB05 = [
     ```
 
     The two runs lie on top of each other: run with this notebook's settings, their raw KLs
-    differ by at most 3 % over the first 50 steps and by a few per cent at the end, where both
+    differ by less than 1 % over the first 50 steps and by about 1 % at the end, where both
     carry about 440 (translation) and 1 100 (pose) nats per sequence. The difference is the drift of
     two runs whose gradients differ by the factor $\Psi'(\mathrm{KL}) = \mathrm{KL}/\sqrt{1+\mathrm{KL}^2}$,
     which at such KLs is 1 to within $10^{-5}$. $\Psi$ would only ease the pressure on the
@@ -668,11 +688,12 @@ NB05 = [
 
     With the paper's posterior `predict` and `model(x).pred` are the same computation (the
     posterior sees only the past), so there is nothing to cheat with. Run with this notebook's
-    settings, its posterior carries far less than ours (about 5 and 80 nats per sequence in the
-    two streams, against hundreds), its one-step forecast scores about like copying the last frame
-    (e_rec 0.020, joint error 2.5 cm), and its rollout stands nearly in place: 0.7 m of travel in
-    10 s, and two samples from the walk seed end within 0.02 of each other in every 6D entry. Its
-    $z$ carries little, so the noise changes little: the settling that section 2 describes.
+    settings, its posterior carries far less than ours (about 5 and 135 nats per sequence in the
+    two streams, against about 450 and 1 100), its one-step forecast scores about like copying the
+    last frame (e_rec 0.020, joint error 2.5 cm), and its rollout goes round near where it started:
+    a pelvis path of about 6 m in 10 s that ends 1.2 m from the start, and two samples from the walk
+    seed end within 0.09 of each other in every 6D entry. Its $z$ carries little, so the noise
+    changes little: a step towards the settling that section 2 describes.
     `lab/pretrained/ABLATION.md` compares the wirings on the whole corpus with a longer schedule.
     </details>
     """),
@@ -817,11 +838,14 @@ NB06 = [
           + " / ".join(f"{100 * d[int(s * FPS)]:.1f}" for s in (1, 5, 29.9)) + " cm")
     """),
     md(r"""
-    The four samples part within half a second (0.40 s) and go four different ways; after that
-    their poses stay mostly 13–25 cm apart, about as far apart as two unrelated poses of the corpus
-    (19 cm). The noise drawn from $\mathcal{N}(0, I)$ changes the motion a great deal — there is no
-    settling into one shared motion. The paths are tight loops and wiggles, not the straight walk
-    of the seed; whether each sample is a plausible motion is the next section's question.
+    The four samples part after about two and a half seconds (2.63 s: the benchmark's target,
+    within 5 s, is met) and go different ways; after that their poses are mostly 8–15 cm apart
+    (17 cm at 30 s), less than two unrelated poses of the corpus (19 cm), and between about 15 and
+    24 s the curve dips back under the "diverged" line several times: the noise drawn from $\mathcal{N}(0, I)$
+    changes the motion, but the samples keep doing similar things. The paths say what: four slow
+    walks, gently curving, each ending 4–5.5 m from the start after 30 s (about 0.15 m/s), not the
+    straight 0.93 m/s walk of the seed. Whether each sample is a plausible motion is the next
+    section's question.
     """),
     md(r"""
     ## 2 · Ten minutes
@@ -945,6 +969,19 @@ NB06 = [
     k = [distinct_categories(r.timeline) for r in results]
     print(f"rollouts with >= 2 categories: {sum(v >= 2 for v in k)} of {len(k)}")
     """),
+    md(r"""
+    The walk rollout of section 2 and the first held-out rollout (16_15) draw the **same noise**
+    (`rollout_each` gives seed motion $k$ the noise of `rollout`'s sample $k$) from two different
+    first frames. Their timelines above are identical. The check: the body joints' rotations of
+    the two rollouts, second by second (the root differs: each rollout lives in its own seed's
+    world frame).
+    """),
+    code(r"""
+    d_same = (long.rot[:, 1:] - held[0].rot[:, 1:]).abs().amax(dim=(1, 2, 3))  # largest 6D difference per frame
+    apart = np.nonzero(d_same.numpy() > 1e-3)[0]
+    print(f"walk vs {seeds[0][0]} (same noise): the same motion (body joints within 1e-3) from second "
+          f"{int(np.ceil((apart[-1] + 1) / FPS)) if len(apart) else 0} of {len(long) / FPS:.0f} on")
+    """),
     code(r"""
     backend = matplotlib.get_backend()
     path = plot_timeline(results, Path(tempfile.mkdtemp()) / "timeline.png", categories=ref.classifier.categories,
@@ -976,47 +1013,55 @@ NB06 = [
     md(r"""
     ## 4 · What the verdicts say
 
-    **The shipped model fails the verdict, and the figures show why.** From the walk seed, 5 of
-    the 12 measures fail:
+    **The shipped model passes the plausibility verdict from the walk seed; it walks too slowly.**
+    All 12 measures pass:
 
-    - **it floats.** The lowest joint is within 10 cm of the floor in only 12 % of the frames
-      (`ground_contact` 0.124; real motion: at least 0.79), and the longest stretch without any
-      contact lasts 55 s (`airborne_s`; at most 0.94 s). The snapshots show it: after the first
-      minute the body hangs with bent knees, its lowest joint a median 15–20 cm above the floor
-      line and its pelvis at about 1.0 m (the pelvis-height panel), stepping in the air;
-    - **its feet skate**: `skating` 28 × the corpus's (at most 4.8 ×);
-    - **it jitters**: `jitter` 3.33 (at most 2.9);
-    - **its speed is wrong**: the pelvis-speed distribution is 0.73 m/s (`speed_w1`) from the
-      corpus's (at most 0.42), a median 1.25 m/s against 0.31–0.97 m/s for the corpus's walking,
-      while it turns 5 781 deg/min, more than twice the top of the corpus's walking range
-      (176–2 591): the path is a tangle of tight loops, not a walk somewhere.
+    - **it stays on the floor**: the lowest joint is within 10 cm of the floor in practically every
+      frame (`ground_contact` 0.996; real motion: at least 0.79), the longest stretch without
+      contact is 0.67 s (`airborne_s`; at most 0.94 s), and the feet go at most 2.8 cm below it
+      (`penetration_m`). The pelvis-height panel is flat at about 0.88 m for ten minutes;
+    - **it stays upright** (the head above the pelvis in every frame) and the snapshots show a
+      standing body at every minute, stepping: the 1.6-s strip at minute 5 has the feet
+      alternating in short steps;
+    - feet skate within the corpus's range (`skating` 1.84 × the corpus's; at most 4.8 ×), each pose
+      is near a real one (`nearest_pose` 0.78 × the held-out clips'), it never freezes and never
+      loops, and it keeps moving for all ten minutes (a pose spread of 0.35–0.69 × the data's per
+      minute, above the 0.25 line, though well below the data's own);
+    - two measures pass narrowly: `jitter` 2.7 (at most 2.9) and the pelvis-speed distribution,
+      0.391 m/s (`speed_w1`) from the corpus's (at most 0.42).
 
-    What passes: the body stays upright (the head above the pelvis in practically every frame),
-    each pose is near a real one (`nearest_pose` 1.45 × the held-out clips'), it never freezes
-    and never loops, and it keeps moving for all ten minutes (a pose spread of 0.66–1.17 × the
-    data's per minute, far above the 0.25 line): it does not settle into one pose, which is what
-    the paper's wiring does (the `lab.models.vrnn` docstring; `lab/pretrained/ABLATION.md`
-    measures it on this corpus).
+    What fails is the **walking speed**: a median 0.18 m/s, and 0.18–0.22 m/s in every minute,
+    against 0.31–0.97 m/s for the corpus's walking (the seed itself walks at 0.93 m/s); the
+    benchmark's walking-speed target fails. The body shuffles with short steps and wanders in loops
+    over an area of about 5 × 12 m (the top view); its turning, 437 deg/min, is inside the corpus's
+    walking range (176–2 591). It does not settle into one pose either, which is what the paper's
+    wiring does (the `lab.models.vrnn` docstring; `lab/pretrained/ABLATION.md` measures it on this
+    corpus). The one-step target fails as well (notebook 05: worse than constant velocity).
 
-    **From the held-out seeds** it is the same: none of the 10 rollouts is plausible;
-    `ground_contact`, `skating`, `jitter` and `speed_w1` fail in every one. They split into two
-    failure modes, visible in the pelvis-height panel and the snapshots: **floating** as above
-    (pelvis near 1.0 m: 16_35, 90_05, dance_b, spinkick) and **sinking** (pelvis near 0.65 m, the
-    feet 15–20 cm *below* the floor, `penetration_m` fails: 16_15, 103_03, 16_01, 139_01; these
-    also move too fast, a median of about 2 m/s); the run rollout sinks for minutes 2–4 and floats
-    from minute 5 on. Neither is a height the corpus's standing or walking bodies have.
+    **From the held-out seeds**, 8 of the 9 rollouts are plausible; the DeepMimic `run` seed fails
+    `airborne_s` (a stretch without ground contact longer than the corpus's longest), every other
+    measure of every rollout passes. The pelvis-height panel shows no floating and no sinking: every
+    rollout keeps its pelvis between about 0.7 and 0.95 m. But the seeds make little difference:
+    whatever the first frame — a run, a dance, a jump, a kick — the snapshots show the same
+    standing, slowly stepping body from minute 2 on, and every rollout has a median speed of
+    0.18–0.19 m/s, too slow for a walk. The model **forgets its seed**: the walk rollout and the
+    16_15 rollout, which draw the same noise, are named alike in every minute and become the same
+    motion: from second 228 on their body joints agree to within 0.001 (the check above). After a
+    few minutes the motion is set by the noise, not by where it started.
 
-    **Activities.** The timeline is mostly "walk", with minutes named "dance" or "sport": 9 of the
-    10 rollouts have at least two categories, which meets the benchmark's activities target. Read
-    that with the snapshots in mind: the classifier names a minute by the nearest real motion,
-    and a body stepping in the air, bent-kneed, may well lie nearer to some dance than to any walk;
-    no rollout dances or kicks the way its seed did (the snapshots of section 3).
+    **Activities.** The timeline names only "walk" and "run": all 10 rollouts have two categories,
+    which meets the benchmark's activities target on paper, but it is hollow. The "run" minutes
+    are no runs: in the walk rollout they move at the same 0.18–0.2 m/s as the "walk" minutes (the
+    per-minute speeds above), and the classifier names a minute by the nearest real motion. No
+    rollout dances, jumps or kicks the way its seed did, and no minute is named anything else.
 
     So the paper's central claim — unbounded, varied, natural motion from one frame — holds only
     in part for this model: its motion is unbounded (ten minutes, nothing explodes, nothing
-    freezes) and varied (samples diverge within half a second), but it is **not natural**: it
-    floats or sinks, skates and jitters. `make benchmark` measures the same over all 169 seeds;
-    `lab/pretrained/ABLATION.md` shows what each of the recipe's departures from the paper changes.
+    freezes) and, in 9 of the 10 rollouts here, plausible by every measure of the verdict: on the
+    floor, upright, stepping, little skating. It is **not varied** in the paper's sense — every seed ends in the same slow walk — and
+    it walks at about a fifth of the seed's speed, below the slowest walking of the corpus.
+    `make benchmark` measures the same over all 169 seeds; `lab/pretrained/ABLATION.md` shows what
+    each of the recipe's departures from the paper changes.
     """),
     md(r"""
     ## Exercises
