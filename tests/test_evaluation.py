@@ -241,18 +241,21 @@ def test_divergence_curve_and_summary(test_clips):
 
 # ------------------------------------------------------------------------------- one step
 class _Fixed(nn.Module):
-    """A stand-in model whose teacher-forced prediction of frame t+1 is ``predict(x)[:, t]``."""
+    """A stand-in model whose one-step prediction of frame t+1 is ``fn(x)[:, t]``."""
 
-    def __init__(self, predict, noise_dim: int = 0):
+    def __init__(self, fn, noise_dim: int = 0):
         super().__init__()
         self.w = nn.Parameter(torch.zeros(1))
-        self.predict, self.noise_dim = predict, noise_dim
+        self.fn, self.noise_dim = fn, noise_dim
         self.checkpoint_info = {"train_config": {"fps": 30.0, "seq_len": 16, "floor_height": True}}
         self.seen_eps = None
 
     def forward(self, x, eps=None):
         self.seen_eps = eps
-        return ModelOutput(self.predict(x), [])
+        return ModelOutput(self.fn(x), [])
+
+    def predict(self, x, eps=None):  # SequenceModel.predict: the prediction from the past only
+        return self(x, eps=eps).pred
 
 
 @pytest.fixture(scope="module")
