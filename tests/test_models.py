@@ -8,8 +8,15 @@ import torch
 from lab.kl import kl_loss
 from lab.losses import LossConfig, kl_term, reconstruction_loss, total_loss
 from lab.models import MODEL_REGISTRY, ModelOutput, PosePrior, SequenceModel, TwoStreamVRNN, VRNNConfig
-from lab.models.common import (alpha_residual, features_heading, heading_repr, integrate_heading_repr, normalize_6d,
-                               rotate_features_z, velocity_repr)
+from lab.models.common import (
+    alpha_residual,
+    features_heading,
+    heading_repr,
+    integrate_heading_repr,
+    normalize_6d,
+    rotate_features_z,
+    velocity_repr,
+)
 from lab.models.pose_prior import pose_prior_loss
 from lab.rotations import matrix_to_rot6d, rot6d_to_matrix
 
@@ -100,6 +107,16 @@ def test_cross_conditioning_is_wired():
     assert (out_p[..., :3] - base[..., :3]).abs().max() > 1e-4
 
 
+@torch.no_grad()
+def _teacher_forced_steps(m, x, eps):
+    """step() fed the real frames x[:, t] (B, T, 135) with noise eps[:, t]: (B, T-1, 135) outputs."""
+    state, steps = m.init_state(x.shape[0]), []
+    for t in range(x.shape[1] - 1):
+        y, state = m.step(x[:, t], state, eps[:, t])
+        steps.append(y)
+    return torch.stack(steps, 1)
+
+
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
 @pytest.mark.parametrize("trans_input", ["velocity", "heading", "absolute"])
 @pytest.mark.parametrize("decoder_sees_frame", [False, True])
@@ -108,13 +125,7 @@ def test_step_matches_forward(rnn, trans_input, decoder_sees_frame):
     x = _x()
     eps = torch.randn(3, 6, 10)
     ref = m(x, eps).pred
-    state = m.init_state(3)
-    with torch.no_grad():
-        steps = []
-        for t in range(6):
-            y, state = m.step(x[:, t], state, eps[:, t])
-            steps.append(y)
-    assert torch.allclose(torch.stack(steps, 1), ref, atol=1e-5)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
 
 
 def _real_features(T=40):
@@ -154,13 +165,7 @@ def test_step_with_posterior_sees_next_decodes_prior_samples(trans_input):
     x = _x()
     eps = torch.randn(3, 6, 10)
     ref = m(x, z=eps).pred
-    state = m.init_state(3)
-    with torch.no_grad():
-        steps = []
-        for t in range(6):
-            y, state = m.step(x[:, t], state, eps[:, t])
-            steps.append(y)
-    assert torch.allclose(torch.stack(steps, 1), ref, atol=1e-5)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
     # the posterior does see the next frame: changing only the last frame moves the last posterior
     x2 = x.clone()
     x2[:, -1, 10:] += 0.5
