@@ -32,6 +32,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
+from .kl import kl_normal
 from .losses import LossConfig, foot_contact_loss, step_scale, total_loss
 from .models.common import heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
@@ -301,7 +302,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         rec = {k: float(v.detach()) for k, v in parts.items()}
         rec["grad_norm"] = float(gnorm)
         for i, (mu, lv) in enumerate(out.posteriors):  # raw KL (nats per sequence) per stream
-            rec[f"kl_raw_{i}"] = float((0.5 * (lv.exp() + mu * mu - 1 - lv)).detach().sum((1, 2)).mean())
+            rec[f"kl_raw_{i}"] = float(kl_normal(mu, lv).detach().sum((1, 2)).mean())
         for k, v in rec.items():
             history.setdefault(k, []).append(v)
         if step % 10 == 0:

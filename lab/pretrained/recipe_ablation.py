@@ -36,6 +36,7 @@ from tqdm.auto import tqdm
 
 from ..data import load_corpus
 from ..generate import rollout
+from ..kl import kl_normal
 from ..losses import step_scale, total_loss
 from ..models import ModelOutput, TwoStreamVRNN
 from ..models.pose_prior import load_pose_prior
@@ -72,7 +73,7 @@ def teacher_forced(model, windows: torch.Tensor, tc, scale: torch.Tensor) -> tup
     pred = ModelOutput(model.predict(windows, eps=eps))
     parts = total_loss(pred, windows[:, 1:], tc.loss_config(), None, scale=scale)
     mu, lv = out.posteriors[1]
-    return float(parts["rec"]), float((0.5 * (lv.exp() + mu * mu - 1 - lv)).sum((1, 2)).mean())
+    return float(parts["rec"]), float(kl_normal(mu, lv).sum((1, 2)).mean())
 
 
 def evaluate(model, tc, windows, scale, seeds, minutes: float, ref) -> dict:
