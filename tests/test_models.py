@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from lab.kl import kl_loss
+from lab.kl import kl_loss, kl_normal
 from lab.losses import LossConfig, kl_term, reconstruction_loss, total_loss
 from lab.models import MODEL_REGISTRY, ModelOutput, PosePrior, SequenceModel, TwoStreamVRNN, VRNNConfig
 from lab.models.common import (
@@ -171,6 +171,59 @@ def test_step_with_posterior_sees_next_decodes_prior_samples(trans_input):
     x2[:, -1, 10:] += 0.5
     mu, mu2 = m(x).posteriors[1][0], m(x2).posteriors[1][0]
     assert torch.allclose(mu[:, :-1], mu2[:, :-1]) and (mu[:, -1] - mu2[:, -1]).abs().max() > 1e-4
+
+
+@pytest.mark.parametrize("rnn", ["gru", "lstm"])
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+@pytest.mark.parametrize("residual", ["alpha", "velocity"])
+def test_step_with_learned_prior_samples_the_prior(rnn, trans_input, residual):
+    """With learned_prior, generation draws z from p(z | past): step(eps) == forward(from_prior, eps),
+    and the KL the loss sees (of the relative posterior, to N(0, I)) is KL(q || p)."""
+    m = _model(rnn=rnn, trans_input=trans_input, project_6d=False, decoder_sees_frame=True,
+               posterior_sees_next=True, learned_prior=True, residual=residual)
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    ref = m(x, eps=eps, from_prior=True).pred
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
+    assert torch.equal(m.predict(x, eps), ref)
+    out = m(x)
+    for (mu, lv), (qm, qv), (pm, pv) in zip(out.posteriors, out.extras["q"], out.extras["p"]):
+        q = torch.distributions.Normal(qm, torch.exp(0.5 * qv))
+        p = torch.distributions.Normal(pm, torch.exp(0.5 * pv))
+        torch.testing.assert_close(kl_normal(mu, lv), torch.distributions.kl_divergence(q, p), atol=1e-5, rtol=1e-4)
+    # the prior sees only the past: changing the last frame leaves every prior unchanged
+    x2 = x.clone()
+    x2[:, -1, 10:] += 0.5
+    torch.testing.assert_close(m(x2).extras["p"][1][0], out.extras["p"][1][0])
+    assert (m(x2).extras["q"][1][0][:, -1] - out.extras["q"][1][0][:, -1]).abs().max() > 1e-4
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading", "absolute"])
+@pytest.mark.parametrize("posterior_sees_next", [False, True])
+def test_velocity_residual_step_matches_forward_and_continues_the_motion(trans_input, posterior_sees_next):
+    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True,
+               posterior_sees_next=posterior_sees_next, residual="velocity")
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    ref = m.predict(x, eps)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
+    with torch.no_grad():  # a network output of 0 continues the current change: n_i + alpha (n_i - n_{i-1})
+        for head in (m.out_t[2], m.out_p[2]):
+            head.weight.zero_(), head.bias.zero_()
+    n = m.normalize(m.representation(x))
+    pairs = torch.stack([x[:, :-1], m.predict(x, eps)], 2).flatten(0, 1)  # (input frame, its prediction)
+    r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
+    change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
+    want = n[:, :-1] + 0.9 * change
+    sl = slice(None) if trans_input == "absolute" else slice(2, None)  # x, y are integrated, not represented
+    assert torch.allclose(r_pred[:, 1:, sl], want[:, 1:, sl], atol=1e-4)
+
+
+def test_learned_prior_needs_posterior_sees_next():
+    with pytest.raises(ValueError, match="learned_prior"):
+        VRNNConfig(learned_prior=True)
+    with pytest.raises(ValueError, match="residual"):
+        VRNNConfig(residual="acceleration")
 
 
 @pytest.mark.parametrize("posterior_sees_next", [False, True])

@@ -61,6 +61,7 @@ from .common import (
     mlp,
     normalize_6d,
     register_model,
+    relative_posterior,
     velocity_repr,
 )
 
@@ -275,8 +276,7 @@ class STCN(_ReprMixin, SequenceModel):
         z, (qm, qv), (pm, pv) = self._latents(self._hidden(n), eps, "posterior")
         f = self.dec(z)
         pred = self._from_repr(self.denormalize(alpha_residual(n, f, self.config.alpha)), x[:, :-1])
-        rel = ((qm - pm) * torch.exp(-0.5 * pv), qv - pv)  # q in u = (z - mu_p) / sigma_p
-        return ModelOutput(pred, [rel], {"q": (qm, qv), "p": (pm, pv)})
+        return ModelOutput(pred, [relative_posterior((qm, qv), (pm, pv))], {"q": (qm, qv), "p": (pm, pv)})
 
     # --- generation ----------------------------------------------------------------------
     def init_state(self, batch: int, device=None):

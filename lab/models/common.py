@@ -38,6 +38,7 @@ __all__ = [
     "Swish",
     "mlp",
     "alpha_residual",
+    "relative_posterior",
     "velocity_repr",
     "heading_repr",
     "integrate_heading_repr",
@@ -77,6 +78,16 @@ def alpha_residual(x_prev: Tensor, f: Tensor, alpha: float) -> Tensor:
     if alpha == 0.0:
         return f
     return torch.lerp(f, x_prev, alpha)  # f + alpha (x_prev - f), one fused op
+
+
+def relative_posterior(q: tuple[Tensor, Tensor], p: tuple[Tensor, Tensor]) -> tuple[Tensor, Tensor]:
+    """The posterior q = N(mu_q, exp(lv_q)) in the coordinates of a learned prior p = N(mu_p,
+    exp(lv_p)), u = (z - mu_p) / sigma_p: (mu, logvar) = ((mu_q - mu_p) exp(-lv_p / 2), lv_q - lv_p).
+
+    The KL is unchanged by that change of variables, so ``lab.kl``'s KL to N(0, I) of the
+    returned pair is KL(q || p): the generic loss needs no second KL formula. Shapes (..., D)."""
+    (mq, vq), (mp, vp) = q, p
+    return (mq - mp) * torch.exp(-0.5 * vp), vq - vp
 
 
 def velocity_repr(x: Tensor) -> Tensor:

@@ -75,6 +75,7 @@ from .common import (
     integrate_velocity_repr,
     normalize_6d,
     register_model,
+    relative_posterior,
     rotate_features_z,
     velocity_repr,
 )
@@ -111,6 +112,18 @@ class VRNNConfig:
     # paper's posterior (False) sees only the past, so z cannot carry what happens next (see the
     # module docstring).
     posterior_sees_next: bool = False
+    # With posterior_sees_next: z's prior is learned, p(z_{i+1} | X_{1:i}) = N(mu, sigma^2) with
+    # (mu, log sigma^2) = Linear(h^s_i) -- the head the paper calls its posterior (Eq. 2), now the
+    # prior of a posterior that also sees x_{i+1}; the KL is KL(q || p) (a VRNN's, Chung et al.
+    # 2015), and generation samples p on the model's own output, as the paper's Sec. 3.3 does.
+    # False: the prior is N(0, I).
+    learned_prior: bool = False
+    # What the alpha-residual smooths: "alpha" (the paper) the representation itself,
+    # n_{i+1} = alpha n_i + (1 - alpha) f_i; "velocity" (the lab's option) its one-step change,
+    # n_{i+1} = n_i + alpha (n_i - n_{i-1}) + (1 - alpha) f_i (n_0 - n_{-1} = 0 at a sequence's
+    # first frame), so a network output of 0 continues the current motion instead of pulling
+    # every feature 10 % of the way to f each frame.
+    residual: str = "alpha"
 
     @classmethod
     def paper_scale(cls, **kw) -> "VRNNConfig":
@@ -126,9 +139,15 @@ class VRNNConfig:
             raise ValueError(f"VRNNConfig.trans_input must be one of {TRANS_INPUTS}, got {self.trans_input!r}")
         if not 0.0 <= self.alpha < 1.0:
             raise ValueError(f"VRNNConfig.alpha must be in [0, 1), got {self.alpha}")
+        if self.residual not in RESIDUALS:
+            raise ValueError(f"VRNNConfig.residual must be one of {RESIDUALS}, got {self.residual!r}")
+        if self.learned_prior and not self.posterior_sees_next:
+            raise ValueError("VRNNConfig.learned_prior needs posterior_sees_next=True (without it the posterior "
+                             "sees only the past, which is what the prior would see)")
 
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
+RESIDUALS = ("alpha", "velocity")
 
 
 def _rnn(kind: str, inp: int, hidden: int) -> nn.RNNBase:
@@ -154,6 +173,9 @@ class TwoStreamVRNN(SequenceModel):
         N = E if c.posterior_sees_next else 0
         self.post_t = nn.Linear(c.trans_hidden + N, 2 * c.trans_latent)
         self.post_p = nn.Linear(c.pose_hidden + N, 2 * c.pose_latent)
+        if c.learned_prior:
+            self.prior_t = nn.Linear(c.trans_hidden, 2 * c.trans_latent)
+            self.prior_p = nn.Linear(c.pose_hidden, 2 * c.pose_latent)
         Z = self.noise_dim
         D = Z + (E if c.decoder_sees_frame else 0)
         self.dec_in_t = nn.Sequential(nn.Linear(D, c.trans_embed), Swish())
@@ -174,13 +196,18 @@ class TwoStreamVRNN(SequenceModel):
         return r_next
 
     # --- teacher forcing ---------------------------------------------------------------
-    def forward(self, x: Tensor, eps: Tensor | None = None, z: Tensor | None = None) -> ModelOutput:
+    def forward(self, x: Tensor, eps: Tensor | None = None, z: Tensor | None = None,
+                from_prior: bool = False) -> ModelOutput:
         """x (B, T, 135) canonical features -> ModelOutput with pred (B, T-1, 135) and the two
-        streams' posteriors [(mu_t, logvar_t) (B, T-1, trans_latent), (mu_p, logvar_p)].
+        streams' posteriors [(mu_t, logvar_t) (B, T-1, trans_latent), (mu_p, logvar_p)]; with
+        ``learned_prior`` these are the posteriors in the prior's coordinates, u = (z - mu_p) /
+        sigma_p (``relative_posterior``: their KL to N(0, I) is KL(q || p)), and ``extras`` holds
+        "q" and "p" as raw (mu, logvar) pairs.
 
         eps: optional (B, T-1, noise_dim) noise (translation dims first); drawn if None.
-        z: optional (B, T-1, noise_dim) latents to decode instead of posterior samples (what
-        ``step`` does with ``posterior_sees_next``: z = eps drawn from the prior).
+        z: optional (B, T-1, noise_dim) latents to decode instead of samples.
+        from_prior: draw z = mu + sigma eps from the prior (N(0, I), or the learned one) instead
+        of the posterior, as ``step`` does when the posterior sees the next frame.
         """
         if x.dim() != 3 or x.shape[-1] != TRANS_DIM + POSE_DIM or x.shape[1] < 2:
             raise ValueError(f"TwoStreamVRNN.forward expects (B, T>=2, 135) features, got {tuple(x.shape)}")
@@ -191,16 +218,20 @@ class TwoStreamVRNN(SequenceModel):
         e_t, e_p = e_t_all[:, :-1], e_p_all[:, :-1]
         h_t, _ = self.enc_t(torch.cat([e_t, e_p], -1))
         h_p, _ = self.enc_p(torch.cat([e_p, e_t], -1))
+        prior = [self.prior_t(h_t).chunk(2, dim=-1), self.prior_p(h_p).chunk(2, dim=-1)] if c.learned_prior else None
         if c.posterior_sees_next:  # ... and the frame to predict
             h_t = torch.cat([h_t, e_t_all[:, 1:], e_p_all[:, 1:]], -1)
             h_p = torch.cat([h_p, e_p_all[:, 1:], e_t_all[:, 1:]], -1)
-        mu_t, lv_t = self.post_t(h_t).chunk(2, dim=-1)
-        mu_p, lv_p = self.post_p(h_p).chunk(2, dim=-1)
+        post = [self.post_t(h_t).chunk(2, dim=-1), self.post_p(h_p).chunk(2, dim=-1)]
         if z is None:
             if eps is None:
                 eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
-            z = torch.cat([mu_t + torch.exp(0.5 * lv_t) * eps[..., : c.trans_latent],
-                           mu_p + torch.exp(0.5 * lv_p) * eps[..., c.trans_latent :]], -1)
+            if from_prior and prior is None:  # N(0, I)
+                z = eps
+            else:
+                (m_t, v_t), (m_p, v_p) = prior if from_prior else post
+                z = torch.cat([m_t + torch.exp(0.5 * v_t) * eps[..., : c.trans_latent],
+                               m_p + torch.exp(0.5 * v_p) * eps[..., c.trans_latent :]], -1)
         z_t, z_p = z[..., : c.trans_latent], z[..., c.trans_latent :]
         d_t, d_p = [z_t, z_p], [z_p, z_t]
         if c.decoder_sees_frame:
@@ -208,18 +239,21 @@ class TwoStreamVRNN(SequenceModel):
         g_t, _ = self.dec_t(self.dec_in_t(torch.cat(d_t, -1)))
         g_p, _ = self.dec_p(self.dec_in_p(torch.cat(d_p, -1)))
         f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
-        r_next = self.denormalize(alpha_residual(n, f, c.alpha))
+        if c.residual == "velocity":  # the alpha-residual on the one-step change
+            change = n - torch.cat([n[:, :1], n[:, :-1]], 1)
+            r_next = self.denormalize(n + alpha_residual(change, f, c.alpha))
+        else:
+            r_next = self.denormalize(alpha_residual(n, f, c.alpha))
         pred = self._from_repr(r_next, x[:, :-1])
-        return ModelOutput(pred, [(mu_t, lv_t), (mu_p, lv_p)])
+        if prior is None:
+            return ModelOutput(pred, [tuple(q) for q in post])
+        return ModelOutput(pred, [relative_posterior(q, p) for q, p in zip(post, prior)],
+                           {"q": [tuple(q) for q in post], "p": [tuple(p) for p in prior]})
 
     def predict(self, x: Tensor, eps: Tensor | None = None) -> Tensor:
         """One-step predictions from the past only (see ``SequenceModel.predict``): with
-        ``posterior_sees_next`` z is the prior sample eps (zeros = the prior mean), as in ``step``."""
-        if not self.config.posterior_sees_next:
-            return self(x, eps=eps).pred
-        if eps is None:
-            eps = torch.randn(x.shape[0], x.shape[1] - 1, self.noise_dim, device=x.device, dtype=x.dtype)
-        return self(x, z=eps).pred
+        ``posterior_sees_next`` z is drawn from the prior (eps = zeros: the prior mean), as in ``step``."""
+        return self(x, eps=eps, from_prior=self.config.posterior_sees_next).pred
 
     # --- generation ----------------------------------------------------------------------
     # ``step`` computes exactly one time step of ``forward`` but with the two streams fused into
@@ -259,9 +293,9 @@ class TwoStreamVRNN(SequenceModel):
         enc_hh = gates_cat(self.enc_t.weight_hh_l0, self.enc_p.weight_hh_l0, block=True)
         enc_bih = gates_cat(self.enc_t.bias_ih_l0, self.enc_p.bias_ih_l0, block=False)
         enc_bhh = gates_cat(self.enc_t.bias_hh_l0, self.enc_p.bias_hh_l0, block=False)
-        # posterior heads -> [mu_t, mu_p, logvar_t / 2, logvar_p / 2] (unused with
-        # posterior_sees_next: generation draws z from the prior)
-        pt, pp = self.post_t, self.post_p
+        # the heads z is drawn from in generation -> [mu_t, mu_p, logvar_t / 2, logvar_p / 2]: the
+        # posterior (the paper), the learned prior, or none (posterior_sees_next alone: N(0, I))
+        pt, pp = (self.prior_t, self.prior_p) if c.learned_prior else (self.post_t, self.post_p)
         W_post = torch.cat([torch.block_diag(pt.weight[:Zt, :Ht], pp.weight[:Zp, :Hp]),
                             0.5 * torch.block_diag(pt.weight[Zt:, :Ht], pp.weight[Zp:, :Hp])], 0)
         b_post = torch.cat([pt.bias[:Zt], pp.bias[:Zp], 0.5 * pt.bias[Zt:], 0.5 * pp.bias[Zp:]])
@@ -285,12 +319,15 @@ class TwoStreamVRNN(SequenceModel):
             "W_emb": W_emb * inv_std, "b_emb": b_emb - W_emb @ (mean * inv_std),
             "enc": (enc_ih, enc_hh, enc_bih, enc_bhh), "W_post": W_post, "b_post": b_post,
             "W_din": W_din, "b_din": b_din, "dec": (dec_ih, dec_hh, dec_bih, dec_bhh),
-            "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o, "b_o": self.feat_std * b_o + mean,
+            # the alpha-residual's f in raw units, s f + m ("alpha"), or the change s f ("velocity")
+            "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o,
+            "b_o": self.feat_std * b_o + (mean if c.residual == "alpha" else 0.0),
             "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
         }
 
     def init_state(self, batch: int, device=None):
-        """[encoder state, decoder state, previous frame, fused weights].
+        """[encoder state, decoder state, previous frame, fused weights, previous input's
+        representation (B, 135) or None; used by ``residual="velocity"``].
 
         RNN states are zero (B, trans_hidden + pose_hidden), LSTM ones as (h, c); the previous
         frame is None ('no previous frame') or a tuple: (xy,) for ``trans_input="velocity"``,
@@ -308,7 +345,7 @@ class TwoStreamVRNN(SequenceModel):
             z = torch.zeros(batch, c.trans_hidden + c.pose_hidden, device=device, dtype=self.feat_mean.dtype)
             return z if c.rnn == "gru" else (z, z.clone())
 
-        return [zeros(), zeros(), None, w]
+        return [zeros(), zeros(), None, w, None]
 
     def step(self, x_prev: Tensor, state, eps: Tensor | None = None):
         """x_prev (B, 135) -> x_next (B, 135), new state. eps (B, noise_dim) standard normal.
@@ -317,7 +354,7 @@ class TwoStreamVRNN(SequenceModel):
         above for the fusing), with the fed-back 6D made orthonormal when ``config.project_6d``.
         """
         c = self.config
-        s_enc, s_dec, prev, w = state
+        s_enc, s_dec, prev, w, r_last = state
         cell = torch.gru_cell if c.rnn == "gru" else torch.lstm_cell
         xy = x_prev * w["xy_mask"]
         if c.trans_input == "velocity":  # displacement since the previous frame (0 at the first)
@@ -334,7 +371,7 @@ class TwoStreamVRNN(SequenceModel):
         e = F.silu(F.linear(r, w["W_emb"], w["b_emb"]))
         if eps is None:
             eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=x_prev.dtype)
-        if c.posterior_sees_next:  # z from the prior; the encoder only serves the posterior
+        if c.posterior_sees_next and not c.learned_prior:  # z from N(0, I); the encoder only serves the posterior
             z = eps
         else:
             s_enc = cell(e, s_enc, *w["enc"])
@@ -343,20 +380,24 @@ class TwoStreamVRNN(SequenceModel):
         d = F.silu(F.linear(torch.cat([z, e], -1) if c.decoder_sees_frame else z, w["W_din"], w["b_din"]))
         s_dec = cell(d, s_dec, *w["dec"])
         g = F.silu(F.linear(s_dec if c.rnn == "gru" else s_dec[0], w["W_h"], w["b_h"]))
-        r_next = torch.lerp(F.linear(g, w["W_o"], w["b_o"]), r, c.alpha)  # alpha r + (1-alpha) f
+        out = F.linear(g, w["W_o"], w["b_o"])
+        if c.residual == "velocity":  # r + alpha (r - r_last) + (1-alpha) s f
+            r_next = r + torch.lerp(out, r - (r if r_last is None else r_last), c.alpha)
+        else:
+            r_next = torch.lerp(out, r, c.alpha)  # alpha r + (1-alpha) f
         if c.trans_input == "heading":
             # orthonormalise before turning (the two commute): the projected r_next is then
             # exactly the representation of x_next that the next step would compute
             r_next = self._project(r_next) if c.project_6d else r_next
             x_next = rotate_features_z(r_next, h[:, 0], h[:, 1]) + xy
-            return x_next, [s_enc, s_dec, (xy, h, r_next, x_next), w]
+            return x_next, [s_enc, s_dec, (xy, h, r_next, x_next), w, r]
         if c.trans_input == "velocity":
             x_next, prev = r_next + xy, (xy,)  # integrate the displacement
         else:
             x_next = r_next
         if c.project_6d:
             x_next = self._project(x_next)
-        return x_next, [s_enc, s_dec, prev, w]
+        return x_next, [s_enc, s_dec, prev, w, r]
 
     @staticmethod
     def _project(x: Tensor) -> Tensor:
