@@ -1,6 +1,9 @@
 # Perpetual Motion Lab. Two commands on a fresh machine:
 #   make lab    create .venv with the tested pins and open JupyterLab on notebooks/
 #   make test   same set-up, then the whole test suite (pytest + nbval over every notebook)
+# On Linux, `make lab TORCH=cpu` (or `make test TORCH=cpu`) installs PyTorch's CPU-only build from
+# PyTorch's own wheel index instead of PyPI's default Linux wheel (the CUDA build, several GB);
+# on macOS and Windows PyPI's wheel is already CPU-only, so the default stays as it is.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -8,14 +11,19 @@ PORT   ?= 8888
 LAB_ARGS ?=
 # Jupyter refuses to run as root without --allow-root (containers, CI)
 ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
+TORCH ?=
+TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 
-.PHONY: lab test venv notebooks samples corpus pretrained benchmark constraints clean
+.PHONY: lab test venv notebooks student samples corpus pretrained benchmark constraints clean
 
 venv: $(VENV)/.installed
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
+ifeq ($(TORCH),cpu)
+	$(PY) -m pip install --quiet --no-deps -c constraints.txt --index-url $(TORCH_INDEX) torch
+endif
 	$(PY) -m pip install --quiet -c constraints.txt -e ".[lab,dev]"
 	touch $@
 
@@ -28,6 +36,10 @@ test: venv
 # Re-execute every notebook in place, top to bottom (commit the result).
 notebooks: venv
 	$(PY) -m lab.notebooks
+
+# The student edition: solutions removed, a check cell after every exercise (dist/student/, not committed).
+student: venv
+	$(PY) -m lab.student --out dist/student
 
 # Rebuild data_samples/ from the raw DeepMimic clips committed in data_samples/raw/.
 samples: venv
@@ -50,4 +62,4 @@ constraints: venv
 	{ head -n 2 constraints.txt; $(PY) -m pip freeze --exclude-editable | sed 's/+cpu$$//'; } > constraints.new && mv constraints.new constraints.txt
 
 clean:
-	rm -rf $(VENV) artifacts .pytest_cache
+	rm -rf $(VENV) artifacts .pytest_cache dist

@@ -13,4 +13,4 @@ Implements and explains *Perpetual Motion: Generating Unbounded Human Motion*
 - ``lab.models``     the two-stream VRNN, baselines and the pose prior
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

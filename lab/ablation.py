@@ -234,6 +234,7 @@ def run_config(cfg: AblationConfig | None = None, cache_dir: Path | str | None =
         atomic_write(js, json.dumps(row, indent=1) + "\n")  # written last: a row on disk means a complete entry
     row["cached"] = False
     row["_rollout"] = excerpt  # in memory only, so an uncached run can still be played
+    row["_clips"] = [n for n, _ in test]  # ... and labelled by its clips' names, as a cached one is
     return row
 
 
@@ -244,7 +245,7 @@ def load_rollout(row: dict, cache_dir: Path | str = CACHE_DIR):
 
     if "_rollout" in row:
         feats, fps = row["_rollout"], row["config"]["fps"]
-        names = [f"rollout {i}" for i in range(len(feats))]
+        names = row.get("_clips") or [f"rollout {i}" for i in range(len(feats))]
     else:
         path = _paths(row["key"], Path(cache_dir))[1]
         if not path.exists():
@@ -299,15 +300,22 @@ def rows_to_markdown(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_frac"), axes=None):
+def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_frac"), axes=None,
+              at: AblationConfig | None = None):
     """Each metric against α (top row) and λ_KL (bottom row, log axis); marker = KL mode, colour = cell.
 
-    "active_frac" is active_units / latent_dim. Returns the (2, len(metrics)) array of axes.
+    A panel varies one knob only: the α row shows the runs at ``at``'s λ_KL, the λ_KL row those at
+    ``at``'s α (default ``AblationConfig()``, the paper's α = 0.9, λ_KL = 1), so a point never mixes in
+    another setting of the knob that the panel does not plot. "active_frac" is active_units / latent_dim.
+    Without ``axes`` it draws on a new bare ``matplotlib.figure.Figure`` (no pyplot state, so it is safe
+    in a widget callback). Returns the (2, len(metrics)) array of axes.
     """
-    import matplotlib.pyplot as plt
-
+    at = at or AblationConfig()
     if axes is None:
-        _, axes = plt.subplots(2, len(metrics), figsize=(3.2 * len(metrics), 5.2), squeeze=False)
+        from matplotlib.figure import Figure
+
+        axes = Figure(figsize=(3.2 * len(metrics), 5.6)).subplots(2, len(metrics), squeeze=False)
+    held = {"alpha": ("lambda_kl", at.lambda_kl, "λ_KL"), "lambda_kl": ("alpha", at.alpha, "α")}
     names = {"e_rec": "e_rec", "pser": "PSER (0 best)", "diversity": "diversity (std)", "active_frac": "active units (fraction)",
              "pskld": "PSKLD", "foot_skating_mps": "foot skating (m/s)", "apd_m": "APD (m)", "freeze": "freeze"}
     marker = {"charbonnier": "o", "standard": "x"}
@@ -317,7 +325,8 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_f
             ax = axes[i, j]
             for kl in marker:
                 for cell in color:
-                    sel = [r for r in rows if r["kl"] == kl and r["cell"] == cell]
+                    other, value, _ = held[x]
+                    sel = [r for r in rows if r["kl"] == kl and r["cell"] == cell and r[other] == value]
                     if not sel:
                         continue
                     ys = [r["active_units"] / r["latent_dim"] if m == "active_frac" else r[m] for r in sel]
@@ -331,15 +340,31 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_f
                 ax.set_xlim(-0.04, 1.03)
             if m == "active_frac":
                 ax.set_ylim(-0.05, 1.05)
-            ax.set_xlabel(xl)
+            other, value, oname = held[x]
+            ax.set_xlabel(f"{xl}   (runs at {oname} = {value:g})")
             ax.set_ylabel(names.get(m, m))
             if m == "pser":
                 ax.axhline(0, color="grey", lw=0.8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     if handles:
         axes[0, 0].legend(fontsize=7)
+    n = len(rows)
+    axes[0, 0].figure.suptitle(f"{n} trained configuration{'' if n == 1 else 's'}; each panel varies one knob, "
+                               "the other held at the value in its axis label", fontsize=9)
     axes[0, 0].figure.tight_layout()
     return axes
+
+
+def figure_image(fig, dpi: int = 100):
+    """``fig`` rendered to PNG as an ``IPython.display.Image`` (a bare Figure has no inline display of
+    its own, and rendering it here keeps pyplot out of widget callbacks)."""
+    import io
+
+    from IPython.display import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    return Image(data=buf.getvalue(), format="png")
 
 
 class AblationApp:
@@ -384,7 +409,6 @@ class AblationApp:
 
     def train(self) -> dict:
         """Train (or fetch from the cache) the configuration the widgets show; update the views."""
-        import matplotlib.pyplot as plt
         from IPython.display import Markdown, display
 
         from .viz import MotionPlayer
@@ -397,6 +421,9 @@ class AblationApp:
                 row = load_cached(cfg, self.cache_dir) if self.cache_dir is not None else None
                 print(f"{cfg.label}: " + ("from the cache" if row else "training ..."))
                 row = row or run_config(cfg, self.cache_dir, progress=True)
+            self.log.clear_output()
+            with self.log:
+                print(f"{cfg.label}: " + ("from the cache" if row["cached"] else f"trained in {row['train_s']:.0f} s"))
         finally:
             self.button.disabled = False
         self.rows = [r for r in self.rows if r["key"] != row["key"]] + [row]
@@ -410,10 +437,12 @@ class AblationApp:
         self.table.clear_output()
         with self.table:
             display(Markdown(rows_to_markdown(self.rows)))
+        # a bare Figure shown as an image: pyplot's figure manager (and its automatic redraw, which raced
+        # with this callback and showed a log-axis ValueError in a browser) is not involved
+        axes = plot_rows(self.rows, at=cfg)
         self.plot.clear_output(wait=True)
         with self.plot:
-            plot_rows(self.rows)
-            plt.show()
+            display(figure_image(axes[0, 0].figure))
         return row
 
 

@@ -778,6 +778,10 @@ def plot_samples(samples: dict, real: np.ndarray, feature: int = 2, fps: float =
         ax.set_title(_disp(n), fontsize=9)
     for ax in axes[len(names):]:
         ax.axis("off")
+    for ax in axes[: len(names)]:  # the time axis, under the bottom row of panels
+        spec = ax.get_subplotspec()
+        if spec is None or spec.is_last_row():
+            ax.set_xlabel("time (s)")
     axes[0].set_ylabel(ylabel)
     axes[0].legend(fontsize=7)
     axes[0].figure.tight_layout()

@@ -30,6 +30,36 @@ def execute(path: pathlib.Path, timeout: int = 900) -> float:
     return time.perf_counter() - start
 
 
+def nearest_heading(cells, position: int) -> str | None:
+    """The last markdown heading (``#`` line) at or above cell ``position``, or None."""
+    for cell in reversed(cells[: position + 1]):
+        if cell.get("cell_type") == "markdown":
+            heads = [ln.strip() for ln in cell.get("source", "").splitlines() if ln.lstrip().startswith("#")]
+            if heads:
+                return heads[-1]
+    return None
+
+
+def describe_cell(path: str | pathlib.Path, cells, cell) -> str:
+    """Where a (failing) cell is, for a person: its position in the file counting markdown cells
+    (0-based, as the issues and the notebook generators count), the nearest heading above it, and
+    the command that re-executes the notebook so its stored outputs are fresh."""
+    path = pathlib.Path(path)
+    pos = next((i for i, c in enumerate(cells) if c is cell), None)
+    if pos is None:  # a copy: match by source
+        pos = next((i for i, c in enumerate(cells) if c.get("source") == cell.get("source")), -1)
+    heading = nearest_heading(cells, pos) if pos >= 0 else None
+    lines = [f"{path.name}: cell [{pos}] of {len(cells)} (0-based, markdown cells counted)"
+             + (f", under the heading {heading!r}" if heading else "")]
+    first = next((ln for ln in cell.get("source", "").splitlines() if ln.strip()), "")
+    if first:
+        lines.append(f"the cell starts: {first[:100]}")
+    lines.append("if the change in lab/ is intended, refresh the stored outputs with:")
+    lines.append(f"    python -m lab.notebooks {path.name}")
+    lines.append("(or re-run its generator first if you changed the cells: scripts/make_nb_*.py)")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("names", nargs="*", help="notebook file names (default: all in notebooks/)")

@@ -817,7 +817,11 @@ class RatingWidget:
         done = _rated_by(self.csv_path, study, rater_id)
         self.queue = [c for c in study.order_for(rater_id) if c not in done]
         self.total, self.player = len(study.ids), None
-        self.buttons = widgets.ToggleButtons(options=self.LABELS, value=None, description="score")
+        # buttons as wide as their labels, on one row (at the default fixed width "5: very natural" wrapped
+        # under "0" in a browser)
+        self.buttons = widgets.ToggleButtons(options=self.LABELS, value=None, description="score",
+                                             style={"button_width": "auto"},
+                                             layout=widgets.Layout(flex_flow="row nowrap", width="auto"))
         self.next_button = widgets.Button(description="next", button_style="primary", disabled=True)
         self.status = widgets.HTML()
         self.buttons.observe(lambda ch: setattr(self.next_button, "disabled", ch["new"] is None), "value")
@@ -848,7 +852,9 @@ class RatingWidget:
         self.player = MotionPlayer(self.study.motion(cid), labels=["clip"], given_frames=clip.given_frames,
                                    **self.player_kwargs)
         self.buttons.value = None
-        self.view.children = [self.status, self.player, widgets.HBox([self.buttons, self.next_button])]
+        self.view.children = [self.status, self.player,
+                              widgets.HBox([self.buttons, self.next_button],
+                                           layout=widgets.Layout(flex_flow="row nowrap", align_items="center"))]
 
     def submit(self, score: int | None = None) -> Rating:
         """Record ``score`` (default: the selected button) for the current clip; show the next."""

@@ -10,7 +10,19 @@ Run, then execute them in place (outputs are committed):
 
 from __future__ import annotations
 
-from nbgen import code, md, write  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+    checklist,
+    code,
+    exercise,
+    header,
+    md,
+    solution_code,
+    solution_md,
+    write,
+)
+
+# measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
+T01, T02 = 29, 23
 
 # ======================================================================== 01_rotations
 NB01 = [
@@ -32,6 +44,11 @@ NB01 = [
     Conventions of the lab (`docs/CONVENTIONS.md`): matrices act on column vectors
     ($v' = Rv$), quaternions are **w, x, y, z**, 6D is the first two **columns** of $R$.
     """),
+    header(["convert between rotation matrices, axis-angle, quaternions (w, x, y, z), Euler angles and 6D with `lab.rotations`",
+            "tell the 6D columns layout from pytorch3d's rows layout, and what mixing them does",
+            "explain why every 3- or 4-number representation jumps somewhere and 6D does not",
+            "read a regression experiment: where on SO(3) each representation fails"],
+           "none (Python, PyTorch tensors and a little linear algebra).", 40, T01),
     code(r"""
     import math
 
@@ -218,6 +235,13 @@ NB01 = [
     print(f"{'representation':>15} {'mean':>7} {'median':>7} {'max':>7}   (test error, degrees)")
     for name, r in results.items():
         print(f"{name:>15} {r.mean:7.1f} {r.median:7.1f} {r.max:7.1f}")
+    print("\nwhere the large errors are (angle of the test rotation, degrees):")
+    for name, r in results.items():
+        ang, e = torch.as_tensor(r.test_angles), torch.as_tensor(r.test_errors)
+        big = ang[e > 90]
+        near = f", {(big > 150).sum().item()} of them at rotations > 150°" if len(big) else ""
+        print(f"{name:>15}: worst error {e.max():5.1f}° at a {ang[e.argmax()]:5.1f}° rotation; "
+              f"{len(big):2d} errors > 90°{near}")
     """),
     code(r"""
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(13, 4))
@@ -231,12 +255,15 @@ NB01 = [
     fig.tight_layout()
     """),
     md(r"""
-    The 3- and 4-number representations leave a few test rotations with errors near 180°:
-    those lie close to their discontinuity (rotations by nearly 180°, right panel), where the
-    target code jumps and a continuous network has to interpolate across the jump. 6D has no
-    such place; its worst case stays a few degrees and its mean is several times lower. This is
+    Euler angles and axis-angle leave 38 and 39 of the 2000 test rotations with errors over
+    90° (up to 179.7°), all of them at rotations by more than 150°: close to their
+    discontinuity at 180° (right panel), where the target code jumps and a continuous network
+    has to interpolate across the jump. The quaternion fails far less often (3 errors over 90°),
+    and not only next to its jump at $w = 0$: its worst error, 122.7°, is at a 142.2° rotation,
+    so the wrong interpolation across the jump spreads tens of degrees away from it. 6D has no
+    such place; its worst case stays at 3.5° and its mean is several times lower. This is
     why the paper's network outputs 6D for every joint.
-    """),
+    """, quotes=["38", "39", "179.7", "122.7", "142.2", "3.5"]),
     code(r"""
     assert results["6d"].max < 10, "6D should have no catastrophic errors"
     for name in ("euler", "axis_angle", "quaternion"):
@@ -247,64 +274,76 @@ NB01 = [
     md(r"""
     ## Exercises
 
-    **1.** Write the 6D code of $R_z(\varphi)$ by hand as a function of $\varphi$ and check it
+    Each exercise ends with what to put in `answer`; in the student edition a cell after it
+    checks your answer (`lab.exercises.check`).
+    """),
+    exercise("01.1", r"""
+    **Exercise 1.** Write the 6D code of $R_z(\varphi)$ by hand as a function of $\varphi$ and check it
     against `rot.matrix_to_rot6d` for $\varphi = 30°$.
+    *Answer:* `answer = lambda phi: ...` returning the six numbers.
+    """),
+    solution_md(r"""
+    **Solution 1.** $R_z(\varphi)$ has columns $(\cos\varphi, \sin\varphi, 0)$ and $(-\sin\varphi, \cos\varphi, 0)$, so the
+    code is $(\cos\varphi, \sin\varphi, 0, -\sin\varphi, \cos\varphi, 0)$.
+    """),
+    solution_code(r"""
+    import lab.exercises
 
-    <details><summary>Solution</summary>
+    def code_rz(phi):
+        return torch.tensor([math.cos(phi), math.sin(phi), 0, -math.sin(phi), math.cos(phi), 0])
 
-    $R_z(\varphi)$ has columns $(\cos\varphi, \sin\varphi, 0)$ and $(-\sin\varphi, \cos\varphi, 0)$, so the
-    code is $(\cos\varphi, \sin\varphi, 0, -\sin\varphi, \cos\varphi, 0)$:
-
-    ```python
     p = math.radians(30)
-    mine = torch.tensor([math.cos(p), math.sin(p), 0, -math.sin(p), math.cos(p), 0])
-    assert torch.allclose(mine, rot.matrix_to_rot6d(rot.rotation_about_z(p)))
-    ```
-    </details>
-
-    **2.** Convert rows-layout 6D (pytorch3d) into the lab's columns layout *without* going
-    through a full matrix decode of the wrong kind. Check on `R` that your conversion
+    assert torch.allclose(code_rz(p), rot.matrix_to_rot6d(rot.rotation_about_z(p)))
+    lab.exercises.check("01.1", code_rz)
+    """),
+    exercise("01.2", r"""
+    **Exercise 2.** Convert rows-layout 6D (pytorch3d) into the lab's columns layout *without* a
+    full matrix decode (no call of `rot.rot6d_to_matrix`). Check on `R` that your conversion
     followed by `rot6d_to_matrix` gives back `R`.
-
-    <details><summary>Solution</summary>
-
-    The rows of $R$ are the columns of $R^\top$: decode the rows code (that gives $R^\top$) and
-    transpose, then take columns:
-
-    ```python
+    *Answer:* `answer = rows_to_cols`, your function from codes of shape `(..., 6)` to codes of shape `(..., 6)`.
+    """),
+    solution_md(r"""
+    **Solution 2.** Column 0 of $R$ is $(R_{00}, R_{10}, R_{20})$ and column 1 is $(R_{01}, R_{11}, R_{21})$: the first
+    two entries of each come straight from the two stored rows, the third needs the third row,
+    which for a rotation is the cross product of the first two (rows are orthonormal and
+    right-handed too). So one cross product and a re-ordering suffice; a pure re-ordering of the
+    six numbers does not. (This assumes the code is an exact rotation's rows; an arbitrary network
+    output would first need Gram-Schmidt.)
+    """),
+    solution_code(r"""
     def rows_to_cols(r6_rows):
-        return rot.matrix_to_rot6d(rot.rot6d_to_matrix(r6_rows).transpose(-1, -2))
+        r0, r1 = r6_rows[..., :3], r6_rows[..., 3:]
+        r2 = torch.linalg.cross(r0, r1)  # the third row
+        return torch.stack([r0[..., 0], r1[..., 0], r2[..., 0], r0[..., 1], r1[..., 1], r2[..., 1]], dim=-1)
+
     assert torch.allclose(rot.rot6d_to_matrix(rows_to_cols(rows_6d(R))), R)
-    ```
-    (The third row is needed to get the third column, so a pure re-ordering of the six numbers
-    is not enough.)
-    </details>
-
-    **3.** Why does decoding quaternions normalise first, and what would a network have to
+    lab.exercises.check("01.2", rows_to_cols)
+    """),
+    exercise("01.3", r"""
+    **Exercise 3.** Why does decoding quaternions normalise first, and what would a network have to
     learn if the quaternion target were *not* sign-canonicalised (either $q$ or $-q$ at random)?
-
-    <details><summary>Solution</summary>
-
-    Normalising lets the network output any 4 numbers (except 0). With a random sign the target
+    *Answer:* `answer =` the four numbers an L2 regressor's best prediction converges to for such a target.
+    """),
+    solution_md(r"""
+    **Solution 3.** Normalising lets the network output any 4 numbers (except 0). With a random sign the target
     is not a function of the input: the best an L2 regressor can do is the average of $q$ and
     $-q$, i.e. 0. With the $w \ge 0$ choice it is a function, but a discontinuous one at
-    $w = 0$ (180° rotations), which is exactly where section 7 shows the large errors. A loss on
+    $w = 0$ (180° rotations), which is where section 7 finds most of the large errors. A loss on
     the matrix (as here) is sign-invariant but does not remove the discontinuity of the
     *inverse* map the network must implement.
-    </details>
+    """),
+    solution_code(r"""
+    q_target = rot.matrix_to_quat(R[0])
+    best = 0.5 * q_target + 0.5 * (-q_target)  # the L2-optimal constant for target q or -q, each with probability 1/2
+    lab.exercises.check("01.3", best)
     """),
     code(r"""
-    # Check for exercise 1 (runs the solution)
-    p = math.radians(30)
-    mine = torch.tensor([math.cos(p), math.sin(p), 0, -math.sin(p), math.cos(p), 0])
-    assert torch.allclose(mine, rot.matrix_to_rot6d(rot.rotation_about_z(p)))
-    # ... and exercise 2
-    def rows_to_cols(r6_rows):
-        return rot.matrix_to_rot6d(rot.rot6d_to_matrix(r6_rows).transpose(-1, -2))
-    assert torch.allclose(rot.rot6d_to_matrix(rows_to_cols(rows_6d(R))), R)
     torch.set_default_dtype(torch.float32)  # back to the library default
-    print("exercise checks passed")
     """),
+    checklist(["I can convert a rotation into each of the five representations and back with `lab.rotations`",
+               "I know which layout (rows or columns) a 6D code is in before I decode it",
+               "I can say where axis-angle, quaternions and Euler angles jump, and why 6D does not",
+               "I can explain why the paper's network outputs 6D per joint"]),
 ]
 
 
@@ -330,6 +369,11 @@ NB02 = [
     4. the **pelvis-offset pitfall** with raw AMASS `trans`;
     5. the inverse: putting (generated) motion back into the original world.
     """),
+    header(["load a real clip and play it in the 3D player (`lab.viz.MotionPlayer`)",
+            "build the paper's canonical frame (Z up, X along the hips, origin at the first pelvis) by hand and with `lab.canonical`",
+            "show that canonical features do not depend on the world frame",
+            "avoid the pelvis-offset pitfall of raw AMASS `trans`, and take generated motion back to the world"],
+           "01 (rotation matrices, 6D).", 35, T02),
     code(r"""
     import math
     import tempfile
@@ -463,8 +507,8 @@ NB02 = [
     axes[1].lines[0].set_linewidth(6); axes[1].lines[0].set_alpha(0.4)
     plot_frame_axes(axes[1], torch.eye(3), torch.zeros(3), length=0.3, plane="xy")
     axes[1].set_title("after: one path, starting at 0, walking along +Y")
-    plot_frames(walk_c, frames=6, ax=axes[2], plane="yz", centre=False, ground=floor_c,
-                title="after: side view (y, z), true positions")
+    plot_frames(walk_c, frames=3, ax=axes[2], plane="yz", centre=False, ground=floor_c,
+                title="after: side view (y, z), first, middle and last frame")
     fig.tight_layout()
     """),
     md(r"""
@@ -596,8 +640,10 @@ NB02 = [
     code(r"""
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(13, 3.6), gridspec_kw={"width_ratios": [2.2, 1]})
     plot_frames(walk_c, frames=[0, 5, 9, 14, 22, 30, 38], plane="yz", given_frames=10, ax=a0, ground=floor_c,
-                title="walk: grey = given (frames 0-9), red = generated")
+                title="walk, all real: frames 0-9 grey as if 'given', the rest red as if 'generated'")
     plot_trajectory(walk_c, given_frames=10, ax=a1)
+    handles, _ = a1.get_legend_handles_labels()
+    a1.legend(handles, ["frames 0-9 (grey: 'given')", "the rest (real, red as 'generated')"], fontsize=8)
     fig.tight_layout()
 
     with tempfile.TemporaryDirectory() as d:          # a GIF to share a clip
@@ -607,57 +653,56 @@ NB02 = [
     md(r"""
     ## Exercises
 
-    **1.** Canonicalise a clip that is already canonical. What frame do you get, and why?
+    Each exercise ends with what to put in `answer`; in the student edition a cell after it
+    checks your answer (`lab.exercises.check`).
+    """),
+    exercise("02.1", r"""
+    **Exercise 1.** Canonicalise a clip that is already canonical. What frame do you get, and why?
+    *Answer:* `answer =` the frame's 3 × 3 rotation.
+    """),
+    solution_md(r"""
+    **Solution 1.** The identity (up to float error): its first pelvis is already at 0 and its hips along +X.
+    """),
+    solution_code(r"""
+    import lab.exercises
 
-    <details><summary>Solution</summary>
-
-    The identity (up to float error): its first pelvis is already at 0 and its hips along +X.
-    ```python
     _, f2 = canonicalize(walk_c)
-    assert torch.allclose(f2.rotation, torch.eye(3, dtype=f2.rotation.dtype), atol=1e-5)
-    assert f2.origin.abs().max() < 1e-5
-    ```
-    </details>
-
-    **2.** The canonical frame is built from the first frame only. Take `walk[10:]` (the same
+    assert torch.allclose(f2.rotation, torch.eye(3, dtype=f2.rotation.dtype), atol=1e-5) and f2.origin.abs().max() < 1e-5
+    lab.exercises.check("02.1", f2.rotation)
+    """),
+    exercise("02.2", r"""
+    **Exercise 2.** The canonical frame is built from the first frame only. Take `walk[10:]` (the same
     clip, starting later): is its canonical version the same as `canonicalize(walk)[0][10:]`?
     What does that mean for a model trained on random crops of long sequences?
-
-    <details><summary>Solution</summary>
-
-    No: the first frame of the crop defines a different origin and heading (the walker has moved
+    *Answer:* `answer =` the largest absolute difference of the two pelvis paths (`.trans`), in metres.
+    """),
+    solution_md(r"""
+    **Solution 2.** No: the first frame of the crop defines a different origin and heading (the walker has moved
     and its hips swing a little), so the numbers differ by a rigid transform. Crops have to be
     canonicalised *after* cropping, so that every training sample starts at the origin facing +Y,
     as the model will see at test time.
-    ```python
-    a = canonicalize(walk[10:])[0].trans
-    b = canonicalize(walk)[0][10:].trans
-    print((a - b).abs().max())   # centimetres to a metre, not 0
-    ```
-    </details>
-
-    **3.** Check the formula $|Rr - r| = 2\sin(\varphi/2)\,|r_{xy}|$ for the jump of the naive
-    method, where $\varphi$ is the angle of the canonical rotation about Z.
-
-    <details><summary>Solution</summary>
-
-    ```python
-    phi = math.atan2(frame.rotation[1, 0], frame.rotation[0, 0])
-    predicted = 2 * abs(math.sin(phi / 2)) * r[:2].norm()
-    assert abs(predicted - jump.norm()) < 1e-5
-    ```
-    </details>
     """),
-    code(r"""
-    # Checks for the exercises (the solutions above, run)
-    _, f2 = canonicalize(walk_c)
-    assert torch.allclose(f2.rotation, torch.eye(3, dtype=f2.rotation.dtype), atol=1e-5) and f2.origin.abs().max() < 1e-5
+    solution_code(r"""
     crop_diff = (canonicalize(walk[10:])[0].trans - canonicalize(walk)[0][10:].trans).abs().max().item()
-    assert crop_diff > 0.01
-    phi = math.atan2(frame.rotation[1, 0], frame.rotation[0, 0])
-    assert abs(2 * abs(math.sin(phi / 2)) * r[:2].norm() - jump.norm()) < 1e-5
-    print(f"crop vs crop-of-canonical differ by {crop_diff:.2f} m; canonical rotation about Z: {math.degrees(phi):.1f}°")
+    print(f"crop vs crop-of-canonical differ by up to {crop_diff:.2f} m")
+    lab.exercises.check("02.2", crop_diff)
     """),
+    exercise("02.3", r"""
+    **Exercise 3.** Check the formula $|Rr - r| = 2\sin(\varphi/2)\,|r_{xy}|$ for the jump of the naive
+    method, where $\varphi$ is the angle of the canonical rotation about Z.
+    *Answer:* `answer = lambda phi, r: ...`, the length $|R_z(\varphi)\,r - r|$ by the formula.
+    """),
+    solution_code(r"""
+    phi = math.atan2(frame.rotation[1, 0], frame.rotation[0, 0])
+    jump_formula = lambda phi, r: 2 * abs(math.sin(phi / 2)) * r[:2].norm().item()
+    assert abs(jump_formula(phi, r) - jump.norm()) < 1e-5
+    print(f"canonical rotation about Z: {math.degrees(phi):.1f}°, jump {jump.norm() * 100:.1f} cm by either route")
+    lab.exercises.check("02.3", jump_formula)
+    """),
+    checklist(["I can build the canonical frame of a clip by hand: Z up, X along the hips, Y = Z × X, origin at the first pelvis",
+               "I can check that two world frames give the same canonical features",
+               "I know that raw AMASS `trans` is not the pelvis, and how `apply_amass` handles it",
+               "I can take generated (canonical) motion back into the seed clip's world with `invert`"]),
 ]
 
 

@@ -1,15 +1,27 @@
-"""Build notebooks/03_elbo.ipynb and notebooks/04_charbonnier_kl.ipynb from this script.
+"""Build notebooks/03_elbo.ipynb, 04_charbonnier_kl.ipynb and 04b_charbonnier_kl_critique.ipynb from this script.
 
 The notebooks are written here as lists of cells, so their text can be reviewed as code.
 Run, then execute them in place (outputs are committed):
 
     .venv/bin/python scripts/make_nb_03_04.py
-    .venv/bin/python -m lab.notebooks 03_elbo.ipynb 04_charbonnier_kl.ipynb
+    .venv/bin/python -m lab.notebooks 03_elbo.ipynb 04_charbonnier_kl.ipynb 04b_charbonnier_kl_critique.ipynb
 """
 
 from __future__ import annotations
 
-from nbgen import code, md, write  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+    checklist,
+    code,
+    exercise,
+    header,
+    md,
+    solution_code,
+    solution_md,
+    write,
+)
+
+# measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
+T03, T04, T04B = 9, 62, 16
 
 # ============================================================================ 03_elbo
 NB03 = [
@@ -33,6 +45,10 @@ NB03 = [
     $\mathbf{Z}_{2:i}$ latent variables, $q_\alpha$ the encoder (inference model) and $p_\beta$ the
     decoder (generation model). Code indices are 0-based.
     """),
+    header(["derive Eq. 1 (chain rule) and Eq. 2 (the ELBO of one conditional, by Jensen) step by step",
+            "show that the ELBO's gap is the KL to the true posterior, and check it to 1e-9 on a model with exact log p(x)",
+            "explain what the paper's predictive encoder (Appendix B.1) costs: a gap that never closes, under-dispersed samples"],
+           "01 and 02 are not needed; Gaussian densities, KL divergence and Jensen's inequality.", 45, T03),
     code(r"""
     import math
 
@@ -131,33 +147,42 @@ NB03 = [
     with **equality iff $q$ is the true posterior**, the one that has seen $\mathbf{x}_i$.
     Summing over $i$ and using Eq. 1, $\log p(\mathbf{X}_{1:i}) \ge \log p(\mathbf{x}_1) + \sum_j \mathrm{ELBO}_j$.
     """),
-    md(r"""
+    exercise("03.1", r"""
     **Exercise 1.** Starting from the definition of $\mathrm{ELBO}_i(q)$ in Step 3, derive the gap
     identity $\log p(\mathbf{x}_i\mid\mathbf{X}) - \mathrm{ELBO}_i(q) = D_{KL}(q\,\|\,p(\mathbf{Z}\mid\mathbf{x}_i,\mathbf{X}))$ without
     using Jensen's inequality.
-
-    <details><summary>Solution</summary>
-
-    $\log p(\mathbf{x}_i\mid\mathbf{X})$ does not depend on $\mathbf{Z}$, so it equals $\mathbb{E}_q[\log p(\mathbf{x}_i\mid\mathbf{X})]$. Then
+    *Answer:* `answer =` a letter: the gap equals (a) $D_{KL}(q\,\|\,p(\mathbf{Z}\mid\mathbf{X}))$, (b) $D_{KL}(q\,\|\,p(\mathbf{Z}\mid\mathbf{x}_i,\mathbf{X}))$, (c) $D_{KL}(p(\mathbf{Z}\mid\mathbf{x}_i,\mathbf{X})\,\|\,q)$, (d) 0.
+    """),
+    solution_md(r"""
+    **Solution 1.** $\log p(\mathbf{x}_i\mid\mathbf{X})$ does not depend on $\mathbf{Z}$, so it equals $\mathbb{E}_q[\log p(\mathbf{x}_i\mid\mathbf{X})]$. Then
     $$\log p(\mathbf{x}_i\mid\mathbf{X}) - \mathrm{ELBO}_i = \mathbb{E}_q\!\left[\log\frac{q(\mathbf{Z})\,p(\mathbf{x}_i\mid\mathbf{X})}{p(\mathbf{x}_i\mid\mathbf{Z},\mathbf{X})\,p(\mathbf{Z}\mid\mathbf{X})}\right]
     = \mathbb{E}_q\!\left[\log\frac{q(\mathbf{Z})}{p(\mathbf{Z}\mid\mathbf{x}_i,\mathbf{X})}\right] = D_{KL}(q\,\|\,p(\mathbf{Z}\mid\mathbf{x}_i,\mathbf{X})),$$
     where the middle step is Bayes' rule. Since a KL is $\ge 0$, this *proves* the bound again, and
     tells us exactly how loose it is.
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
 
+    lab.exercises.check("03.1", "b")
+    """),
+    exercise("03.2", r"""
     **Exercise 2.** When is Jensen's inequality in Step 3 an equality? Show that it forces the
     importance weight $W(\mathbf{Z})$ to be constant under $q$, and that this happens exactly
     for $q = p(\mathbf{Z}\mid\mathbf{x}_i,\mathbf{X})$. What does that imply for the *variance* of a Monte Carlo
     estimate of the ELBO at the true posterior?
-
-    <details><summary>Solution</summary>
-
-    For strictly concave $\log$, $\log\mathbb{E}[W] = \mathbb{E}[\log W]$ iff $W$ is almost surely constant.
+    *Answer:* `answer =` the variance of the one-sample Monte Carlo ELBO at the true posterior.
+    """),
+    solution_md(r"""
+    **Solution 2.** For strictly concave $\log$, $\log\mathbb{E}[W] = \mathbb{E}[\log W]$ iff $W$ is almost surely constant.
     $W(\mathbf{Z}) = p(\mathbf{x}_i\mid\mathbf{Z},\mathbf{X})p(\mathbf{Z}\mid\mathbf{X})/q(\mathbf{Z}) = p(\mathbf{x}_i\mid\mathbf{X})\,p(\mathbf{Z}\mid\mathbf{x}_i,\mathbf{X})/q(\mathbf{Z})$
     is constant iff $q \propto p(\mathbf{Z}\mid\mathbf{x}_i,\mathbf{X})$, i.e. $q$ equals the posterior (both integrate to 1).
     Then $\log W = \log p(\mathbf{x}_i\mid\mathbf{X})$ for *every* sample: the Monte Carlo ELBO has **zero variance**
     and equals $\log p(\mathbf{x}_i\mid\mathbf{X})$ from a single sample. We check this below.
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
+
+    lab.exercises.check("03.2", 0.0)  # the next section measures it: standard error 0 at the true posterior
     """),
     md(r"""
     ### Checking Eq. 2 on the toy model
@@ -293,16 +318,16 @@ NB03 = [
     price on the toy model. An encoder that cannot see $x_i$ must use **one** $q$ for all values of
     $x_i$; the best such $q$ maximises the *expected* ELBO over $x_i\sim p(x_i\mid\mathbf{X})$.
     """),
-    md(r"""
+    exercise("03.3", r"""
     **Exercise 3.** In the linear-Gaussian model ($x_i = H\mathbf{Z} + v$, prior $\mathcal{N}(m_0, P_0)$), show that the
     $x_i$-independent Gaussian $q$ maximising $\mathbb{E}_{x_i\sim p(x_i\mid\mathbf{X})}[\mathrm{ELBO}_i(q)]$ is
     $q^\star = \mathcal{N}(m_0,\ S_{post})$: the prior **mean** with the posterior **covariance**
     $S_{post} = (P_0^{-1} + H^\top R^{-1}H)^{-1}$. What is the variance of $x_i$ generated by sampling
     $\mathbf{Z}\sim q^\star$ and decoding, compared with the true predictive variance?
-
-    <details><summary>Solution</summary>
-
-    Only the reconstruction term depends on $x_i$:
+    *Answer:* `answer = lambda H, P0, R: ...`, the covariance of $x_i$ generated from $q^\star$ (torch float64 matrices).
+    """),
+    solution_md(r"""
+    **Solution 3.** Only the reconstruction term depends on $x_i$:
     $\mathbb{E}_{x_i}[\log\mathcal{N}(x_i; H\mathbf{Z}, R)] = \log\mathcal{N}(\bar x; H\mathbf{Z}, R) - \tfrac12\operatorname{tr}(R^{-1}\operatorname{Var}x_i)$ with
     $\bar x = \mathbb{E}[x_i\mid\mathbf{X}] = Hm_0$. So the expected ELBO is, up to a constant, the ELBO of the single
     observation $\bar x$, which is maximised by the posterior given $\bar x$:
@@ -311,7 +336,15 @@ NB03 = [
     $x_i\sim\mathcal{N}(Hm_0,\ HS_{post}H^\top + R)$, whereas the truth is $\mathcal{N}(Hm_0,\ HP_0H^\top+R)$. Since
     $S_{post}\prec P_0$, the generated frames are **under-dispersed**: a predictive encoder trained by the
     ELBO is over-confident. A VRNN-style model samples from the prior at test time, which is right.
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
+
+    def q_star_decoded_cov(H, P0, R):
+        S_post = torch.linalg.inv(torch.linalg.inv(P0) + H.T @ torch.linalg.inv(R) @ H)
+        return H @ S_post @ H.T + R
+
+    lab.exercises.check("03.3", q_star_decoded_cov)
     """),
     code(r"""
     pred_mean, pred_cov = step.marginal()  # the true predictive p(x_i | x_<i)
@@ -349,17 +382,25 @@ NB03 = [
     amortised posterior of Eq. 8 closes it. At test time the consequence is the one of
     Exercise 3: sampling $\mathbf{Z}$ from $q^\star$ produces too little variety.
 
+    """),
+    exercise("03.4", r"""
     **Exercise 4.** Show that the average gap of $q^\star$ is $\mathbb{E}_{x_i}\big[D_{KL}(q^\star\,\|\,p(\mathbf{Z}\mid x_i,\mathbf{X}))\big] = \tfrac12\operatorname{tr}(R^{-1}HP_0H^\top)$.
-
-    <details><summary>Solution</summary>
-
-    $q^\star$ and the posterior share the covariance $S_{post}$, so the KL is $\tfrac12(m(x_i)-m_0)^\top S_{post}^{-1}(m(x_i)-m_0)$ with
+    *Answer:* `answer = lambda H, P0, R: ...`, the average gap in nats (torch float64 matrices).
+    """),
+    solution_md(r"""
+    **Solution 4.** $q^\star$ and the posterior share the covariance $S_{post}$, so the KL is $\tfrac12(m(x_i)-m_0)^\top S_{post}^{-1}(m(x_i)-m_0)$ with
     $m(x_i) - m_0 = K(x_i - Hm_0)$, $K = P_0H^\top S^{-1}$, $S = HP_0H^\top + R$ the predictive covariance. Averaging over
     $x_i$, $\operatorname{Cov}(m(x_i)) = KSK^\top = P_0H^\top S^{-1}HP_0$, so the average gap is
     $\tfrac12\operatorname{tr}(S^{-1}HP_0\,S_{post}^{-1}P_0H^\top)$. With $S_{post}^{-1} = P_0^{-1} + H^\top R^{-1}H$ and $A = HP_0H^\top$:
     $HP_0S_{post}^{-1}P_0H^\top = A + AR^{-1}A = AR^{-1}S$, and $\operatorname{tr}(S^{-1}AR^{-1}S) = \operatorname{tr}(R^{-1}A)$.
     The more informative the next frame is about the latent (high SNR), the more a predictive encoder loses.
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
+
+    average_gap = lambda H, P0, R: 0.5 * torch.trace(torch.linalg.inv(R) @ H @ P0 @ H.T).item()
+    print(f"average gap at the step above: formula {average_gap(step.H, step.P0, step.R):.3f} nats")
+    lab.exercises.check("03.4", average_gap)
     """),
     code(r"""
     H, R = step.H, step.R
@@ -386,7 +427,7 @@ NB03 = [
     **Caveat.** In the toy model we could use the *true* conditional prior $p(\mathbf{Z}\mid\mathbf{X})$ in the KL.
     The paper has no such prior: it replaces the KL by $\Psi(D_{KL}(q\,\|\,\mathcal{N}(0,I)))$ (Eq. 5) and never
     writes the prior down. Whether that is still a KL to *some* prior, and what it does to the bound,
-    is the subject of notebook 04.
+    is the subject of notebooks 04 and 04b.
 
     ## Summary
 
@@ -395,10 +436,13 @@ NB03 = [
       $\log p(x_i\mid x_{<i})$, the gap matched $D_{KL}(q\,\|\,p(\mathbf{Z}\mid x_i,\mathbf{X}))$ to $10^{-9}$, and at the true
       posterior the bound was tight with a zero-variance estimator.
     - With the paper's assumption the encoder cannot see $x_i$, so the bound can never be tight: the best
-      such encoder leaves an average gap of $\tfrac12\operatorname{tr}(R^{-1}HP_0H^\top)$ (0.54 nats at the step above), and it is
+      such encoder leaves an average gap of $\tfrac12\operatorname{tr}(R^{-1}HP_0H^\top)$ (0.544 nats at the step above), and it is
       over-confident at test time (73% of the true predictive variance). VRNN / STCN move prediction into a learned prior
       instead, at the cost of a second network (Eq. 8–9).
-    """),
+    """, quotes=["0.544", "73"]),
+    checklist(["I can derive Eq. 2 from Eq. 1 with Jensen's inequality, and name the gap",
+               "I can say when the bound is tight, and why the Monte Carlo estimate then has zero variance",
+               "I can explain why an encoder that does not see x_i leaves a gap and under-disperses at test time"]),
 ]
 
 # ============================================================================ 04_charbonnier_kl
@@ -420,15 +464,20 @@ NB04 = [
 
     **Proposition 1** claims this term (1) gives a higher ELBO than the standard-normal prior,
     (2) introduces temporal dependencies in the latent space, (3) avoids posterior collapse, and
-    (4) is cheap. We check each claim numerically, and then ask critically what the term *is*:
-    is $\Psi(D_{KL}(q\,\|\,\mathcal{N}))$ a KL to any prior at all? And does it matter that the first author's
-    later code applies $\Psi$ to the batch- and dimension-*averaged* KL instead of Eq. 7's per-sequence sum?
+    (4) is cheap. We check each claim numerically here; notebook 04b then asks critically what the
+    term *is*: is $\Psi(D_{KL}(q\,\|\,\mathcal{N}))$ a KL to any prior at all? And does it matter that the first
+    author's later code applies $\Psi$ to the batch- and dimension-*averaged* KL instead of Eq. 7's
+    per-sequence sum?
 
     The functions used here live in `lab.kl` (tested in `tests/test_kl.py`): `charbonnier`,
     `charbonnier_grad`, `kl_normal`, `kl_loss(mu, logvar, mode)` with modes `"standard"`,
     `"charbonnier_sequence"` (Eq. 7, the default) and `"charbonnier_mean"` (the later code), and
     `active_units`.
     """),
+    header(["compute the Charbonnier penalty Ψ stably and prove its bounds",
+            "check Proposition 1's four claims one by one (higher ELBO, temporal coupling, no collapse, low cost) on numbers",
+            "read a posterior-collapse experiment: active units and KL per dimension during training"],
+           "03 (ELBO, KL divergence).", 45, T04),
     code(r"""
     import math
     import time
@@ -576,15 +625,23 @@ NB04 = [
           f"{bool(gain.max() < 1)}")
     print("lower bound Psi(s) >= s - 1 holds on the grid:", bool((charbonnier(s64) >= s64 - 1).all()))
     """),
-    md(r"""
+    exercise("04.1", r"""
     **Exercise 1.** Prove $s - 1 \le \Psi(s) \le s^2/2$ for $s\ge 0$ and that $s - \Psi(s)\uparrow 1$ as $s\to\infty$.
-
-    <details><summary>Solution</summary>
-
-    $\Psi(s) = s^2/(\sqrt{1+s^2}+1)\le s^2/2$ since the denominator is $\ge 2$. For the lower bound,
+    *Answer:* `answer =` the limit of $s - \Psi(s)$ as $s\to\infty$.
+    """),
+    solution_md(r"""
+    **Solution 1.** $\Psi(s) = s^2/(\sqrt{1+s^2}+1)\le s^2/2$ since the denominator is $\ge 2$. For the lower bound,
     $\sqrt{1+s^2}\ge s$, so $\Psi(s)\ge s-1$. Finally
     $s-\Psi(s) = 1 + s - \sqrt{1+s^2} = 1 - \dfrac{1}{s+\sqrt{1+s^2}}$, which increases to 1.
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
+
+    s_big = torch.tensor([1e3, 1e5], dtype=torch.float64)
+    print("s - Psi(s) at s = 1e3, 1e5:", (s_big - charbonnier(s_big)).tolist())
+    lab.exercises.check("04.1", 1.0)
+    """),
+    md(r"""
 
     ### The consequence on a batch
 
@@ -602,7 +659,6 @@ NB04 = [
         return log_lik - kl_seq, log_lik - charbonnier(kl_seq), kl_seq, mu, logvar
 
     batch = {"synthetic": elbo_parts(results["standard"][0], val), "real motion": elbo_parts(real["standard"][0], real_test)}
-    mu_b, logvar_b = batch["real motion"][3:]  # the real test batch, used again in Section 5
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
@@ -620,7 +676,7 @@ NB04 = [
     So claim (1) holds, but the size is bounded by **one nat per sequence** (per application of $\Psi$):
     with realistic KLs of tens (synthetic) to hundreds (real motion) of nats, $\Psi(\mathrm{KL})\approx\mathrm{KL}-1$ and the "higher ELBO" is a constant shift.
     Whether it is still an ELBO — a lower bound on the log-likelihood of *some* model — is a separate
-    question (Section 5).
+    question (notebook 04b).
 
     ## 2 · Claim (2): temporal dependencies
 
@@ -686,15 +742,23 @@ NB04 = [
         S_t = torch.tensor(S_val, dtype=torch.float64)
         print(f"S = {S_val:5.1f}: coupling Psi''(S) = {((1 + S_t**2) ** -1.5).item():.2e},  Psi'(S) = {charbonnier_grad(S_t).item():.4f}")
     """),
-    md(r"""
+    exercise("04.2", r"""
     **Exercise 2.** Derive $\Psi'(s)$, $\Psi''(s)$, and the Hessian of $\Psi(\tfrac12\sum_m\mu_m^2)$ w.r.t. $\boldsymbol\mu$.
-
-    <details><summary>Solution</summary>
-
-    $\Psi'(s) = \dfrac{s}{\sqrt{1+s^2}}$, $\Psi''(s) = \dfrac{\sqrt{1+s^2} - s^2/\sqrt{1+s^2}}{1+s^2} = (1+s^2)^{-3/2}$.
+    *Answer:* `answer = (dpsi, d2psi)`, two functions of a float64 tensor `s`.
+    """),
+    solution_md(r"""
+    **Solution 2.** $\Psi'(s) = \dfrac{s}{\sqrt{1+s^2}}$, $\Psi''(s) = \dfrac{\sqrt{1+s^2} - s^2/\sqrt{1+s^2}}{1+s^2} = (1+s^2)^{-3/2}$.
     With $S = \frac12\sum\mu_m^2$, $\partial S/\partial\mu_m = \mu_m$, so $\partial_m\Psi = \Psi'(S)\mu_m$ and
     $\partial_n\partial_m\Psi = \Psi''(S)\mu_m\mu_n + \Psi'(S)\delta_{mn}$.
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
+
+    dpsi = lambda s: s / torch.sqrt(1 + s**2)
+    d2psi = lambda s: (1 + s**2) ** -1.5
+    lab.exercises.check("04.2", (dpsi, d2psi))
+    """),
+    md(r"""
 
     ## 3 · Claim (3): no posterior collapse
 
@@ -742,12 +806,16 @@ NB04 = [
     $A_d = 0$ and zero KL.
     """),
     code(r"""
+    CURVE_STYLE = {"standard": dict(ls="-", marker="o", ms=3, lw=1.5),
+                   "charbonnier_sequence": dict(ls="--", marker="o", ms=3, lw=1.5),
+                   "charbonnier_mean": dict(ls=":", marker="s", ms=4, lw=2.5, zorder=3),
+                   "standard, lam=1/(T'D)": dict(ls="-", lw=7, alpha=0.35, zorder=1)}
     fig, ax = plt.subplots(2, 2, figsize=(11, 6.4), sharex=True)
     for row, (data, runs) in enumerate((("synthetic", results), ("real motion", real))):
         for name, (_, hist) in runs.items():
-            ls = "--" if name == "charbonnier_sequence" else "-"  # dashed: it lies on top of "standard"
-            ax[row, 0].plot(hist["step"], hist["active_units"], marker="o", ls=ls, ms=3, label=name)
-            ax[row, 1].plot(hist["step"], hist["kl_seq"], ls=ls, label=name)
+            st = CURVE_STYLE.get(name, {})  # curves that coincide: a wide pale band under dashed/dotted lines
+            ax[row, 0].plot(hist["step"], hist["active_units"], label=name, **st)
+            ax[row, 1].plot(hist["step"], hist["kl_seq"], label=name, **{k: v for k, v in st.items() if k not in ("marker", "ms")})
         ax[row, 0].set_ylabel(f"{data}: active units (of {D})"); ax[row, 0].set_ylim(-0.5, D + 0.5)
         ax[row, 1].set_ylabel(f"{data}: KL per sequence (nats)"); ax[row, 1].set_yscale("log")
         ax[row, 0].legend(fontsize=8)
@@ -855,7 +923,7 @@ NB04 = [
         print(f"{name:22s}: {t:7.2f} ms  ({t / t_ms['standard']:5.2f} x standard)")
     """),
     md(r"""
-    ## 5 · Critically: is $\Psi(D_{KL}(q\,\|\,\mathcal{N}(0,I)))$ a KL to *some* prior?
+    ## 1 · Critically: is $\Psi(D_{KL}(q\,\|\,\mathcal{N}(0,I)))$ a KL to *some* prior?
 
     Eq. 5 *defines* $D_{KL}(q\,\|\,p) := \Psi(D_{KL}(q\,\|\,\mathcal{N}))$ and calls $p$ an implicit prior. For the ELBO
     argument of notebook 03 to apply, there must be **one** prior $p$ (allowed to depend on the past
@@ -927,27 +995,34 @@ NB04 = [
     print(f"E_q log p - KL       (prior N(0, I))    : {rec - K.item():6.2f}")
     print("ordered as claimed (each line below the one above):", log_p_test >= rec >= rec - psi_K >= rec - K.item())
     """),
-    md(r"""
+    exercise("04.3", r"""
     **Exercise 3.** Show that $u(\mu, v) = \int g(z)\,\mathcal{N}(z;\mu,v)\,dz$ satisfies $\partial_v u = \frac12\partial^2_\mu u$.
-
-    <details><summary>Solution</summary>
-
-    The Gaussian kernel does: $\partial_v\mathcal{N}(z;\mu,v) = \mathcal{N}\cdot\left(\frac{(z-\mu)^2}{2v^2} - \frac1{2v}\right)$ and
+    *Answer:* `answer = lambda mu, v: ...`, $u(\mu, v)$ for $g(z) = z^4$.
+    """),
+    solution_md(r"""
+    **Solution 3.** The Gaussian kernel does: $\partial_v\mathcal{N}(z;\mu,v) = \mathcal{N}\cdot\left(\frac{(z-\mu)^2}{2v^2} - \frac1{2v}\right)$ and
     $\partial^2_\mu\mathcal{N} = \mathcal{N}\cdot\left(\frac{(z-\mu)^2}{v^2} - \frac1v\right)$, so $\partial_v\mathcal{N} = \frac12\partial^2_\mu\mathcal{N}$. Differentiate under
     the integral (fine for $g$ of at most polynomial growth, e.g. the log-ratio of two Gaussians).
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
 
-    ### Eq. 7 (per sequence, summed) versus the later code (batch- and dimension-averaged)
+    u4 = lambda mu, v: mu**4 + 6 * mu**2 * v + 3 * v**2  # E[z^4], z ~ N(mu, v)
+    lab.exercises.check("04.3", u4)
+    """),
+    md(r"""
+
+    ## 2 · Eq. 7 (per sequence, summed) versus the later code (batch- and dimension-averaged)
 
     The first author's later code (GAMMA, Zhang & Tang 2022) computes
     `loss_kld = 0.5 * torch.mean(-1 - logvar + mu.pow(2) + logvar.exp())` and then, with `robust_kld`,
     `loss_kld = torch.sqrt(1 + loss_kld**2) - 1`: $\Psi$ of the KL **averaged over batch, time and
     dimensions**. Eq. 7 applies $\Psi$ to the KL **summed over time** (and dimensions), per sequence. These
     are different functions of the posteriors, on different scales, with different gradients. On the
-    real test batch of the standard-KL model (Section 1):
+    real test batch of the standard-KL model (the setup cell above; notebook 04's Section 1):
     """),
     code(r"""
-    kl_el = kl_normal(mu_b, logvar_b)  # (B, T', D), real test windows, from Section 1
+    kl_el = kl_normal(mu_b, logvar_b)  # (B, T', D), real test windows, from the setup cell
     Bv, Tv, Dv = kl_el.shape
     S_b, kbar = kl_el.sum(dim=(1, 2)), kl_el.mean()  # KL per sequence (B,), mean KL per element
     loss = {mode: kl_loss(mu_b, logvar_b, mode) for mode in KL_MODES}
@@ -991,12 +1066,12 @@ NB04 = [
     md(r"""
     Eq. 7 only departs from the standard KL below a KL of about one nat *per sequence*
     ($\approx 1/(T'D)$ per element); the averaged form departs below one nat *per element* and its gradient
-    is always at least $T'D$ times weaker. In Section 3 only the averaged form changed the outcome
+    is always at least $T'D$ times weaker. In notebook 04's Section 3 only the averaged form changed the outcome
     (no collapse on the synthetic data), and the control run showed that its $1/(T'D)$ scale, not $\Psi$, did it.
     Note that Eq. 7 as written in the paper has $\Psi$ of the KL of *one* sequence (and one stream); a
     re-implementation that follows the paper and one that follows the later code are different models.
 
-    ## 6 · Interactive: $\Psi$, and how $\lambda_{KL}$ moves the optimum of a 1-D toy VAE
+    ## 3 · Interactive: $\Psi$, and how $\lambda_{KL}$ moves the optimum of a 1-D toy VAE
 
     One data point $x$, posterior $q = \mathcal{N}(\mu, v)$, decoder $x\sim\mathcal{N}(z,\sigma^2)$, loss
     $\frac{(x-\mu)^2+v}{2\sigma^2} + \lambda_{KL}\,R(\mathrm{KL})$ with $R(s)=s$ or $R=\Psi$
@@ -1050,14 +1125,14 @@ NB04 = [
         ax[0].set_ylabel("log v")
         plt.tight_layout(); plt.show()
     """),
-    md(r"""
+    exercise("04.4", r"""
     **Exercise 4.** Derive the optimum of the standard-KL toy objective, and show that with $\Psi$ the
     stationarity conditions are those of the standard objective with $\lambda$ replaced by $\lambda\Psi'(\mathrm{KL})$.
     What happens to the effective weight as $\lambda\to\infty$?
-
-    <details><summary>Solution</summary>
-
-    $\partial_\mu$: $-(x-\mu)/\sigma^2 + \lambda\mu = 0\Rightarrow\mu^\star = x/(1+\lambda\sigma^2)$.
+    *Answer:* `answer = lambda x, sigma2, lam: (mu_star, v_star)`, the optimum for the standard KL.
+    """),
+    solution_md(r"""
+    **Solution 4.** $\partial_\mu$: $-(x-\mu)/\sigma^2 + \lambda\mu = 0\Rightarrow\mu^\star = x/(1+\lambda\sigma^2)$.
     $\partial_v$: $1/(2\sigma^2) + \frac\lambda2(1 - 1/v) = 0\Rightarrow v^\star = \lambda\sigma^2/(1+\lambda\sigma^2)$.
     With $\Psi$, the chain rule multiplies $\nabla\mathrm{KL}$ by $\Psi'(\mathrm{KL})$, so the same equations hold with
     $w = \lambda\Psi'(\mathrm{KL})$. As $\lambda\to\infty$ the optimum approaches the prior, $\mathrm{KL}\to0$ and
@@ -1067,20 +1142,105 @@ NB04 = [
     $\lambda^{1/3}$ instead of $\lambda$ — the penalty never quite pulls the posterior onto the prior (at $\lambda=100$,
     $x=2$, $\sigma=1$ this gives $225^{1/3}\approx 6.1$, against the exact $5.46$ printed above: the $1+w\sigma^2\approx w\sigma^2$
     step is still rough there).
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
+
+    toy_opt = lambda x, sigma2, lam: (x / (1 + lam * sigma2), lam * sigma2 / (1 + lam * sigma2))
+    lab.exercises.check("04.4", toy_opt)
+    """),
+    md(r"""
 
     ## Summary
 
-    | claim | verdict on the numbers above |
+    | claim | verdict on the numbers of notebooks 04 and 04b |
     |---|---|
     | (1) higher ELBO | true ($\Psi(s)\le s$, no violation on 3 M grid points), but by less than 1 nat per sequence (on the real test batch: just under 1 nat on a KL of hundreds), and $\Psi(\mathrm{KL})$ is not the KL to any fixed prior, so it is not an ELBO of one model |
     | (2) temporal dependencies | a coupling $\Psi''(S)>0$ between all time steps exists, but it is permutation-invariant (no temporal order) and fades as $S^{-3}$ |
     | (3) no posterior collapse | gradient sign is $+$ (paper's $-$ is a typo); Eq. 7 per sequence trains like the standard KL: on synthetic data it collapses the same units, on real motion nothing collapses with either; the averaged form of the later code avoids collapse on the synthetic data, by dividing the KL weight by $T'D$ (the control run without $\Psi$ does the same) |
     | (4) low cost | true: $\Psi$ adds $B$ scalar operations; a learned prior network costs far more |
     """),
+    checklist(["I can explain why Ψ of the KL to N(0, I) is not the KL to any fixed prior (the heat equation)",
+               "I can say what bound the paper's objective is, with the prior taken to be q itself",
+               "I know that Eq. 7 and the later code's averaged form differ in scale by T'D, and which one avoids collapse on the synthetic data",
+               "I can move the toy VAE's optimum with λ_KL and say how Ψ changes the effective weight"]),
+]
+
+# notebook 04 tells Proposition 1's claims; 04b, from "Critically" on, what the term is and the later code
+_SPLIT = next(i for i, c in enumerate(NB04) if c.source.startswith("## 1 · Critically"))
+NB04B = [
+    md(r"""
+    # 04b · The Charbonnier KL, critically: a KL to which prior? Eq. 7 against the later code
+
+    Notebook 04 checked Proposition 1's four claims about
+    $D_{KL}(q\,\|\,p) := \Psi(D_{KL}(q\,\|\,\mathcal{N}(0,I)))$, $\Psi(s) = \sqrt{1+s^2}-1$ (Eq. 5). This notebook asks what
+    the term *is*: is it the KL to any prior at all, and so is the paper's objective still an ELBO? And
+    does it matter that the first author's later code applies $\Psi$ to the batch- and
+    dimension-*averaged* KL instead of Eq. 7's per-sequence sum? Last, a 1-D toy VAE to move by hand.
+    """),
+    header(["show that Ψ(KL(q || N(0, I))) is not a KL to any fixed prior (the heat equation)",
+            "say what bound the paper's objective is in its predictive setting",
+            "tell Eq. 7 (Ψ of the per-sequence KL) from the later code's Ψ of the averaged KL, and their scales",
+            "move the optimum of a 1-D toy VAE with λ_KL, with and without Ψ"],
+           "03 and 04.", 30, T04B),
+    code(r"""
+    import math
+
+    import matplotlib.pyplot as plt
+    import numpy as np
+    import torch
+    from ipywidgets import FloatSlider, interact
+
+    from lab.data import load_split
+    from lab.kl import KL_MODES, charbonnier, charbonnier_grad, kl_loss, kl_normal
+    from lab.toy import (AR1SSM, LinearGaussian, gaussian_kl, motion_windows, seq_vae_log_lik, toy_vae_objective,
+                         toy_vae_optimum, train_seq_vae)
+    from lab.train import prepare_clips
+    from lab.utils import seed_everything
+
+    torch.set_num_threads(1)
+    gen = seed_everything(0)
+    """),
+    md(r"""
+    **Setup.** Section 2 needs the posteriors of notebook 04's real-motion sequence VAE trained with the
+    standard KL on its real test windows. The cell retrains it exactly as notebook 04 does (same
+    windows, z-scoring, seed and 400 steps, so the same model; about half a minute) and takes one
+    posterior per held-out window.
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    # training results: the last digits may differ across CPUs, so nbval does not compare this output
+    T_real, D, SIGMA = 24, 16, 0.5  # window length, latent dims, decoder sigma: as in notebook 04
+    real_train = motion_windows(prepare_clips(load_split("train")), T_real, stride=2)
+    real_test = motion_windows(prepare_clips(load_split("test"), mirror=False), T_real, stride=2)
+    feat_mean = real_train.flatten(0, 1).mean(0)
+    feat_std = real_train.flatten(0, 1).std(0).clamp_min(1e-2)
+    real_train, real_test = (real_train - feat_mean) / feat_std, (real_test - feat_mean) / feat_std
+    model, hist = train_seq_vae(real_train, real_test, "standard", steps=400, z_dim=D, obs_sigma=SIGMA, eval_every=20, seed=0)
+    torch.manual_seed(0)  # the one posterior sample per window, as in notebook 04
+    with torch.no_grad():
+        _, mu_b, logvar_b = seq_vae_log_lik(model.eval(), real_test, SIGMA)
+    print(f"real motion, standard KL: {hist['active_units'][-1]}/{D} active units, "
+          f"KL {hist['kl_seq'][-1]:.4g} nats per held-out window")
+    """),
+] + NB04[_SPLIT:]
+NB04 = NB04[:_SPLIT] + [
+    md(r"""
+    ## What next
+
+    Notebook **04b** asks what the term *is*: whether $\Psi(D_{KL}(q\,\|\,\mathcal{N}(0,I)))$ is the KL to any prior
+    (so whether "a higher ELBO" means a better model), how Eq. 7 differs from the later code's
+    averaged form, and how $\lambda_{KL}$ and $\Psi$ move the optimum of a 1-D toy VAE. Its summary covers
+    both notebooks.
+    """),
+    checklist(["I can compute Ψ(s) without cancellation and prove s - 1 ≤ Ψ(s) ≤ min(s, s²/2)",
+               "I can state which of Proposition 1's four claims hold on the numbers, and by how much",
+               "I can read the collapse experiment: which runs keep their latent units, and why",
+               "I know that Ψ's gradient is within 1 of the standard KL's once the KL is tens of nats"]),
 ]
 
 
 if __name__ == "__main__":
     write(NB03, "03_elbo.ipynb")
     write(NB04, "04_charbonnier_kl.ipynb")
+    write(NB04B, "04b_charbonnier_kl_critique.ipynb")

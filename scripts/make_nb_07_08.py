@@ -13,7 +13,19 @@ from __future__ import annotations
 
 import sys
 
-from nbgen import code, md, write  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+    checklist,
+    code,
+    exercise,
+    header,
+    md,
+    solution_code,
+    solution_md,
+    write,
+)
+
+# measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
+T07, T08 = 11, 27
 
 # ====================================================================== 07_evaluation
 NB07 = [
@@ -38,6 +50,11 @@ NB07 = [
     `results/experiments.json`) beside the paper's numbers, and the rollouts in the 3D player.
     Nothing is trained in this notebook.
     """),
+    header(["compute e_rec, e_trec, PSER/PSKLD, diversity and APD, and check each on examples whose answer is known",
+            "read a metric against a yardstick (copy-the-last-frame, constant velocity, real-vs-real, the real clips' own score)",
+            "name what each metric cannot see (frame order, plausibility, foot sliding)",
+            "read the stored Tables 2-4 against the paper and judge which claims reproduce"],
+           "03 and 04 (the model's terms), 05 (the models) and 06 (rollouts).", 45, T07),
     code(r"""
     import math
 
@@ -215,12 +232,36 @@ NB07 = [
     print(f"freeze        still {M.freeze_score(P(still), FPS):.2f}   glide {M.freeze_score(P(glide), FPS):.2f}")
     print(f"loop          run x 12 {M.loop_score(looped[:, 3:], FPS)['score']:.2f}   random walk {M.loop_score(walk[:, 3:], FPS)['score']:.2f}")
     """),
-    md(r"""
-    Real motion does not score 0 on foot skating: the retargeted DeepMimic clips pivot and slide
-    a little (spins, the dance), so models are compared with the data, not with 0. Likewise
-    cyclic real actions (running) score high on the loop score; what the paper fears is a
-    *ten-minute* rollout that settles into one short cycle.
+    code(r"""
+    # the foot-skating score of every real clip: the scale a model's score has to be read against
+    from lab.data import list_samples
 
+    real_skate = {n: M.foot_skating(P(load_sample(n).resample(FPS).to(torch.float32)), FPS) for n in list_samples()}
+    speed = {n: float(np.linalg.norm(np.diff(load_sample(n).resample(FPS).trans[:, :2].numpy(), axis=0), axis=1).mean() * FPS)
+             for n in list_samples()}
+    print(f"foot skating of the {len(real_skate)} real clips: {min(real_skate.values()):.2f}-{max(real_skate.values()):.2f} m/s, "
+          f"median {np.median(list(real_skate.values())):.2f}")
+    for n in ("walk", "run", "dance_b", "spin"):
+        if n in real_skate:
+            print(f"  {n:8s} skating {real_skate[n]:.2f} m/s   pelvis speed {speed[n]:.2f} m/s")
+    r = np.corrcoef([real_skate[n] for n in real_skate], [speed[n] for n in real_skate])[0, 1]
+    print(f"correlation of skating with pelvis speed over the real clips: {r:+.2f}")
+    """),
+    md(r"""
+    Real motion does not score 0 on foot skating, and not one common value either: the 15 real
+    clips range from 0.06 m/s (jump) to 0.85 m/s (dance_b), median 0.32; the walk scores 0.16,
+    the pivoting actions the most (spin 0.52, dance_b 0.85). Across clips the score is hardly
+    related to how fast the body moves (correlation +0.20). The score is not calibrated: a foot
+    counts as "in contact" whenever it is within 3 cm of its lowest height, which includes every
+    pivot and the start and end of every swing, so how much a clip "skates" depends on its action.
+    Read a model's foot skating only against real clips of the same action (Sec. 5 compares the
+    rollouts from the test clips with those clips' own 0.532 m/s), and a value *below* the real
+    clips is not evidence of better contact. `lab.plausibility.foot_skating`, used by notebook
+    06, is the calibrated measure: the most planted foot joint only, compared with the training
+    corpus's own value. Likewise cyclic real actions (running) score high on the loop score;
+    what the paper fears is a *ten-minute* rollout that settles into one short cycle.
+    """, quotes=["0.06", "0.85", "0.32", "0.16", "0.52", "+0.20"]),
+    md(r"""
     ## 5 · The stored experiment
 
     `python -m lab experiments` trained the model family on the 12 training clips (plus their
@@ -328,40 +369,69 @@ NB07 = [
     md(r"""
     ## Exercises
 
-    1. Play `dance_b` backwards (`real.flip(0)`). What PSER and PSKLD does it get against the real
-       clip, and why? What does that say about what the frequency metrics can and cannot see?
-    2. Q has diversity exactly 0 in Table 4 yet a good $e_{rec}$ in Table 2. Why does the paper leave
-       it out of Tables 3 and 4, and what would its PSER be if its rollout converged to a still pose?
-    3. Compute PSKLD in both directions for the *noisy* example. Which direction punishes noise
-       more, and which punishes freezing more?
+    Each exercise ends with what to put in `answer`; in the student edition a cell after it
+    checks your answer (`lab.exercises.check`).
     """),
-    md(r"""
-    <details><summary>Solution 1</summary>
-
-    Reversing time conjugates the Fourier coefficients up to a phase, $|\mathcal{F}(x_{T-1-t})(f)| =
+    exercise("07.1", r"""
+    **Exercise 1.** Play `dance_b` backwards (`real.flip(0)`). What PSER and PSKLD does it get against the real
+    clip, and why? What does that say about what the frequency metrics can and cannot see?
+    *Answer:* `answer = (pser, pskld)`.
+    """),
+    solution_md(r"""
+    **Solution 1.** Reversing time conjugates the Fourier coefficients up to a phase, $|\mathcal{F}(x_{T-1-t})(f)| =
     |\mathcal{F}(x_t)(f)|$, so every power spectrum is unchanged: PSER = PSKLD = 0 (up to rounding).
-    `M.frequency_metrics(real.flip(0), real)` confirms it. The metrics see *which frequencies* a
-    motion has, not their order or phase: a dance played backwards, or its frames' phases
-    scrambled, is "perfect". That is why the paper adds diversity and a user study.
-    </details>
+    The metrics see *which frequencies* a motion has, not their order or phase: a dance played
+    backwards, or its frames' phases scrambled, is "perfect". That is why the paper adds
+    diversity and a user study.
+    """),
+    solution_code(r"""
+    import lab.exercises
 
-    <details><summary>Solution 2</summary>
-
-    Without sampling, the three "samples" are identical (diversity 0), and the paper found Q's
+    f_back = M.frequency_metrics(real.flip(0), real)
+    print(f"dance_b backwards: PSER {f_back['pser']:+.1e}  PSKLD {f_back['pskld']:.1e}")
+    lab.exercises.check("07.1", (f_back["pser"], f_back["pskld"]))
+    """),
+    exercise("07.2", r"""
+    **Exercise 2.** Q has diversity exactly 0 in Table 4 yet a good $e_{rec}$ in Table 2. Why does the paper leave
+    it out of Tables 3 and 4, and what would its PSER be if its rollout converged to a still pose?
+    *Answer:* `answer =` that PSER (a number).
+    """),
+    solution_md(r"""
+    **Solution 2.** Without sampling, the three "samples" are identical (diversity 0), and the paper found Q's
     rollouts leave the space of plausible poses quickly (Sec. 4.4), so it compared only models
     with the α-residual and sampling. Teacher forcing hides this: each step starts from a real
     frame. A rollout converged to a still pose has only DC power, $H \approx 0$, PSER $\approx -1$,
-    the worst value on the "lack of variation" side.
-    </details>
-
-    <details><summary>Solution 3</summary>
-
-    `M.frequency_metrics(examples["noisy (σ = 0.05)"], real)`: noise *adds* high-frequency power;
-    $\mathrm{KL}(\text{gen}\|\text{real})$ weighs it by $\log(p_{gen}/p_{real})$ where the real
-    clip has almost none, so the forward direction grows faster for noise, while the reverse
-    direction explodes for freezing (the real clip's power where the frozen clip has $10^{-8}$).
-    </details>
+    the worst value on the "lack of variation" side (the frozen example of Sec. 2).
     """),
+    solution_code(r"""
+    pser_frozen = M.pser(examples["frozen"], real)
+    print(f"PSER of the frozen dance: {pser_frozen:+.3f}")
+    lab.exercises.check("07.2", pser_frozen)
+    """),
+    exercise("07.3", r"""
+    **Exercise 3.** Compute PSKLD in both directions for the *noisy* and the *frozen* example. Which direction
+    punishes noise more, and which punishes freezing more?
+    *Answer:* `answer = (noise, freezing)`, each `"forward"` (KL(gen‖real), the tables' PSKLD) or `"reverse"` (KL(real‖gen)).
+    """),
+    solution_md(r"""
+    **Solution 3.** Noise *adds* high-frequency power; $\mathrm{KL}(\text{gen}\|\text{real})$ weighs it by $\log(p_{gen}/p_{real})$ where
+    the real clip has almost none, so for noise the forward direction is the larger one (printed
+    below). The reverse direction explodes for freezing: it weighs the real clip's power by
+    $\log(p_{real}/10^{-8})$ where the frozen clip has nothing.
+    """),
+    solution_code(r"""
+    ratio = {}
+    for name in ("noisy (σ = 0.05)", "frozen"):
+        f = M.frequency_metrics(examples[name], real)
+        ratio[name] = f["pskld"] / f["pskld_reverse"]
+        print(f"{name:18s} forward {f['pskld']:.3g}   reverse {f['pskld_reverse']:.3g}   forward / reverse {ratio[name]:.3g}")
+    worse = lambda r: "forward" if r > 1 else "reverse"
+    lab.exercises.check("07.3", (worse(ratio["noisy (σ = 0.05)"]), worse(ratio["frozen"])))
+    """),
+    checklist(["I can compute each of the paper's metrics and say what value real, noisy and frozen motion get",
+               "I compare e_rec with the copy-the-last-frame and constant-velocity yardsticks, PSKLD with the real-vs-real floor",
+               "I read foot skating against the real clips' own score, never as 'lower is better'",
+               "I can say which of the paper's claims reproduce on the stored run, and which do not"]),
 ]
 
 # The discussion of the verdicts, written after reading the stored results/experiments.md.
@@ -391,9 +461,15 @@ replication):
   $\Psi'(s) \approx 1$: the two terms push almost equally hard.
 * **Beyond the paper**, the failures of Sec. 5 show up: VQ-αRes freezes (freeze score 1.00) and
   C-αRes-GRU freezes in 65 % of its 1-s windows; C-αRes-LSTM and S keep moving but fall into
-  3–5 s cycles (loop score 0.63 and 0.50); most models' feet slide faster than the real clips'
-  (0.53 m/s), up to 2.4 m/s for C-LSTM.
+  3–5 s cycles (loop score 0.63 and 0.50). Foot skating, read against the real test clips' own
+  0.532 m/s (the uncalibrated score of Sec. 4): C-LSTM (2.4 m/s) and Q (1.6 m/s) glide far beyond
+  any real clip (at most 0.85); C-αRes-GRU-stdKL (0.22) and S (0.31) score *below* the test
+  clips, which this score cannot tell from better contact or from feet that move less.
 """
+
+# numbers the discussion quotes from the outputs above it (checked by tests/test_notebook_conventions.py)
+CLAIMS_QUOTES = ["0.151", "0.039", "0.144", "0.036", "0.049", "0.022", "0.532", "0.63", "0.50", "19/24", "22/24",
+                 "0.85"]
 
 # ====================================================================== 08_ablations
 NB08 = [
@@ -420,6 +496,11 @@ NB08 = [
     `python -m lab ablations --grid` (48 configurations, about half an hour), and list it with
     `python -m lab ablations --list`.
     """),
+    header(["change one design choice of the C-model at a time (α-residual, λ_KL, KL term, cell) and train it",
+            "read e_rec, PSER, diversity and active units against that one knob",
+            "explain why a low teacher-forced e_rec is no evidence of a good generator",
+            "judge whether the Charbonnier KL changes collapse at the KL scale these models reach"],
+           "04 (the Charbonnier KL, collapse), 05 (training) and 07 (the metrics).", 40, T08),
     code(r"""
     import matplotlib.pyplot as plt
     import numpy as np
@@ -473,12 +554,13 @@ NB08 = [
     """),
     md(r"""
     The running table and the metrics against α (top) and λ_KL (bottom), one point per trained
-    configuration (circles: Charbonnier KL, crosses: standard KL; blue GRU, red LSTM). Train a
+    configuration (circles: Charbonnier KL, crosses: standard KL; blue GRU, red LSTM). Each panel
+    varies one knob: the α row shows the runs at the λ_KL you set (here 1), the λ_KL row those at
+    your α (here 0.9), so no panel mixes in another setting of the knob it does not plot. Train a
     few more with the controls and watch the points appear:
     """),
     code(r"""
-    A.plot_rows(app.rows)
-    plt.show()
+    A.figure_image(A.plot_rows(app.rows)[0, 0].figure)
     """),
     md(r"""
     ## What the bigger stored run says
@@ -509,42 +591,70 @@ NB08 = [
 
     ## Exercises
 
-    1. With α close to 1, $e_{rec}$ falls. Show that for α → 1 teacher-forced $e_{rec}$ tends to the
-       copy-the-last-frame error of notebook 07, whatever the network does. Why is a low $e_{rec}$ then
-       no evidence of a good *generator*?
-    2. Why can a larger λ_KL *lower* diversity? Relate it to the active-unit count.
-    3. The Charbonnier penalty's gradient is $\Psi'(s) = s/\sqrt{1+s^2} < 1$. For a sequence KL of
-       $s = 50$ nats, how much weaker is the push on the KL than with the standard term, and how does
-       that help against collapse?
+    Each exercise ends with what to put in `answer`; in the student edition a cell after it
+    checks your answer (`lab.exercises.check`).
     """),
-    md(r"""
-    <details><summary>Solution 1</summary>
-
-    The prediction is $\hat{\mathbf{n}}_{i+1} = \alpha\mathbf{n}_i + (1-\alpha) f$; as α → 1 it
+    exercise("08.1", r"""
+    **Exercise 1.** With α close to 1, $e_{rec}$ falls. Show that for α → 1 teacher-forced $e_{rec}$ tends to the
+    copy-the-last-frame error of notebook 07, whatever the network does. Why is a low $e_{rec}$ then
+    no evidence of a good *generator*?
+    *Answer:* `answer =` a letter: as α → 1, teacher-forced $e_{rec}$ tends to (a) 0, (b) the copy-the-last-frame
+    error, (c) the constant-velocity error, (d) a value that depends on the network.
+    """),
+    solution_md(r"""
+    **Solution 1.** The prediction is $\hat{\mathbf{n}}_{i+1} = \alpha\mathbf{n}_i + (1-\alpha) f$; as α → 1 it
     tends to $\mathbf{n}_i$ for any bounded $f$, i.e. to the input frame, and $e_{rec}$ tends to
     the mean |frame difference| (≈ the copy-last-frame value). Under teacher forcing every step
     restarts from a real frame, so the model is never asked to keep a motion going; in a rollout
     the same model can slow down and freeze (see the freeze score), since each step keeps
     90 % of the previous frame and the network must supply all the motion through $1-\alpha$.
-    </details>
+    """),
+    solution_code(r"""
+    import lab.exercises
 
-    <details><summary>Solution 2</summary>
-
-    A large λ_KL makes it expensive for the posterior to move away from $\mathcal{N}(0, I)$; the
+    lab.exercises.check("08.1", "b")
+    """),
+    exercise("08.2", r"""
+    **Exercise 2.** Why can a larger λ_KL *lower* diversity? Relate it to the active-unit count.
+    *Answer:* `answer =` a letter: (a) the decoder gets more noise, (b) fewer latent units stay active, so samples
+    differ only where the decoder ignores them, (c) the RNN forgets the seed, (d) training diverges.
+    """),
+    solution_md(r"""
+    **Solution 2.** A large λ_KL makes it expensive for the posterior to move away from $\mathcal{N}(0, I)$; the
     cheapest solution sets $q(z\mid\cdot) = \mathcal{N}(0, I)$ for most units (their mean no longer
     depends on the data: inactive units) and lets the RNN carry the motion deterministically.
     The samples then differ only through units the decoder ignores, so they are alike.
-    </details>
-
-    <details><summary>Solution 3</summary>
-
-    $\Psi'(50) = 50/\sqrt{2501} \approx 0.9998$ — almost the same as the standard term (gradient 1)
-    at 50 nats; the difference is at *small* KL: $\Psi'(s) \approx s$ for $s \ll 1$, so a posterior
-    that carries little information is hardly pushed further towards the prior, and the last nats
-    of information are cheap to keep. The standard KL pushes with weight 1 all the way to 0
-    (collapse). `lab.kl.charbonnier_grad` computes it; notebook 04 plots it.
-    </details>
     """),
+    solution_code(r"""
+    lab.exercises.check("08.2", "b")
+    """),
+    exercise("08.3", r"""
+    **Exercise 3.** The Charbonnier penalty's gradient is $\Psi'(s) = s/\sqrt{1+s^2} < 1$. For a sequence KL of
+    $s = 50$ nats, how much weaker is the push on the KL than with the standard term? Can Ψ then
+    keep latent units from collapsing at the KL these models reach (hundreds of nats per sequence)?
+    *Answer:* `answer =` the ratio $\Psi'(50) / 1$ of the two gradients.
+    """),
+    solution_md(r"""
+    **Solution 3.** $\Psi'(50) = 50/\sqrt{2501} \approx 0.9998$: at 50 nats, and all the more at the hundreds
+    of nats per sequence these models reach, Ψ pushes almost exactly as hard as the standard KL
+    (gradient 1), so it cannot keep units from collapsing there. Notebook 04 measures it: with Eq. 7
+    the synthetic runs collapse the same units as with the standard KL, and on real motion
+    neither collapses. The two differ only below about one nat per sequence, where
+    $\Psi'(s) \approx s$; the averaged form of the later code avoids collapse on the synthetic data
+    by dividing the KL weight by $T'D$, as the control without Ψ shows. `lab.kl.charbonnier_grad`
+    computes Ψ'.
+    """),
+    solution_code(r"""
+    from lab.kl import charbonnier_grad
+
+    g50 = charbonnier_grad(torch.tensor(50.0, dtype=torch.float64)).item()
+    print(f"Psi'(50) = {g50:.5f}")
+    lab.exercises.check("08.3", g50)
+    """),
+    checklist(["I can train one configuration with the widgets and find it again in the cache",
+               "I read each panel as one knob varied with the others held fixed",
+               "I can explain why α → 1 lowers teacher-forced e_rec whatever the network learns",
+               "I can say at which KL scale the Charbonnier penalty differs from the standard KL, and what that means for collapse"]),
 ]
 
 
@@ -552,7 +662,8 @@ def main(argv=None) -> int:
     """Write both notebooks, or only those named (``07`` / ``08``) on the command line."""
     which = set(sys.argv[1:] if argv is None else argv) or {"07", "08"}
     if "07" in which:
-        write([md(CLAIMS_DISCUSSION) if c.source == "{CLAIMS_DISCUSSION}" else c for c in NB07], "07_evaluation.ipynb")
+        write([md(CLAIMS_DISCUSSION, quotes=CLAIMS_QUOTES) if c.source == "{CLAIMS_DISCUSSION}" else c for c in NB07],
+              "07_evaluation.ipynb")
     if "08" in which:
         write(NB08, "08_ablations.ipynb")
     return 0

@@ -4,22 +4,25 @@
     .venv/bin/python -m lab.notebooks 09_naturalness_study.ipynb
 """
 
-from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+import nbgen  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
-OUT = Path(__file__).resolve().parents[1] / "notebooks" / "09_naturalness_study.ipynb"
+OUT = "09_naturalness_study.ipynb"
+T09 = 14  # measured seconds of `python -m lab.notebooks 09_naturalness_study.ipynb` (shown in the header)
 
 cells = []
 
 
-def md(text):
-    cells.append(new_markdown_cell(text.strip()))
+def md(text, **kw):
+    cells.append(nbgen.md(text, **kw))
 
 
-def code(text):
-    cells.append(new_code_cell(text.strip()))
+def code(text, **kw):
+    cells.append(nbgen.code(text, **kw))
+
+
+def add(cell):
+    cells.append(cell)
 
 
 md(r"""
@@ -44,6 +47,12 @@ Table-5-style analysis with a significance test.
 > noise (Section 4). They show the pipeline; they are **not** a perceptual result. Rate the clips
 > yourself in the widget (Section 3) and your ratings join the analysis.
 """)
+
+add(nbgen.header(["build a blinded, shuffled study in which neither clip ids nor lengths give the source away",
+                  "rate clips in the widget and merge a class's CSV files, with bad files refused",
+                  "compute Table 5 (mean ± std per model and prefix) and test differences with Mann-Whitney U and Holm",
+                  "say what simulated raters can and cannot stand in for"],
+                 "02 (grey = given, red = generated), 05 and 06 (the pretrained model and its rollouts).", 45, T09))
 
 code(r"""
 import shutil
@@ -127,22 +136,32 @@ md(r"""
 
 The colouring is the `given_frames` option of the lab's 3D player (`MotionPlayer`) and of the
 matplotlib figures (`plot_frames`, `plot_trajectory`, `save_gif`), so it can be used anywhere.
-Here one clip of each source, from a 50 % prefix where there is one. Can you tell which is the
-real one before reading the titles?
+Here one clip of each source, from a 50 % prefix where there is one, in a shuffled order and
+titled only by the clip's id, as a rater sees it. Which one is the real clip? Decide before
+running the cell after the figure, which reads the key.
 """)
 
 code(r"""
 def first(source, prefix):
     return next(c for c in study.clips if study.key[c.id].source == source and study.key[c.id].prefix == prefix)
 
-fig, axes = plt.subplots(3, 1, figsize=(10, 7.5))
-for ax, source in zip(axes, [S.GROUND_TRUTH, *study.models]):
+shown = []
+for source in [S.GROUND_TRUTH, *study.models]:
     prefixes = {study.key[c.id].prefix for c in study.clips if study.key[c.id].source == source}
-    c = first(source, "50%" if "50%" in prefixes else sorted(prefixes)[0])
+    shown.append(first(source, "50%" if "50%" in prefixes else sorted(prefixes)[0]))
+shown.sort(key=lambda c: c.id)  # the ids are random tokens: this order says nothing about the source
+fig, axes = plt.subplots(3, 1, figsize=(10, 7.5))
+for k, (ax, c) in enumerate(zip(axes, shown)):
     plot_frames(study.motion(c.id), 8, ax=ax, given_frames=c.given_frames,
-                title=f"{c.id} = {source}, {study.key[c.id].seed_clip}, {c.given_frames} of {c.n_frames} frames given")
+                title=f"clip {'ABC'[k]} ({c.id}): {c.given_frames} of {c.n_frames} frames given")
 fig.tight_layout()
 plt.show()
+""")
+
+code(r"""
+# the key, which a rater never sees
+for k, c in enumerate(shown):
+    print(f"clip {'ABC'[k]} ({c.id}) = {study.key[c.id].source}, from {study.key[c.id].seed_clip}")
 """)
 
 md(r"""
@@ -171,17 +190,23 @@ never changed (a second, different score for the same clip is refused).
 Run this notebook live and rate a few clips before going on. First set `RATER_ID` to an id of
 your own, unique in the class (letters, digits, `_ . @ + -`; e.g. your university login): the
 analysis counts one score per rater and clip, so two students sharing an id would overwrite each
-other's votes or block the merge. Your file `<RATER_ID>.csv` is merged with the others in
-Section 5. (In the executed notebook nobody set an id or clicked, so it has no ratings.)
+other's votes or block the merge. Your file is `my_ratings/<RATER_ID>.csv` beside this notebook
+(the cell prints the full path; it outlives the kernel, unlike the study's temporary folder, and
+is what you hand in). The widget keeps going while the notebook runs on, so **after rating, run
+the cells from Section 5 again**: the merge reads your file then. (In the executed notebook nobody
+set an id or clicked, so it has no ratings of a person.)
 """)
 
 code(r"""
 # NBVAL_IGNORE_OUTPUT
 blind = S.Study.load(WORK / "study", with_key=False)
-(WORK / "ratings").mkdir()
+(WORK / "ratings").mkdir(exist_ok=True)  # the simulated raters' files (Section 4)
+MY_RATINGS = Path("my_ratings").resolve()  # your own file: beside the notebook, kept across sessions
 RATER_ID = ""  # <- your own id, unique in the class, e.g. "ana.k"; no shared default
 if RATER_ID:
-    you = S.RatingWidget(blind, WORK / "ratings" / f"{RATER_ID}.csv", rater_id=RATER_ID)
+    MY_RATINGS.mkdir(exist_ok=True)  # re-running this cell resumes where you stopped
+    you = S.RatingWidget(blind, MY_RATINGS / f"{RATER_ID}.csv", rater_id=RATER_ID)
+    print(f"your ratings are saved to {you.csv_path} ({you.total - len(you.queue)} of {you.total} rated so far)")
     display(you.view)
 else:
     print("Set RATER_ID above to your own id (unique in the class) and run this cell again to rate.")
@@ -269,9 +294,13 @@ clip two different scores (in two files) is refused, with both places named.
 
 code(r"""
 shutil.copy(csvs[0], WORK / "ratings" / "sim-1_again.csv")
-merged = S.merge_ratings(sorted((WORK / "ratings").glob("*.csv")), study)
+yours = sorted(MY_RATINGS.glob("*.csv")) if MY_RATINGS.is_dir() else []  # your file(s) from Section 3
+merged = S.merge_ratings(sorted((WORK / "ratings").glob("*.csv")) + yours, study)
 print(f"{len(merged.ratings)} ratings kept, {len(merged.duplicates)} duplicates dropped, e.g.")
 print(" ", merged.duplicates[0])
+people = sorted({r.rater_id for r in merged.ratings if not r.rater_id.startswith("sim-")})
+print("ratings of people merged:", ", ".join(people) if people else
+      "none yet (rate in Section 3, then run the cells from this one on again)")
 """)
 
 md(r"""
@@ -395,23 +424,48 @@ md(r"""
 
 ## Exercises
 
-**1.** Why are the ground-truth controls painted grey/red at all, and why at a *random* prefix?
+Each exercise ends with what to put in `answer`; in the student edition a cell after it
+checks your answer (`lab.exercises.check`).
+""")
 
-<details><summary>Solution</summary>
+code(r"""
+display(Markdown("**The table this notebook made (SIMULATED raters, not humans):**\n\n" + results.to_markdown()))
+""")
 
-If only generated clips had a red part, the colour alone would say "this one is generated", and
+
+add(nbgen.exercise("09.1", r"""
+**Exercise 1.** Why are the ground-truth controls painted grey/red at all, and why at a *random* prefix?
+*Answer:* `answer =` a letter: (a) so that colour and split point carry no information about the source,
+(b) to make them look generated, (c) because the paper's controls are generated clips, (d) to test colour blindness.
+"""))
+add(nbgen.solution_md(r"""
+**Solution 1.** If only generated clips had a red part, the colour alone would say "this one is generated", and
 raters would rate the label, not the motion. With the controls coloured the same way (and their
 split point drawn from the same three prefixes), colour and split point carry no information about
 the source. The control then measures what "natural" means to *these* raters on *these* clips: the
 paper's real motion gets only 3.77, which is the ceiling to compare models with.
-</details>
+"""))
+add(nbgen.solution_code(r"""
+import lab.exercises
 
-**2.** Add a third "model" to the study: the real clip played **backwards** after the given
+lab.exercises.check("09.1", "a")
+"""))
+add(nbgen.exercise("09.2", r"""
+**Exercise 2.** Add a third "model" to the study: the real clip played **backwards** after the given
 prefix. Do the simulated raters notice? Would people?
-
-<details><summary>Solution</summary>
-
-```python
+*Answer:* `answer =` a letter: the simulated raters score "backwards" (a) like the ground truth, since they cannot
+see reversal, (b) below the ground truth, because of the jump where the reversed part starts, not the reversal
+itself, (c) below, because they detect reversed feet.
+"""))
+add(nbgen.solution_md(r"""
+**Solution 2.** Reversing a clip leaves its speeds, the size of its accelerations and its foot sliding unchanged,
+so the reversal itself is invisible to the simulated raters. They still score "backwards" below the
+ground truth (the table below), for another reason: where the reversed part starts, the body jumps from
+the last given pose to the clip's last pose in one frame, a huge spike in speed and acceleration.
+People would notice the reversal itself at once: feet push the body the wrong way, a spin kick unwinds.
+Statistics of the motion do not replace a perceptual study.
+"""))
+add(nbgen.solution_code(r"""
 from dataclasses import replace
 
 def backwards(prefix, n_total, seed):
@@ -421,44 +475,33 @@ def backwards(prefix, n_total, seed):
                    rot=torch.cat([prefix.rot, real.rot[g:].flip(0)]))
 
 st = S.build_study(test, {"backwards": backwards}, controls=3, seed=0)
-print(S.analyse(S.SimulatedRater("sim-b", bands, seed=0, p_invalid=0).rate(st), st))
-```
-Reversing a clip leaves its speeds, the size of its accelerations and its foot sliding unchanged,
-so the reversal itself is invisible to the simulated raters. They still score "backwards" below the
-ground truth, for another reason: where the reversed part starts, the body jumps from the last
-given pose to the clip's last pose in one frame, a huge spike in speed and acceleration. People
-would notice the reversal itself at once: feet push the body the wrong way, a spin kick unwinds.
-Statistics of the motion do not replace a perceptual study.
-</details>
-
-**3.** How many ratings per group would a class need to tell the C-model from the ground truth?
+res_b = S.analyse(S.SimulatedRater("sim-b", bands, seed=0, p_invalid=0).rate(st), st)
+print(res_b)
+gt_mean, bw_mean = res_b.cells[(S.GROUND_TRUTH, "all")].mean, res_b.cells[("backwards", "all")].mean
+lab.exercises.check("09.2", "b" if bw_mean < gt_mean else "a")
+"""))
+add(nbgen.exercise("09.3", r"""
+**Exercise 3.** How many ratings per group would a class need to tell the C-model from the ground truth?
 Subsample the merged ratings and see how often the p-value drops below 0.05.
-
-<details><summary>Solution</summary>
-
-```python
+*Answer:* `answer =` a letter: to detect a difference $\Delta$ of means with rating spread $\sigma$, the number of
+ratings needed grows like (a) $\sigma/\Delta$, (b) $(\sigma/\Delta)^2$, (c) $\Delta/\sigma$, (d) $\log(\sigma/\Delta)$.
+"""))
+add(nbgen.solution_md(r"""
+**Solution 3.** The subsampling below is a power estimate under the *simulated* raters' score distributions;
+with humans, measure the spread first (a pilot with a few students), since the needed $n$ grows with
+$(\hat\sigma/\Delta)^2$ for a difference $\Delta$ of means: the standard error $\hat\sigma/\sqrt n$ must be well below $\Delta$.
+"""))
+add(nbgen.solution_code(r"""
 rng = np.random.default_rng(0)
 a, b = results.scores[(S.GROUND_TRUTH, "all")], results.scores[("C-model (pretrained)", "all")]
 for n in [5, 10, 20, len(min(a, b, key=len))]:
     ps = [S.mann_whitney(rng.choice(a, n), rng.choice(b, n)).p for _ in range(200)]
     print(n, "ratings each: significant (p < 0.05) in", np.mean(np.array(ps) < 0.05), "of draws")
-```
-This is a power estimate under the *simulated* raters' score distributions; with humans, measure
-the spread first (a pilot with a few students), since the needed $n$ grows with
-$(\hat\sigma/\Delta)^2$ for a difference $\Delta$ of means.
-</details>
-""")
+lab.exercises.check("09.3", "b")
+"""))
+add(nbgen.checklist(["I can build a blinded study and say why neither ids, lengths nor colours give a clip's source away",
+                     "I rated clips in the widget and know where my CSV is saved",
+                     "I can merge a class's files and read why a bad file is refused",
+                     "I can read Table 5 with its Mann-Whitney tests, and say what simulated raters cannot see"]))
 
-code(r"""
-display(Markdown("**The table this notebook made (SIMULATED raters, not humans):**\n\n" + results.to_markdown()))
-""")
-
-nb = new_notebook(cells=cells, metadata={
-    "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"},
-    "language_info": {"name": "python"},
-})
-from lab.utils import atomic_path  # noqa: E402 - only the writing needs the lab
-
-with atomic_path(OUT) as tmp:
-    nbformat.write(nb, tmp)
-print(f"wrote {OUT}")
+nbgen.write(cells, OUT)

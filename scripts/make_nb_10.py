@@ -6,7 +6,17 @@
 
 from __future__ import annotations
 
-from nbgen import code, md, write  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+    checklist,
+    code,
+    exercise,
+    header,
+    md,
+    solution_code,
+    write,
+)
+
+T10 = 23  # measured seconds of `python -m lab.notebooks 10_motion_corpus.ipynb` (shown in the header)
 
 NB10 = [
     md(r"""
@@ -25,6 +35,11 @@ NB10 = [
     *The data used in this project was obtained from mocap.cs.cmu.edu. The database was created
     with funding from NSF EIA-0196217.*
     """),
+    header(["load the CMU corpus by split and category (`lab.data.load_corpus`) and read its manifest",
+            "explain why the split is by subject, and why clips were excluded",
+            "check a retargeted clip: bones along the source's, on the floor, facing where it walks",
+            "load a BVH or FBX file of your own onto SMPL22"],
+           "02 (the Motion container, canonical frame).", 30, T10),
     code(r"""
     import time
     from collections import Counter
@@ -187,10 +202,27 @@ NB10 = [
     the floor; `scale_root=False` and `floor=None` keep the file's own numbers. For names of
     your own, pass `joint_map={"MyHips": "pelvis", ...}`.
 
-    **Exercise.** Which category has the fewest minutes in the training split? Train the
+    ## Exercise
+
+    In the student edition a cell after the exercise checks your answer (`lab.exercises.check`).
+    """),
+    exercise("10.1", r"""
+    **Exercise 1.** Which category has the fewest minutes in the training split? Then, as a project: train the
     notebook 05 model on `lab.data.load_corpus("train", categories=["walk"])` and on the whole
     training split, and compare how varied their rollouts are (notebook 06).
+    *Answer:* `answer =` the category's name (a string).
     """),
+    solution_code(r"""
+    import lab.exercises
+
+    train_minutes = corpus.minutes_by(lab.data.corpus_manifest(), "category", split="train")
+    fewest = min(train_minutes, key=train_minutes.get)
+    print(f"fewest training minutes: {fewest} ({train_minutes[fewest]:.1f} min)")
+    lab.exercises.check("10.1", fewest)
+    """),
+    checklist(["I can load the corpus by split and category and find a clip's CMU description in the manifest",
+               "I can say why the split is by subject and what was excluded, and why",
+               "I can load a BVH or FBX file of my own and check it landed on the floor, at SMPL22's scale"]),
 ]
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ def test_run_cache_and_rollout(tmp_path, monkeypatch):
     monkeypatch.setattr("lab.train.train", boom)
     again = A.run_config(cfg, tmp_path, progress=False)
     assert again["cached"] is True
-    strip = lambda r: {k: v for k, v in r.items() if k not in ("cached", "_rollout")}  # noqa: E731
+    strip = lambda r: {k: v for k, v in r.items() if k not in ("cached", "_rollout", "_clips")}  # noqa: E731
     assert strip(again) == strip(row)
 
     # the rollout: one Motion per test clip, keep_s seconds, first frame = the real first frame
@@ -72,6 +72,7 @@ def test_run_cache_and_rollout(tmp_path, monkeypatch):
     f0 = ms[0].to_features()[0]
     assert torch.allclose(f0.float(), test[0][1][0].float(), atol=1e-5)
     mem = A.load_rollout(row, tmp_path)  # in-memory copy of the uncached run gives the same frames
+    assert [m.name for m in mem] == ["run", "dance_b", "spinkick"]  # ... and the same labels
     assert torch.allclose(mem[1].to_features(), ms[1].to_features())
 
     assert [r["key"] for r in A.cached_rows(tmp_path)] == [key]
@@ -105,7 +106,16 @@ def test_markdown_and_plot():
     matplotlib.use("Agg")
     axes = A.plot_rows(rows)
     assert axes.shape == (2, 4)
-    assert axes[1, 0].get_xscale() == "log" and len(axes[0, 0].collections) == 2
+    assert axes[1, 0].get_xscale() == "log"
+    # a panel varies one knob: the α row shows the runs at λ_KL = 1, the λ_KL row those at α = 0.9
+    (alpha_pts,) = [c.get_offsets()[:, 0].tolist() for c in axes[0, 0].collections]
+    (lam_pts,) = [c.get_offsets()[:, 0].tolist() for c in axes[1, 0].collections]
+    assert alpha_pts == [0.0] and lam_pts == [0.1]
+    assert "λ_KL = 1" in axes[0, 0].get_xlabel() and "α = 0.9" in axes[1, 0].get_xlabel()
+    axes = A.plot_rows(rows, at=A.AblationConfig(alpha=0.5, lambda_kl=10.0))
+    assert [len(axes[i, 0].collections) for i in (0, 1)] == [0, 0]  # neither run differs in one knob only
+    img = A.figure_image(axes[0, 0].figure)
+    assert img.data[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_main_grid_and_list(tmp_path, capsys):
@@ -122,14 +132,20 @@ def test_main_grid_and_list(tmp_path, capsys):
     assert listing.count("| charbonnier | gru |") == 2
 
 
-def test_app_trains_the_widget_configuration(tmp_path):
+def test_app_trains_the_widget_configuration(tmp_path, capsys):
     app = A.AblationApp(base=tiny(), cache_dir=tmp_path)
     app.alpha.value, app.lambda_kl.value, app.kl.value, app.cell.value = 0.3, 0.1, "standard", "gru"
     assert app.config() == tiny(alpha=0.3, lambda_kl=0.1, kl="standard")
     row = app.train()
     assert (row["alpha"], row["lambda_kl"], row["kl"]) == (0.3, 0.1, "standard") and len(app.rows) == 1
+    # the log ends with how the run ended (outside a kernel the Output widgets print to stdout), the plot
+    # is an image drawn without pyplot, and fresh rollouts are labelled by clip, as cached ones are
+    out = capsys.readouterr().out
+    assert out.index(f"{row['label']}: training ...") < out.index(f"{row['label']}: trained in ")
+    assert "<IPython.core.display.Image object>" in out
+    assert [m.name for m in A.load_rollout(row, tmp_path)] == row["_clips"] == ["run", "dance_b", "spinkick"]
     app.train()  # same configuration again: from the cache, the table does not grow
-    assert len(app.rows) == 1
+    assert len(app.rows) == 1 and f"{row['label']}: from the cache" in capsys.readouterr().out
     app.alpha.value = 0.0
     app.train()
     assert [r["alpha"] for r in app.rows] == [0.3, 0.0] and not app.button.disabled

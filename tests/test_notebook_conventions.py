@@ -1,0 +1,129 @@
+"""Course conventions every notebook keeps: a header (learning goals, prerequisites, measured
+time) after the title, a closing checklist, and numbers quoted in markdown that match the outputs
+they quote (cells list them in ``metadata.quotes``; see scripts/nbgen.py); plus the nbval failure
+report that names a cell by its position in the file and the command that refreshes it."""
+
+import json
+import re
+import subprocess
+import sys
+
+import nbformat
+import pytest
+from conftest import ROOT
+
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+PENDING = {"05_train_vrnn.ipynb", "06_rollouts.ipynb"}  # header and checklist to come (issue 14)
+TIME = re.compile(r"\*\*Time\.\*\* about \d+ min on a 2-core laptop \(executing the notebook: \d+ s, measured\)\.")
+
+
+def _param(p):
+    return pytest.param(p, id=p.name, marks=pytest.mark.xfail(p.name in PENDING, strict=True, reason="header to come"))
+
+
+@pytest.mark.parametrize("path", [_param(p) for p in NOTEBOOKS])
+def test_header_and_checklist(path):
+    cells = nbformat.read(path, as_version=4).cells
+    assert cells[0].cell_type == "markdown" and cells[0].source.startswith("# "), "the first cell is the title"
+    head = cells[1].source
+    assert cells[1].cell_type == "markdown" and head.startswith("**Learning goals.**\n\n- "), head[:80]
+    assert "\n**Prerequisites.** " in head
+    assert TIME.search(head), f"{path.name}: no measured time line in the header"
+    last = cells[-1]
+    assert last.cell_type == "markdown" and last.source.startswith("## Checklist\n")
+    assert re.findall(r"^- \[ \] \S", last.source, re.M), "the checklist has no '- [ ]' items"
+
+
+def _number_in(number: str, text: str) -> bool:
+    return re.search(rf"(?<![\d.]){re.escape(number)}(?![\d])", text) is not None
+
+
+def _output_text(cell) -> str:
+    parts = []
+    for o in cell.get("outputs", []):
+        if "text" in o:
+            parts.append(o["text"])
+        for mime in ("text/plain", "text/markdown", "text/html"):
+            if mime in o.get("data", {}):
+                parts.append(o["data"][mime])
+    return "\n".join(parts)
+
+
+def quote_problems(cells) -> list[str]:
+    """Each quoted number must be in its markdown cell and in the output of a code cell above it."""
+    problems, outputs = [], ""
+    for pos, cell in enumerate(cells):
+        if cell.cell_type == "code":
+            outputs += "\n" + _output_text(cell)
+        for q in cell.get("metadata", {}).get("quotes", []):
+            if not _number_in(q, cell.source):
+                problems.append(f"cell [{pos}] lists {q!r} as quoted, but its text does not contain it")
+            elif not _number_in(q, outputs):
+                problems.append(f"cell [{pos}] quotes {q!r}, which no output above it shows (stale prose?)")
+    return problems
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_quoted_numbers_match_the_outputs(path):
+    problems = quote_problems(nbformat.read(path, as_version=4).cells)
+    assert not problems, f"{path.name}:\n" + "\n".join(problems)
+
+
+def test_quotes_are_used_in_the_notebooks_owned_here():
+    quoted = {p.name for p in NOTEBOOKS
+              if any(c.get("metadata", {}).get("quotes") for c in json.loads(p.read_text())["cells"])}
+    assert {"01_rotations.ipynb", "03_elbo.ipynb", "07_evaluation.ipynb"} <= quoted, quoted
+
+
+def test_quote_check_catches_stale_prose():
+    md = nbformat.v4.new_markdown_cell("the worst error is 169.7°")
+    md.metadata["quotes"] = ["169.7"]
+    out = nbformat.v4.new_code_cell("print(e)")
+    out.outputs = [nbformat.v4.new_output("stream", name="stdout", text="worst error 122.7\n")]
+    assert "stale prose" in quote_problems([out, md])[0]
+    out.outputs[0]["text"] = "worst error 169.7 at 142.2\n"
+    assert quote_problems([out, md]) == []
+    assert "does not contain" in quote_problems([out, _with_quotes("no number here", ["1.5"])])[0]
+    assert quote_problems([md, out]), "an output below the text does not count"
+    out.outputs[0]["text"] = "worst error 1169.75\n"
+    assert quote_problems([out, md]), "a number inside a longer number does not count"
+
+
+def _with_quotes(text, quotes):
+    c = nbformat.v4.new_markdown_cell(text)
+    c.metadata["quotes"] = quotes
+    return c
+
+
+def test_nbval_failure_names_position_heading_and_refresh_command(tmp_path):
+    """A stale stored output fails nbval with the cell's position in the file (markdown counted),
+    its heading and `python -m lab.notebooks NAME` (lab.pytest_plugin)."""
+    nb = nbformat.v4.new_notebook()
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    ok = nbformat.v4.new_code_cell("print(1)")
+    ok.outputs = [nbformat.v4.new_output("stream", name="stdout", text="1\n")]
+    stale = nbformat.v4.new_code_cell("print(2 + 2)")
+    stale.outputs = [nbformat.v4.new_output("stream", name="stdout", text="5\n")]
+    nb.cells = [nbformat.v4.new_markdown_cell("# t"), ok, nbformat.v4.new_markdown_cell("## 2 · Sums\n\ntext"),
+                nbformat.v4.new_markdown_cell("more text"), stale]
+    folder = ROOT / "artifacts" / "nbval_naming"  # under the repository, so its pyproject (addopts) applies
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "stale_demo.ipynb"
+    nbformat.write(nb, path)
+    try:
+        r = subprocess.run([sys.executable, "-m", "pytest", str(path), "-p", "no:cacheprovider", "-q"],
+                           cwd=ROOT, capture_output=True, text=True, timeout=300)
+    finally:
+        path.unlink()
+    out = r.stdout + r.stderr
+    assert r.returncode == 1, out[-3000:]
+    assert "stale_demo.ipynb: cell [4] of 5" in out and "'## 2 · Sums'" in out, out[-3000:]
+    assert "python -m lab.notebooks stale_demo.ipynb" in out
+
+
+def test_describe_cell_without_a_heading():
+    from lab.notebooks import describe_cell
+
+    cells = [nbformat.v4.new_code_cell("x = 1")]
+    text = describe_cell("notebooks/a.ipynb", cells, cells[0])
+    assert text.startswith("a.ipynb: cell [0] of 1") and "heading" not in text.splitlines()[0]
