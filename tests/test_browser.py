@@ -217,3 +217,158 @@ def test_notebook_02_player_renders_and_plays(tmp_path, artifacts_dir):
     # animated: after pressing Play the figure has moved
     changed = (np.abs(after - before).max(-1) > 30).mean()
     assert changed > 0.0005, f"pressing Play did not change the picture ({changed:.4%} of pixels changed)"
+
+
+# ---------------------------------------------------------------- widgets as a person clicks them
+
+# JS: the text of every error output and every stderr output that shows a traceback, in the open notebook
+_TRACEBACKS = """() => {
+  const w = window.jupyterapp.shell.currentWidget; const found = [];
+  for (const c of w.content.widgets) {
+    if (c.model.type !== 'code') continue;
+    for (let i = 0; i < c.model.outputs.length; i++) {
+      const o = c.model.outputs.get(i).toJSON();
+      if (o.output_type === 'error') found.push(o.ename + ': ' + o.evalue);
+    }
+  }
+  // outputs written by widget callbacks live in Output widgets, not in the cell models: read the page
+  for (const el of document.querySelectorAll('.jp-OutputArea-output')) {
+    const t = el.innerText || '';
+    if (/Traceback \\(most recent call last\\)|Error: /.test(t)) found.push(t.slice(0, 300));
+  }
+  return found;
+}"""
+
+
+def _require_browser():
+    reason = _requirements()
+    if reason:
+        if os.environ.get("LAB_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"LAB_REQUIRE_BROWSER=1 but {reason}")
+        pytest.skip(reason)
+
+
+@contextlib.contextmanager
+def notebook_page(notebook: str, tmp: Path, artifacts: Path, edit=None):
+    """A page with ``notebook`` open in JupyterLab (over a stripped copy; ``edit(cells)`` may change
+    the copy's cells first) after Run All has finished without an error."""
+    import nbformat
+    from playwright.sync_api import sync_playwright
+
+    root = tmp / "notebooks"
+    _stripped_copy(ROOT / "notebooks", root)
+    if edit:
+        nb = nbformat.read(root / notebook, as_version=4)
+        edit(nb.cells)
+        nbformat.write(nb, root / notebook)
+    stem = Path(notebook).stem
+    with jupyterlab(root, tmp, artifacts / f"{stem}_jupyterlab.log") as (base, token), sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 1000})
+            page.goto(f"{base}/lab/tree/{notebook}?token={token}", timeout=60_000)
+            _wait(page, lambda s: s["kernel"] == "idle", 60, "the kernel to start")
+            page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
+            _wait(page, lambda s: s["kernel"] == "idle" and s["done"] == s["cells"], 400, "all cells to run")
+            yield page, root
+        finally:
+            with contextlib.suppress(Exception):
+                page.screenshot(path=str(artifacts / f"{stem}_page.png"), full_page=False)
+            browser.close()
+
+
+def _idle(page, timeout_s=300):
+    _wait(page, lambda s: s["kernel"] == "idle", timeout_s, "the kernel to go idle")
+    page.wait_for_timeout(1000)
+
+
+def _drawn(canvas_png: bytes) -> bool:
+    px = _pixels(canvas_png)
+    return px.std() > 3.0 and len(np.unique(px.reshape(-1, 3), axis=0)) > 20
+
+
+def test_notebook_08_train_button_twice_shows_no_traceback(tmp_path, artifacts_dir):
+    _require_browser()
+
+    def small_runs(cells):  # the widgets, the button and the drawing as in class, on a 20-step model
+        cell = next(c for c in cells if "app = A.AblationApp()" in c.source)
+        cell.source = cell.source.replace("A.AblationApp()", "A.AblationApp(A.AblationConfig(steps=20, long_s=7.0, keep_s=2.0))")
+
+    with notebook_page("08_ablations.ipynb", tmp_path, artifacts_dir, edit=small_runs) as (page, _):
+        app = page.locator(".widget-vbox").filter(has=page.locator("button", has_text="Train")).first
+        button = app.locator("button", has_text="Train")
+        for press in (1, 2):
+            button.scroll_into_view_if_needed()
+            button.click()
+            page.wait_for_timeout(500)
+            _idle(page)
+            page.wait_for_function("() => !Array.from(document.querySelectorAll('button'))"
+                                   ".some(b => b.textContent.includes('Train') && b.disabled)", timeout=300_000)
+            page.wait_for_timeout(2000)  # let every output widget update
+            problems = page.evaluate(_TRACEBACKS)
+            assert not problems, f"press {press} of Train: {problems}"
+            log = app.locator(".jp-OutputArea-output").first.inner_text()
+            assert "training ..." not in log and ("from the cache" in log or "trained in" in log), log
+            plot = app.locator("img").last
+            plot.wait_for(state="visible", timeout=30_000)
+            box = plot.bounding_box()
+            assert box and box["height"] > 200, f"no plot after press {press}: {box}"
+            canvas = app.locator(".motion-player canvas").first
+            canvas.wait_for(state="visible", timeout=30_000)
+            page.wait_for_timeout(1500)
+            before = canvas.screenshot(path=str(artifacts_dir / f"08_press{press}_player.png"))
+            assert _drawn(before), f"the player after press {press} looks blank"
+            labels = app.locator(".motion-player").first.inner_text()
+            assert "rollout 0" not in labels, labels
+        app.locator(".motion-player .widget-play button").first.click()
+        page.wait_for_timeout(2500)
+        after = canvas.screenshot(path=str(artifacts_dir / "08_player_played.png"))
+        changed = (np.abs(_pixels(after) - _pixels(before)).max(-1) > 30).mean()
+        assert changed > 0.0005, f"pressing Play in 08's player did not change the picture ({changed:.4%})"
+        app.screenshot(path=str(artifacts_dir / "08_app.png"))
+
+
+def test_notebook_09_rate_and_next_then_resume(tmp_path, artifacts_dir):
+    _require_browser()
+
+    def set_rater(cells):
+        cell = next(c for c in cells if 'RATER_ID = ""' in c.source)
+        cell.source = cell.source.replace('RATER_ID = ""', 'RATER_ID = "browser-test"')
+
+    with notebook_page("09_naturalness_study.ipynb", tmp_path, artifacts_dir, edit=set_rater) as (page, root):
+        widget = page.locator(".widget-vbox").filter(has=page.locator("button", has_text="next")).first
+        widget.scroll_into_view_if_needed()
+        status = widget.locator(".widget-html").first
+        assert "clip 1 of" in status.inner_text(), status.inner_text()
+        zero = widget.locator("button", has_text="0: could not play")
+        five = widget.locator("button", has_text="5: very natural")
+        assert abs(zero.bounding_box()["y"] - five.bounding_box()["y"]) < 5, "the score buttons wrap"
+        canvas = widget.locator("canvas").first
+        canvas.wait_for(state="visible", timeout=30_000)
+        page.wait_for_timeout(1500)
+        before = canvas.screenshot(path=str(artifacts_dir / "09_clip1.png"))
+        widget.locator("button", has_text="4").first.click()
+        widget.locator("button", has_text="next").click()
+        page.wait_for_function("() => Array.from(document.querySelectorAll('.widget-html'))"
+                               ".some(e => e.innerText.includes('clip 2 of'))", timeout=60_000)
+        canvas = widget.locator("canvas").first
+        canvas.wait_for(state="visible", timeout=30_000)
+        page.wait_for_timeout(1500)
+        after = canvas.screenshot(path=str(artifacts_dir / "09_clip2.png"))
+        assert _drawn(after)
+        changed = (np.abs(_pixels(after) - _pixels(before)).max(-1) > 30).mean()
+        assert changed > 0.0005, f"the next clip looks like the last one ({changed:.4%} of pixels changed)"
+        saved = root / "my_ratings" / "browser-test.csv"
+        assert saved.is_file() and saved.read_text().count("browser-test,") == 1
+        assert str(saved) in page.locator(".jp-OutputArea-output", has_text="your ratings are saved to").first.inner_text()
+        problems = page.evaluate(_TRACEBACKS)
+        assert not problems, problems
+        # run everything again: the rating cell resumes (clip 2), nothing raises FileExistsError
+        page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
+        page.wait_for_timeout(1000)
+        _wait(page, lambda s: s["kernel"] == "idle" and s["done"] == s["cells"], 400, "the second run")
+        page.wait_for_function("() => Array.from(document.querySelectorAll('.widget-html'))"
+                               ".some(e => e.innerText.includes('clip 2 of'))", timeout=60_000)
+        merged = page.locator(".jp-OutputArea-output", has_text="ratings of people merged").first.inner_text()
+        assert "browser-test" in merged, merged
+        assert not page.evaluate(_TRACEBACKS)

@@ -95,6 +95,15 @@ def test_given_frames_paint_grey_then_red():
     assert q.given == [5, 5]
 
 
+def test_legend_states_the_colour_key_once():
+    m = random_motion(T=40)
+    one = MotionPlayer([m, m, m], labels=["a", "b", "c"], given_frames=1)._legend.value
+    assert one.count("grey: given") == 1 and "(grey: given, first 1 frame; red: generated)" in one
+    mixed = MotionPlayer([m, m], labels=["a", "b"], given_frames=[1, 5])._legend.value
+    assert "a (first 1 given)" in mixed and "b (first 5 given)" in mixed and mixed.count("grey: given") == 1
+    assert "grey" not in MotionPlayer([m], labels=["a"])._legend.value
+
+
 def test_bad_player_input():
     m = random_motion(T=10)
     with pytest.raises(TypeError, match="Motion"):

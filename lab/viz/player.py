@@ -228,6 +228,7 @@ class MotionPlayer(widgets.VBox):
         self.slider.observe(lambda ch: self._update(ch["new"]), "value")
         self._controls = widgets.HBox([self.play_widget, self.slider, self.speed, self._time])
         items = []
+        counts = {g for g in self.given if g is not None}
         for i, (lab, col) in enumerate(zip(self.labels, self.colors)):
             g = self.given[i]
             if g is None:
@@ -235,8 +236,13 @@ class MotionPlayer(widgets.VBox):
             else:
                 sw = (f'<span style="color:{GIVEN_GREY}">&#9632;</span>'
                       f'<span style="color:{GENERATED_RED}">&#9632;</span>')
-                lab = f"{lab} (grey: given, first {g} frames; red: generated)"
+                if len(counts) > 1:  # the given frames differ between motions: say it per motion
+                    lab = f"{lab} (first {g} given)"
             items.append(f"{sw} {_html_escape(lab)}")
+        if counts:  # the colour key once, not once per motion
+            n = counts.pop() if len(counts) == 1 else None
+            key = "the first frames" if n is None else f"first {n} frame{'' if n == 1 else 's'}"
+            items.append(_html_escape(f"(grey: given, {key}; red: generated)"))
         self._legend = widgets.HTML("&nbsp;&nbsp;&nbsp;".join(items))
 
     def _interval(self, speed: float) -> int:
