@@ -190,7 +190,7 @@ def _ex01_2(answer):
     return "your columns code decodes to the original rotation for 200 random rotations, with no full decode."
 
 
-@_exercise("01.3", "the 4 numbers an L2 regressor predicts (its best constant answer) when the quaternion target is q or -q at random, e.g. `answer = [w, x, y, z]`")
+@_exercise("01.3", "the 4 numbers an L2 regressor predicts (its best constant answer) when the quaternion target is q or -q at random, e.g. [w, x, y, z]")
 def _ex01_3(answer):
     got = _tensor(answer).reshape(-1)
     if got.numel() != 4:
@@ -207,7 +207,7 @@ def _ex01_3(answer):
 # --- 02 canonical frame ----------------------------------------------------------------------------
 
 
-@_exercise("02.1", "the 3x3 rotation of the canonical frame of an already canonical clip, e.g. `answer = f2.rotation`")
+@_exercise("02.1", "the 3x3 rotation of the canonical frame of an already canonical clip, e.g. f2.rotation")
 def _ex02_1(answer):
     import torch
 
@@ -335,7 +335,7 @@ def _ex04_1(answer):
                          "too large: s - Ψ(s) = 1 + s - √(1+s²), and √(1+s²) > s")
 
 
-@_exercise("04.2", "a pair of functions `answer = (dpsi, d2psi)` giving Psi'(s) and Psi''(s) for a float64 tensor s")
+@_exercise("04.2", "a pair of functions (dpsi, d2psi) giving Psi'(s) and Psi''(s) for a float64 tensor s")
 def _ex04_2(answer):
     import torch
 
@@ -388,7 +388,7 @@ def _ex04_4(answer):
 # --- 07 evaluation -------------------------------------------------------------------------------
 
 
-@_exercise("07.1", "the pair `answer = (pser, pskld)` that `dance_b` played backwards gets against the real clip")
+@_exercise("07.1", "the pair (pser, pskld) that `dance_b` played backwards gets against the real clip")
 def _ex07_1(answer):
     try:
         a, b = answer
@@ -418,7 +418,7 @@ def _ex07_2(answer):
                  "PSER = H_gen / H_real - 1?")
 
 
-@_exercise("07.3", "a pair of strings `answer = (noise, freezing)`, each 'forward' (KL(gen||real), PSKLD) or 'reverse' (KL(real||gen)): the direction that punishes noise more, and the one that punishes freezing more")
+@_exercise("07.3", "a pair of strings (noise, freezing), each 'forward' (KL(gen||real), PSKLD) or 'reverse' (KL(real||gen)): the direction that punishes noise more, and the one that punishes freezing more")
 def _ex07_3(answer):
     try:
         noise, freeze = (str(a).strip().lower() for a in answer)
