@@ -648,7 +648,7 @@ NB04 = [
     Take the models trained with the standard KL and evaluate both objectives on their held-out sequences —
     the 256 synthetic validation sequences, and the 36 windows of the **real** test clips — with one
     posterior sample each, Gaussian constants included, in nats per sequence:
-    """),
+    """, quotes=["36"]),
     code(r"""
     def elbo_parts(model, x):
         # one-sample ELBO per sequence with the standard KL and with Psi(KL), (B,) each, plus the posteriors

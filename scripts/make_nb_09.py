@@ -426,7 +426,7 @@ md(r"""
 
 Each exercise ends with what to put in `answer`; in the student edition a cell after it
 checks your answer (`lab.exercises.check`).
-""")
+""", quotes=["18"])
 
 code(r"""
 display(Markdown("**The table this notebook made (SIMULATED raters, not humans):**\n\n" + results.to_markdown()))

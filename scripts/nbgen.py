@@ -97,8 +97,16 @@ def write(cells, path: str | pathlib.Path, keep_outputs: bool | None = None) -> 
     nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": "python3"}
     nb.metadata["language_info"] = {"name": "python"}
     note = ""
-    if keep_outputs and path.exists():
+    if path.exists():  # a cell whose type and text are unchanged keeps its id (smaller diffs)
         old = nbformat.read(path, as_version=4)
+        ids = {}
+        for c in old.cells:
+            ids.setdefault((c.cell_type, c.source), []).append(c.get("id"))
+        for c in nb.cells:
+            same = ids.get((c.cell_type, c.source))
+            if same and same[0]:
+                c["id"] = same.pop(0)
+    if keep_outputs and path.exists():
         if _code_sources(old) == _code_sources(nb):
             old_code = iter([c for c in old.cells if c.cell_type == "code"])
             for c in nb.cells:
