@@ -49,12 +49,14 @@ from torch import Tensor
 
 from .kl import KL_MODES, kl_loss
 from .motion import TRANS_DIM
+from .skeleton import FOOT_CONTACT
 
 __all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss",
-           "FOOT_JOINTS", "CONTACT_STEP_M"]
+           "FOOT_JOINTS", "CONTACT_STEP_M", "CONTACT_LABELS"]
 
-FOOT_JOINTS = (7, 8, 10, 11)  # SMPL22 left/right ankle, left/right foot (ball)
+FOOT_JOINTS = tuple(FOOT_CONTACT)  # SMPL22 left/right ankle, left/right foot (ball)
 CONTACT_STEP_M = 0.005  # a real foot that moves less than this per frame (horizontally) is planted
+CONTACT_LABELS = ("real", "own")
 
 
 @dataclass
@@ -161,22 +163,40 @@ def _feature_joints(x: Tensor) -> Tensor:
 
 
 def foot_contact_loss(pred: Tensor, inputs: Tensor, real: Tensor, unit_m: float = 0.01,
-                      reduction: str = "sum") -> Tensor:
+                      reduction: str = "sum", labels: str = "real") -> Tensor:
     """Planted feet stay planted (the lab's contact term, ``TrainConfig.lambda_contact``).
 
     pred (B, T-1, 135) predictions of frames 2..T from ``inputs`` (B, T, 135) (what the model
     was fed: real frames, or its own rollout); real (B, T, 135) the real window. For each foot
-    joint j (``FOOT_JOINTS``) and step t the foot is *planted* when the real foot moves less
-    than ``CONTACT_STEP_M`` horizontally, c_{t,j} = [|p^real_{t+1,j} - p^real_{t,j}|_xy < 5 mm];
-    the loss is sum_{t,j} c_{t,j} |p^pred_{t+1,j} - p^in_{t,j}|_xy / ``unit_m``: how far the
+    joint j (``FOOT_JOINTS``) and step t the foot is *planted*, c_{t,j} = 1, when
+
+        labels="real":  the real foot moves less than ``CONTACT_STEP_M`` horizontally,
+                        c_{t,j} = [|p^real_{t+1,j} - p^real_{t,j}|_xy < 5 mm];
+        labels="own":   the fed and the predicted foot are both on the floor, c_{t,j} =
+                        [z^in_{t,j} < h_j and z^pred_{t+1,j} < h_j] (h_j: ``FOOT_CONTACT``, the
+                        heights ``lab.plausibility.foot_skating`` uses; features with the
+                        pelvis height above the floor, ``TrainConfig.floor_height``). Where the
+                        model walks out of step with the real window (its own rollouts), the
+                        real labels plant the feet it is swinging; these follow its own gait.
+
+    The loss is sum_{t,j} c_{t,j} |p^pred_{t+1,j} - p^in_{t,j}|_xy / ``unit_m``: how far the
     predicted foot slides from where the fed frame had it, in centimetres, summed per sequence
-    (``reduction="sum"``) and averaged over the batch, or averaged over elements ("mean").
+    (``reduction="sum"``) and averaged over the batch, or averaged over elements ("mean"). The
+    labels carry no gradient.
     """
+    if labels not in CONTACT_LABELS:
+        raise ValueError(f"foot_contact_loss: labels must be one of {CONTACT_LABELS}, got {labels!r}")
     f = list(FOOT_JOINTS)
+    j_pred = _feature_joints(pred)[..., f, :]
     with torch.no_grad():
-        pr = _feature_joints(real)[..., f, :2]
-        planted = ((pr[:, 1:] - pr[:, :-1]).norm(dim=-1) < CONTACT_STEP_M).to(pred.dtype)  # (B, T-1, 4)
-        p_in = _feature_joints(inputs[:, :-1])[..., f, :2]
-    slide = (_feature_joints(pred)[..., f, :2] - p_in).norm(dim=-1) / unit_m
+        j_in = _feature_joints(inputs[:, :-1])[..., f, :]
+        if labels == "real":
+            pr = _feature_joints(real)[..., f, :2]
+            planted = (pr[:, 1:] - pr[:, :-1]).norm(dim=-1) < CONTACT_STEP_M  # (B, T-1, 4)
+        else:
+            h = torch.tensor([FOOT_CONTACT[j] for j in f], dtype=pred.dtype, device=pred.device)
+            planted = (j_in[..., 2] < h) & (j_pred[..., 2] < h)
+        planted = planted.to(pred.dtype)
+    slide = (j_pred[..., :2] - j_in[..., :2]).norm(dim=-1) / unit_m
     a = planted * slide
     return a.sum(dim=(1, 2)).mean() if reduction == "sum" else a.mean()

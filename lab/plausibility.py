@@ -65,7 +65,7 @@ from scipy.stats import wasserstein_distance
 from .data import corpus_manifest, load_corpus
 from .metrics import motion_energy
 from .motion import Motion
-from .skeleton import SMPL22, root_heading
+from .skeleton import FOOT_CONTACT, SMPL22, root_heading
 from .utils import atomic_write
 
 __all__ = [
@@ -85,10 +85,6 @@ SPEED_LONG_S = 300.0  # speed_w1 applies to motions at least this long
 FLOOR_TOL = 0.10  # m: "on the floor" for the lowest joint (ground contact, airborne)
 PENETRATION_PERCENTILE = 1.0  # floor penetration: this percentile of the lowest joint's height
 HEAD, PELVIS = SMPL22.index("head"), 0
-# foot joint -> the height (m) below which it is on the floor: its planted height in the corpus
-# (toes 0.00-0.02 m, ankles 0.06-0.08 m: the 5th-30th percentiles over the training frames) + 2-3 cm
-FOOT_CONTACT = {SMPL22.index("left_ankle"): 0.09, SMPL22.index("right_ankle"): 0.09,
-                SMPL22.index("left_foot"): 0.04, SMPL22.index("right_foot"): 0.04}
 FREEZE_SPEED = 0.05  # m/s: a 1-s window whose mean joint speed is below this is frozen
 FREEZE_WINDOW_S = 1.0
 SPEED_LAG_S = 0.5  # pelvis speed = horizontal displacement over 0.5 s / 0.5 s

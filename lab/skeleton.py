@@ -25,7 +25,7 @@ import torch
 from torch import Tensor
 
 __all__ = ["Skeleton", "SMPL22", "SMPL22_NAMES", "SMPL22_PARENTS", "forward_kinematics", "MIRROR_SMPL22",
-           "heading_direction", "root_heading"]
+           "heading_direction", "root_heading", "FOOT_CONTACT"]
 
 
 SMPL22_NAMES: tuple[str, ...] = (
@@ -166,6 +166,12 @@ def root_heading(R: Tensor) -> Tensor:
 
 
 SMPL22 = Skeleton(SMPL22_NAMES, SMPL22_PARENTS, torch.tensor(_SMPL22_OFFSETS, dtype=torch.float32))
+
+# SMPL22 foot joint -> the height (m, above the floor) below which it is on the floor: its planted
+# height in the CMU corpus (toes 0.00-0.02 m, ankles 0.06-0.08 m: the 5th-30th percentiles over
+# the training frames) + 2-3 cm. Used by ``lab.plausibility`` (skating, contact) and ``lab.losses``.
+FOOT_CONTACT = {SMPL22.index("left_ankle"): 0.09, SMPL22.index("right_ankle"): 0.09,
+                SMPL22.index("left_foot"): 0.04, SMPL22.index("right_foot"): 0.04}
 
 
 def _mirror_map(names: tuple[str, ...]) -> tuple[int, ...]:

@@ -33,7 +33,7 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from .kl import kl_normal
-from .losses import LossConfig, foot_contact_loss, step_scale, total_loss
+from .losses import CONTACT_LABELS, LossConfig, foot_contact_loss, step_scale, total_loss
 from .models.common import heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
 
@@ -81,6 +81,12 @@ class TrainConfig:
     # weight of the lab's foot-contact term (``lab.losses.foot_contact_loss``: a foot the real
     # motion keeps planted must not slide in the prediction; the paper has no contact term)
     lambda_contact: float = 0.0
+    # which feet count as planted: "real" (where the real window's foot is still) or "own" (where
+    # the fed and the predicted foot are both on the floor; see ``foot_contact_loss``)
+    contact_labels: str = "real"
+    # which windows the contact term sees: "all", or "teacher_forced" only (the real-input windows,
+    # where the real labels describe the motion fed; an own rollout walks out of step with them)
+    contact_windows: str = "all"
     # loss (see lab.losses.LossConfig)
     lambda_ts: float = 5.0
     lambda_kl: float = 1.0
@@ -89,6 +95,12 @@ class TrainConfig:
     reduction: str = "sum"
     rec_units: str = "step"  # L1 in units of each feature's one-step change (see lab.losses)
     device: str = "cpu"
+
+    def __post_init__(self):
+        if self.contact_labels not in CONTACT_LABELS:
+            raise ValueError(f"TrainConfig.contact_labels must be one of {CONTACT_LABELS}, got {self.contact_labels!r}")
+        if self.contact_windows not in ("all", "teacher_forced"):
+            raise ValueError(f"TrainConfig.contact_windows must be 'all' or 'teacher_forced', got {self.contact_windows!r}")
 
     def loss_config(self) -> LossConfig:
         return LossConfig(self.lambda_ts, self.lambda_kl, self.lambda_vp, self.kl_mode, self.reduction, self.rec_units)
@@ -284,7 +296,9 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         out = model(x, eps=eps)
         parts = total_loss(out, target, loss_cfg, pose_prior, scale=rec_scale)
         if cfg.lambda_contact > 0:
-            parts["contact"] = foot_contact_loss(out.pred, x, real if n_own else x, reduction=cfg.reduction)
+            k = n_own if cfg.contact_windows == "teacher_forced" else 0  # rows k: of the batch
+            parts["contact"] = foot_contact_loss(out.pred[k:], x[k:], (real if n_own else x)[k:], reduction=cfg.reduction,
+                                                 labels=cfg.contact_labels) if k < x.shape[0] else x.new_zeros(())
             parts["loss"] = parts["loss"] + cfg.lambda_contact * parts["contact"]
         loss = parts["loss"]
         if not torch.isfinite(loss):

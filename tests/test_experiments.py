@@ -76,9 +76,11 @@ def test_quick_run_end_to_end(tmp_path, capsys):
         for p in E.PREFIXES:
             g = m["table3_4"][p]
             assert g["pser"] is not None and g["pskld"] >= 0 and g["pskld_reverse"] >= 0
-            assert (g["diversity"] == 0) == (name == "Q")  # Q is deterministic, the rest sample
+            # Q is deterministic, the rest sample; "0" up to float rounding: on some CPUs a batched
+            # matmul rounds each row of the batch differently (measured on AMD EPYC: 1.4e-9)
+            assert (g["diversity"] < 1e-6) == (name == "Q"), (name, g["diversity"])
         assert m["long"]["rollouts"] == 3
-    assert j["models"]["Q"]["table3_4"]["1-frame"]["apd_m"] == 0.0
+    assert j["models"]["Q"]["table3_4"]["1-frame"]["apd_m"] < 1e-6
     for header in ("Table 2", "Table 3", "Table 4", "Beyond the paper", "claims"):
         assert header in md
     assert md == E.to_markdown(res)
@@ -93,7 +95,8 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     assert set(ro["long"]) == set(ro["samples"]) == set(cfg.models) and ro["sample_clip"] == "dance_b"
     first = ro["long"]["Q"][1]
     assert len(first) == 60 and np.allclose(first.to_features()[0].numpy(), z["real"][0], atol=1e-5)
-    assert np.allclose(ro["samples"]["Q"][0], ro["samples"]["Q"][1])  # deterministic Q: 3 identical samples
+    qd = np.abs(ro["samples"]["Q"][0] - ro["samples"]["Q"][1]).max()
+    assert qd < 1e-4, qd  # deterministic Q: 3 identical samples (up to each row's float rounding, see above)
     secs = E.markdown_sections(res)
     assert set(secs) == {"header", "Table 2", "Table 3", "Table 4", "Beyond the paper", "claims"}
     assert secs["Table 2"].startswith("## Table 2") and "C-αRes-GRU" in secs["Table 2"]

@@ -195,3 +195,37 @@ def test_foot_contact_loss_sees_sliding_feet_only():
 def test_training_with_the_contact_term_runs(clips):
     r = train(_model(trans_input="heading"), clips, _cfg(lambda_contact=5.0, steps=4), progress=False)
     assert len(r.history["contact"]) == 4 and all(v >= 0 for v in r.history["contact"])
+
+
+def test_foot_contact_loss_with_own_labels_follows_the_predicted_feet():
+    from lab.data import load_sample
+    from lab.losses import foot_contact_loss
+
+    x = prepare_clips([load_sample("walk")], mirror=False, floor_height=True)[0][None].double()
+    glide = x[:, 1:].clone()
+    glide[..., 0] += 0.03  # planted feet slide 3 cm a frame
+    exact, slid = (float(foot_contact_loss(p, x, x, labels="own")) for p in (x[:, 1:], glide))
+    assert exact < 0.3 * slid
+    # a body in the air has no foot on the floor: nothing is planted by its own labels, while
+    # the real window's labels still plant (and so penalise) its sliding feet
+    up = glide.clone()
+    up[..., 2] += 0.5
+    x_up = x.clone()
+    x_up[..., 2] += 0.5
+    assert float(foot_contact_loss(up, x_up, x, labels="own")) == 0.0
+    assert float(foot_contact_loss(up, x_up, x, labels="real")) > 0.5 * slid
+    with pytest.raises(ValueError, match="labels"):
+        foot_contact_loss(glide, x, x, labels="pred")
+    with pytest.raises(ValueError, match="contact_labels"):
+        TrainConfig(contact_labels="pred")
+
+
+def test_contact_term_on_teacher_forced_windows_only(clips):
+    """contact_windows="teacher_forced": the contact term skips the own-rollout rows of the batch."""
+    kw = dict(lambda_contact=5.0, own_rollout=0.5, own_rollout_ramp=0.0, steps=3)
+    both = train(_model(trans_input="heading"), clips, _cfg(**kw), progress=False).history["contact"]
+    real = train(_model(trans_input="heading"), clips, _cfg(contact_windows="teacher_forced", **kw),
+                 progress=False).history["contact"]
+    assert all(v >= 0 for v in real) and real[0] != both[0]
+    with pytest.raises(ValueError, match="contact_windows"):
+        TrainConfig(contact_windows="own")

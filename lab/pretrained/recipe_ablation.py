@@ -19,6 +19,15 @@ paper's recipe on the same corpus, with the same seed and a short schedule (``--
 
 The rows are written to ``lab/pretrained/ABLATION.md`` (atomically). They are a short-schedule
 comparison, not the shipped model's figures (those are in ``README.md`` and ``make benchmark``).
+
+``--table options`` trains instead the options the lab offers but does not ship, each added
+alone to the shipped recipe (``OPTION_ROWS``), with one more column,
+
+    one-step e_rec     ``lab.metrics.e_rec`` of the one-step forecast (``model.predict`` at
+                       eps = 0) on the same validation windows, beside copy-the-last-frame and
+                       constant velocity on the same targets (``lab.evaluation.one_step_errors``)
+
+and writes ``lab/pretrained/OPTIONS.md``: what each would buy, and what it breaks.
 """
 
 from __future__ import annotations
@@ -35,6 +44,7 @@ import torch
 from tqdm.auto import tqdm
 
 from ..data import load_corpus
+from ..evaluation import one_step_errors
 from ..generate import rollout
 from ..kl import kl_normal
 from ..losses import step_scale, total_loss
@@ -42,14 +52,15 @@ from ..models import ModelOutput, TwoStreamVRNN
 from ..models.pose_prior import load_pose_prior
 from ..plausibility import assess, corpus_reference, heading_free_pose, pelvis_speed
 from ..train import prepare_clips, sample_batch, train
-from ..utils import atomic_write
+from ..utils import atomic_write, check_writable
 from . import PRETRAINED_DIR
 from .train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
 
 # the paper's recipe on the corpus (world-frame velocity input, decoder sees z only, posterior
 # sees the past only, lambda_KL = 1, teacher forcing), then the shipped options one at a time
-PAPER_MODEL = dict(trans_input="velocity", decoder_sees_frame=False, posterior_sees_next=False)
-PAPER_TRAIN = dict(lambda_kl=1.0, own_rollout=0.0, lambda_contact=0.0)
+PAPER_MODEL = dict(trans_input="velocity", decoder_sees_frame=False, posterior_sees_next=False, learned_prior=False,
+                   residual="alpha")
+PAPER_TRAIN = dict(lambda_kl=1.0, own_rollout=0.0, lambda_contact=0.0, contact_labels="real", contact_windows="all")
 ROWS: list[tuple[str, dict, dict]] = [
     ("paper recipe (velocity input)", {}, {}),
     ("+ heading-frame input", dict(trans_input="heading"), {}),
@@ -61,6 +72,19 @@ ROWS: list[tuple[str, dict, dict]] = [
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout)),
     ("+ foot-contact term (= shipped recipe)", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout, lambda_contact=TRAIN_CONFIG.lambda_contact)),
+]
+
+
+# options the lab offers, each added alone to the shipped recipe (--table options); none is shipped
+OPTION_ROWS: list[tuple[str, dict, dict]] = [
+    ("shipped recipe", {}, {}),
+    ("+ learned prior", dict(learned_prior=True), {}),
+    ("+ learned prior, velocity residual", dict(learned_prior=True, residual="velocity"), {}),
+    ("+ learned prior, velocity residual, lambda_KL = 1", dict(learned_prior=True, residual="velocity"),
+     dict(lambda_kl=1.0)),
+    ("lambda_contact = 2", {}, dict(lambda_contact=2.0)),
+    ("contact labels from the model's own feet", {}, dict(contact_labels="own")),
+    ("contact term on teacher-forced windows only", {}, dict(contact_windows="teacher_forced")),
 ]
 
 
@@ -89,7 +113,31 @@ def evaluate(model, tc, windows, scale, seeds, minutes: float, ref) -> dict:
         i = int(3 * FPS)
         gaps.append(float(np.linalg.norm(heading_free_pose(a[i:i + 1]) - heading_free_pose(b[i:i + 1]), axis=-1).mean()))
     return {"rec": rec, "kl_pose": kl, "plausible": passed / len(seeds), "failing": fails.most_common(3),
-            "speed": float(np.median(np.concatenate(speeds))), "diverge_3s": float(np.median(gaps))}
+            "speed": float(np.median(np.concatenate(speeds))), "diverge_3s": float(np.median(gaps)),
+            "one_step": one_step_errors(model, windows)}
+
+
+def options_markdown(rows: list[dict], args) -> str:
+    base = rows[0]["one_step"]
+    lines = [
+        "# Options the lab offers but does not ship",
+        "",
+        f"Written by `python -m lab.pretrained.recipe_ablation --table options --steps {args.steps} --seeds "
+        f"{args.seeds} --minutes {args.minutes:g}`; do not edit by hand. Each row trains the shipped recipe "
+        f"(`lab.pretrained.train_shipped`) with one change, for {args.steps} steps (seed {SEED}); measures as in "
+        "`ABLATION.md` (module docstring of `lab.pretrained.recipe_ablation`), plus the one-step e_rec of the "
+        "forecast from the past only on the same validation windows, where copy-the-last-frame scores "
+        f"{base['copy last frame']['e_rec']:.4f} and constant velocity {base['constant velocity']['e_rec']:.4f}.",
+        "",
+        "| recipe | one-step e_rec (val) | rec (val) | KL pose (nats/seq) | plausible | most failed | speed m/s | "
+        "diverge 3 s (m) | train s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        failing = ", ".join(f"{n} {c}" for n, c in r["failing"]) or "-"
+        lines.append(f"| {r['name']} | {r['one_step']['model']['e_rec']:.4f} | {r['rec']:.0f} | {r['kl_pose']:.1f} | "
+                     f"{r['plausible']:.0%} | {failing} | {r['speed']:.2f} | {r['diverge_3s']:.3f} | {r['seconds']:.0f} |")
+    return "\n".join(lines) + "\n"
 
 
 def to_markdown(rows: list[dict], args) -> str:
@@ -118,10 +166,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=2500)
     ap.add_argument("--seeds", type=int, default=12, help="test-subject clips to roll out from (spread evenly)")
     ap.add_argument("--minutes", type=float, default=3.0)
-    ap.add_argument("--out", type=Path, default=PRETRAINED_DIR / "ABLATION.md")
+    ap.add_argument("--table", choices=("paper", "options"), default="paper",
+                    help="paper: from the paper's recipe to the shipped one (ABLATION.md); options: the unshipped "
+                         "options on top of the shipped recipe (OPTIONS.md)")
+    ap.add_argument("--out", type=Path, default=None, help="default lab/pretrained/ABLATION.md or OPTIONS.md")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--pose-prior", type=Path, default=None, help="PosePrior file for L_vp (default: the shipped one)")
     args = ap.parse_args(argv)
+    out = args.out or PRETRAINED_DIR / ("ABLATION.md" if args.table == "paper" else "OPTIONS.md")
+    check_writable(out, what="ablation table")
     torch.set_num_threads(args.threads)
     train_clips = load_corpus("train", fps=FPS)
     test = load_corpus("test", fps=FPS)
@@ -132,9 +185,10 @@ def main(argv: list[str] | None = None) -> int:
     prior = load_pose_prior(args.pose_prior)
     ref = corpus_reference()
     rows = []
-    for name, model_kw, train_kw in tqdm(ROWS, desc="recipe ablation"):
-        mc = dataclasses.replace(MODEL_CONFIG, **{**PAPER_MODEL, **model_kw})
-        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **{**PAPER_TRAIN, **train_kw})
+    paper = args.table == "paper"
+    for name, model_kw, train_kw in tqdm(ROWS if paper else OPTION_ROWS, desc="recipe ablation"):
+        mc = dataclasses.replace(MODEL_CONFIG, **({**PAPER_MODEL, **model_kw} if paper else model_kw))
+        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **({**PAPER_TRAIN, **train_kw} if paper else train_kw))
         torch.manual_seed(SEED)
         model = TwoStreamVRNN(mc)
         t = time.perf_counter()
@@ -142,9 +196,10 @@ def main(argv: list[str] | None = None) -> int:
         row = {"name": name, "seconds": time.perf_counter() - t,
                **evaluate(model, tc, windows, scale, seeds, args.minutes, ref)}
         rows.append(row)
-        print(row, flush=True)
-    atomic_write(args.out, to_markdown(rows, args))
-    print(f"wrote {args.out}")
+        print({k: v for k, v in row.items() if k != "one_step"}, "one-step e_rec", row["one_step"]["model"]["e_rec"],
+              flush=True)
+    atomic_write(out, (to_markdown if paper else options_markdown)(rows, args))
+    print(f"wrote {out}")
     return 0
 
 
