@@ -10,6 +10,7 @@ samples; in every sample the given seed frames are grey and the generated ones r
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 from .motion import Motion
@@ -37,7 +38,8 @@ def make_rollouts(model, req: RolloutRequest, fps: float | None = None) -> tuple
 
     The ground truth is the real clip from ``seed_frame`` on, at most as long as the samples
     (``prefix_frames`` + round(seconds * fps) frames; real clips are short, so usually shorter).
-    Raises ValueError (naming the clip) for a seed frame or prefix outside the clip.
+    Raises ValueError (naming the clip) for a seed frame or prefix outside the clip, and for a
+    random seed that is not an integer >= 0.
     """
     from .data import load_sample
     from .generate import _model_fps, rollout
@@ -48,6 +50,8 @@ def make_rollouts(model, req: RolloutRequest, fps: float | None = None) -> tuple
     T, s, P = len(clip), int(req.seed_frame), int(req.prefix_frames)
     if not (0 <= s and P >= 1 and s + P <= T):
         raise ValueError(f"{req.clip}: seed frames {s}..{s + P - 1} outside the clip's {T} frames at {fps:g} fps")
+    if isinstance(req.seed, bool) or not isinstance(req.seed, numbers.Integral) or req.seed < 0:
+        raise ValueError(f"random seed must be an integer >= 0, got {req.seed!r}")
     n = max(1, int(round(req.seconds * fps)))
     samples = rollout(model, clip[s : s + P], n, n_samples=int(req.samples), seed=int(req.seed))
     for k, m in enumerate(samples):
@@ -112,7 +116,7 @@ class RolloutApp:
         self.status = W.Output()
         self.view = W.Output()
         self.clip.observe(self._on_clip, names="value")
-        self.button.on_click(lambda _: self.generate())
+        self.button.on_click(self._on_click)
         self.widget = W.VBox([
             W.HBox([W.VBox([self.clip, self.seed_frame, self.prefix_frames]),
                     W.VBox([self.samples, self.seconds, self.seed]), self.button]),
@@ -137,6 +141,15 @@ class RolloutApp:
         s = self.seed_frame.value
         P = max(1, min(self.prefix_frames.value, self._last_frame(self.clip.value) + 1 - s))
         return RolloutRequest(self.clip.value, s, P, self.samples.value, self.seconds.value, self.seed.value)
+
+    def _on_click(self, _button) -> None:
+        """The button: generate, and show a bad request's error in the panel (an exception raised
+        in a widget callback would only reach JupyterLab's log console, and the click would seem
+        to do nothing)."""
+        try:
+            self.generate()
+        except ValueError as e:
+            self.status.append_stdout(f"Cannot generate: {e}\n")
 
     def generate(self) -> list[Motion]:
         """Roll out the request the controls show and play it (the button's action)."""

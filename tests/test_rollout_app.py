@@ -88,3 +88,20 @@ def test_rollout_each_follows_a_floor_height_model(model):
     c = rollout_each(model, [seed], 15, seed=2)[0]  # without: the height is fed relative to the seed
     assert torch.allclose(a.trans, b.trans, atol=1e-5) and torch.allclose(a.rot, b.rot, atol=1e-5)
     assert not torch.allclose(a.trans, c.trans, atol=1e-4)
+
+
+def test_a_bad_random_seed_is_shown_in_the_panel_not_lost(model):
+    """The button's callback shows a bad request's error in the panel's output (an exception in a
+    widget callback only reaches JupyterLab's log console); generate() itself raises."""
+    with pytest.raises(ValueError, match="random seed must be an integer >= 0, got -1"):
+        make_rollouts(model, RolloutRequest("walk", seconds=1.0, seed=-1))
+    app = RolloutApp(model, RolloutRequest("walk", samples=1, seconds=1.0))
+    app.generate()
+    before = app.motions
+    app.seed.value = -1
+    with pytest.raises(ValueError, match="random seed"):
+        app.generate()
+    app.button.click()  # does not raise
+    shown = "".join(o.get("text", "") for o in app.status.outputs)
+    assert "Cannot generate: random seed must be an integer >= 0, got -1" in shown, app.status.outputs
+    assert app.motions is before and not app.button.disabled
