@@ -52,7 +52,16 @@ pose. Two options of the lab (off by default, the paper's model) change that:
 pass through z, and the posterior collapses to the prior entirely), and
 ``posterior_sees_next`` lets the posterior see the frame it predicts -- a conditional VAE whose
 z carries the part of the next frame the past does not determine, with generation drawing z
-from N(0, I). ``lab/pretrained/README.md`` has the ablation of each.
+from N(0, I). ``lab/pretrained/ABLATION.md`` has the ablation of each.
+
+Two more options (off in the paper's model and in the shipped one; ``lab/pretrained/OPTIONS.md``
+measures what each buys on top of the shipped recipe): ``learned_prior`` gives that
+conditional VAE a prior that sees the past, p(z_{i+1} | X_{1:i}) -- a VRNN's prior, computed by
+the head the paper calls its posterior -- so the prior mean is a forecast and the KL pays only
+for what the past does not determine; ``residual="velocity"`` applies the alpha-residual to the
+one-step change instead of the representation, so that an output f = 0 continues the current
+motion (with "alpha", f must re-synthesise 10 % of every feature each frame, which limits how
+precise a one-step forecast can be).
 """
 
 from __future__ import annotations

@@ -21,6 +21,8 @@
    - 2500 steps: longer runs of this recipe were worse, not better (measured: 5000 steps float
      6 cm above the floor, 16 000 steps float or sink and jitter; the KL, and with it the
      noise the prior samples inject, keeps growing with lambda_KL = 0.1);
+   Options tried on top of this recipe and not shipped (a learned prior, the alpha-residual on
+   the one-step change, other contact terms): ``OPTIONS.md`` (``recipe_ablation --table options``).
 3. ``README.md``: the exact command, seeds, configurations, steps, training time, machine,
    final losses and library versions.
 
@@ -104,7 +106,8 @@ def write_readme(path: Path, info: dict) -> None:
         "",
         "Written by `python -m lab.pretrained.train_shipped` (`make pretrained`), except the section "
         "'Measured by `make benchmark`', which `benchmarks/perpetual_rollout.py --record` writes; do not edit by hand. "
-        "What each departure from the paper's recipe buys: `ABLATION.md` (`python -m lab.pretrained.recipe_ablation`).",
+        "What each departure from the paper's recipe buys: `ABLATION.md` (`python -m lab.pretrained.recipe_ablation`); "
+        "what the options the lab offers but does not ship would buy: `OPTIONS.md` (`... --table options`).",
         "",
         "## How they were made",
         "",
