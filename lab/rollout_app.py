@@ -149,7 +149,8 @@ class RolloutApp:
         try:
             self.generate()
         except ValueError as e:
-            self.status.append_stdout(f"Cannot generate: {e}\n")
+            with self.status:  # where the request line went (in a kernel the Output widget captures it)
+                print(f"Cannot generate: {e}" + ("; the player below still shows the last rollout" if self.player else ""))
 
     def generate(self) -> list[Motion]:
         """Roll out the request the controls show and play it (the button's action)."""

@@ -90,9 +90,10 @@ def test_rollout_each_follows_a_floor_height_model(model):
     assert not torch.allclose(a.trans, c.trans, atol=1e-4)
 
 
-def test_a_bad_random_seed_is_shown_in_the_panel_not_lost(model):
-    """The button's callback shows a bad request's error in the panel's output (an exception in a
-    widget callback only reaches JupyterLab's log console); generate() itself raises."""
+def test_a_bad_random_seed_is_shown_in_the_panel_not_lost(model, capsys):
+    """The button's callback prints a bad request's error into the panel's status output (an
+    exception in a widget callback only reaches JupyterLab's log console); generate() itself
+    raises. That it shows in the page is tests/test_browser.py's check."""
     with pytest.raises(ValueError, match="random seed must be an integer >= 0, got -1"):
         make_rollouts(model, RolloutRequest("walk", seconds=1.0, seed=-1))
     app = RolloutApp(model, RolloutRequest("walk", samples=1, seconds=1.0))
@@ -101,7 +102,8 @@ def test_a_bad_random_seed_is_shown_in_the_panel_not_lost(model):
     app.seed.value = -1
     with pytest.raises(ValueError, match="random seed"):
         app.generate()
-    app.button.click()  # does not raise
-    shown = "".join(o.get("text", "") for o in app.status.outputs)
-    assert "Cannot generate: random seed must be an integer >= 0, got -1" in shown, app.status.outputs
+    capsys.readouterr()
+    app.button.click()  # does not raise; prints into the panel's status output (outside a kernel: stdout)
+    shown = capsys.readouterr().out
+    assert "Cannot generate: random seed must be an integer >= 0, got -1" in shown, shown
     assert app.motions is before and not app.button.disabled
