@@ -57,7 +57,7 @@ def draw_vrnn(config: VRNNConfig | None = None, ax=None):
         _circle(ax, X["cat1"], y, col)
         _box(ax, X["enc"], y, f"{cell}$^{s}_{{enc}}$ ({k['hid']})\n$h^{s}_i$", col)
         _box(ax, X["post"], y, f"Linear\n$\\mu^{s}_i, \\log\\sigma^{{2,{s}}}_i$ ({k['lat']})", col, w=1.45)
-        _box(ax, X["z"], y, f"$z^{s}_i = \\mu + \\sigma\\epsilon$\n({k['lat']})", col)
+        _box(ax, X["z"], y, f"$z^{s}_{{i+1}} = \\mu + \\sigma\\epsilon$\n({k['lat']})", col)
         _circle(ax, X["cat2"], y, col)
         _box(ax, X["dec"], y, f"$\\sigma(V^{s}\\,\\cdot)$, {cell}$^{s}_{{dec}}$\n$g^{s}_i$ ({k['hid']})", col, w=1.45)
         _box(ax, X["out"], y, f"$f^{s}_i$ = Linear,\n$\\sigma$, Linear ({k['out']})", col, w=1.45)

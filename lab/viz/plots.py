@@ -162,6 +162,7 @@ def plot_trajectory(motions: Motion | Sequence[Motion], labels: Sequence[str] | 
             idx = np.linspace(0, len(m) - 1, max(1, min(arrows, len(m)))).round().astype(int)
             ax.quiver(xy[idx, 0], xy[idx, 1], face[idx, 0], face[idx, 1], color=col, angles="xy",
                       scale_units="xy", scale=4.0, width=0.006)
+            ax.update_datalim(xy[idx] + face[idx, :2] / 4.0)  # arrow tips inside the axes (quiver adds none)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
