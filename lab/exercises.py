@@ -385,6 +385,139 @@ def _ex04_4(answer):
     return "μ* = x/(1+λσ²), v* = λσ²/(1+λσ²); with Ψ, replace λ by λΨ'(KL)."
 
 
+# --- 05 training the VRNN -----------------------------------------------------------------------
+
+
+@_exercise("05.1", "the number of steps (an integer) after which the alpha-residual with alpha = 0.9 has covered 90 % of the way to a constant f")
+def _ex05_1(answer):
+    a = _number(answer)
+    truth = math.ceil(math.log(0.1) / math.log(0.9))  # 22: 1 - 0.9**k >= 0.9
+    if a == truth or abs(a - math.log(0.1) / math.log(0.9)) < 0.2:
+        return ("22 steps (1 - 0.9^k ≥ 0.9 from k = ln 0.1 / ln 0.9 ≈ 21.9): the output follows a change of f "
+                "over about 0.7 s at 30 fps. The residual smooths, and at the first frame it hides most of an "
+                "untrained network's arbitrary f (no first-frame jump).")
+    if a == 10:
+        raise _Wrong("10 = 1/(1 - α) is the time constant: after 10 steps 1 - 0.9^10 ≈ 65 % of the way is covered")
+    if a == 1:
+        raise _Wrong("one step is enough only with α = 0 (no residual); with α = 0.9 each step covers 10 % "
+                     "of what is left")
+    raise _Wrong("too few: after k steps x_k = 1 - α^k of the way; solve 1 - 0.9^k ≥ 0.9 for the smallest k"
+                 if a < truth else "too many: after k steps x_k = 1 - α^k of the way; solve 1 - 0.9^k ≥ 0.9")
+
+
+@_exercise("05.2", "the KL of a whole sequence s (nats, a number) at which Psi'(s) = 0.9, i.e. Psi pushes on the KL with 90 % of the standard KL's gradient")
+def _ex05_2(answer):
+    truth = 0.9 / math.sqrt(1 - 0.81)  # s / sqrt(1 + s^2) = 0.9
+    a = _number(answer)
+    if abs(a - 0.9) < 1e-3:
+        raise _Wrong("0.9 is Ψ'(s), not s: solve s/√(1+s²) = 0.9 for s")
+    return _close_number(
+        a, truth, 0.01,
+        "s = 0.9/√0.19 ≈ 2.06 nats: Ψ eases the pressure on the posterior noticeably only when a whole "
+        "sequence carries a couple of nats, once nearly every latent unit has collapsed. The shipped model "
+        "carries hundreds per sequence, where Ψ' = 1 to within 10⁻⁵: Ψ trains like the standard KL there.",
+        "too small: at that KL Ψ' is still below 0.9 (Ψ'(s) = s/√(1+s²) rises with s)",
+        "too large: at that KL Ψ' is already above 0.9; solve s/√(1+s²) = 0.9 for s")
+
+
+@_exercise("05.3", "the largest absolute difference (a number) between `m(walk, eps=z).pred` and `m.predict(walk, eps=z)` for an untrained model with the paper's posterior (posterior_sees_next=False), z = zero noise")
+def _ex05_3(answer):
+    a = _number(answer)
+    if math.isnan(a) or a < 0:
+        raise _Wrong("a largest absolute difference is a number >= 0")
+    if a <= 1e-6:
+        return ("0: with the paper's posterior, which sees only the past, `model(x).pred` *is* the one-step "
+                "prediction `predict` makes; there is nothing to cheat with. Only a posterior that sees the "
+                "target (the shipped wiring) makes the two differ.")
+    raise _Wrong("not 0: did the model keep posterior_sees_next=True (the shipped wiring, whose posterior sees "
+                 "the target)? Build it with dataclasses.replace(small, posterior_sees_next=False)")
+
+
+# --- 06 rollouts ---------------------------------------------------------------------------------
+
+
+def _shipped_model():
+    import torch
+
+    from .models import load_pretrained
+
+    torch.set_num_threads(1)  # as the notebooks run it: the rollouts repeat the student's exactly
+    return load_pretrained()
+
+
+@_exercise("06.1", "the divergence time in seconds (`divergence_time(ms, ref.divergence_threshold)`; inf if they never diverge) of 6 samples of 20 s from frame 60 of dance_b, random seed 0")
+def _ex06_1(answer):
+    from .evaluation import benchmark_reference, divergence_time
+    from .rollout_app import RolloutRequest, make_rollouts
+
+    a = _number(answer)
+    if a <= 0:
+        raise _Wrong("at the seed frame, which every sample shares, the samples are 0 apart: a divergence time "
+                     "is > 0 (or inf)")
+    _, ms = make_rollouts(_shipped_model(), RolloutRequest("dance_b", 60, 1, 6, 20.0, 0))
+    truth = divergence_time(ms, benchmark_reference().divergence_threshold)
+    if math.isinf(truth):
+        if math.isinf(a):
+            return "they never pass the line in 20 s: the noise hardly changes the motion from this seed."
+        raise _Wrong("with the exercise's settings (dance_b, frame 60, 6 samples, 20 s, seed 0) the samples "
+                     "never pass the line; divergence_time returns inf")
+    if abs(a - truth) <= 0.5 / 30 + 1e-9:
+        return ("samples from one frame share everything but their noise, and how soon they part depends on "
+                "how much the seed pose constrains what comes next; compare with the walk seed's time above.")
+    raise _Wrong("not what the exercise's samples give: use app.clip 'dance_b', seed frame 60, 1 given frame, "
+                 "6 samples, 20 s, random seed 0, then divergence_time(app.generate(), ref.divergence_threshold)")
+
+
+@_exercise("06.2", "the list of the measures that fail (`assess(m).failed()`) for a 2-minute rollout, seed 0, from the middle frame of cartwheel")
+def _ex06_2(answer):
+    from .data import load_sample
+    from .generate import rollout
+    from .plausibility import assess
+
+    if isinstance(answer, str) or not hasattr(answer, "__iter__"):
+        raise _Wrong("expected a list of measure names, e.g. ['jitter'] (or [] if every measure passes)")
+    got = {str(a) for a in answer}
+    clip = load_sample("cartwheel").resample(30.0)
+    k = len(clip) // 2
+    verdict = assess(rollout(_shipped_model(), clip[k : k + 1], 2 * 60 * 30, seed=0)[0])
+    truth = set(verdict.failed())
+    unknown = got - set(verdict.measures)
+    if unknown:
+        raise _Wrong(f"not measures of the verdict: {', '.join(sorted(unknown))} (they are: {', '.join(verdict.measures)})")
+    if got == truth:
+        return ("what fails (if anything) is where the rollout leaves the range of real motion, and the "
+                "verdict's table says by how much; `upright` and the snapshots say whether the body got back "
+                "on its feet.")
+    if got - truth:
+        raise _Wrong(f"{', '.join(sorted(got - truth))} pass{'es' if len(got - truth) == 1 else ''}: "
+                     "look at the verdict's table (assess(m).table())")
+    raise _Wrong("a measure fails that your list does not name: look at the verdict's table (assess(m).table())")
+
+
+@_exercise("06.3", "the ratio (a number) of the 10-minute walk rollout's fastest joint speed, angular_speed(long).max(), to the corpus's angular_speed_p999")
+def _ex06_3(answer):
+    from .data import load_corpus, load_sample
+    from .generate import rollout
+    from .rollout_stats import angular_speed, reference_stats
+
+    a = _number(answer)
+    if not a > 0:
+        raise _Wrong("a ratio of two speeds is a positive number")
+    walk = load_sample("walk").resample(30.0)
+    long = rollout(_shipped_model(), walk[:1], 10 * 60 * 30, seed=0)[0]
+    p999 = reference_stats(load_corpus("train", fps=30.0), fps=30.0).angular_speed_p999
+    truth = float(angular_speed(long).max()) / p999
+    if abs(a - truth) <= 0.02 * truth:
+        verdict = ("below the 1.5 × line of the stability check (`lab.rollout_stats`): no frame spins faster "
+                   "than it allows" if truth <= 1.5 else "above the 1.5 × line of the stability check "
+                   "(`lab.rollout_stats`): it flags the fastest frames")
+        return f"the fastest joint of ten minutes turns at {truth:.2f} × the corpus's 99.9th percentile, {verdict}."
+    if abs(a - 1.5 * truth) <= 0.03 * truth or abs(a - truth / 1.5) <= 0.02 * truth:
+        raise _Wrong("divide by angular_speed_p999 itself, not by 1.5 × it")
+    raise _Wrong("too small: take the maximum over all frames and joints of angular_speed(long)" if a < truth else
+                 "too large: divide the rollout's fastest joint speed by stats_ref.angular_speed_p999")
+
+
 # --- 07 evaluation -------------------------------------------------------------------------------
 
 

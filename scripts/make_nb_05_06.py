@@ -16,9 +16,21 @@ import argparse
 import pathlib
 
 import nbformat
-from nbgen import ROOT, code, md, write  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
+    ROOT,
+    checklist,
+    code,
+    exercise,
+    header,
+    md,
+    solution_code,
+    solution_md,
+    write,
+)
 
 PRETRAINED_LOAD = "load_pretrained()"
+# measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
+T05, T06 = 89, 138
 
 
 # ====================================================================== 05_train_vrnn
@@ -50,6 +62,15 @@ NB05 = [
 
     The same training runs from the command line: `python -m lab train --help`.
     """),
+    header(["read the two-stream VRNN's wiring from the code, and say what the shipped model's conditional-VAE "
+            "variant changes and why",
+            "compute each term of the loss (Eq. 3-7) on small examples, and say at which KL scale the "
+            "Charbonnier penalty differs from the standard KL",
+            "train a small model from scratch and read its curves (training batch, fixed batch, forecast, raw KL)",
+            "compare one-step predictions with the copy and constant-velocity baselines, using `predict`, "
+            "not a posterior that has seen the target"],
+           "01 (6D rotations), 02 (the canonical frame), 03 (the ELBO) and 04 (the Charbonnier KL); "
+           "10 describes the corpus the shipped model was trained on.", 60, T05),
     code(r"""
     import dataclasses
     import time
@@ -134,7 +155,7 @@ NB05 = [
     ### The paper's wiring
 
     The wiring below is the one implemented in `lab.models.vrnn` (its docstring is the reference)
-    with the options off (`VRNNConfig()`). $s \in \{t, p\}$ is the stream, $\bar s$ the other
+    with the options off (as in `VRNNConfig()`). $s \in \{t, p\}$ is the stream, $\bar s$ the other
     one, $[\cdot,\cdot]$ concatenation and $\sigma(x) = x\,\mathrm{sigmoid}(x)$ the Swish
     activation. From frame $i$ to a prediction of frame $i+1$:
 
@@ -145,9 +166,9 @@ NB05 = [
     h^s_i &= \mathrm{RNN}^s_{enc}\big([e^s_i, e^{\bar s}_i],\, h^s_{i-1}\big),
         \quad (\mu^s_i, \log\sigma^{2,s}_i) = \mathrm{Linear}(h^s_i)
         && q(z^s_{i+1} \mid \mathbf{X}_{1:i})\\
-    z^s_i &= \mu^s_i + \sigma^s_i \odot \epsilon, \quad \epsilon \sim \mathcal{N}(0, I)
+    z^s_{i+1} &= \mu^s_i + \sigma^s_i \odot \epsilon, \quad \epsilon \sim \mathcal{N}(0, I)
         && \text{reparameterised sample}\\
-    g^s_i &= \mathrm{RNN}^s_{dec}\big(\sigma(V^s [z^s_i, z^{\bar s}_i]),\, g^s_{i-1}\big),
+    g^s_i &= \mathrm{RNN}^s_{dec}\big(\sigma(V^s [z^s_{i+1}, z^{\bar s}_{i+1}]),\, g^s_{i-1}\big),
         \quad f^s_i = \mathrm{Linear}(\sigma(\mathrm{Linear}(g^s_i)))
         && \text{the latent sequence so far}\\
     n^s_{i+1} &= \alpha\, n^s_i + (1 - \alpha)\, f^s_i
@@ -159,10 +180,14 @@ NB05 = [
     posterior $q_\alpha(\mathbf{Z}_{2:i} \mid \mathbf{X}_{1:i-1})$ — the encoder *predicts*
     (the paper's assumption below Eq. 2). The decoder RNN runs over the latent sequence.
     There is no prior network: at test time $z$ is drawn from this same posterior, computed on
-    the model's own outputs (Sec. 3.3). The drawing shows this wiring:
+    the model's own outputs (Sec. 3.3). The sample drawn from $q(z_{i+1} \mid \mathbf{X}_{1:i})$ is
+    $z_{i+1}$, and the decoder step that predicts frame $i+1$ reads it. The drawing shows this wiring
+    at the widths of the model that section 4 trains (the shipped model's; numbers in brackets):
     """),
     code(r"""
-    draw_vrnn(VRNNConfig())
+    paper_wiring = dataclasses.replace(pretrained.config, trans_input="velocity", decoder_sees_frame=False,
+                                       posterior_sees_next=False)  # the options off, the shipped widths
+    draw_vrnn(paper_wiring)
     plt.show()
     """),
     md(r"""
@@ -178,7 +203,7 @@ NB05 = [
     \begin{aligned}
     (\mu^s_i, \log\sigma^{2,s}_i) &= \mathrm{Linear}\big([h^s_i,\, e^s_{i+1}, e^{\bar s}_{i+1}]\big)
         && q(z^s_{i+1} \mid \mathbf{X}_{1:i}, \mathbf{x}_{i+1}) \quad \texttt{posterior\_sees\_next}\\
-    g^s_i &= \mathrm{RNN}^s_{dec}\big(\sigma(V^s [z^s_i, z^{\bar s}_i, e^s_i, e^{\bar s}_i]),\, g^s_{i-1}\big)
+    g^s_i &= \mathrm{RNN}^s_{dec}\big(\sigma(V^s [z^s_{i+1}, z^{\bar s}_{i+1}, e^s_i, e^{\bar s}_i]),\, g^s_{i-1}\big)
         && \texttt{decoder\_sees\_frame}
     \end{aligned}
     $$
@@ -207,18 +232,20 @@ NB05 = [
     """),
     md(r"""
     Parameters per stream (module names end in `_t` / `_p`) and the cost of one generated
-    frame, for the lab's small default, the shipped model, and the paper's widths (the paper gives
-    widths only for its QuaterNet baselines, hidden 1000; we use them for both streams).
+    frame, for the shipped model (whose architecture section 4 trains from scratch), the lab's
+    default `VRNNConfig()` (what `python -m lab train` builds unless given `--config`), and the
+    paper's widths (the paper gives widths only for its QuaterNet baselines, hidden 1000; we use
+    them for both streams).
     """),
     code(r"""
     def count(model, stream):
         return sum(p.numel() for n, p in model.named_parameters() if n.split(".")[0].endswith("_" + stream))
 
 
-    for name, cfg in [("small (default)", VRNNConfig()), ("shipped", pretrained.config),
+    for name, cfg in [("shipped = section 4's", pretrained.config), ("lab default", VRNNConfig()),
                       ("paper scale", VRNNConfig.paper_scale())]:
         m = TwoStreamVRNN(cfg)
-        print(f"{name:16s} translation {count(m, 't') / 1e3:6.0f} k  pose {count(m, 'p') / 1e3:6.0f} k  "
+        print(f"{name:21s} translation {count(m, 't') / 1e3:6.0f} k  pose {count(m, 'p') / 1e3:6.0f} k  "
               f"total {sum(p.numel() for p in m.parameters()) / 1e6:.2f} M  {m.flops_per_frame() / 1e6:.2f} MFLOP/frame")
     """),
     md(r"""
@@ -459,6 +486,7 @@ NB05 = [
     for ax in axes:
         ax.set_xlabel("step")
         ax.legend(fontsize=8)
+    axes[0].legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.16))  # below: keeps the curves free
     plt.tight_layout()
     plt.show()
     """),
@@ -621,91 +649,109 @@ NB05 = [
     print("both start at the given frame:", all(bool(torch.allclose(m.rot[0], walk_m.rot[0])) for m in (ours, theirs)))
     """),
     md(r"""
+    **From the command line.** `python -m lab train` trains on the lab's 12 DeepMimic sample clips
+    (`lab.data.load_split("train")`; the shipped model itself was trained on the CMU corpus by
+    `lab/pretrained/train_shipped.py`). `--config shipped` gives it the architecture and recipe of
+    section 4 (without it, the command builds the lab default `VRNNConfig()`, the 0.82 M-parameter
+    row of the table in section 2). A short run, a few minutes on one core, and a rollout from it:
+
+    ```
+    python -m lab train --config shipped --steps 300 --out /tmp/my_c.pt
+    python -m lab generate --checkpoint /tmp/my_c.pt --seed-clip walk --minutes 1 --out /tmp/walk.npz --gif /tmp/walk.gif
+    ```
+
+    The first prints the model and its size, then a summary of the last steps' losses; the second
+    writes `/tmp/walk.npz` (AMASS layout, loads with `lab.io.load_amass`) and a GIF of the first
+    10 s. `python -m lab generate --help` lists BVH export, several samples and longer prefixes.
+
     ## Exercises
 
-    1. **No α-residual.** Train the same small model with `alpha=0.0` for 800 steps. How large is
-       the loss at the start, and how fast does it fall? Roll it out: is there a first-frame jump?
-    2. **Standard vs Charbonnier KL.** Train with `kl_mode="standard"` and compare the raw KL
-       curves (`result.history["kl_raw_0"]`, `["kl_raw_1"]`) with the run above.
-    3. **The paper's posterior.** Train the same small model with
-       `posterior_sees_next=False` (the paper's posterior, which sees only the past) and compare the
-       one-step table and a 10-s rollout with ours. Is `model(x).pred` still cheating?
-    4. **The command line.** Train the default small model for longer from a terminal and
-       generate from it:
-       `python -m lab train --steps 1000 --out /tmp/my_c.pt` then
-       `python -m lab generate --checkpoint /tmp/my_c.pt --seed-clip walk --minutes 1 --out /tmp/walk.npz --gif /tmp/walk.gif`.
+    Each exercise ends with what to put in `answer`; in the student edition a cell after it
+    checks your answer (`lab.exercises.check`).
     """),
-    md(r"""
-    <details><summary>Solution 1</summary>
-
-    ```python
-    torch.manual_seed(0)
-    m0 = TwoStreamVRNN(dataclasses.replace(small, alpha=0.0))
-    r0 = train(m0, feats, tcfg)
-    print(r0.history["loss"][0], np.mean(r0.history["loss"][-20:]))
-    x = rollout(m0, walk_m[:1], 90, seed=0)[0]
-    jump = (x.trans[1] - x.trans[0]).norm()  # compare with ours.trans[1] - ours.trans[0]
-    ```
-
-    Without the residual the first loss is several times larger (the output is the untrained
-    network's $f$ itself) and falls steeply, since there is much to gain; the first generated
-    frame can land far from the given one.
-    </details>
+    exercise("05.1", r"""
+    **Exercise 1.** **The α-residual's lag.** With α = 0.9 and a network output $f$ that jumps to a new constant
+    value, after how many steps has the output covered 90 % of the way (section 2's curves)? What
+    does that mean at the first generated frame of an untrained model, and for a motion that must
+    change quickly?
+    *Answer:* `answer =` the smallest number of steps $k$ (an integer).
     """),
-    md(r"""
-    <details><summary>Solution 2</summary>
-
-    ```python
-    torch.manual_seed(0)
-    ms = TwoStreamVRNN(small)
-    rs = train(ms, feats, dataclasses.replace(tcfg, kl_mode="standard"))
-    for k in ("kl_raw_0", "kl_raw_1"):
-        plt.semilogy(rs.history[k], label=f"standard {k}"); plt.semilogy(result.history[k], "--", label=f"Charbonnier {k}")
-    plt.legend(); plt.show()
-    ```
-
-    The two runs lie on top of each other: run with this notebook's settings, their raw KLs
-    differ by less than 1 % over the first 50 steps and by about 1 % at the end, where both
-    carry about 440 (translation) and 1 100 (pose) nats per sequence. The difference is the drift of
-    two runs whose gradients differ by the factor $\Psi'(\mathrm{KL}) = \mathrm{KL}/\sqrt{1+\mathrm{KL}^2}$,
-    which at such KLs is 1 to within $10^{-5}$. $\Psi$ would only ease the pressure on the
-    posterior once a whole sequence's KL is down to a few nats — after nearly every latent unit has
-    collapsed. At this scale it neither prevents nor causes collapse; $\lambda_{KL}$ decides how much
-    the posterior carries (notebook 04 shows the same on its toy models).
-    </details>
+    solution_md(r"""
+    **Solution 1.** After $k$ steps the output has covered $1 - \alpha^k$ of the way, so $k \ge \ln 0.1 / \ln 0.9$:
+    22 steps, about 0.7 s at 30 fps (the time constant $1/(1-\alpha) = 10$ steps covers only
+    65 %). At the first frame an untrained network's arbitrary $f$ moves the output only a tenth
+    of the way (section 2's table: about half the copy error instead of several times it with
+    α = 0); the price is that the output follows a change of $f$ only over several frames.
     """),
-    md(r"""
-    <details><summary>Solution 3</summary>
+    solution_code(r"""
+    import lab.exercises
 
-    ```python
-    torch.manual_seed(0)
-    mp = TwoStreamVRNN(dataclasses.replace(small, posterior_sees_next=False))
-    rp = train(mp, feats, tcfg)
-    print(one_step_errors(mp, test_windows)["model"])  # predict == model(x).pred for this posterior
-    xp = rollout(mp, walk_m[:1], 300, seed=0)[0]
-    plot_frames(xp, frames=list(range(0, 301, 30)), given_frames=1); plt.show()
-    ```
-
-    With the paper's posterior `predict` and `model(x).pred` are the same computation (the
-    posterior sees only the past), so there is nothing to cheat with. Run with this notebook's
-    settings, its posterior carries far less than ours (about 5 and 135 nats per sequence in the
-    two streams, against about 450 and 1 100), its one-step forecast scores about like copying the
-    last frame (e_rec 0.020, joint error 2.5 cm), and its rollout goes round near where it started:
-    a pelvis path of about 6 m in 10 s that ends 1.2 m from the start, and two samples from the walk
-    seed end within 0.09 of each other in every 6D entry. Its $z$ carries little, so the noise
-    changes little: a step towards the settling that section 2 describes.
-    `lab/pretrained/ABLATION.md` compares the wirings on the whole corpus with a longer schedule.
-    </details>
+    k90 = int(np.ceil(np.log(0.1) / np.log(0.9)))
+    print(f"{k90} steps: 1 - 0.9^{k90} = {1 - 0.9**k90:.3f}, 1 - 0.9^{k90 - 1} = {1 - 0.9**(k90 - 1):.3f}")
+    lab.exercises.check("05.1", k90)
     """),
-    md(r"""
-    <details><summary>Solution 4</summary>
-
-    The first command prints a progress bar and a summary (the mean losses of the last steps
-    and the time); the second writes `/tmp/walk.npz` (AMASS layout, loads with
-    `lab.io.load_amass`) and a GIF of the first 10 s. `python -m lab generate --help` lists BVH
-    export, several samples, longer prefixes and seeding from your own files.
-    </details>
+    exercise("05.2", r"""
+    **Exercise 2.** **Where Ψ differs from the standard KL.** $\Psi'(s) = s/\sqrt{1+s^2}$ is the factor by which the
+    Charbonnier penalty weakens the gradient on a sequence's KL $s$. At what KL does $\Psi$ push
+    with 90 % of the standard KL's gradient? Compare with the KL per sequence that the shipped
+    model and our small model carry (sections 3 and 4): can $\Psi$ keep their latent units from
+    collapsing?
+    *Answer:* `answer =` that KL $s$ in nats (a number).
     """),
+    solution_md(r"""
+    **Solution 2.** $s/\sqrt{1+s^2} = 0.9$ gives $s = 0.9/\sqrt{0.19} \approx 2.06$ nats. Below a couple of nats per
+    *sequence*, i.e. once nearly every latent unit has already collapsed, $\Psi$ eases the
+    pressure; at the hundreds of nats per sequence both models carry (printed in sections 3 and
+    4), $\Psi'(s) = 1 - O(s^{-2})$ is 1 to within $10^{-5}$, and $\Psi$ trains practically like the
+    standard KL: it neither prevents nor causes collapse there, and $\lambda_{KL}$ decides how much
+    the posterior carries (notebook 04 shows the same on its toy models). To see it, train the
+    small model again with `dataclasses.replace(tcfg, kl_mode="standard")` and plot its raw KL
+    curves over ours (about a minute): they lie nearly on top of each other.
+    """),
+    solution_code(r"""
+    s90 = 0.9 / np.sqrt(1 - 0.9**2)
+    print(f"Psi'(s) = 0.9 at s = {s90:.3f} nats")
+    for i, name in enumerate(("translation", "pose")):
+        kl = float(np.mean(h_ship[f"kl_raw_{i}"][-100:]))  # as in section 3
+        print(f"shipped model, {name:11s} stream: KL {kl:.0f} nats/sequence, 1 - Psi'(KL) = {1 - kl / np.sqrt(1 + kl * kl):.1e}")
+    lab.exercises.check("05.2", s90)
+    """),
+    exercise("05.3", r"""
+    **Exercise 3.** **The paper's posterior.** Build an untrained model with the paper's posterior,
+    `m = TwoStreamVRNN(dataclasses.replace(small, posterior_sees_next=False))`, fit its normalisation
+    to `feats`, and compare `m(walk, eps=z).pred` with `m.predict(walk, eps=z)` (`walk`: section 2's clip) at zero
+    noise `z = torch.zeros(1, walk.shape[1] - 1, m.noise_dim)`. Is `model(x).pred` still a
+    prediction that has seen the target? (To see what the wiring does to a trained model, train it
+    with `train(m, feats, tcfg)` and repeat section 5's tables and rollout: about a minute.)
+    *Answer:* `answer =` the largest absolute difference between the two (a number).
+    """),
+    solution_md(r"""
+    **Solution 3.** The difference is 0: with the paper's posterior, which sees only the past, `model(x).pred`
+    *is* the one-step prediction (`SequenceModel.predict` is `self(x, eps).pred`), so there is
+    nothing to cheat with. Only a posterior that sees the target makes the two differ, as for the
+    shipped wiring (printed below for comparison; untrained, its decoder hardly uses $z$ yet, so
+    the difference is small: for the trained shipped model it is the gap between the last two rows
+    of section 5's table).
+    """),
+    solution_code(r"""
+    for sees_next in (False, True):
+        torch.manual_seed(0)
+        mp = TwoStreamVRNN(dataclasses.replace(small, posterior_sees_next=sees_next))
+        mp.fit_normalization(feats)
+        z = torch.zeros(1, walk.shape[1] - 1, mp.noise_dim)
+        with torch.no_grad():
+            gap = float((mp(walk, eps=z).pred - mp.predict(walk, eps=z)).abs().max())
+        print(f"posterior_sees_next={sees_next!s:5s}: largest |model(x).pred - predict(x)| = {gap:.3g}")
+        if not sees_next:
+            paper_gap = gap
+    lab.exercises.check("05.3", paper_gap)
+    """),
+    checklist(["I can draw one step of the two-stream VRNN and say where the shipped model's two options change it",
+               "I can compute the reconstruction, KL and Charbonnier terms by hand on a small example",
+               "I can say why Ψ trains like the standard KL at hundreds of nats per sequence, and what sets the "
+               "balance instead (λ_KL)",
+               "I read a one-step table against copying and constant velocity, from `predict`, not `model(x).pred`",
+               "I can train the small model and tell the training-batch loss from the fixed-batch forecast"]),
 ]
 
 
@@ -744,6 +790,13 @@ NB06 = [
     The same from a terminal: `python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz`;
     the full evaluation over every test seed is `make benchmark` (`benchmarks/perpetual_rollout.py`).
     """),
+    header(["generate rollouts of any length from any seed frame, with the widget panel and with `lab.generate.rollout`",
+            "measure how fast samples from one frame diverge, against the distance of two unrelated real poses",
+            "read the plausibility verdict of a 10-minute rollout measure by measure, with snapshots and the "
+            "per-minute activity timeline",
+            "say what holds of the paper's claim of unbounded, varied, natural motion for the shipped model, and "
+            "what fails"],
+           "05 (the model and where z comes from); 07 explains the metrics in more depth, 10 the corpus.", 45, T06),
     code(r"""
     import tempfile
     import time
@@ -761,7 +814,7 @@ NB06 = [
     from lab.generate import rollout
     from lab.models import load_checkpoint, load_pretrained
     from lab.plausibility import assess
-    from lab.rollout_app import RolloutApp, RolloutRequest, rollout_each
+    from lab.rollout_app import RolloutApp, RolloutRequest, make_rollouts, rollout_each
     from lab.rollout_stats import angular_speed, pelvis_height, per_window_stats, plot_summary, reference_stats
     from lab.utils import seed_everything
     from lab.viz import MotionPlayer, plot_frames, plot_trajectory
@@ -904,8 +957,14 @@ NB06 = [
     plt.show()
     """),
     code(r"""
-    print("per-minute pose std / data's:", np.round(per_min["pose_std"] / stats_ref.pose_std, 2).tolist())
+    # NBVAL_IGNORE_OUTPUT
+    # (ten minutes of a chaotic rollout: another CPU's float rounding changes the late minutes' figures a
+    # little; the asserts hold the properties the text relies on)
+    spread_per_min = per_min["pose_std"] / stats_ref.pose_std
+    print("per-minute pose std / data's:", np.round(spread_per_min, 2).tolist())
     print("per-minute mean speed (m/s):", np.round(per_min["speed_mean"], 2).tolist())
+    assert (spread_per_min > 0.25).all() and (spread_per_min < 1).all()  # keeps moving, less than the data
+    assert (per_min["speed_mean"] < ref.walking.speed_range[0]).all()  # slower than the corpus's slowest walking
     """),
     md(r"""
     **What is it doing, minute by minute?** `lab.evaluation.minute_categories` names each minute
@@ -974,13 +1033,17 @@ NB06 = [
     (`rollout_each` gives seed motion $k$ the noise of `rollout`'s sample $k$) from two different
     first frames. Their timelines above are identical. The check: the body joints' rotations of
     the two rollouts, second by second (the root differs: each rollout lives in its own seed's
-    world frame).
+    world frame). When they meet depends on float rounding (the two rollouts run at different
+    batch sizes), so another CPU gives another second; that they meet, and stay together, does not.
     """),
     code(r"""
+    # NBVAL_IGNORE_OUTPUT
     d_same = (long.rot[:, 1:] - held[0].rot[:, 1:]).abs().amax(dim=(1, 2, 3))  # largest 6D difference per frame
     apart = np.nonzero(d_same.numpy() > 1e-3)[0]
+    meet = int(np.ceil((apart[-1] + 1) / FPS)) if len(apart) else 0
     print(f"walk vs {seeds[0][0]} (same noise): the same motion (body joints within 1e-3) from second "
-          f"{int(np.ceil((apart[-1] + 1) / FPS)) if len(apart) else 0} of {len(long) / FPS:.0f} on")
+          f"{meet} of {len(long) / FPS:.0f} on")
+    assert meet < 5 * 60, "the two rollouts should agree for (at least) the last five minutes"
     """),
     code(r"""
     backend = matplotlib.get_backend()
@@ -998,14 +1061,15 @@ NB06 = [
     axes[0].axhline(0.25, color="k", ls="--")
     axes[0].set(xlabel="minute", ylabel="pose std / data's", title="pose variation per minute")
     axes[1].set(xlabel="minute", ylabel="m", title="pelvis height")
-    for ax in axes:
-        ax.legend(fontsize=7, ncol=2)
+    axes[1].legend(*axes[0].get_legend_handles_labels(), fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                   title="seed", title_fontsize=8)  # one key for both panels, outside the data
+    plt.tight_layout()
     plt.show()
     """),
     code(r"""
     fig, axes = plt.subplots(len(held), 1, figsize=(14, 3.0 * len(held)))
     for ax, (name, cat, _), m in zip(axes, seeds, held):
-        plot_frames(m, frames=[int(k * 60 * FPS) for k in (0, 2, 4, 6, 8, 10)], ax=ax, given_frames=1,
+        plot_frames(m, frames=[int(k * 60 * FPS) for k in (0, 2, 4, 6, 8, 10)], ax=ax, given_frames=1, spacing=1.2,
                     title=f"{name} ({cat}): minutes 0, 2, 4, 6, 8, 10")
     plt.tight_layout()
     plt.show()
@@ -1025,12 +1089,12 @@ NB06 = [
       alternating in short steps;
     - feet skate within the corpus's range (`skating` 1.84 × the corpus's; at most 4.8 ×), each pose
       is near a real one (`nearest_pose` 0.78 × the held-out clips'), it never freezes and never
-      loops, and it keeps moving for all ten minutes (a pose spread of 0.35–0.69 × the data's per
-      minute, above the 0.25 line, though well below the data's own);
+      loops, and it keeps moving for all ten minutes (a pose spread of about 0.35–0.7 × the data's
+      in every minute, above the 0.25 line, though well below the data's own);
     - two measures pass narrowly: `jitter` 2.7 (at most 2.9) and the pelvis-speed distribution,
       0.391 m/s (`speed_w1`) from the corpus's (at most 0.42).
 
-    What fails is the **walking speed**: a median 0.18 m/s, and 0.18–0.22 m/s in every minute,
+    What fails is the **walking speed**: a median 0.18 m/s, and about 0.2 m/s in every minute,
     against 0.31–0.97 m/s for the corpus's walking (the seed itself walks at 0.93 m/s); the
     benchmark's walking-speed target fails. The body shuffles with short steps and wanders in loops
     over an area of about 5 × 12 m (the top view); its turning, 437 deg/min, is inside the corpus's
@@ -1046,12 +1110,13 @@ NB06 = [
     standing, slowly stepping body from minute 2 on, and every rollout has a median speed of
     0.18–0.19 m/s, too slow for a walk. The model **forgets its seed**: the walk rollout and the
     16_15 rollout, which draw the same noise, are named alike in every minute and become the same
-    motion: from second 228 on their body joints agree to within 0.001 (the check above). After a
-    few minutes the motion is set by the noise, not by where it started.
+    motion: within the first minutes their body joints come to agree to within 0.001, and stay so
+    (the check above; which second depends on the CPU's float rounding). After a few minutes the
+    motion is set by the noise, not by where it started.
 
     **Activities.** The timeline names only "walk" and "run": all 10 rollouts have two categories,
     which meets the benchmark's activities target on paper, but it is hollow. The "run" minutes
-    are no runs: in the walk rollout they move at the same 0.18–0.2 m/s as the "walk" minutes (the
+    are no runs: in the walk rollout they move at the same 0.2 m/s or so as the "walk" minutes (the
     per-minute speeds above), and the classifier names a minute by the nearest real motion. No
     rollout dances, jumps or kicks the way its seed did, and no minute is named anything else.
 
@@ -1066,55 +1131,111 @@ NB06 = [
     md(r"""
     ## Exercises
 
-    1. **Diversity from a harder seed.** Generate 6 samples of 20 s from the middle of `dance_b`
-       (`app.clip.value = "dance_b"`, `app.seed_frame.value = 60`, `app.samples.value = 6`,
-       `app.seconds.value = 20`, then `app.generate()`). Plot their `divergence_curve`: do they part
-       ways as fast as from the walk?
-    2. **A harder seed.** Start from the middle of `cartwheel` or `getup_facedown`. Does the model
-       recover a standing motion? Compute `assess` on a 2-minute rollout.
-    3. **Angular speeds.** Plot a histogram of `angular_speed(long).max(axis=1)` against the same
-       quantity on the training corpus. Where does the 1.5 × p99.9 threshold sit?
+    Each exercise ends with what to put in `answer`; in the student edition a cell after it
+    checks your answer (`lab.exercises.check`).
     """),
-    md(r"""
-    <details><summary>Solution 1</summary>
-
-    ```python
-    app.clip.value, app.seed_frame.value, app.samples.value, app.seconds.value = "dance_b", 60, 6, 20.0
-    ms = app.generate()
-    d6 = divergence_curve(ms)
-    plt.plot(np.arange(len(d6)) / FPS, d6); plt.axhline(ref.divergence_threshold, ls="--"); plt.show()
-    print(divergence_time(ms, ref.divergence_threshold), "s")
-    ```
-
-    The samples share the seed frame and draw different $z$ at every step; how soon they part
-    depends on how much the seed pose constrains what comes next.
-    </details>
+    exercise("06.1", r"""
+    **Exercise 1.** **Diversity from a harder seed.** Generate 6 samples of 20 s from frame 60 of `dance_b`, random
+    seed 0: set the panel's controls and press **Generate**, or, the same in code,
+    `_, ms = make_rollouts(model, RolloutRequest(clip="dance_b", seed_frame=60, samples=6, seconds=20.0, seed=0))`.
+    Plot their `divergence_curve` next to the walk's of section 1: do they part ways as fast?
+    *Answer:* `answer = divergence_time(ms, ref.divergence_threshold)` (seconds; `inf` if they never diverge).
     """),
-    md(r"""
-    <details><summary>Solution 2</summary>
-
-    ```python
-    seed_m = load_sample("cartwheel").resample(FPS)
-    m = rollout(model, seed_m[len(seed_m) // 2 : len(seed_m) // 2 + 1], 2 * 60 * 30, seed=0)[0]
-    print(assess(m).table())
-    ```
-
-    From an upside-down frame the model has to leave an unusual pose: the pelvis height is the
-    first thing to watch, and `plot_frames(m, frames=12)` shows whether it gets back on its feet.
-    </details>
+    solution_md(r"""
+    **Solution 1.** The samples share the seed frame and draw different $z$ at every step; how soon they part
+    depends on how much the seed pose constrains what comes next. From the middle of the dance
+    they part later than from the walk, but within the benchmark's 5 s (printed below), and then
+    stay apart, by about as much as the walk's samples: from either seed the motion soon becomes
+    the same slow walk (section 4).
     """),
-    md(r"""
-    <details><summary>Solution 3</summary>
+    solution_code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    import lab.exercises
 
-    ```python
+    _, ms = make_rollouts(model, RolloutRequest(clip="dance_b", seed_frame=60, samples=6, seconds=20.0, seed=0))
+    d6, t6 = divergence_curve(ms), divergence_time(ms, ref.divergence_threshold)
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(np.arange(len(d6)) / FPS, 100 * d6, color="C4", label="6 samples from frame 60 of dance_b")
+    ax.plot(t[: len(d6)], 100 * d[: len(d6)], color="C3", label="4 samples from frame 0 of walk (section 1)")
+    ax.axhline(100 * ref.divergence_threshold, color="k", ls="--", label="diverged")
+    ax.set(xlabel="seconds after the seed frame", ylabel="cm", title="mean pairwise pose distance")
+    ax.legend(fontsize=8)
+    plt.show()
+    print(f"dance_b diverged after {t6:.2f} s (walk: {t_div:.2f} s)")
+    result = lab.exercises.check("06.1", t6)
+    assert result.ok and t_div < t6 < 5, (t6, t_div)  # later than the walk, within the benchmark's 5 s
+    result
+    """),
+    exercise("06.2", r"""
+    **Exercise 2.** **A harder seed.** Start a 2-minute rollout (random seed 0) from the middle frame of `cartwheel`,
+    a pose far from walking: `c = load_sample("cartwheel").resample(FPS)`, `k = len(c) // 2`,
+    `m = rollout(model, c[k : k + 1], 2 * 60 * 30, seed=0)[0]`. Does the model get the body back
+    on its feet? Compute `assess(m)` and look at the snapshots (`plot_frames`).
+    *Answer:* `answer = assess(m).failed()`, the list of the measures that fail (`[]` if none).
+    """),
+    solution_md(r"""
+    **Solution 2.** From the middle of a cartwheel the model has to leave a pose it rarely saw; the pelvis
+    height and the head-above-pelvis measure (`upright`) are the first things to watch. In the
+    snapshots the body first folds towards the floor (0.5 s), is back on its feet after about two
+    seconds and then steps like the other rollouts: `upright` and `ground_contact` pass. On the
+    machine that executed this notebook one measure fails, narrowly: `airborne_s`, a stretch
+    without ground contact a little longer than the corpus's longest (the table below; so close
+    to the threshold that another CPU's float rounding may tip it).
+    """),
+    solution_code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    c2 = load_sample("cartwheel").resample(FPS)
+    k2 = len(c2) // 2
+    m2 = rollout(model, c2[k2 : k2 + 1], 2 * 60 * 30, seed=0)[0]
+    v2 = assess(m2)
+    print(v2.table())
+    fig, ax = plt.subplots(figsize=(14, 3))
+    plot_frames(m2, frames=[0, 15, 30, 60, 150, 600, 1800, 3600], ax=ax, given_frames=1,
+                title="cartwheel seed: frames 0, 15, 30, 60, 150, 600, 1800, 3600 (0.5 s to 2 min)")
+    plt.show()
+    result = lab.exercises.check("06.2", v2.failed())
+    assert result.ok and v2.measures["upright"].passed and v2.measures["ground_contact"].passed
+    result
+    """),
+    exercise("06.3", r"""
+    **Exercise 3.** **Angular speeds.** `lab.rollout_stats`'s stability check flags a frame whose fastest joint turns
+    faster than 1.5 × the corpus's 99.9th percentile of joint angular speeds
+    (`stats_ref.angular_speed_p999`). Plot a histogram of `angular_speed(long).max(axis=1)` against
+    the same quantity on the training corpus (`load_corpus("train", fps=FPS)`). Where does the
+    1.5 × line sit?
+    *Answer:* `answer =` the ratio `angular_speed(long).max() / stats_ref.angular_speed_p999` (a number).
+    """),
+    solution_md(r"""
+    **Solution 3.** The rollout's fastest frame comes close to the line but stays below it (printed below,
+    about 1.46 × the 99.9th percentile), while a few tenths of a percent of the corpus's frames lie
+    beyond it, the fastest at almost three times its speed: real motion spins faster than this rollout ever
+    does. The rollout's histogram is also narrower at the slow end: it is never still. The 1.5 ×
+    line is a guard against numerical spinning, which this model does not do.
+    """),
+    solution_code(r"""
+    # NBVAL_IGNORE_OUTPUT
     w_gen = angular_speed(long).max(axis=1)
-    w_data = np.concatenate([angular_speed(c).max(axis=1) for c in load_corpus("train", fps=FPS)])
-    plt.hist(w_data, bins=60, density=True, alpha=0.5, label="training corpus")
-    plt.hist(w_gen, bins=60, density=True, alpha=0.5, label="rollout")
-    plt.axvline(1.5 * stats_ref.angular_speed_p999, color="k", ls="--"); plt.legend(); plt.show()
-    ```
-    </details>
+    w_data = np.concatenate([angular_speed(c_).max(axis=1) for c_ in load_corpus("train", fps=FPS)])
+    line = 1.5 * stats_ref.angular_speed_p999
+    bins = np.linspace(0, max(w_data.max(), w_gen.max()) * 1.02, 100)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.hist(w_data, bins=bins, density=True, alpha=0.5, label="training corpus")
+    ax.hist(w_gen, bins=bins, density=True, alpha=0.5, label="10-minute walk rollout")
+    ax.axvline(line, color="k", ls="--", label="1.5 x the corpus's p99.9")
+    ax.set(xlabel="fastest joint's angular speed per frame (rad/s)", ylabel="density", yscale="log")
+    ax.legend(fontsize=8)
+    plt.show()
+    ratio = float(w_gen.max()) / stats_ref.angular_speed_p999
+    print(f"rollout's fastest: {ratio:.2f} x p99.9; corpus frames beyond the line: {(w_data > line).mean():.2%}")
+    result = lab.exercises.check("06.3", ratio)
+    assert result.ok and w_data.max() > w_gen.max()
+    result
     """),
+    checklist(["I can generate a rollout from any seed frame, with the panel and with `rollout`, and repeat it with its seed",
+               "I can say when samples from one frame count as diverged, and against what distance",
+               "I read a plausibility verdict measure by measure and can say what each threshold was calibrated on",
+               "I can say which parts of the paper's claim hold for the shipped model (unbounded, plausible) and "
+               "which fail (walking speed, variety, one-step)"]),
 ]
 
 
@@ -1122,6 +1243,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--dev-checkpoint", default=None, help="load this checkpoint instead of the pretrained model")
     p.add_argument("--out-dir", default=str(ROOT / "notebooks"), help="where to write the notebooks")
+    p.add_argument("--keep-outputs", action="store_true",
+                   help="keep a notebook's outputs when its code cells are unchanged (only markdown edited)")
     a = p.parse_args(argv)
     out = pathlib.Path(a.out_dir)
     for cells, name in [(NB05, "05_train_vrnn.ipynb"), (NB06, "06_rollouts.ipynb")]:
@@ -1129,7 +1252,7 @@ def main(argv=None) -> int:
             cells = [nbformat.from_dict(dict(c)) for c in cells]
             for c in cells:
                 c.source = c.source.replace(PRETRAINED_LOAD, f"load_checkpoint({a.dev_checkpoint!r})")
-        write(cells, out / name)
+        write(cells, out / name, keep_outputs=a.keep_outputs)
     return 0
 
 

@@ -7,9 +7,9 @@ import re
 
 import pytest
 import torch
+from conftest import ROOT
 
 import lab.exercises as X
-from conftest import ROOT
 from lab import rotations as rot
 
 # right answers, as a student would write them (the notebooks' solution cells check the same)
@@ -28,6 +28,9 @@ RIGHT = {
     "04.2": (lambda s: s / torch.sqrt(1 + s**2), lambda s: (1 + s**2) ** -1.5),
     "04.3": lambda mu, v: mu**4 + 6 * mu**2 * v + 3 * v**2,
     "04.4": lambda x, s2, lam: (x / (1 + lam * s2), lam * s2 / (1 + lam * s2)),
+    "05.1": 22,
+    "05.2": 0.9 / math.sqrt(0.19),
+    "05.3": 0.0,
     "07.1": (0.0, 0.0),
     "07.3": ("forward", "reverse"),
     "08.1": "b",
@@ -52,6 +55,12 @@ WRONG = {
     "04.2": ((lambda s: -s / torch.sqrt(1 + s**2), lambda s: s), "paper prints a minus"),
     "04.3": (lambda mu, v: mu**4 + v, "too small"),
     "04.4": (lambda x, s2, lam: (x, 1.0), "mu_star"),
+    "05.1": (10, "time constant"),
+    "05.2": (0.9, "not s"),
+    "05.3": (0.0123, "posterior_sees_next=True"),
+    "06.1": (0.0, "0 apart"),  # (the 06 checkers that roll out are checked by nbval: 06's solution cells)
+    "06.2": ("airborne_s", "list of measure names"),
+    "06.3": (-1.0, "positive number"),
     "07.1": ((0.3, 0.1), "reversing time"),
     "07.2": (0.5, "noise"),
     "07.3": (("reverse", "reverse"), "for noise"),

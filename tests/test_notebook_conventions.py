@@ -13,7 +13,7 @@ import pytest
 from conftest import ROOT
 
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
-PENDING = {"05_train_vrnn.ipynb", "06_rollouts.ipynb"}  # header and checklist to come (issue 14)
+PENDING: set[str] = set()  # notebooks whose header and checklist are still to come (strict xfail)
 TIME = re.compile(r"\*\*Time\.\*\* about \d+ min on a 2-core laptop \(executing the notebook: \d+ s, measured\)\.")
 
 

@@ -5,8 +5,8 @@ import json
 
 import nbformat
 import pytest
-
 from conftest import ROOT
+
 from lab import student
 
 NOTEBOOKS = ROOT / "notebooks"
@@ -23,9 +23,9 @@ def edition(tmp_path_factory):
     return out
 
 
-# notebooks whose exercises are not yet split into tagged exercise/solution cells (issue 14): strict
-# xfail, so the test starts failing, as a reminder to drop the entry, once they are
-PENDING = {"05_train_vrnn.ipynb", "06_rollouts.ipynb"}
+# notebooks whose exercises are not yet split into tagged exercise/solution cells: strict xfail, so
+# the test starts failing, as a reminder to drop the entry, once they are (none left)
+PENDING: set[str] = set()
 NAMES = sorted(p.name for p in NOTEBOOKS.glob("*.ipynb"))
 
 
