@@ -372,3 +372,53 @@ def test_notebook_09_rate_and_next_then_resume(tmp_path, artifacts_dir):
         merged = page.locator(".jp-OutputArea-output", has_text="ratings of people merged").first.inner_text()
         assert "browser-test" in merged, merged
         assert not page.evaluate(_TRACEBACKS)
+
+
+def test_notebook_06_generate_draws_and_a_bad_seed_says_so(tmp_path, artifacts_dir):
+    """06's panel as a person uses it: another clip and seed, Generate, a new picture and no traceback;
+    then a negative random seed: the panel says why it cannot generate (it used to do nothing)."""
+    _require_browser()
+
+    def up_to_the_panel(cells):  # the cells up to `display(app.widget)`: no 10-minute rollouts
+        last = next(i for i, c in enumerate(cells) if c.source.strip().endswith("display(app.widget)"))
+        del cells[last + 1:]
+
+    with notebook_page("06_rollouts.ipynb", tmp_path, artifacts_dir, edit=up_to_the_panel) as (page, _):
+        app = page.locator(".widget-vbox").filter(has=page.locator("button", has_text="Generate")).first
+        app.scroll_into_view_if_needed()
+        canvas = app.locator(".motion-player canvas").first
+        canvas.wait_for(state="visible", timeout=30_000)
+        page.wait_for_timeout(1500)
+        before = canvas.screenshot(path=str(artifacts_dir / "06_before.png"))
+        assert _drawn(before), "the panel's player looks blank before Generate"
+
+        def generate():
+            app.locator("button", has_text="Generate").click()
+            page.wait_for_timeout(500)
+            _idle(page)
+            page.wait_for_function("() => !Array.from(document.querySelectorAll('button'))"
+                                   ".some(b => b.textContent.includes('Generate') && b.disabled)", timeout=120_000)
+            page.wait_for_timeout(2000)  # let the output widgets update
+
+        seed = app.locator(".widget-inline-hbox", has_text="random seed").locator("input")
+        app.locator("select").first.select_option("jump")
+        seed.fill("1")
+        seed.press("Enter")
+        generate()
+        assert not page.evaluate(_TRACEBACKS), page.evaluate(_TRACEBACKS)
+        assert "from jump frames 0..0, seed 1" in app.locator(".jp-OutputArea-output").first.inner_text()
+        canvas = app.locator(".motion-player canvas").first
+        canvas.wait_for(state="visible", timeout=30_000)
+        page.wait_for_timeout(1500)
+        after = canvas.screenshot(path=str(artifacts_dir / "06_after.png"))
+        assert _drawn(after), "the player after Generate looks blank"
+        changed = (np.abs(_pixels(after) - _pixels(before)).max(-1) > 30).mean()
+        assert changed > 0.0005, f"Generate with another clip did not change the picture ({changed:.4%})"
+
+        seed.fill("-1")
+        seed.press("Enter")
+        generate()
+        status = app.locator(".jp-OutputArea-output").first.inner_text()
+        assert "Cannot generate: random seed must be an integer >= 0, got -1" in status, status
+        assert not page.evaluate(_TRACEBACKS), page.evaluate(_TRACEBACKS)
+        app.screenshot(path=str(artifacts_dir / "06_app.png"))
