@@ -9,8 +9,8 @@ Wiring (one frame i -> prediction of frame i+1; t = translation stream, p = pose
     encoder      h^t_i = RNN^t_enc([e^t_i, e^p_i], h^t_{i-1})    <- each stream sees the other
                  h^p_i = RNN^p_enc([e^p_i, e^t_i], h^p_{i-1})
     posterior    (mu^s_i, logvar^s_i) = Linear(h^s_i)            q(z^s_{i+1} | X_{1:i})
-    sample       z^s_i = mu^s_i + exp(logvar^s_i / 2) * eps,  eps ~ N(0, I)
-    decoder      d^t_i = sigma(V^t [z^t_i, z^p_i]),   d^p_i = sigma(V^p [z^p_i, z^t_i])
+    sample       z^s_{i+1} = mu^s_i + exp(logvar^s_i / 2) * eps,  eps ~ N(0, I)
+    decoder      d^t_i = sigma(V^t [z^t_{i+1}, z^p_{i+1}]),   d^p_i = sigma(V^p [z^p_{i+1}, z^t_{i+1}])
                  g^s_i = RNN^s_dec(d^s_i, g^s_{i-1})            <- "latent sequence up to now"
                  f^s_i = Linear(sigma(Linear(g^s_i)))
     alpha-res.   n^s_{i+1} = alpha n^s_i + (1 - alpha) f^s_i     (fixed alpha, 0.9 default)
