@@ -14,6 +14,7 @@ from lab.models import TwoStreamVRNN, load_pose_prior, load_pretrained
 from lab.pretrained import C_MODEL_PATH, POSE_PRIOR_PATH
 from lab.pretrained.train_shipped import MODEL_CONFIG, TRAIN_CONFIG
 from lab.rollout_stats import pelvis_height, pose_std, reference_stats
+from lab.train import train_config_from_dict
 
 N = 300  # 10 s at 30 fps
 
@@ -50,7 +51,10 @@ def test_config_as_documented(model):
     assert c == MODEL_CONFIG  # the recipe in lab/pretrained/train_shipped.py is what was shipped
     assert c.rnn == "gru" and c.alpha == 0.9
     tc = model.checkpoint_info["train_config"]
-    assert tc == dataclasses.asdict(TRAIN_CONFIG)
+    # every stored field is the recipe's; fields added to TrainConfig since the checkpoint was
+    # written (contact_labels, contact_windows) are absent from it and mean their defaults
+    assert set(tc) <= set(dataclasses.asdict(TRAIN_CONFIG))
+    assert train_config_from_dict(tc) == TRAIN_CONFIG
     assert tc["fps"] == 30.0 and tc["kl_mode"] == "charbonnier_sequence" and tc["lambda_vp"] == 1e-4
     assert tc["mirror"] and tc["seed"] == 0
     prior = load_pose_prior()
