@@ -84,3 +84,19 @@ def test_ten_seconds_stay_in_height_range(model, ref):
     for seed in ("run", "dance_b", "spinkick"):
         m = rollout(model, load_sample(seed).resample(30.0)[:1], N, n_samples=4, seed=11)
         assert min(_in_range(x, ref) for x in m) >= 0.99, seed
+
+
+def test_recipe_ablation_tables_have_one_cell_per_column():
+    import types
+
+    from lab.pretrained import recipe_ablation as RA
+
+    args = types.SimpleNamespace(steps=10, seeds=2, minutes=1.0)
+    one = {"model": {"e_rec": 0.0123}, "copy last frame": {"e_rec": 0.02}, "constant velocity": {"e_rec": 0.006}}
+    rows = [dict(name="a", rec=1.0, kl_pose=2.0, plausible=0.5, failing=[("jitter", 3)], speed=0.2, diverge_3s=0.1,
+                 seconds=3.0, one_step=one)]
+    for text, cols in ((RA.to_markdown(rows, args), 8), (RA.options_markdown(rows, args), 9)):
+        table = [line for line in text.splitlines() if line.startswith("|")]
+        assert len(table) == 3 and all(line.count("|") == cols + 1 for line in table), table
+    assert "0.0123" in RA.options_markdown(rows, args) and "constant velocity 0.0060" in RA.options_markdown(rows, args)
+    assert "0.0123" not in RA.to_markdown(rows, args)

@@ -117,9 +117,23 @@ def evaluate(model, tc, windows, scale, seeds, minutes: float, ref) -> dict:
             "one_step": one_step_errors(model, windows)}
 
 
+def _table(rows: list[dict], one_step: bool) -> list[str]:
+    """The Markdown table of ``rows``; ``one_step``: with the one-step e_rec column (--table options)."""
+    head = ["recipe"] + (["one-step e_rec (val)"] if one_step else []) + [
+        "rec (val)", "KL pose (nats/seq)", "plausible", "most failed", "speed m/s", "diverge 3 s (m)", "train s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        failing = ", ".join(f"{n} {c}" for n, c in r["failing"]) or "-"
+        cells = [r["name"]] + ([f"{r['one_step']['model']['e_rec']:.4f}"] if one_step else []) + [
+            f"{r['rec']:.0f}", f"{r['kl_pose']:.1f}", f"{r['plausible']:.0%}", failing, f"{r['speed']:.2f}",
+            f"{r['diverge_3s']:.3f}", f"{r['seconds']:.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def options_markdown(rows: list[dict], args) -> str:
     base = rows[0]["one_step"]
-    lines = [
+    return "\n".join([
         "# Options the lab offers but does not ship",
         "",
         f"Written by `python -m lab.pretrained.recipe_ablation --table options --steps {args.steps} --seeds "
@@ -129,19 +143,12 @@ def options_markdown(rows: list[dict], args) -> str:
         "forecast from the past only on the same validation windows, where copy-the-last-frame scores "
         f"{base['copy last frame']['e_rec']:.4f} and constant velocity {base['constant velocity']['e_rec']:.4f}.",
         "",
-        "| recipe | one-step e_rec (val) | rec (val) | KL pose (nats/seq) | plausible | most failed | speed m/s | "
-        "diverge 3 s (m) | train s |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        failing = ", ".join(f"{n} {c}" for n, c in r["failing"]) or "-"
-        lines.append(f"| {r['name']} | {r['one_step']['model']['e_rec']:.4f} | {r['rec']:.0f} | {r['kl_pose']:.1f} | "
-                     f"{r['plausible']:.0%} | {failing} | {r['speed']:.2f} | {r['diverge_3s']:.3f} | {r['seconds']:.0f} |")
-    return "\n".join(lines) + "\n"
+        *_table(rows, one_step=True),
+    ]) + "\n"
 
 
 def to_markdown(rows: list[dict], args) -> str:
-    lines = [
+    return "\n".join([
         "# What each option of the shipped recipe buys",
         "",
         f"Written by `python -m lab.pretrained.recipe_ablation --steps {args.steps} --seeds {args.seeds} "
@@ -151,14 +158,8 @@ def to_markdown(rows: list[dict], args) -> str:
         f"from the first frame of {args.seeds} test-subject clips; definitions in the module docstring. "
         "A short schedule: compare rows with each other, not with the shipped model's figures.",
         "",
-        "| recipe | rec (val) | KL pose (nats/seq) | plausible | most failed | speed m/s | diverge 3 s (m) | train s |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        failing = ", ".join(f"{n} {c}" for n, c in r["failing"]) or "-"
-        lines.append(f"| {r['name']} | {r['rec']:.0f} | {r['kl_pose']:.1f} | {r['plausible']:.0%} | {failing} | "
-                     f"{r['speed']:.2f} | {r['diverge_3s']:.3f} | {r['seconds']:.0f} |")
-    return "\n".join(lines) + "\n"
+        *_table(rows, one_step=False),
+    ]) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
