@@ -282,6 +282,19 @@ def _idle(page, timeout_s=300):
     page.wait_for_timeout(1000)
 
 
+def _changes_within(page, canvas, before: bytes, seconds: float, path: Path) -> float:
+    """The fraction of ``canvas``'s pixels that differ from ``before`` (by > 30 in a channel) once
+    they first do, polled every 0.5 s for up to ``seconds`` (a loaded machine may start an
+    animation late); the last screenshot goes to ``path``."""
+    deadline, changed = time.time() + seconds, 0.0
+    while True:
+        page.wait_for_timeout(500)
+        after = canvas.screenshot(path=str(path))
+        changed = float((np.abs(_pixels(after) - _pixels(before)).max(-1) > 30).mean())
+        if changed > 0.0005 or time.time() > deadline:
+            return changed
+
+
 def _drawn(canvas_png: bytes) -> bool:
     px = _pixels(canvas_png)
     return px.std() > 3.0 and len(np.unique(px.reshape(-1, 3), axis=0)) > 20
@@ -321,10 +334,8 @@ def test_notebook_08_train_button_twice_shows_no_traceback(tmp_path, artifacts_d
             labels = app.locator(".motion-player").first.inner_text()
             assert "rollout 0" not in labels, labels
         app.locator(".motion-player .widget-play button").first.click()
-        page.wait_for_timeout(2500)
-        after = canvas.screenshot(path=str(artifacts_dir / "08_player_played.png"))
-        changed = (np.abs(_pixels(after) - _pixels(before)).max(-1) > 30).mean()
-        assert changed > 0.0005, f"pressing Play in 08's player did not change the picture ({changed:.4%})"
+        changed = _changes_within(page, canvas, before, 10.0, artifacts_dir / "08_player_played.png")
+        assert changed > 0.0005, f"pressing Play in 08's player did not change the picture in 10 s ({changed:.4%})"
         app.screenshot(path=str(artifacts_dir / "08_app.png"))
 
 
