@@ -339,6 +339,8 @@ def _ex04_1(answer):
 def _ex04_2(answer):
     import torch
 
+    from .kl import charbonnier_grad
+
     try:
         d1, d2 = answer
     except (TypeError, ValueError) as e:
@@ -346,7 +348,7 @@ def _ex04_2(answer):
     _callable(d1, "dpsi"), _callable(d2, "d2psi")
     s = torch.tensor([0.0, 0.3, 1.0, 2.5, 10.0, 300.0], dtype=torch.float64)
     g1, g2 = _tensor(d1(s), "dpsi(s)"), _tensor(d2(s), "d2psi(s)")
-    t1, t2 = s / torch.sqrt(1 + s**2), (1 + s**2) ** -1.5
+    t1, t2 = charbonnier_grad(s), (1 + s**2) ** -1.5  # Psi' as lab.kl writes it once
     if torch.allclose(g1, -t1, atol=1e-9):
         raise _Wrong("Ψ'(s) has the wrong sign (the paper prints a minus sign): Ψ increases for s > 0")
     if not torch.allclose(g1, t1, atol=1e-9):

@@ -160,11 +160,11 @@ def test_heading_of_real_walk_follows_the_path():
 
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
 def test_step_with_posterior_sees_next_decodes_prior_samples(trans_input):
-    """With posterior_sees_next, generation draws z from N(0, I): step(eps) == forward(z=eps)."""
+    """With posterior_sees_next, generation draws z from N(0, I): step(eps) == forward(eps, from_prior)."""
     m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True)
     x = _x()
     eps = torch.randn(3, 6, 10)
-    ref = m(x, z=eps).pred
+    ref = m(x, eps=eps, from_prior=True).pred
     assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
     # the posterior does see the next frame: changing only the last frame moves the last posterior
     x2 = x.clone()

@@ -205,8 +205,7 @@ class TwoStreamVRNN(SequenceModel):
         return r_next
 
     # --- teacher forcing ---------------------------------------------------------------
-    def forward(self, x: Tensor, eps: Tensor | None = None, z: Tensor | None = None,
-                from_prior: bool = False) -> ModelOutput:
+    def forward(self, x: Tensor, eps: Tensor | None = None, from_prior: bool = False) -> ModelOutput:
         """x (B, T, 135) canonical features -> ModelOutput with pred (B, T-1, 135) and the two
         streams' posteriors [(mu_t, logvar_t) (B, T-1, trans_latent), (mu_p, logvar_p)]; with
         ``learned_prior`` these are the posteriors in the prior's coordinates, u = (z - mu_p) /
@@ -214,7 +213,6 @@ class TwoStreamVRNN(SequenceModel):
         "q" and "p" as raw (mu, logvar) pairs.
 
         eps: optional (B, T-1, noise_dim) noise (translation dims first); drawn if None.
-        z: optional (B, T-1, noise_dim) latents to decode instead of samples.
         from_prior: draw z = mu + sigma eps from the prior (N(0, I), or the learned one) instead
         of the posterior, as ``step`` does when the posterior sees the next frame.
         """
@@ -232,15 +230,14 @@ class TwoStreamVRNN(SequenceModel):
             h_t = torch.cat([h_t, e_t_all[:, 1:], e_p_all[:, 1:]], -1)
             h_p = torch.cat([h_p, e_p_all[:, 1:], e_t_all[:, 1:]], -1)
         post = [self.post_t(h_t).chunk(2, dim=-1), self.post_p(h_p).chunk(2, dim=-1)]
-        if z is None:
-            if eps is None:
-                eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
-            if from_prior and prior is None:  # N(0, I)
-                z = eps
-            else:
-                (m_t, v_t), (m_p, v_p) = prior if from_prior else post
-                z = torch.cat([m_t + torch.exp(0.5 * v_t) * eps[..., : c.trans_latent],
-                               m_p + torch.exp(0.5 * v_p) * eps[..., c.trans_latent :]], -1)
+        if eps is None:
+            eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
+        if from_prior and prior is None:  # N(0, I)
+            z = eps
+        else:
+            (m_t, v_t), (m_p, v_p) = prior if from_prior else post
+            z = torch.cat([m_t + torch.exp(0.5 * v_t) * eps[..., : c.trans_latent],
+                           m_p + torch.exp(0.5 * v_p) * eps[..., c.trans_latent :]], -1)
         z_t, z_p = z[..., : c.trans_latent], z[..., c.trans_latent :]
         d_t, d_p = [z_t, z_p], [z_p, z_t]
         if c.decoder_sees_frame:
