@@ -51,7 +51,7 @@ from .kl import KL_MODES, kl_loss
 from .motion import TRANS_DIM
 from .skeleton import FOOT_CONTACT
 
-__all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss",
+__all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss", "floor_loss",
            "FOOT_JOINTS", "CONTACT_STEP_M", "CONTACT_LABELS"]
 
 FOOT_JOINTS = tuple(FOOT_CONTACT)  # SMPL22 left/right ankle, left/right foot (ball)
@@ -200,3 +200,19 @@ def foot_contact_loss(pred: Tensor, inputs: Tensor, real: Tensor, unit_m: float 
     slide = (j_pred[..., :2] - j_in[..., :2]).norm(dim=-1) / unit_m
     a = planted * slide
     return a.sum(dim=(1, 2)).mean() if reduction == "sum" else a.mean()
+
+
+def floor_loss(pred: Tensor, target: Tensor, unit_m: float = 0.01, reduction: str = "sum") -> Tensor:
+    """The body's lowest point is where the real one's is (the lab's floor term,
+    ``TrainConfig.lambda_floor``): pred, target (B, T-1, 135) predictions and their targets,
+
+        L_floor = sum_t |min_j z^pred_{t,j} - min_j z^target_{t,j}| / ``unit_m``
+
+    over the 22 joints j (forward kinematics), in centimetres, summed per sequence
+    (``reduction="sum"``) and averaged over the batch, or averaged over elements ("mean").
+    Eq. 3 scores the pelvis height and each joint's rotation apart; a body whose height and
+    legs disagree by a few centimetres each is cheap there, and in a long rollout it floats or
+    sinks. Pred and target share one frame, so this holds with or without ``floor_height``.
+    """
+    low = (_feature_joints(pred)[..., 2].amin(-1) - _feature_joints(target)[..., 2].amin(-1)).abs() / unit_m
+    return low.sum(dim=1).mean() if reduction == "sum" else low.mean()

@@ -33,7 +33,15 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from .kl import kl_normal
-from .losses import CONTACT_LABELS, LossConfig, foot_contact_loss, step_scale, total_loss
+from .losses import (
+    CONTACT_LABELS,
+    LossConfig,
+    floor_loss,
+    foot_contact_loss,
+    reconstruction_loss,
+    step_scale,
+    total_loss,
+)
 from .models.common import heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
 
@@ -87,6 +95,18 @@ class TrainConfig:
     # which windows the contact term sees: "all", or "teacher_forced" only (the real-input windows,
     # where the real labels describe the motion fed; an own rollout walks out of step with them)
     contact_windows: str = "all"
+    # weight of the lab's forecast term: L_rec (Eq. 3, same units) of the prediction from the past
+    # only, ``model.predict`` at eps = 0 (z at the prior's mean), added to the loss. Where the
+    # posterior sees the next frame (``VRNNConfig.posterior_sees_next``) nothing else trains that
+    # prediction: z = 0 decodes to some frame the posterior never chose, and the one-step forecast
+    # is then worse than copying the last frame. The term asks the prior's mean to decode to the
+    # likeliest next frame (the paper has no such term; its posterior sees the past only). Not
+    # shipped: what it buys and breaks is a row of ``lab/pretrained/OPTIONS.md``.
+    lambda_forecast: float = 0.0
+    # weight of the lab's floor term (``lab.losses.floor_loss``: the predicted body's lowest
+    # joint at the real one's height, in cm; the paper has no floor term). Not shipped; see
+    # ``lab/pretrained/OPTIONS.md``.
+    lambda_floor: float = 0.0
     # loss (see lab.losses.LossConfig)
     lambda_ts: float = 5.0
     lambda_kl: float = 1.0
@@ -300,6 +320,14 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
             parts["contact"] = foot_contact_loss(out.pred[k:], x[k:], (real if n_own else x)[k:], reduction=cfg.reduction,
                                                  labels=cfg.contact_labels) if k < x.shape[0] else x.new_zeros(())
             parts["loss"] = parts["loss"] + cfg.lambda_contact * parts["contact"]
+        if cfg.lambda_floor > 0:
+            parts["floor"] = floor_loss(out.pred, target, reduction=cfg.reduction)
+            parts["loss"] = parts["loss"] + cfg.lambda_floor * parts["floor"]
+        if cfg.lambda_forecast > 0:
+            forecast = model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
+            parts["forecast"] = reconstruction_loss(forecast, target, loss_cfg.lambda_ts, cfg.reduction,
+                                                    rec_scale)["rec"]
+            parts["loss"] = parts["loss"] + cfg.lambda_forecast * parts["forecast"]
         loss = parts["loss"]
         if not torch.isfinite(loss):
             bad = {k: float(v.detach()) for k, v in parts.items()}

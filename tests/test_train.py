@@ -229,3 +229,37 @@ def test_contact_term_on_teacher_forced_windows_only(clips):
     assert all(v >= 0 for v in real) and real[0] != both[0]
     with pytest.raises(ValueError, match="contact_windows"):
         TrainConfig(contact_windows="own")
+
+
+def test_floor_loss_sees_a_body_off_its_real_height_only():
+    from lab.data import load_sample
+    from lab.losses import floor_loss
+
+    x = prepare_clips([load_sample("walk")], mirror=False, floor_height=True)[0][None].double()
+    target = x[:, 1:]
+    assert float(floor_loss(target, target)) == 0.0
+    # the pelvis 4 cm higher than the legs allow: 4 cm in every frame, per sequence
+    up = target.clone()
+    up[..., 2] += 0.04
+    torch.testing.assert_close(float(floor_loss(up, target, reduction="mean")), 4.0, rtol=1e-6, atol=1e-6)
+    assert float(floor_loss(up, target)) == pytest.approx(4.0 * target.shape[1])
+    # walking 3 cm further a frame keeps the body's lowest point where it was: not the floor term's business
+    glide = target.clone()
+    glide[..., 0] += 0.03
+    assert float(floor_loss(glide, target)) < 1e-6
+    # both knees bent 90 degrees more at the real pelvis height: the feet leave the floor
+    from lab.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
+
+    bent = target.clone()
+    bend = axis_angle_to_matrix(torch.tensor([torch.pi / 2, 0.0, 0.0], dtype=x.dtype))
+    for knee in (4, 5):  # SMPL22 left and right knee
+        sl = slice(3 + 6 * knee, 3 + 6 * (knee + 1))
+        bent[..., sl] = matrix_to_rot6d(rot6d_to_matrix(target[..., sl]) @ bend)
+    assert float(floor_loss(bent, target, reduction="mean")) > 5.0
+
+
+def test_training_with_the_floor_and_forecast_terms_runs(clips):
+    r = train(_model(trans_input="heading", posterior_sees_next=True, decoder_sees_frame=True), clips,
+              _cfg(lambda_floor=5.0, lambda_forecast=1.0, floor_height=True, steps=4), progress=False)
+    assert len(r.history["floor"]) == 4 and all(v >= 0 for v in r.history["floor"])
+    assert len(r.history["forecast"]) == 4 and all(v > 0 for v in r.history["forecast"])
