@@ -4,6 +4,7 @@ Behaviour only (no timings: ``benchmarks/perpetual_rollout.py`` prints those).
 """
 
 import dataclasses
+import json
 
 import pytest
 import torch
@@ -100,3 +101,38 @@ def test_recipe_ablation_tables_have_one_cell_per_column():
         assert len(table) == 3 and all(line.count("|") == cols + 1 for line in table), table
     assert "0.0123" in RA.options_markdown(rows, args) and "constant velocity 0.0060" in RA.options_markdown(rows, args)
     assert "0.0123" not in RA.to_markdown(rows, args)
+
+
+def test_recipe_ablation_rows_come_from_the_stored_table_or_fail_early(tmp_path, capsys):
+    """--rows trains only some rows; the rest must be stored, measured with the same settings.
+    Every failure here happens before any data is loaded or model trained."""
+    from lab.pretrained import recipe_ablation as RA
+
+    out = tmp_path / "OPTIONS.md"
+    with pytest.raises(SystemExit):  # no stored rows at all
+        RA.main(["--table", "options", "--rows", "0", "--out", str(out)])
+    assert "holds no row" in capsys.readouterr().err
+    stored = json.loads((RA.PRETRAINED_DIR / "OPTIONS.json").read_text())
+    (tmp_path / "OPTIONS.json").write_text(json.dumps(stored))
+    with pytest.raises(SystemExit):  # other settings than the stored rows'
+        RA.main(["--table", "options", "--rows", "0", "--steps", "10", "--out", str(out)])
+    assert "measured with" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        RA.main(["--table", "options", "--rows", "99", "--out", str(out)])
+    assert "the table has rows" in capsys.readouterr().err
+    (tmp_path / "OPTIONS.json").write_text("{not json")
+    with pytest.raises(SystemExit):
+        RA.main(["--table", "options", "--rows", "0", "--out", str(out)])
+    assert "OPTIONS.json: not a stored ablation table" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_stored_options_rows_render_the_committed_table():
+    import types
+
+    from lab.pretrained import recipe_ablation as RA
+
+    stored = json.loads((RA.PRETRAINED_DIR / "OPTIONS.json").read_text())
+    assert [r["name"] for r in stored["rows"]] == [name for name, _, _ in RA.OPTION_ROWS]
+    args = types.SimpleNamespace(**stored["settings"])
+    assert RA.options_markdown(stored["rows"], args) == (RA.PRETRAINED_DIR / "OPTIONS.md").read_text()

@@ -28,12 +28,18 @@ alone to the shipped recipe (``OPTION_ROWS``), with one more column,
                        constant velocity on the same targets (``lab.evaluation.one_step_errors``)
 
 and writes ``lab/pretrained/OPTIONS.md``: what each would buy, and what it breaks.
+
+Each table's measured rows are kept beside it as JSON (``ABLATION.json``, ``OPTIONS.json``), and
+the Markdown is rendered from them. ``--rows 7 8`` trains only those rows (0-based, in table
+order) and takes the others from the JSON, which must hold them, measured with the same
+``--steps``, ``--seeds`` and ``--minutes``; without ``--rows`` every row is trained.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import time
 from collections import Counter
@@ -85,6 +91,10 @@ OPTION_ROWS: list[tuple[str, dict, dict]] = [
     ("lambda_contact = 2", {}, dict(lambda_contact=2.0)),
     ("contact labels from the model's own feet", {}, dict(contact_labels="own")),
     ("contact term on teacher-forced windows only", {}, dict(contact_windows="teacher_forced")),
+    ("floor term, lambda_floor = 5", {}, dict(lambda_floor=5.0)),
+    ("forecast term, lambda_forecast = 1", {}, dict(lambda_forecast=1.0)),
+    ("+ learned prior, velocity residual, lambda_KL = 1, floor term", dict(learned_prior=True, residual="velocity"),
+     dict(lambda_kl=1.0, lambda_floor=5.0)),
 ]
 
 
@@ -162,6 +172,23 @@ def to_markdown(rows: list[dict], args) -> str:
     ]) + "\n"
 
 
+def read_rows(path: Path, settings: dict) -> tuple[dict[str, dict], str | None]:
+    """The stored rows of ``path`` (a table's JSON) by name, and its note on them (None if it has
+    none); ({}, None) if there is no file. Raises ValueError naming the file if it is unreadable
+    or was measured with other ``settings``."""
+    if not path.exists():
+        return {}, None
+    try:
+        stored = json.loads(path.read_text())
+        rows, was = stored["rows"], stored["settings"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{path}: not a stored ablation table ({e})") from None
+    if was != settings:
+        raise ValueError(f"{path}: its rows were measured with {was}, this run uses {settings}; "
+                         "run every row (no --rows) or use the stored settings")
+    return {r["name"]: r for r in rows}, stored.get("note")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=2500)
@@ -171,11 +198,28 @@ def main(argv: list[str] | None = None) -> int:
                     help="paper: from the paper's recipe to the shipped one (ABLATION.md); options: the unshipped "
                          "options on top of the shipped recipe (OPTIONS.md)")
     ap.add_argument("--out", type=Path, default=None, help="default lab/pretrained/ABLATION.md or OPTIONS.md")
+    ap.add_argument("--rows", type=int, nargs="+", default=None,
+                    help="train only these rows (0-based, table order); the others come from the table's JSON")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--pose-prior", type=Path, default=None, help="PosePrior file for L_vp (default: the shipped one)")
     args = ap.parse_args(argv)
     out = args.out or PRETRAINED_DIR / ("ABLATION.md" if args.table == "paper" else "OPTIONS.md")
+    store = out.with_suffix(".json")
     check_writable(out, what="ablation table")
+    check_writable(store, what="ablation rows")
+    paper = args.table == "paper"
+    table = ROWS if paper else OPTION_ROWS
+    settings = {"steps": args.steps, "seeds": args.seeds, "minutes": args.minutes}
+    todo = list(range(len(table))) if args.rows is None else sorted(set(args.rows))
+    if any(not 0 <= i < len(table) for i in todo):
+        ap.error(f"--rows: the table has rows 0..{len(table) - 1}")
+    try:
+        done, note = ({}, None) if args.rows is None else read_rows(store, settings)
+    except ValueError as e:
+        ap.error(str(e))
+    missing = [name for i, (name, _, _) in enumerate(table) if i not in todo and name not in done]
+    if missing:
+        ap.error(f"{store} holds no row {missing}: run them too (add their numbers to --rows)")
     torch.set_num_threads(args.threads)
     train_clips = load_corpus("train", fps=FPS)
     test = load_corpus("test", fps=FPS)
@@ -185,9 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     scale = step_scale(windows)
     prior = load_pose_prior(args.pose_prior)
     ref = corpus_reference()
-    rows = []
-    paper = args.table == "paper"
-    for name, model_kw, train_kw in tqdm(ROWS if paper else OPTION_ROWS, desc="recipe ablation"):
+    for name, model_kw, train_kw in tqdm([table[i] for i in todo], desc="recipe ablation"):
         mc = dataclasses.replace(MODEL_CONFIG, **({**PAPER_MODEL, **model_kw} if paper else model_kw))
         tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **({**PAPER_TRAIN, **train_kw} if paper else train_kw))
         torch.manual_seed(SEED)
@@ -196,11 +238,14 @@ def main(argv: list[str] | None = None) -> int:
         train(model, train_clips, tc, pose_prior=prior, progress=False)
         row = {"name": name, "seconds": time.perf_counter() - t,
                **evaluate(model, tc, windows, scale, seeds, args.minutes, ref)}
-        rows.append(row)
+        done[name] = row
         print({k: v for k, v in row.items() if k != "one_step"}, "one-step e_rec", row["one_step"]["model"]["e_rec"],
               flush=True)
+    rows = [done[name] for name, _, _ in table]
+    kept = {"note": note} if note and len(todo) < len(table) else {}  # a note on the rows not re-run
+    atomic_write(store, json.dumps({"settings": settings, "rows": rows, **kept}, indent=1) + "\n")
     atomic_write(out, (to_markdown if paper else options_markdown)(rows, args))
-    print(f"wrote {out}")
+    print(f"wrote {out} and {store}")
     return 0
 
 
