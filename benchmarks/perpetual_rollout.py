@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--checkpoint", type=Path, default=None, help="a lab checkpoint (default: the shipped model)")
     ap.add_argument("--minutes", type=float, default=10.0, help="rollout length per seed (default 10)")
     ap.add_argument("--max-clips", type=int, default=None, help="only N seeds, evenly spaced (default: all 169)")
-    ap.add_argument("--seed", type=int, default=0, help="rollout noise seed")
+    ap.add_argument("--seed", type=int, default=0, help="noise seed of the first rollout (the k-th uses seed + k)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small model)")
     ap.add_argument("--figure-dir", type=Path, default=ROOT / "artifacts" / "benchmark",
                     help="where the timeline figure goes (default artifacts/benchmark/)")
@@ -143,13 +143,15 @@ def main(argv: list[str] | None = None) -> int:
     seeds = E.benchmark_seeds(fps, args.max_clips)
     print(f"rollouts: {args.minutes:g} min = {n_frames} frames at batch 1 from the first frame of {len(seeds)} seeds "
           f"({sum(s.source == 'cmu test' for s in seeds)} CMU test-subject clips, "
-          f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), noise seed {args.seed}\n")
+          f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), noise seed {args.seed} + k for the k-th\n")
 
     # ---- the rollouts, evaluated one by one (a 10-minute motion is not kept)
     results = []
-    for s in tqdm(seeds, desc="rollouts", disable=args.no_progress):
+    # each rollout draws its own noise (seed + k): with one noise sequence for all, a model that
+    # forgets its seed frame makes the same motion from every seed after a minute or so
+    for k, s in enumerate(tqdm(seeds, desc="rollouts", disable=args.no_progress)):
         t = time.perf_counter()
-        m = rollout(model, s.motion[:1], n_frames, n_samples=1, seed=args.seed)[0]
+        m = rollout(model, s.motion[:1], n_frames, n_samples=1, seed=args.seed + k)[0]
         wall = time.perf_counter() - t
         m.name = s.name
         results.append(E.evaluate_rollout(m, s.category, ref, wall))

@@ -336,6 +336,13 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
     spec = importlib.util.spec_from_file_location("perpetual_rollout", ROOT / "benchmarks" / "perpetual_rollout.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    noise, real_rollout = [], bench.rollout
+
+    def spy(*a, **kw):
+        noise.append(kw["seed"])
+        return real_rollout(*a, **kw)
+
+    bench.rollout = spy
     rc = bench.main(["--minutes", "0.2", "--max-clips", "2", "--no-progress", "--batch", "2",
                      "--checkpoint", str(ROOT / "lab" / "pretrained" / "vrnn_c_ares_gru.pt"),
                      "--figure-dir", str(tmp_path)])
@@ -345,5 +352,8 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
               "batched throughput", "FLOPs per frame", "| target | figure | threshold | verdict |", "OVERALL: FAIL"):
         assert s in out
     assert "not the full protocol" in out and (tmp_path / "timeline.png").is_file()
+    # each seed's rollout draws its own noise: with one noise sequence, a model that forgets its
+    # seed frame makes one motion from every seed, and the pass rates count it many times
+    assert noise[:2] == [0, 1] and "noise seed 0 + k for the k-th" in out
     verdict = out[out.index("| target | figure | threshold | verdict |"):].splitlines()
     assert len([line for line in verdict if line.startswith("| ")]) == 1 + len(THRESHOLDS) + 7
