@@ -127,12 +127,16 @@ def test_recipe_ablation_rows_come_from_the_stored_table_or_fail_early(tmp_path,
     assert not out.exists()
 
 
-def test_stored_options_rows_render_the_committed_table():
-    import types
-
+def test_stored_options_rows_render_the_committed_table(tmp_path):
+    """``--rows`` alone trains nothing and renders the Markdown from the stored JSON: the
+    committed OPTIONS.md is exactly that rendering of the committed OPTIONS.json."""
     from lab.pretrained import recipe_ablation as RA
 
     stored = json.loads((RA.PRETRAINED_DIR / "OPTIONS.json").read_text())
     assert [r["name"] for r in stored["rows"]] == [name for name, _, _ in RA.OPTION_ROWS]
-    args = types.SimpleNamespace(**stored["settings"])
-    assert RA.options_markdown(stored["rows"], args) == (RA.PRETRAINED_DIR / "OPTIONS.md").read_text()
+    (tmp_path / "OPTIONS.json").write_text(json.dumps(stored))
+    s = stored["settings"]
+    assert RA.main(["--table", "options", "--rows", "--steps", str(s["steps"]), "--seeds", str(s["seeds"]),
+                    "--minutes", str(s["minutes"]), "--out", str(tmp_path / "OPTIONS.md")]) == 0
+    assert (tmp_path / "OPTIONS.md").read_text() == (RA.PRETRAINED_DIR / "OPTIONS.md").read_text()
+    assert json.loads((tmp_path / "OPTIONS.json").read_text()) == stored

@@ -32,7 +32,8 @@ and writes ``lab/pretrained/OPTIONS.md``: what each would buy, and what it break
 Each table's measured rows are kept beside it as JSON (``ABLATION.json``, ``OPTIONS.json``), and
 the Markdown is rendered from them. ``--rows 7 8`` trains only those rows (0-based, in table
 order) and takes the others from the JSON, which must hold them, measured with the same
-``--steps``, ``--seeds`` and ``--minutes``; without ``--rows`` every row is trained.
+``--steps``, ``--seeds`` and ``--minutes`` (``--rows`` alone renders the Markdown from the JSON);
+without ``--rows`` every row is trained.
 """
 
 from __future__ import annotations
@@ -95,6 +96,9 @@ OPTION_ROWS: list[tuple[str, dict, dict]] = [
     ("forecast term, lambda_forecast = 1", {}, dict(lambda_forecast=1.0)),
     ("+ learned prior, velocity residual, lambda_KL = 1, floor term", dict(learned_prior=True, residual="velocity"),
      dict(lambda_kl=1.0, lambda_floor=5.0)),
+    # not an option: the first row again with another training seed (TrainConfig.seed: batches,
+    # rotations and noise; the initial weights stay seed 0), for how far one seed decides a row
+    ("shipped recipe, training seed 1", {}, dict(seed=1)),
 ]
 
 
@@ -148,7 +152,9 @@ def options_markdown(rows: list[dict], args) -> str:
         "",
         f"Written by `python -m lab.pretrained.recipe_ablation --table options --steps {args.steps} --seeds "
         f"{args.seeds} --minutes {args.minutes:g}`; do not edit by hand. Each row trains the shipped recipe "
-        f"(`lab.pretrained.train_shipped`) with one change, for {args.steps} steps (seed {SEED}); measures as in "
+        f"(`lab.pretrained.train_shipped`) with one change, for {args.steps} steps (training seed {SEED} unless the "
+        "row names another: one seed per row, so a row's verdict may be its seed's; compare the first and last rows); "
+        "measures as in "
         "`ABLATION.md` (module docstring of `lab.pretrained.recipe_ablation`), plus the one-step e_rec of the "
         "forecast from the past only on the same validation windows, where copy-the-last-frame scores "
         f"{base['copy last frame']['e_rec']:.4f} and constant velocity {base['constant velocity']['e_rec']:.4f}.",
@@ -189,6 +195,32 @@ def read_rows(path: Path, settings: dict) -> tuple[dict[str, dict], str | None]:
     return {r["name"]: r for r in rows}, stored.get("note")
 
 
+def measure_rows(rows: list[tuple[str, dict, dict]], paper: bool, args) -> dict[str, dict]:
+    """Train and measure each (name, model options, train options) row; {name: row}."""
+    done = {}
+    train_clips = load_corpus("train", fps=FPS)
+    test = load_corpus("test", fps=FPS)
+    seeds = [test[i] for i in np.linspace(0, len(test) - 1, args.seeds).round().astype(int)]
+    val = prepare_clips(load_corpus("val", fps=FPS), FPS, mirror=False, floor_height=TRAIN_CONFIG.floor_height)
+    windows = sample_batch(val, 256, TRAIN_CONFIG.seq_len, torch.Generator().manual_seed(SEED), rotate_z=True)
+    scale = step_scale(windows)
+    prior = load_pose_prior(args.pose_prior)
+    ref = corpus_reference()
+    for name, model_kw, train_kw in tqdm(rows, desc="recipe ablation"):
+        mc = dataclasses.replace(MODEL_CONFIG, **({**PAPER_MODEL, **model_kw} if paper else model_kw))
+        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **({**PAPER_TRAIN, **train_kw} if paper else train_kw))
+        torch.manual_seed(SEED)  # the same initial weights in every row; TrainConfig.seed draws the batches and noise
+        model = TwoStreamVRNN(mc)
+        t = time.perf_counter()
+        train(model, train_clips, tc, pose_prior=prior, progress=False)
+        row = {"name": name, "seconds": time.perf_counter() - t,
+               **evaluate(model, tc, windows, scale, seeds, args.minutes, ref)}
+        done[name] = row
+        print({k: v for k, v in row.items() if k != "one_step"}, "one-step e_rec", row["one_step"]["model"]["e_rec"],
+              flush=True)
+    return done
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=2500)
@@ -198,8 +230,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="paper: from the paper's recipe to the shipped one (ABLATION.md); options: the unshipped "
                          "options on top of the shipped recipe (OPTIONS.md)")
     ap.add_argument("--out", type=Path, default=None, help="default lab/pretrained/ABLATION.md or OPTIONS.md")
-    ap.add_argument("--rows", type=int, nargs="+", default=None,
-                    help="train only these rows (0-based, table order); the others come from the table's JSON")
+    ap.add_argument("--rows", type=int, nargs="*", default=None,
+                    help="train only these rows (0-based, table order); the others come from the table's JSON "
+                         "(--rows alone: train nothing, render the Markdown from the JSON)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--pose-prior", type=Path, default=None, help="PosePrior file for L_vp (default: the shipped one)")
     args = ap.parse_args(argv)
@@ -221,26 +254,8 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         ap.error(f"{store} holds no row {missing}: run them too (add their numbers to --rows)")
     torch.set_num_threads(args.threads)
-    train_clips = load_corpus("train", fps=FPS)
-    test = load_corpus("test", fps=FPS)
-    seeds = [test[i] for i in np.linspace(0, len(test) - 1, args.seeds).round().astype(int)]
-    val = prepare_clips(load_corpus("val", fps=FPS), FPS, mirror=False, floor_height=TRAIN_CONFIG.floor_height)
-    windows = sample_batch(val, 256, TRAIN_CONFIG.seq_len, torch.Generator().manual_seed(SEED), rotate_z=True)
-    scale = step_scale(windows)
-    prior = load_pose_prior(args.pose_prior)
-    ref = corpus_reference()
-    for name, model_kw, train_kw in tqdm([table[i] for i in todo], desc="recipe ablation"):
-        mc = dataclasses.replace(MODEL_CONFIG, **({**PAPER_MODEL, **model_kw} if paper else model_kw))
-        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **({**PAPER_TRAIN, **train_kw} if paper else train_kw))
-        torch.manual_seed(SEED)
-        model = TwoStreamVRNN(mc)
-        t = time.perf_counter()
-        train(model, train_clips, tc, pose_prior=prior, progress=False)
-        row = {"name": name, "seconds": time.perf_counter() - t,
-               **evaluate(model, tc, windows, scale, seeds, args.minutes, ref)}
-        done[name] = row
-        print({k: v for k, v in row.items() if k != "one_step"}, "one-step e_rec", row["one_step"]["model"]["e_rec"],
-              flush=True)
+    if todo:
+        done.update(measure_rows([table[i] for i in todo], paper, args))
     rows = [done[name] for name, _, _ in table]
     kept = {"note": note} if note and len(todo) < len(table) else {}  # a note on the rows not re-run
     atomic_write(store, json.dumps({"settings": settings, "rows": rows, **kept}, indent=1) + "\n")
