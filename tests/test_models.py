@@ -175,7 +175,7 @@ def test_step_with_posterior_sees_next_decodes_prior_samples(trans_input):
 
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual", ["alpha", "velocity"])
+@pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded"])
 def test_step_with_learned_prior_samples_the_prior(rnn, trans_input, residual):
     """With learned_prior, generation draws z from p(z | past): step(eps) == forward(from_prior, eps),
     and the KL the loss sees (of the relative posterior, to N(0, I)) is KL(q || p)."""
@@ -217,6 +217,26 @@ def test_velocity_residual_step_matches_forward_and_continues_the_motion(trans_i
     want = n[:, :-1] + 0.9 * change
     sl = slice(None) if trans_input == "absolute" else slice(2, None)  # x, y are integrated, not represented
     assert torch.allclose(r_pred[:, 1:, sl], want[:, 1:, sl], atol=1e-4)
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+def test_grounded_velocity_residual_pulls_only_the_height(trans_input):
+    """residual="velocity_grounded": step == forward; with a network output of 0 every feature but
+    the height continues its change, and the height moves 10 % of the way to f = 0 (its mean)."""
+    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
+               residual="velocity_grounded")
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
+    with torch.no_grad():
+        for head in (m.out_t[2], m.out_p[2]):
+            head.weight.zero_(), head.bias.zero_()
+    n = m.normalize(m.representation(x))
+    pairs = torch.stack([x[:, :-1], m.predict(x, eps)], 2).flatten(0, 1)
+    r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
+    change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
+    assert torch.allclose(r_pred[:, 1:, 3:], (n[:, :-1] + 0.9 * change)[:, 1:, 3:], atol=1e-4)
+    assert torch.allclose(r_pred[..., 2], 0.9 * n[:, :-1, 2], atol=1e-4)
 
 
 def test_learned_prior_needs_posterior_sees_next():
@@ -324,3 +344,46 @@ def test_pose_prior_shapes_and_loss():
     assert pose_prior_loss(prior, pose6d).shape == (2, 4)
     small = sum(p.numel() for p in prior.parameters())
     assert small < 100_000
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading", "absolute"])
+def test_lowest_joint_height_step_matches_forward_and_inverts(trans_input):
+    from lab.models.common import lowest_joint_drop
+
+    x = _real_features()[None].float()
+    # the drop is what forward kinematics gives: pelvis z minus the lowest joint's z
+    from lab.losses import _feature_joints
+
+    j = _feature_joints(x[0])
+    assert torch.allclose(lowest_joint_drop(x[0]), j[:, 0, 2] - j[..., 2].amin(-1), atol=1e-5)
+    m = _model(trans_input=trans_input, project_6d=False, height="lowest_joint", posterior_sees_next=True,
+               learned_prior=True)
+    m.fit_normalization([x[0]])
+    r = m.representation(x)
+    # the vertical feature is the lowest joint's height (standing on the floor: a few cm), and
+    # _from_repr of the real next representation gives the real next frame back
+    assert torch.allclose(r[..., 2], j[..., 2].amin(-1)[None], atol=1e-5)
+    assert torch.allclose(m._from_repr(r[:, 1:], x[:, :-1]), x[:, 1:], atol=1e-5)
+    eps = torch.randn(1, x.shape[1] - 1, m.noise_dim)
+    ref = m(x, eps, from_prior=True).pred
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-4)
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+def test_unseen_height_step_matches_forward_and_ignores_the_height(trans_input):
+    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
+               learned_prior=True, residual="velocity_grounded", see_height=False)
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    ref = m.predict(x, eps)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
+    x2 = x.clone()
+    x2[:, :, 2] += 0.3  # another height: only the alpha-residual's own term moves, by 0.9 x 0.3
+    d = m.predict(x2, eps) - ref
+    assert torch.allclose(d[..., 2], torch.full_like(d[..., 2], 0.27), atol=1e-5)
+    assert d[..., 3:].abs().max() < 1e-5
+
+
+def test_unknown_height_is_refused():
+    with pytest.raises(ValueError, match="height"):
+        VRNNConfig(height="head")

@@ -30,7 +30,8 @@ import torch
 from torch import Tensor, nn
 
 from ..motion import FEATURE_DIM, TRANS_DIM
-from ..skeleton import heading_direction
+from ..rotations import rot6d_to_matrix
+from ..skeleton import SMPL22, heading_direction
 
 __all__ = [
     "ModelOutput",
@@ -46,6 +47,7 @@ __all__ = [
     "features_heading",
     "integrate_velocity_repr",
     "normalize_6d",
+    "lowest_joint_drop",
     "MODEL_REGISTRY",
     "register_model",
 ]
@@ -147,6 +149,23 @@ def integrate_heading_repr(r_next: Tensor, x_prev: Tensor) -> Tensor:
     """One step back from ``heading_repr``: turn r_next by x_prev's heading, then add x_prev's x, y."""
     h = features_heading(x_prev)
     return integrate_velocity_repr(rotate_features_z(r_next, h[..., 0], h[..., 1]), x_prev)
+
+
+def lowest_joint_drop(x: Tensor) -> Tensor:
+    """Features (..., 135) -> (...,) d = z_pelvis - min_j z_j >= 0 (m): how far the body's lowest
+    joint hangs below its pelvis, by forward kinematics of the frame's joint rotations (SMPL22
+    rest offsets). Only heights are needed, so only the third row g_j of each joint's global
+    rotation is chained: g_j = g_parent R_j, z_j = z_parent + g_parent . offset_j; a turn about Z
+    changes no height, so world-frame and heading-frame features give the same d.
+    """
+    R = rot6d_to_matrix(x[..., TRANS_DIM:].unflatten(-1, (-1, 6)))  # (..., 22, 3, 3)
+    off = SMPL22.offsets.to(dtype=R.dtype, device=R.device)
+    g, z = [R[..., 0, 2, :]], [torch.zeros(x.shape[:-1], dtype=x.dtype, device=x.device)]
+    for j in range(1, SMPL22.num_joints):
+        p = SMPL22.parents[j]
+        z.append(z[p] + (g[p] * off[j]).sum(-1))
+        g.append((g[p].unsqueeze(-2) @ R[..., j, :, :]).squeeze(-2))
+    return -torch.stack(z, -1).amin(-1)
 
 
 def normalize_6d(r6: Tensor, eps: float = 1e-8) -> Tensor:

@@ -82,6 +82,7 @@ from .common import (
     heading_repr,
     integrate_heading_repr,
     integrate_velocity_repr,
+    lowest_joint_drop,
     normalize_6d,
     register_model,
     relative_posterior,
@@ -131,8 +132,24 @@ class VRNNConfig:
     # n_{i+1} = alpha n_i + (1 - alpha) f_i; "velocity" (the lab's option) its one-step change,
     # n_{i+1} = n_i + alpha (n_i - n_{i-1}) + (1 - alpha) f_i (n_0 - n_{-1} = 0 at a sequence's
     # first frame), so a network output of 0 continues the current motion instead of pulling
-    # every feature 10 % of the way to f each frame.
+    # every feature 10 % of the way to f each frame. "velocity_grounded": "velocity" for every
+    # feature but the vertical one (index 2), which keeps "alpha" -- a height that integrates its
+    # own change drifts off the floor over a long rollout, one pulled towards f stays where f puts it.
     residual: str = "alpha"
+    # The vertical root feature the model reads and writes: "pelvis" the pelvis height z; or
+    # "lowest_joint" (the lab's option) the height of the body's lowest joint, z - d(pose), with
+    # d = ``lowest_joint_drop`` by forward kinematics; the pelvis height of a prediction is then
+    # that height plus the predicted pose's own d. Why: with "pelvis" the height is a number of
+    # its own that nothing ties to the legs, and a rollout whose height drifts floats or sinks
+    # while the legs walk; with "lowest_joint" a bent knee lowers the pelvis by itself, and the
+    # alpha-residual pulls the lowest joint's height (0 on the floor) rather than the pelvis's.
+    height: str = "pelvis"
+    # Whether the networks see the vertical feature of their input frames (the lab's option
+    # False: it is zeroed before the embeddings). A network that sees the height learns to copy
+    # it (the next frame's height is nearly the current one), so the alpha-residual's fixed point
+    # is wherever the height already is and a small bias walks it off the floor over a minute;
+    # unseen, the predicted height is a function of the pose and the recurrent state only.
+    see_height: bool = True
 
     @classmethod
     def paper_scale(cls, **kw) -> "VRNNConfig":
@@ -150,13 +167,16 @@ class VRNNConfig:
             raise ValueError(f"VRNNConfig.alpha must be in [0, 1), got {self.alpha}")
         if self.residual not in RESIDUALS:
             raise ValueError(f"VRNNConfig.residual must be one of {RESIDUALS}, got {self.residual!r}")
+        if self.height not in HEIGHTS:
+            raise ValueError(f"VRNNConfig.height must be one of {HEIGHTS}, got {self.height!r}")
         if self.learned_prior and not self.posterior_sees_next:
             raise ValueError("VRNNConfig.learned_prior needs posterior_sees_next=True (without it the posterior "
                              "sees only the past, which is what the prior would see)")
 
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
-RESIDUALS = ("alpha", "velocity")
+RESIDUALS = ("alpha", "velocity", "velocity_grounded")
+HEIGHTS = ("pelvis", "lowest_joint")
 
 
 def _rnn(kind: str, inp: int, hidden: int) -> nn.RNNBase:
@@ -195,14 +215,22 @@ class TwoStreamVRNN(SequenceModel):
         self.out_p = nn.Sequential(nn.Linear(c.pose_hidden, c.pose_hidden), Swish(), nn.Linear(c.pose_hidden, POSE_DIM))
 
     def representation(self, x: Tensor) -> Tensor:
-        return {"velocity": velocity_repr, "heading": heading_repr}.get(self.config.trans_input, lambda v: v)(x)
+        r = {"velocity": velocity_repr, "heading": heading_repr}.get(self.config.trans_input, lambda v: v)(x)
+        return self._set_height(r, x[..., 2] - lowest_joint_drop(x)) if self.config.height == "lowest_joint" else r
 
     def _from_repr(self, r_next: Tensor, x_prev: Tensor) -> Tensor:
         if self.config.trans_input == "velocity":
-            return integrate_velocity_repr(r_next, x_prev)
-        if self.config.trans_input == "heading":
-            return integrate_heading_repr(r_next, x_prev)
-        return r_next
+            x = integrate_velocity_repr(r_next, x_prev)
+        elif self.config.trans_input == "heading":
+            x = integrate_heading_repr(r_next, x_prev)
+        else:
+            x = r_next
+        return self._set_height(x, r_next[..., 2] + lowest_joint_drop(x)) if self.config.height == "lowest_joint" else x
+
+    @staticmethod
+    def _set_height(x: Tensor, z: Tensor) -> Tensor:
+        """x (..., 135) with its vertical root feature (index 2) replaced by z (...,)."""
+        return torch.cat([x[..., :2], z.unsqueeze(-1), x[..., 3:]], -1)
 
     # --- teacher forcing ---------------------------------------------------------------
     def forward(self, x: Tensor, eps: Tensor | None = None, from_prior: bool = False) -> ModelOutput:
@@ -221,7 +249,8 @@ class TwoStreamVRNN(SequenceModel):
         c = self.config
         n_all = self.normalize(self.representation(x))
         n = n_all[:, :-1]  # inputs: frames 1..T-1
-        e_t_all, e_p_all = self.embed_t(n_all[..., :TRANS_DIM]), self.embed_p(n_all[..., TRANS_DIM:])
+        seen = n_all if c.see_height else self._set_height(n_all, torch.zeros_like(n_all[..., 2]))
+        e_t_all, e_p_all = self.embed_t(seen[..., :TRANS_DIM]), self.embed_p(seen[..., TRANS_DIM:])
         e_t, e_p = e_t_all[:, :-1], e_p_all[:, :-1]
         h_t, _ = self.enc_t(torch.cat([e_t, e_p], -1))
         h_p, _ = self.enc_p(torch.cat([e_p, e_t], -1))
@@ -245,9 +274,12 @@ class TwoStreamVRNN(SequenceModel):
         g_t, _ = self.dec_t(self.dec_in_t(torch.cat(d_t, -1)))
         g_p, _ = self.dec_p(self.dec_in_p(torch.cat(d_p, -1)))
         f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
-        if c.residual == "velocity":  # the alpha-residual on the one-step change
+        if c.residual in ("velocity", "velocity_grounded"):  # the alpha-residual on the one-step change
             change = n - torch.cat([n[:, :1], n[:, :-1]], 1)
-            r_next = self.denormalize(n + alpha_residual(change, f, c.alpha))
+            n_next = n + alpha_residual(change, f, c.alpha)
+            if c.residual == "velocity_grounded":  # ... except the height, pulled as in "alpha"
+                n_next = torch.cat([n_next[..., :2], alpha_residual(n[..., 2:3], f[..., 2:3], c.alpha), n_next[..., 3:]], -1)
+            r_next = self.denormalize(n_next)
         else:
             r_next = self.denormalize(alpha_residual(n, f, c.alpha))
         pred = self._from_repr(r_next, x[:, :-1])
@@ -293,6 +325,8 @@ class TwoStreamVRNN(SequenceModel):
             return torch.cat([w[:, first:], w[:, :first]], 1)
 
         W_emb = torch.block_diag(self.embed_t[0].weight, self.embed_p[0].weight)  # (Et+Ep, 135)
+        if not c.see_height:  # the height input zeroed: its column drops out
+            W_emb = W_emb.index_fill(1, torch.tensor([2]), 0.0)
         b_emb = torch.cat([self.embed_t[0].bias, self.embed_p[0].bias])
         # encoders: enc_t sees [e_t, e_p] (the fused order), enc_p sees [e_p, e_t]
         enc_ih = gates_cat(self.enc_t.weight_ih_l0, swap_cols(self.enc_p.weight_ih_l0, Ep), block=False)
@@ -321,13 +355,16 @@ class TwoStreamVRNN(SequenceModel):
         W_o = torch.block_diag(self.out_t[2].weight, self.out_p[2].weight)  # (135, Ht+Hp)
         b_o = torch.cat([self.out_t[2].bias, self.out_p[2].bias])
         assert W_emb.shape == (Et + Ep, TRANS_DIM + POSE_DIM) and W_o.shape[1] == Ht + Hp
+        height_mask = torch.zeros_like(mean).index_fill_(0, torch.tensor([2]), 1.0)
         return {
             "W_emb": W_emb * inv_std, "b_emb": b_emb - W_emb @ (mean * inv_std),
             "enc": (enc_ih, enc_hh, enc_bih, enc_bhh), "W_post": W_post, "b_post": b_post,
             "W_din": W_din, "b_din": b_din, "dec": (dec_ih, dec_hh, dec_bih, dec_bhh),
             # the alpha-residual's f in raw units, s f + m ("alpha"), or the change s f ("velocity")
             "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o,
-            "b_o": self.feat_std * b_o + (mean if c.residual == "alpha" else 0.0),
+            "b_o": self.feat_std * b_o + (mean if c.residual == "alpha" else
+                                          mean * height_mask if c.residual == "velocity_grounded" else 0.0),
+            "height_mask": height_mask,
             "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
         }
 
@@ -374,6 +411,8 @@ class TwoStreamVRNN(SequenceModel):
                 r = rotate_features_z(x_prev - prev_xy, h_prev[:, 0], -h_prev[:, 1])
         else:
             r = x_prev
+        if c.height == "lowest_joint" and not (c.trans_input == "heading" and prev is not None and prev[3] is x_prev):
+            r = self._set_height(r, x_prev[:, 2] - lowest_joint_drop(x_prev))
         e = F.silu(F.linear(r, w["W_emb"], w["b_emb"]))
         if eps is None:
             eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=x_prev.dtype)
@@ -389,6 +428,9 @@ class TwoStreamVRNN(SequenceModel):
         out = F.linear(g, w["W_o"], w["b_o"])
         if c.residual == "velocity":  # r + alpha (r - r_last) + (1-alpha) s f
             r_next = r + torch.lerp(out, r - (r if r_last is None else r_last), c.alpha)
+        elif c.residual == "velocity_grounded":  # the same, but alpha r + (1-alpha)(s f + m) for the height
+            r_next = torch.where(w["height_mask"].bool(), torch.lerp(out, r, c.alpha),
+                                 r + torch.lerp(out, r - (r if r_last is None else r_last), c.alpha))
         else:
             r_next = torch.lerp(out, r, c.alpha)  # alpha r + (1-alpha) f
         if c.trans_input == "heading":
@@ -396,6 +438,8 @@ class TwoStreamVRNN(SequenceModel):
             # exactly the representation of x_next that the next step would compute
             r_next = self._project(r_next) if c.project_6d else r_next
             x_next = rotate_features_z(r_next, h[:, 0], h[:, 1]) + xy
+            if c.height == "lowest_joint":
+                x_next = self._set_height(x_next, r_next[:, 2] + lowest_joint_drop(x_next))
             return x_next, [s_enc, s_dec, (xy, h, r_next, x_next), w, r]
         if c.trans_input == "velocity":
             x_next, prev = r_next + xy, (xy,)  # integrate the displacement
@@ -403,6 +447,8 @@ class TwoStreamVRNN(SequenceModel):
             x_next = r_next
         if c.project_6d:
             x_next = self._project(x_next)
+        if c.height == "lowest_joint":
+            x_next = self._set_height(x_next, r_next[:, 2] + lowest_joint_drop(x_next))
         return x_next, [s_enc, s_dec, prev, w, r]
 
     @staticmethod
