@@ -369,21 +369,6 @@ def test_lowest_joint_height_step_matches_forward_and_inverts(trans_input):
     assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-4)
 
 
-@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-def test_unseen_height_step_matches_forward_and_ignores_the_height(trans_input):
-    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
-               learned_prior=True, residual="velocity_grounded", see_height=False)
-    x = _x()
-    eps = torch.randn(3, 6, 10)
-    ref = m.predict(x, eps)
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
-    x2 = x.clone()
-    x2[:, :, 2] += 0.3  # another height: only the alpha-residual's own term moves, by 0.9 x 0.3
-    d = m.predict(x2, eps) - ref
-    assert torch.allclose(d[..., 2], torch.full_like(d[..., 2], 0.27), atol=1e-5)
-    assert d[..., 3:].abs().max() < 1e-5
-
-
 def test_unknown_height_is_refused():
     with pytest.raises(ValueError, match="height"):
         VRNNConfig(height="head")

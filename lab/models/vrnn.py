@@ -61,7 +61,10 @@ the head the paper calls its posterior -- so the prior mean is a forecast and th
 for what the past does not determine; ``residual="velocity"`` applies the alpha-residual to the
 one-step change instead of the representation, so that an output f = 0 continues the current
 motion (with "alpha", f must re-synthesise 10 % of every feature each frame, which limits how
-precise a one-step forecast can be).
+precise a one-step forecast can be). Two more concern the height: ``height="lowest_joint"``
+makes the vertical feature the body's lowest joint's height instead of the pelvis's (the pelvis
+then follows the predicted legs through forward kinematics), and ``residual="velocity_grounded"``
+is "velocity" for every feature but that height, which keeps the "alpha" pull.
 """
 
 from __future__ import annotations
@@ -144,12 +147,6 @@ class VRNNConfig:
     # while the legs walk; with "lowest_joint" a bent knee lowers the pelvis by itself, and the
     # alpha-residual pulls the lowest joint's height (0 on the floor) rather than the pelvis's.
     height: str = "pelvis"
-    # Whether the networks see the vertical feature of their input frames (the lab's option
-    # False: it is zeroed before the embeddings). A network that sees the height learns to copy
-    # it (the next frame's height is nearly the current one), so the alpha-residual's fixed point
-    # is wherever the height already is and a small bias walks it off the floor over a minute;
-    # unseen, the predicted height is a function of the pose and the recurrent state only.
-    see_height: bool = True
 
     @classmethod
     def paper_scale(cls, **kw) -> "VRNNConfig":
@@ -249,8 +246,7 @@ class TwoStreamVRNN(SequenceModel):
         c = self.config
         n_all = self.normalize(self.representation(x))
         n = n_all[:, :-1]  # inputs: frames 1..T-1
-        seen = n_all if c.see_height else self._set_height(n_all, torch.zeros_like(n_all[..., 2]))
-        e_t_all, e_p_all = self.embed_t(seen[..., :TRANS_DIM]), self.embed_p(seen[..., TRANS_DIM:])
+        e_t_all, e_p_all = self.embed_t(n_all[..., :TRANS_DIM]), self.embed_p(n_all[..., TRANS_DIM:])
         e_t, e_p = e_t_all[:, :-1], e_p_all[:, :-1]
         h_t, _ = self.enc_t(torch.cat([e_t, e_p], -1))
         h_p, _ = self.enc_p(torch.cat([e_p, e_t], -1))
@@ -325,8 +321,6 @@ class TwoStreamVRNN(SequenceModel):
             return torch.cat([w[:, first:], w[:, :first]], 1)
 
         W_emb = torch.block_diag(self.embed_t[0].weight, self.embed_p[0].weight)  # (Et+Ep, 135)
-        if not c.see_height:  # the height input zeroed: its column drops out
-            W_emb = W_emb.index_fill(1, torch.tensor([2]), 0.0)
         b_emb = torch.cat([self.embed_t[0].bias, self.embed_p[0].bias])
         # encoders: enc_t sees [e_t, e_p] (the fused order), enc_p sees [e_p, e_t]
         enc_ih = gates_cat(self.enc_t.weight_ih_l0, swap_cols(self.enc_p.weight_ih_l0, Ep), block=False)

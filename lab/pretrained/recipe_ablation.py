@@ -96,9 +96,13 @@ OPTION_ROWS: list[tuple[str, dict, dict]] = [
     ("forecast term, lambda_forecast = 1", {}, dict(lambda_forecast=1.0)),
     ("+ learned prior, velocity residual, lambda_KL = 1, floor term", dict(learned_prior=True, residual="velocity"),
      dict(lambda_kl=1.0, lambda_floor=5.0)),
+    ("vertical feature = the lowest joint's height", dict(height="lowest_joint"), {}),
+    ("+ learned prior, grounded velocity residual, lowest joint's height, lambda_KL = 1",
+     dict(height="lowest_joint", learned_prior=True, residual="velocity_grounded"), dict(lambda_kl=1.0)),
     # not an option: the first row again with another training seed (TrainConfig.seed: batches,
     # rotations and noise; the initial weights stay seed 0), for how far one seed decides a row
     ("shipped recipe, training seed 1", {}, dict(seed=1)),
+    ("vertical feature = the lowest joint's height, training seed 1", dict(height="lowest_joint"), dict(seed=1)),
 ]
 
 

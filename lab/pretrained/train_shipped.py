@@ -22,7 +22,8 @@
      6 cm above the floor, 16 000 steps float or sink and jitter; the KL, and with it the
      noise the prior samples inject, keeps growing with lambda_KL = 0.1);
    Options tried on top of this recipe and not shipped (a learned prior, the alpha-residual on
-   the one-step change, other contact terms): ``OPTIONS.md`` (``recipe_ablation --table options``).
+   the one-step change, other contact terms, floor and forecast terms, the lowest joint's height
+   as the vertical feature): ``OPTIONS.md`` (``recipe_ablation --table options``).
 3. ``README.md``: the exact command, seeds, configurations, steps, training time, machine,
    final losses and library versions.
 
