@@ -157,7 +157,7 @@ def options_markdown(rows: list[dict], args) -> str:
         f"Written by `python -m lab.pretrained.recipe_ablation --table options --steps {args.steps} --seeds "
         f"{args.seeds} --minutes {args.minutes:g}`; do not edit by hand. Each row trains the shipped recipe "
         f"(`lab.pretrained.train_shipped`) with one change, for {args.steps} steps (training seed {SEED} unless the "
-        "row names another: one seed per row, so a row's verdict may be its seed's; compare the first and last rows); "
+        "row names another: one seed per row, so a row's verdict may be its seed's; compare the rows that differ only in their training seed); "
         "measures as in "
         "`ABLATION.md` (module docstring of `lab.pretrained.recipe_ablation`), plus the one-step e_rec of the "
         "forecast from the past only on the same validation windows, where copy-the-last-frame scores "
