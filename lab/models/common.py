@@ -31,7 +31,7 @@ from torch import Tensor, nn
 
 from ..motion import FEATURE_DIM, TRANS_DIM
 from ..rotations import rot6d_to_matrix
-from ..skeleton import SMPL22, heading_direction
+from ..skeleton import SMPL22, forward_kinematics, heading_direction
 
 __all__ = [
     "ModelOutput",
@@ -153,19 +153,13 @@ def integrate_heading_repr(r_next: Tensor, x_prev: Tensor) -> Tensor:
 
 def lowest_joint_drop(x: Tensor) -> Tensor:
     """Features (..., 135) -> (...,) d = z_pelvis - min_j z_j >= 0 (m): how far the body's lowest
-    joint hangs below its pelvis, by forward kinematics of the frame's joint rotations (SMPL22
-    rest offsets). Only heights are needed, so only the third row g_j of each joint's global
-    rotation is chained: g_j = g_parent R_j, z_j = z_parent + g_parent . offset_j; a turn about Z
-    changes no height, so world-frame and heading-frame features give the same d.
+    joint hangs below its pelvis, by forward kinematics (``lab.skeleton.forward_kinematics``,
+    SMPL22 rest offsets) of the frame's joint rotations. A turn about Z changes no height, so
+    world-frame and heading-frame features give the same d.
     """
     R = rot6d_to_matrix(x[..., TRANS_DIM:].unflatten(-1, (-1, 6)))  # (..., 22, 3, 3)
-    off = SMPL22.offsets.to(dtype=R.dtype, device=R.device)
-    g, z = [R[..., 0, 2, :]], [torch.zeros(x.shape[:-1], dtype=x.dtype, device=x.device)]
-    for j in range(1, SMPL22.num_joints):
-        p = SMPL22.parents[j]
-        z.append(z[p] + (g[p] * off[j]).sum(-1))
-        g.append((g[p].unsqueeze(-2) @ R[..., j, :, :]).squeeze(-2))
-    return -torch.stack(z, -1).amin(-1)
+    z = forward_kinematics(SMPL22, R, torch.zeros(*x.shape[:-1], 3, dtype=x.dtype, device=x.device))[..., 2]
+    return -z.amin(-1)
 
 
 def normalize_6d(r6: Tensor, eps: float = 1e-8) -> Tensor:
