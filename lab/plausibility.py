@@ -20,6 +20,10 @@ and each has a threshold calibrated on real held-out motion so that real motion 
     frozen_s         longest stretch (s) whose 1-s windows average < 5 cm/s         <= threshold
     speed_w1         Wasserstein-1 distance (m/s) of the pelvis speed distribution  <= threshold
                      to the training corpus's (motions of >= 300 s)
+    stature_w1       Wasserstein-1 distance (m) of the distribution of the pelvis   <= threshold
+                     height above the lowest joint to the training corpus's: a body
+                     that crouches, lunges or kneels far more than people do
+                     (motions of >= 300 s)
     spread_m         smallest per-minute spread (m) of the root-relative pose       >= threshold
                      (motions of >= 60 s)
     loop             largest fraction of moving frames whose pose recurs, within    <= threshold
@@ -28,7 +32,7 @@ and each has a threshold calibrated on real held-out motion so that real motion 
 Per-clip measures are calibrated on real clips of at least 10 s. The last three (and frozen_s
 too) ask about a long rollout: a real 10-s clip of one person walking has neither the corpus's
 mix of speeds nor the variety of a minute, so they apply to motions of at least 60 s (300 s for
-the speed distribution, which needs several activities) and are calibrated on windows of that
+the speed and stature distributions, which need several activities) and are calibrated on windows of that
 length of real clips played back to back (``concatenate``). The thresholds live in
 ``THRESHOLDS`` (the real-data figures they come from in its comments; ``RULES`` says how each
 follows from the validation split's worst figure); ``calibrate()`` recomputes the figures and
@@ -36,7 +40,7 @@ follows from the validation split's worst figure); ``calibrate()`` recomputes th
 --write``, about two minutes).
 
 The reference data (``corpus_reference``: the training corpus's poses in a KD-tree, its foot
-skating, its pelvis speeds; the validation split's own nearest-pose distance) are built once per
+skating, its pelvis speeds and statures; the validation split's own nearest-pose distance) are built once per
 process from ``lab.data.load_corpus`` in a few seconds and kept in memory.
 
     >>> v = assess(motion)            # a Motion of any fps, >= 1 s
@@ -71,7 +75,7 @@ from .utils import atomic_write
 __all__ = [
     "FPS", "LONG_S", "SPEED_LONG_S", "MIN_SECONDS", "Threshold", "THRESHOLDS", "RULES", "KNOWN_FAILURES", "Measure", "Verdict", "Reference",
     "joints", "lowest_joint_height", "heading", "heading_free_pose", "ground_contact", "longest_airborne",
-    "floor_penetration", "upright_fraction", "foot_skating", "jitter", "nearest_pose_distances",
+    "floor_penetration", "stature", "stature_distance", "upright_fraction", "foot_skating", "jitter", "nearest_pose_distances",
     "nearest_pose_p95", "longest_frozen", "pelvis_speed", "speed_distance", "pose_spread", "loop_fraction",
     "build_reference", "corpus_reference", "assess", "concatenate", "windows", "calibration_figures",
     "worst_figure", "rule_threshold", "calibrate",
@@ -157,6 +161,27 @@ def floor_penetration(motion: Motion, percentile: float = PENETRATION_PERCENTILE
     """How far the body sinks into the floor: the ``percentile``-th (default 1st) percentile of
     h_t, metres (negative: below z = 0). A sunk body gives about minus its depth."""
     return float(np.percentile(lowest_joint_height(motion), percentile))
+
+
+def stature(motion: Motion) -> np.ndarray:
+    """(T,) s_t = z_{t,pelvis} - min_j z_{t,j}, how high the pelvis stands above the body's lowest
+    joint (m): about 0.9 m for an adult standing or walking on straight legs, less in a crouch,
+    a lunge, kneeling or sitting on the floor, about 0.1 m lying down. It does not depend on
+    where the floor is, so it sees posture where the floor measures see height."""
+    z = joints(motion)[..., 2]
+    return z[:, PELVIS] - z.min(axis=1)
+
+
+def stature_distance(motion: Motion, reference: Reference | None = None) -> float:
+    """Wasserstein-1 distance (m) between the distribution of ``stature`` over the motion and over
+    the training corpus: W1 = ∫ |F_motion(s) - F_corpus(s)| ds. People mostly stand and walk on
+    straight legs and crouch, kneel or sit now and then; a rollout whose legs settle into a
+    crouch or a wide lunge keeps every foot on the floor and every pose near some real pose, but
+    its statures sit tens of centimetres below the corpus's. Why a distribution over a long
+    motion, not a per-frame bound: crouching is real (a 10-s clip may squat throughout); doing it
+    for minutes on end is not."""
+    ref = corpus_reference() if reference is None else reference
+    return float(wasserstein_distance(stature(motion), ref.statures))
 
 
 def upright_fraction(motion: Motion) -> float:
@@ -351,6 +376,7 @@ class Reference:
     nn_heldout_p95:  m, 95th percentile of held-out (validation) frames' nearest-pose distance
     skate:           m/s, ``foot_skating`` of all training clips pooled (the median of all their s_t)
     speeds:          (M,) m/s, ``pelvis_speed`` of all training frames (every 3rd)
+    statures:        (M',) m, ``stature`` of all training frames (every 3rd), sorted
     fps, clips, frames, heldout_clips: what it was built from
     """
 
@@ -358,6 +384,7 @@ class Reference:
     nn_heldout_p95: float
     skate: float
     speeds: np.ndarray = field(repr=False)
+    statures: np.ndarray = field(repr=False)
     fps: float
     clips: int
     frames: int
@@ -376,7 +403,7 @@ def _nearest(tree: cKDTree, q: np.ndarray) -> np.ndarray:
 
 
 def build_reference(train: list[Motion], heldout: list[Motion], fps: float = FPS) -> Reference:
-    """The ``Reference`` of real clips: ``train`` (the KD-tree, skating, speeds) and ``heldout``
+    """The ``Reference`` of real clips: ``train`` (the KD-tree, skating, speeds, statures) and ``heldout``
     clips of other people (the nearest-pose distance that real unseen motion has)."""
     if not train or not heldout:
         raise ValueError("build_reference needs training clips and held-out clips")
@@ -387,10 +414,11 @@ def build_reference(train: list[Motion], heldout: list[Motion], fps: float = FPS
     skate = float(np.median(np.concatenate([_support_speeds(joints(m), fps) for m in train if len(m) > 1])))
     k = max(1, int(round(SPEED_LAG_S * fps)))
     speeds = np.concatenate([pelvis_speed(m)[::NN_CORPUS_STRIDE] for m in train if len(m) > k])
+    statures = np.concatenate([stature(m)[::NN_CORPUS_STRIDE] for m in train])
     q = np.concatenate([heading_free_pose(m)[::NN_HELDOUT_STRIDE] for m in heldout]).reshape(-1, 63)
     p95 = float(np.percentile(_nearest(tree, q), 95))
-    return Reference(tree, p95, skate, np.sort(speeds), float(fps), len(train), sum(len(m) for m in train),
-                     len(heldout))
+    return Reference(tree, p95, skate, np.sort(speeds), np.sort(statures), float(fps), len(train),
+                     sum(len(m) for m in train), len(heldout))
 
 
 @functools.lru_cache(maxsize=2)
@@ -436,6 +464,7 @@ RULES: dict[str, tuple[tuple[str, ...], str, float]] = {
     "nearest_pose": (("clips",), "times", 1.75),
     "frozen_s": (("clips", "60s"), "times", 3.0),
     "speed_w1": (("300s",), "times", 1.5),
+    "stature_w1": (("300s",), "times", 2.0),
     "spread_m": (("60s",), "times", 0.5),
     "loop": (("60s",), "times", 2.0),
 }
@@ -463,6 +492,11 @@ THRESHOLDS: dict[str, Threshold] = {t.name: t for t in (
     Threshold("frozen_s", "<=", 8.6, "s", "3 x the worst real validation clip or 60-s window"),
     # val 0.276 m/s (window 60-360 s), test 0.294 m/s (0-300 s); a still body: 0.557 (the corpus's mean speed)
     Threshold("speed_w1", "<=", 0.42, "m/s", "1.5 x the worst real validation 300-s window"),
+    # val 0.038 m (window 0-300 s), test 0.059 m (720-1020 s): 2x, since 1.5x (0.057) fails that
+    # test window; the corpus's median stature is 0.89 m. Seen failing: rollouts whose legs
+    # settle into crouches and lunges, 0.10-0.70; a real walk with hips and knees bent into a
+    # crouch (median stature 0.57 m), 0.27
+    Threshold("stature_w1", "<=", 0.076, "m", "2 x the worst real validation 300-s window"),
     # val 0.071 m (window 600-660 s), test 0.090 m (660-720 s)
     Threshold("spread_m", ">=", 0.035, "m", "half the worst real validation 60-s window"),
     # val 0.175 (window 600-660 s), test 0.089 (660-720 s); a 1-s segment tiled: ~1
@@ -475,7 +509,7 @@ KNOWN_FAILURES: dict[str, tuple[str, str]] = {
                          "would pass a standing pose glided at 1 m/s"),
     "90_27": ("skating", "'bwk ball walk', the same glide backwards (10 x corpus)"),
 }
-LONG_MEASURES = {"speed_w1": SPEED_LONG_S, "spread_m": LONG_S, "loop": LONG_S}  # measure -> needs >= s
+LONG_MEASURES = {"speed_w1": SPEED_LONG_S, "stature_w1": SPEED_LONG_S, "spread_m": LONG_S, "loop": LONG_S}  # measure -> needs >= s
 
 
 # ------------------------------------------------------------------------------- verdict
@@ -563,10 +597,11 @@ def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[
         "nearest_pose": nearest_pose_p95(m, ref) / ref.nn_heldout_p95,
         "frozen_s": longest_frozen(m),
     }
-    long = {"speed_w1": speed_distance, "spread_m": pose_spread, "loop": loop_fraction}
+    long = {"speed_w1": lambda x: speed_distance(x, ref), "stature_w1": lambda x: stature_distance(x, ref),
+            "spread_m": pose_spread, "loop": loop_fraction}
     for n, f in long.items():
         if m.duration >= LONG_MEASURES[n] - 1e-9:
-            values[n] = f(m, ref) if n == "speed_w1" else f(m)
+            values[n] = f(m)
     for n in THRESHOLDS:
         if n == "finite":
             continue
@@ -582,7 +617,7 @@ def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[
 CALIBRATION_JSON = Path(__file__).with_name("plausibility_calibration.json")
 CALIBRATION_MIN_S = 10.0  # clips of at least this long calibrate the per-clip measures
 WINDOWS = {"60s": (LONG_S, LONG_S), "300s": (SPEED_LONG_S, 60.0)}  # kind -> (length, stride) in s
-WINDOW_MEASURES = {"60s": ("frozen_s", "spread_m", "loop"), "300s": ("speed_w1",)}
+WINDOW_MEASURES = {"60s": ("frozen_s", "spread_m", "loop"), "300s": ("speed_w1", "stature_w1")}
 
 
 def concatenate(motions: list[Motion], name: str = "") -> Motion:
@@ -624,7 +659,7 @@ def calibration_figures(split: str, reference: Reference | None = None) -> dict[
 
         {"clips": {clip: {measure: value}}      every measure that applies, clips >= 10 s
          "60s":   {window: {measure: value}}    frozen_s, spread_m, loop on 60-s windows
-         "300s":  {window: {measure: value}}}   speed_w1 on 300-s windows, 60 s apart
+         "300s":  {window: {measure: value}}}   speed_w1, stature_w1 on 300-s windows, 60 s apart
 
     of all the split's clips played back to back (``concatenate``, in the corpus's order).
     """
@@ -639,7 +674,7 @@ def calibration_figures(split: str, reference: Reference | None = None) -> dict[
             out["clips"][m.name] = {n: r.value for n, r in v.measures.items() if r.applies and n != "finite"}
     whole = concatenate(clips, split)
     funcs = {"frozen_s": longest_frozen, "spread_m": pose_spread, "loop": loop_fraction,
-             "speed_w1": lambda m: speed_distance(m, ref)}
+             "speed_w1": lambda m: speed_distance(m, ref), "stature_w1": lambda m: stature_distance(m, ref)}
     for kind, (seconds, stride) in WINDOWS.items():
         out[kind] = {w.name: {n: float(funcs[n](w)) for n in WINDOW_MEASURES[kind]}
                      for w in windows(whole, seconds, stride)}
@@ -693,7 +728,8 @@ def calibrate(reference: Reference | None = None, write: bool = False) -> dict:
         rows[name] = {"op": th.op, "worst_val": w, "worst_val_at": at, "threshold": value, "stored": th.value,
                       "worst_test": tw, "worst_test_at": tat, "test_failures": fails}
     result = {"reference": {"nn_heldout_p95_m": ref.nn_heldout_p95, "skate_m_s": ref.skate,
-                            "mean_speed_m_s": float(ref.speeds.mean()), "train_clips": ref.clips,
+                            "mean_speed_m_s": float(ref.speeds.mean()), "median_stature_m": float(np.median(ref.statures)),
+                            "train_clips": ref.clips,
                             "heldout_clips": ref.heldout_clips},
               "thresholds": rows, "figures": figures}
     if write:

@@ -921,8 +921,10 @@ NB06 = [
     (`lab.plausibility.assess`) looks at what a viewer sees: ground contact (the lowest joint
     within 10 cm of the floor), the longest airborne stretch, floor penetration, the head above
     the pelvis, foot skating, jitter, the distance from each pose to the nearest real pose of
-    the CMU training corpus, freezing, the pelvis-speed distribution, the pose spread per
-    minute and loops. Every threshold was calibrated on real held-out CMU clips, so real motion
+    the CMU training corpus, freezing, the pelvis-speed distribution, the stature distribution
+    (how high the pelvis stands above the lowest joint: a body that crouches or lunges for
+    minutes keeps its feet on the floor and every pose near some real pose, and only this sees
+    it), the pose spread per minute and loops. Every threshold was calibrated on real held-out CMU clips, so real motion
     passes (`lab/plausibility_calibration.json` has the figures), and each one fails on
     constructed bad motion (`tests/test_plausibility.py`).
     """),
@@ -1078,14 +1080,15 @@ NB06 = [
     ## 4 · What the verdicts say
 
     **The shipped model passes the plausibility verdict from the walk seed; it walks too slowly.**
-    All 12 measures pass:
+    All 13 measures pass:
 
     - **it stays on the floor**: the lowest joint is within 10 cm of the floor in practically every
       frame (`ground_contact` 0.996; real motion: at least 0.79), the longest stretch without
       contact is 0.67 s (`airborne_s`; at most 0.94 s), and the feet go at most 2.8 cm below it
       (`penetration_m`). The pelvis-height panel is flat at about 0.88 m for ten minutes;
     - **it stays upright** (the head above the pelvis in every frame) and the snapshots show a
-      standing body at every minute, stepping: the 1.6-s strip at minute 5 has the feet
+      standing body at every minute (its statures are the corpus's: `stature_w1` 0.033 m from
+      the corpus's distribution, at most 0.076), stepping: the 1.6-s strip at minute 5 has the feet
       alternating in short steps;
     - feet skate within the corpus's range (`skating` 1.84 × the corpus's; at most 4.8 ×), each pose
       is near a real one (`nearest_pose` 0.78 × the held-out clips'), it never freezes and never

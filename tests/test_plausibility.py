@@ -93,6 +93,7 @@ def test_real_long_windows_pass_the_long_measures(split, ref):
         assert P.longest_frozen(w) <= P.THRESHOLDS["frozen_s"].value, w.name
     for w in P.windows(whole, P.SPEED_LONG_S, 60.0):
         assert P.speed_distance(w, ref) <= P.THRESHOLDS["speed_w1"].value, w.name
+        assert P.stature_distance(w, ref) <= P.THRESHOLDS["stature_w1"].value, w.name
 
 
 @pytest.mark.parametrize("name", DEEPMIMIC_OK)
@@ -145,6 +146,8 @@ def test_reference_is_cached_and_its_figures_are_real(ref):
     assert 0.05 < ref.nn_heldout_p95 < 0.2  # m: held-out people are a few cm from a training pose
     assert 0.02 < ref.skate < 0.2  # m/s
     assert 0.3 < ref.speeds.mean() < 1.0 and np.all(np.diff(ref.speeds) >= 0)
+    assert 0.8 < np.median(ref.statures) < 1.0 and np.all(np.diff(ref.statures) >= 0)  # m: mostly on straight legs
+    assert len(ref.statures) == ref.tree.n  # every 3rd training frame, as the KD-tree
     assert ref.tree.n == sum(math.ceil(c["frames"] / 3) for c in MANIFEST.values() if c["split"] == "train")
 
 
@@ -238,6 +241,34 @@ def test_short_loop_fails_loops(walk, ref):
     assert P.assess(walk, ref)["loop"].applies is False  # 25 s: too short to judge
 
 
+def _crouched(m: Motion) -> Motion:
+    """``m`` with both hips flexed 1 rad and both knees 1.6 rad, feet put back on the floor: a
+    walk in a deep crouch (every pose a real person could hold, but not for minutes on end)."""
+    rot = m.rot.clone()
+    for j, a in (("left_hip", -1.0), ("right_hip", -1.0), ("left_knee", 1.6), ("right_knee", 1.6)):
+        j = SMPL22.index(j)
+        rot[:, j] = rot[:, j] @ axis_angle_to_matrix(torch.tensor([a, 0.0, 0.0])).to(rot.dtype)
+    out = Motion(m.trans.clone(), rot, m.fps, SMPL22, "crouched " + m.name)
+    out.trans[:, 2] -= torch.from_numpy(P.lowest_joint_height(out) - P.lowest_joint_height(m)).to(out.trans.dtype)
+    return out
+
+
+def test_crouched_walk_fails_stature_and_nothing_else_of_the_floor(walk, ref):
+    """Five minutes of walking in a deep crouch: feet on the floor, head up, poses near real ones;
+    only the distribution of the pelvis height above the feet gives it away."""
+    tiled = P.concatenate([walk] * 13, "tiled walk")  # 321 s
+    assert tiled.duration >= P.SPEED_LONG_S
+    real = P.assess(tiled, ref)
+    assert real["stature_w1"].applies and real["stature_w1"].passed, real.table()
+    crouched = _crouched(tiled)
+    v = _fails(crouched, "stature_w1", ref)
+    assert np.median(P.stature(crouched)) < 0.65 < 0.85 < np.median(P.stature(tiled))
+    assert v["stature_w1"].value > 3 * P.THRESHOLDS["stature_w1"].value
+    for n in ("ground_contact", "airborne_s", "penetration_m", "upright"):
+        assert v[n].passed, (n, v.table())
+    assert not P.assess(walk, ref)["stature_w1"].applies  # 25 s: too short to judge
+
+
 def test_crumpled_body_fails_nearest_pose(walk, ref):
     g = torch.Generator().manual_seed(0)
     axes = torch.nn.functional.normalize(torch.randn(21, 3, generator=g), dim=-1)
@@ -296,6 +327,10 @@ def test_measure_formulas_on_known_signals(walk):
         assert P.ground_contact(lifted) == contact and P.longest_airborne(lifted) == pytest.approx(air)
         assert P.floor_penetration(lifted) == pytest.approx(h[0] + dz, abs=1e-5)
     assert P.upright_fraction(m) == 1.0 and P.longest_frozen(m) == pytest.approx(m.duration)
+    s = P.stature(m)  # standing: the pelvis about 0.9 m above the feet, wherever the floor is
+    assert s.shape == (61,) and 0.8 < s[0] < 1.0 and np.ptp(s) < 1e-6
+    lifted = Motion(m.trans + torch.tensor([0.0, 0.0, 0.3]), m.rot, m.fps, SMPL22)
+    assert np.allclose(P.stature(lifted), s, atol=1e-5)
     assert P.foot_skating(m) < 1e-4 and P.jitter(m) == pytest.approx(1.0, abs=1e-3)
     assert P.pelvis_speed(m).shape == (61 - 15,) and P.pelvis_speed(m).max() < 1e-6
 
