@@ -351,10 +351,10 @@ def test_lowest_joint_height_step_matches_forward_and_inverts(trans_input):
     from lab.models.common import lowest_joint_drop
 
     x = _real_features()[None].float()
-    # the drop is what forward kinematics gives: pelvis z minus the lowest joint's z
-    from lab.losses import _feature_joints
+    # the drop is what the body's joint positions give: pelvis z minus the lowest joint's z
+    from lab.motion import Motion
 
-    j = _feature_joints(x[0])
+    j = Motion.from_features(x[0], 30.0).joint_positions().float()
     assert torch.allclose(lowest_joint_drop(x[0]), j[:, 0, 2] - j[..., 2].amin(-1), atol=1e-5)
     m = _model(trans_input=trans_input, project_6d=False, height="lowest_joint", posterior_sees_next=True,
                learned_prior=True)
