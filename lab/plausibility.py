@@ -561,6 +561,13 @@ class Verdict:
         return "\n".join(lines)
 
 
+def _motion_measures(ref: Reference) -> dict:
+    """The measures computed on long motions and windows (``LONG_MEASURES``, and ``frozen_s``),
+    each as a function of the motion alone, ``ref`` bound where the measure needs it."""
+    return {"frozen_s": longest_frozen, "speed_w1": lambda m: speed_distance(m, ref),
+            "stature_w1": lambda m: stature_distance(m, ref), "spread_m": pose_spread, "loop": loop_fraction}
+
+
 def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[str, Threshold] | None = None) -> Verdict:
     """Every plausibility measure of ``motion`` against ``THRESHOLDS`` (or ``thresholds``).
 
@@ -597,11 +604,10 @@ def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[
         "nearest_pose": nearest_pose_p95(m, ref) / ref.nn_heldout_p95,
         "frozen_s": longest_frozen(m),
     }
-    long = {"speed_w1": lambda x: speed_distance(x, ref), "stature_w1": lambda x: stature_distance(x, ref),
-            "spread_m": pose_spread, "loop": loop_fraction}
-    for n, f in long.items():
-        if m.duration >= LONG_MEASURES[n] - 1e-9:
-            values[n] = f(m)
+    long = _motion_measures(ref)
+    for n, needs_s in LONG_MEASURES.items():
+        if m.duration >= needs_s - 1e-9:
+            values[n] = long[n](m)
     for n in THRESHOLDS:
         if n == "finite":
             continue
@@ -673,8 +679,7 @@ def calibration_figures(split: str, reference: Reference | None = None) -> dict[
             v = assess(m, ref)
             out["clips"][m.name] = {n: r.value for n, r in v.measures.items() if r.applies and n != "finite"}
     whole = concatenate(clips, split)
-    funcs = {"frozen_s": longest_frozen, "spread_m": pose_spread, "loop": loop_fraction,
-             "speed_w1": lambda m: speed_distance(m, ref), "stature_w1": lambda m: stature_distance(m, ref)}
+    funcs = _motion_measures(ref)
     for kind, (seconds, stride) in WINDOWS.items():
         out[kind] = {w.name: {n: float(funcs[n](w)) for n in WINDOW_MEASURES[kind]}
                      for w in windows(whole, seconds, stride)}
