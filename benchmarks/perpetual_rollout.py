@@ -21,13 +21,15 @@ thresholds and how each was calibrated on real data are in ``lab.evaluation`` (a
     farther apart than half the typical distance of two real poses <= 5 s;
  5. one-step: teacher-forced e_rec and joint error of the model on the test subjects' windows
     against copy-the-last-frame and constant velocity (target: below both, both figures);
- 6. speed: 10 minutes at batch 1 in <= 5 s (the median rollout; scaled with --minutes), and
-    the batched throughput, FLOPs per frame and the achieved fraction of the matmul peak.
+ 6. speed: 10 minutes at batch 1 in <= 5 s (the median rollout; scaled with --minutes), the
+    generation loop ``rollout`` took (``lab.generate.generation_path``) beside the reference
+    loop's time in the same run, the batched throughput, FLOPs per frame and the achieved
+    fraction of the matmul peak.
 
 A final OVERALL: PASS only if every target was measured and passes (exit status 0; else 1).
-The full run (169 ten-minute rollouts) takes about 15 minutes on one idle core (estimated: a
-rollout ~2.6 s plus its evaluation ~2 s, each); timings are printed, never asserted by the test
-suite.
+The full run (169 ten-minute rollouts) took 44 minutes on the lab's 2-core AMD EPYC with the
+reference loop (most of it the evaluation of each rollout); timings are printed, never asserted
+by the test suite.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from tqdm.auto import tqdm
 
 from lab import evaluation as E
 from lab.data import load_corpus
-from lab.generate import rollout
+from lab.generate import generation_path, rollout
 from lab.models import load_checkpoint, load_pretrained
 from lab.plausibility import concatenate
 from lab.utils import atomic_write, check_writable
@@ -146,13 +148,14 @@ def main(argv: list[str] | None = None) -> int:
           f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), noise seed {args.seed} + k for the k-th\n")
 
     # ---- the rollouts, evaluated one by one (a 10-minute motion is not kept)
-    results = []
+    results, cpu_s = [], []
     # each rollout draws its own noise (seed + k): with one noise sequence for all, a model that
     # forgets its seed frame makes the same motion from every seed after a minute or so
     for k, s in enumerate(tqdm(seeds, desc="rollouts", disable=args.no_progress)):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         m = rollout(model, s.motion[:1], n_frames, n_samples=1, seed=args.seed + k)[0]
         wall = time.perf_counter() - t
+        cpu_s.append(time.process_time() - c)
         m.name = s.name
         results.append(E.evaluate_rollout(m, s.category, ref, wall))
         del m
@@ -183,6 +186,13 @@ def main(argv: list[str] | None = None) -> int:
     t = time.perf_counter()
     rollout(model, seeds[0].motion[:1], n_b, n_samples=B, seed=args.seed)
     batched_fps = B * n_b / (time.perf_counter() - t)
+    # the two generation loops side by side, 1 minute at batch 1, alternated (the machine is shared)
+    loops = {"reference": [], "numpy": []} if generation_path(model, 1) == "numpy" else {}
+    for _ in range(3 if loops else 0):
+        for name, ts in loops.items():
+            t = time.perf_counter()
+            rollout(model, seeds[0].motion[:1], n_b, seed=args.seed, path=name)
+            ts.append(time.perf_counter() - t)
     flops = model.flops_per_frame()
     peak = matmul_peak_flops()
     walls = [r.wall_s for r in results]
@@ -270,6 +280,13 @@ def main(argv: list[str] | None = None) -> int:
           f"i.e. 10 min in <= {E.SPEED_LIMIT_S:g} s)\n")
     print(f"batch 1 speed:        median {ss['median']:.2f} s, max {ss['max']:.2f} s per {args.minutes:g} min "
           f"({single_fps:.0f} frames/s); within the limit: {100 * ss['fraction']:.0f}%  {pf(ss['target'])}")
+    print(f"generation loop:      {generation_path(model, 1)} at batch 1, {generation_path(model, B)} at batch {B} "
+          f"(lab.generate.generation_path); CPU time / wall time of the batch-1 rollouts: "
+          f"{sum(cpu_s) / sum(walls):.2f} (1.00 = one core)")
+    if loops:
+        t_ref, t_np = float(np.median(loops["reference"])), float(np.median(loops["numpy"]))
+        print(f"the two loops:        1 min at batch 1, median of 3 alternated: reference {t_ref:.2f} s, "
+              f"numpy {t_np:.2f} s: numpy {t_ref / t_np:.2f}x faster")
     print(f"batched throughput:   {batched_fps:.0f} frames/s ({B} samples x {n_b} frames)")
     print(f"FLOPs per frame:      {flops / 1e6:.3f} MFLOP (Linear + RNN matmuls, batch 1)")
     print(f"matmul peak:          {peak / 1e9:.1f} GFLOP/s (2048^3 float32, {torch.get_num_threads()} thread(s))")

@@ -5,6 +5,14 @@ canonical frame of its first frame, warms the model up on the prefix, then feeds
 back as the next input. For the VRNN, z is drawn from the *inference posterior* computed on
 the model's own previous outputs (there is no separate prior). All samples run as one batch,
 under ``torch.inference_mode``; the result goes back to the seed's original world frame.
+
+Two loops run a rollout (``generation_path`` says which one a call gets): the *reference*, the
+model's own ``step`` in torch, and for the shipped model's family at small batch the *numpy*
+loop of ``lab.models.vrnn_numpy`` -- the same computation, ~2.4x faster at batch 1, equal to
+the reference to float32 rounding on the first frames (``tests/test_generate.py``).
+``rollout`` takes the numpy loop where it can (``path="auto"``); ``rollout_features``, which
+training's own-rollout windows call, keeps the reference unless asked, so training is
+unchanged by it.
 """
 
 from __future__ import annotations
@@ -16,11 +24,16 @@ import torch
 from tqdm.auto import tqdm
 
 from .canonical import canonicalize
+from .models.vrnn_numpy import NumpyRollout, supports
 from .motion import Motion
 
-__all__ = ["rollout", "rollout_features", "sample_seed", "seed_features", "to_world"]
+__all__ = ["generation_path", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world", "PATHS"]
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
+PATHS = ("auto", "reference", "numpy")
+# Above this batch torch's batched matmuls beat numpy's per-op savings (measured on the lab's
+# 2-core machine: numpy 2.0x at batch 1, 1.2x at 32, 0.9x at 128; benchmarks/perpetual_rollout.py).
+NUMPY_MAX_BATCH = 32
 
 
 def _train_setting(model, name: str, default):
@@ -35,20 +48,47 @@ def _model_fps(model, default: float) -> float:
     return float(tc.get("fps", default))
 
 
+def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
+                    path: str = "auto") -> str:
+    """Which loop ``rollout_features(..., path=path)`` runs: "numpy" or "reference".
+
+    "auto" is "numpy" where ``lab.models.vrnn_numpy`` runs the model (``supports``), on the CPU
+    in float32 with at most ``NUMPY_MAX_BATCH`` samples; "reference" otherwise. Asking for
+    "numpy" where it cannot run is a ValueError that says why.
+    """
+    if path not in PATHS:
+        raise ValueError(f"rollout: path must be one of {PATHS}, got {path!r}")
+    if path == "reference":
+        return path
+    reason = supports(model)
+    if reason is None and torch.device(device).type != "cpu":
+        reason = f"the numpy path runs on the CPU, not {device}"
+    if reason is None and dtype != torch.float32:
+        reason = f"the numpy path runs in float32, not {dtype}"
+    if path == "numpy":
+        if reason is not None:
+            raise ValueError(f"rollout: {reason}")
+        return path
+    return "numpy" if reason is None and batch <= NUMPY_MAX_BATCH else "reference"
+
+
 @torch.inference_mode()
 def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torch.Generator | list[torch.Generator],
-                     progress: bool = False) -> torch.Tensor:
+                     progress: bool = False, path: str = "reference") -> torch.Tensor:
     """Canonical-frame rollout: prefix (B, P, 135) -> generated (B, n_frames, 135).
 
     The prefix frames are fed teacher-forced (``model.warm_up``); then ``n_frames`` steps.
     ``generator``: one ``torch.Generator`` for the whole batch, or a list of B generators, one
     per sample (then sample k's noise does not depend on how many samples run beside it).
+    ``path``: "reference" (``model.step``), "numpy" or "auto" (``generation_path``). Both loops
+    draw the same noise; the numpy one takes over after the first generated frame.
     """
     B, P, _ = prefix.shape
     dev = prefix.device
     nd = model.noise_dim
     if isinstance(generator, (list, tuple)) and len(generator) != B:
         raise ValueError(f"rollout_features: {len(generator)} generators for a batch of {B}")
+    use_numpy = generation_path(model, B, dev, prefix.dtype, path) == "numpy"
 
     def noise(n):
         if not nd:
@@ -60,20 +100,30 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     state = model.warm_up(prefix, noise(P - 1) if P > 1 else None)
     x = prefix[:, -1]
     out = torch.empty(n_frames, B, prefix.shape[-1], device=dev, dtype=prefix.dtype)
-    bar = tqdm(total=n_frames, desc="rollout", disable=not progress, mininterval=1.0)
+    bar = tqdm(total=n_frames, desc=f"rollout ({'numpy' if use_numpy else 'reference'} loop)", disable=not progress,
+               mininterval=1.0)
+    fast = None
     for start in range(0, n_frames, _CHUNK):
         n = min(_CHUNK, n_frames - start)
         eps = noise(n)
-        for j in range(n):
-            x, state = model.step(x, state, eps[j] if eps is not None else None)
-            out[start + j] = x
+        if not use_numpy:
+            for j in range(n):
+                x, state = model.step(x, state, eps[j] if eps is not None else None)
+                out[start + j] = x
+        else:
+            done = 0
+            if fast is None:  # the first step in torch makes the state the numpy loop continues from
+                x, state = model.step(x, state, eps[0])
+                out[start], done = x, 1
+                fast = NumpyRollout(model, x, state)
+            out[start + done:start + n] = torch.from_numpy(fast.run(eps[done:].numpy()))
         bar.update(n)
     bar.close()
     return out.transpose(0, 1)
 
 
 def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed: int | None = None,
-            device: str | torch.device | None = None, progress: bool = False) -> list[Motion]:
+            device: str | torch.device | None = None, progress: bool = False, path: str = "auto") -> list[Motion]:
     """Generate ``n_samples`` continuations of ``seed_motion``, each ``n_frames`` new frames.
 
     Args:
@@ -83,6 +133,9 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
         n_frames: frames to generate after the seed.
         seed: integer for reproducible noise (same seed -> same motion); None -> random.
         device: where to run (default: the model's device).
+        path: "auto" (the numpy loop where it runs, else the reference), "reference" or "numpy";
+            ``generation_path(model, n_samples, device)`` says which "auto" takes, and the
+            progress bar names it.
     Returns:
         list of ``n_samples`` Motions of P + n_frames frames each (the seed frames first,
         unchanged, then the generated ones), in the seed's original world frame.
@@ -107,7 +160,7 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
     prefix = feats0.to(device=device, dtype=p.dtype)[None].expand(n_samples, -1, -1).contiguous()
     base = int(seed) if seed is not None else int(torch.randint(0, 2**62, ()).item())
     gens = [torch.Generator(device=device).manual_seed(sample_seed(base, k)) for k in range(n_samples)]
-    gen = rollout_features(model, prefix, n_frames, gens, progress=progress).float().cpu()
+    gen = rollout_features(model, prefix, n_frames, gens, progress=progress, path=path).float().cpu()
     return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), seed_m, frame, lift,
                      name=f"{seed_motion.name} sample {k}".strip())
             for k in range(n_samples)]

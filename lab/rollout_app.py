@@ -82,7 +82,7 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     prefix = torch.stack([f for f, _, _ in prepared]).to(device=p.device, dtype=p.dtype)
     # seed motion k draws the noise of rollout's sample k (so one seed motion equals rollout's)
     gens = [torch.Generator(device=p.device).manual_seed(sample_seed(int(seed), k)) for k in range(len(seeds))]
-    gen = rollout_features(model, prefix, n_frames, gens, progress=progress).float().cpu()
+    gen = rollout_features(model, prefix, n_frames, gens, progress=progress, path="auto").float().cpu()
     return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), m, frame, lift, name=m.name)
             for k, (m, (_, frame, lift)) in enumerate(zip(seeds, prepared))]
 

@@ -97,3 +97,82 @@ def test_rollout_floor_height_round_trips_the_height(walk, floor_height):
     m.checkpoint_info = {"train_config": {"fps": 30.0, "floor_height": floor_height}}
     out = rollout(m.eval(), walk[:1], 5, seed=0)[0]
     assert abs(float(out.trans[1, 2] - walk.trans[0, 2])) < 0.05
+
+
+# --- the numpy loop (lab.models.vrnn_numpy) against the reference (TwoStreamVRNN.step) ---------
+NUMPY_CONFIGS = {  # the shipped model's family, and each branch of the numpy step
+    "shipped-like": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
+    "learned prior, velocity residual": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
+                                             learned_prior=True, residual="velocity"),
+    "paper posterior, grounded residual": dict(trans_input="heading", residual="velocity_grounded"),
+}
+
+
+def _heading_model(walk, **kw):
+    torch.manual_seed(1)
+    m = TwoStreamVRNN(VRNNConfig(**TINY, **kw))
+    m.fit_normalization(prepare_clips([walk]))
+    with torch.no_grad():  # untrained weights are near 0; make every layer matter
+        for p in m.parameters():
+            p.mul_(3.0)
+    return m.eval()
+
+
+@pytest.mark.parametrize("name", list(NUMPY_CONFIGS))
+def test_numpy_loop_equals_the_reference_to_float_rounding(walk, name):
+    m = _heading_model(walk, **NUMPY_CONFIGS[name])
+    a = rollout(m, walk[:3], 30, n_samples=2, seed=5, path="reference")
+    b = rollout(m, walk[:3], 30, n_samples=2, seed=5, path="numpy")
+    for x, y in zip(a, b):
+        assert torch.equal(x.trans[:4], y.trans[:4]) and torch.equal(x.rot[:4], y.rot[:4])  # prefix + first step: torch
+        # float32 rounding, grown by a recurrence whose weights were scaled up: ~1e-6 after 10 steps
+        assert torch.allclose(x.trans[:13], y.trans[:13], atol=1e-5) and torch.allclose(x.rot[:13], y.rot[:13], atol=1e-5)
+        assert torch.allclose(x.trans, y.trans, atol=1e-3) and torch.allclose(x.rot, y.rot, atol=1e-3)
+
+
+def test_numpy_loop_breaks_when_its_geometry_is_wrong(walk, monkeypatch):
+    """The comparison above can fail: a heading turned the wrong way round is caught at once."""
+    from lab.models import vrnn_numpy
+
+    m = _heading_model(walk, **NUMPY_CONFIGS["shipped-like"])
+    a = rollout(m, walk[:1], 10, seed=5, path="reference")[0]
+    real_heading = vrnn_numpy._heading
+    monkeypatch.setattr(vrnn_numpy, "_heading", lambda x: (lambda c, s: (c, -s))(*real_heading(x)))
+    b = rollout(m, walk[:1], 10, seed=5, path="numpy")[0]
+    assert not torch.allclose(a.rot, b.rot, atol=1e-3)
+
+
+def test_generation_path_choice_and_errors(walk, model):
+    from lab.generate import NUMPY_MAX_BATCH, generation_path
+
+    shipped = load_pretrained()
+    assert generation_path(shipped, 1) == "numpy" and generation_path(shipped, NUMPY_MAX_BATCH) == "numpy"
+    assert generation_path(shipped, NUMPY_MAX_BATCH + 1) == "reference"  # batched torch matmuls win there
+    assert generation_path(shipped, 1, path="reference") == "reference"
+    assert generation_path(shipped, 1, dtype=torch.float64) == "reference"
+    assert generation_path(model, 1) == "reference"  # velocity input: no numpy loop
+    with pytest.raises(ValueError, match="trans_input='heading'"):
+        generation_path(model, 1, path="numpy")
+    with pytest.raises(ValueError, match="float32"):
+        generation_path(shipped, 1, dtype=torch.float64, path="numpy")
+    with pytest.raises(ValueError, match="path must be one of"):
+        rollout(shipped, walk[:1], 3, path="fast")
+
+
+def test_numpy_loop_on_the_shipped_model_stays_with_the_reference_for_a_minute(monkeypatch):
+    """The shipped model is not chaotic at this precision: from a real walking seed the two loops'
+    pelvis paths stay within a centimetre for a minute (measured: under 5 mm after 10 minutes
+    from 8 benchmark seeds, with the same plausibility verdicts). A loop that is subtly wrong --
+    here the 6D fed back without re-orthonormalising it -- walks off within the minute."""
+    from lab.evaluation import benchmark_seeds
+    from lab.models import vrnn_numpy
+
+    shipped = load_pretrained()
+    walk = next(s.motion for s in benchmark_seeds(30.0) if s.category == "walk")
+    ref = rollout(shipped, walk[:1], 1800, seed=100, path="reference")[0]
+    fast = rollout(shipped, walk[:1], 1800, seed=100, path="numpy")[0]
+    assert (ref.trans - fast.trans).norm(dim=-1).max() < 0.01
+    assert (ref.rot - fast.rot).abs().max() < 0.01
+    monkeypatch.setattr(vrnn_numpy, "_normalize_6d", lambda r6: r6 * 1.0)
+    bad = rollout(shipped, walk[:1], 1800, seed=100, path="numpy")[0]
+    assert (ref.trans - bad.trans).norm(dim=-1).max() > 0.1
