@@ -49,6 +49,7 @@ from tqdm.auto import tqdm
 from lab import evaluation as E
 from lab.data import load_corpus
 from lab.generate import generation_path, rollout
+from lab.gravity import GRAVITY
 from lab.models import load_checkpoint, load_pretrained
 from lab.plausibility import concatenate
 from lab.utils import atomic_write, check_writable
@@ -116,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--figure-dir", type=Path, default=ROOT / "artifacts" / "benchmark",
                     help="where the timeline figure goes (default artifacts/benchmark/)")
     ap.add_argument("--batch", type=int, default=32, help="samples for the batched-throughput figure")
+    ap.add_argument("--no-gravity", action="store_true",
+                    help="the model's raw output: rollouts without lab.gravity's constraint (default: with it, as rollout())")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     ap.add_argument("--record", action="store_true",
                     help="write the target table into lab/pretrained/README.md (its 'Measured by make benchmark' section)")
@@ -126,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
 
     model = load_checkpoint(args.checkpoint) if args.checkpoint else load_pretrained()
+    gravity = None if args.no_gravity else GRAVITY
     fps = float(model.checkpoint_info["train_config"]["fps"])
     n_frames = int(round(args.minutes * 60 * fps))
     t = time.perf_counter()
@@ -145,7 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     seeds = E.benchmark_seeds(fps, args.max_clips)
     print(f"rollouts: {args.minutes:g} min = {n_frames} frames at batch 1 from the first frame of {len(seeds)} seeds "
           f"({sum(s.source == 'cmu test' for s in seeds)} CMU test-subject clips, "
-          f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), noise seed {args.seed} + k for the k-th\n")
+          f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), noise seed {args.seed} + k for the k-th; "
+          f"{'no gravity (the raw model)' if gravity is None else f'with gravity (lab.gravity: {gravity})'}\n")
 
     # ---- the rollouts, evaluated one by one (a 10-minute motion is not kept)
     results, cpu_s = [], []
@@ -153,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     # forgets its seed frame makes the same motion from every seed after a minute or so
     for k, s in enumerate(tqdm(seeds, desc="rollouts", disable=args.no_progress)):
         t, c = time.perf_counter(), time.process_time()
-        m = rollout(model, s.motion[:1], n_frames, n_samples=1, seed=args.seed + k)[0]
+        m = rollout(model, s.motion[:1], n_frames, n_samples=1, seed=args.seed + k, gravity=gravity)[0]
         wall = time.perf_counter() - t
         cpu_s.append(time.process_time() - c)
         m.name = s.name
@@ -174,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     n_div = int(round(min(E.DIVERGENCE_ROLLOUT_S, args.minutes * 60) * fps))
     div = []
     for s in tqdm(E.evenly(seeds, E.DIVERGENCE_SEEDS), desc="divergence", disable=args.no_progress):
-        samples = rollout(model, s.motion[:1], n_div, n_samples=E.DIVERGENCE_SAMPLES, seed=args.seed)
+        samples = rollout(model, s.motion[:1], n_div, n_samples=E.DIVERGENCE_SAMPLES, seed=args.seed, gravity=gravity)
         div.append((s.name, E.divergence_time(samples, ref.divergence_threshold)))
 
     # ---- one-step prediction on the test subjects
@@ -184,14 +189,14 @@ def main(argv: list[str] | None = None) -> int:
     # ---- speed
     B, n_b = args.batch, int(round(60 * fps))
     t = time.perf_counter()
-    rollout(model, seeds[0].motion[:1], n_b, n_samples=B, seed=args.seed)
+    rollout(model, seeds[0].motion[:1], n_b, n_samples=B, seed=args.seed, gravity=gravity)
     batched_fps = B * n_b / (time.perf_counter() - t)
     # the two generation loops side by side, 1 minute at batch 1, alternated (the machine is shared)
     loops = {"reference": [], "numpy": []} if generation_path(model, 1) == "numpy" else {}
     for _ in range(3 if loops else 0):
         for name, ts in loops.items():
             t = time.perf_counter()
-            rollout(model, seeds[0].motion[:1], n_b, seed=args.seed, path=name)
+            rollout(model, seeds[0].motion[:1], n_b, seed=args.seed, path=name, gravity=None)  # the loops alone
             ts.append(time.perf_counter() - t)
     flops = model.flops_per_frame()
     peak = matmul_peak_flops()
@@ -306,7 +311,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n" + verdict)
     if args.record:
         header = (f"Measured {time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC by `{' '.join(['benchmarks/perpetual_rollout.py', *(argv if argv is not None else sys.argv[1:])])}` "
-                  f"on {cpu_name()}, {torch.get_num_threads()} torch thread(s): {len(results)} rollouts of {args.minutes:g} min.")
+                  f"on {cpu_name()}, {torch.get_num_threads()} torch thread(s): {len(results)} rollouts of {args.minutes:g} min, "
+                  f"{'without gravity (the raw model)' if gravity is None else 'with gravity (lab.gravity, as rollout() generates)'}.")
         path = record_benchmark(PRETRAINED_README, [header, "", *table, "", verdict])
         print(f"recorded in {path}")
     return 0 if ok else 1

@@ -24,6 +24,8 @@ import torch
 from tqdm.auto import tqdm
 
 from .canonical import canonicalize
+from .gravity import GRAVITY, Fall, Gravity
+from .models.common import lowest_joint_drop
 from .models.vrnn_numpy import NumpyRollout, supports
 from .motion import Motion
 
@@ -74,7 +76,8 @@ def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype
 
 @torch.inference_mode()
 def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torch.Generator | list[torch.Generator],
-                     progress: bool = False, path: str = "reference") -> torch.Tensor:
+                     progress: bool = False, path: str = "reference", gravity: Gravity | None = None,
+                     floor=None) -> torch.Tensor:
     """Canonical-frame rollout: prefix (B, P, 135) -> generated (B, n_frames, 135).
 
     The prefix frames are fed teacher-forced (``model.warm_up``); then ``n_frames`` steps.
@@ -82,6 +85,9 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     per sample (then sample k's noise does not depend on how many samples run beside it).
     ``path``: "reference" (``model.step``), "numpy" or "auto" (``generation_path``). Both loops
     draw the same noise; the numpy one takes over after the first generated frame.
+    ``gravity``: a ``lab.gravity.Gravity`` applied to every generated frame before it is fed
+    back (None: the model's raw output), with ``floor`` (B,) the floor's height in the model's
+    feature space (default 0: a model that sees the pelvis height above the floor).
     """
     B, P, _ = prefix.shape
     dev = prefix.device
@@ -97,6 +103,17 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
             return torch.stack([torch.randn(n, nd, generator=gk, device=dev, dtype=prefix.dtype) for gk in generator], 1)
         return torch.randn(n, B, nd, generator=generator, device=dev, dtype=prefix.dtype)
 
+    floor = np.zeros(B, dtype=np.float32) if floor is None else np.asarray(floor, dtype=np.float32).reshape(B)
+    fall = Fall(gravity, _model_fps(model, 30.0), B) if gravity is not None else None
+
+    def falls(x):  # the reference loop's gravity: heights by torch FK; a new tensor where a body falls
+        drop = fall((x[:, 2] - lowest_joint_drop(x)).cpu().numpy() - floor)
+        if drop is None:
+            return x
+        x = x.clone()  # (a new tensor: the model's cached representation of x no longer applies)
+        x[:, 2] -= torch.from_numpy(drop).to(x)
+        return x
+
     state = model.warm_up(prefix, noise(P - 1) if P > 1 else None)
     x = prefix[:, -1]
     out = torch.empty(n_frames, B, prefix.shape[-1], device=dev, dtype=prefix.dtype)
@@ -109,13 +126,17 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
         if not use_numpy:
             for j in range(n):
                 x, state = model.step(x, state, eps[j] if eps is not None else None)
+                if fall is not None:
+                    x = falls(x)
                 out[start + j] = x
         else:
             done = 0
             if fast is None:  # the first step in torch makes the state the numpy loop continues from
                 x, state = model.step(x, state, eps[0])
+                if fall is not None:
+                    x = falls(x)
                 out[start], done = x, 1
-                fast = NumpyRollout(model, x, state)
+                fast = NumpyRollout(model, x, state, fall, floor)
             out[start + done:start + n] = torch.from_numpy(fast.run(eps[done:].numpy()))
         bar.update(n)
     bar.close()
@@ -123,7 +144,8 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
 
 
 def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed: int | None = None,
-            device: str | torch.device | None = None, progress: bool = False, path: str = "auto") -> list[Motion]:
+            device: str | torch.device | None = None, progress: bool = False, path: str = "auto",
+            gravity: Gravity | None = GRAVITY) -> list[Motion]:
     """Generate ``n_samples`` continuations of ``seed_motion``, each ``n_frames`` new frames.
 
     Args:
@@ -136,6 +158,9 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
         path: "auto" (the numpy loop where it runs, else the reference), "reference" or "numpy";
             ``generation_path(model, n_samples, device)`` says which "auto" takes, and the
             progress bar names it.
+        gravity: ``lab.gravity.GRAVITY`` (default): a body that stays in the air longer than a
+            real jump falls (``lab.gravity``; the lab's constraint, not the paper's); None: the
+            model's raw output.
     Returns:
         list of ``n_samples`` Motions of P + n_frames frames each (the seed frames first,
         unchanged, then the generated ones), in the seed's original world frame.
@@ -160,7 +185,9 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
     prefix = feats0.to(device=device, dtype=p.dtype)[None].expand(n_samples, -1, -1).contiguous()
     base = int(seed) if seed is not None else int(torch.randint(0, 2**62, ()).item())
     gens = [torch.Generator(device=device).manual_seed(sample_seed(base, k)) for k in range(n_samples)]
-    gen = rollout_features(model, prefix, n_frames, gens, progress=progress, path=path).float().cpu()
+    floor = [lift - float(frame.origin[2])] * n_samples  # the world floor z = 0 in model space
+    gen = rollout_features(model, prefix, n_frames, gens, progress=progress, path=path, gravity=gravity,
+                           floor=floor).float().cpu()
     return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), seed_m, frame, lift,
                      name=f"{seed_motion.name} sample {k}".strip())
             for k in range(n_samples)]

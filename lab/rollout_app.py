@@ -71,6 +71,7 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     import torch
 
     from .generate import _model_fps, rollout_features, sample_seed, seed_features, to_world
+    from .gravity import GRAVITY
 
     fps = _model_fps(model, 30.0)
     seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
@@ -82,7 +83,9 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     prefix = torch.stack([f for f, _, _ in prepared]).to(device=p.device, dtype=p.dtype)
     # seed motion k draws the noise of rollout's sample k (so one seed motion equals rollout's)
     gens = [torch.Generator(device=p.device).manual_seed(sample_seed(int(seed), k)) for k in range(len(seeds))]
-    gen = rollout_features(model, prefix, n_frames, gens, progress=progress, path="auto").float().cpu()
+    floor = [lift - float(frame.origin[2]) for _, frame, lift in prepared]  # as rollout() does
+    gen = rollout_features(model, prefix, n_frames, gens, progress=progress, path="auto", gravity=GRAVITY,
+                           floor=floor).float().cpu()
     return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), m, frame, lift, name=m.name)
             for k, (m, (_, frame, lift)) in enumerate(zip(seeds, prepared))]
 

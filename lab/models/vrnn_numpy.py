@@ -28,7 +28,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..gravity import Fall, lowest_joint_height
 from ..motion import TRANS_DIM
+from ..skeleton import SMPL22
 
 __all__ = ["NumpyRollout", "supports"]
 
@@ -42,6 +44,10 @@ def supports(model) -> str | None:
         if getattr(c, name) != want:
             return f"the numpy path needs {name}={want!r} (this model has {getattr(c, name)!r})"
     return None
+
+
+def _without_height(x: torch.Tensor) -> torch.Tensor:
+    return torch.cat([x[:, :2], x[:, 3:]], 1)
 
 
 def _sigmoid(v: np.ndarray) -> np.ndarray:
@@ -89,16 +95,18 @@ class NumpyRollout:
     ``x`` (B, 135) is the frame ``step`` just produced and ``state`` the state it returned with
     it; ``run(eps)`` then produces the next len(eps) frames, each fed back as the next input,
     exactly as repeated ``step`` calls would (to float rounding), and can be called again to go
-    on. ``model`` must pass ``supports``.
+    on. ``model`` must pass ``supports``. ``fall``: a ``lab.gravity.Fall`` that has counted the
+    frames so far, applied to every frame before it is fed back, with ``floor`` (B,) the floor's
+    height in the model's feature space; None: no gravity.
     """
 
-    def __init__(self, model, x: torch.Tensor, state):
+    def __init__(self, model, x: torch.Tensor, state, fall: Fall | None = None, floor=None):
         reason = supports(model)
         if reason is not None:
             raise ValueError(f"NumpyRollout: {reason}")
         s_enc, s_dec, prev, w, r_in = state
-        if prev is None or prev[3] is not x:
-            raise ValueError("NumpyRollout: x must be the frame step() returned with this state")
+        if prev is None or not (prev[3] is x or torch.equal(_without_height(prev[3]), _without_height(x))):
+            raise ValueError("NumpyRollout: x must be the frame step() returned with this state (its height may differ)")
         c = model.config
         self.alpha = np.float32(c.alpha)
         self.residual = c.residual
@@ -117,8 +125,12 @@ class NumpyRollout:
         self.W_din, self.b_din = tr(w["W_din"]), arr(w["b_din"])
         self.dec = (tr(w["dec"][0]), tr(w["dec"][1]), arr(w["dec"][2]), arr(w["dec"][3]))
         self.W_h, self.b_h, self.W_o, self.b_o = tr(w["W_h"]), arr(w["b_h"]), tr(w["W_o"]), arr(w["b_o"])
-        self.x, self.r, self.r_last = arr(x), arr(prev[2]), arr(r_in)
+        self.x, self.r, self.r_last = arr(x), arr(prev[2]).copy(), arr(r_in)
+        self.r[:, 2] += self.x[:, 2] - arr(prev[3])[:, 2]  # a height lowered since (gravity) is r's too
         self.s_enc, self.s_dec = arr(s_enc), arr(s_dec)
+        self.fall = fall
+        self.floor = [0.0] * x.shape[0] if floor is None else [float(f) for f in floor]
+        self.lowest = [SMPL22.index("left_foot")] * x.shape[0]  # each body's lowest joint in the last check
 
     def run(self, eps: np.ndarray) -> np.ndarray:
         """eps (n, B, noise_dim) standard-normal noise -> the next n frames (n, B, 135)."""
@@ -154,6 +166,15 @@ class NumpyRollout:
                     x_next[:, i] = cos * u - sin * v
                     x_next[:, i + 1] = sin * u + cos * v
                 x_next[:, :2] += x[:, :2]
+                if self.fall is not None:
+                    air = float(self.fall.air_m)
+                    checks = [lowest_joint_height(row, fl, air, first)
+                              for row, fl, first in zip(x_next.tolist(), self.floor, self.lowest)]
+                    self.lowest = [k for _, k in checks]
+                    drop = self.fall([h for h, _ in checks])
+                    if drop is not None:  # the pelvis height is feature 2 of both x and its representation r
+                        x_next[:, 2] -= drop
+                        r_next[:, 2] -= drop
                 out[j] = x_next
                 x, r_last, r = x_next, r, r_next
         self.x, self.r, self.r_last, self.s_enc, self.s_dec = x, r, r_last, s_enc, s_dec

@@ -123,7 +123,8 @@ def evaluate(model, tc, windows, scale, seeds, minutes: float, ref) -> dict:
     n_frames = int(round(minutes * 60 * FPS))
     passed, fails, speeds, gaps = 0, Counter(), [], []
     for k, clip in enumerate(seeds):
-        a, b = rollout(model, clip[:1], n_frames, n_samples=2, seed=SEED + k)
+        # gravity=None: these rows measure what training buys, on the model's raw output
+        a, b = rollout(model, clip[:1], n_frames, n_samples=2, seed=SEED + k, gravity=None)
         v = assess(a, ref)
         passed += v.ok
         fails.update(v.failed())

@@ -1,0 +1,122 @@
+"""lab.gravity: the heights it measures, the rule on real and constructed motion, both loops."""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from lab.data import load_corpus
+from lab.generate import rollout
+from lab.gravity import GRAVITY, Fall, Gravity, lowest_joint_height
+from lab.models import load_pretrained
+from lab.models.common import SequenceModel, lowest_joint_drop
+from lab.motion import Motion
+from lab.plausibility import FLOOR_TOL, longest_airborne
+from lab.plausibility import lowest_joint_height as plausibility_height
+
+
+@pytest.fixture(scope="module")
+def val_clips():
+    return load_corpus("val")
+
+
+def _heights(m: Motion) -> np.ndarray:
+    f = m.to_features().float()
+    return (f[:, 2] - lowest_joint_drop(f)).numpy()
+
+
+def test_air_threshold_is_the_plausibility_floor_tolerance():
+    assert GRAVITY.air_m == FLOOR_TOL
+
+
+def test_lowest_joint_height_is_the_torch_forward_kinematics(val_clips):
+    for clip in val_clips[:6]:
+        f = clip.to_features().float()[::7]
+        ref = (f[:, 2] - lowest_joint_drop(f)).numpy()
+        full = [lowest_joint_height(row, 0.0) for row in f.tolist()]
+        assert np.allclose([h for h, _ in full], ref, atol=1e-5)
+        for first in (0, 10, 11, 15, 20):  # any visiting order finds the same lowest joint
+            other = [lowest_joint_height(row, 0.0, first=first) for row in f.tolist()]
+            assert [j for _, j in other] == [j for _, j in full]
+            assert np.allclose([h for h, _ in other], [h for h, _ in full], atol=1e-9)
+        # with an early stop the answer is exact above the threshold and below it where it stops
+        early = np.array([lowest_joint_height(row, 0.0, 0.10)[0] for row in f.tolist()])
+        assert ((early <= 0.10) == (ref <= 0.10)).all() and np.allclose(early[ref > 0.10], ref[ref > 0.10], atol=1e-5)
+        assert np.allclose(lowest_joint_height(f[0].tolist(), 0.25)[0], ref[0] - 0.25, atol=1e-5)  # floor shift
+
+
+def test_gravity_never_touches_real_motion(val_clips):
+    """Every validation and test clip of >= 10 s (the clips lab.plausibility calibrates
+    airborne_s on), jumps and leaps included, fed through the rule: nothing falls (their longest
+    airborne stretch is 0.47 s, under hold_s = 0.6 s)."""
+    clips = [c for c in val_clips + load_corpus("test") if c.duration >= 10.0]
+    assert len(clips) == 17 + 37
+    for clip in clips:
+        fall = Fall(GRAVITY, clip.fps, 1)
+        assert all(fall(h[None]) is None for h in _heights(clip)), clip.name
+
+
+def test_a_body_held_in_the_air_falls_like_a_stone_and_lands_on_the_floor():
+    fps, g = 30.0, Gravity()
+    fall = Fall(g, fps, 2)
+    heights = np.array([0.5, 0.05])  # body 0 hovers half a metre up; body 1 stands
+    drops, t_land = [], None
+    for t in range(120):
+        d = fall(heights)
+        d = np.zeros(2, np.float32) if d is None else d
+        heights = heights - d
+        drops.append(d)
+        if t_land is None and heights[0] <= g.air_m:
+            t_land = t
+    drops = np.array(drops)
+    assert (drops[:, 1] == 0).all()  # the standing body is never moved
+    hold = round(g.hold_s * fps)
+    assert (drops[:hold, 0] == 0).all()  # no fall during the hold: a real jump is never touched
+    # from rest it falls 0.4 m (to the air threshold) in sqrt(2 * 0.4 / g) = 0.29 s, as a stone would
+    assert abs((t_land - hold) / fps - np.sqrt(2 * 0.4 / g.g)) < 2 / fps
+    assert np.isclose(heights[0], 0.0, atol=1e-6)  # it lands on the floor, never below it
+
+
+@dataclass
+class _NoConfig:
+    pass
+
+
+class _Hover(SequenceModel):
+    """Copy the last frame: from a lifted seed, a body that hovers for ever (a constructed bad model)."""
+
+    noise_dim = 0
+
+    def __init__(self):
+        super().__init__(_NoConfig())
+        self.w = nn.Parameter(torch.zeros(1))
+
+    def init_state(self, batch, device=None):
+        return None
+
+    def step(self, x_prev, state, eps=None):
+        return x_prev.clone(), state
+
+
+def test_rollout_with_gravity_brings_a_hovering_model_down():
+    walk = load_corpus("val")[0][:1]
+    up = Motion(walk.trans + torch.tensor([0.0, 0.0, 0.4]), walk.rot, walk.fps, walk.skeleton, "lifted")
+    model = _Hover()
+    raw = rollout(model, up, 90, gravity=None)[0]
+    held = rollout(model, up, 90)[0]
+    assert longest_airborne(raw) == pytest.approx(3.0, abs=0.05)  # the whole rollout in the air
+    assert longest_airborne(held) < GRAVITY.hold_s + 0.3
+    h = plausibility_height(held)
+    assert h[-1] == pytest.approx(0.0, abs=0.01) and h.min() > -0.01  # on the floor, not in it
+
+
+def test_both_loops_apply_gravity_alike_on_the_shipped_model(val_clips):
+    """With gravity on (the default), the numpy and the reference loop (torch FK for the
+    heights) stay within a centimetre of each other over 10 s of the shipped model."""
+    shipped = load_pretrained()
+    walk = next(c for c in val_clips if len(c) > 30)[:1]
+    a = rollout(shipped, walk, 300, seed=3, path="reference")[0]
+    b = rollout(shipped, walk, 300, seed=3, path="numpy")[0]
+    assert (a.trans - b.trans).norm(dim=-1).max() < 0.01 and (a.rot - b.rot).abs().max() < 0.01
