@@ -35,22 +35,15 @@ def test_lowest_joint_height_is_the_torch_forward_kinematics(val_clips):
     for clip in val_clips[:6]:
         f = clip.to_features().float()[::7]
         ref = (f[:, 2] - lowest_joint_drop(f)).numpy()
-        full = [lowest_joint_height(row, 0.0) for row in f.tolist()]
-        assert np.allclose([h for h, _ in full], ref, atol=1e-5)
-        for first in (0, 10, 11, 15, 20):  # any visiting order finds the same lowest joint
-            other = [lowest_joint_height(row, 0.0, first=first) for row in f.tolist()]
-            assert [j for _, j in other] == [j for _, j in full]
-            assert np.allclose([h for h, _ in other], [h for h, _ in full], atol=1e-9)
-        # with an early stop the answer is exact above the threshold and below it where it stops
-        early = np.array([lowest_joint_height(row, 0.0, 0.10)[0] for row in f.tolist()])
-        assert ((early <= 0.10) == (ref <= 0.10)).all() and np.allclose(early[ref > 0.10], ref[ref > 0.10], atol=1e-5)
-        assert np.allclose(lowest_joint_height(f[0].tolist(), 0.25)[0], ref[0] - 0.25, atol=1e-5)  # floor shift
+        assert np.allclose([lowest_joint_height(row, 0.0) for row in f.tolist()], ref, atol=1e-5)
+        assert np.allclose(lowest_joint_height(f[0].tolist(), 0.25), ref[0] - 0.25, atol=1e-5)  # floor shift
 
 
 def test_gravity_never_touches_real_motion(val_clips):
     """Every validation and test clip of >= 10 s (the clips lab.plausibility calibrates
     airborne_s on), jumps and leaps included, fed through the rule: nothing falls (their longest
-    airborne stretch is 0.47 s, under hold_s = 0.6 s)."""
+    airborne stretch is 0.47 s, under hold_s = 0.6 s; their deepest joint 0.067 m below the floor,
+    above -sink_m)."""
     clips = [c for c in val_clips + load_corpus("test") if c.duration >= 10.0]
     assert len(clips) == 17 + 37
     for clip in clips:
@@ -84,6 +77,12 @@ class _NoConfig:
     pass
 
 
+def test_the_floor_holds_a_sunk_body_at_sink_m():
+    fall = Fall(GRAVITY, 30.0, 3)
+    d = fall(np.array([-0.5, -0.05, 0.02]))
+    assert d == pytest.approx([-0.5 + GRAVITY.sink_m, 0.0, 0.0])  # only the deep one rises, to -sink_m
+
+
 class _Hover(SequenceModel):
     """Copy the last frame: from a lifted seed, a body that hovers for ever (a constructed bad model)."""
 
@@ -110,6 +109,10 @@ def test_rollout_with_gravity_brings_a_hovering_model_down():
     assert longest_airborne(held) < GRAVITY.hold_s + 0.3
     h = plausibility_height(held)
     assert h[-1] == pytest.approx(0.0, abs=0.01) and h.min() > -0.01  # on the floor, not in it
+    down = Motion(walk.trans - torch.tensor([0.0, 0.0, 0.4]), walk.rot, walk.fps, walk.skeleton, "sunk")
+    assert plausibility_height(rollout(model, down, 30, gravity=None)[0])[-1] < -0.3  # sunk for ever
+    h = plausibility_height(rollout(model, down, 30)[0])
+    assert h[1:] == pytest.approx(-GRAVITY.sink_m, abs=1e-4)  # lifted at once, and held there
 
 
 def test_both_loops_apply_gravity_alike_on_the_shipped_model(val_clips):

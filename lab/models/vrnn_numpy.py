@@ -30,7 +30,6 @@ import torch
 
 from ..gravity import Fall, lowest_joint_height
 from ..motion import TRANS_DIM
-from ..skeleton import SMPL22
 
 __all__ = ["NumpyRollout", "supports"]
 
@@ -130,7 +129,6 @@ class NumpyRollout:
         self.s_enc, self.s_dec = arr(s_enc), arr(s_dec)
         self.fall = fall
         self.floor = [0.0] * x.shape[0] if floor is None else [float(f) for f in floor]
-        self.lowest = [SMPL22.index("left_foot")] * x.shape[0]  # each body's lowest joint in the last check
 
     def run(self, eps: np.ndarray) -> np.ndarray:
         """eps (n, B, noise_dim) standard-normal noise -> the next n frames (n, B, 135)."""
@@ -167,12 +165,8 @@ class NumpyRollout:
                     x_next[:, i + 1] = sin * u + cos * v
                 x_next[:, :2] += x[:, :2]
                 if self.fall is not None:
-                    air = float(self.fall.air_m)
-                    checks = [lowest_joint_height(row, fl, air, first)
-                              for row, fl, first in zip(x_next.tolist(), self.floor, self.lowest)]
-                    self.lowest = [k for _, k in checks]
-                    drop = self.fall([h for h, _ in checks])
-                    if drop is not None:  # the pelvis height is feature 2 of both x and its representation r
+                    drop = self.fall([lowest_joint_height(row, fl) for row, fl in zip(x_next.tolist(), self.floor)])
+                    if drop is not None:  # the pelvis height is feature 2 of x and of its representation r
                         x_next[:, 2] -= drop
                         r_next[:, 2] -= drop
                 out[j] = x_next
