@@ -205,6 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--gif-fps", type=FPS, default=15.0, metavar="F",
                    help="GIF frame rate; every k-th frame is drawn, k = model fps / F (default 15)")
     g.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
+    g.add_argument("--no-gravity", action="store_true",
+                   help="the model's raw output, without lab.gravity (a body in the air for 0.6 s falls; the floor holds)")
     g.add_argument("--threads", type=COUNT, default=None, metavar="N", help="torch CPU threads (default: torch's choice)")
     g.add_argument("--force", action="store_true", help="replace output files that exist (always atomically)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -362,7 +364,8 @@ def _load_seed(name: str, fps: float):
 def cmd_generate(args) -> int:
     import torch
 
-    from .generate import _model_fps, rollout
+    from .generate import _model_fps, generation_path, rollout
+    from .gravity import GRAVITY
     from .io import save_amass, save_bvh
     from .models import load_checkpoint, load_pretrained
 
@@ -398,11 +401,14 @@ def cmd_generate(args) -> int:
     print(f"generating {args.samples} x {n_frames} frames ({n_frames / fps / 60:.3g} min at {fps:g} fps) with "
           f"{source}, seeded by {clip.name} frames {s}..{s + P - 1}, seed {args.seed}", flush=True)
     start = time.perf_counter()
+    gravity = None if args.no_gravity else GRAVITY
     motions = rollout(model, seed_motion, n_frames, n_samples=args.samples, seed=args.seed, device=device,
-                      progress=not args.no_progress)
+                      progress=not args.no_progress, gravity=gravity)
     seconds = time.perf_counter() - start
+    loop = generation_path(model, args.samples, device)
     print(f"generated {args.samples * n_frames} frames in {seconds:.1f} s "
-          f"({args.samples * n_frames / max(seconds, 1e-9):.0f} frames/s)")
+          f"({args.samples * n_frames / max(seconds, 1e-9):.0f} frames/s; {loop} loop, "
+          f"{'no gravity' if gravity is None else 'with gravity'})")
     for m in motions:
         if not (torch.isfinite(m.trans).all() and torch.isfinite(m.rot).all()):
             raise CliError(f"{m.name}: the rollout produced NaN/inf; nothing written")

@@ -13,6 +13,10 @@ the reference to float32 rounding on the first frames (``tests/test_generate.py`
 ``rollout`` takes the numpy loop where it can (``path="auto"``); ``rollout_features``, which
 training's own-rollout windows call, keeps the reference unless asked, so training is
 unchanged by it.
+
+``rollout`` also applies ``lab.gravity.GRAVITY`` to every generated frame before it is fed back
+(a body cannot hover for longer than a real jump, nor sink into the floor); ``gravity=None``
+gives the model's raw output. ``rollout_features`` applies it only when given one.
 """
 
 from __future__ import annotations
@@ -34,7 +38,8 @@ __all__ = ["generation_path", "rollout", "rollout_features", "sample_seed", "see
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 PATHS = ("auto", "reference", "numpy")
 # Above this batch torch's batched matmuls beat numpy's per-op savings (measured on the lab's
-# 2-core machine: numpy 2.0x at batch 1, 1.2x at 32, 0.9x at 128; benchmarks/perpetual_rollout.py).
+# 2-core machine without gravity: numpy 2.0x at batch 1, 1.2x at 32, 0.9x at 128; with gravity,
+# whose heights the reference loop gets by torch FK: 4.9x at batch 1, 1.6x at 16, 1.2x at 32).
 NUMPY_MAX_BATCH = 32
 
 

@@ -111,22 +111,25 @@ class Fall:
     """
 
     def __init__(self, gravity: Gravity, fps: float, batch: int):
-        self.air_m, self.hold = np.float32(gravity.air_m), int(round(gravity.hold_s * fps))
+        self.air_m, self.hold = float(gravity.air_m), int(round(gravity.hold_s * fps))
         self.dv = np.float32(gravity.g / fps**2)
-        self.sink_m = np.float32(gravity.sink_m)
+        self.sink_m = float(gravity.sink_m)
         self.frames_up = np.zeros(batch, dtype=np.int64)
         self.speed = np.zeros(batch, dtype=np.float32)
+        self.active = False  # any body counting frames in the air or falling
 
     def __call__(self, height: np.ndarray) -> np.ndarray | None:
+        if not self.active:  # every body on the floor so far: the usual case, in plain Python (batch 1: ~1 us)
+            h = height.tolist() if isinstance(height, np.ndarray) else list(height)
+            if max(h) <= self.air_m and min(h) >= -self.sink_m:
+                return None
         height = np.asarray(height, dtype=np.float32)
         up = height > self.air_m
         sunk = height < -self.sink_m
-        if not up.any() and not self.speed.any() and not sunk.any():  # on the floor: the usual frame, kept cheap
-            self.frames_up[:] = 0
-            return None
         self.frames_up = np.where(up, self.frames_up + 1, 0)
         falling = (self.frames_up > self.hold) | ((self.speed > 0) & (height > 0))
         self.speed = np.where(falling, self.speed + self.dv, np.float32(0.0))
+        self.active = bool(self.frames_up.any() or self.speed.any())
         if not (falling.any() or sunk.any()):
             return None
         drop = np.where(falling, np.minimum(self.speed, height), np.float32(0.0))

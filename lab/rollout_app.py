@@ -61,11 +61,13 @@ def make_rollouts(model, req: RolloutRequest, fps: float | None = None) -> tuple
     return truth, samples
 
 
-def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progress: bool = False) -> list[Motion]:
+def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progress: bool = False,
+                 gravity="default") -> list[Motion]:
     """One rollout of ``n_frames`` from each of several seed motions, run as one batch.
 
     Like ``lab.generate.rollout`` with one sample (and for a single seed motion exactly equal to
     it), but every seed has its own canonical frame; all seeds need the same number of frames.
+    ``gravity``: as ``rollout``'s (default ``lab.gravity.GRAVITY``; None: the model's raw output).
     Returns one Motion per seed (seed frames first), each in its seed's world frame.
     """
     import torch
@@ -73,6 +75,7 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     from .generate import _model_fps, rollout_features, sample_seed, seed_features, to_world
     from .gravity import GRAVITY
 
+    gravity = GRAVITY if gravity == "default" else gravity
     fps = _model_fps(model, 30.0)
     seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
     if not seeds or len({len(m) for m in seeds}) != 1 or len(seeds[0]) < 1:
@@ -84,7 +87,7 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     # seed motion k draws the noise of rollout's sample k (so one seed motion equals rollout's)
     gens = [torch.Generator(device=p.device).manual_seed(sample_seed(int(seed), k)) for k in range(len(seeds))]
     floor = [lift - float(frame.origin[2]) for _, frame, lift in prepared]  # as rollout() does
-    gen = rollout_features(model, prefix, n_frames, gens, progress=progress, path="auto", gravity=GRAVITY,
+    gen = rollout_features(model, prefix, n_frames, gens, progress=progress, path="auto", gravity=gravity,
                            floor=floor).float().cpu()
     return [to_world(torch.cat([prefix[k].float().cpu(), gen[k]], 0), m, frame, lift, name=m.name)
             for k, (m, (_, frame, lift)) in enumerate(zip(seeds, prepared))]

@@ -813,7 +813,7 @@ NB06 = [
                                 divergence_time, evaluate_rollout, plot_timeline)
     from lab.generate import rollout
     from lab.models import load_checkpoint, load_pretrained
-    from lab.plausibility import assess
+    from lab.plausibility import assess, longest_airborne, lowest_joint_height
     from lab.rollout_app import RolloutApp, RolloutRequest, make_rollouts, rollout_each
     from lab.rollout_stats import angular_speed, pelvis_height, per_window_stats, plot_summary, reference_stats
     from lab.utils import seed_everything
@@ -904,8 +904,18 @@ NB06 = [
     ## 2 · Ten minutes
 
     The real test of "perpetual": 10 minutes (18 000 frames at 30 fps) from the first frame of
-    the walk clip. Generation runs one frame at a time without autograd (`torch.inference_mode`),
-    so this takes seconds, not minutes.
+    the walk clip. Generation runs one frame at a time without autograd, so this takes seconds,
+    not minutes: for this model `rollout` runs the same step in numpy (`lab.models.vrnn_numpy`;
+    at batch 1 a step is ~60 tiny array operations, and numpy dispatches them about 3x faster
+    than torch), which agrees with the torch step to float rounding.
+
+    `rollout` also applies **gravity** (`lab.gravity`, the lab's constraint, not the paper's): a
+    body whose every joint stays more than 10 cm above the floor for 0.6 s falls from rest at
+    $g$ until it lands, and the floor holds every joint above 7 cm below it. Neither ever acts on
+    the real clips the measures below are calibrated on (their longest airborne stretch is
+    0.47 s, their deepest joint 6.7 cm below the floor). Without it the shipped model now and
+    then tucks both feet up and hovers for a second; `rollout(..., gravity=None)` shows the
+    model's raw output, and `lab/pretrained/README.md` records the benchmark both ways.
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
@@ -1073,6 +1083,40 @@ NB06 = [
     for ax, (name, cat, _), m in zip(axes, seeds, held):
         plot_frames(m, frames=[int(k * 60 * FPS) for k in (0, 2, 4, 6, 8, 10)], ax=ax, given_frames=1, spacing=1.2,
                     title=f"{name} ({cat}): minutes 0, 2, 4, 6, 8, 10")
+    plt.tight_layout()
+    plt.show()
+    """),
+    md(r"""
+    **What gravity did.** The same nine rollouts without it (`gravity=None`: the model's raw
+    output, the same noise), and where `lab.gravity` first acted in each: the verdicts side by
+    side, then the frames around the first fall of the rollout that stayed longest in the air.
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    raw = rollout_each(model, [m[:1] for _, _, m in seeds], int(10 * 60 * FPS), gravity=None)
+    first_act = []
+    for (name, _, _), m_raw, m in zip(seeds, raw, held):
+        acted = np.nonzero((m_raw.trans[:, 2] - m.trans[:, 2]).abs().numpy() > 1e-3)[0]
+        first_act.append(int(acted[0]) if len(acted) else None)
+        v_raw, v = assess(m_raw), assess(m)
+        print(f"{name:9s} raw: {', '.join(v_raw.failed()) or 'plausible':14s} airborne {longest_airborne(m_raw):.2f} s | "
+              f"with gravity: {', '.join(v.failed()) or 'plausible':14s} airborne {longest_airborne(m):.2f} s | "
+              + (f"first acts at {first_act[-1] / FPS:.1f} s" if first_act[-1] is not None else "never acts"))
+    """),
+    code(r"""
+    k = max(range(len(raw)), key=lambda i: longest_airborne(raw[i]))
+    i = first_act[k] or 0
+    frames = list(range(max(0, i - 24), i + 42, 6))
+    fig, axes = plt.subplots(3, 1, figsize=(14, 8.5))
+    for ax, m, label in ((axes[0], raw[k], "raw"), (axes[1], held[k], "with gravity")):
+        plot_frames(m, frames=frames, ax=ax, given_frames=1, spacing=1.2,
+                    title=f"{seeds[k][0]}, {label}: {frames[0] / FPS:.1f}-{frames[-1] / FPS:.1f} s, every 0.2 s")
+    t = np.arange(max(0, i - 60), i + 90)
+    for m, label in ((raw[k], "raw"), (held[k], "with gravity")):
+        axes[2].plot(t / FPS, lowest_joint_height(m)[t], label=f"lowest joint, {label}")
+    axes[2].axhline(0.10, color="k", ls="--", lw=0.8)
+    axes[2].set(xlabel="s", ylabel="m", title="the lowest joint's height (dashed: 10 cm, 'in the air' above it)")
+    axes[2].legend(fontsize=8)
     plt.tight_layout()
     plt.show()
     """),

@@ -100,6 +100,9 @@ def test_generate_writes_npz_bvh_gif_that_load_back(ckpt, tmp_path, capsys):
     again = tmp_path / "again.npz"
     assert main([*args, "--out", str(again)]) == 0
     assert torch.equal(load_amass(output_paths(again, 2)[1]).rot, motions[1].rot)
+    assert "loop, with gravity)" in printed  # says how it generated
+    raw = tmp_path / "raw.npz"
+    assert main([*args, "--out", str(raw), "--no-gravity"]) == 0 and "loop, no gravity)" in capsys.readouterr().out
 
 
 def test_generate_minutes_single_sample(ckpt, tmp_path):
