@@ -30,7 +30,7 @@ from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
 PRETRAINED_LOAD = "load_pretrained()"
 # measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
-T05, T06 = 89, 138
+T05, T06 = 89, 288
 
 
 # ====================================================================== 05_train_vrnn
@@ -1104,16 +1104,16 @@ NB06 = [
               + (f"first acts at {first_act[-1] / FPS:.1f} s" if first_act[-1] is not None else "never acts"))
     """),
     code(r"""
-    k = max(range(len(raw)), key=lambda i: longest_airborne(raw[i]))
-    i = first_act[k] or 0
-    frames = list(range(max(0, i - 24), i + 42, 6))
+    k_air = max(range(len(raw)), key=lambda j: longest_airborne(raw[j]))  # (names of its own: t, k are taken)
+    i_air = first_act[k_air] or 0
+    frames = list(range(max(0, i_air - 24), i_air + 42, 6))
     fig, axes = plt.subplots(3, 1, figsize=(14, 8.5))
-    for ax, m, label in ((axes[0], raw[k], "raw"), (axes[1], held[k], "with gravity")):
+    for ax, m, label in ((axes[0], raw[k_air], "raw"), (axes[1], held[k_air], "with gravity")):
         plot_frames(m, frames=frames, ax=ax, given_frames=1, spacing=1.2,
-                    title=f"{seeds[k][0]}, {label}: {frames[0] / FPS:.1f}-{frames[-1] / FPS:.1f} s, every 0.2 s")
-    t = np.arange(max(0, i - 60), i + 90)
-    for m, label in ((raw[k], "raw"), (held[k], "with gravity")):
-        axes[2].plot(t / FPS, lowest_joint_height(m)[t], label=f"lowest joint, {label}")
+                    title=f"{seeds[k_air][0]}, {label}: {frames[0] / FPS:.1f}-{frames[-1] / FPS:.1f} s, every 0.2 s")
+    t_air = np.arange(max(0, i_air - 60), i_air + 90)
+    for m, label in ((raw[k_air], "raw"), (held[k_air], "with gravity")):
+        axes[2].plot(t_air / FPS, lowest_joint_height(m)[t_air], label=f"lowest joint, {label}")
     axes[2].axhline(0.10, color="k", ls="--", lw=0.8)
     axes[2].set(xlabel="s", ylabel="m", title="the lowest joint's height (dashed: 10 cm, 'in the air' above it)")
     axes[2].legend(fontsize=8)
@@ -1128,7 +1128,7 @@ NB06 = [
 
     - **it stays on the floor**: the lowest joint is within 10 cm of the floor in practically every
       frame (`ground_contact` 0.996; real motion: at least 0.79), the longest stretch without
-      contact is 0.67 s (`airborne_s`; at most 0.94 s), and the feet go at most 2.8 cm below it
+      contact is 0.6 s (`airborne_s`; at most 0.94 s), and the feet go at most 2.8 cm below it
       (`penetration_m`). The pelvis-height panel is flat at about 0.88 m for ten minutes;
     - **it stays upright** (the head above the pelvis in every frame) and the snapshots show a
       standing body at every minute (its statures are the corpus's: `stature_w1` 0.033 m from
@@ -1149,9 +1149,11 @@ NB06 = [
     wiring does (the `lab.models.vrnn` docstring; `lab/pretrained/ABLATION.md` measures it on this
     corpus). The one-step target fails as well (notebook 05: worse than constant velocity).
 
-    **From the held-out seeds**, 8 of the 9 rollouts are plausible; the DeepMimic `run` seed fails
-    `airborne_s` (a stretch without ground contact longer than the corpus's longest), every other
-    measure of every rollout passes. The pelvis-height panel shows no floating and no sinking: every
+    **From the held-out seeds**, all 9 rollouts are plausible: every measure of every rollout
+    passes. One of them only with gravity: without it (section 3's last table) the DeepMimic `run`
+    rollout, which starts in mid-stride with both feet off the floor, stays in the air for 1.57 s
+    and fails `airborne_s`; with it the body comes down after 0.7 s (the strips). Gravity acted in
+    5 of the 9 rollouts, in the others never, and changed no other verdict. The pelvis-height panel shows no floating and no sinking: every
     rollout keeps its pelvis between about 0.7 and 0.95 m. But the seeds make little difference:
     whatever the first frame — a run, a dance, a jump, a kick — the snapshots show the same
     standing, slowly stepping body from minute 2 on, and every rollout has a median speed of
@@ -1224,10 +1226,9 @@ NB06 = [
     **Solution 2.** From the middle of a cartwheel the model has to leave a pose it rarely saw; the pelvis
     height and the head-above-pelvis measure (`upright`) are the first things to watch. In the
     snapshots the body first folds towards the floor (0.5 s), is back on its feet after about two
-    seconds and then steps like the other rollouts: `upright` and `ground_contact` pass. On the
-    machine that executed this notebook one measure fails, narrowly: `airborne_s`, a stretch
-    without ground contact a little longer than the corpus's longest (the table below; so close
-    to the threshold that another CPU's float rounding may tip it).
+    seconds and then steps like the other rollouts: `upright` and `ground_contact` pass, and so
+    does every other measure (the table below). `airborne_s`, 0.67 s, is the closest call: without
+    gravity (`rollout(..., gravity=None)`) this rollout stays 0.97 s in the air and fails it.
     """),
     solution_code(r"""
     # NBVAL_IGNORE_OUTPUT
@@ -1254,7 +1255,7 @@ NB06 = [
     """),
     solution_md(r"""
     **Solution 3.** The rollout's fastest frame comes close to the line but stays below it (printed below,
-    about 1.46 × the 99.9th percentile), while a few tenths of a percent of the corpus's frames lie
+    about 1.45 × the 99.9th percentile), while a few tenths of a percent of the corpus's frames lie
     beyond it, the fastest at almost three times its speed: real motion spins faster than this rollout ever
     does. The rollout's histogram is also narrower at the slow end: it is never still. The 1.5 ×
     line is a guard against numerical spinning, which this model does not do.
