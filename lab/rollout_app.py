@@ -13,6 +13,7 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 
+from .gravity import GRAVITY, Gravity
 from .motion import Motion
 from .viz.colors import GENERATED_RED
 
@@ -62,7 +63,7 @@ def make_rollouts(model, req: RolloutRequest, fps: float | None = None) -> tuple
 
 
 def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progress: bool = False,
-                 gravity="default") -> list[Motion]:
+                 gravity: Gravity | None = GRAVITY) -> list[Motion]:
     """One rollout of ``n_frames`` from each of several seed motions, run as one batch.
 
     Like ``lab.generate.rollout`` with one sample (and for a single seed motion exactly equal to
@@ -73,9 +74,7 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     import torch
 
     from .generate import _model_fps, rollout_features, sample_seed, seed_features, to_world
-    from .gravity import GRAVITY
 
-    gravity = GRAVITY if gravity == "default" else gravity
     fps = _model_fps(model, 30.0)
     seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
     if not seeds or len({len(m) for m in seeds}) != 1 or len(seeds[0]) < 1:

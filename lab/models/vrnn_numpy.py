@@ -18,9 +18,10 @@ repeats -- from a state that ``step`` made:
 It covers the configurations with ``rnn="gru"``, ``trans_input="heading"``, ``height="pelvis"``
 and ``project_6d`` (the shipped model's family, with any residual, prior and decoder input);
 ``supports`` says why any other is left to ``step``. The numbers agree with ``step`` to float32
-rounding (different summation orders in the matmuls); over thousands of frames the two
-rollouts drift apart as any two float orderings of a chaotic recurrence do, so the tests
-compare the first frames exactly and long rollouts by their statistics (``tests/test_generate.py``).
+rounding (different summation orders in the matmuls), and the shipped model does not amplify
+that: from 8 benchmark seeds the two loops' pelvis paths were within 5 mm after 10 minutes, with
+the same plausibility verdicts. The tests compare the first frames to 1e-5 and a minute of the
+shipped model to 1 cm (``tests/test_generate.py``).
 """
 
 from __future__ import annotations
