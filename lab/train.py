@@ -352,6 +352,12 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         if callback is not None:
             callback(step, rec)
     model.eval()
+    if getattr(model.config, "prior_process", "white") == "fitted":
+        # the generation prior is fitted to the trained posterior's codes on real windows (a
+        # separate generator: the training one stays where a resumed run expects it)
+        with torch.no_grad():
+            model.fit_prior_process(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 3),
+                                                 cfg.rotate_z).to(device))
     # what load_checkpoint would attach, so rollout() of the in-memory model reads the same
     # settings (fps, floor_height) as rollout() of its saved checkpoint
     model.checkpoint_info = {"train_config": dataclasses.asdict(cfg), "step": end, "history": history}

@@ -105,6 +105,8 @@ NUMPY_CONFIGS = {  # the shipped model's family, and each branch of the numpy st
     "learned prior, velocity residual": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
                                              learned_prior=True, residual="velocity"),
     "paper posterior, grounded residual": dict(trans_input="heading", residual="velocity_grounded"),
+    "fitted prior process": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
+                                 prior_process="fitted"),
 }
 
 
@@ -115,6 +117,11 @@ def _heading_model(walk, **kw):
     with torch.no_grad():  # untrained weights are near 0; make every layer matter
         for p in m.parameters():
             p.mul_(3.0)
+        if m.config.prior_process == "fitted":  # a process far from N(0, I), so that its recursion matters
+            m.z_mean.uniform_(-0.5, 0.5)
+            m.z_phi.fill_(0.9)
+            m.z_gain.fill_(0.6)
+            m.z_theta.fill_(0.4)
     return m.eval()
 
 

@@ -173,6 +173,109 @@ def test_step_with_posterior_sees_next_decodes_prior_samples(trans_input):
     assert torch.allclose(mu[:, :-1], mu2[:, :-1]) and (mu[:, -1] - mu2[:, -1]).abs().max() > 1e-4
 
 
+def _ar_codes(B=64, T=400, Z=3, phi=(0.0, 0.9, 0.99), a=(0.5, 1.0, 1.5), n=(1.0, 0.5, 0.01), mean=(0.3, -1.0, 0.0)):
+    """Posterior codes of the kind fit_latent_process models: mu = m + an AR(1) of variance a^2
+    and lag-1 autocorrelation phi (started stationary), var = n^2."""
+    g = torch.Generator().manual_seed(0)
+    phi, a, n, mean = (torch.tensor(v, dtype=torch.float64) for v in (phi, a, n, mean))
+    s = [a * torch.randn(B, Z, generator=g, dtype=torch.float64)]
+    for _ in range(T - 1):
+        s.append(phi * s[-1] + torch.sqrt(1 - phi**2) * a * torch.randn(B, Z, generator=g, dtype=torch.float64))
+    return mean + torch.stack(s, 1), (n**2).expand(B, T, Z).clone(), (phi, a, n, mean)
+
+
+def test_fitted_latent_process_moves_like_the_codes_it_was_fitted_to():
+    """The ARMA(1, 1) recursion driven by one N(0, 1) per frame has the target's mean, variance
+    a^2 + n^2 and autocovariance a^2 phi^k: a white dimension, a slow one with noise, and a
+    nearly deterministic one (the step's codes in the shipped family)."""
+    from lab.models.latent_process import fit_latent_process, latent_process_step
+
+    mu, var, (phi, a, n, mean) = _ar_codes()
+    p = fit_latent_process(mu, var)
+    assert torch.allclose(p["phi"].double(), phi, atol=0.03) and torch.allclose(p["mean"].double(), mean, atol=0.1)
+    g = torch.Generator().manual_seed(1)
+    z, e, zs = p["mean"].expand(256, 3), torch.zeros(256, 3), []
+    for _ in range(3000):
+        eps = torch.randn(256, 3, generator=g)
+        z, e = latent_process_step(z, e, eps, p["mean"], p["phi"], p["gain"], p["theta"]), eps
+        zs.append(z)
+    zs = torch.stack(zs[1000:], 1).double()  # past the start-up
+    c = zs - zs.mean((0, 1))
+    fitted_a2 = (mu - mu.mean((0, 1))).pow(2).mean((0, 1))  # what the fit saw
+    for k in (0, 1, 5, 30):
+        got = (c[:, k:] * c[:, : c.shape[1] - k]).mean((0, 1))
+        want = fitted_a2 + n**2 if k == 0 else fitted_a2 * p["phi"].double() ** k
+        assert torch.allclose(got, want, rtol=0.08, atol=0.01), (k, got, want)
+    assert torch.allclose(zs.mean((0, 1)), p["mean"].double(), atol=0.05)
+    # a white process is the N(0, I) prior: z = eps
+    eps = torch.randn(4, 3)
+    assert torch.equal(latent_process_step(torch.zeros(4, 3), torch.ones(4, 3), eps, 0.0, 0.0, 1.0, 0.0), eps)
+
+
+def test_simulated_process_has_the_fitted_autocorrelation():
+    """simulate_latent_process draws what generation draws, and autocorrelation reads it back:
+    the fitted phi^k times the slow part's share of the variance; white draws have none."""
+    from lab.models.latent_process import WHITE, autocorrelation, fit_latent_process, simulate_latent_process
+
+    mu, var, _ = _ar_codes()
+    p = fit_latent_process(mu, var)
+    ac = autocorrelation(simulate_latent_process(p, 128, 1500, torch.Generator().manual_seed(0))[:, 300:], 10)
+    a2 = (mu - mu.mean((0, 1))).pow(2).mean((0, 1)).float()
+    share = a2 / (a2 + var.mean((0, 1)).float())
+    assert torch.allclose(ac[0], torch.ones(3)) and torch.allclose(ac[10], share * p["phi"] ** 10, atol=0.05)
+    white = {k: torch.full((3,), v) for k, v in WHITE.items()}
+    assert autocorrelation(simulate_latent_process(white, 64, 200), 5)[1:].abs().max() < 0.05
+    with pytest.raises(ValueError, match="autocorrelation"):
+        autocorrelation(torch.zeros(2, 5, 3), 5)
+
+
+def test_with_white_prior_draws_as_trained():
+    m = _model(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted")
+    m.fit_prior_process(_x(B=16, T=30) * 3)
+    white = m.with_white_prior()
+    x, eps = _x(T=12), torch.randn(3, 11, 10)
+    plain = _model(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True)
+    assert torch.allclose(white(x, eps=eps, from_prior=True).pred, plain(x, eps=eps, from_prior=True).pred)
+    assert (m(x, eps=eps, from_prior=True).pred - plain(x, eps=eps, from_prior=True).pred).abs().max() > 1e-5
+    assert (m.z_phi > 0).any()  # the original keeps its process
+    with pytest.raises(ValueError, match="with_white_prior"):
+        plain.with_white_prior()
+
+
+def test_fitted_latent_process_rejects_bad_shapes():
+    from lab.models.latent_process import fit_latent_process
+
+    with pytest.raises(ValueError, match="fit_latent_process"):
+        fit_latent_process(torch.zeros(2, 1, 3), torch.ones(2, 1, 3))
+    with pytest.raises(ValueError, match="fit_latent_process"):
+        fit_latent_process(torch.zeros(2, 5, 3), torch.ones(2, 5, 4))
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+def test_step_with_the_fitted_prior_process_decodes_its_samples(trans_input):
+    """prior_process="fitted": step(eps) == forward(eps, from_prior), both running the process
+    from its start, after fit_prior_process has moved it far from N(0, I); a model that cannot
+    have the process says why."""
+    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
+               prior_process="fitted")
+    x = _x(T=12)
+    white = m(x, eps=torch.randn(3, 11, 10), from_prior=True).pred
+    p = m.fit_prior_process(_x(B=16, T=30) * 3)
+    assert set(p) == {"mean", "phi", "gain", "theta"} and (m.z_phi > 0).any() and not torch.equal(m.z_gain, torch.ones(10))
+    eps = torch.randn(3, 11, 10)
+    ref = m(x, eps=eps, from_prior=True).pred
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
+    assert not torch.allclose(ref, white, atol=1e-3)
+    with pytest.raises(ValueError, match="prior_process"):
+        VRNNConfig(**TINY, prior_process="fitted")  # the paper's posterior has no N(0, I) prior to replace
+    with pytest.raises(ValueError, match="prior_process"):
+        VRNNConfig(**TINY, posterior_sees_next=True, learned_prior=True, prior_process="fitted")
+    with pytest.raises(ValueError, match="prior_process"):
+        VRNNConfig(**TINY, posterior_sees_next=True, prior_process="ar")
+    with pytest.raises(ValueError, match="prior_process"):
+        _model(posterior_sees_next=True).fit_prior_process(x)
+
+
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
 @pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded"])

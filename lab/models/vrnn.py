@@ -52,10 +52,13 @@ pose. Two options of the lab (off by default, the paper's model) change that:
 pass through z, and the posterior collapses to the prior entirely), and
 ``posterior_sees_next`` lets the posterior see the frame it predicts -- a conditional VAE whose
 z carries the part of the next frame the past does not determine, with generation drawing z
-from N(0, I). ``lab/pretrained/ABLATION.md`` has the ablation of each.
+from N(0, I). ``lab/pretrained/ABLATION.md`` has the ablation of each. Drawn afresh every frame,
+N(0, I) hands the decoder codes that jump from frame to frame, where the posterior's codes of real
+motion change slowly; ``prior_process="fitted"`` (the shipped model) draws z instead from a
+Gaussian process fitted to those codes after training (``lab.models.latent_process``).
 
 Two more options (off in the paper's model and in the shipped one; ``lab/pretrained/OPTIONS.md``
-measures what each buys on top of the shipped recipe): ``learned_prior`` gives that
+measures what each buys on top of the recipe shipped until 2026-12-17): ``learned_prior`` gives that
 conditional VAE a prior that sees the past, p(z_{i+1} | X_{1:i}) -- a VRNN's prior, computed by
 the head the paper calls its posterior -- so the prior mean is a forecast and the KL pays only
 for what the past does not determine; ``residual="velocity"`` applies the alpha-residual to the
@@ -69,6 +72,7 @@ is "velocity" for every feature but that height, which keeps the "alpha" pull.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import torch
@@ -92,6 +96,7 @@ from .common import (
     rotate_features_z,
     velocity_repr,
 )
+from .latent_process import WHITE, fit_latent_process, latent_process_step
 
 __all__ = ["VRNNConfig", "TwoStreamVRNN"]
 
@@ -147,6 +152,12 @@ class VRNNConfig:
     # while the legs walk; with "lowest_joint" a bent knee lowers the pelvis by itself, and the
     # alpha-residual pulls the lowest joint's height (0 on the floor) rather than the pelvis's.
     height: str = "pelvis"
+    # How generation draws z when the posterior sees the next frame and the prior is N(0, I):
+    # "white" (the prior as trained: a fresh z ~ N(0, I) every frame) or "fitted" (the lab's
+    # option: a stationary Gaussian process fitted after training to the posterior's codes on
+    # real motion -- their mean, variance and frame-to-frame autocorrelation --, with the same
+    # N(0, I) training; ``lab.models.latent_process``, ``TwoStreamVRNN.fit_prior_process``).
+    prior_process: str = "white"
 
     @classmethod
     def paper_scale(cls, **kw) -> "VRNNConfig":
@@ -166,6 +177,11 @@ class VRNNConfig:
             raise ValueError(f"VRNNConfig.residual must be one of {RESIDUALS}, got {self.residual!r}")
         if self.height not in HEIGHTS:
             raise ValueError(f"VRNNConfig.height must be one of {HEIGHTS}, got {self.height!r}")
+        if self.prior_process not in PRIOR_PROCESSES:
+            raise ValueError(f"VRNNConfig.prior_process must be one of {PRIOR_PROCESSES}, got {self.prior_process!r}")
+        if self.prior_process == "fitted" and (self.learned_prior or not self.posterior_sees_next):
+            raise ValueError("VRNNConfig.prior_process='fitted' needs posterior_sees_next=True and learned_prior=False "
+                             "(it replaces the N(0, I) prior of that conditional VAE in generation)")
         if self.learned_prior and not self.posterior_sees_next:
             raise ValueError("VRNNConfig.learned_prior needs posterior_sees_next=True (without it the posterior "
                              "sees only the past, which is what the prior would see)")
@@ -174,6 +190,7 @@ class VRNNConfig:
 TRANS_INPUTS = ("velocity", "heading", "absolute")
 RESIDUALS = ("alpha", "velocity", "velocity_grounded")
 HEIGHTS = ("pelvis", "lowest_joint")
+PRIOR_PROCESSES = ("white", "fitted")
 
 
 def _rnn(kind: str, inp: int, hidden: int) -> nn.RNNBase:
@@ -210,6 +227,9 @@ class TwoStreamVRNN(SequenceModel):
         self.dec_p = _rnn(c.rnn, c.pose_embed, c.pose_hidden)
         self.out_t = nn.Sequential(nn.Linear(c.trans_hidden, c.trans_hidden), Swish(), nn.Linear(c.trans_hidden, TRANS_DIM))
         self.out_p = nn.Sequential(nn.Linear(c.pose_hidden, c.pose_hidden), Swish(), nn.Linear(c.pose_hidden, POSE_DIM))
+        if c.prior_process == "fitted":  # the N(0, I) prior until fit_prior_process sets them
+            for name, value in WHITE.items():
+                self.register_buffer(f"z_{name}", torch.full((Z,), value))
 
     def representation(self, x: Tensor) -> Tensor:
         r = {"velocity": velocity_repr, "heading": heading_repr}.get(self.config.trans_input, lambda v: v)(x)
@@ -257,8 +277,8 @@ class TwoStreamVRNN(SequenceModel):
         post = [self.post_t(h_t).chunk(2, dim=-1), self.post_p(h_p).chunk(2, dim=-1)]
         if eps is None:
             eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
-        if from_prior and prior is None:  # N(0, I)
-            z = eps
+        if from_prior and prior is None:  # N(0, I), or the fitted process driven by eps
+            z = self._prior_process_z(eps) if c.prior_process == "fitted" else eps
         else:
             (m_t, v_t), (m_p, v_p) = prior if from_prior else post
             z = torch.cat([m_t + torch.exp(0.5 * v_t) * eps[..., : c.trans_latent],
@@ -283,6 +303,50 @@ class TwoStreamVRNN(SequenceModel):
             return ModelOutput(pred, [tuple(q) for q in post])
         return ModelOutput(pred, [relative_posterior(q, p) for q, p in zip(post, prior)],
                            {"q": [tuple(q) for q in post], "p": [tuple(p) for p in prior]})
+
+    def prior_process_params(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        return self.z_mean, self.z_phi, self.z_gain, self.z_theta
+
+    def _prior_process_z(self, eps: Tensor) -> Tensor:
+        """eps (B, T, Z) -> z (B, T, Z) of the fitted process started at its mean (as ``step`` draws it)."""
+        z_prev, e_prev, out = self.z_mean.expand_as(eps[:, 0]), torch.zeros_like(eps[:, 0]), []
+        for t in range(eps.shape[1]):
+            z_prev, e_prev = latent_process_step(z_prev, e_prev, eps[:, t], *self.prior_process_params()), eps[:, t]
+            out.append(z_prev)
+        return torch.stack(out, 1)
+
+    @torch.no_grad()
+    def fit_prior_process(self, x: Tensor) -> dict[str, Tensor]:
+        """Fit the generation prior of ``prior_process="fitted"`` (``lab.models.latent_process``)
+        to the posterior's codes of real windows x (B, T, 135) and store it in the model's
+        buffers; returns the fitted parameters. ``lab.train.train`` calls it after the last step."""
+        if self.config.prior_process != "fitted":
+            raise ValueError("fit_prior_process: this model has prior_process="
+                             f"{self.config.prior_process!r}; it needs 'fitted'")
+        params = fit_latent_process(*self.posterior_codes(x))
+        for k, v in params.items():
+            getattr(self, f"z_{k}").copy_(v)
+        return params
+
+    @torch.no_grad()
+    def posterior_codes(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """The posterior's codes of windows x (B, T, 135): its means and variances, each
+        (B, T-1, noise_dim) (translation dims first), in eval mode."""
+        was_training = self.training
+        self.eval()
+        out = self(x, eps=torch.zeros(x.shape[0], x.shape[1] - 1, self.noise_dim, dtype=x.dtype, device=x.device))
+        self.train(was_training)
+        return torch.cat([q[0] for q in out.posteriors], -1), torch.cat([q[1].exp() for q in out.posteriors], -1)
+
+    def with_white_prior(self) -> "TwoStreamVRNN":
+        """A copy of this model that draws z ~ N(0, I) afresh every frame (its prior process set
+        to ``latent_process.WHITE``): the same weights, generation as trained."""
+        if self.config.prior_process != "fitted":
+            raise ValueError("with_white_prior: this model has no fitted prior process")
+        white = copy.deepcopy(self)
+        for k, v in WHITE.items():
+            getattr(white, f"z_{k}").fill_(v)
+        return white
 
     def predict(self, x: Tensor, eps: Tensor | None = None) -> Tensor:
         """One-step predictions from the past only (see ``SequenceModel.predict``): with
@@ -364,7 +428,8 @@ class TwoStreamVRNN(SequenceModel):
 
     def init_state(self, batch: int, device=None):
         """[encoder state, decoder state, previous frame, fused weights, previous input's
-        representation (B, 135) or None; used by ``residual="velocity"``].
+        representation (B, 135) or None (used by ``residual="velocity"``), the fitted prior
+        process's last (z, eps), each (B, noise_dim), or None (at its start; ``prior_process``)].
 
         RNN states are zero (B, trans_hidden + pose_hidden), LSTM ones as (h, c); the previous
         frame is None ('no previous frame') or a tuple: (xy,) for ``trans_input="velocity"``,
@@ -382,7 +447,7 @@ class TwoStreamVRNN(SequenceModel):
             z = torch.zeros(batch, c.trans_hidden + c.pose_hidden, device=device, dtype=self.feat_mean.dtype)
             return z if c.rnn == "gru" else (z, z.clone())
 
-        return [zeros(), zeros(), None, w, None]
+        return [zeros(), zeros(), None, w, None, None]
 
     def step(self, x_prev: Tensor, state, eps: Tensor | None = None):
         """x_prev (B, 135) -> x_next (B, 135), new state. eps (B, noise_dim) standard normal.
@@ -391,7 +456,7 @@ class TwoStreamVRNN(SequenceModel):
         above for the fusing), with the fed-back 6D made orthonormal when ``config.project_6d``.
         """
         c = self.config
-        s_enc, s_dec, prev, w, r_last = state
+        s_enc, s_dec, prev, w, r_last, latent = state
         cell = torch.gru_cell if c.rnn == "gru" else torch.lstm_cell
         xy = x_prev * w["xy_mask"]
         if c.trans_input == "velocity":  # displacement since the previous frame (0 at the first)
@@ -411,7 +476,12 @@ class TwoStreamVRNN(SequenceModel):
         if eps is None:
             eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=x_prev.dtype)
         if c.posterior_sees_next and not c.learned_prior:  # z from N(0, I); the encoder only serves the posterior
-            z = eps
+            if c.prior_process == "fitted":  # ... or from the fitted process, continued from its last z
+                z_prev, e_prev = latent if latent is not None else (self.z_mean.expand_as(eps), torch.zeros_like(eps))
+                z = latent_process_step(z_prev, e_prev, eps, *self.prior_process_params())
+                latent = (z, eps)
+            else:
+                z = eps
         else:
             s_enc = cell(e, s_enc, *w["enc"])
             mu, half_lv = F.linear(s_enc if c.rnn == "gru" else s_enc[0], w["W_post"], w["b_post"]).chunk(2, dim=-1)
@@ -434,7 +504,7 @@ class TwoStreamVRNN(SequenceModel):
             x_next = rotate_features_z(r_next, h[:, 0], h[:, 1]) + xy
             if c.height == "lowest_joint":
                 x_next = self._set_height(x_next, r_next[:, 2] + lowest_joint_drop(x_next))
-            return x_next, [s_enc, s_dec, (xy, h, r_next, x_next), w, r]
+            return x_next, [s_enc, s_dec, (xy, h, r_next, x_next), w, r, latent]
         if c.trans_input == "velocity":
             x_next, prev = r_next + xy, (xy,)  # integrate the displacement
         else:
@@ -443,7 +513,7 @@ class TwoStreamVRNN(SequenceModel):
             x_next = self._project(x_next)
         if c.height == "lowest_joint":
             x_next = self._set_height(x_next, r_next[:, 2] + lowest_joint_drop(x_next))
-        return x_next, [s_enc, s_dec, prev, w, r]
+        return x_next, [s_enc, s_dec, prev, w, r, latent]
 
     @staticmethod
     def _project(x: Tensor) -> Tensor:

@@ -9,7 +9,8 @@ runs the same computation as ``step`` on the model's own outputs -- the part of 
 repeats -- from a state that ``step`` made:
 
     h_i      = heading of x_i (``features_heading``)           e_i = silu(W_emb r_i + b)
-    z_{i+1}  = eps (N(0, I) prior) or mu + exp(logvar/2) eps from the encoder GRU's head
+    z_{i+1}  = eps (N(0, I) prior), the fitted prior process driven by eps, or
+               mu + exp(logvar/2) eps from the encoder GRU's head
     d_i      = silu(W_din [z_{i+1}, (e_i)] + b)                 g_i = GRU_dec(d_i, g_{i-1})
     out_i    = W_o silu(W_h g_i + b) + b                        (raw units; see ``step``)
     r_{i+1}  = the alpha-residual of ``config.residual``, its 6D orthonormalised
@@ -31,6 +32,7 @@ import torch
 
 from ..gravity import Fall, lowest_joint_height
 from ..motion import TRANS_DIM
+from .latent_process import latent_process_step
 
 __all__ = ["NumpyRollout", "supports"]
 
@@ -104,17 +106,25 @@ class NumpyRollout:
         reason = supports(model)
         if reason is not None:
             raise ValueError(f"NumpyRollout: {reason}")
-        s_enc, s_dec, prev, w, r_in = state
+        s_enc, s_dec, prev, w, r_in, latent = state
         if prev is None or not (prev[3] is x or torch.equal(_without_height(prev[3]), _without_height(x))):
             raise ValueError("NumpyRollout: x must be the frame step() returned with this state (its height may differ)")
         c = model.config
+
+        def arr(t):
+            return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float32)
+
         self.alpha = np.float32(c.alpha)
         self.residual = c.residual
         self.from_encoder = not (c.posterior_sees_next and not c.learned_prior)
         self.decoder_sees_frame = c.decoder_sees_frame
-
-        def arr(t):
-            return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float32)
+        self.process = None  # the fitted prior process's parameters and its last (z, eps)
+        if not self.from_encoder and c.prior_process == "fitted":
+            self.process = [arr(t) for t in model.prior_process_params()]
+            nz = model.noise_dim
+            self.latent = ((arr(latent[0]), arr(latent[1])) if latent is not None else
+                           (np.broadcast_to(self.process[0], (x.shape[0], nz)).copy(),
+                            np.zeros((x.shape[0], nz), np.float32)))
 
         def tr(t):
             return np.ascontiguousarray(arr(t).T)
@@ -146,6 +156,9 @@ class NumpyRollout:
                     s_enc = _gru(e, s_enc, *self.enc)
                     mu, half_lv = np.split(s_enc @ self.W_post + self.b_post, 2, axis=1)
                     z = mu + np.exp(half_lv) * eps[j]
+                elif self.process is not None:
+                    z = latent_process_step(*self.latent, eps[j], *self.process)
+                    self.latent = (z, eps[j])
                 else:
                     z = eps[j]
                 d = _silu((np.concatenate([z, e], 1) if self.decoder_sees_frame else z) @ self.W_din + self.b_din)

@@ -1,0 +1,98 @@
+"""A latent process for generation that moves like the posterior's codes (the lab's option).
+
+A conditional VAE whose posterior sees the next frame (``VRNNConfig.posterior_sees_next``) is
+trained with an N(0, I) prior for each frame's z on its own, but the codes its posterior gives
+real motion are not independent from frame to frame: on the corpus, the shipped family's
+posterior means keep a lag-1 autocorrelation of 0.94-0.99 (the codes of a walk change slowly
+through the walk), and a few dimensions (the step) are nearly deterministic. Drawing a fresh
+z ~ N(0, I) every frame hands the decoder a different walk's code each frame: rollouts then
+jitter, and the feet slide unless a contact term slows the body down. ``prior_process="fitted"``
+instead draws z from a stationary Gaussian process fitted to those codes after training, per
+latent dimension d:
+
+    z_t = m + s_t + n w_t,       s_t = phi s_{t-1} + sqrt(1 - phi^2) a u_t,    u, w ~ N(0, 1)
+
+a slow AR(1) part s (variance a^2 = the variance of the posterior means over the data, lag-1
+autocorrelation phi = theirs) plus white noise of the posterior's own mean variance n^2, around
+their mean m. Its autocovariance is a^2 + n^2 at lag 0 and a^2 phi^k at lag k >= 1, which is an
+ARMA(1, 1) process, so one standard normal eps per dimension and frame drives it:
+
+    z_t - m = phi (z_{t-1} - m) + g (eps_t - theta eps_{t-1})
+
+with theta in [0, 1) and g > 0 matching the moving-average part: the process (1 - phi B) z has
+lag-0 autocovariance c^2 + n^2 (1 + phi^2) and lag-1 -phi n^2 (c^2 = (1 - phi^2) a^2), which
+g^2 (1 + theta^2) and -g^2 theta must equal. ``fit_latent_process`` computes (m, phi, g, theta);
+``latent_process_step`` is the recursion, written with arithmetic that works on torch tensors and
+numpy arrays alike (both generation loops call it). A process at its start has z_0 - m = 0 and
+eps_0 = 0. With m = 0, phi = 0, g = 1, theta = 0 it is the N(0, I) prior.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+__all__ = ["fit_latent_process", "latent_process_step", "simulate_latent_process", "autocorrelation", "PHI_MAX",
+           "WHITE"]
+
+PHI_MAX = 0.999  # a fitted phi is clipped below 1: the process must stay stationary
+WHITE = {"mean": 0.0, "phi": 0.0, "gain": 1.0, "theta": 0.0}  # the parameters of N(0, I), frame by frame
+
+
+def fit_latent_process(mu: Tensor, var: Tensor) -> dict[str, Tensor]:
+    """Fit the process of the module docstring to posterior codes.
+
+    mu, var: (B, T, Z) the posterior's means and variances over B windows of T >= 2 frames of
+    real motion. Returns {"mean": m, "phi": phi, "gain": g, "theta": theta}, each (Z,) float32:
+    m the mean of mu, a^2 its variance, n^2 the mean of var, phi the lag-1 autocorrelation of mu
+    within windows (clipped to [0, ``PHI_MAX``]).
+    """
+    if mu.dim() != 3 or mu.shape != var.shape or mu.shape[1] < 2:
+        raise ValueError(f"fit_latent_process: mu and var must be (B, T >= 2, Z) alike, got {tuple(mu.shape)} "
+                         f"and {tuple(var.shape)}")
+    mu, var = mu.double(), var.double()
+    m = mu.mean((0, 1))
+    c = mu - m
+    a2 = c.pow(2).mean((0, 1))
+    n2 = var.mean((0, 1))
+    phi = ((c[:, 1:] * c[:, :-1]).mean((0, 1)) / a2.clamp_min(1e-12)).clamp(0.0, PHI_MAX)
+    lag0 = (1 - phi**2) * a2 + n2 * (1 + phi**2)  # autocovariances of (1 - phi B) z at lags 0 and 1
+    lag1 = phi * n2
+    q = (lag1 / lag0).clamp(0.0, 0.5)  # theta / (1 + theta^2), at most 1/2
+    theta = torch.where(q > 1e-12, (1 - torch.sqrt((1 - 4 * q**2).clamp_min(0.0))) / (2 * q).clamp_min(1e-12),
+                        torch.zeros_like(q))
+    gain = torch.sqrt(lag0 / (1 + theta**2))
+    return {k: v.float() for k, v in (("mean", m), ("phi", phi), ("gain", gain), ("theta", theta))}
+
+
+def latent_process_step(z_prev, eps_prev, eps, mean, phi, gain, theta):
+    """One step of the process: z_t = m + phi (z_{t-1} - m) + g (eps_t - theta eps_{t-1}).
+
+    z_prev, eps_prev, eps: (B, Z) (torch tensors or numpy arrays, all of one kind); the
+    parameters (Z,) of the same kind (``fit_latent_process``). Returns z_t (B, Z).
+    """
+    return mean + phi * (z_prev - mean) + gain * (eps - theta * eps_prev)
+
+
+
+def simulate_latent_process(params: dict[str, Tensor], batch: int, frames: int,
+                            generator: torch.Generator | None = None) -> Tensor:
+    """(batch, frames, Z) draws of the process with ``params`` (``fit_latent_process``), each
+    started at its mean as generation starts it."""
+    z = params["mean"].expand(batch, -1).clone()
+    e, out = torch.zeros_like(z), []
+    for _ in range(frames):
+        eps = torch.randn(z.shape, generator=generator, dtype=z.dtype)
+        z, e = latent_process_step(z, e, eps, params["mean"], params["phi"], params["gain"], params["theta"]), eps
+        out.append(z)
+    return torch.stack(out, 1)
+
+
+def autocorrelation(z: Tensor, max_lag: int) -> Tensor:
+    """(max_lag + 1, Z) autocorrelation of z (B, T, Z) at lags 0..max_lag, within each window
+    (centred on the mean over all windows and frames; 1 at lag 0). Needs T > max_lag."""
+    if z.dim() != 3 or z.shape[1] <= max_lag:
+        raise ValueError(f"autocorrelation: z must be (B, T > {max_lag}, Z), got {tuple(z.shape)}")
+    c = z.double() - z.double().mean((0, 1))
+    var = c.pow(2).mean((0, 1)).clamp_min(1e-12)
+    return torch.stack([(c[:, k:] * c[:, : c.shape[1] - k]).mean((0, 1)) / var for k in range(max_lag + 1)]).float()
