@@ -51,6 +51,10 @@ def test_config_as_documented(model):
     c = model.config
     assert c == MODEL_CONFIG  # the recipe in lab/pretrained/train_shipped.py is what was shipped
     assert c.rnn == "gru" and c.alpha == 0.9
+    # generation's prior process was fitted after training (lab.models.latent_process), not
+    # left at its N(0, I) start: the codes of real motion change slowly from frame to frame
+    assert c.prior_process == "fitted" and float(model.z_phi.max()) > 0.9 and not torch.equal(model.z_gain,
+                                                                                               torch.ones_like(model.z_gain))
     tc = model.checkpoint_info["train_config"]
     # every stored field is the recipe's; fields added to TrainConfig since the checkpoint was
     # written (contact_labels, contact_windows) are absent from it and mean their defaults

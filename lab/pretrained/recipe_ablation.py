@@ -66,7 +66,7 @@ from .train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
 # the paper's recipe on the corpus (world-frame velocity input, decoder sees z only, posterior
 # sees the past only, lambda_KL = 1, teacher forcing), then the shipped options one at a time
 PAPER_MODEL = dict(trans_input="velocity", decoder_sees_frame=False, posterior_sees_next=False, learned_prior=False,
-                   residual="alpha")
+                   residual="alpha", prior_process="white")
 PAPER_TRAIN = dict(lambda_kl=1.0, own_rollout=0.0, lambda_contact=0.0, contact_labels="real", contact_windows="all")
 ROWS: list[tuple[str, dict, dict]] = [
     ("paper recipe (velocity input)", {}, {}),
@@ -77,9 +77,22 @@ ROWS: list[tuple[str, dict, dict]] = [
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl)),
     ("+ own rollouts", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout)),
-    ("+ foot-contact term (= shipped recipe)", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
-     dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout, lambda_contact=TRAIN_CONFIG.lambda_contact)),
+    # the two last rows each add one option to "+ own rollouts": the contact term (the recipe
+    # shipped until 2026-12-17), or the fitted prior process instead (the shipped recipe)
+    ("+ foot-contact term (shipped until 2026-12-17)",
+     dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
+     dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout, lambda_contact=5.0)),
+    ("+ fitted prior process, no contact term (= shipped recipe)",
+     dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted"),
+     dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout,
+          lambda_contact=TRAIN_CONFIG.lambda_contact)),
 ]
+
+# The options table was measured on the recipe shipped until 2026-12-17: the shipped one with
+# the N(0, I) prior drawn white and the foot-contact term (lambda_contact = 5). Its rows are
+# that recipe with one change each.
+OPTIONS_BASE_MODEL = dict(prior_process="white")
+OPTIONS_BASE_TRAIN = dict(lambda_contact=5.0)
 
 
 # options the lab offers, each added alone to the shipped recipe (--table options); none is shipped
@@ -156,8 +169,10 @@ def options_markdown(rows: list[dict], args) -> str:
         "# Options the lab offers but does not ship",
         "",
         f"Written by `python -m lab.pretrained.recipe_ablation --table options --steps {args.steps} --seeds "
-        f"{args.seeds} --minutes {args.minutes:g}`; do not edit by hand. Each row trains the shipped recipe "
-        f"(`lab.pretrained.train_shipped`) with one change, for {args.steps} steps (training seed {SEED} unless the "
+        f"{args.seeds} --minutes {args.minutes:g}`; do not edit by hand. Each row trains the recipe shipped until 2026-12-17 "
+        "(`lab.pretrained.train_shipped` with the N(0, I) prior drawn white, `prior_process=\"white\"`, and the "
+        "foot-contact term, `lambda_contact = 5`: `recipe_ablation.OPTIONS_BASE_MODEL`, `OPTIONS_BASE_TRAIN`) "
+        f"with one change, for {args.steps} steps (training seed {SEED} unless the "
         "row names another: one seed per row, so a row's verdict may be its seed's; compare the rows that differ only in their training seed); "
         "measures as in "
         "`ABLATION.md` (module docstring of `lab.pretrained.recipe_ablation`), plus the one-step e_rec of the "
@@ -175,7 +190,8 @@ def to_markdown(rows: list[dict], args) -> str:
         f"Written by `python -m lab.pretrained.recipe_ablation --steps {args.steps} --seeds {args.seeds} "
         f"--minutes {args.minutes:g}`; do not edit by hand. Each row trains `TwoStreamVRNN` "
         f"({MODEL_CONFIG.trans_hidden}/{MODEL_CONFIG.pose_hidden} hidden) for {args.steps} steps on the corpus's "
-        f"training subjects (seed {SEED}), adding one option to the row above. Rollouts: {args.minutes:g} min "
+        f"training subjects (seed {SEED}), adding one option to the row above (the last two rows each add theirs "
+        f"to '+ own rollouts'). Rollouts: {args.minutes:g} min "
         f"from the first frame of {args.seeds} test-subject clips; definitions in the module docstring. "
         "A short schedule: compare rows with each other, not with the shipped model's figures.",
         "",
@@ -212,8 +228,10 @@ def measure_rows(rows: list[tuple[str, dict, dict]], paper: bool, args) -> dict[
     prior = load_pose_prior(args.pose_prior)
     ref = corpus_reference()
     for name, model_kw, train_kw in tqdm(rows, desc="recipe ablation"):
-        mc = dataclasses.replace(MODEL_CONFIG, **({**PAPER_MODEL, **model_kw} if paper else model_kw))
-        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **({**PAPER_TRAIN, **train_kw} if paper else train_kw))
+        mc = dataclasses.replace(MODEL_CONFIG, **({**PAPER_MODEL, **model_kw} if paper else
+                                                  {**OPTIONS_BASE_MODEL, **model_kw}))
+        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **({**PAPER_TRAIN, **train_kw} if paper else
+                                                                    {**OPTIONS_BASE_TRAIN, **train_kw}))
         torch.manual_seed(SEED)  # the same initial weights in every row; TrainConfig.seed draws the batches and noise
         model = TwoStreamVRNN(mc)
         t = time.perf_counter()

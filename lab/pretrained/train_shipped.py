@@ -16,12 +16,18 @@
      near-deterministic and its rollouts settle into one pose);
    - ``own_rollout = 0.5``: half the windows continue with the model's own generation
      (scheduled sampling, ``lab.train``);
-   - ``lambda_contact = 5``: a foot the real motion keeps planted must not slide
-     (``lab.losses.foot_contact_loss``; without it the body glides over the floor);
-   - 2500 steps: longer runs of this recipe were worse, not better (measured: 5000 steps float
+   - ``prior_process = "fitted"``: generation draws z from a Gaussian process fitted after
+     training to the posterior's codes on real motion (their mean, variance and frame-to-frame
+     autocorrelation, ``lab.models.latent_process``) instead of a fresh N(0, I) draw each frame.
+     The codes of real motion change slowly (lag-1 autocorrelation 0.94-0.99); white draws made
+     the rollouts jitter and the feet slide, which the recipe shipped until 2026-12-17 held
+     down with a foot-contact term (``lambda_contact = 5``) at the price of a shuffle at
+     0.18 m/s. With the fitted process the contact term is not needed (``lambda_contact = 0``):
+     the body walks at 0.3-0.45 m/s and passes the skating and jitter measures;
+   - 2500 steps: longer runs of the recipe shipped until 2026-12-17 were worse, not better (measured: 5000 steps float
      6 cm above the floor, 16 000 steps float or sink and jitter; the KL, and with it the
      noise the prior samples inject, keeps growing with lambda_KL = 0.1);
-   Options tried on top of this recipe and not shipped (a learned prior, the alpha-residual on
+   Options tried on top of the recipe shipped until 2026-12-17 and not shipped (a learned prior, the alpha-residual on
    the one-step change, other contact terms, floor and forecast terms, the lowest joint's height
    as the vertical feature): ``OPTIONS.md`` (``recipe_ablation --table options``).
 3. ``README.md``: the exact command, seeds, configurations, steps, training time, machine,
@@ -64,11 +70,11 @@ POSE_PRIOR_CONFIG = PosePriorConfig(hidden=128, latent=32, dropout=0.1)
 POSE_PRIOR_TRAIN = dict(steps=3000, batch_size=256, lr=1e-3, kl_weight=5e-3)
 MODEL_CONFIG = VRNNConfig(rnn="gru", alpha=0.9, trans_input="heading", trans_embed=16, pose_embed=64,
                           trans_hidden=32, pose_hidden=128, trans_latent=8, pose_latent=32,
-                          decoder_sees_frame=True, posterior_sees_next=True)
+                          decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted")
 TRAIN_CONFIG = TrainConfig(steps=2500, batch_size=32, seq_len=32, lr=3e-3, lr_final=1e-4, grad_clip=10.0, seed=SEED,
                            mirror=True, rotate_z=True, fps=FPS, lambda_ts=5.0, lambda_kl=0.1, lambda_vp=1e-4,
                            kl_mode="charbonnier_sequence", reduction="sum", rec_units="step",
-                           floor_height=True, own_rollout=0.5, own_rollout_ramp=0.5, lambda_contact=5.0)
+                           floor_height=True, own_rollout=0.5, own_rollout_ramp=0.5, lambda_contact=0.0)
 
 
 def training_poses(clips) -> torch.Tensor:
