@@ -432,7 +432,7 @@ def _ex05_3(answer):
                 "prediction `predict` makes; there is nothing to cheat with. Only a posterior that sees the "
                 "target (the shipped wiring) makes the two differ.")
     raise _Wrong("not 0: did the model keep posterior_sees_next=True (the shipped wiring, whose posterior sees "
-                 "the target)? Build it with dataclasses.replace(small, posterior_sees_next=False)")
+                 "the target)? Build it with dataclasses.replace(small, posterior_sees_next=False, prior_process='white')")
 
 
 # --- 06 rollouts ---------------------------------------------------------------------------------

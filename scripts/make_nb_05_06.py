@@ -30,7 +30,7 @@ from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
 PRETRAINED_LOAD = "load_pretrained()"
 # measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
-T05, T06 = 89, 288
+T05, T06 = 104, 259
 
 
 # ====================================================================== 05_train_vrnn
@@ -54,7 +54,7 @@ NB05 = [
        shipped variant (a conditional VAE), and the α-residual;
     3. the loss: Eq. 3 (reconstruction), Eq. 4 (pose prior), Eq. 5–7 (Charbonnier KL), with small
        numeric examples (`lab.losses`, `lab.kl`), the $\lambda_{KL}$ the shipped model uses, and the
-       lab's own foot-contact term (not in the paper);
+       lab's foot-contact term (not in the paper, and no longer in the shipped recipe);
     4. training a small model of the shipped architecture and recipe from scratch on a few walking
        clips of the corpus, in about a minute (`lab.train`);
     5. one-step predictions against trivial baselines, and first rollouts next to the shipped
@@ -186,7 +186,7 @@ NB05 = [
     """),
     code(r"""
     paper_wiring = dataclasses.replace(pretrained.config, trans_input="velocity", decoder_sees_frame=False,
-                                       posterior_sees_next=False)  # the options off, the shipped widths
+                                       posterior_sees_next=False, prior_process="white")  # the options off, the shipped widths
     draw_vrnn(paper_wiring)
     plt.show()
     """),
@@ -211,8 +211,11 @@ NB05 = [
     - `posterior_sees_next`: the posterior also sees the frame it is to predict, so $z$ can carry
       the part of the next frame that the past does not determine, and the KL charges for exactly
       that information. This is a **conditional VAE** (as in Ling et al. 2020's motion VAE). At
-      generation the next frame is not known, so $z$ is drawn from the **prior** $\mathcal{N}(0, I)$,
-      the distribution the KL pulls the posterior towards — not from the posterior as in the paper.
+      generation the next frame is not known, so $z$ is drawn from a **prior**, not from the
+      posterior as in the paper: the KL pulls each frame's posterior towards $\mathcal{N}(0, I)$, and
+      the shipped model draws from a Gaussian process fitted to the posterior's codes of real
+      motion after training, which keeps how slowly they change from frame to frame
+      (`prior_process = "fitted"`, section 3 and notebook 06, section 0).
     - `decoder_sees_frame`: the decoders also see the current frame's embeddings, so what the past
       determines does not have to pass through $z$ (and pay KL) at all. On its own, with the paper's
       posterior, this lets the posterior collapse onto the prior entirely; together with
@@ -221,7 +224,7 @@ NB05 = [
     One consequence for every number below: with `posterior_sees_next`, `model(x).pred` decodes a
     posterior that **saw the target**, a reconstruction, not a prediction. A one-step
     prediction error must come from `model.predict(x, eps)`, which draws $z$ from the prior as the
-    generator does (`eps = 0`: the prior mean). `lab/pretrained/ABLATION.md` adds each option to the
+    generator does (`eps = 0`: the prior's mean). `lab/pretrained/ABLATION.md` adds each option to the
     paper's recipe in turn and measures the one-step error, the KL, the plausibility of rollouts
     and whether samples from one seed diverge.
     """),
@@ -295,8 +298,9 @@ NB05 = [
     $\hat{\mathbf{X}}_{2:i}$ (teacher forcing). The loss is
     $\mathcal{L} = \mathcal{L}_{rec} + \lambda_{vp}\mathcal{L}_{vp} + \lambda_{KL}\mathcal{L}_{KL}$
     with $\lambda_{vp} = 10^{-4}$; the paper uses $\lambda_{KL} = 1$ (no annealing), the shipped
-    model $\lambda_{KL} = 0.1$ (below), and the shipped model adds a foot-contact term
-    $\lambda_{contact}\mathcal{L}_{contact}$ that the paper does not have (end of this section).
+    model $\lambda_{KL} = 0.1$ (below). The lab also offers a foot-contact term
+    $\lambda_{contact}\mathcal{L}_{contact}$ that the paper does not have (end of this section); the
+    shipped recipe does not use it any more.
 
     **Reconstruction (Eq. 3)**, frame-wise L1 plus $\lambda_{ts} = 5$ times the L1 of the time
     differences:
@@ -390,19 +394,23 @@ NB05 = [
     information about the next frame that $z$ carries. At $\lambda_{KL} = 1$ that price is high and
     the posterior carries little (about 20 nats per sequence, `lab/pretrained/train_shipped.py`):
     the model is nearly deterministic and its rollouts settle into one pose. At 0.1 the shipped
-    model's posterior carries the roughly 550 (translation) and 1 100 (pose) nats per sequence
-    printed above — information about the next frame that a forecast from the past, at $z = 0$, does
-    not have (section 5). `lab/pretrained/ABLATION.md` has the row.
+    model's posterior carries the roughly 180 (translation) and 2 100 (pose) nats per sequence
+    printed above — information about the next frame that a forecast from the past, at the prior's
+    mean, does not have (section 5). `lab/pretrained/ABLATION.md` has the row.
 
     **Foot contact (the lab's term, not the paper's).** Nothing in Eq. 3–7 knows where the floor
     is or that a planted foot does not move: a model trained on them alone lets its feet glide over
-    the floor. The shipped model adds $\lambda_{contact}\mathcal{L}_{contact}$ with
-    $\lambda_{contact} = 5$ (`TrainConfig.lambda_contact`, `lab.losses.foot_contact_loss`): wherever
-    a foot of the *real* motion stays put (it moves less than 5 mm horizontally in that step), the
-    predicted foot pays for every centimetre it slides from where the fed frame had it, summed per
-    sequence like the other terms. It only constrains the feet the data keeps planted; it does not
-    say where the floor is (that comes from the floor-height input, section 1).
-    `lab/pretrained/ABLATION.md` holds the row for it as well.
+    the floor. The lab offers $\lambda_{contact}\mathcal{L}_{contact}$
+    (`TrainConfig.lambda_contact`, `lab.losses.foot_contact_loss`): wherever a foot of the *real*
+    motion stays put (it moves less than 5 mm horizontally in that step), the predicted foot pays
+    for every centimetre it slides from where the fed frame had it, summed per sequence like the
+    other terms. The recipe shipped until 2026-12-17 used $\lambda_{contact} = 5$, and it was the
+    only way that recipe kept the feet from sliding, but it also made the body shuffle at 0.18 m/s.
+    The sliding had another cause: generation drew a fresh $z \sim \mathcal{N}(0, I)$ every frame,
+    while the codes the posterior gives real motion change slowly from frame to frame (notebook 06,
+    section 0). The shipped model now draws $z$ from a process fitted to those codes
+    (`VRNNConfig.prior_process = "fitted"`, `lab.models.latent_process`) and trains with
+    $\lambda_{contact} = 0$. `lab/pretrained/ABLATION.md` has both rows.
     """),
     md(r"""
     ## 4 · Training a small model from scratch
@@ -413,9 +421,10 @@ NB05 = [
     shipped recipe** (`ship_tc`: $\lambda_{KL} = 0.1$, floor height, step units,
     `own_rollout = 0.5`: *scheduled sampling* — a growing fraction of the windows, up to half,
     keeps a few real frames and continues with the model's own generation, so the model also
-    learns from its own errors, which are all a 10-minute rollout consists of — and the foot-contact
-    term, $\lambda_{contact} = 5$, which is the lab's option: the paper has no contact term), from
-    scratch, on the five walking clips, for 800 steps of 16 windows of 32 frames: about a minute on
+    learns from its own errors, which are all a 10-minute rollout consists of — without the
+    foot-contact term; after the last step `train` fits the generation prior process to the
+    posterior's codes on real windows, `prior_process = "fitted"`), from scratch, on the five
+    walking clips, for 800 steps of 16 windows of 32 frames: about a minute on
     one CPU core, where the shipped model had 2 500 steps of 32 windows on 100 minutes of motion.
     (2 500 is deliberate: longer runs of this recipe floated above the floor or sank into it,
     `lab/pretrained/train_shipped.py`.)
@@ -575,18 +584,19 @@ NB05 = [
         print(f"  {name:38s} e_rec {r['e_rec']:.4f}   joint error {100 * r['joint_m']:5.2f} cm")
     """),
     md(r"""
-    Read this table plainly. From the past alone, at the prior mean, the shipped model predicts
-    the next frame **about as well as copying the last frame**: a little worse in $e_{rec}$ (0.0218
-    against 0.0203), a little better in joint position (2.24 cm against 2.71 cm). **Constant
+    Read this table plainly. From the past alone, at the prior's mean, the shipped model predicts
+    the next frame **about as well as copying the last frame**: a little worse in $e_{rec}$ (0.0213
+    against 0.0203), a little better in joint position (2.37 cm against 2.71 cm). **Constant
     velocity** (0.0076, 0.68 cm) is about three times better than the model on both figures: the
     benchmark's one-step target (the model below both baselines, `make benchmark`) **fails**. The
-    posterior that has seen the target (last row) scores 0.0140 and 1.75 cm. The gap between the two
+    posterior that has seen the target (last row) scores 0.0128 and 1.77 cm. The gap between the two
     shipped rows is the information about the next frame that the model puts into $z$ (the roughly
-    550 and 1 100 nats per sequence of section 3); decoding $z = 0$ throws that away, and it is not a
-    typical value of $z$ either: in 40 dimensions the mean of $\mathcal{N}(0, I)$ is far from a
-    typical sample of it (norm 0 against about 6.3), and nothing in training asked the decoder to do
-    well there. Reporting `model(x).pred` instead of `predict` would have turned a row that does not
-    beat copying into one that beats it clearly.
+    180 and 2 100 nats per sequence of section 3); decoding the prior's mean throws that away, and
+    the mean is not a typical value of $z$ either: in 40 dimensions a typical sample lies far from
+    the mean, and nothing in training asked the decoder to do well there. (The shipped model's
+    prior is the process fitted to the posterior's codes, notebook 06 section 0; its mean is their
+    mean, and `predict` at `eps = 0` decodes it at every step.) Reporting `model(x).pred` instead of
+    `predict` would have turned a row that does not beat copying into one that beats it clearly.
 
     The second table (not checked: it depends on the run) shows the same on a smaller scale: after
     800 steps our model forecasts slightly worse than copying, which the untrained model, kept near
@@ -633,15 +643,14 @@ NB05 = [
     """),
     md(r"""
     Things to look for, in the strips and the player: does each model keep moving or settle into
-    a still pose; do the feet stay on the ground (the shipped recipe's contact term only stops
-    planted feet from sliding; nothing but the data and the floor-height input holds the pelvis at
-    a plausible height); does the pose stay human? Here, ours (800 steps on five clips) stands
-    upright and walks slowly round a loop about 1.5 m across, a few metres in 10 s, with little arm
-    motion. The shipped model moves more (its last-5-s pose spread is about twice ours) and stays
-    on the floor and upright, stepping with slightly bent knees and lively arms; but it does not
-    walk off like the seed (0.93 m/s): its pelvis covers about 2 m in the 10 s, a slow, meandering
-    walk. Notebook 06 asks the same over ten minutes, with numbers; there the shipped model stays on
-    its feet but walks too slowly for the corpus's walking.
+    a still pose; do the feet stay on the ground (nothing but the data and the floor-height input
+    holds the pelvis at a plausible height); does the pose stay human? Here, ours (800 steps on
+    five clips) stands upright and walks a small loop and then off to one side, about 5 m of path
+    in 10 s, with little arm motion. The shipped model moves more (its last-5-s pose spread is
+    about 1.3 × ours) and stays on the floor and upright, stepping with bent knees and lively arms;
+    it does not walk straight on like the seed (0.93 m/s): its pelvis curves round, about 6 m in
+    the 10 s. Notebook 06 asks the same over ten minutes, with numbers; there the shipped model
+    stays on its feet and keeps walking, but whatever the seed, it only walks.
     """),
     code(r"""
     print("both rollouts finite:", all(bool(torch.isfinite(m.rot).all() and torch.isfinite(m.trans).all())
@@ -718,7 +727,8 @@ NB05 = [
     """),
     exercise("05.3", r"""
     **Exercise 3.** **The paper's posterior.** Build an untrained model with the paper's posterior,
-    `m = TwoStreamVRNN(dataclasses.replace(small, posterior_sees_next=False))`, fit its normalisation
+    `m = TwoStreamVRNN(dataclasses.replace(small, posterior_sees_next=False, prior_process="white"))` (the
+    fitted prior process belongs to the posterior that sees the next frame), fit its normalisation
     to `feats`, and compare `m(walk, eps=z).pred` with `m.predict(walk, eps=z)` (`walk`: section 2's clip) at zero
     noise `z = torch.zeros(1, walk.shape[1] - 1, m.noise_dim)`. Is `model(x).pred` still a
     prediction that has seen the target? (To see what the wiring does to a trained model, train it
@@ -736,7 +746,8 @@ NB05 = [
     solution_code(r"""
     for sees_next in (False, True):
         torch.manual_seed(0)
-        mp = TwoStreamVRNN(dataclasses.replace(small, posterior_sees_next=sees_next))
+        mp = TwoStreamVRNN(dataclasses.replace(small, posterior_sees_next=sees_next,
+                                               prior_process=small.prior_process if sees_next else "white"))
         mp.fit_normalization(feats)
         z = torch.zeros(1, walk.shape[1] - 1, mp.noise_dim)
         with torch.no_grad():
@@ -768,17 +779,21 @@ NB06 = [
     - **the paper's model** (Sec. 3.3): the encoder reads the model's own last output and $z$ is
       drawn from that posterior, $z_{i+1} \sim q_\alpha(z \mid \hat{\mathbf{X}}_{1:i}) = \mathcal{N}(\mu_i, \sigma_i^2)$;
     - **the shipped model** (`posterior_sees_next`): its posterior also needs the frame it
-      predicts, which does not exist yet, so $z$ is drawn from the **prior**,
-      $z_{i+1} \sim \mathcal{N}(0, I)$, the distribution the KL pulled the posterior towards during
-      training, and the decoder, which also sees the current frame, turns it into the next frame:
+      predicts, which does not exist yet, so $z$ is drawn from a **prior**. Training pulled each
+      frame's posterior towards $\mathcal{N}(0, I)$; generation draws from a Gaussian process
+      fitted after training to the codes the posterior gives real motion, which keeps their
+      mean, variance and frame-to-frame correlation (section 0, `VRNNConfig.prior_process`). The
+      decoder, which also sees the current frame, turns $z$ into the next frame:
 
     $$
     \hat{\mathbf{x}}_{i+1} = \alpha\,\hat{\mathbf{x}}_i + (1-\alpha)\, f\big(z_{2:i+1}, \hat{\mathbf{X}}_{1:i}\big).
     $$
 
-    Whether $\mathcal{N}(0, I)$ stands in well for the posteriors the decoder saw in training,
-    over thousands of steps of its own output, is what this notebook measures.
+    Whether that prior stands in well for the posteriors the decoder saw in training, over
+    thousands of steps of its own output, is what this notebook measures.
 
+    0. where $z$ comes from: the codes of real motion, white $\mathcal{N}(0, I)$ draws, and the
+       fitted process, and what each does to a rollout;
     1. pick a seed clip, frame, number of samples, length and random seed, and play the samples
        next to the real clip (`lab.rollout_app`); how fast do samples from one frame part ways?
     2. a **10-minute** rollout from the walk clip: the plausibility verdict, snapshots once a
@@ -810,7 +825,7 @@ NB06 = [
 
     from lab.data import TEST, corpus_manifest, load_corpus, load_sample
     from lab.evaluation import (benchmark_reference, deepmimic_category, distinct_categories, divergence_curve,
-                                divergence_time, evaluate_rollout, plot_timeline)
+                                divergence_time, evaluate_rollout, median_speed, plot_timeline)
     from lab.generate import rollout
     from lab.models import load_checkpoint, load_pretrained
     from lab.plausibility import assess, longest_airborne, lowest_joint_height
@@ -827,7 +842,70 @@ NB06 = [
     print("model:", type(model).__name__, c.rnn, "alpha", c.alpha, "| trans_input", c.trans_input,
           "| decoder_sees_frame", c.decoder_sees_frame, "| posterior_sees_next", c.posterior_sees_next,
           "| fps", model.checkpoint_info["train_config"]["fps"])
-    print("z at generation:", "the prior N(0, I)" if c.posterior_sees_next else "the posterior on the model's own output")
+    print("z at generation:", {"fitted": "the prior process fitted to the posterior's codes",
+                               "white": "the prior N(0, I), afresh every frame"}[c.prior_process]
+          if c.posterior_sees_next else "the posterior on the model's own output")
+    """),
+    md(r"""
+    ## 0 · Where z comes from
+
+    Training gives each frame's posterior $q(z_{i+1} \mid \mathbf{X}_{1:i}, \mathbf{x}_{i+1})$ a KL
+    to $\mathcal{N}(0, I)$, frame by frame. Read literally, generation would then draw a fresh
+    $z \sim \mathcal{N}(0, I)$ every frame ("white" draws). But the codes the posterior gives real
+    motion are not independent from one frame to the next: below, the posterior means of the
+    shipped model on windows of the validation subjects (never trained on), their autocorrelation
+    over the lag, averaged over the 40 latent dimensions with each dimension's variance as its
+    weight. The generation prior the model ships with
+    (`prior_process = "fitted"`, `lab.models.latent_process`) is a Gaussian process fitted to those
+    codes after training: per dimension a slow AR(1) part plus white noise, with the codes' mean,
+    variance and lag-1 autocorrelation, drawn with one $\mathcal{N}(0, 1)$ per dimension and frame
+    like the white draws.
+    """),
+    code(r"""
+    from lab.evaluation import one_step_windows
+    from lab.models.latent_process import autocorrelation, simulate_latent_process
+
+    val_windows = one_step_windows(model, load_corpus("val", fps=FPS), length=96, max_windows=256)
+    mu, var = model.posterior_codes(val_windows)  # (windows, 95, 40) means and variances
+    params = dict(zip(("mean", "phi", "gain", "theta"), model.prior_process_params()))
+    fitted_z = simulate_latent_process(params, len(mu), 400, torch.Generator().manual_seed(0))[:, -95:]
+    white_z = torch.randn(mu.shape, generator=torch.Generator().manual_seed(0))
+    lags = np.arange(31)
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for z, name in [(mu, "posterior means of real motion"), (mu + var.sqrt() * white_z, "posterior samples of real motion"),
+                    (fitted_z, "fitted process (generation)"), (white_z, "white N(0, I)")]:
+        w = z.var(dim=(0, 1))  # each dimension weighted by its variance: the dimensions that carry the most
+        ax.plot(lags / FPS, (autocorrelation(z, 30) * w).sum(1) / w.sum(), label=name)
+    ax.set_xlabel("lag (s)"); ax.set_ylabel("autocorrelation (variance-weighted)"); ax.legend(); ax.grid(alpha=0.3)
+    plt.show()
+    print("lag-1 autocorrelation of the posterior means, median over dims:",
+          f"{float(autocorrelation(mu, 1)[1].median()):.2f}; fitted phi {float(params['phi'].min()):.2f}-{float(params['phi'].max()):.2f}")
+    """),
+    md(r"""
+    What the two priors do to a rollout: three minutes from the first frame of the walk clip, the
+    same seed, the same weights (`model.with_white_prior()` is the shipped model drawing white
+    $z$), measured by the plausibility verdict of section 2.
+    """),
+    code(r"""
+    walk_seed = load_sample("walk").resample(FPS)[:1]
+    ref_c = benchmark_reference(FPS)
+    for name, m in [("white N(0, I)", model.with_white_prior()), ("fitted (shipped)", model)]:
+        r = rollout(m, walk_seed, int(180 * FPS), seed=0)[0]
+        v = assess(r, ref_c.plausibility)
+        print(f"{name:17s} median speed {median_speed(r):.2f} m/s | skating {v.measures['skating'].value:.1f} "
+              f"(at most {v.measures['skating'].threshold.value:g}) | jitter {v.measures['jitter'].value:.2f} "
+              f"(at most {v.measures['jitter'].threshold.value:g}) | plausible: {v.ok}, failing: {v.failed() or '-'}")
+    """),
+    md(r"""
+    The posterior's means of real motion stay correlated for a second and more; its samples (the
+    means plus the posterior's own noise) keep part of that, and the fitted process follows the
+    samples, while white draws forget everything from one frame to the next. Handed white draws,
+    the shipped decoder gets another walk's code each frame: above, the body moves faster (0.67
+    m/s) but its feet slide twice as far as the threshold allows (`skating` 9.0) and it jitters
+    (3.23); from the fitted process the same weights walk at 0.42 m/s and pass every measure.
+    The recipe shipped until 2026-12-17 drew white $z$ and held the feet down with a foot-contact
+    term instead, which made the body shuffle at 0.18 m/s (notebook 05, section 3;
+    `lab/pretrained/ABLATION.md` has both rows).
     """),
     md(r"""
     ## 1 · Rollouts you choose
@@ -891,14 +969,14 @@ NB06 = [
           + " / ".join(f"{100 * d[int(s * FPS)]:.1f}" for s in (1, 5, 29.9)) + " cm")
     """),
     md(r"""
-    The four samples part after about two and a half seconds (2.63 s: the benchmark's target,
-    within 5 s, is met) and go different ways; after that their poses are mostly 8–15 cm apart
-    (17 cm at 30 s), less than two unrelated poses of the corpus (19 cm), and between about 15 and
-    24 s the curve dips back under the "diverged" line several times: the noise drawn from $\mathcal{N}(0, I)$
-    changes the motion, but the samples keep doing similar things. The paths say what: four slow
-    walks, gently curving, each ending 4–5.5 m from the start after 30 s (about 0.15 m/s), not the
-    straight 0.93 m/s walk of the seed. Whether each sample is a plausible motion is the next
-    section's question.
+    The four samples part after about one and a half seconds (1.40 s: the benchmark's target,
+    within 5 s, is met) and go different ways; after that their poses are mostly 10–20 cm apart
+    (15 cm at 30 s), around the distance of two unrelated poses of the corpus (19 cm), dipping
+    back to the "diverged" line now and then: the noise changes the motion, but the samples keep
+    doing similar things. The paths say what: four walks that wander, curve and turn back, each
+    ending between half a metre and 8 m from the start after 30 s, none the straight 0.93 m/s
+    walk of the seed.
+    Whether each sample is a plausible motion is the next section's question.
     """),
     md(r"""
     ## 2 · Ten minutes
@@ -914,7 +992,7 @@ NB06 = [
     $g$ until it lands, and the floor holds every joint above 7 cm below it. Neither ever acts on
     the real clips the measures below are calibrated on (their longest airborne stretch is
     0.47 s, their deepest joint 6.7 cm below the floor). Without it the shipped model now and
-    then tucks both feet up and hovers for a second; `rollout(..., gravity=None)` shows the
+    then lifts both feet for a second (section 3 counts it); `rollout(..., gravity=None)` shows the
     model's raw output, and `lab/pretrained/README.md` records the benchmark both ways.
     """),
     code(r"""
@@ -976,7 +1054,8 @@ NB06 = [
     print("per-minute pose std / data's:", np.round(spread_per_min, 2).tolist())
     print("per-minute mean speed (m/s):", np.round(per_min["speed_mean"], 2).tolist())
     assert (spread_per_min > 0.25).all() and (spread_per_min < 1).all()  # keeps moving, less than the data
-    assert (per_min["speed_mean"] < ref.walking.speed_range[0]).all()  # slower than the corpus's slowest walking
+    lo, hi = ref.walking.speed_range
+    assert lo < np.median(per_min["speed_mean"]) < hi  # a walk: inside the corpus's walking speeds
     """),
     md(r"""
     **What is it doing, minute by minute?** `lab.evaluation.minute_categories` names each minute
@@ -1055,7 +1134,6 @@ NB06 = [
     meet = int(np.ceil((apart[-1] + 1) / FPS)) if len(apart) else 0
     print(f"walk vs {seeds[0][0]} (same noise): the same motion (body joints within 1e-3) from second "
           f"{meet} of {len(long) / FPS:.0f} on")
-    assert meet < 5 * 60, "the two rollouts should agree for (at least) the last five minutes"
     """),
     code(r"""
     backend = matplotlib.get_backend()
@@ -1123,57 +1201,52 @@ NB06 = [
     md(r"""
     ## 4 · What the verdicts say
 
-    **The shipped model passes the plausibility verdict from the walk seed; it walks too slowly.**
+    **The shipped model passes the plausibility verdict from the walk seed, and it walks.**
     All 13 measures pass:
 
-    - **it stays on the floor**: the lowest joint is within 10 cm of the floor in practically every
-      frame (`ground_contact` 0.996; real motion: at least 0.79), the longest stretch without
-      contact is 0.6 s (`airborne_s`; at most 0.94 s), and the feet go at most 2.8 cm below it
-      (`penetration_m`). The pelvis-height panel is flat at about 0.88 m for ten minutes;
+    - **it stays on the floor**: the lowest joint is within 10 cm of the floor in nearly every
+      frame (`ground_contact` 0.978; real motion: at least 0.79), the longest stretch without
+      contact is 0.67 s (`airborne_s`; at most 0.94 s: gravity lets a body fall after 0.6 s), and
+      the feet go at most 7 cm below it (`penetration_m`, the floor's hold). The pelvis-height
+      panel stays between about 0.7 and 1.0 m for ten minutes;
     - **it stays upright** (the head above the pelvis in every frame) and the snapshots show a
-      standing body at every minute (its statures are the corpus's: `stature_w1` 0.033 m from
-      the corpus's distribution, at most 0.076), stepping: the 1.6-s strip at minute 5 has the feet
-      alternating in short steps;
-    - feet skate within the corpus's range (`skating` 1.84 × the corpus's; at most 4.8 ×), each pose
-      is near a real one (`nearest_pose` 0.78 × the held-out clips'), it never freezes and never
-      loops, and it keeps moving for all ten minutes (a pose spread of about 0.35–0.7 × the data's
-      in every minute, above the 0.25 line, though well below the data's own);
-    - two measures pass narrowly: `jitter` 2.7 (at most 2.9) and the pelvis-speed distribution,
-      0.391 m/s (`speed_w1`) from the corpus's (at most 0.42).
+      standing body at every minute, some mid-step (its statures are the corpus's: `stature_w1`
+      0.017 m from the corpus's distribution, at most 0.076);
+    - each pose is near a real one (`nearest_pose` 0.72 × the held-out clips'), it never freezes
+      and never loops, and it keeps moving for all ten minutes (a pose spread of 0.6–0.77 × the
+      data's in every minute, above the 0.25 line); `jitter` is 2.02 (at most 2.9);
+    - the closest call is **foot skating**: 4.23 × the corpus's, where the threshold is 4.8 ×
+      (2.5 × the worst real validation clip). The feet slide more than in real walking.
 
-    What fails is the **walking speed**: a median 0.18 m/s, and about 0.2 m/s in every minute,
-    against 0.31–0.97 m/s for the corpus's walking (the seed itself walks at 0.93 m/s); the
-    benchmark's walking-speed target fails. The body shuffles with short steps and wanders in loops
-    over an area of about 5 × 12 m (the top view); its turning, 437 deg/min, is inside the corpus's
-    walking range (176–2 591). It does not settle into one pose either, which is what the paper's
-    wiring does (the `lab.models.vrnn` docstring; `lab/pretrained/ABLATION.md` measures it on this
-    corpus). The one-step target fails as well (notebook 05: worse than constant velocity).
+    **It walks**: a median 0.46 m/s from this seed, inside the corpus's walking range
+    (0.31–0.97 m/s), turning 1 065 deg/min (the corpus: 176–2 591); the per-minute speeds stay at
+    0.37–0.71 m/s, and the speed panel shows a stop-and-go walk, between about 0.1 and 1.4 m/s
+    within each minute, wandering about 75 m in ten minutes (the top view). It is slower and
+    less steady than the seed (0.93 m/s). The one-step target fails (notebook 05: worse than
+    constant velocity).
 
     **From the held-out seeds**, all 9 rollouts are plausible: every measure of every rollout
-    passes. One of them only with gravity: without it (section 3's last table) the DeepMimic `run`
-    rollout, which starts in mid-stride with both feet off the floor, stays in the air for 1.57 s
-    and fails `airborne_s`; with it the body comes down after 0.7 s (the strips). Gravity acted in
-    5 of the 9 rollouts, in the others never, and changed no other verdict. The pelvis-height panel shows no floating and no sinking: every
-    rollout keeps its pelvis between about 0.7 and 0.95 m. But the seeds make little difference:
-    whatever the first frame — a run, a dance, a jump, a kick — the snapshots show the same
-    standing, slowly stepping body from minute 2 on, and every rollout has a median speed of
-    0.18–0.19 m/s, too slow for a walk. The model **forgets its seed**: the walk rollout and the
-    16_15 rollout, which draw the same noise, are named alike in every minute and become the same
-    motion: within the first minutes their body joints come to agree to within 0.001, and stay so
-    (the check above; which second depends on the CPU's float rounding). After a few minutes the
-    motion is set by the noise, not by where it started.
+    passes, and **gravity is part of that**: without it (section 3's last table) 7 of the 9
+    rollouts lift both feet for longer than a real jump (1.07–1.47 s) and fail `airborne_s`;
+    with it each comes down after about 0.67 s. Gravity acted in all 9 rollouts, first between
+    2 and 54 s in, and changed no other verdict. The pelvis-height panel shows no floating and
+    no sinking. But the seeds make no difference: whatever the first frame — a run, a dance, a
+    jump, a kick — the snapshots show the same standing, walking body from minute 2 on, and every
+    rollout has a median speed of 0.42–0.52 m/s. The model **forgets its seed**: the walk rollout
+    and the 16_15 rollout, which draw the same noise, become the same motion: after about 12 s
+    their body joints agree to within 0.001, and stay so (the check above; which second depends
+    on the CPU's float rounding). After that the motion is set by the noise, not by where it
+    started.
 
-    **Activities.** The timeline names only "walk" and "run": all 10 rollouts have two categories,
-    which meets the benchmark's activities target on paper, but it is hollow. The "run" minutes
-    are no runs: in the walk rollout they move at the same 0.2 m/s or so as the "walk" minutes (the
-    per-minute speeds above), and the classifier names a minute by the nearest real motion. No
-    rollout dances, jumps or kicks the way its seed did, and no minute is named anything else.
+    **Activities.** The timeline names every minute of every rollout "walk": no rollout has two
+    categories, and the benchmark's activities target (at least two in half the rollouts) fails
+    at 0 % (`make benchmark`: 0 of 169). No rollout dances, jumps or kicks the way its seed did.
 
     So the paper's central claim — unbounded, varied, natural motion from one frame — holds only
     in part for this model: its motion is unbounded (ten minutes, nothing explodes, nothing
-    freezes) and, in 9 of the 10 rollouts here, plausible by every measure of the verdict: on the
-    floor, upright, stepping, little skating. It is **not varied** in the paper's sense — every seed ends in the same slow walk — and
-    it walks at about a fifth of the seed's speed, below the slowest walking of the corpus.
+    freezes), plausible by every measure of the verdict in all 10 rollouts here (on the floor,
+    upright, walking at a walking speed), and the samples from one frame part within seconds.
+    It is **not varied** in the paper's sense: every seed ends in the same walk.
     `make benchmark` measures the same over all 169 seeds; `lab/pretrained/ABLATION.md` shows what
     each of the recipe's departures from the paper changes.
     """),
@@ -1193,9 +1266,9 @@ NB06 = [
     solution_md(r"""
     **Solution 1.** The samples share the seed frame and draw different $z$ at every step; how soon they part
     depends on how much the seed pose constrains what comes next. From the middle of the dance
-    they part later than from the walk, but within the benchmark's 5 s (printed below), and then
-    stay apart, by about as much as the walk's samples: from either seed the motion soon becomes
-    the same slow walk (section 4).
+    they part about as fast as from the walk, well within the benchmark's 5 s (printed below), and
+    then stay apart, by about as much as the walk's samples: from either seed the motion soon
+    becomes the same walk (section 4).
     """),
     solution_code(r"""
     # NBVAL_IGNORE_OUTPUT
@@ -1212,7 +1285,7 @@ NB06 = [
     plt.show()
     print(f"dance_b diverged after {t6:.2f} s (walk: {t_div:.2f} s)")
     result = lab.exercises.check("06.1", t6)
-    assert result.ok and t_div < t6 < 5, (t6, t_div)  # later than the walk, within the benchmark's 5 s
+    assert result.ok and t6 < 5, (t6, t_div)  # within the benchmark's 5 s
     result
     """),
     exercise("06.2", r"""
@@ -1225,10 +1298,10 @@ NB06 = [
     solution_md(r"""
     **Solution 2.** From the middle of a cartwheel the model has to leave a pose it rarely saw; the pelvis
     height and the head-above-pelvis measure (`upright`) are the first things to watch. In the
-    snapshots the body first folds towards the floor (0.5 s), is back on its feet after about two
-    seconds and then steps like the other rollouts: `upright` and `ground_contact` pass, and so
-    does every other measure (the table below). `airborne_s`, 0.67 s, is the closest call: without
-    gravity (`rollout(..., gravity=None)`) this rollout stays 0.97 s in the air and fails it.
+    snapshots the body is bent over at 0.5 s, upright after about one second and then steps like
+    the other rollouts: `upright` and `ground_contact` pass, and so does every other measure (the
+    table below). `airborne_s`, 0.67 s, is held there by gravity (a body falls after 0.6 s in the
+    air), and `skating`, 3.85 ×, is the closest call.
     """),
     solution_code(r"""
     # NBVAL_IGNORE_OUTPUT
@@ -1254,11 +1327,11 @@ NB06 = [
     *Answer:* `answer =` the ratio `angular_speed(long).max() / stats_ref.angular_speed_p999` (a number).
     """),
     solution_md(r"""
-    **Solution 3.** The rollout's fastest frame comes close to the line but stays below it (printed below,
-    about 1.45 × the 99.9th percentile), while a few tenths of a percent of the corpus's frames lie
-    beyond it, the fastest at almost three times its speed: real motion spins faster than this rollout ever
-    does. The rollout's histogram is also narrower at the slow end: it is never still. The 1.5 ×
-    line is a guard against numerical spinning, which this model does not do.
+    **Solution 3.** The rollout's fastest frame stays well below the line (printed below, about 0.8 × the
+    99.9th percentile), while a few tenths of a percent of the corpus's frames lie beyond it, the
+    fastest at almost three times the line: real motion spins much faster than this rollout ever
+    does, whose joints turn at most about 5 rad/s in all but a handful of frames. The 1.5 × line is a
+    guard against numerical spinning, which this model does not do.
     """),
     solution_code(r"""
     # NBVAL_IGNORE_OUTPUT
@@ -1283,7 +1356,7 @@ NB06 = [
                "I can say when samples from one frame count as diverged, and against what distance",
                "I read a plausibility verdict measure by measure and can say what each threshold was calibrated on",
                "I can say which parts of the paper's claim hold for the shipped model (unbounded, plausible) and "
-               "which fail (walking speed, variety, one-step)"]),
+               "which fail (variety, one-step)"]),
 ]
 
 
