@@ -32,7 +32,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["fit_latent_process", "latent_process_step", "simulate_latent_process", "autocorrelation", "PHI_MAX",
+__all__ = ["fit_latent_process", "latent_process_step", "latent_process_sequence", "simulate_latent_process", "autocorrelation", "PHI_MAX",
            "WHITE"]
 
 PHI_MAX = 0.999  # a fitted phi is clipped below 1: the process must stay stationary
@@ -75,17 +75,23 @@ def latent_process_step(z_prev, eps_prev, eps, mean, phi, gain, theta):
 
 
 
-def simulate_latent_process(params: dict[str, Tensor], batch: int, frames: int,
-                            generator: torch.Generator | None = None) -> Tensor:
-    """(batch, frames, Z) draws of the process with ``params`` (``fit_latent_process``), each
-    started at its mean as generation starts it."""
-    z = params["mean"].expand(batch, -1).clone()
-    e, out = torch.zeros_like(z), []
-    for _ in range(frames):
-        eps = torch.randn(z.shape, generator=generator, dtype=z.dtype)
-        z, e = latent_process_step(z, e, eps, params["mean"], params["phi"], params["gain"], params["theta"]), eps
+def latent_process_sequence(eps: Tensor, params: dict[str, Tensor]) -> Tensor:
+    """z (B, T, Z) of the process with ``params`` (``fit_latent_process``) driven by eps
+    (B, T, Z) standard normals, started at its mean as generation starts it."""
+    z = params["mean"].expand_as(eps[:, 0])
+    e, out = torch.zeros_like(eps[:, 0]), []
+    for t in range(eps.shape[1]):
+        z, e = latent_process_step(z, e, eps[:, t], params["mean"], params["phi"], params["gain"], params["theta"]), eps[:, t]
         out.append(z)
     return torch.stack(out, 1)
+
+
+def simulate_latent_process(params: dict[str, Tensor], batch: int, frames: int,
+                            generator: torch.Generator | None = None) -> Tensor:
+    """(batch, frames, Z) draws of the process with ``params`` (``fit_latent_process``)."""
+    shape, dtype = (batch, params["mean"].shape[-1]), params["mean"].dtype
+    eps = torch.stack([torch.randn(shape, generator=generator, dtype=dtype) for _ in range(frames)], 1)  # frame by frame
+    return latent_process_sequence(eps, params)
 
 
 def autocorrelation(z: Tensor, max_lag: int) -> Tensor:

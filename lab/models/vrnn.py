@@ -96,7 +96,7 @@ from .common import (
     rotate_features_z,
     velocity_repr,
 )
-from .latent_process import WHITE, fit_latent_process, latent_process_step
+from .latent_process import WHITE, fit_latent_process, latent_process_sequence, latent_process_step
 
 __all__ = ["VRNNConfig", "TwoStreamVRNN"]
 
@@ -309,11 +309,7 @@ class TwoStreamVRNN(SequenceModel):
 
     def _prior_process_z(self, eps: Tensor) -> Tensor:
         """eps (B, T, Z) -> z (B, T, Z) of the fitted process started at its mean (as ``step`` draws it)."""
-        z_prev, e_prev, out = self.z_mean.expand_as(eps[:, 0]), torch.zeros_like(eps[:, 0]), []
-        for t in range(eps.shape[1]):
-            z_prev, e_prev = latent_process_step(z_prev, e_prev, eps[:, t], *self.prior_process_params()), eps[:, t]
-            out.append(z_prev)
-        return torch.stack(out, 1)
+        return latent_process_sequence(eps, dict(zip(WHITE, self.prior_process_params())))
 
     @torch.no_grad()
     def fit_prior_process(self, x: Tensor) -> dict[str, Tensor]:
