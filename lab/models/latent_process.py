@@ -32,8 +32,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["fit_latent_process", "latent_process_step", "latent_process_sequence", "simulate_latent_process", "autocorrelation", "PHI_MAX",
-           "WHITE"]
+__all__ = ["fit_latent_process", "latent_process_step", "latent_process_sequence", "simulate_latent_process",
+           "autocorrelation", "PHI_MAX", "WHITE"]
 
 PHI_MAX = 0.999  # a fitted phi is clipped below 1: the process must stay stationary
 WHITE = {"mean": 0.0, "phi": 0.0, "gain": 1.0, "theta": 0.0}  # the parameters of N(0, I), frame by frame
@@ -55,7 +55,7 @@ def fit_latent_process(mu: Tensor, var: Tensor) -> dict[str, Tensor]:
     c = mu - m
     a2 = c.pow(2).mean((0, 1))
     n2 = var.mean((0, 1))
-    phi = ((c[:, 1:] * c[:, :-1]).mean((0, 1)) / a2.clamp_min(1e-12)).clamp(0.0, PHI_MAX)
+    phi = autocorrelation(mu, 1)[1].double().clamp(0.0, PHI_MAX)
     lag0 = (1 - phi**2) * a2 + n2 * (1 + phi**2)  # autocovariances of (1 - phi B) z at lags 0 and 1
     lag1 = phi * n2
     q = (lag1 / lag0).clamp(0.0, 0.5)  # theta / (1 + theta^2), at most 1/2
@@ -72,7 +72,6 @@ def latent_process_step(z_prev, eps_prev, eps, mean, phi, gain, theta):
     parameters (Z,) of the same kind (``fit_latent_process``). Returns z_t (B, Z).
     """
     return mean + phi * (z_prev - mean) + gain * (eps - theta * eps_prev)
-
 
 
 def latent_process_sequence(eps: Tensor, params: dict[str, Tensor]) -> Tensor:
