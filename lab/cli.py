@@ -1,6 +1,8 @@
-"""The lab's command line: ``python -m lab {train, generate, experiments, ablations} ...``.
+"""The lab's command line: ``python -m lab {train, generate, prepare, experiments, ablations} ...``.
 
     python -m lab train --steps 2000 --out runs/c_gru.pt          # train a C-model on the samples
+    python -m lab prepare ~/AMASS --out prepared/amass             # a large collection, once (lab.prepare)
+    torchrun --standalone --nproc_per_node=2 -m lab train --data prepared/amass --out runs/amass.pt
     python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz --gif walk10.gif
     python -m lab experiments --quick                             # the paper's tables (lab.experiments)
 
@@ -93,10 +95,30 @@ examples:
   python -m lab train --rnn lstm --alpha 0 --kl standard --out runs/c_lstm_noares.pt
   # continue a run to 4000 steps (model and training settings come from the checkpoint)
   python -m lab train --resume runs/c_gru.pt --steps 4000 --out runs/c_gru_4k.pt
+  # a prepared collection (python -m lab prepare), data-parallel in 2 processes (README: Training at scale)
+  torchrun --standalone --nproc_per_node=2 -m lab train --data prepared/amass --out runs/amass.pt
+  # ... on the 4 GPUs of one machine
+  torchrun --standalone --nproc_per_node=4 -m lab train --data prepared/amass --device cuda --out runs/amass.pt
 
 Options left out take their value from --config (model widths) and lab.train.TrainConfig
 (training), or from the checkpoint with --resume. The data are the training split of the
-shipped samples (lab.data.load_split("train")), canonicalised and mirrored.
+shipped samples (lab.data.load_split("train")), canonicalised and mirrored, or with --data the
+training split of a prepared folder. Under torchrun --batch-size is the global batch (a
+multiple of the number of processes), and only rank 0 prints and writes --out.
+"""
+
+PREPARE_EPILOG = """\
+examples:
+  # an AMASS tree as AMASS ships it (<subset>/<subject>/*_poses.npz), in 8 worker processes
+  python -m lab prepare ~/data/AMASS --out prepared/amass --workers 8
+  # a folder of CMU BVH files (subjects from the NN_MM names; the lab's CMU test subjects stay test)
+  python -m lab prepare ~/data/cmu_bvh --out prepared/cmu
+  # run it again after an interruption, or after adding files: only what is new is converted
+  python -m lab prepare ~/data/AMASS --out prepared/amass --workers 8
+
+Files that cannot be read are skipped, each with a one-line reason; the rest is kept. The folder
+holds a memory-mapped feature array (float32, 135 per frame) and index.json (clips, subjects,
+subsets, offsets, the split by subject); see lab.prepare.
 """
 
 GENERATE_EPILOG = """\
@@ -180,8 +202,27 @@ def build_parser() -> argparse.ArgumentParser:
                     help="continue from a checkpoint written by this command (to --steps in total)")
     tr.add_argument("--threads", type=COUNT, default=None, metavar="N",
                     help="torch CPU threads (default: torch's choice; 1 is fastest for small models)")
+    tr.add_argument("--data", metavar="DIR", default=None,
+                    help="train on the training split of a folder written by `python -m lab prepare` "
+                         "(default: the shipped samples)")
     t.add_argument("--force", action="store_true", help="replace --out if it exists (always atomically)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    pr = sub.add_parser("prepare", help="convert a large collection (AMASS tree, BVH/FBX folder) for training",
+                        description="Convert every motion file under SOURCE into a memory-mapped feature array "
+                                    "and an index split by subject (lab.prepare), in parallel; resumable.",
+                        epilog=PREPARE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    pr.add_argument("source", metavar="SOURCE", help="an AMASS tree or a folder of .bvh / .fbx files")
+    pr.add_argument("--out", required=True, metavar="DIR", help="the prepared folder (created; re-running resumes)")
+    pr.add_argument("--fps", type=FPS, default=d.fps, metavar="FPS", help=f"the model's frame rate (default {d.fps:g})")
+    pr.add_argument("--workers", type=COUNT, default=2, metavar="N", help="worker processes (default 2)")
+    pr.add_argument("--no-mirror", action="store_true", help="do not store the mirror images (half the disk; "
+                    "train then needs mirror=False)")
+    pr.add_argument("--val-fraction", type=number(float, 0, 1), default=0.05, metavar="F",
+                    help="share of the (non-CMU) subjects held out for validation (default 0.05)")
+    pr.add_argument("--test-fraction", type=number(float, 0, 1), default=0.05, metavar="F",
+                    help="share of the (non-CMU) subjects held out for testing (default 0.05)")
+    pr.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     g = sub.add_parser("generate", help="roll out a trained model from a seed clip (perpetual motion)",
                        description="Generate motion autoregressively from one frame (or a prefix) of a "
@@ -262,16 +303,31 @@ def _model_and_train_configs(args):
 
 
 def cmd_train(args) -> int:
+    from . import distributed
+
+    # under torchrun: join the group first (every rank runs this same command)
+    ctx = distributed.init_from_env(args.device or "cpu")
+    try:
+        return _train(args, ctx)
+    finally:
+        distributed.close()
+
+
+def _train(args, ctx) -> int:
     import torch
 
     from .data import load_split
     from .models import TwoStreamVRNN, load_pose_prior
+    from .prepare import PreparedClips
     from .train import train
 
     if args.threads:
         torch.set_num_threads(args.threads)
+    main_rank = ctx is None or ctx.main
     _check_outputs([("--out", Path(args.out))], args.force)  # before minutes of training, not after
     mcfg, tcfg = _model_and_train_configs(args)
+    if ctx is not None and tcfg.batch_size % ctx.world_size:
+        raise CliError(f"--batch-size {tcfg.batch_size} must be a multiple of the {ctx.world_size} processes")
     pose_prior = None
     if tcfg.lambda_vp > 0:
         try:
@@ -280,18 +336,53 @@ def cmd_train(args) -> int:
             raise CliError(f"{e}; or train without the pose prior: --lambda-vp 0") from e
     torch.manual_seed(tcfg.seed)  # the initial weights
     model = TwoStreamVRNN(mcfg)
-    clips = load_split("train", fps=tcfg.fps)
     n_params = sum(p.numel() for p in model.parameters())
-    print(f"training TwoStreamVRNN ({mcfg.rnn}, alpha={mcfg.alpha}, {n_params / 1e6:.2f} M parameters) on "
-          f"{len(clips)} training clips (+ mirrors) for {tcfg.steps} steps of {tcfg.batch_size} x {tcfg.seq_len} "
-          f"frames, KL {tcfg.kl_mode}, seed {tcfg.seed}", flush=True)
+    if args.data is None:
+        clips = load_split("train", fps=tcfg.fps)
+        what = f"{len(clips)} training clips (+ mirrors)"
+    else:
+        try:
+            clips = PreparedClips(args.data, "train", mirror=tcfg.mirror, floor_height=tcfg.floor_height)
+        except ValueError as e:
+            raise CliError(str(e)) from None
+        if clips.fps != tcfg.fps:
+            raise CliError(f"--data {args.data} was prepared at {clips.fps:g} fps, the model trains at {tcfg.fps:g}; "
+                           f"pass --fps {clips.fps:g} or prepare again with --fps {tcfg.fps:g}")
+        what = f"{len(clips)} training clips of {args.data} ({clips.frames / tcfg.fps / 3600:.2f} h with mirrors)"
+    procs = "" if ctx is None else f" in {ctx.world_size} processes"
+    if main_rank:
+        print(f"training TwoStreamVRNN ({mcfg.rnn}, alpha={mcfg.alpha}, {n_params / 1e6:.2f} M parameters) on "
+              f"{what} for {tcfg.steps} steps of {tcfg.batch_size} x {tcfg.seq_len} "
+              f"frames{procs}, KL {tcfg.kl_mode}, seed {tcfg.seed}", flush=True)
     start = time.perf_counter()
     result = train(model, clips, tcfg, pose_prior=pose_prior, resume=args.resume, progress=not args.no_progress)
     seconds = time.perf_counter() - start
     out = Path(args.out)
-    result.save(out)  # atomic: with --resume a.pt --out a.pt a failed write keeps the old a.pt
-    print(summarize_history(result.history, result.step, seconds))
-    print(f"wrote {out}")
+    if main_rank:
+        result.save(out)  # atomic: with --resume a.pt --out a.pt a failed write keeps the old a.pt
+        print(summarize_history(result.history, result.step, seconds))
+        print(f"wrote {out}")
+    return 0
+
+
+def cmd_prepare(args) -> int:
+    from .prepare import prepare_dataset
+
+    start = time.perf_counter()
+    print(f"preparing {args.source} -> {args.out} at {args.fps:g} fps ({args.workers} workers)", flush=True)
+    try:
+        r = prepare_dataset(args.source, args.out, fps=args.fps, mirror=not args.no_mirror, workers=args.workers,
+                            val_fraction=args.val_fraction, test_fraction=args.test_fraction,
+                            progress=not args.no_progress)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    idx = r.index
+    per = {s: sum(c["frames"] for c in idx["clips"] if c["split"] == s) / idx["fps"] / 3600 for s in ("train", "val", "test")}
+    print(f"{idx['files'] - len(r.failed)} of {idx['files']} files kept ({r.converted} converted now, {r.reused} done before), "
+          f"{len(r.failed)} skipped; {idx['frames']} frames" + (" with mirrors" if idx["mirror"] else "")
+          + "; hours " + ", ".join(f"{s} {h:.2f}" for s, h in per.items())
+          + f" ({', '.join(f'{len(v)} {s} subjects' for s, v in idx['splits'].items())}); {time.perf_counter() - start:.1f} s")
+    print(f"wrote {Path(args.out) / 'index.json'}")
     return 0
 
 
@@ -484,7 +575,7 @@ def main(argv: list[str] | None = None) -> int:
     from .train import TrainingDiverged
 
     try:
-        return {"train": cmd_train, "generate": cmd_generate}[args.command](args)
+        return {"train": cmd_train, "generate": cmd_generate, "prepare": cmd_prepare}[args.command](args)
     except (CliError, FileNotFoundError, CheckpointError, MotionFormatError, TrainingDiverged) as e:
         print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
         return 2

@@ -19,6 +19,11 @@ raw units make the posterior collapse).
 Everything random (batches, rotations, the model's sampling noise) comes from one
 ``torch.Generator`` seeded with ``TrainConfig.seed`` and saved in checkpoints, so a run is
 reproducible and a resumed run continues exactly as an uninterrupted one.
+
+At scale: ``clips`` may be a ``lab.prepare.PreparedClips`` (a prepared AMASS or CMU folder,
+windows read from a memory-mapped array) instead of a list, and a process started by torchrun
+trains data-parallel with PyTorch's DistributedDataParallel (``lab.distributed`` says how the
+global batch is shared); a single process without torchrun runs as it always has.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
+from . import distributed
 from .kl import kl_normal
 from .losses import (
     CONTACT_LABELS,
@@ -44,6 +50,7 @@ from .losses import (
 )
 from .models.common import heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
+from .prepare import PreparedClips
 
 __all__ = ["TrainConfig", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged",
            "own_rollout_targets"]
@@ -177,18 +184,29 @@ def _rotate_z(x: Tensor, angle: Tensor) -> Tensor:
     return rotate_features_z(x, torch.cos(angle)[:, None], torch.sin(angle)[:, None])
 
 
-def sample_batch(clips: list[Tensor], batch_size: int, seq_len: int, generator: torch.Generator,
-                 rotate_z: bool = True) -> Tensor:
+def sample_batch(clips: list[Tensor] | PreparedClips, batch_size: int, seq_len: int, generator: torch.Generator,
+                 rotate_z: bool = True, rows: slice | None = None) -> Tensor:
     """(batch_size, seq_len, 135) random sub-sequences; clips drawn in proportion to the number
-    of windows they contain, starts uniform; each rotated about Z if ``rotate_z``."""
-    lens = torch.tensor([len(c) - seq_len + 1 for c in clips], dtype=torch.float64)
+    of windows they contain, starts uniform; each rotated about Z if ``rotate_z``.
+
+    ``clips``: (T, 135) tensors, or a ``PreparedClips`` (only the drawn windows are read).
+    ``rows``: build only these rows of the batch (a distributed rank's share; the draws are the
+    whole batch's either way, so every rank's generator stays in step).
+    """
+    lengths = clips.lengths if isinstance(clips, PreparedClips) else [len(c) for c in clips]
+    lens = torch.tensor([n - seq_len + 1 for n in lengths], dtype=torch.float64)
     if (lens <= 0).all():
-        raise ValueError(f"no clip has {seq_len} frames (longest: {max(len(c) for c in clips)}); lower seq_len")
+        raise ValueError(f"no clip has {seq_len} frames (longest: {max(lengths)}); lower seq_len")
     w = lens.clamp_min(0)
     ci = torch.multinomial(w, batch_size, replacement=True, generator=generator)
     u = torch.rand(batch_size, generator=generator, dtype=torch.float64)
     ang = torch.rand(batch_size, generator=generator) * (2 * math.pi)
-    batch = torch.stack([clips[i][int(uu * lens[i]) : int(uu * lens[i]) + seq_len] for i, uu in zip(ci.tolist(), u)])
+    if rows is not None:
+        ci, u, ang = ci[rows], u[rows], ang[rows]
+    if isinstance(clips, PreparedClips):
+        batch = torch.stack([clips.window(i, int(uu * lens[i]), seq_len) for i, uu in zip(ci.tolist(), u)])
+    else:
+        batch = torch.stack([clips[i][int(uu * lens[i]) : int(uu * lens[i]) + seq_len] for i, uu in zip(ci.tolist(), u)])
     return _rotate_z(batch, ang) if rotate_z else batch
 
 
@@ -235,9 +253,14 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
           progress: bool = True, callback=None, until: int | None = None) -> TrainResult:
     """Train ``model`` (any ``SequenceModel``) on ``clips`` for ``config.steps`` steps.
 
+    In a process started by torchrun (``lab.distributed.init_from_env`` called first) the
+    ranks train one model data-parallel on shares of each global batch (``lab.distributed``);
+    otherwise this is the single-process loop, unchanged.
+
     Args:
-        clips: list of ``Motion`` (world frame; canonicalised and mirrored here) or of already
-            prepared (T, 135) canonical feature tensors.
+        clips: list of ``Motion`` (world frame; canonicalised and mirrored here), of already
+            prepared (T, 135) canonical feature tensors, or a ``lab.prepare.PreparedClips``
+            (opened with this config's fps, mirror and floor_height).
         pose_prior: a ``PosePrior`` for L_vp; ``None`` with lambda_vp > 0 loads the shipped one.
         resume: a checkpoint written by ``save_checkpoint``/``TrainResult.save``; model weights,
             optimiser, generator state, step and history are restored and training continues
@@ -253,12 +276,20 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     from .models import CheckpointError, check_config, load_pose_prior, read_checkpoint
 
     cfg = config or TrainConfig()
-    device = torch.device(cfg.device)
-    if clips and isinstance(clips[0], Motion):
-        clips = prepare_clips(clips, cfg.fps, cfg.mirror, cfg.floor_height)
-    clips = [c.float() for c in clips]
-    if not clips:
+    ctx = distributed.context()  # None: one process, as always
+    device = torch.device(cfg.device) if ctx is None else ctx.device(cfg.device)
+    if isinstance(clips, PreparedClips):
+        _check_prepared(clips, cfg)
+    else:
+        if clips and isinstance(clips[0], Motion):
+            clips = prepare_clips(clips, cfg.fps, cfg.mirror, cfg.floor_height)
+        clips = [c.float() for c in clips]
+    if not len(clips):
         raise ValueError("train: no clips")
+    rows = slice(0, cfg.batch_size) if ctx is None else ctx.rows(cfg.batch_size)
+    if ctx is not None and cfg.lambda_forecast > 0:
+        raise ValueError("lambda_forecast > 0 is not supported in distributed training (its second forward "
+                         "pass bypasses DistributedDataParallel); train it in one process")
     model.to(device)
     loss_cfg = cfg.loss_config()
     if pose_prior is None and cfg.lambda_vp > 0:
@@ -297,23 +328,30 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         rec_scale = step_scale(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 2),
                                             cfg.rotate_z)).to(device)
     model.train()
+    # the module whose forward trains: under torchrun, DDP (it broadcasts rank 0's weights and
+    # buffers now, and averages the gradients in every backward)
+    net = model if ctx is None else torch.nn.parallel.DistributedDataParallel(
+        model, device_ids=[device.index] if device.type == "cuda" else None)
     end = cfg.steps if until is None else min(until, cfg.steps)
-    bar = tqdm(range(step, end), desc=f"train {type(model).__name__}", disable=not progress,
+    bar = tqdm(range(step, end), desc=f"train {type(model).__name__}", disable=not progress or (ctx is not None and not ctx.main),
                initial=step, total=cfg.steps)
     for step in bar:
         for group in opt.param_groups:
             group["lr"] = _lr_at(cfg, step)
-        x = sample_batch(clips, cfg.batch_size, cfg.seq_len, g, cfg.rotate_z).to(device)
+        x = sample_batch(clips, cfg.batch_size, cfg.seq_len, g, cfg.rotate_z,
+                         rows=None if ctx is None else rows).to(device)
         target = x[:, 1:]
         n_own = int(round(_own_fraction(cfg, step) * x.shape[0]))
         if n_own:
             real = x
-            x = _own_rollout_inputs(model, x, n_own, g)
+            g_own = g if ctx is None else distributed.rank_generator(cfg.seed, step, ctx.rank)
+            x = _own_rollout_inputs(model, x, n_own, g_own)
             target = own_rollout_targets(real, x)
         eps = None
         if model.noise_dim:
-            eps = torch.randn(x.shape[0], x.shape[1] - 1, model.noise_dim, generator=g).to(device)
-        out = model(x, eps=eps)
+            # the whole batch's noise, this rank's rows (all of it in one process)
+            eps = torch.randn(cfg.batch_size, x.shape[1] - 1, model.noise_dim, generator=g)[rows].to(device)
+        out = net(x, eps=eps)
         parts = total_loss(out, target, loss_cfg, pose_prior, scale=rec_scale)
         if cfg.lambda_contact > 0:
             k = n_own if cfg.contact_windows == "teacher_forced" else 0  # rows k: of the batch
@@ -329,7 +367,10 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
                                                     rec_scale)["rec"]
             parts["loss"] = parts["loss"] + cfg.lambda_forecast * parts["forecast"]
         loss = parts["loss"]
-        if not torch.isfinite(loss):
+        finite = bool(torch.isfinite(loss))
+        if ctx is not None:  # every rank stops, or none (a lone rank's raise would leave the others waiting)
+            finite = distributed.all_ranks(finite)
+        if not finite:
             bad = {k: float(v.detach()) for k, v in parts.items()}
             raise TrainingDiverged(
                 f"non-finite loss at step {step}: {bad}. Lower TrainConfig.lr (now {cfg.lr}) or "
@@ -345,11 +386,13 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         rec["grad_norm"] = float(gnorm)
         for i, (mu, lv) in enumerate(out.posteriors):  # raw KL (nats per sequence) per stream
             rec[f"kl_raw_{i}"] = float(kl_normal(mu, lv).detach().sum((1, 2)).mean())
+        if ctx is not None:  # the global batch's figures: the mean of the ranks' equal shares
+            rec = distributed.mean_over_ranks(rec)
         for k, v in rec.items():
             history.setdefault(k, []).append(v)
         if step % 10 == 0:
             bar.set_postfix(loss=f"{rec['loss']:.3g}", rec=f"{rec['rec']:.3g}", kl=f"{rec['kl']:.3g}")
-        if callback is not None:
+        if callback is not None and (ctx is None or ctx.main):
             callback(step, rec)
     model.eval()
     if getattr(model.config, "prior_process", "white") == "fitted":
@@ -362,6 +405,15 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     # settings (fps, floor_height) as rollout() of its saved checkpoint
     model.checkpoint_info = {"train_config": dataclasses.asdict(cfg), "step": end, "history": history}
     return TrainResult(model, cfg, history, opt, g, end)
+
+
+def _check_prepared(clips: PreparedClips, cfg: TrainConfig) -> None:
+    """A prepared folder must have been opened with the settings the model trains with."""
+    for name, have, want in (("fps", clips.fps, cfg.fps), ("mirror", clips.mirror, cfg.mirror),
+                             ("floor_height", clips.floor_height, cfg.floor_height)):
+        if have != want:
+            raise ValueError(f"{clips.path}: opened with {name}={have!r}, but TrainConfig.{name} is {want!r}"
+                             + ("; prepare the folder again with --fps" if name == "fps" else ""))
 
 
 def train_config_from_dict(d: dict) -> TrainConfig:

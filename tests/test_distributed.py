@@ -1,0 +1,95 @@
+"""Data-parallel training (``lab.distributed``): a 2-process gloo run started by torchrun gives the
+loss of a single process over the same global batch; the pieces it is made of."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from lab import distributed
+from lab.cli import main
+from lab.data import load_sample
+from lab.io import save_amass
+from lab.prepare import PreparedClips, prepare_dataset
+from lab.train import prepare_clips, sample_batch
+
+TRAIN = ["--config", "tiny", "--steps", "4", "--batch-size", "8", "--seq-len", "16", "--lambda-vp", "0",
+         "--threads", "1", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    torch.set_num_threads(1)
+    base = tmp_path_factory.mktemp("ddp")
+    for i, n in enumerate(["walk", "jump", "kick", "punch", "dance_a", "crawl"]):
+        d = base / "src" / "Lab" / f"s{i % 3}"
+        d.mkdir(parents=True, exist_ok=True)
+        save_amass(load_sample(n), d / f"{n}_poses.npz")
+    prepare_dataset(base / "src", base / "out", workers=1, val_fraction=0, test_fraction=0, progress=False)
+    return base / "out"
+
+
+def test_rows_split_the_global_batch():
+    ranks = [distributed.DistContext(r, 4, r) for r in range(4)]
+    assert [c.rows(8) for c in ranks] == [slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8)]
+    assert ranks[0].main and not ranks[1].main
+    with pytest.raises(ValueError, match="multiple of 4"):
+        ranks[0].rows(6)
+    assert ranks[2].device("cuda") == torch.device("cuda", 2) and ranks[2].device("cpu") == torch.device("cpu")
+
+
+def test_a_share_of_the_batch_is_those_rows_of_the_whole(data):
+    lists = prepare_clips([load_sample("walk"), load_sample("jump")])
+    for clips in (lists, PreparedClips(data, "train")):
+        whole = sample_batch(clips, 8, 16, torch.Generator().manual_seed(5))
+        part = sample_batch(clips, 8, 16, torch.Generator().manual_seed(5), rows=slice(4, 8))
+        assert torch.equal(part, whole[4:8])
+
+
+def test_rank_generator_is_a_function_of_seed_step_rank():
+    draw = lambda *a: torch.rand(3, generator=distributed.rank_generator(*a))  # noqa: E731
+    assert torch.equal(draw(0, 5, 1), draw(0, 5, 1))
+    assert not torch.equal(draw(0, 5, 1), draw(0, 5, 0)) and not torch.equal(draw(0, 5, 1), draw(0, 6, 1))
+
+
+def test_no_torchrun_no_group(monkeypatch):
+    monkeypatch.delenv("WORLD_SIZE", raising=False)
+    assert distributed.init_from_env("cpu") is None and distributed.context() is None
+
+
+def _torchrun() -> list[str]:
+    exe = shutil.which("torchrun", path=os.path.dirname(sys.executable))
+    return [exe] if exe else [sys.executable, "-m", "torch.distributed.run"]
+
+
+def test_two_gloo_processes_match_one_process(data, tmp_path, capsys):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    env.pop("WORLD_SIZE", None)
+    ddp = tmp_path / "ddp.pt"
+    r = subprocess.run([*_torchrun(), "--standalone", "--nproc_per_node=2", "-m", "lab", "train", "--data", str(data),
+                        *TRAIN, "--out", str(ddp)], capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.count("wrote ") == 1 and "in 2 processes" in r.stdout  # rank 0 alone prints and writes
+
+    single = tmp_path / "single.pt"
+    assert main(["train", "--data", str(data), *TRAIN, "--out", str(single)]) == 0
+    capsys.readouterr()
+    h2 = torch.load(ddp, weights_only=True)["history"]
+    h1 = torch.load(single, weights_only=True)["history"]
+    for k in ("loss", "rec", "kl", "grad_norm"):  # 4 steps: the later ones start from the updated weights
+        a, b = np.array(h1[k]), np.array(h2[k])
+        assert len(a) == 4 and np.allclose(a, b, rtol=1e-5, atol=0), (k, a, b)
+    assert np.abs(np.diff(h1["loss"])).min() > 1e-3 * abs(h1["loss"][0])  # the steps differ: a real comparison
+
+
+def test_batch_not_divisible_is_a_clear_error(data, tmp_path):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    args = [a if a != "8" else "7" for a in TRAIN]
+    r = subprocess.run([*_torchrun(), "--standalone", "--nproc_per_node=2", "-m", "lab", "train", "--data", str(data),
+                        *args, "--out", str(tmp_path / "x.pt")], capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode != 0 and "--batch-size 7 must be a multiple of the 2 processes" in r.stderr
+    assert not (tmp_path / "x.pt").exists()
