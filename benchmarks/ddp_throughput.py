@@ -2,6 +2,8 @@
 
     .venv/bin/python benchmarks/ddp_throughput.py [--procs 1,2] [--steps 30] [--batch-size 32] [--seq-len 32]
                                                   [--config small] [--work-dir DIR] [--device cpu]
+    .venv/bin/python benchmarks/ddp_throughput.py --write-tree DIR    # only step 1's AMASS tree, to try
+                                                                      # `python -m lab prepare` without AMASS
 
 1. prepare: the CMU corpus's training clips (``lab.data.load_corpus("train")``, about 1.5 h)
    are written as an AMASS tree (CMU/<subject>/<clip>_poses.npz) into ``--work-dir`` and
@@ -103,11 +105,17 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--prepare-workers", type=int, default=2)
     p.add_argument("--work-dir", default=None, help="where the AMASS tree and the prepared folder go (default: a temp dir)")
+    p.add_argument("--write-tree", metavar="DIR", default=None,
+                   help="only write the corpus's training clips as an AMASS tree into DIR, and stop")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--data", default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
         worker(args)
+        return 0
+    if args.write_tree:
+        n = write_corpus_tree(Path(args.write_tree))
+        print(f"wrote {n} corpus clips as an AMASS tree in {args.write_tree}")
         return 0
     if args.steps <= WARMUP + 1:
         p.error(f"--steps must be more than {WARMUP + 1} (the first {WARMUP} are warm-up)")
