@@ -377,10 +377,11 @@ def cmd_prepare(args) -> int:
     except ValueError as e:
         raise CliError(str(e)) from None
     idx = r.index
-    per = {s: sum(c["frames"] for c in idx["clips"] if c["split"] == s) / idx["fps"] / 3600 for s in ("train", "val", "test")}
-    print(f"{idx['files'] - len(r.failed)} of {idx['files']} files kept ({r.converted} converted now, {r.reused} done before), "
+    per = {s: sum(c["frames"] for c in idx["clips"] if c["split"] == s and c["variant"] == 0) / idx["fps"] / 3600
+           for s in ("train", "val", "test")}  # hours of motion, mirror images not counted
+    print(f"{idx['files'] - len(r.failed)} of {idx['files']} files kept ({r.converted} read now, {r.reused} done before), "
           f"{len(r.failed)} skipped; {idx['frames']} frames" + (" with mirrors" if idx["mirror"] else "")
-          + "; hours " + ", ".join(f"{s} {h:.2f}" for s, h in per.items())
+          + "; hours of motion: " + ", ".join(f"{s} {h:.2f}" for s, h in per.items())
           + f" ({', '.join(f'{len(v)} {s} subjects' for s, v in idx['splits'].items())}); {time.perf_counter() - start:.1f} s")
     print(f"wrote {Path(args.out) / 'index.json'}")
     return 0
