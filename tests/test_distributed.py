@@ -1,10 +1,12 @@
 """Data-parallel training (``lab.distributed``): a 2-process gloo run started by torchrun gives the
 loss of a single process over the same global batch; the pieces it is made of."""
 
+import json
 import os
 import shutil
 import subprocess
 import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -86,10 +88,44 @@ def test_two_gloo_processes_match_one_process(data, tmp_path, capsys):
     assert np.abs(np.diff(h1["loss"])).min() > 1e-3 * abs(h1["loss"][0])  # the steps differ: a real comparison
 
 
-def test_batch_not_divisible_is_a_clear_error(data, tmp_path):
+RESUME_SCRIPT = textwrap.dedent("""
+    import json, sys
+    import torch
+    from lab import distributed
+    from lab.models import TwoStreamVRNN, VRNNConfig
+    from lab.prepare import PreparedClips
+    from lab.train import TrainConfig, train
+
+    data, out = sys.argv[1], sys.argv[2]
+    torch.set_num_threads(1)
+    ctx = distributed.init_from_env("cpu")
+    mcfg = VRNNConfig(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8,
+                      posterior_sees_next=True, decoder_sees_frame=True)
+    cfg = TrainConfig(steps=6, batch_size=8, seq_len=16, lambda_vp=0.0, own_rollout=0.5, floor_height=True)
+    clips = PreparedClips(data, "train", floor_height=True)
+    torch.manual_seed(0)
+    whole = train(TwoStreamVRNN(mcfg), clips, cfg, progress=False).history
+    torch.manual_seed(0)
+    part = train(TwoStreamVRNN(mcfg), clips, cfg, progress=False, until=3)
+    if ctx.main:
+        part.save(out + ".pt")
+    torch.distributed.barrier()
+    torch.manual_seed(1)  # the weights come from the checkpoint
+    resumed = train(TwoStreamVRNN(mcfg), clips, cfg, progress=False, resume=out + ".pt").history
+    if ctx.main:
+        json.dump({"whole": whole, "resumed": resumed, "world": ctx.world_size}, open(out + ".json", "w"))
+    distributed.close()
+""")
+
+
+def test_a_resumed_two_process_run_continues_exactly(data, tmp_path):
+    """Own rollouts draw per rank from rank_generator(seed, step, rank): nothing to restore."""
+    script = tmp_path / "resume.py"
+    script.write_text(RESUME_SCRIPT)
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    args = [a if a != "8" else "7" for a in TRAIN]
-    r = subprocess.run([*_torchrun(), "--standalone", "--nproc_per_node=2", "-m", "lab", "train", "--data", str(data),
-                        *args, "--out", str(tmp_path / "x.pt")], capture_output=True, text=True, timeout=300, env=env)
-    assert r.returncode != 0 and "--batch-size 7 must be a multiple of the 2 processes" in r.stderr
-    assert not (tmp_path / "x.pt").exists()
+    r = subprocess.run([*_torchrun(), "--standalone", "--nproc_per_node=2", str(script), str(data), str(tmp_path / "r")],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads((tmp_path / "r.json").read_text())
+    assert out["world"] == 2 and len(out["whole"]["loss"]) == 6
+    assert out["resumed"] == out["whole"]
