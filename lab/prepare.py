@@ -31,8 +31,8 @@ never moves a subject from one split to another.
 Layout of ``out`` and why it survives an interruption:
 
 - ``shards/<key>.npz``: one converted clip, ``features`` (V, T, 135) float32 (V = 2 with the
-  mirror, 1 without) and ``origin_z`` (V,) float64 (the first-frame pelvis height, which
-  ``floor_height`` adds back to feature 2). ``key`` is a hash of the file's path under ``source``,
+  mirror, 1 without), ``origin_z`` (V,) float64 (the first-frame pelvis height, which
+  ``floor_height`` adds back to feature 2) and ``frames`` (T). ``key`` is a hash of the file's path under ``source``,
   its size and modification time, ``fps`` and ``mirror``: a changed file is converted again.
   ``shards/<key>.failed`` holds the one-line reason a file was skipped (not retried while the
   file is unchanged). Every shard is written to a temporary file and renamed: a shard exists
@@ -191,7 +191,7 @@ def _convert(task: tuple[MotionFile, Path, float, bool]) -> tuple[str, str | Non
         reason = f"unexpected {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}".rstrip(": ")
     else:
         with atomic_path(shard) as tmp:
-            np.savez(tmp, features=feats, origin_z=oz)
+            np.savez(tmp, features=feats, origin_z=oz, frames=np.int64(feats.shape[1]))
         return f.source, None
     atomic_write(shard.with_suffix(".failed"), reason + "\n")
     return f.source, reason
@@ -272,9 +272,9 @@ def prepare_dataset(source: str | os.PathLike, out: str | os.PathLike, *, fps: f
         if note.is_file():
             failed.append((f.source, reasons.get(f.source) or note.read_text().strip()))
             continue
-        with np.load(shards / f"{k}.npz", allow_pickle=False) as z:
-            n_var, T = z["features"].shape[:2]
-            oz = z["origin_z"]
+        with np.load(shards / f"{k}.npz", allow_pickle=False) as z:  # reads only the small members
+            oz, T = z["origin_z"], int(z["frames"])
+        n_var = len(oz)
         split = subject_split(f.subset, f.subject, val_fraction, test_fraction, f.cmu)
         for v in range(n_var):
             clips.append({"clip": f.clip, "subject": f.subject, "subset": f.subset, "source": f.source, "split": split,
