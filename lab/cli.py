@@ -191,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
         tr.add_argument("--floor-height", action=argparse.BooleanOptionalAction, default=None,
                         help=f"feed the pelvis height above the floor instead of relative to the first frame "
                              f"(default {'on' if d.floor_height else 'off'}; the shipped recipe: on)")
+    tr.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=None,
+                    help=f"add each clip's left/right mirror image (default {'on' if d.mirror else 'off'}; "
+                         f"--no-mirror for a folder prepared with --no-mirror)")
     tr.add_argument("--steps", type=COUNT, default=None, metavar="N", help=f"optimisation steps in total (default {d.steps})")
     tr.add_argument("--batch-size", type=COUNT, default=None, metavar="N", help=f"sub-sequences per step (default {d.batch_size})")
     tr.add_argument("--seq-len", type=number(int, 2), default=None, metavar="N", help=f"frames per sub-sequence (default {d.seq_len})")
@@ -217,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--fps", type=FPS, default=d.fps, metavar="FPS", help=f"the model's frame rate (default {d.fps:g})")
     pr.add_argument("--workers", type=COUNT, default=2, metavar="N", help="worker processes (default 2)")
     pr.add_argument("--no-mirror", action="store_true", help="do not store the mirror images (half the disk; "
-                    "train then needs mirror=False)")
+                    "train on it with --no-mirror)")
     pr.add_argument("--val-fraction", type=number(float, 0, 1), default=0.05, metavar="F",
                     help="share of the (non-CMU) subjects held out for validation (default 0.05)")
     pr.add_argument("--test-fraction", type=number(float, 0, 1), default=0.05, metavar="F",
@@ -287,7 +290,7 @@ def _model_and_train_configs(args):
     overrides = {"kl_mode": args.kl, "lambda_kl": args.lambda_kl, "lambda_vp": args.lambda_vp, "steps": args.steps,
                  "batch_size": args.batch_size, "seq_len": args.seq_len, "lr": args.lr, "seed": args.seed,
                  "fps": args.fps, "device": args.device, "rec_units": getattr(args, "rec_units", None),
-                 "floor_height": getattr(args, "floor_height", None)}
+                 "floor_height": getattr(args, "floor_height", None), "mirror": args.mirror}
     tcfg = dataclasses.replace(tcfg, **{k: v for k, v in overrides.items() if v is not None})
     try:
         mcfg = VRNNConfig(**model_kw)

@@ -342,8 +342,8 @@ class PreparedClips:
         self.path = Path(path)
         index = read_index(self.path)
         if mirror and not index["mirror"]:
-            raise ValueError(f"{self.path}: prepared without mirror images; train with mirror=False or prepare "
-                             f"again without --no-mirror")
+            raise ValueError(f"{self.path}: prepared without mirror images; train without them (mirror=False, "
+                             f"`train --no-mirror`) or prepare again without --no-mirror")
         f = self.path / index["features"]
         try:
             self.features = np.load(f, mmap_mode="r", allow_pickle=False)

@@ -169,3 +169,18 @@ def test_cli_prepare(prepared, tmp_path, capsys):
     assert main(["prepare", str(tmp_path / "nothing"), "--out", str(tmp_path / "q")]) == 2
     err = capsys.readouterr().err
     assert "not a folder" in err and "Traceback" not in err
+
+
+def test_no_mirror_folder_trains_only_without_mirrors(tmp_path, capsys):
+    src = tmp_path / "src"
+    src.mkdir()
+    save_amass(load_sample("walk"), src / "walk_poses.npz")
+    r = prepare_dataset(src, tmp_path / "out", mirror=False, workers=1, val_fraction=0, test_fraction=0, progress=False)
+    assert [c["variant"] for c in r.index["clips"]] == [0]
+    with pytest.raises(ValueError, match="prepared without mirror images"):
+        PreparedClips(tmp_path / "out", None)
+    assert len(PreparedClips(tmp_path / "out", None, mirror=False)) == 1
+    args = ["train", "--data", str(tmp_path / "out"), "--config", "tiny", "--steps", "1", "--batch-size", "2",
+            "--seq-len", "16", "--lambda-vp", "0", "--no-progress", "--out", str(tmp_path / "m.pt")]
+    assert main(args) == 2 and "train --no-mirror" in capsys.readouterr().err
+    assert main([*args, "--no-mirror"]) == 0
