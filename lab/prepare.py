@@ -325,7 +325,8 @@ class PreparedClips:
     """The clips of one split of a prepared folder, read from the memory-mapped feature array.
 
     ``lab.train.train`` and ``lab.train.sample_batch`` take it where they take a list of (T, 135)
-    tensors: ``len(clips)`` clips, ``clips.lengths[i]`` frames each, ``clips.window(i, start, n)``
+    tensors: ``len(clips)`` clips, ``clips.lengths[i]`` frames each (``window_counts``: the
+    windows of a length each holds, kept per length), ``clips.window(i, start, n)``
     a (n, 135) float32 copy of frames start..start+n-1 of clip i (the only rows read from disk),
     ``clips[i]`` a whole clip. Clip order is the index's (by source path, each file's variant 0
     then its mirror), so a run is reproducible from the folder alone.
@@ -361,6 +362,14 @@ class PreparedClips:
         self.starts = [c["start"] for c in self.entries]
         self.lengths = [c["frames"] for c in self.entries]
         self.origin_z = [c["origin_z"] for c in self.entries]
+        self._counts: dict[int, torch.Tensor] = {}
+
+    def window_counts(self, seq_len: int) -> torch.Tensor:
+        """(len(self),) float64: how many windows of ``seq_len`` frames each clip holds (frames -
+        seq_len + 1, <= 0 for a shorter clip), as ``lab.train.sample_batch`` weighs the clips."""
+        if seq_len not in self._counts:
+            self._counts[seq_len] = torch.tensor([n - seq_len + 1 for n in self.lengths], dtype=torch.float64)
+        return self._counts[seq_len]
 
     def __len__(self) -> int:
         return len(self.entries)

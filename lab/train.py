@@ -193,10 +193,12 @@ def sample_batch(clips: list[Tensor] | PreparedClips, batch_size: int, seq_len: 
     ``rows``: build only these rows of the batch (a distributed rank's share; the draws are the
     whole batch's either way, so every rank's generator stays in step).
     """
-    lengths = clips.lengths if isinstance(clips, PreparedClips) else [len(c) for c in clips]
-    lens = torch.tensor([n - seq_len + 1 for n in lengths], dtype=torch.float64)
+    if isinstance(clips, PreparedClips):  # tens of thousands of clips: the counts are kept
+        lens = clips.window_counts(seq_len)
+    else:
+        lens = torch.tensor([len(c) - seq_len + 1 for c in clips], dtype=torch.float64)
     if (lens <= 0).all():
-        raise ValueError(f"no clip has {seq_len} frames (longest: {max(lengths)}); lower seq_len")
+        raise ValueError(f"no clip has {seq_len} frames (longest: {int(lens.max()) + seq_len - 1}); lower seq_len")
     w = lens.clamp_min(0)
     ci = torch.multinomial(w, batch_size, replacement=True, generator=generator)
     u = torch.rand(batch_size, generator=generator, dtype=torch.float64)
