@@ -153,7 +153,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .train import TrainConfig
+    from .train import PRECISIONS, TrainConfig
 
     d = TrainConfig()  # the defaults shown in --help are the library's
     p = _Parser(
@@ -201,6 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=number(int, 0), default=None, metavar="N", help=f"seed of weights, batches and noise (default {d.seed})")
     tr.add_argument("--fps", type=FPS, default=None, metavar="FPS", help=f"frame rate the clips are resampled to (default {d.fps:g})")
     tr.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
+    tr.add_argument("--precision", choices=PRECISIONS, default=None,
+                    help="float32 (default), or bfloat16: mixed precision under torch.autocast "
+                         "(for GPUs with bfloat16; see TrainConfig.precision)")
     tr.add_argument("--resume", metavar="CKPT", default=None,
                     help="continue from a checkpoint written by this command (to --steps in total)")
     tr.add_argument("--threads", type=COUNT, default=None, metavar="N",
@@ -289,7 +292,7 @@ def _model_and_train_configs(args):
             model_kw[name] = getattr(args, name)
     overrides = {"kl_mode": args.kl, "lambda_kl": args.lambda_kl, "lambda_vp": args.lambda_vp, "steps": args.steps,
                  "batch_size": args.batch_size, "seq_len": args.seq_len, "lr": args.lr, "seed": args.seed,
-                 "fps": args.fps, "device": args.device, "rec_units": getattr(args, "rec_units", None),
+                 "fps": args.fps, "device": args.device, "precision": args.precision, "rec_units": getattr(args, "rec_units", None),
                  "floor_height": getattr(args, "floor_height", None), "mirror": args.mirror}
     tcfg = dataclasses.replace(tcfg, **{k: v for k, v in overrides.items() if v is not None})
     try:

@@ -104,9 +104,11 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     def noise(n):
         if not nd:
             return None
+        # drawn where the generator lives (a CPU generator for a CUDA rollout), then moved
         if isinstance(generator, (list, tuple)):
-            return torch.stack([torch.randn(n, nd, generator=gk, device=dev, dtype=prefix.dtype) for gk in generator], 1)
-        return torch.randn(n, B, nd, generator=generator, device=dev, dtype=prefix.dtype)
+            return torch.stack([torch.randn(n, nd, generator=gk, device=gk.device, dtype=prefix.dtype)
+                                for gk in generator], 1).to(dev)
+        return torch.randn(n, B, nd, generator=generator, device=generator.device, dtype=prefix.dtype).to(dev)
 
     floor = np.zeros(B, dtype=np.float32) if floor is None else np.asarray(floor, dtype=np.float32).reshape(B)
     fall = Fall(gravity, _model_fps(model, 30.0), B) if gravity is not None else None

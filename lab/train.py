@@ -28,6 +28,7 @@ global batch is shared); a single process without torchrun runs as it always has
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -52,8 +53,11 @@ from .models.common import heading_repr, integrate_heading_repr, rotate_features
 from .motion import Motion
 from .prepare import PreparedClips
 
-__all__ = ["TrainConfig", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged",
+__all__ = ["TrainConfig", "PRECISIONS", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged",
            "own_rollout_targets"]
+
+
+PRECISIONS = ("float32", "bfloat16")
 
 
 class TrainingDiverged(FloatingPointError):
@@ -122,12 +126,19 @@ class TrainConfig:
     reduction: str = "sum"
     rec_units: str = "step"  # L1 in units of each feature's one-step change (see lab.losses)
     device: str = "cpu"
+    # "float32", or "bfloat16": the forward pass and the loss under torch.autocast (matmuls and
+    # RNN cells in bfloat16, weights, optimiser and the alpha-residual in float32). For GPUs
+    # with bfloat16 (Ampere and later); it runs on a CPU too. bfloat16 keeps float32's
+    # exponent range, so no loss scaling is needed (float16 would need a GradScaler).
+    precision: str = "float32"
 
     def __post_init__(self):
         if self.contact_labels not in CONTACT_LABELS:
             raise ValueError(f"TrainConfig.contact_labels must be one of {CONTACT_LABELS}, got {self.contact_labels!r}")
         if self.contact_windows not in ("all", "teacher_forced"):
             raise ValueError(f"TrainConfig.contact_windows must be 'all' or 'teacher_forced', got {self.contact_windows!r}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"TrainConfig.precision must be one of {PRECISIONS}, got {self.precision!r}")
 
     def loss_config(self) -> LossConfig:
         return LossConfig(self.lambda_ts, self.lambda_kl, self.lambda_vp, self.kl_mode, self.reduction, self.rec_units)
@@ -329,7 +340,16 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     if cfg.rec_units == "step":
         rec_scale = step_scale(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 2),
                                             cfg.rotate_z)).to(device)
+    if getattr(model.config, "prior_process", "white") == "fitted":
+        # the model trains, and rolls its own windows out, with the N(0, I) prior; the process is
+        # fitted after the loop. A checkpoint of a stopped run (``until``) carries its fit: reset
+        # so that the resumed run draws as the uninterrupted one
+        model.reset_prior_process()
     model.train()
+
+    def autocast():
+        return torch.autocast(device.type, dtype=torch.bfloat16) if cfg.precision == "bfloat16" else contextlib.nullcontext()
+
     # the module whose forward trains: under torchrun, DDP (it broadcasts rank 0's weights and
     # buffers now, and averages the gradients in every backward)
     net = model if ctx is None else torch.nn.parallel.DistributedDataParallel(
@@ -353,21 +373,22 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         if model.noise_dim:
             # the whole batch's noise, this rank's rows (all of it in one process)
             eps = torch.randn(cfg.batch_size, x.shape[1] - 1, model.noise_dim, generator=g)[rows].to(device)
-        out = net(x, eps=eps)
-        parts = total_loss(out, target, loss_cfg, pose_prior, scale=rec_scale)
-        if cfg.lambda_contact > 0:
-            k = n_own if cfg.contact_windows == "teacher_forced" else 0  # rows k: of the batch
-            parts["contact"] = foot_contact_loss(out.pred[k:], x[k:], (real if n_own else x)[k:], reduction=cfg.reduction,
-                                                 labels=cfg.contact_labels) if k < x.shape[0] else x.new_zeros(())
-            parts["loss"] = parts["loss"] + cfg.lambda_contact * parts["contact"]
-        if cfg.lambda_floor > 0:
-            parts["floor"] = floor_loss(out.pred, target, reduction=cfg.reduction)
-            parts["loss"] = parts["loss"] + cfg.lambda_floor * parts["floor"]
-        if cfg.lambda_forecast > 0:
-            forecast = model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
-            parts["forecast"] = reconstruction_loss(forecast, target, loss_cfg.lambda_ts, cfg.reduction,
-                                                    rec_scale)["rec"]
-            parts["loss"] = parts["loss"] + cfg.lambda_forecast * parts["forecast"]
+        with autocast():
+            out = net(x, eps=eps)
+            parts = total_loss(out, target, loss_cfg, pose_prior, scale=rec_scale)
+            if cfg.lambda_contact > 0:
+                k = n_own if cfg.contact_windows == "teacher_forced" else 0  # rows k: of the batch
+                parts["contact"] = foot_contact_loss(out.pred[k:], x[k:], (real if n_own else x)[k:], reduction=cfg.reduction,
+                                                     labels=cfg.contact_labels) if k < x.shape[0] else x.new_zeros(())
+                parts["loss"] = parts["loss"] + cfg.lambda_contact * parts["contact"]
+            if cfg.lambda_floor > 0:
+                parts["floor"] = floor_loss(out.pred, target, reduction=cfg.reduction)
+                parts["loss"] = parts["loss"] + cfg.lambda_floor * parts["floor"]
+            if cfg.lambda_forecast > 0:
+                forecast = model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
+                parts["forecast"] = reconstruction_loss(forecast, target, loss_cfg.lambda_ts, cfg.reduction,
+                                                        rec_scale)["rec"]
+                parts["loss"] = parts["loss"] + cfg.lambda_forecast * parts["forecast"]
         loss = parts["loss"]
         finite = bool(torch.isfinite(loss))
         if ctx is not None:  # every rank stops, or none (a lone rank's raise would leave the others waiting)

@@ -126,6 +126,34 @@ def test_resume_continues_identically(clips, tmp_path):
         assert torch.allclose(v, resumed.model.state_dict()[k], atol=1e-6), k
 
 
+def test_resume_with_a_fitted_prior_process_and_own_rollouts_continues_identically(clips, tmp_path):
+    """A stopped run's checkpoint carries a fitted prior process; the resumed run must still
+    roll its own windows out with the N(0, I) prior the uninterrupted run trains with."""
+    kw = dict(decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted")
+    cfg = _cfg(steps=8, own_rollout=0.5, own_rollout_ramp=0.0)
+    full = train(_model(**kw), clips, cfg, progress=False)
+    half = train(_model(**kw), clips, cfg, progress=False, until=4)
+    assert not torch.equal(half.model.z_phi, torch.zeros_like(half.model.z_phi))  # the stopped run was fitted
+    half.save(tmp_path / "half.pt")
+    resumed = train(_model(seed=99, **kw), clips, cfg, resume=tmp_path / "half.pt", progress=False)
+    assert resumed.history["loss"] == full.history["loss"]
+    for k, v in full.model.state_dict().items():
+        assert torch.allclose(v, resumed.model.state_dict()[k], atol=1e-6), k
+
+
+def test_bfloat16_precision_trains_like_float32(clips):
+    """Mixed precision (TrainConfig.precision="bfloat16", torch.autocast): the same batches and
+    noise, losses within bfloat16's rounding of float32's, weights still float32."""
+    f32 = train(_model(), clips, _cfg(steps=6), progress=False)
+    bf16 = train(_model(), clips, _cfg(steps=6, precision="bfloat16"), progress=False)
+    a, b = torch.tensor(f32.history["loss"]), torch.tensor(bf16.history["loss"])
+    assert torch.isfinite(b).all() and not torch.equal(a, b)  # it did run in bfloat16 ...
+    assert ((a - b).abs() / a.abs()).max() < 1e-2  # ... on the same path
+    assert all(p.dtype == torch.float32 for p in bf16.model.parameters())
+    with pytest.raises(ValueError, match="precision"):
+        _cfg(precision="float16")
+
+
 def test_prepare_clips_floor_height_keeps_the_pelvis_height_above_the_floor():
     walk, crawl = load_split("train", fps=30.0)[0], [m for m in load_split("train", fps=30.0) if m.name == "crawl"][0]
     for m in (walk, crawl):

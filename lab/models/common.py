@@ -79,7 +79,8 @@ def alpha_residual(x_prev: Tensor, f: Tensor, alpha: float) -> Tensor:
     """
     if alpha == 0.0:
         return f
-    return torch.lerp(f, x_prev, alpha)  # f + alpha (x_prev - f), one fused op
+    # under mixed precision f comes out of a bfloat16 matmul: the residual is kept in x_prev's dtype
+    return torch.lerp(f.to(x_prev.dtype), x_prev, alpha)  # f + alpha (x_prev - f), one fused op
 
 
 def relative_posterior(q: tuple[Tensor, Tensor], p: tuple[Tensor, Tensor]) -> tuple[Tensor, Tensor]:

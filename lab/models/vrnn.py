@@ -340,9 +340,16 @@ class TwoStreamVRNN(SequenceModel):
         if self.config.prior_process != "fitted":
             raise ValueError("with_white_prior: this model has no fitted prior process")
         white = copy.deepcopy(self)
-        for k, v in WHITE.items():
-            getattr(white, f"z_{k}").fill_(v)
+        white.reset_prior_process()
         return white
+
+    @torch.no_grad()
+    def reset_prior_process(self) -> None:
+        """Set the fitted prior process back to N(0, I) (``latent_process.WHITE``), as before
+        ``fit_prior_process``; ``lab.train.train`` trains with it. No-op without a fitted process."""
+        if self.config.prior_process == "fitted":
+            for k, v in WHITE.items():
+                getattr(self, f"z_{k}").fill_(v)
 
     def predict(self, x: Tensor, eps: Tensor | None = None) -> Tensor:
         """One-step predictions from the past only (see ``SequenceModel.predict``): with
