@@ -17,7 +17,7 @@
 The subset is a file's first folder under ``source`` (``source``'s own name for files less than
 two folders deep), the subject its parent folder, except for CMU's file names ``NN_MM.bvh`` whose
 subject is ``NN``. Each clip is converted in a worker process (spawned, not forked) exactly as
-``lab.train.prepare_clips`` converts an in-memory ``Motion``: resampled to ``fps``,
+``lab.train.prepare_clips`` converts an in-memory ``Motion`` (both call ``clip_features``): resampled to ``fps``,
 canonicalised at its first frame, turned into (T, 135) features, and (``mirror``) its mirror
 image as a second variant. A file that cannot be read is skipped with a one-line reason (the
 loader's ``MotionFormatError`` names the problem) and listed in the index; nothing else is lost.
@@ -155,7 +155,7 @@ def subject_split(subset: str, subject: str, val_fraction: float = 0.05, test_fr
 def clip_features(motion: Motion, fps: float = 30.0, mirror: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """One motion -> (features (V, T, 135) float32, origin_z (V,) float64), V = 2 with ``mirror``.
 
-    The same steps as ``lab.train.prepare_clips`` (a test keeps them equal): float32, resampled to
+    The one conversion of the lab (``lab.train.prepare_clips`` calls it too): float32, resampled to
     ``fps``, canonicalised at the first frame; variant 1 is the mirror image. ``origin_z`` is the
     first-frame pelvis height that ``floor_height`` adds to feature 2 (metres).
     """

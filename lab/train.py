@@ -51,7 +51,7 @@ from .losses import (
 )
 from .models.common import heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
-from .prepare import PreparedClips
+from .prepare import PreparedClips, clip_features
 
 __all__ = ["TrainConfig", "PRECISIONS", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged",
            "own_rollout_targets"]
@@ -170,21 +170,15 @@ def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True,
     the pelvis z feature is the height above the world floor (z = 0) rather than relative to the
     first-frame pelvis (see ``TrainConfig.floor_height``).
     """
-    from .canonical import canonicalize
-
     out = []
     for m in motions:
         if not isinstance(m, Motion):
             raise TypeError(f"prepare_clips expects lab.motion.Motion clips, got {type(m).__name__}")
-        m = m.to(torch.float32)
-        if m.fps != fps:
-            m = m.resample(fps)
-        variants = [m, m.mirror()] if mirror else [m]
-        for v in variants:
-            c, frame = canonicalize(v)
-            f = c.to_features().float()
+        feats, origin_z = clip_features(m, fps, mirror)  # the one conversion, shared with ``lab.prepare``
+        for f, z in zip(feats, origin_z):
+            f = torch.from_numpy(f)
             if floor_height:
-                f[:, 2] += float(frame.origin[2])
+                f[:, 2] += float(z)
             out.append(f)
     return out
 
