@@ -107,6 +107,9 @@ NUMPY_CONFIGS = {  # the shipped model's family, and each branch of the numpy st
     "paper posterior, grounded residual": dict(trans_input="heading", residual="velocity_grounded"),
     "fitted prior process": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
                                  prior_process="fitted"),
+    "fitted prior process, pose-velocity residual": dict(trans_input="heading", decoder_sees_frame=True,
+                                                         posterior_sees_next=True, prior_process="fitted",
+                                                         residual="pose_velocity"),
 }
 
 

@@ -278,7 +278,7 @@ def test_step_with_the_fitted_prior_process_decodes_its_samples(trans_input):
 
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded"])
+@pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded", "pose_velocity"])
 def test_step_with_learned_prior_samples_the_prior(rnn, trans_input, residual):
     """With learned_prior, generation draws z from p(z | past): step(eps) == forward(from_prior, eps),
     and the KL the loss sees (of the relative posterior, to N(0, I)) is KL(q || p)."""
@@ -340,6 +340,28 @@ def test_grounded_velocity_residual_pulls_only_the_height(trans_input):
     change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
     assert torch.allclose(r_pred[:, 1:, 3:], (n[:, :-1] + 0.9 * change)[:, 1:, 3:], atol=1e-4)
     assert torch.allclose(r_pred[..., 2], 0.9 * n[:, :-1, 2], atol=1e-4)
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+def test_pose_velocity_residual_pulls_the_root_and_continues_the_joints(trans_input):
+    """residual="pose_velocity": step == forward (with the fitted prior process too); with a
+    network output of 0 the 132 joint-rotation features continue their change, and the root's
+    three (pelvis step and height) move 10 % of the way to f = 0 (their mean), as in "alpha"."""
+    for prior_process in ("white", "fitted"):
+        m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
+                   residual="pose_velocity", prior_process=prior_process)
+        x = _x()
+        eps = torch.randn(3, 6, 10)
+        assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
+    with torch.no_grad():
+        for head in (m.out_t[2], m.out_p[2]):
+            head.weight.zero_(), head.bias.zero_()
+    n = m.normalize(m.representation(x))
+    pairs = torch.stack([x[:, :-1], m.predict(x, eps)], 2).flatten(0, 1)
+    r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
+    change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
+    assert torch.allclose(r_pred[:, 1:, 3:], (n[:, :-1] + 0.9 * change)[:, 1:, 3:], atol=1e-4)
+    assert torch.allclose(r_pred[..., :3], 0.9 * n[:, :-1, :3], atol=1e-4)
 
 
 def test_learned_prior_needs_posterior_sees_next():

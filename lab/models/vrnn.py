@@ -67,7 +67,9 @@ motion (with "alpha", f must re-synthesise 10 % of every feature each frame, whi
 precise a one-step forecast can be). Two more concern the height: ``height="lowest_joint"``
 makes the vertical feature the body's lowest joint's height instead of the pelvis's (the pelvis
 then follows the predicted legs through forward kinematics), and ``residual="velocity_grounded"``
-is "velocity" for every feature but that height, which keeps the "alpha" pull.
+is "velocity" for every feature but that height, which keeps the "alpha" pull;
+``residual="pose_velocity"`` is "velocity" for the joint rotations only (the root's step and
+height keep "alpha": their velocity form integrates its errors into a runaway).
 """
 
 from __future__ import annotations
@@ -143,6 +145,8 @@ class VRNNConfig:
     # every feature 10 % of the way to f each frame. "velocity_grounded": "velocity" for every
     # feature but the vertical one (index 2), which keeps "alpha" -- a height that integrates its
     # own change drifts off the floor over a long rollout, one pulled towards f stays where f puts it.
+    # "pose_velocity": "velocity" for the 132 joint-rotation features only, the root's three keep
+    # "alpha" (``ALPHA_FEATURES``).
     residual: str = "alpha"
     # The vertical root feature the model reads and writes: "pelvis" the pelvis height z; or
     # "lowest_joint" (the lab's option) the height of the body's lowest joint, z - d(pose), with
@@ -188,7 +192,11 @@ class VRNNConfig:
 
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
-RESIDUALS = ("alpha", "velocity", "velocity_grounded")
+RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity")
+# the features that keep the alpha-residual's "alpha" form under each residual: "velocity_grounded"
+# the height, "pose_velocity" the root's three (the pelvis step and height: their velocity form
+# integrates its errors into a runaway), the others none (or, for "alpha", every one)
+ALPHA_FEATURES = {"velocity": (), "velocity_grounded": (2,), "pose_velocity": (0, 1, 2)}
 HEIGHTS = ("pelvis", "lowest_joint")
 PRIOR_PROCESSES = ("white", "fitted")
 
@@ -244,6 +252,12 @@ class TwoStreamVRNN(SequenceModel):
             x = r_next
         return self._set_height(x, r_next[..., 2] + lowest_joint_drop(x)) if self.config.height == "lowest_joint" else x
 
+    def _alpha_mask(self, like: Tensor) -> Tensor:
+        """(135,) bool: the features that keep the "alpha" form (``ALPHA_FEATURES``)."""
+        mask = torch.zeros(like.shape[-1], dtype=torch.bool, device=like.device)
+        mask[list(ALPHA_FEATURES.get(self.config.residual, ()))] = True
+        return mask
+
     @staticmethod
     def _set_height(x: Tensor, z: Tensor) -> Tensor:
         """x (..., 135) with its vertical root feature (index 2) replaced by z (...,)."""
@@ -290,11 +304,11 @@ class TwoStreamVRNN(SequenceModel):
         g_t, _ = self.dec_t(self.dec_in_t(torch.cat(d_t, -1)))
         g_p, _ = self.dec_p(self.dec_in_p(torch.cat(d_p, -1)))
         f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
-        if c.residual in ("velocity", "velocity_grounded"):  # the alpha-residual on the one-step change
+        if c.residual != "alpha":  # the alpha-residual on the one-step change ...
             change = n - torch.cat([n[:, :1], n[:, :-1]], 1)
             n_next = n + alpha_residual(change, f, c.alpha)
-            if c.residual == "velocity_grounded":  # ... except the height, pulled as in "alpha"
-                n_next = torch.cat([n_next[..., :2], alpha_residual(n[..., 2:3], f[..., 2:3], c.alpha), n_next[..., 3:]], -1)
+            if ALPHA_FEATURES[c.residual]:  # ... except these features, pulled as in "alpha"
+                n_next = torch.where(self._alpha_mask(n), alpha_residual(n, f, c.alpha), n_next)
             r_next = self.denormalize(n_next)
         else:
             r_next = self.denormalize(alpha_residual(n, f, c.alpha))
@@ -416,7 +430,7 @@ class TwoStreamVRNN(SequenceModel):
         W_o = torch.block_diag(self.out_t[2].weight, self.out_p[2].weight)  # (135, Ht+Hp)
         b_o = torch.cat([self.out_t[2].bias, self.out_p[2].bias])
         assert W_emb.shape == (Et + Ep, TRANS_DIM + POSE_DIM) and W_o.shape[1] == Ht + Hp
-        height_mask = torch.zeros_like(mean).index_fill_(0, torch.tensor([2]), 1.0)
+        alpha_mask = self._alpha_mask(mean).to(mean.dtype)
         return {
             "W_emb": W_emb * inv_std, "b_emb": b_emb - W_emb @ (mean * inv_std),
             "enc": (enc_ih, enc_hh, enc_bih, enc_bhh), "W_post": W_post, "b_post": b_post,
@@ -424,8 +438,8 @@ class TwoStreamVRNN(SequenceModel):
             # the alpha-residual's f in raw units, s f + m ("alpha"), or the change s f ("velocity")
             "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o,
             "b_o": self.feat_std * b_o + (mean if c.residual == "alpha" else
-                                          mean * height_mask if c.residual == "velocity_grounded" else 0.0),
-            "height_mask": height_mask,
+                                          mean * alpha_mask if ALPHA_FEATURES[c.residual] else 0.0),
+            "alpha_mask": alpha_mask,
             "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
         }
 
@@ -495,8 +509,8 @@ class TwoStreamVRNN(SequenceModel):
         out = F.linear(g, w["W_o"], w["b_o"])
         if c.residual == "velocity":  # r + alpha (r - r_last) + (1-alpha) s f
             r_next = r + torch.lerp(out, r - (r if r_last is None else r_last), c.alpha)
-        elif c.residual == "velocity_grounded":  # the same, but alpha r + (1-alpha)(s f + m) for the height
-            r_next = torch.where(w["height_mask"].bool(), torch.lerp(out, r, c.alpha),
+        elif c.residual != "alpha":  # the same, but alpha r + (1-alpha)(s f + m) for ALPHA_FEATURES
+            r_next = torch.where(w["alpha_mask"].bool(), torch.lerp(out, r, c.alpha),
                                  r + torch.lerp(out, r - (r if r_last is None else r_last), c.alpha))
         else:
             r_next = torch.lerp(out, r, c.alpha)  # alpha r + (1-alpha) f

@@ -33,6 +33,7 @@ import torch
 from ..gravity import Fall, lowest_joint_height
 from ..motion import TRANS_DIM
 from .latent_process import latent_process_step
+from .vrnn import ALPHA_FEATURES
 
 __all__ = ["NumpyRollout", "supports"]
 
@@ -116,6 +117,7 @@ class NumpyRollout:
 
         self.alpha = np.float32(c.alpha)
         self.residual = c.residual
+        self.alpha_features = list(ALPHA_FEATURES.get(c.residual, ()))
         self.from_encoder = not (c.posterior_sees_next and not c.learned_prior)
         self.decoder_sees_frame = c.decoder_sees_frame
         self.process = None  # the fitted prior process's parameters and its last (z, eps)
@@ -169,8 +171,9 @@ class NumpyRollout:
                     r_next = r - (r - f) * one_m
                 else:
                     r_next = r + ((r - r_last) - ((r - r_last) - f) * one_m)
-                    if self.residual == "velocity_grounded":
-                        r_next[:, 2] = r[:, 2] - (r[:, 2] - f[:, 2]) * one_m
+                    if self.alpha_features:  # these keep the "alpha" form
+                        k = self.alpha_features
+                        r_next[:, k] = r[:, k] - (r[:, k] - f[:, k]) * one_m
                 r_next[:, TRANS_DIM:] = _normalize_6d(r_next[:, TRANS_DIM:].reshape(B, -1, 6)).reshape(B, -1)
                 x_next = r_next.copy()
                 for i in (0, 3, 6):  # pelvis x, y and the root's two columns turn by the heading
