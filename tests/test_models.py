@@ -323,33 +323,15 @@ def test_velocity_residual_step_matches_forward_and_continues_the_motion(trans_i
 
 
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-def test_grounded_velocity_residual_pulls_only_the_height(trans_input):
-    """residual="velocity_grounded": step == forward; with a network output of 0 every feature but
-    the height continues its change, and the height moves 10 % of the way to f = 0 (its mean)."""
-    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
-               residual="velocity_grounded")
-    x = _x()
-    eps = torch.randn(3, 6, 10)
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
-    with torch.no_grad():
-        for head in (m.out_t[2], m.out_p[2]):
-            head.weight.zero_(), head.bias.zero_()
-    n = m.normalize(m.representation(x))
-    pairs = torch.stack([x[:, :-1], m.predict(x, eps)], 2).flatten(0, 1)
-    r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
-    change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
-    assert torch.allclose(r_pred[:, 1:, 3:], (n[:, :-1] + 0.9 * change)[:, 1:, 3:], atol=1e-4)
-    assert torch.allclose(r_pred[..., 2], 0.9 * n[:, :-1, 2], atol=1e-4)
-
-
-@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-def test_pose_velocity_residual_pulls_the_root_and_continues_the_joints(trans_input):
-    """residual="pose_velocity": step == forward (with the fitted prior process too); with a
-    network output of 0 the 132 joint-rotation features continue their change, and the root's
-    three (pelvis step and height) move 10 % of the way to f = 0 (their mean), as in "alpha"."""
+@pytest.mark.parametrize("residual, kept", [("velocity_grounded", [2]), ("pose_velocity", [0, 1, 2])])
+def test_partial_velocity_residuals_pull_only_their_alpha_features(trans_input, residual, kept):
+    """residual="velocity_grounded" (the height) and "pose_velocity" (the root's three: pelvis step
+    and height): step == forward (with the fitted prior process too); with a network output of 0
+    every other feature continues its change, and the kept ones move 10 % of the way to f = 0
+    (their mean), as in "alpha"."""
     for prior_process in ("white", "fitted"):
         m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
-                   residual="pose_velocity", prior_process=prior_process)
+                   residual=residual, prior_process=prior_process)
         x = _x()
         eps = torch.randn(3, 6, 10)
         assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
@@ -361,7 +343,7 @@ def test_pose_velocity_residual_pulls_the_root_and_continues_the_joints(trans_in
     r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
     change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
     assert torch.allclose(r_pred[:, 1:, 3:], (n[:, :-1] + 0.9 * change)[:, 1:, 3:], atol=1e-4)
-    assert torch.allclose(r_pred[..., :3], 0.9 * n[:, :-1, :3], atol=1e-4)
+    assert torch.allclose(r_pred[..., kept], 0.9 * n[:, :-1, kept], atol=1e-4)
 
 
 def test_learned_prior_needs_posterior_sees_next():
