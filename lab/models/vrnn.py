@@ -193,10 +193,11 @@ class VRNNConfig:
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
 RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity")
-# the features that keep the alpha-residual's "alpha" form under each residual: "velocity_grounded"
-# the height, "pose_velocity" the root's three (the pelvis step and height: their velocity form
-# integrates its errors into a runaway), the others none (or, for "alpha", every one)
-ALPHA_FEATURES = {"velocity": (), "velocity_grounded": (2,), "pose_velocity": (0, 1, 2)}
+# the features that keep the alpha-residual's "alpha" form under each residual: "alpha" every one,
+# "velocity" none, "velocity_grounded" the height, "pose_velocity" the root's three (the pelvis
+# step and height: their velocity form integrates its errors into a runaway)
+ALPHA_FEATURES = {"alpha": tuple(range(TRANS_DIM + POSE_DIM)), "velocity": (), "velocity_grounded": (2,),
+                  "pose_velocity": (0, 1, 2)}
 HEIGHTS = ("pelvis", "lowest_joint")
 PRIOR_PROCESSES = ("white", "fitted")
 
@@ -255,7 +256,7 @@ class TwoStreamVRNN(SequenceModel):
     def _alpha_mask(self, like: Tensor) -> Tensor:
         """(135,) bool: the features that keep the "alpha" form (``ALPHA_FEATURES``)."""
         mask = torch.zeros(like.shape[-1], dtype=torch.bool, device=like.device)
-        mask[list(ALPHA_FEATURES.get(self.config.residual, ()))] = True
+        mask[list(ALPHA_FEATURES[self.config.residual])] = True
         return mask
 
     @staticmethod
@@ -435,10 +436,10 @@ class TwoStreamVRNN(SequenceModel):
             "W_emb": W_emb * inv_std, "b_emb": b_emb - W_emb @ (mean * inv_std),
             "enc": (enc_ih, enc_hh, enc_bih, enc_bhh), "W_post": W_post, "b_post": b_post,
             "W_din": W_din, "b_din": b_din, "dec": (dec_ih, dec_hh, dec_bih, dec_bhh),
-            # the alpha-residual's f in raw units, s f + m ("alpha"), or the change s f ("velocity")
+            # the alpha-residual's f in raw units: s f + m where it pulls the feature ("alpha"),
+            # the change s f where it continues it ("velocity")
             "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o,
-            "b_o": self.feat_std * b_o + (mean if c.residual == "alpha" else
-                                          mean * alpha_mask if ALPHA_FEATURES[c.residual] else 0.0),
+            "b_o": self.feat_std * b_o + mean * alpha_mask,
             "alpha_mask": alpha_mask,
             "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
         }

@@ -117,7 +117,7 @@ class NumpyRollout:
 
         self.alpha = np.float32(c.alpha)
         self.residual = c.residual
-        self.alpha_features = list(ALPHA_FEATURES.get(c.residual, ()))
+        self.alpha_features = list(ALPHA_FEATURES[c.residual])  # used by the residuals other than "alpha"
         self.from_encoder = not (c.posterior_sees_next and not c.learned_prior)
         self.decoder_sees_frame = c.decoder_sees_frame
         self.process = None  # the fitted prior process's parameters and its last (z, eps)
