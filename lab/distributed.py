@@ -33,6 +33,7 @@ How ``lab.train.train`` uses a group of W processes (``DistContext``), in brief:
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import os
 from dataclasses import dataclass
@@ -104,9 +105,16 @@ def context() -> DistContext | None:
 
 
 def close() -> None:
-    """Leave the process group (after the last collective call)."""
+    """Leave the process group (after the last collective call), all ranks together.
+
+    The barrier matters: without it a rank that finishes first (every rank but 0, which still
+    writes the checkpoint) tears down its gloo connections while rank 0's are live, and about one
+    run in twenty aborted in that rank ("terminate called without an active exception").
+    """
     if dist.is_available() and dist.is_initialized():
+        dist.barrier()
         dist.destroy_process_group()
+        gc.collect()  # a DistributedDataParallel wrapper in a reference cycle frees its group now, not at exit
 
 
 def _device_of_group() -> torch.device:
