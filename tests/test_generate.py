@@ -110,6 +110,11 @@ NUMPY_CONFIGS = {  # the shipped model's family, and each branch of the numpy st
     "fitted prior process, pose-velocity residual": dict(trans_input="heading", decoder_sees_frame=True,
                                                          posterior_sees_next=True, prior_process="fitted",
                                                          residual="pose_velocity"),
+    "fitted prior process, extrapolated residual": dict(trans_input="heading", decoder_sees_frame=True,
+                                                        posterior_sees_next=True, prior_process="fitted",
+                                                        residual="extrapolated"),
+    "pose-extrapolated residual": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
+                                       residual="pose_extrapolated"),
 }
 
 

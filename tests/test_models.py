@@ -278,7 +278,8 @@ def test_step_with_the_fitted_prior_process_decodes_its_samples(trans_input):
 
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded", "pose_velocity"])
+@pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated",
+                                      "pose_extrapolated"])
 def test_step_with_learned_prior_samples_the_prior(rnn, trans_input, residual):
     """With learned_prior, generation draws z from p(z | past): step(eps) == forward(from_prior, eps),
     and the KL the loss sees (of the relative posterior, to N(0, I)) is KL(q || p)."""
@@ -344,6 +345,33 @@ def test_partial_velocity_residuals_pull_only_their_alpha_features(trans_input, 
     change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
     assert torch.allclose(r_pred[:, 1:, 3:], (n[:, :-1] + 0.9 * change)[:, 1:, 3:], atol=1e-4)
     assert torch.allclose(r_pred[..., kept], 0.9 * n[:, :-1, kept], atol=1e-4)
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+@pytest.mark.parametrize("residual, extrapolated", [("extrapolated", slice(0, None)), ("pose_extrapolated", slice(3, None))])
+def test_extrapolated_residuals_pull_the_linear_extrapolation(trans_input, residual, extrapolated):
+    """residual="extrapolated": x_i = alpha (2 x_{i-1} - x_{i-2}) + (1 - alpha) f for every feature,
+    "pose_extrapolated" for the joint rotations only (the root's three as in "alpha"). step ==
+    forward (white and fitted prior process); with a network output of 0 (every feature's mean)
+    the prediction is 0.9 of the extrapolation, in normalised units."""
+    for prior_process in ("white", "fitted"):
+        m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
+                   residual=residual, prior_process=prior_process)
+        x = _x()
+        eps = torch.randn(3, 6, 10)
+        assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
+    with torch.no_grad():
+        for head in (m.out_t[2], m.out_p[2]):
+            head.weight.zero_(), head.bias.zero_()
+    n = m.normalize(m.representation(x))
+    pairs = torch.stack([x[:, :-1], m.predict(x, eps)], 2).flatten(0, 1)
+    r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
+    last, prev = n[:, :-1], torch.cat([n[:, :1], n[:, :-2]], 1)
+    want = 0.9 * last
+    want[..., extrapolated] = 0.9 * (2 * last - prev)[..., extrapolated]
+    sl = slice(2, None)  # x, y are integrated, not represented
+    assert torch.allclose(r_pred[..., sl], want[..., sl], atol=1e-4)
+    assert not torch.allclose(r_pred[:, 1:, 3:], 0.9 * last[:, 1:, 3:], atol=1e-2)  # not the plain "alpha"
 
 
 def test_learned_prior_needs_posterior_sees_next():

@@ -70,6 +70,11 @@ then follows the predicted legs through forward kinematics), and ``residual="vel
 is "velocity" for every feature but that height, which keeps the "alpha" pull;
 ``residual="pose_velocity"`` is "velocity" for the joint rotations only (the root's step and
 height keep "alpha": their velocity form integrates its errors into a runaway).
+``residual="extrapolated"`` keeps the alpha-residual's pull but centres it on the linear
+extrapolation instead of the last frame, x_i = alpha (2 x_{i-1} - x_{i-2}) + (1 - alpha) f, so
+that f need not re-synthesise the velocity (with "alpha" f ~ x + 10 dx; here f ~ x + dx +
+10 ddx) and the recurrence stays damped (without f, the roots of r^2 - 2 alpha r + alpha have
+modulus sqrt(alpha) < 1); ``residual="pose_extrapolated"`` does so for the joint rotations only.
 """
 
 from __future__ import annotations
@@ -146,7 +151,9 @@ class VRNNConfig:
     # feature but the vertical one (index 2), which keeps "alpha" -- a height that integrates its
     # own change drifts off the floor over a long rollout, one pulled towards f stays where f puts it.
     # "pose_velocity": "velocity" for the 132 joint-rotation features only, the root's three keep
-    # "alpha" (``ALPHA_FEATURES``).
+    # "alpha" (``ALPHA_FEATURES``). "extrapolated": the "alpha" pull centred on the linear
+    # extrapolation, n_{i+1} = alpha (2 n_i - n_{i-1}) + (1 - alpha) f_i; "pose_extrapolated" the
+    # same for the joint rotations, "alpha" for the root's three (``EXTRAPOLATED_FEATURES``).
     residual: str = "alpha"
     # The vertical root feature the model reads and writes: "pelvis" the pelvis height z; or
     # "lowest_joint" (the lab's option) the height of the body's lowest joint, z - d(pose), with
@@ -192,12 +199,17 @@ class VRNNConfig:
 
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
-RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity")
+RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated", "pose_extrapolated")
 # the features that keep the alpha-residual's "alpha" form under each residual: "alpha" every one,
 # "velocity" none, "velocity_grounded" the height, "pose_velocity" the root's three (the pelvis
 # step and height: their velocity form integrates its errors into a runaway)
 ALPHA_FEATURES = {"alpha": tuple(range(TRANS_DIM + POSE_DIM)), "velocity": (), "velocity_grounded": (2,),
-                  "pose_velocity": (0, 1, 2)}
+                  "pose_velocity": (0, 1, 2), "extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
+                  "pose_extrapolated": tuple(range(TRANS_DIM + POSE_DIM))}
+# the features the "extrapolated" residuals pull towards their linear extrapolation 2 x_{i-1} - x_{i-2}
+# (the others towards x_{i-1}, as in "alpha"): "pose_extrapolated" leaves the root's three out
+EXTRAPOLATED_FEATURES = {"extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
+                         "pose_extrapolated": tuple(range(3, TRANS_DIM + POSE_DIM))}
 HEIGHTS = ("pelvis", "lowest_joint")
 PRIOR_PROCESSES = ("white", "fitted")
 
@@ -253,6 +265,12 @@ class TwoStreamVRNN(SequenceModel):
             x = r_next
         return self._set_height(x, r_next[..., 2] + lowest_joint_drop(x)) if self.config.height == "lowest_joint" else x
 
+    def _extrapolated_mask(self, like: Tensor) -> Tensor:
+        """(135,) 0/1 in ``like``'s dtype: the features extrapolated (``EXTRAPOLATED_FEATURES``)."""
+        mask = torch.zeros(TRANS_DIM + POSE_DIM, dtype=like.dtype, device=like.device)
+        mask[list(EXTRAPOLATED_FEATURES.get(self.config.residual, ()))] = 1
+        return mask
+
     def _alpha_mask(self, like: Tensor) -> Tensor:
         """(135,) bool: the features that keep the "alpha" form (``ALPHA_FEATURES``)."""
         mask = torch.zeros(like.shape[-1], dtype=torch.bool, device=like.device)
@@ -305,7 +323,11 @@ class TwoStreamVRNN(SequenceModel):
         g_t, _ = self.dec_t(self.dec_in_t(torch.cat(d_t, -1)))
         g_p, _ = self.dec_p(self.dec_in_p(torch.cat(d_p, -1)))
         f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
-        if c.residual != "alpha":  # the alpha-residual on the one-step change ...
+        if c.residual in EXTRAPOLATED_FEATURES:  # the alpha-residual about the linear extrapolation
+            change = (n - torch.cat([n[:, :1], n[:, :-1]], 1)) * self._extrapolated_mask(n)
+            n_next = alpha_residual(n + change, f, c.alpha)
+            r_next = self.denormalize(n_next)
+        elif c.residual != "alpha":  # the alpha-residual on the one-step change ...
             change = n - torch.cat([n[:, :1], n[:, :-1]], 1)
             n_next = n + alpha_residual(change, f, c.alpha)
             if ALPHA_FEATURES[c.residual]:  # ... except these features, pulled as in "alpha"
@@ -440,7 +462,7 @@ class TwoStreamVRNN(SequenceModel):
             # the change s f where it continues it ("velocity")
             "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o,
             "b_o": self.feat_std * b_o + mean * alpha_mask,
-            "alpha_mask": alpha_mask,
+            "alpha_mask": alpha_mask, "extrapolated_mask": self._extrapolated_mask(mean).to(mean.dtype),
             "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
         }
 
@@ -508,7 +530,9 @@ class TwoStreamVRNN(SequenceModel):
         s_dec = cell(d, s_dec, *w["dec"])
         g = F.silu(F.linear(s_dec if c.rnn == "gru" else s_dec[0], w["W_h"], w["b_h"]))
         out = F.linear(g, w["W_o"], w["b_o"])
-        if c.residual == "velocity":  # r + alpha (r - r_last) + (1-alpha) s f
+        if c.residual in EXTRAPOLATED_FEATURES:  # alpha (r + e (r - r_last)) + (1-alpha)(s f + m)
+            r_next = torch.lerp(out, r + (r - (r if r_last is None else r_last)) * w["extrapolated_mask"], c.alpha)
+        elif c.residual == "velocity":  # r + alpha (r - r_last) + (1-alpha) s f
             r_next = r + torch.lerp(out, r - (r if r_last is None else r_last), c.alpha)
         elif c.residual != "alpha":  # the same, but alpha r + (1-alpha)(s f + m) for ALPHA_FEATURES
             r_next = torch.where(w["alpha_mask"].bool(), torch.lerp(out, r, c.alpha),

@@ -33,7 +33,7 @@ import torch
 from ..gravity import Fall, lowest_joint_height
 from ..motion import TRANS_DIM
 from .latent_process import latent_process_step
-from .vrnn import ALPHA_FEATURES
+from .vrnn import ALPHA_FEATURES, EXTRAPOLATED_FEATURES
 
 __all__ = ["NumpyRollout", "supports"]
 
@@ -136,6 +136,7 @@ class NumpyRollout:
         self.W_post, self.b_post = tr(w["W_post"]), arr(w["b_post"])
         self.W_din, self.b_din = tr(w["W_din"]), arr(w["b_din"])
         self.dec = (tr(w["dec"][0]), tr(w["dec"][1]), arr(w["dec"][2]), arr(w["dec"][3]))
+        self.extrapolated = arr(w["extrapolated_mask"]) if c.residual in EXTRAPOLATED_FEATURES else None
         self.W_h, self.b_h, self.W_o, self.b_o = tr(w["W_h"]), arr(w["b_h"]), tr(w["W_o"]), arr(w["b_o"])
         self.x, self.r, self.r_last = arr(x), arr(prev[2]).copy(), arr(r_in)
         self.r[:, 2] += self.x[:, 2] - arr(prev[3])[:, 2]  # a height lowered since (gravity) is r's too
@@ -169,6 +170,9 @@ class NumpyRollout:
                 # torch.lerp(start, end, w) for w >= 0.5 is end - (end - start)(1 - w): the same rounding
                 if self.residual == "alpha":
                     r_next = r - (r - f) * one_m
+                elif self.extrapolated is not None:
+                    cv = r + (r - r_last) * self.extrapolated
+                    r_next = cv - (cv - f) * one_m
                 else:
                     r_next = r + ((r - r_last) - ((r - r_last) - f) * one_m)
                     if self.alpha_features:  # these keep the "alpha" form
