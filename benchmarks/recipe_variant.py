@@ -1,0 +1,134 @@
+"""One variant of the shipped recipe, trained and looked at quickly: the README's scratch rows.
+
+    python benchmarks/recipe_variant.py --model '{"residual": "extrapolated", "alpha": 0.97}' \\
+        --train '{"lambda_contact": 2, "lambda_kl": 0.03, "seed": 1}' --out runs/variant.pt
+    python benchmarks/recipe_variant.py --checkpoint runs/variant.pt      # measure a trained one
+    python benchmarks/recipe_variant.py                                  # the shipped recipe itself
+
+Trains ``lab.pretrained.train_shipped``'s C-model recipe (``MODEL_CONFIG``, ``TRAIN_CONFIG``,
+initial weights ``torch.manual_seed(SEED)``, the shipped pose prior for L_vp) with the fields of
+``--model`` / ``--train`` replaced, on the corpus's training subjects (~6 min on one core for
+2500 steps), then prints
+
+1. the one-step table of ``lab.evaluation.one_step_errors`` on the test subjects' 32-frame
+   windows: the model's forecast beside copy-the-last-frame and constant velocity;
+2. one ``--minutes`` rollout (batch 1, with gravity, as ``rollout`` generates) from the first
+   frame of each of ``--seeds`` evenly spaced benchmark seeds (the k-th with noise seed k): its
+   per-minute timeline, median pelvis speed and failing plausibility measures;
+3. a summary line: rollouts passing every measure, the measures failing most often, the median
+   of the walking seeds' median speeds against the corpus's walking range, and the rollouts whose
+   timeline holds >= 2 categories.
+
+A quick look, one training seed: compare variants over several ``"seed"`` values before believing
+a row, and use ``benchmarks/perpetual_rollout.py --checkpoint`` for the full protocol.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lab import evaluation as E
+from lab.data import load_corpus
+from lab.generate import rollout
+from lab.models import TwoStreamVRNN, VRNNConfig, load_checkpoint
+from lab.models.pose_prior import load_pose_prior
+from lab.pretrained.train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
+from lab.train import TrainConfig, train
+
+
+def _overrides(text: str, cls, what: str) -> dict:
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise SystemExit(f"recipe_variant: --{what} is not JSON ({e}): {text!r}") from None
+    names = {f.name for f in dataclasses.fields(cls)}
+    if not isinstance(d, dict) or set(d) - names:
+        raise SystemExit(f"recipe_variant: --{what} must be a JSON object of {cls.__name__} fields; "
+                         f"unknown: {sorted(set(d) - names) if isinstance(d, dict) else d!r}")
+    return d
+
+
+def build_and_train(model_over: dict, train_over: dict, progress: bool = True):
+    """(model, TrainResult, seconds): the shipped recipe with these fields replaced, trained."""
+    try:
+        mc = dataclasses.replace(MODEL_CONFIG, **model_over)
+        tc = dataclasses.replace(TRAIN_CONFIG, **train_over)
+    except (TypeError, ValueError) as e:
+        raise SystemExit(f"recipe_variant: {e}") from None
+    clips = load_corpus("train", fps=FPS)
+    torch.manual_seed(SEED)
+    model = TwoStreamVRNN(mc)
+    t = time.perf_counter()
+    result = train(model, clips, tc, pose_prior=load_pose_prior(), progress=progress)
+    return model, result, time.perf_counter() - t
+
+
+def look(model, n_seeds: int, minutes: float, out=print) -> dict:
+    """Print sections 1-3 of the module docstring for ``model``; return the summary figures."""
+    model.eval()
+    errors = E.one_step_errors(model, E.one_step_windows(model, load_corpus("test", fps=FPS), length=32))
+    out("one-step (test-subject windows of 32 frames): " + ", ".join(
+        f"{k} e_rec {v['e_rec']:.4f} / {v['joint_m']:.4f} m" for k, v in errors.items()))
+    ref = E.benchmark_reference()
+    results = []
+    for k, s in enumerate(E.benchmark_seeds(FPS, n_seeds)):
+        r = E.evaluate_rollout(rollout(model, s.motion[:1], int(round(minutes * 60 * FPS)), seed=k)[0], s.category, ref)
+        fails = [n for n, (_, applies, passed) in r.measures.items() if applies and not passed]
+        out(f"{k:3d} {s.name:>10s} {s.category:>10s}  {' '.join(r.timeline)}  speed {r.median_speed:.2f} m/s  "
+            f"fails {', '.join(fails) or '-'}")
+        results.append((r, fails))
+    walk = [r.median_speed for r, _ in results if r.category == "walk" and np.isfinite(r.median_speed)]
+    lo, hi = ref.walking.speed_range
+    summary = {
+        "one_step": errors["model"]["e_rec"],
+        "plausible": sum(r.plausible for r, _ in results), "n": len(results),
+        "failing": Counter(f for _, fs in results for f in fs).most_common(3),
+        "walking_speed": float(np.median(walk)) if walk else float("nan"),
+        "two_categories": sum(E.distinct_categories(r.timeline) >= 2 for r, _ in results),
+    }
+    out(f"plausible {summary['plausible']}/{summary['n']}; most failed "
+        f"{', '.join(f'{n} {c}' for n, c in summary['failing']) or '-'}; walking seeds' median speed "
+        f"{summary['walking_speed']:.2f} m/s (corpus walking {lo:.2f}-{hi:.2f}); >= 2 categories in "
+        f"{summary['two_categories']}/{summary['n']}")
+    return summary
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", default="{}", help="JSON object of VRNNConfig fields to replace")
+    ap.add_argument("--train", default="{}", help="JSON object of TrainConfig fields to replace (e.g. seed, steps)")
+    ap.add_argument("--checkpoint", type=Path, default=None, help="measure this checkpoint instead of training")
+    ap.add_argument("--out", type=Path, default=None, help="write the trained checkpoint here")
+    ap.add_argument("--seeds", type=int, default=16, help="benchmark seeds to roll out from (evenly spaced)")
+    ap.add_argument("--minutes", type=float, default=3.0)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    if args.checkpoint is not None:
+        if not args.checkpoint.is_file():
+            raise SystemExit(f"recipe_variant: {args.checkpoint}: no such checkpoint")
+        model = load_checkpoint(args.checkpoint)
+    else:
+        model, result, seconds = build_and_train(_overrides(args.model, VRNNConfig, "model"),
+                                                 _overrides(args.train, TrainConfig, "train"), not args.no_progress)
+        print(f"trained {result.step} steps in {seconds:.0f} s: {model.config}\n{result.config}")
+        if args.out is not None:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            result.save(args.out)
+            print(f"wrote {args.out}")
+    look(model, args.seeds, args.minutes)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""``benchmarks/recipe_variant.py``: a variant of the shipped recipe trained, written, measured
+again from its checkpoint with the same figures; bad overrides refused with the reason."""
+
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def script():
+    spec = importlib.util.spec_from_file_location("recipe_variant", ROOT / "benchmarks" / "recipe_variant.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _one_step(text: str) -> str:
+    return re.search(r"one-step \(test-subject windows of 32 frames\): model e_rec ([0-9.]+)", text).group(1)
+
+
+def test_train_write_and_measure_again(script, tmp_path, capsys):
+    out = tmp_path / "v.pt"
+    assert script.main(["--model", '{"residual": "extrapolated", "alpha": 0.97}', "--train", '{"steps": 2, "batch_size": 4}',
+                        "--seeds", "2", "--minutes", "0.05", "--no-progress", "--out", str(out)]) == 0
+    first = capsys.readouterr().out
+    assert "trained 2 steps" in first and "residual='extrapolated'" in first and f"wrote {out}" in first
+    assert "copy last frame e_rec 0.0193" in first and "constant velocity e_rec 0.0072" in first
+    assert len(re.findall(r"^\s+\d+ +\S+ +\S+ .* speed .* fails ", first, re.M)) == 2
+    assert re.search(r"plausible \d/2; most failed .*; >= 2 categories in \d/2", first)
+    assert script.main(["--checkpoint", str(out), "--seeds", "1", "--minutes", "0.05"]) == 0
+    again = capsys.readouterr().out
+    assert _one_step(again) == _one_step(first)  # the checkpoint is the model that was measured
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--model", "x"], "--model is not JSON"),
+    (["--train", '{"stesp": 3}'], "unknown: ['stesp']"),
+    (["--model", '{"residual": "nope"}'], "VRNNConfig.residual must be one of"),
+    (["--checkpoint", "/nonexistent/v.pt"], "no such checkpoint"),
+])
+def test_bad_input_is_named(script, args, message):
+    with pytest.raises(SystemExit, match=re.escape(message)):
+        script.main(args)
