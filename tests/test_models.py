@@ -323,13 +323,10 @@ def test_velocity_residual_step_matches_forward_and_continues_the_motion(trans_i
     assert torch.allclose(r_pred[:, 1:, sl], want[:, 1:, sl], atol=1e-4)
 
 
-@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual, kept", [("velocity_grounded", [2]), ("pose_velocity", [0, 1, 2])])
-def test_partial_velocity_residuals_pull_only_their_alpha_features(trans_input, residual, kept):
-    """residual="velocity_grounded" (the height) and "pose_velocity" (the root's three: pelvis step
-    and height): step == forward (with the fitted prior process too); with a network output of 0
-    every other feature continues its change, and the kept ones move 10 % of the way to f = 0
-    (their mean), as in "alpha"."""
+def _zero_output_predictions(trans_input, residual):
+    """For a model with this residual: check step == forward (white and fitted prior process),
+    then zero the output heads (f = every feature's mean) and return (n, r_pred), the normalised
+    representation of the inputs (3, 7, 135) and of each one-step prediction (3, 6, 135)."""
     for prior_process in ("white", "fitted"):
         m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
                    residual=residual, prior_process=prior_process)
@@ -341,7 +338,17 @@ def test_partial_velocity_residuals_pull_only_their_alpha_features(trans_input, 
             head.weight.zero_(), head.bias.zero_()
     n = m.normalize(m.representation(x))
     pairs = torch.stack([x[:, :-1], m.predict(x, eps)], 2).flatten(0, 1)
-    r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
+    return n, m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+@pytest.mark.parametrize("residual, kept", [("velocity_grounded", [2]), ("pose_velocity", [0, 1, 2])])
+def test_partial_velocity_residuals_pull_only_their_alpha_features(trans_input, residual, kept):
+    """residual="velocity_grounded" (the height) and "pose_velocity" (the root's three: pelvis step
+    and height): step == forward (with the fitted prior process too); with a network output of 0
+    every other feature continues its change, and the kept ones move 10 % of the way to f = 0
+    (their mean), as in "alpha"."""
+    n, r_pred = _zero_output_predictions(trans_input, residual)
     change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
     assert torch.allclose(r_pred[:, 1:, 3:], (n[:, :-1] + 0.9 * change)[:, 1:, 3:], atol=1e-4)
     assert torch.allclose(r_pred[..., kept], 0.9 * n[:, :-1, kept], atol=1e-4)
@@ -354,18 +361,7 @@ def test_extrapolated_residuals_pull_the_linear_extrapolation(trans_input, resid
     "pose_extrapolated" for the joint rotations only (the root's three as in "alpha"). step ==
     forward (white and fitted prior process); with a network output of 0 (every feature's mean)
     the prediction is 0.9 of the extrapolation, in normalised units."""
-    for prior_process in ("white", "fitted"):
-        m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
-                   residual=residual, prior_process=prior_process)
-        x = _x()
-        eps = torch.randn(3, 6, 10)
-        assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
-    with torch.no_grad():
-        for head in (m.out_t[2], m.out_p[2]):
-            head.weight.zero_(), head.bias.zero_()
-    n = m.normalize(m.representation(x))
-    pairs = torch.stack([x[:, :-1], m.predict(x, eps)], 2).flatten(0, 1)
-    r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
+    n, r_pred = _zero_output_predictions(trans_input, residual)
     last, prev = n[:, :-1], torch.cat([n[:, :1], n[:, :-2]], 1)
     want = 0.9 * last
     want[..., extrapolated] = 0.9 * (2 * last - prev)[..., extrapolated]
