@@ -462,7 +462,7 @@ class TwoStreamVRNN(SequenceModel):
             # the change s f where it continues it ("velocity")
             "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o,
             "b_o": self.feat_std * b_o + mean * alpha_mask,
-            "alpha_mask": alpha_mask, "extrapolated_mask": self._extrapolated_mask(mean).to(mean.dtype),
+            "alpha_mask": alpha_mask, "extrapolated_mask": self._extrapolated_mask(mean),
             "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
         }
 
