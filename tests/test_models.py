@@ -7,7 +7,16 @@ import torch
 
 from lab.kl import kl_loss, kl_normal
 from lab.losses import LossConfig, kl_term, reconstruction_loss, total_loss
-from lab.models import MODEL_REGISTRY, ModelOutput, PosePrior, SequenceModel, TwoStreamVRNN, VRNNConfig
+from lab.models import (
+    MODEL_REGISTRY,
+    ModelOutput,
+    PosePrior,
+    SequenceModel,
+    TwoStreamVRNN,
+    VRNNConfig,
+    load_checkpoint,
+    save_checkpoint,
+)
 from lab.models.common import (
     alpha_residual,
     features_heading,
@@ -18,6 +27,7 @@ from lab.models.common import (
     velocity_repr,
 )
 from lab.models.pose_prior import pose_prior_loss
+from lab.models.vrnn import fit_linear_forecast
 from lab.rotations import matrix_to_rot6d, rot6d_to_matrix
 
 TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=24, trans_latent=4, pose_latent=6)
@@ -279,7 +289,7 @@ def test_step_with_the_fitted_prior_process_decodes_its_samples(trans_input):
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
 @pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated",
-                                      "pose_extrapolated"])
+                                      "pose_extrapolated", "linear"])
 def test_step_with_learned_prior_samples_the_prior(rnn, trans_input, residual):
     """With learned_prior, generation draws z from p(z | past): step(eps) == forward(from_prior, eps),
     and the KL the loss sees (of the relative posterior, to N(0, I)) is KL(q || p)."""
@@ -323,13 +333,16 @@ def test_velocity_residual_step_matches_forward_and_continues_the_motion(trans_i
     assert torch.allclose(r_pred[:, 1:, sl], want[:, 1:, sl], atol=1e-4)
 
 
-def _zero_output_predictions(trans_input, residual):
+def _zero_output_predictions(trans_input, residual, forecast_coef=None):
     """For a model with this residual: check step == forward (white and fitted prior process),
     then zero the output heads (f = every feature's mean) and return (n, r_pred), the normalised
-    representation of the inputs (3, 7, 135) and of each one-step prediction (3, 6, 135)."""
+    representation of the inputs (3, 7, 135) and of each one-step prediction (3, 6, 135).
+    ``forecast_coef``: (2, 135) set into the "linear" residual's buffer."""
     for prior_process in ("white", "fitted"):
         m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
                    residual=residual, prior_process=prior_process)
+        if forecast_coef is not None:
+            m.forecast_coef.copy_(forecast_coef)
         x = _x()
         eps = torch.randn(3, 6, 10)
         assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
@@ -368,6 +381,59 @@ def test_extrapolated_residuals_pull_the_linear_extrapolation(trans_input, resid
     sl = slice(2, None)  # x, y are integrated, not represented
     assert torch.allclose(r_pred[..., sl], want[..., sl], atol=1e-4)
     assert not torch.allclose(r_pred[:, 1:, 3:], 0.9 * last[:, 1:, 3:], atol=1e-2)  # not the plain "alpha"
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+def test_linear_residual_pulls_its_fitted_forecast(trans_input):
+    """residual="linear": x_i = alpha (x_{i-1} + a (x_{i-1} - x_{i-2}) + b (x_{i-2} - x_{i-3})) +
+    (1 - alpha) f per feature, with the frames before a window's first equal to it. step ==
+    forward (white and fitted prior process); with f = 0 the prediction is 0.9 of that forecast."""
+    g = torch.Generator().manual_seed(4)
+    coef = torch.stack([torch.rand(135, generator=g) + 0.5, -0.6 * torch.rand(135, generator=g)])
+    n, r_pred = _zero_output_predictions(trans_input, "linear", coef)
+    last = n[:, :-1]
+    prev = torch.cat([n[:, :1], n[:, :-2]], 1)
+    prev2 = torch.cat([n[:, :1], n[:, :1], n[:, :-3]], 1)
+    want = 0.9 * (last + coef[0] * (last - prev) + coef[1] * (prev - prev2))
+    sl = slice(2, None)  # x, y are integrated, not represented
+    assert torch.allclose(r_pred[..., sl], want[..., sl], atol=1e-4)
+    extrapolated = 0.9 * (2 * last - prev)
+    assert not torch.allclose(r_pred[:, 2:, 3:], extrapolated[:, 2:, 3:], atol=1e-2)  # b matters from the third frame
+
+
+def test_fit_linear_forecast_recovers_an_ar2_process_and_leaves_still_features_alone(tmp_path):
+    """On changes that follow d_{i+1} = a d_i + b d_{i-1} + noise, the fit recovers (a, b) per
+    feature; a feature that never moves gets (0, 0); windows too short for a fit are refused;
+    fit_normalization fits the "linear" residual's buffer, and a checkpoint keeps it."""
+    g = torch.Generator().manual_seed(0)
+    a = torch.linspace(0.2, 1.6, 135)
+    b = torch.linspace(-0.1, -0.7, 135)
+    reps = []
+    for _ in range(200):
+        d = torch.zeros(60, 135, dtype=torch.float64)
+        d[:2] = torch.randn(2, 135, generator=g, dtype=torch.float64)
+        for i in range(2, 60):
+            d[i] = a * d[i - 1] + b * d[i - 2] + 0.1 * torch.randn(135, generator=g, dtype=torch.float64)
+        reps.append(torch.cat([torch.zeros(1, 135, dtype=torch.float64), d.cumsum(0)]))
+    reps[0][:, 7] = 0.3
+    for r in reps[1:]:
+        r[:, 7] = 0.3  # feature 7 never moves
+    coef = fit_linear_forecast(reps)
+    keep = torch.arange(135) != 7
+    assert coef.dtype == torch.float64
+    assert torch.allclose(coef[0, keep], a.double()[keep], atol=0.05)
+    assert torch.allclose(coef[1, keep], b.double()[keep], atol=0.05)
+    assert coef[:, 7].abs().max() == 0
+    with pytest.raises(ValueError, match="fit_linear_forecast"):
+        fit_linear_forecast([torch.zeros(4, 135)])
+    m = TwoStreamVRNN(VRNNConfig(**TINY, trans_input="heading", residual="linear"))
+    assert torch.equal(m.forecast_coef, torch.stack([torch.ones(135), torch.zeros(135)]))  # "extrapolated" until fitted
+    clips = [c.float() for c in _real_features(T=40)[None]]
+    m.fit_normalization(clips)
+    assert torch.equal(m.forecast_coef, fit_linear_forecast([m.representation(c) for c in clips]))
+    assert not torch.equal(m.forecast_coef[1], torch.zeros(135))
+    save_checkpoint(tmp_path / "linear.pt", m)
+    assert torch.equal(load_checkpoint(tmp_path / "linear.pt").forecast_coef, m.forecast_coef)
 
 
 def test_learned_prior_needs_posterior_sees_next():

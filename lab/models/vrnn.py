@@ -75,6 +75,14 @@ extrapolation instead of the last frame, x_i = alpha (2 x_{i-1} - x_{i-2}) + (1 
 that f need not re-synthesise the velocity (with "alpha" f ~ x + 10 dx; here f ~ x + dx +
 10 ddx) and the recurrence stays damped (without f, the roots of r^2 - 2 alpha r + alpha have
 modulus sqrt(alpha) < 1); ``residual="pose_extrapolated"`` does so for the joint rotations only.
+``residual="linear"`` centres the pull on a better linear forecast than that: per feature,
+x_i = alpha (x_{i-1} + a (x_{i-1} - x_{i-2}) + b (x_{i-2} - x_{i-3})) + (1 - alpha) f, with (a, b)
+the least-squares fit of each feature's next change from its last two changes on the training
+windows (``fit_normalization`` fits them beside the normalisation statistics). Why: on the test
+subjects that fitted forecast alone is 19 % below constant velocity (one-step e_rec 0.0059
+against 0.0072; the joint rotations' changes are far less persistent than a constant velocity
+assumes, a median a + b of 0.62), and with "extrapolated" the network adds hardly anything
+to its base (given the true code, its one-step error is constant velocity's own).
 """
 
 from __future__ import annotations
@@ -105,7 +113,7 @@ from .common import (
 )
 from .latent_process import WHITE, fit_latent_process, latent_process_sequence, latent_process_step
 
-__all__ = ["VRNNConfig", "TwoStreamVRNN"]
+__all__ = ["VRNNConfig", "TwoStreamVRNN", "fit_linear_forecast"]
 
 
 @dataclass
@@ -154,6 +162,9 @@ class VRNNConfig:
     # "alpha" (``ALPHA_FEATURES``). "extrapolated": the "alpha" pull centred on the linear
     # extrapolation, n_{i+1} = alpha (2 n_i - n_{i-1}) + (1 - alpha) f_i; "pose_extrapolated" the
     # same for the joint rotations, "alpha" for the root's three (``EXTRAPOLATED_FEATURES``).
+    # "linear": the pull centred on a linear forecast fitted to the training windows,
+    # n_{i+1} = alpha (n_i + a (n_i - n_{i-1}) + b (n_{i-1} - n_{i-2})) + (1 - alpha) f_i, with the
+    # per-feature (a, b) in the buffer ``forecast_coef`` (``fit_normalization`` fits it).
     residual: str = "alpha"
     # The vertical root feature the model reads and writes: "pelvis" the pelvis height z; or
     # "lowest_joint" (the lab's option) the height of the body's lowest joint, z - d(pose), with
@@ -199,19 +210,46 @@ class VRNNConfig:
 
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
-RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated", "pose_extrapolated")
+RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated", "pose_extrapolated", "linear")
 # the features that keep the alpha-residual's "alpha" form under each residual: "alpha" every one,
 # "velocity" none, "velocity_grounded" the height, "pose_velocity" the root's three (the pelvis
 # step and height: their velocity form integrates its errors into a runaway)
 ALPHA_FEATURES = {"alpha": tuple(range(TRANS_DIM + POSE_DIM)), "velocity": (), "velocity_grounded": (2,),
                   "pose_velocity": (0, 1, 2), "extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
-                  "pose_extrapolated": tuple(range(TRANS_DIM + POSE_DIM))}
+                  "pose_extrapolated": tuple(range(TRANS_DIM + POSE_DIM)), "linear": tuple(range(TRANS_DIM + POSE_DIM))}
 # the features the "extrapolated" residuals pull towards their linear extrapolation 2 x_{i-1} - x_{i-2}
-# (the others towards x_{i-1}, as in "alpha"): "pose_extrapolated" leaves the root's three out
+# (the others towards x_{i-1}, as in "alpha"): "pose_extrapolated" leaves the root's three out;
+# "linear" pulls every feature towards its fitted forecast (``TwoStreamVRNN.forecast_coef``)
 EXTRAPOLATED_FEATURES = {"extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
-                         "pose_extrapolated": tuple(range(3, TRANS_DIM + POSE_DIM))}
+                         "pose_extrapolated": tuple(range(3, TRANS_DIM + POSE_DIM)),
+                         "linear": tuple(range(TRANS_DIM + POSE_DIM))}
 HEIGHTS = ("pelvis", "lowest_joint")
 PRIOR_PROCESSES = ("white", "fitted")
+
+
+def fit_linear_forecast(reps: list[Tensor], ridge: float = 1e-8) -> Tensor:
+    """(2, 135) per-feature (a, b) of the linear forecast of ``residual="linear"``: the least-squares
+    fit of d_{i+1} = a d_i + b d_{i-1}, with d_i = r_i - r_{i-1} the one-step change, over every
+    window of ``reps`` (each (T_k, 135) representations; its first frame left out, whose heading-frame
+    step is 0 by definition). ``ridge`` (relative to each feature's mean d^2) keeps a feature that
+    never moves at a = b = 0 (it is then copied). Solved in float64, returned in ``reps``' dtype."""
+    X1, X2, Y = [], [], []
+    for r in reps:
+        d = (r[1:, :] - r[:-1, :]).double()[1:]  # the changes after the first frame's
+        if len(d) >= 3:
+            Y.append(d[2:]), X1.append(d[1:-1]), X2.append(d[:-2])
+    if not Y:
+        raise ValueError("fit_linear_forecast: no window has the 5 frames a fit needs")
+    x1, x2, y = torch.cat(X1), torch.cat(X2), torch.cat(Y)  # (N, 135)
+    s11, s12, s22 = (x1 * x1).sum(0), (x1 * x2).sum(0), (x2 * x2).sum(0)
+    t1, t2 = (x1 * y).sum(0), (x2 * y).sum(0)
+    lam = ridge * (s11 + s22) / 2
+    s11, s22 = s11 + lam, s22 + lam
+    det = s11 * s22 - s12 * s12
+    moves = det > 0  # a feature with no change at all keeps a = b = 0
+    det = torch.where(moves, det, torch.ones_like(det))
+    a, b = (s22 * t1 - s12 * t2) / det * moves, (s11 * t2 - s12 * t1) / det * moves
+    return torch.stack([a, b]).to(reps[0].dtype)
 
 
 def _rnn(kind: str, inp: int, hidden: int) -> nn.RNNBase:
@@ -251,6 +289,16 @@ class TwoStreamVRNN(SequenceModel):
         if c.prior_process == "fitted":  # the N(0, I) prior until fit_prior_process sets them
             for name, value in WHITE.items():
                 self.register_buffer(f"z_{name}", torch.full((Z,), value))
+        if c.residual == "linear":  # (a, b) per feature; linear extrapolation (a = 1, b = 0) until fitted
+            self.register_buffer("forecast_coef", torch.stack([torch.ones(TRANS_DIM + POSE_DIM),
+                                                               torch.zeros(TRANS_DIM + POSE_DIM)]))
+
+    def fit_normalization(self, clips: list[Tensor]) -> None:
+        """The normalisation statistics (``SequenceModel.fit_normalization``) and, with
+        ``residual="linear"``, the linear forecast's (a, b) (``fit_linear_forecast``)."""
+        super().fit_normalization(clips)
+        if self.config.residual == "linear":
+            self.forecast_coef.copy_(fit_linear_forecast([self.representation(c.to(self.feat_mean)) for c in clips]))
 
     def representation(self, x: Tensor) -> Tensor:
         r = {"velocity": velocity_repr, "heading": heading_repr}.get(self.config.trans_input, lambda v: v)(x)
@@ -265,11 +313,15 @@ class TwoStreamVRNN(SequenceModel):
             x = r_next
         return self._set_height(x, r_next[..., 2] + lowest_joint_drop(x)) if self.config.height == "lowest_joint" else x
 
-    def _extrapolated_mask(self, like: Tensor) -> Tensor:
-        """(135,) 0/1 in ``like``'s dtype: the features extrapolated (``EXTRAPOLATED_FEATURES``)."""
-        mask = torch.zeros(TRANS_DIM + POSE_DIM, dtype=like.dtype, device=like.device)
-        mask[list(EXTRAPOLATED_FEATURES.get(self.config.residual, ()))] = 1
-        return mask
+    def _forecast_coef(self, like: Tensor) -> Tensor:
+        """(2, 135) in ``like``'s dtype: the (a, b) of the base forecast r + a (r - r_last) +
+        b (r_last - r_last2) that the extrapolated residuals pull towards: the fitted
+        ``forecast_coef`` ("linear"), else a = 1 on ``EXTRAPOLATED_FEATURES`` (0 elsewhere), b = 0."""
+        if self.config.residual == "linear":
+            return self.forecast_coef.to(like)
+        coef = torch.zeros(2, TRANS_DIM + POSE_DIM, dtype=like.dtype, device=like.device)
+        coef[0, list(EXTRAPOLATED_FEATURES.get(self.config.residual, ()))] = 1
+        return coef
 
     def _alpha_mask(self, like: Tensor) -> Tensor:
         """(135,) bool: the features that keep the "alpha" form (``ALPHA_FEATURES``)."""
@@ -323,9 +375,11 @@ class TwoStreamVRNN(SequenceModel):
         g_t, _ = self.dec_t(self.dec_in_t(torch.cat(d_t, -1)))
         g_p, _ = self.dec_p(self.dec_in_p(torch.cat(d_p, -1)))
         f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
-        if c.residual in EXTRAPOLATED_FEATURES:  # the alpha-residual about the linear extrapolation
-            change = (n - torch.cat([n[:, :1], n[:, :-1]], 1)) * self._extrapolated_mask(n)
-            n_next = alpha_residual(n + change, f, c.alpha)
+        if c.residual in EXTRAPOLATED_FEATURES:  # the alpha-residual about a linear forecast
+            a, b = self._forecast_coef(n)
+            n_last = torch.cat([n[:, :1], n[:, :-1]], 1)  # n_{i-1}, and n_{i-2}: n_0 before the start
+            n_last2 = torch.cat([n[:, :1], n_last[:, :-1]], 1)
+            n_next = alpha_residual(n + (n - n_last) * a + (n_last - n_last2) * b, f, c.alpha)
             r_next = self.denormalize(n_next)
         elif c.residual != "alpha":  # the alpha-residual on the one-step change ...
             change = n - torch.cat([n[:, :1], n[:, :-1]], 1)
@@ -462,14 +516,15 @@ class TwoStreamVRNN(SequenceModel):
             # the change s f where it continues it ("velocity")
             "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o,
             "b_o": self.feat_std * b_o + mean * alpha_mask,
-            "alpha_mask": alpha_mask, "extrapolated_mask": self._extrapolated_mask(mean),
+            "alpha_mask": alpha_mask, "forecast_coef": self._forecast_coef(mean),
             "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
         }
 
     def init_state(self, batch: int, device=None):
         """[encoder state, decoder state, previous frame, fused weights, previous input's
         representation (B, 135) or None (used by ``residual="velocity"``), the fitted prior
-        process's last (z, eps), each (B, noise_dim), or None (at its start; ``prior_process``)].
+        process's last (z, eps), each (B, noise_dim), or None (at its start; ``prior_process``),
+        the representation of the input before that, or None (used by ``residual="linear"``)].
 
         RNN states are zero (B, trans_hidden + pose_hidden), LSTM ones as (h, c); the previous
         frame is None ('no previous frame') or a tuple: (xy,) for ``trans_input="velocity"``,
@@ -487,7 +542,7 @@ class TwoStreamVRNN(SequenceModel):
             z = torch.zeros(batch, c.trans_hidden + c.pose_hidden, device=device, dtype=self.feat_mean.dtype)
             return z if c.rnn == "gru" else (z, z.clone())
 
-        return [zeros(), zeros(), None, w, None, None]
+        return [zeros(), zeros(), None, w, None, None, None]
 
     def step(self, x_prev: Tensor, state, eps: Tensor | None = None):
         """x_prev (B, 135) -> x_next (B, 135), new state. eps (B, noise_dim) standard normal.
@@ -496,7 +551,7 @@ class TwoStreamVRNN(SequenceModel):
         above for the fusing), with the fed-back 6D made orthonormal when ``config.project_6d``.
         """
         c = self.config
-        s_enc, s_dec, prev, w, r_last, latent = state
+        s_enc, s_dec, prev, w, r_last, latent, r_last2 = state
         cell = torch.gru_cell if c.rnn == "gru" else torch.lstm_cell
         xy = x_prev * w["xy_mask"]
         if c.trans_input == "velocity":  # displacement since the previous frame (0 at the first)
@@ -530,8 +585,11 @@ class TwoStreamVRNN(SequenceModel):
         s_dec = cell(d, s_dec, *w["dec"])
         g = F.silu(F.linear(s_dec if c.rnn == "gru" else s_dec[0], w["W_h"], w["b_h"]))
         out = F.linear(g, w["W_o"], w["b_o"])
-        if c.residual in EXTRAPOLATED_FEATURES:  # alpha (r + e (r - r_last)) + (1-alpha)(s f + m)
-            r_next = torch.lerp(out, r + (r - (r if r_last is None else r_last)) * w["extrapolated_mask"], c.alpha)
+        if c.residual in EXTRAPOLATED_FEATURES:  # alpha (r + a (r - r_last) + b (r_last - r_last2)) + (1-alpha)(s f + m)
+            r_last = r if r_last is None else r_last
+            r_last2 = r_last if r_last2 is None else r_last2
+            a, b = w["forecast_coef"]
+            r_next = torch.lerp(out, r + (r - r_last) * a + (r_last - r_last2) * b, c.alpha)
         elif c.residual == "velocity":  # r + alpha (r - r_last) + (1-alpha) s f
             r_next = r + torch.lerp(out, r - (r if r_last is None else r_last), c.alpha)
         elif c.residual != "alpha":  # the same, but alpha r + (1-alpha)(s f + m) for ALPHA_FEATURES
@@ -546,7 +604,7 @@ class TwoStreamVRNN(SequenceModel):
             x_next = rotate_features_z(r_next, h[:, 0], h[:, 1]) + xy
             if c.height == "lowest_joint":
                 x_next = self._set_height(x_next, r_next[:, 2] + lowest_joint_drop(x_next))
-            return x_next, [s_enc, s_dec, (xy, h, r_next, x_next), w, r, latent]
+            return x_next, [s_enc, s_dec, (xy, h, r_next, x_next), w, r, latent, r_last]
         if c.trans_input == "velocity":
             x_next, prev = r_next + xy, (xy,)  # integrate the displacement
         else:
@@ -555,7 +613,7 @@ class TwoStreamVRNN(SequenceModel):
             x_next = self._project(x_next)
         if c.height == "lowest_joint":
             x_next = self._set_height(x_next, r_next[:, 2] + lowest_joint_drop(x_next))
-        return x_next, [s_enc, s_dec, prev, w, r, latent]
+        return x_next, [s_enc, s_dec, prev, w, r, latent, r_last]
 
     @staticmethod
     def _project(x: Tensor) -> Tensor:

@@ -107,7 +107,7 @@ class NumpyRollout:
         reason = supports(model)
         if reason is not None:
             raise ValueError(f"NumpyRollout: {reason}")
-        s_enc, s_dec, prev, w, r_in, latent = state
+        s_enc, s_dec, prev, w, r_in, latent, r_in2 = state
         if prev is None or not (prev[3] is x or torch.equal(_without_height(prev[3]), _without_height(x))):
             raise ValueError("NumpyRollout: x must be the frame step() returned with this state (its height may differ)")
         c = model.config
@@ -136,9 +136,10 @@ class NumpyRollout:
         self.W_post, self.b_post = tr(w["W_post"]), arr(w["b_post"])
         self.W_din, self.b_din = tr(w["W_din"]), arr(w["b_din"])
         self.dec = (tr(w["dec"][0]), tr(w["dec"][1]), arr(w["dec"][2]), arr(w["dec"][3]))
-        self.extrapolated = arr(w["extrapolated_mask"]) if c.residual in EXTRAPOLATED_FEATURES else None
+        self.forecast = arr(w["forecast_coef"]) if c.residual in EXTRAPOLATED_FEATURES else None  # (a, b)
         self.W_h, self.b_h, self.W_o, self.b_o = tr(w["W_h"]), arr(w["b_h"]), tr(w["W_o"]), arr(w["b_o"])
         self.x, self.r, self.r_last = arr(x), arr(prev[2]).copy(), arr(r_in)
+        self.r_last2 = self.r_last if r_in2 is None else arr(r_in2)
         self.r[:, 2] += self.x[:, 2] - arr(prev[3])[:, 2]  # a height lowered since (gravity) is r's too
         self.s_enc, self.s_dec = arr(s_enc), arr(s_dec)
         self.fall = fall
@@ -148,7 +149,7 @@ class NumpyRollout:
         """eps (n, B, noise_dim) standard-normal noise -> the next n frames (n, B, 135)."""
         n, B = eps.shape[:2]
         out = np.empty((n, B, TRANS_DIM + 132), dtype=np.float32)
-        x, r, r_last, s_enc, s_dec = self.x, self.r, self.r_last, self.s_enc, self.s_dec
+        x, r, r_last, r_last2, s_enc, s_dec = self.x, self.r, self.r_last, self.r_last2, self.s_enc, self.s_dec
         one_m = np.float32(1.0) - self.alpha
         eps = eps.astype(np.float32, copy=False)
         with np.errstate(over="ignore"):  # exp(-v) overflows to inf for very negative v: silu -> -0, as in torch
@@ -170,9 +171,9 @@ class NumpyRollout:
                 # torch.lerp(start, end, w) for w >= 0.5 is end - (end - start)(1 - w): the same rounding
                 if self.residual == "alpha":
                     r_next = r - (r - f) * one_m
-                elif self.extrapolated is not None:
-                    cv = r + (r - r_last) * self.extrapolated
-                    r_next = cv - (cv - f) * one_m
+                elif self.forecast is not None:
+                    base = r + (r - r_last) * self.forecast[0] + (r_last - r_last2) * self.forecast[1]
+                    r_next = base - (base - f) * one_m
                 else:
                     r_next = r + ((r - r_last) - ((r - r_last) - f) * one_m)
                     if self.alpha_features:  # these keep the "alpha" form
@@ -191,6 +192,6 @@ class NumpyRollout:
                         x_next[:, 2] -= drop
                         r_next[:, 2] -= drop
                 out[j] = x_next
-                x, r_last, r = x_next, r, r_next
-        self.x, self.r, self.r_last, self.s_enc, self.s_dec = x, r, r_last, s_enc, s_dec
+                x, r_last2, r_last, r = x_next, r_last, r, r_next
+        self.x, self.r, self.r_last, self.r_last2, self.s_enc, self.s_dec = x, r, r_last, r_last2, s_enc, s_dec
         return out
