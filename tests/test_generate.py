@@ -117,6 +117,8 @@ NUMPY_CONFIGS = {  # the shipped model's family, and each branch of the numpy st
                                        residual="pose_extrapolated"),
     "fitted prior process, linear residual": dict(trans_input="heading", decoder_sees_frame=True,
                                                   posterior_sees_next=True, prior_process="fitted", residual="linear"),
+    "pose-linear residual": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
+                                 residual="pose_linear"),
 }
 
 

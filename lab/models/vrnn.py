@@ -83,6 +83,7 @@ subjects that fitted forecast alone is 19 % below constant velocity (one-step e_
 against 0.0072; the joint rotations' changes are far less persistent than a constant velocity
 assumes, a median a + b of 0.62), and with "extrapolated" the network adds hardly anything
 to its base (given the true code, its one-step error is constant velocity's own).
+``residual="pose_linear"`` does so for the joint rotations only (the root's three as in "alpha").
 """
 
 from __future__ import annotations
@@ -164,7 +165,8 @@ class VRNNConfig:
     # same for the joint rotations, "alpha" for the root's three (``EXTRAPOLATED_FEATURES``).
     # "linear": the pull centred on a linear forecast fitted to the training windows,
     # n_{i+1} = alpha (n_i + a (n_i - n_{i-1}) + b (n_{i-1} - n_{i-2})) + (1 - alpha) f_i, with the
-    # per-feature (a, b) in the buffer ``forecast_coef`` (``fit_normalization`` fits it).
+    # per-feature (a, b) in the buffer ``forecast_coef`` (``fit_normalization`` fits it);
+    # "pose_linear" the same for the joint rotations, "alpha" for the root's three.
     residual: str = "alpha"
     # The vertical root feature the model reads and writes: "pelvis" the pelvis height z; or
     # "lowest_joint" (the lab's option) the height of the body's lowest joint, z - d(pose), with
@@ -210,19 +212,24 @@ class VRNNConfig:
 
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
-RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated", "pose_extrapolated", "linear")
+RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated", "pose_extrapolated", "linear",
+             "pose_linear")
+LINEAR_RESIDUALS = ("linear", "pose_linear")  # the residuals with a fitted forecast (``forecast_coef``)
 # the features that keep the alpha-residual's "alpha" form under each residual: "alpha" every one,
 # "velocity" none, "velocity_grounded" the height, "pose_velocity" the root's three (the pelvis
 # step and height: their velocity form integrates its errors into a runaway)
 ALPHA_FEATURES = {"alpha": tuple(range(TRANS_DIM + POSE_DIM)), "velocity": (), "velocity_grounded": (2,),
                   "pose_velocity": (0, 1, 2), "extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
-                  "pose_extrapolated": tuple(range(TRANS_DIM + POSE_DIM)), "linear": tuple(range(TRANS_DIM + POSE_DIM))}
+                  "pose_extrapolated": tuple(range(TRANS_DIM + POSE_DIM)), "linear": tuple(range(TRANS_DIM + POSE_DIM)),
+                  "pose_linear": tuple(range(TRANS_DIM + POSE_DIM))}
 # the features the "extrapolated" residuals pull towards their linear extrapolation 2 x_{i-1} - x_{i-2}
 # (the others towards x_{i-1}, as in "alpha"): "pose_extrapolated" leaves the root's three out;
-# "linear" pulls every feature towards its fitted forecast (``TwoStreamVRNN.forecast_coef``)
+# "linear" pulls every feature towards its fitted forecast (``TwoStreamVRNN.forecast_coef``),
+# "pose_linear" the joint rotations (the root's three as in "alpha")
 EXTRAPOLATED_FEATURES = {"extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
                          "pose_extrapolated": tuple(range(3, TRANS_DIM + POSE_DIM)),
-                         "linear": tuple(range(TRANS_DIM + POSE_DIM))}
+                         "linear": tuple(range(TRANS_DIM + POSE_DIM)),
+                         "pose_linear": tuple(range(3, TRANS_DIM + POSE_DIM))}
 HEIGHTS = ("pelvis", "lowest_joint")
 PRIOR_PROCESSES = ("white", "fitted")
 
@@ -289,16 +296,16 @@ class TwoStreamVRNN(SequenceModel):
         if c.prior_process == "fitted":  # the N(0, I) prior until fit_prior_process sets them
             for name, value in WHITE.items():
                 self.register_buffer(f"z_{name}", torch.full((Z,), value))
-        if c.residual == "linear":  # (a, b) per feature; linear extrapolation (a = 1, b = 0) until fitted
-            self.register_buffer("forecast_coef", torch.stack([torch.ones(TRANS_DIM + POSE_DIM),
-                                                               torch.zeros(TRANS_DIM + POSE_DIM)]))
+        if c.residual in LINEAR_RESIDUALS:  # (a, b) per feature; linear extrapolation (a = 1, b = 0) until fitted
+            self.register_buffer("forecast_coef", self._forecast_mask() * torch.tensor([[1.0], [0.0]]))
 
     def fit_normalization(self, clips: list[Tensor]) -> None:
         """The normalisation statistics (``SequenceModel.fit_normalization``) and, with
         ``residual="linear"``, the linear forecast's (a, b) (``fit_linear_forecast``)."""
         super().fit_normalization(clips)
-        if self.config.residual == "linear":
-            self.forecast_coef.copy_(fit_linear_forecast([self.representation(c.to(self.feat_mean)) for c in clips]))
+        if self.config.residual in LINEAR_RESIDUALS:
+            coef = fit_linear_forecast([self.representation(c.to(self.feat_mean)) for c in clips])
+            self.forecast_coef.copy_(coef * self._forecast_mask().to(coef))
 
     def representation(self, x: Tensor) -> Tensor:
         r = {"velocity": velocity_repr, "heading": heading_repr}.get(self.config.trans_input, lambda v: v)(x)
@@ -317,11 +324,15 @@ class TwoStreamVRNN(SequenceModel):
         """(2, 135) in ``like``'s dtype: the (a, b) of the base forecast r + a (r - r_last) +
         b (r_last - r_last2) that the extrapolated residuals pull towards: the fitted
         ``forecast_coef`` ("linear"), else a = 1 on ``EXTRAPOLATED_FEATURES`` (0 elsewhere), b = 0."""
-        if self.config.residual == "linear":
+        if self.config.residual in LINEAR_RESIDUALS:
             return self.forecast_coef.to(like)
-        coef = torch.zeros(2, TRANS_DIM + POSE_DIM, dtype=like.dtype, device=like.device)
-        coef[0, list(EXTRAPOLATED_FEATURES.get(self.config.residual, ()))] = 1
-        return coef
+        return (self._forecast_mask() * torch.tensor([[1.0], [0.0]])).to(like)
+
+    def _forecast_mask(self) -> Tensor:
+        """(135,) float 0/1: the features pulled towards a forecast (``EXTRAPOLATED_FEATURES``)."""
+        mask = torch.zeros(TRANS_DIM + POSE_DIM)
+        mask[list(EXTRAPOLATED_FEATURES.get(self.config.residual, ()))] = 1
+        return mask
 
     def _alpha_mask(self, like: Tensor) -> Tensor:
         """(135,) bool: the features that keep the "alpha" form (``ALPHA_FEATURES``)."""
