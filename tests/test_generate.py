@@ -119,6 +119,9 @@ NUMPY_CONFIGS = {  # the shipped model's family, and each branch of the numpy st
                                                   posterior_sees_next=True, prior_process="fitted", residual="linear"),
     "pose-linear residual": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
                                  residual="pose_linear"),
+    "fitted prior process, linear residual but the step": dict(trans_input="heading", decoder_sees_frame=True,
+                                                               posterior_sees_next=True, prior_process="fitted",
+                                                               residual="linear_except_step"),
 }
 
 

@@ -289,7 +289,7 @@ def test_step_with_the_fitted_prior_process_decodes_its_samples(trans_input):
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
 @pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated",
-                                      "pose_extrapolated", "linear", "pose_linear"])
+                                      "pose_extrapolated", "linear", "pose_linear", "linear_except_step"])
 def test_step_with_learned_prior_samples_the_prior(rnn, trans_input, residual):
     """With learned_prior, generation draws z from p(z | past): step(eps) == forward(from_prior, eps),
     and the KL the loss sees (of the relative posterior, to N(0, I)) is KL(q || p)."""
@@ -384,16 +384,16 @@ def test_extrapolated_residuals_pull_the_linear_extrapolation(trans_input, resid
 
 
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual", ["linear", "pose_linear"])
-def test_linear_residuals_pull_their_fitted_forecast(trans_input, residual):
+@pytest.mark.parametrize("residual, still", [("linear", []), ("pose_linear", [0, 1, 2]), ("linear_except_step", [0, 1])])
+def test_linear_residuals_pull_their_fitted_forecast(trans_input, residual, still):
     """residual="linear": x_i = alpha (x_{i-1} + a (x_{i-1} - x_{i-2}) + b (x_{i-2} - x_{i-3})) +
-    (1 - alpha) f per feature, with the frames before a window's first equal to it ("pose_linear":
-    a = b = 0 for the root's three, as its fit leaves them). step == forward (white and fitted
-    prior process); with f = 0 the prediction is 0.9 of that forecast."""
+    (1 - alpha) f per feature, with the frames before a window's first equal to it (a = b = 0,
+    i.e. "alpha", for the root's three with "pose_linear" and the horizontal step with
+    "linear_except_step", as their fits leave them). step == forward (white and fitted prior
+    process); with f = 0 the prediction is 0.9 of that forecast."""
     g = torch.Generator().manual_seed(4)
     coef = torch.stack([torch.rand(135, generator=g) + 0.5, -0.6 * torch.rand(135, generator=g)])
-    if residual == "pose_linear":
-        coef[:, :3] = 0
+    coef[:, still] = 0
     n, r_pred = _zero_output_predictions(trans_input, residual, coef)
     last = n[:, :-1]
     prev = torch.cat([n[:, :1], n[:, :-2]], 1)
@@ -442,6 +442,10 @@ def test_fit_linear_forecast_recovers_an_ar2_process_and_leaves_still_features_a
     pose_only.fit_normalization(clips)
     assert pose_only.forecast_coef[:, :3].abs().max() == 0  # the root's three keep "alpha"
     assert torch.equal(pose_only.forecast_coef[:, 3:], m.forecast_coef[:, 3:])
+    no_step = TwoStreamVRNN(VRNNConfig(**TINY, trans_input="heading", residual="linear_except_step"))
+    no_step.fit_normalization(clips)
+    assert no_step.forecast_coef[:, :2].abs().max() == 0  # the horizontal step keeps "alpha"
+    assert torch.equal(no_step.forecast_coef[:, 2:], m.forecast_coef[:, 2:])
 
 
 def test_learned_prior_needs_posterior_sees_next():

@@ -83,7 +83,10 @@ subjects that fitted forecast alone is 19 % below constant velocity (one-step e_
 against 0.0072; the joint rotations' changes are far less persistent than a constant velocity
 assumes, a median a + b of 0.62), and with "extrapolated" the network adds hardly anything
 to its base (given the true code, its one-step error is constant velocity's own).
-``residual="pose_linear"`` does so for the joint rotations only (the root's three as in "alpha").
+``residual="pose_linear"`` does so for the joint rotations only (the root's three as in "alpha"),
+``residual="linear_except_step"`` for every feature but the horizontal step (dx, dy), which keeps
+"alpha" (on the test subjects the base of "pose_linear" alone is worse than constant velocity,
+0.0073 and 0.0086 m, because it copies the pelvis height; this one's is 0.0061 and 0.0060 m).
 """
 
 from __future__ import annotations
@@ -166,7 +169,8 @@ class VRNNConfig:
     # "linear": the pull centred on a linear forecast fitted to the training windows,
     # n_{i+1} = alpha (n_i + a (n_i - n_{i-1}) + b (n_{i-1} - n_{i-2})) + (1 - alpha) f_i, with the
     # per-feature (a, b) in the buffer ``forecast_coef`` (``fit_normalization`` fits it);
-    # "pose_linear" the same for the joint rotations, "alpha" for the root's three.
+    # "pose_linear" the same for the joint rotations, "alpha" for the root's three;
+    # "linear_except_step" for every feature but the horizontal step (dx, dy), which keeps "alpha".
     residual: str = "alpha"
     # The vertical root feature the model reads and writes: "pelvis" the pelvis height z; or
     # "lowest_joint" (the lab's option) the height of the body's lowest joint, z - d(pose), with
@@ -213,23 +217,25 @@ class VRNNConfig:
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
 RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated", "pose_extrapolated", "linear",
-             "pose_linear")
-LINEAR_RESIDUALS = ("linear", "pose_linear")  # the residuals with a fitted forecast (``forecast_coef``)
+             "pose_linear", "linear_except_step")
+LINEAR_RESIDUALS = ("linear", "pose_linear", "linear_except_step")  # the residuals with a fitted forecast (``forecast_coef``)
 # the features that keep the alpha-residual's "alpha" form under each residual: "alpha" every one,
 # "velocity" none, "velocity_grounded" the height, "pose_velocity" the root's three (the pelvis
 # step and height: their velocity form integrates its errors into a runaway)
 ALPHA_FEATURES = {"alpha": tuple(range(TRANS_DIM + POSE_DIM)), "velocity": (), "velocity_grounded": (2,),
                   "pose_velocity": (0, 1, 2), "extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
                   "pose_extrapolated": tuple(range(TRANS_DIM + POSE_DIM)), "linear": tuple(range(TRANS_DIM + POSE_DIM)),
-                  "pose_linear": tuple(range(TRANS_DIM + POSE_DIM))}
+                  "pose_linear": tuple(range(TRANS_DIM + POSE_DIM)), "linear_except_step": tuple(range(TRANS_DIM + POSE_DIM))}
 # the features the "extrapolated" residuals pull towards their linear extrapolation 2 x_{i-1} - x_{i-2}
 # (the others towards x_{i-1}, as in "alpha"): "pose_extrapolated" leaves the root's three out;
 # "linear" pulls every feature towards its fitted forecast (``TwoStreamVRNN.forecast_coef``),
-# "pose_linear" the joint rotations (the root's three as in "alpha")
+# "pose_linear" the joint rotations (the root's three as in "alpha"), "linear_except_step" every
+# feature but the pelvis's horizontal step (dx, dy)
 EXTRAPOLATED_FEATURES = {"extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
                          "pose_extrapolated": tuple(range(3, TRANS_DIM + POSE_DIM)),
                          "linear": tuple(range(TRANS_DIM + POSE_DIM)),
-                         "pose_linear": tuple(range(3, TRANS_DIM + POSE_DIM))}
+                         "pose_linear": tuple(range(3, TRANS_DIM + POSE_DIM)),
+                         "linear_except_step": tuple(range(2, TRANS_DIM + POSE_DIM))}
 HEIGHTS = ("pelvis", "lowest_joint")
 PRIOR_PROCESSES = ("white", "fitted")
 
