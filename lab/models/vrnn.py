@@ -216,26 +216,22 @@ class VRNNConfig:
 
 
 TRANS_INPUTS = ("velocity", "heading", "absolute")
-RESIDUALS = ("alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated", "pose_extrapolated", "linear",
-             "pose_linear", "linear_except_step")
-LINEAR_RESIDUALS = ("linear", "pose_linear", "linear_except_step")  # the residuals with a fitted forecast (``forecast_coef``)
-# the features that keep the alpha-residual's "alpha" form under each residual: "alpha" every one,
-# "velocity" none, "velocity_grounded" the height, "pose_velocity" the root's three (the pelvis
-# step and height: their velocity form integrates its errors into a runaway)
-ALPHA_FEATURES = {"alpha": tuple(range(TRANS_DIM + POSE_DIM)), "velocity": (), "velocity_grounded": (2,),
-                  "pose_velocity": (0, 1, 2), "extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
-                  "pose_extrapolated": tuple(range(TRANS_DIM + POSE_DIM)), "linear": tuple(range(TRANS_DIM + POSE_DIM)),
-                  "pose_linear": tuple(range(TRANS_DIM + POSE_DIM)), "linear_except_step": tuple(range(TRANS_DIM + POSE_DIM))}
+ALL_FEATURES = tuple(range(TRANS_DIM + POSE_DIM))
 # the features the "extrapolated" residuals pull towards their linear extrapolation 2 x_{i-1} - x_{i-2}
 # (the others towards x_{i-1}, as in "alpha"): "pose_extrapolated" leaves the root's three out;
 # "linear" pulls every feature towards its fitted forecast (``TwoStreamVRNN.forecast_coef``),
 # "pose_linear" the joint rotations (the root's three as in "alpha"), "linear_except_step" every
 # feature but the pelvis's horizontal step (dx, dy)
-EXTRAPOLATED_FEATURES = {"extrapolated": tuple(range(TRANS_DIM + POSE_DIM)),
-                         "pose_extrapolated": tuple(range(3, TRANS_DIM + POSE_DIM)),
-                         "linear": tuple(range(TRANS_DIM + POSE_DIM)),
-                         "pose_linear": tuple(range(3, TRANS_DIM + POSE_DIM)),
-                         "linear_except_step": tuple(range(2, TRANS_DIM + POSE_DIM))}
+EXTRAPOLATED_FEATURES = {"extrapolated": ALL_FEATURES, "pose_extrapolated": ALL_FEATURES[3:],
+                         "linear": ALL_FEATURES, "pose_linear": ALL_FEATURES[3:], "linear_except_step": ALL_FEATURES[2:]}
+LINEAR_RESIDUALS = ("linear", "pose_linear", "linear_except_step")  # the residuals with a fitted forecast (``forecast_coef``)
+# the features that keep the alpha-residual's "alpha" form under each residual: "alpha" every one,
+# "velocity" none, "velocity_grounded" the height, "pose_velocity" the root's three (the pelvis
+# step and height: their velocity form integrates its errors into a runaway); the extrapolated
+# residuals every one (their pull is "alpha"'s, centred elsewhere)
+ALPHA_FEATURES = {"alpha": ALL_FEATURES, "velocity": (), "velocity_grounded": (2,), "pose_velocity": (0, 1, 2),
+                  **{k: ALL_FEATURES for k in EXTRAPOLATED_FEATURES}}
+RESIDUALS = tuple(ALPHA_FEATURES)
 HEIGHTS = ("pelvis", "lowest_joint")
 PRIOR_PROCESSES = ("white", "fitted")
 
