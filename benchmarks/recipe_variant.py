@@ -11,7 +11,8 @@ initial weights ``torch.manual_seed(SEED)``, the shipped pose prior for L_vp) wi
 2500 steps), then prints
 
 1. the one-step table of ``lab.evaluation.one_step_errors`` on the test subjects' 32-frame
-   windows: the model's forecast beside copy-the-last-frame and constant velocity;
+   windows: the model's forecast beside copy-the-last-frame and constant velocity, and the
+   decoder's ceiling (``lab.evaluation.decoder_ceiling``: given the true next frame's code);
 2. one ``--minutes`` rollout (batch 1, with gravity, as ``rollout`` generates) from the first
    frame of each of ``--seeds`` evenly spaced benchmark seeds (the k-th with noise seed k): its
    per-minute timeline, median pelvis speed and failing plausibility measures;
@@ -75,9 +76,14 @@ def build_and_train(model_over: dict, train_over: dict, progress: bool = True):
 def look(model, n_seeds: int, minutes: float, out=print) -> dict:
     """Print sections 1-3 of the module docstring for ``model``; return the summary figures."""
     model.eval()
-    errors = E.one_step_errors(model, E.one_step_windows(model, load_corpus("test", fps=FPS), length=32))
+    windows = E.one_step_windows(model, load_corpus("test", fps=FPS), length=32)
+    errors = E.one_step_errors(model, windows)
     out("one-step (test-subject windows of 32 frames): " + ", ".join(
         f"{k} e_rec {v['e_rec']:.4f} / {v['joint_m']:.4f} m" for k, v in errors.items()))
+    ceiling = E.decoder_ceiling(model, windows)
+    if ceiling is not None:
+        out(f"  the decoder given the posterior's code of the true next frame: e_rec {ceiling['e_rec']:.4f} / "
+            f"{ceiling['joint_m']:.4f} m")
     ref = E.benchmark_reference()
     results = []
     for k, s in enumerate(E.benchmark_seeds(FPS, n_seeds)):

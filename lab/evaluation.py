@@ -98,7 +98,7 @@ __all__ = [
     "median_speed", "turning_rate", "per_minute", "minute_bounds", "WalkingReference", "build_walking_reference",
     "window_features", "CategoryClassifier", "build_classifier", "minute_categories", "distinct_categories",
     "pose_distance", "divergence_curve", "divergence_time", "random_pose_distance",
-    "one_step_windows", "one_step_errors", "joint_error",
+    "one_step_windows", "one_step_errors", "decoder_ceiling", "joint_error",
     "BenchmarkReference", "build_benchmark_reference", "benchmark_reference",
     "RolloutResult", "walking_figures", "evaluate_rollout", "frozen", "replayed",
     "Target", "plausibility_summary", "walking_summary", "timeline_summary", "divergence_summary",
@@ -449,6 +449,22 @@ def one_step_errors(model, windows: torch.Tensor) -> dict[str, dict[str, float]]
     target = x[:, 2:]
     preds = {"model": pred, "copy last frame": x[:, 1:-1], "constant velocity": 2 * x[:, 1:-1] - x[:, :-2]}
     return {k: {"e_rec": M.e_rec(p, target), "joint_m": joint_error(p, target)} for k, p in preds.items()}
+
+
+@torch.no_grad()
+def decoder_ceiling(model, windows: torch.Tensor) -> dict[str, float] | None:
+    """What the decoder makes of the best code there is: {"e_rec", "joint_m"} as in
+    ``one_step_errors``, of the prediction decoded from the posterior's mean code where the
+    posterior sees the frame it predicts (``VRNNConfig.posterior_sees_next``), i.e. given the
+    true next frame's own code; None for a model without such a posterior. No forecast of z can
+    do better than this with the same decoder, so a model whose ceiling is above constant
+    velocity's error cannot pass the one-step target, whatever its prior."""
+    if not getattr(getattr(model, "config", None), "posterior_sees_next", False):
+        return None
+    model.eval()
+    x = windows.to(next(model.parameters()).dtype)
+    pred = model(x, eps=torch.zeros(x.shape[0], x.shape[1] - 1, model.noise_dim, dtype=x.dtype)).pred[:, 1:]
+    return {"e_rec": M.e_rec(pred, x[:, 2:]), "joint_m": joint_error(pred, x[:, 2:])}
 
 
 # ------------------------------------------------------------------------------- reference

@@ -294,6 +294,22 @@ def test_one_step_errors_score_every_predictor_on_the_same_targets(one_step_wind
     assert E.one_step_summary(copying)["target"] is False
 
 
+def test_decoder_ceiling_decodes_the_posterior_code_of_the_true_next_frame(one_step_windows):
+    from lab.models import TwoStreamVRNN, VRNNConfig
+
+    x = one_step_windows[:6]
+    torch.manual_seed(0)
+    m = TwoStreamVRNN(VRNNConfig(trans_input="heading", trans_embed=8, pose_embed=16, trans_hidden=8, pose_hidden=16,
+                                 trans_latent=2, pose_latent=4, decoder_sees_frame=True, posterior_sees_next=True))
+    got = E.decoder_ceiling(m, x)
+    with torch.no_grad():
+        pred = m(x, eps=torch.zeros(6, x.shape[1] - 1, m.noise_dim)).pred[:, 1:]
+        forecast = m.predict(x, eps=torch.zeros(6, x.shape[1] - 1, m.noise_dim))[:, 1:]
+    assert got == {"e_rec": M.e_rec(pred, x[:, 2:]), "joint_m": E.joint_error(pred, x[:, 2:])}
+    assert got["e_rec"] != pytest.approx(M.e_rec(forecast, x[:, 2:]))  # the code of x_{t+1}, not the prior's mean
+    assert E.decoder_ceiling(_Fixed(lambda x: x[:, 1:], noise_dim=4), x) is None  # no posterior that sees the next frame
+
+
 def test_joint_error_is_in_metres(one_step_windows):
     x = one_step_windows[:3]
     y = x.clone()

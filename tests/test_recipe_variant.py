@@ -29,6 +29,7 @@ def test_train_write_and_measure_again(script, tmp_path, capsys):
     first = capsys.readouterr().out
     assert "trained 2 steps" in first and "residual='extrapolated'" in first and f"wrote {out}" in first
     assert "copy last frame e_rec 0.0193" in first and "constant velocity e_rec 0.0072" in first
+    assert re.search(r"the decoder given the posterior's code of the true next frame: e_rec [0-9.]+ / [0-9.]+ m", first)
     assert len(re.findall(r"^\s+\d+ +\S+ +\S+ .* speed .* fails ", first, re.M)) == 2
     assert re.search(r"plausible \d/2; most failed .*; >= 2 categories in \d/2", first)
     assert script.main(["--checkpoint", str(out), "--seeds", "1", "--minutes", "0.05"]) == 0
