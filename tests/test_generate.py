@@ -122,6 +122,9 @@ NUMPY_CONFIGS = {  # the shipped model's family, and each branch of the numpy st
     "fitted prior process, linear residual but the step": dict(trans_input="heading", decoder_sees_frame=True,
                                                                posterior_sees_next=True, prior_process="fitted",
                                                                residual="linear_except_step"),
+    "fitted prior process, pose-linear residual with a skip": dict(trans_input="heading", decoder_sees_frame=True,
+                                                                   posterior_sees_next=True, prior_process="fitted",
+                                                                   residual="pose_linear", skip=0.9),
 }
 
 

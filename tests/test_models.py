@@ -333,14 +333,14 @@ def test_velocity_residual_step_matches_forward_and_continues_the_motion(trans_i
     assert torch.allclose(r_pred[:, 1:, sl], want[:, 1:, sl], atol=1e-4)
 
 
-def _zero_output_predictions(trans_input, residual, forecast_coef=None):
+def _zero_output_predictions(trans_input, residual, forecast_coef=None, **kw):
     """For a model with this residual: check step == forward (white and fitted prior process),
     then zero the output heads (f = every feature's mean) and return (n, r_pred), the normalised
     representation of the inputs (3, 7, 135) and of each one-step prediction (3, 6, 135).
     ``forecast_coef``: (2, 135) set into the "linear" residual's buffer."""
     for prior_process in ("white", "fitted"):
         m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
-                   residual=residual, prior_process=prior_process)
+                   residual=residual, prior_process=prior_process, **kw)
         if forecast_coef is not None:
             m.forecast_coef.copy_(forecast_coef)
         x = _x()
@@ -403,6 +403,24 @@ def test_linear_residuals_pull_their_fitted_forecast(trans_input, residual, stil
     assert torch.allclose(r_pred[..., sl], want[..., sl], atol=1e-4)
     extrapolated = 0.9 * (2 * last - prev)
     assert not torch.allclose(r_pred[:, 2:, 3:], extrapolated[:, 2:, 3:], atol=1e-2)  # b matters from the third frame
+
+
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
+@pytest.mark.parametrize("residual", ["alpha", "pose_linear"])
+def test_skip_adds_beta_times_the_frame_to_the_pull_target(trans_input, residual):
+    """skip = beta: the pull's target is beta n_{i-1} + f. step == forward (white and fitted prior
+    process); with f = 0 the prediction is 0.9 base + 0.1 beta n_{i-1}, in normalised units (base:
+    n_{i-1} for "alpha", the fitted forecast for the linear family, here with a = b = 0)."""
+    coef = torch.zeros(2, 135) if residual == "pose_linear" else None
+    n, r_pred = _zero_output_predictions(trans_input, residual, coef, skip=0.8)
+    want = (0.9 + 0.1 * 0.8) * n[:, :-1]
+    sl = slice(2, None)  # x, y are integrated, not represented
+    assert torch.allclose(r_pred[..., sl], want[..., sl], atol=1e-4)
+    assert not torch.allclose(r_pred[..., sl], 0.9 * n[:, :-1, sl], atol=1e-2)  # not without the skip
+    with pytest.raises(ValueError, match="skip"):
+        VRNNConfig(residual="velocity", skip=0.5)
+    with pytest.raises(ValueError, match="skip"):
+        VRNNConfig(skip=1.5)
 
 
 def test_fit_linear_forecast_recovers_an_ar2_process_and_leaves_still_features_alone(tmp_path):

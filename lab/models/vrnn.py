@@ -172,6 +172,15 @@ class VRNNConfig:
     # "pose_linear" the same for the joint rotations, "alpha" for the root's three;
     # "linear_except_step" for every feature but the horizontal step (dx, dy), which keeps "alpha".
     residual: str = "alpha"
+    # The decoder's output f is the level the residual pulls towards (above); with ``skip`` = beta
+    # > 0 (the lab's option) it is beta n_i + f instead, a skip connection from the current frame,
+    # so the network outputs the pull's target relative to beta times the frame it sees. Why: at
+    # alpha 0.97 the target must reproduce the current frame to a small fraction of a step, an
+    # identity the network learns only approximately, and its error, weighted 1 - alpha, is added
+    # to every forecast. beta = 1 leaves no restoring pull but the network's own; in between the
+    # pull towards f / (1 - beta) has the rate (1 - alpha)(1 - beta). For the residuals that pull
+    # the level ("alpha" and the linear-forecast family); refused for the velocity residuals.
+    skip: float = 0.0
     # The vertical root feature the model reads and writes: "pelvis" the pelvis height z; or
     # "lowest_joint" (the lab's option) the height of the body's lowest joint, z - d(pose), with
     # d = ``lowest_joint_drop`` by forward kinematics; the pelvis height of a prediction is then
@@ -203,6 +212,11 @@ class VRNNConfig:
             raise ValueError(f"VRNNConfig.alpha must be in [0, 1), got {self.alpha}")
         if self.residual not in RESIDUALS:
             raise ValueError(f"VRNNConfig.residual must be one of {RESIDUALS}, got {self.residual!r}")
+        if not 0.0 <= self.skip <= 1.0:
+            raise ValueError(f"VRNNConfig.skip must be in [0, 1], got {self.skip}")
+        if self.skip and self.residual not in ("alpha",) + tuple(EXTRAPOLATED_FEATURES):
+            raise ValueError(f"VRNNConfig.skip needs a residual that pulls the level ('alpha' or one of "
+                             f"{tuple(EXTRAPOLATED_FEATURES)}), got residual={self.residual!r}")
         if self.height not in HEIGHTS:
             raise ValueError(f"VRNNConfig.height must be one of {HEIGHTS}, got {self.height!r}")
         if self.prior_process not in PRIOR_PROCESSES:
@@ -394,6 +408,8 @@ class TwoStreamVRNN(SequenceModel):
         g_t, _ = self.dec_t(self.dec_in_t(torch.cat(d_t, -1)))
         g_p, _ = self.dec_p(self.dec_in_p(torch.cat(d_p, -1)))
         f = torch.cat([self.out_t(g_t), self.out_p(g_p)], -1)
+        if c.skip:
+            f = f + c.skip * n
         if c.residual in EXTRAPOLATED_FEATURES:  # the alpha-residual about a linear forecast
             a, b = self._forecast_coef(n)
             n_last = torch.cat([n[:, :1], n[:, :-1]], 1)  # n_{i-1}, and n_{i-2}: n_0 before the start
@@ -534,7 +550,8 @@ class TwoStreamVRNN(SequenceModel):
             # the alpha-residual's f in raw units: s f + m where it pulls the feature ("alpha"),
             # the change s f where it continues it ("velocity")
             "W_h": W_h, "b_h": b_h, "W_o": self.feat_std[:, None] * W_o,
-            "b_o": self.feat_std * b_o + mean * alpha_mask,
+            "b_o": self.feat_std * b_o + mean * alpha_mask - c.skip * mean,
+            "skip": torch.full_like(mean, c.skip),  # raw f gains skip (r - m): b_o holds the - skip m
             "alpha_mask": alpha_mask, "forecast_coef": self._forecast_coef(mean),
             "xy_mask": torch.zeros_like(mean).index_fill_(0, torch.tensor([0, 1]), 1.0),
         }
@@ -604,6 +621,8 @@ class TwoStreamVRNN(SequenceModel):
         s_dec = cell(d, s_dec, *w["dec"])
         g = F.silu(F.linear(s_dec if c.rnn == "gru" else s_dec[0], w["W_h"], w["b_h"]))
         out = F.linear(g, w["W_o"], w["b_o"])
+        if c.skip:
+            out = out + w["skip"] * r
         if c.residual in EXTRAPOLATED_FEATURES:  # alpha (r + a (r - r_last) + b (r_last - r_last2)) + (1-alpha)(s f + m)
             r_last = r if r_last is None else r_last
             r_last2 = r_last if r_last2 is None else r_last2

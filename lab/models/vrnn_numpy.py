@@ -138,6 +138,7 @@ class NumpyRollout:
         self.dec = (tr(w["dec"][0]), tr(w["dec"][1]), arr(w["dec"][2]), arr(w["dec"][3]))
         self.forecast = arr(w["forecast_coef"]) if c.residual in EXTRAPOLATED_FEATURES else None  # (a, b)
         self.W_h, self.b_h, self.W_o, self.b_o = tr(w["W_h"]), arr(w["b_h"]), tr(w["W_o"]), arr(w["b_o"])
+        self.skip = arr(w["skip"]) if c.skip else None
         self.x, self.r, self.r_last = arr(x), arr(prev[2]).copy(), arr(r_in)
         self.r_last2 = self.r_last if r_in2 is None else arr(r_in2)
         self.r[:, 2] += self.x[:, 2] - arr(prev[3])[:, 2]  # a height lowered since (gravity) is r's too
@@ -168,6 +169,8 @@ class NumpyRollout:
                 d = _silu((np.concatenate([z, e], 1) if self.decoder_sees_frame else z) @ self.W_din + self.b_din)
                 s_dec = _gru(d, s_dec, *self.dec)
                 f = _silu(s_dec @ self.W_h + self.b_h) @ self.W_o + self.b_o
+                if self.skip is not None:
+                    f = f + self.skip * r
                 # torch.lerp(start, end, w) for w >= 0.5 is end - (end - start)(1 - w): the same rounding
                 if self.residual == "alpha":
                     r_next = r - (r - f) * one_m
