@@ -52,7 +52,7 @@ from .motion import TRANS_DIM
 from .skeleton import FOOT_CONTACT
 
 __all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss", "floor_loss",
-           "FOOT_JOINTS", "CONTACT_STEP_M", "CONTACT_LABELS"]
+           "joint_loss", "FOOT_JOINTS", "CONTACT_STEP_M", "CONTACT_LABELS"]
 
 FOOT_JOINTS = tuple(FOOT_CONTACT)  # SMPL22 left/right ankle, left/right foot (ball)
 CONTACT_STEP_M = 0.005  # a real foot that moves less than this per frame (horizontally) is planted
@@ -216,3 +216,20 @@ def floor_loss(pred: Tensor, target: Tensor, unit_m: float = 0.01, reduction: st
     """
     low = (_feature_joints(pred)[..., 2].amin(-1) - _feature_joints(target)[..., 2].amin(-1)).abs() / unit_m
     return low.sum(dim=1).mean() if reduction == "sum" else low.mean()
+
+
+def joint_loss(pred: Tensor, target: Tensor, unit_m: float = 0.01, reduction: str = "sum") -> Tensor:
+    """Every joint where the real one is (the lab's joint-position term, ``TrainConfig.lambda_joint``):
+    pred, target (B, T-1, 135) predictions and their targets,
+
+        L_joint = sum_t mean_j |J^pred_{t,j} - J^target_{t,j}| / ``unit_m``
+
+    with J the 22 SMPL joints' positions (forward kinematics) and |.| the Euclidean norm, in
+    centimetres, summed per sequence (``reduction="sum"``) and averaged over the batch, or averaged
+    over elements ("mean"). Eq. 3 weighs each joint's 6D alike, whatever hangs below it; an error
+    in the spine's rotation moves every joint above it, and the joint-position error of a
+    forecast is what ``lab.evaluation.one_step_errors`` scores.
+    """
+    d = _feature_joints(pred) - _feature_joints(target)
+    err = torch.sqrt(d.pow(2).sum(-1) + 1e-12).mean(-1) / unit_m  # (B, T-1): the norm's gradient at 0 kept finite
+    return err.sum(dim=1).mean() if reduction == "sum" else err.mean()

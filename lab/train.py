@@ -45,6 +45,7 @@ from .losses import (
     LossConfig,
     floor_loss,
     foot_contact_loss,
+    joint_loss,
     reconstruction_loss,
     step_scale,
     total_loss,
@@ -118,6 +119,11 @@ class TrainConfig:
     # joint at the real one's height, in cm; the paper has no floor term). Not shipped; see
     # ``lab/pretrained/OPTIONS.md``.
     lambda_floor: float = 0.0
+    # weight of the lab's joint-position term (``lab.losses.joint_loss``: the predicted joints'
+    # distance from the real ones, cm, mean over the 22 joints, summed per sequence), on the
+    # prediction and, with ``lambda_forecast``, on the forecast as part of that term. The paper
+    # has no such term. Not shipped; see the README's known limitations.
+    lambda_joint: float = 0.0
     # loss (see lab.losses.LossConfig)
     lambda_ts: float = 5.0
     lambda_kl: float = 1.0
@@ -378,10 +384,16 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
             if cfg.lambda_floor > 0:
                 parts["floor"] = floor_loss(out.pred, target, reduction=cfg.reduction)
                 parts["loss"] = parts["loss"] + cfg.lambda_floor * parts["floor"]
+            if cfg.lambda_joint > 0:
+                parts["joint"] = joint_loss(out.pred, target, reduction=cfg.reduction)
+                parts["loss"] = parts["loss"] + cfg.lambda_joint * parts["joint"]
             if cfg.lambda_forecast > 0:
                 forecast = model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
                 parts["forecast"] = reconstruction_loss(forecast, target, loss_cfg.lambda_ts, cfg.reduction,
                                                         rec_scale)["rec"]
+                if cfg.lambda_joint > 0:
+                    parts["forecast"] = parts["forecast"] + cfg.lambda_joint * joint_loss(forecast, target,
+                                                                                          reduction=cfg.reduction)
                 parts["loss"] = parts["loss"] + cfg.lambda_forecast * parts["forecast"]
         loss = parts["loss"]
         finite = bool(torch.isfinite(loss))

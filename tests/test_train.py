@@ -286,8 +286,35 @@ def test_floor_loss_sees_a_body_off_its_real_height_only():
     assert float(floor_loss(bent, target, reduction="mean")) > 5.0
 
 
-def test_training_with_the_floor_and_forecast_terms_runs(clips):
+def test_joint_loss_is_the_mean_joint_distance_in_cm():
+    from lab.data import load_sample
+    from lab.losses import joint_loss
+    from lab.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
+    from lab.skeleton import SMPL22
+
+    x = prepare_clips([load_sample("walk")], mirror=False, floor_height=True)[0][None].double()
+    target = x[:, 1:]
+    assert float(joint_loss(target, target, reduction="mean")) < 1e-3  # the norm's 1e-6 m guard
+    # the whole body 3 cm to the side: every joint 3 cm off, per frame and per sequence
+    moved = target.clone()
+    moved[..., 1] += 0.03
+    torch.testing.assert_close(float(joint_loss(moved, target, reduction="mean")), 3.0, rtol=1e-6, atol=1e-6)
+    assert float(joint_loss(moved, target)) == pytest.approx(3.0 * target.shape[1])
+    # one rotation's error costs by what hangs below it: the spine's more than a wrist's
+    def turned(joint):
+        out = target.clone()
+        sl = slice(3 + 6 * joint, 3 + 6 * (joint + 1))
+        out[..., sl] = matrix_to_rot6d(rot6d_to_matrix(target[..., sl]) @ axis_angle_to_matrix(
+            torch.tensor([0.1, 0.0, 0.0], dtype=x.dtype)))
+        return float(joint_loss(out, target, reduction="mean"))
+
+    names = list(SMPL22.names)
+    assert turned(names.index("spine1")) > 3 * turned(names.index("left_wrist")) > 0
+
+
+def test_training_with_the_floor_forecast_and_joint_terms_runs(clips):
     r = train(_model(trans_input="heading", posterior_sees_next=True, decoder_sees_frame=True), clips,
-              _cfg(lambda_floor=5.0, lambda_forecast=1.0, floor_height=True, steps=4), progress=False)
+              _cfg(lambda_floor=5.0, lambda_forecast=1.0, lambda_joint=1.0, floor_height=True, steps=4), progress=False)
     assert len(r.history["floor"]) == 4 and all(v >= 0 for v in r.history["floor"])
     assert len(r.history["forecast"]) == 4 and all(v > 0 for v in r.history["forecast"])
+    assert len(r.history["joint"]) == 4 and all(v > 0 for v in r.history["joint"])
