@@ -423,6 +423,31 @@ def test_skip_adds_beta_times_the_frame_to_the_pull_target(trans_input, residual
         VRNNConfig(skip=1.5)
 
 
+def test_posterior_sees_change_codes_the_next_frames_change_and_generation_is_unchanged(tmp_path):
+    """posterior_sees_change: the posterior's code depends on the next frame's change in units of
+    ``change_scale`` (fit_normalization: each feature's mean |n_{i+1} - n_i|, kept by a
+    checkpoint); generation, which draws z from the prior, is step == forward(from_prior) as before;
+    refused without posterior_sees_next."""
+    m = _model(trans_input="heading", project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
+               posterior_sees_change=True, prior_process="fitted")
+    x = _x()
+    eps = torch.randn(3, 6, 10)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
+    mu = m.posterior_codes(x)[0]
+    with torch.no_grad():  # the change's embedding switched off: a different code of the same frames
+        m.embed_change[0].weight.zero_()
+    assert (m.posterior_codes(x)[0] - mu).abs().max() > 1e-3
+    clips = [torch.cumsum(torch.randn(40, 135) * 0.01, 0) + torch.linspace(0, 1, 135) for _ in range(3)]
+    m.fit_normalization(clips)
+    n = [m.normalize(m.representation(c)) for c in clips]
+    want = torch.cat([v[1:] - v[:-1] for v in n]).abs().mean(0).clamp_min(1e-3)
+    torch.testing.assert_close(m.change_scale, want)
+    save_checkpoint(tmp_path / "c.pt", m)
+    torch.testing.assert_close(load_checkpoint(tmp_path / "c.pt").change_scale, want)
+    with pytest.raises(ValueError, match="posterior_sees_change"):
+        VRNNConfig(posterior_sees_change=True)
+
+
 def test_fit_linear_forecast_recovers_an_ar2_process_and_leaves_still_features_alone(tmp_path):
     """On changes that follow d_{i+1} = a d_i + b d_{i-1} + noise, the fit recovers (a, b) per
     feature; a feature that never moves gets (0, 0); windows too short for a fit are refused;

@@ -149,6 +149,14 @@ class VRNNConfig:
     # paper's posterior (False) sees only the past, so z cannot carry what happens next (see the
     # module docstring).
     posterior_sees_next: bool = False
+    # With posterior_sees_next: the posterior also sees the change it is to explain, an embedding
+    # of (n_{i+1} - n_i) / c with c each feature's mean |n_{i+1} - n_i| on the training clips
+    # (buffer ``change_scale``, set by ``fit_normalization``). The lab's option. Why: the frame's
+    # own embedding holds the pose, and the next frame differs from the current one by a few
+    # hundredths of a feature's spread, so a code computed from the two embeddings carries that
+    # difference only as a small difference of large numbers (``lab.evaluation.decoder_ceiling``
+    # measures what the decoder makes of the code). Generation does not use the posterior.
+    posterior_sees_change: bool = False
     # With posterior_sees_next: z's prior is learned, p(z_{i+1} | X_{1:i}) = N(mu, sigma^2) with
     # (mu, log sigma^2) = Linear(h^s_i) -- the head the paper calls its posterior (Eq. 2), now the
     # prior of a posterior that also sees x_{i+1}; the KL is KL(q || p) (a VRNN's, Chung et al.
@@ -224,6 +232,9 @@ class VRNNConfig:
         if self.prior_process == "fitted" and (self.learned_prior or not self.posterior_sees_next):
             raise ValueError("VRNNConfig.prior_process='fitted' needs posterior_sees_next=True and learned_prior=False "
                              "(it replaces the N(0, I) prior of that conditional VAE in generation)")
+        if self.posterior_sees_change and not self.posterior_sees_next:
+            raise ValueError("VRNNConfig.posterior_sees_change needs posterior_sees_next=True (the change is the "
+                             "next frame's)")
         if self.learned_prior and not self.posterior_sees_next:
             raise ValueError("VRNNConfig.learned_prior needs posterior_sees_next=True (without it the posterior "
                              "sees only the past, which is what the prior would see)")
@@ -295,7 +306,10 @@ class TwoStreamVRNN(SequenceModel):
         self.embed_p = nn.Sequential(nn.Linear(POSE_DIM, c.pose_embed), Swish())
         self.enc_t = _rnn(c.rnn, E, c.trans_hidden)
         self.enc_p = _rnn(c.rnn, E, c.pose_hidden)
-        N = E if c.posterior_sees_next else 0
+        N = (E + (c.pose_embed if c.posterior_sees_change else 0)) if c.posterior_sees_next else 0
+        if c.posterior_sees_change:
+            self.embed_change = nn.Sequential(nn.Linear(TRANS_DIM + POSE_DIM, c.pose_embed), Swish())
+            self.register_buffer("change_scale", torch.ones(TRANS_DIM + POSE_DIM))
         self.post_t = nn.Linear(c.trans_hidden + N, 2 * c.trans_latent)
         self.post_p = nn.Linear(c.pose_hidden + N, 2 * c.pose_latent)
         if c.learned_prior:
@@ -320,6 +334,10 @@ class TwoStreamVRNN(SequenceModel):
         forecast's residual (``LINEAR_RESIDUALS``), its (a, b) (``fit_linear_forecast``) on the
         features it pulls towards the forecast (0 on the others)."""
         super().fit_normalization(clips)
+        if self.config.posterior_sees_change:
+            steps = torch.cat([n[1:] - n[:-1] for n in (self.normalize(self.representation(c.to(self.feat_mean)))
+                                                        for c in clips) if len(n) > 1]).abs()
+            self.change_scale.copy_(steps.mean(0).clamp_min(1e-3))
         if self.config.residual in LINEAR_RESIDUALS:
             coef = fit_linear_forecast([self.representation(c.to(self.feat_mean)) for c in clips])
             self.forecast_coef.copy_(coef * self._forecast_mask().to(coef))
@@ -389,9 +407,10 @@ class TwoStreamVRNN(SequenceModel):
         h_t, _ = self.enc_t(torch.cat([e_t, e_p], -1))
         h_p, _ = self.enc_p(torch.cat([e_p, e_t], -1))
         prior = [self.prior_t(h_t).chunk(2, dim=-1), self.prior_p(h_p).chunk(2, dim=-1)] if c.learned_prior else None
-        if c.posterior_sees_next:  # ... and the frame to predict
-            h_t = torch.cat([h_t, e_t_all[:, 1:], e_p_all[:, 1:]], -1)
-            h_p = torch.cat([h_p, e_p_all[:, 1:], e_t_all[:, 1:]], -1)
+        if c.posterior_sees_next:  # ... and the frame to predict (and its change)
+            ch = [self.embed_change((n_all[:, 1:] - n) / self.change_scale)] if c.posterior_sees_change else []
+            h_t = torch.cat([h_t, e_t_all[:, 1:], e_p_all[:, 1:]] + ch, -1)
+            h_p = torch.cat([h_p, e_p_all[:, 1:], e_t_all[:, 1:]] + ch, -1)
         post = [self.post_t(h_t).chunk(2, dim=-1), self.post_p(h_p).chunk(2, dim=-1)]
         if eps is None:
             eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
