@@ -122,7 +122,9 @@ class TrainConfig:
     # weight of the lab's joint-position term (``lab.losses.joint_loss``: the predicted joints'
     # distance from the real ones, cm, mean over the 22 joints, summed per sequence), on the
     # prediction and, with ``lambda_forecast``, on the forecast as part of that term. The paper
-    # has no such term. Not shipped; see the README's known limitations.
+    # has no such term. Eq. 3 weighs each joint's 6D alike; a spine rotated a little moves every
+    # joint above it. At weight 1 it is ~1 % of the loss; 30 is where it acts. Not shipped; see
+    # the README's known limitations.
     lambda_joint: float = 0.0
     # loss (see lab.losses.LossConfig)
     lambda_ts: float = 5.0
