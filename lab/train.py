@@ -123,8 +123,9 @@ class TrainConfig:
     # distance from the real ones, cm, mean over the 22 joints, summed per sequence), on the
     # prediction and, with ``lambda_forecast``, on the forecast as part of that term. The paper
     # has no such term. Eq. 3 weighs each joint's 6D alike; a spine rotated a little moves every
-    # joint above it. At weight 1 it is ~1 % of the loss; 30 is where it acts. Not shipped; see
-    # the README's known limitations.
+    # joint above it. A sequence's joint term (cm, mean over joints) is far smaller than its
+    # Eq. 3 term (step units, summed over 135 features), so a weight that acts is tens, not 1.
+    # Not shipped; see the README's known limitations.
     lambda_joint: float = 0.0
     # loss (see lab.losses.LossConfig)
     lambda_ts: float = 5.0
