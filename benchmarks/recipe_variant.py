@@ -3,6 +3,7 @@
     python benchmarks/recipe_variant.py --model '{"residual": "extrapolated", "alpha": 0.97}' \\
         --train '{"lambda_contact": 2, "lambda_kl": 0.03, "seed": 1}' --out runs/variant.pt
     python benchmarks/recipe_variant.py --checkpoint runs/variant.pt      # measure a trained one
+    python benchmarks/recipe_variant.py --checkpoint runs/variant.pt --timescale 8   # its prior refitted
     python benchmarks/recipe_variant.py                                  # the shipped recipe itself
 
 Trains ``lab.pretrained.train_shipped``'s C-model recipe (``MODEL_CONFIG``, ``TRAIN_CONFIG``,
@@ -43,7 +44,7 @@ from lab.generate import rollout
 from lab.models import TwoStreamVRNN, VRNNConfig, load_checkpoint
 from lab.models.pose_prior import load_pose_prior
 from lab.pretrained.train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
-from lab.train import TrainConfig, train
+from lab.train import TrainConfig, prepare_clips, refit_prior_process, train
 
 
 def _overrides(text: str, cls, what: str) -> dict:
@@ -71,6 +72,21 @@ def build_and_train(model_over: dict, train_over: dict, progress: bool = True):
     t = time.perf_counter()
     result = train(model, clips, tc, pose_prior=load_pose_prior(), progress=progress)
     return model, result, time.perf_counter() - t
+
+
+def refit_with_timescale(model, timescale: float) -> None:
+    """Refit a trained checkpoint's generation prior (``prior_process="fitted"``) with
+    ``prior_timescale`` = ``timescale``, on the windows ``train`` fits it on (its training
+    config's clips, seed and window length); the weights do not change."""
+    if getattr(model.config, "prior_process", None) != "fitted":
+        raise SystemExit("recipe_variant: --timescale needs a checkpoint with prior_process='fitted'")
+    try:
+        model.config = dataclasses.replace(model.config, prior_timescale=timescale)
+    except ValueError as e:
+        raise SystemExit(f"recipe_variant: {e}") from None
+    tc = TrainConfig(**model.checkpoint_info["train_config"])
+    clips = [c.float() for c in prepare_clips(load_corpus("train", fps=tc.fps), tc.fps, tc.mirror, tc.floor_height)]
+    refit_prior_process(model, clips, tc)
 
 
 def look(model, n_seeds: int, minutes: float, out=print) -> dict:
@@ -114,6 +130,8 @@ def main(argv=None) -> int:
     ap.add_argument("--train", default="{}", help="JSON object of TrainConfig fields to replace (e.g. seed, steps)")
     ap.add_argument("--checkpoint", type=Path, default=None, help="measure this checkpoint instead of training")
     ap.add_argument("--out", type=Path, default=None, help="write the trained checkpoint here")
+    ap.add_argument("--timescale", type=float, default=None,
+                    help="with --checkpoint: refit its fitted prior process with this prior_timescale first")
     ap.add_argument("--seeds", type=int, default=16, help="benchmark seeds to roll out from (evenly spaced)")
     ap.add_argument("--minutes", type=float, default=3.0)
     ap.add_argument("--threads", type=int, default=1)
@@ -124,7 +142,13 @@ def main(argv=None) -> int:
         if not args.checkpoint.is_file():
             raise SystemExit(f"recipe_variant: {args.checkpoint}: no such checkpoint")
         model = load_checkpoint(args.checkpoint)
+        if args.timescale is not None:
+            refit_with_timescale(model, args.timescale)
+            print(f"refitted the prior process with prior_timescale {args.timescale:g}")
     else:
+        if args.timescale is not None:
+            raise SystemExit("recipe_variant: --timescale refits a --checkpoint; to train with one, "
+                             "pass --model '{\"prior_timescale\": K}'")
         model, result, seconds = build_and_train(_overrides(args.model, VRNNConfig, "model"),
                                                  _overrides(args.train, TrainConfig, "train"), not args.no_progress)
         print(f"trained {result.step} steps in {seconds:.0f} s: {model.config}\n{result.config}")

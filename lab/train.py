@@ -54,7 +54,7 @@ from .models.common import heading_repr, integrate_heading_repr, rotate_features
 from .motion import Motion
 from .prepare import PreparedClips, clip_features
 
-__all__ = ["TrainConfig", "PRECISIONS", "TrainResult", "prepare_clips", "sample_batch", "train", "TrainingDiverged",
+__all__ = ["TrainConfig", "PRECISIONS", "TrainResult", "prepare_clips", "sample_batch", "refit_prior_process", "train", "TrainingDiverged",
            "own_rollout_targets"]
 
 
@@ -196,6 +196,17 @@ def _rotate_z(x: Tensor, angle: Tensor) -> Tensor:
     """Rotate (B, T, 135) features about the vertical axis by angle (B,) radians (the pelvis
     position and the root orientation turn; local joints do not)."""
     return rotate_features_z(x, torch.cos(angle)[:, None], torch.sin(angle)[:, None])
+
+
+@torch.no_grad()
+def refit_prior_process(model, clips: list[Tensor] | PreparedClips, cfg: TrainConfig) -> dict[str, Tensor]:
+    """Fit ``model``'s generation prior (``prior_process="fitted"``, with its config's
+    ``prior_timescale``) to its posterior's codes on 512 windows of ``clips`` (the prepared
+    training clips, ``prepare_clips``), drawn as ``train`` draws them after its last step: a
+    generator of its own (seed + 3), so the training one stays where a resumed run expects it.
+    Returns the fitted parameters."""
+    windows = sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 3), cfg.rotate_z)
+    return model.fit_prior_process(windows.to(next(model.parameters()).device))
 
 
 def sample_batch(clips: list[Tensor] | PreparedClips, batch_size: int, seq_len: int, generator: torch.Generator,
@@ -428,11 +439,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
             callback(step, rec)
     model.eval()
     if getattr(model.config, "prior_process", "white") == "fitted":
-        # the generation prior is fitted to the trained posterior's codes on real windows (a
-        # separate generator: the training one stays where a resumed run expects it)
-        with torch.no_grad():
-            model.fit_prior_process(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 3),
-                                                 cfg.rotate_z).to(device))
+        refit_prior_process(model, clips, cfg)
     # what load_checkpoint would attach, so rollout() of the in-memory model reads the same
     # settings (fps, floor_height) as rollout() of its saved checkpoint
     model.checkpoint_info = {"train_config": dataclasses.asdict(cfg), "step": end, "history": history}

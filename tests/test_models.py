@@ -252,6 +252,38 @@ def test_with_white_prior_draws_as_trained():
         plain.with_white_prior()
 
 
+def test_timescale_stretches_the_slow_part_at_the_same_variances():
+    """timescale k: phi -> phi^(1/k), so the stretched process's autocorrelation at lag k*j is the
+    fitted one's at lag j; the mean and the variance (a^2 + n^2) stay; k < 1 is refused, and a
+    model's prior_timescale reaches its fit (and needs the fitted process)."""
+    from lab.models.latent_process import autocorrelation, fit_latent_process, simulate_latent_process
+
+    mu, var, _ = _ar_codes()
+    p1, p4 = fit_latent_process(mu, var), fit_latent_process(mu, var, timescale=4.0)
+    assert torch.allclose(p4["phi"], p1["phi"] ** 0.25, atol=1e-6) and torch.equal(p4["mean"], p1["mean"])
+    assert torch.equal(fit_latent_process(mu, var, timescale=1.0)["phi"], p1["phi"])
+    z1 = simulate_latent_process(p1, 128, 1500, torch.Generator().manual_seed(0))[:, 300:]
+    z4 = simulate_latent_process(p4, 128, 1500, torch.Generator().manual_seed(0))[:, 300:]
+    assert torch.allclose(z4.var((0, 1)), z1.var((0, 1)), rtol=0.1)
+    ac1, ac4 = autocorrelation(z1, 2), autocorrelation(z4, 8)
+    assert torch.allclose(ac4[4], ac1[1], atol=0.05) and torch.allclose(ac4[8], ac1[2], atol=0.05)
+    assert (ac4[1, 1:] > ac1[1, 1:] + 0.005).all()  # slower where there is a slow part
+    for bad in (0.5, float("nan")):
+        with pytest.raises(ValueError, match="timescale"):
+            fit_latent_process(mu, var, timescale=bad)
+    for kw in (dict(prior_timescale=3.0), dict(prior_timescale=0.5, prior_process="fitted")):
+        with pytest.raises(ValueError, match="prior_timescale"):
+            VRNNConfig(**TINY, posterior_sees_next=True, **kw)
+    x = _x(B=16, T=30) * 3
+    phis = {}
+    for k in (1.0, 3.0):
+        m = _model(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted",
+                   prior_timescale=k)
+        m.fit_prior_process(x)
+        phis[k] = m.z_phi.clone()
+    assert torch.allclose(phis[3.0], phis[1.0] ** (1 / 3), atol=1e-5)
+
+
 def test_fitted_latent_process_rejects_bad_shapes():
     from lab.models.latent_process import fit_latent_process
 

@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 import pytest
+import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,6 +36,20 @@ def test_train_write_and_measure_again(script, tmp_path, capsys):
     assert script.main(["--checkpoint", str(out), "--seeds", "1", "--minutes", "0.05"]) == 0
     again = capsys.readouterr().out
     assert _one_step(again) == _one_step(first)  # the checkpoint is the model that was measured
+    # --timescale refits the checkpoint's prior process on train's windows: phi -> phi^(1/k), weights kept
+    from lab.models import load_checkpoint
+
+    model = load_checkpoint(out)
+    phi, weights = model.z_phi.clone(), {k: v.clone() for k, v in model.state_dict().items() if not k.startswith("z_")}
+    script.refit_with_timescale(model, 1.0)
+    assert torch.allclose(model.z_phi, phi, atol=1e-6)  # the same windows as train's own fit
+    script.refit_with_timescale(model, 4.0)
+    assert model.config.prior_timescale == 4.0 and torch.allclose(model.z_phi, phi.clamp_max(0.999) ** 0.25, atol=1e-5)
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in weights.items())
+    assert script.main(["--checkpoint", str(out), "--timescale", "4", "--seeds", "1", "--minutes", "0.05"]) == 0
+    assert "refitted the prior process with prior_timescale 4" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="prior_timescale must be a number >= 1"):
+        script.main(["--checkpoint", str(out), "--timescale", "0.5"])
 
 
 @pytest.mark.parametrize("args, message", [
@@ -42,6 +57,7 @@ def test_train_write_and_measure_again(script, tmp_path, capsys):
     (["--train", '{"stesp": 3}'], "unknown: ['stesp']"),
     (["--model", '{"residual": "nope"}'], "VRNNConfig.residual must be one of"),
     (["--checkpoint", "/nonexistent/v.pt"], "no such checkpoint"),
+    (["--timescale", "4"], "--timescale refits a --checkpoint"),
 ])
 def test_bad_input_is_named(script, args, message):
     with pytest.raises(SystemExit, match=re.escape(message)):

@@ -39,14 +39,20 @@ PHI_MAX = 0.999  # a fitted phi is clipped below 1: the process must stay statio
 WHITE = {"mean": 0.0, "phi": 0.0, "gain": 1.0, "theta": 0.0}  # the parameters of N(0, I), frame by frame
 
 
-def fit_latent_process(mu: Tensor, var: Tensor) -> dict[str, Tensor]:
+def fit_latent_process(mu: Tensor, var: Tensor, timescale: float = 1.0) -> dict[str, Tensor]:
     """Fit the process of the module docstring to posterior codes.
 
     mu, var: (B, T, Z) the posterior's means and variances over B windows of T >= 2 frames of
     real motion. Returns {"mean": m, "phi": phi, "gain": g, "theta": theta}, each (Z,) float32:
     m the mean of mu, a^2 its variance, n^2 the mean of var, phi the lag-1 autocorrelation of mu
     within windows (clipped to [0, ``PHI_MAX``]).
+
+    ``timescale`` k >= 1 stretches the slow part's correlation time k-fold at the same variances
+    (phi -> phi^(1/k): its autocorrelation at lag k*j is the fitted one at lag j), for a code that
+    persists longer than the posterior's own (``VRNNConfig.prior_timescale``); 1 is the fit.
     """
+    if not timescale >= 1.0:
+        raise ValueError(f"fit_latent_process: timescale must be >= 1, got {timescale!r}")
     if mu.dim() != 3 or mu.shape != var.shape or mu.shape[1] < 2:
         raise ValueError(f"fit_latent_process: mu and var must be (B, T >= 2, Z) alike, got {tuple(mu.shape)} "
                          f"and {tuple(var.shape)}")
@@ -55,7 +61,7 @@ def fit_latent_process(mu: Tensor, var: Tensor) -> dict[str, Tensor]:
     c = mu - m
     a2 = c.pow(2).mean((0, 1))
     n2 = var.mean((0, 1))
-    phi = autocorrelation(mu, 1)[1].double().clamp(0.0, PHI_MAX)
+    phi = autocorrelation(mu, 1)[1].double().clamp(0.0, PHI_MAX).pow(1.0 / timescale).clamp(0.0, PHI_MAX)
     lag0 = (1 - phi**2) * a2 + n2 * (1 + phi**2)  # autocovariances of (1 - phi B) z at lags 0 and 1
     lag1 = phi * n2
     q = (lag1 / lag0).clamp(0.0, 0.5)  # theta / (1 + theta^2), at most 1/2
