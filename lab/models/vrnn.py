@@ -203,9 +203,10 @@ class VRNNConfig:
     # real motion -- their mean, variance and frame-to-frame autocorrelation --, with the same
     # N(0, I) training; ``lab.models.latent_process``, ``TwoStreamVRNN.fit_prior_process``).
     prior_process: str = "white"
-    # With "fitted": the slow part of the fitted process keeps its code k times longer than the
-    # posterior's codes do (phi -> phi^(1/k) at the same variances; ``fit_latent_process``); set
-    # before the fit (``lab.train.refit_prior_process`` refits a trained model). The lab's option.
+    # With "fitted" (ignored otherwise): the slow part of the fitted process keeps its code k
+    # times longer than the posterior's codes do (phi -> phi^(1/k) at the same variances;
+    # ``fit_latent_process``); set before the fit (``lab.train.refit_prior_process`` refits a
+    # trained model). The lab's option.
     # Why: the fitted phi of the "linear_except_step" family is only 0.5-0.9 (median 0.66), so z
     # forgets within a few frames; a slower z (k = 2-8) lets those models walk faster and change
     # activity more often without sliding their feet (README, known limitations).
@@ -238,8 +239,6 @@ class VRNNConfig:
             raise ValueError(f"VRNNConfig.prior_process must be one of {PRIOR_PROCESSES}, got {self.prior_process!r}")
         if not (isinstance(self.prior_timescale, (int, float)) and self.prior_timescale >= 1.0):
             raise ValueError(f"VRNNConfig.prior_timescale must be a number >= 1, got {self.prior_timescale!r}")
-        if self.prior_timescale != 1.0 and self.prior_process != "fitted":
-            raise ValueError("VRNNConfig.prior_timescale needs prior_process='fitted'")
         if self.prior_process == "fitted" and (self.learned_prior or not self.posterior_sees_next):
             raise ValueError("VRNNConfig.prior_process='fitted' needs posterior_sees_next=True and learned_prior=False "
                              "(it replaces the N(0, I) prior of that conditional VAE in generation)")
