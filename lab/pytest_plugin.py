@@ -4,9 +4,23 @@ nbval names a failing notebook cell "Cell 9", counting code cells only. This add
 naming the cell by its position in the file (markdown cells counted, from 0, as the issues and the
 generators count), its nearest heading, and the command that refreshes the notebook's outputs
 (``lab.notebooks.describe_cell``).
+
+It also gives each notebook cell a longer wait for its output messages once the kernel has replied
+(``NBVAL_OUTPUT_WAIT_S``): nbval waits 5 s, and on a shared, loaded 2-core machine a cell that had
+finished failed a clean-clone run that way ("Timeout of 5 seconds exceeded waiting for output",
+notebook 04, 2026-12-18). The cell's own time limit stays ``--nbval-cell-timeout``.
 """
 
 import pytest
+
+NBVAL_OUTPUT_WAIT_S = 60
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if type(item).__name__ == "IPyNbCell":
+            item.output_timeout = NBVAL_OUTPUT_WAIT_S
 
 
 @pytest.hookimpl(hookwrapper=True)

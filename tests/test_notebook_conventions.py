@@ -127,3 +127,25 @@ def test_describe_cell_without_a_heading():
     cells = [nbformat.v4.new_code_cell("x = 1")]
     text = describe_cell("notebooks/a.ipynb", cells, cells[0])
     assert text.startswith("a.ipynb: cell [0] of 1") and "heading" not in text.splitlines()[0]
+
+
+def test_nbval_cells_wait_longer_for_their_output():
+    """lab.pytest_plugin raises nbval's 5 s wait for a finished cell's output messages on notebook
+    cells only, and nbval still reads the attribute it sets (a renamed one would be a silent no-op)."""
+    import inspect
+
+    from nbval.plugin import IPyNbCell as NbvalCell
+
+    from lab import pytest_plugin
+
+    class IPyNbCell:  # the hook goes by the class name, as nbval's items have it
+        output_timeout = 5
+
+    class Other:
+        output_timeout = 5
+
+    items = [IPyNbCell(), Other()]
+    pytest_plugin.pytest_collection_modifyitems(items)
+    assert items[0].output_timeout == pytest_plugin.NBVAL_OUTPUT_WAIT_S > 5 and items[1].output_timeout == 5
+    source = inspect.getsource(NbvalCell)
+    assert "self.output_timeout = 5" in source and "timeout=self.output_timeout" in source
