@@ -44,7 +44,7 @@ from lab.generate import rollout
 from lab.models import TwoStreamVRNN, VRNNConfig, load_checkpoint
 from lab.models.pose_prior import load_pose_prior
 from lab.pretrained.train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
-from lab.train import TrainConfig, prepare_clips, refit_prior_process, train
+from lab.train import TrainConfig, prepare_clips, refit_prior_process, train, train_config_from_dict
 
 
 def _overrides(text: str, cls, what: str) -> dict:
@@ -84,7 +84,7 @@ def refit_with_timescale(model, timescale: float) -> None:
         model.config = dataclasses.replace(model.config, prior_timescale=timescale)
     except ValueError as e:
         raise SystemExit(f"recipe_variant: {e}") from None
-    tc = TrainConfig(**model.checkpoint_info["train_config"])
+    tc = train_config_from_dict(model.checkpoint_info["train_config"])
     clips = [c.float() for c in prepare_clips(load_corpus("train", fps=tc.fps), tc.fps, tc.mirror, tc.floor_height)]
     refit_prior_process(model, clips, tc)
 
