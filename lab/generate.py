@@ -85,7 +85,9 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
                      floor=None) -> torch.Tensor:
     """Canonical-frame rollout: prefix (B, P, 135) -> generated (B, n_frames, 135).
 
-    The prefix frames are fed teacher-forced (``model.warm_up``); then ``n_frames`` steps.
+    The prefix frames, with the features the model's training data held constant set to their
+    training values (``SequenceModel.conform_seed``), are fed teacher-forced (``model.warm_up``);
+    then ``n_frames`` steps.
     ``generator``: one ``torch.Generator`` for the whole batch, or a list of B generators, one
     per sample (then sample k's noise does not depend on how many samples run beside it).
     ``path``: "reference" (``model.step``), "numpy" or "auto" (``generation_path``). Both loops
@@ -94,6 +96,7 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     back (None: the model's raw output), with ``floor`` (B,) the floor's height in the model's
     feature space (default 0: a model that sees the pelvis height above the floor).
     """
+    prefix = model.conform_seed(prefix)
     B, P, _ = prefix.shape
     dev = prefix.device
     nd = model.noise_dim

@@ -8,6 +8,7 @@ from lab.generate import rollout
 from lab.models import TwoStreamVRNN, VRNNConfig, load_pretrained
 from lab.motion import Motion
 from lab.rotations import geodesic_angle, rotation_about_z
+from lab.skeleton import SMPL22
 from lab.train import prepare_clips
 
 TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8)
@@ -201,3 +202,61 @@ def test_numpy_loop_on_the_shipped_model_stays_with_the_reference_for_a_minute(m
     monkeypatch.setattr(vrnn_numpy, "_normalize_6d", lambda r6: r6 * 1.0)
     bad = rollout(shipped, walk[:1], 1800, seed=100, path="numpy")[0]
     assert (ref.trans - bad.trans).norm(dim=-1).max() > 0.1
+
+
+# ------------------------------------------------------------------------- conforming the seed
+@pytest.fixture(scope="module")
+def corpus_model():
+    """A tiny VRNN whose normalisation is fitted on real CMU corpus clips (whose retarget holds
+    the collars, toes and spine2 fixed)."""
+    from lab.data import load_corpus
+
+    torch.manual_seed(0)
+    m = TwoStreamVRNN(VRNNConfig(**TINY))
+    m.fit_normalization(prepare_clips(load_corpus("train")[:12]))
+    return m.eval()
+
+
+def test_conform_seed_sets_what_the_training_data_held_fixed(corpus_model, walk):
+    from lab.generate import seed_features
+    from lab.models.common import normalize_6d
+
+    m = corpus_model
+    x, _, _ = seed_features(m, walk[:3])  # DeepMimic: identity collars, a spread spine
+    y = m.conform_seed(x)
+    fixed = (m.feat_std[9:] <= m.std_floor).unflatten(0, (21, 6)).all(-1)  # joints 1..21
+    names = [SMPL22.names[1 + j] for j in fixed.nonzero()[:, 0].tolist()]
+    assert {"left_collar", "right_collar"} <= set(names), f"the CMU corpus's collars should be fixed: {names}"
+    j6 = lambda v: v[:, 9:].unflatten(-1, (21, 6))  # noqa: E731  (frames, 21 joints, 6)
+    mean = m.feat_mean[9:].unflatten(0, (21, 6))
+    # the fixed joints take the training rotation; the seed was far from it there
+    assert torch.allclose(j6(y)[:, fixed], mean[fixed].expand(3, -1, -1), atol=1e-3)
+    z = (j6(x)[:, fixed] - mean[fixed]).abs() / m.feat_std[9:].unflatten(0, (21, 6))[fixed]
+    assert z.max() > 10
+    # pelvis, root orientation and every other joint are the seed's, bit for bit
+    assert torch.equal(y[:, :9], x[:, :9]) and torch.equal(j6(y)[:, ~fixed], j6(x)[:, ~fixed])
+    r6 = y[:, 3:].unflatten(-1, (22, 6))
+    assert torch.allclose(normalize_6d(r6), r6, atol=1e-6)  # still rotations
+    assert torch.allclose(m.conform_seed(y), y, atol=1e-6)  # idempotent
+    # a model whose normalisation was never fitted changes nothing
+    unfitted = TwoStreamVRNN(VRNNConfig(**TINY))
+    assert torch.equal(unfitted.conform_seed(x), x)
+
+
+def test_rollout_feeds_the_model_the_conformed_seed(corpus_model, walk, monkeypatch):
+    from lab.generate import rollout_features, seed_features
+
+    m = corpus_model
+    x = seed_features(m, walk[:1])[0][None]
+
+    def run(prefix):
+        return rollout_features(m, prefix, 20, [torch.Generator().manual_seed(3)], path="reference")
+
+    conformed = run(x)
+    assert torch.allclose(conformed, run(m.conform_seed(x)), atol=1e-4)
+    monkeypatch.setattr(TwoStreamVRNN, "conform_seed", lambda self, v: v)
+    assert not torch.allclose(conformed, run(x), atol=1e-3)  # the wiring is what made the difference
+    # rollout() still returns the seed frame itself, bit for bit
+    monkeypatch.undo()
+    out = rollout(m, walk[:1], 5, seed=0)[0]
+    assert torch.equal(out.rot[0], walk.rot[0]) and torch.equal(out.trans[0], walk.trans[0])

@@ -231,6 +231,32 @@ class SequenceModel(nn.Module):
     def denormalize(self, n: Tensor) -> Tensor:
         return n * self.feat_std + self.feat_mean
 
+    @torch.no_grad()
+    def conform_seed(self, x: Tensor) -> Tensor:
+        """(..., 135) model-space seed features -> the same with every joint whose rotation the
+        training data held fixed given its training rotation:
+
+            x'_j = normalize_6d(feat_mean_j)  for a joint j in 1..21 whose six features all
+                                              have feat_std <= std_floor,
+            x'_j = x_j                        for every other joint, the pelvis position and
+                                              the root orientation.
+
+        Why: a retarget that does not drive a joint leaves it fixed (the CMU corpus's collars,
+        toes and spine2 never move), so the network never learned to read those features; a seed
+        from another source that holds them elsewhere (DeepMimic's collars are identity, tens
+        of standard deviations from the corpus's) is far outside its training data, and the
+        step extrapolates that into nonsense (the body launching metres in its first second).
+        The local joints' features are the same in every ``representation``, so this can act on
+        ``x``. A model whose normalisation was never fitted (``feat_std`` all 1) is unchanged.
+        """
+        fixed = (self.feat_std[9:] <= self.std_floor).unflatten(0, (-1, 6)).all(-1)  # (21,) joints 1..21
+        if not bool(fixed.any()):
+            return x
+        out = x.clone()
+        joints = out[..., 9:].unflatten(-1, (-1, 6))  # a view into out
+        joints[..., fixed.to(x.device), :] = normalize_6d(self.feat_mean[9:].unflatten(0, (-1, 6))[fixed]).to(x)
+        return out
+
     # --- interface --------------------------------------------------------------------
     def forward(self, x: Tensor, eps: Tensor | None = None) -> ModelOutput:  # pragma: no cover
         raise NotImplementedError
