@@ -411,6 +411,29 @@ NB05 = [
     section 0). The shipped model now draws $z$ from a process fitted to those codes
     (`VRNNConfig.prior_process = "fitted"`, `lab.models.latent_process`) and trains with
     $\lambda_{contact} = 0$. `lab/pretrained/ABLATION.md` has both rows.
+
+    **Where the pull points, and a forecast in the loss (the lab's, shipped since 2026-12-18).**
+    The α-residual of section 2 pulls each frame towards the last one, so the network's $f$ has to
+    carry the whole frame, and the model shipped until 2026-12-18 forecast the next frame no better
+    than copying the last one (notebook 07 has the one-step tables). A per-feature linear forecast
+    of the next change from the last two, fitted by least squares to the training windows
+    (`lab.models.vrnn.fit_linear_forecast`), forecasts the test subjects' frames better than
+    constant velocity on its own. The shipped model centres the pull on it,
+
+    $$
+    \mathbf{x}_{i+1} = \alpha\,\big(\mathbf{x}_i + a \odot (\mathbf{x}_i - \mathbf{x}_{i-1}) + b \odot (\mathbf{x}_{i-1} - \mathbf{x}_{i-2})\big) + (1 - \alpha)\, f_i, \qquad \alpha = 0.97,
+    $$
+
+    per feature ($a, b$ fitted; $\mathbf{x}$ in the features the model predicts), for every
+    feature but the horizontal step $(dx, dy)$, which keeps the pull on the last frame
+    (`residual = "linear_except_step"`; with the step extrapolated too the body runs away). Two
+    terms ask for a forecast during training: `lambda_forecast = 1`, the reconstruction term of
+    `predict` at the prior's mean (what the one-step table of section 5 scores), and
+    `lambda_joint = 30`, the predicted joints' mean distance from the real ones in cm per frame
+    (`lab.losses.joint_loss`), on both. And the fitted prior process keeps its slow part eight
+    times longer than the posterior's codes do (`prior_timescale = 8`, notebook 06, section 0).
+    Each of these was chosen from scratch runs over several training seeds; the README's
+    known-limitations section has their rows, failures included.
     """),
     md(r"""
     ## 4 · Training a small model from scratch
@@ -439,6 +462,7 @@ NB05 = [
     tcfg = dataclasses.replace(ship_tc, steps=800, batch_size=16, seq_len=32, lambda_vp=0.0, seed=0)
     print(f"recipe: lambda_KL {tcfg.lambda_kl}, own_rollout {tcfg.own_rollout} (ramped over the first "
           f"{tcfg.own_rollout_ramp:.0%} of the steps), lambda_contact {tcfg.lambda_contact:g}, "
+          f"lambda_forecast {tcfg.lambda_forecast:g}, lambda_joint {tcfg.lambda_joint:g}, "
           f"KL {tcfg.kl_mode}, L1 in {tcfg.rec_units} units, "
           f"floor_height {tcfg.floor_height}, lr {tcfg.lr:g} -> {tcfg.lr_final:g}")
     fixed = sample_batch(feats, 64, tcfg.seq_len, torch.Generator().manual_seed(1))
@@ -537,10 +561,12 @@ NB05 = [
     """),
     code(r"""
     tc = info["train_config"]
-    print(f"shipped: {type(pretrained).__name__}, {pretrained.config.rnn}, alpha {pretrained.config.alpha}, "
+    print(f"shipped: {type(pretrained).__name__}, {pretrained.config.rnn}, residual {pretrained.config.residual!r}, "
+          f"alpha {pretrained.config.alpha}, "
           f"hidden {pretrained.config.trans_hidden}/{pretrained.config.pose_hidden}; trained {info['step']} steps of "
           f"{tc['batch_size']} x {tc['seq_len']} frames, KL {tc['kl_mode']}, lambda_KL {tc['lambda_kl']}, "
-          f"own_rollout {tc['own_rollout']}, lambda_contact {tc.get('lambda_contact', 0.0):g}")
+          f"own_rollout {tc['own_rollout']}, lambda_contact {tc.get('lambda_contact', 0.0):g}, "
+          f"lambda_forecast {tc.get('lambda_forecast', 0.0):g}, lambda_joint {tc.get('lambda_joint', 0.0):g}")
     print(f"ours:    the same architecture and recipe; trained {result.step} steps of "
           f"{tcfg.batch_size} x {tcfg.seq_len} frames on {len(train_clips)} walking clips")
     """),
@@ -839,10 +865,10 @@ NB06 = [
     model = load_pretrained()
     FPS = 30.0
     c = model.config
-    print("model:", type(model).__name__, c.rnn, "alpha", c.alpha, "| trans_input", c.trans_input,
+    print("model:", type(model).__name__, c.rnn, "| residual", c.residual, "alpha", c.alpha, "| trans_input", c.trans_input,
           "| decoder_sees_frame", c.decoder_sees_frame, "| posterior_sees_next", c.posterior_sees_next,
           "| fps", model.checkpoint_info["train_config"]["fps"])
-    print("z at generation:", {"fitted": "the prior process fitted to the posterior's codes",
+    print("z at generation:", {"fitted": f"the prior process fitted to the posterior's codes (prior_timescale {c.prior_timescale:g})",
                                "white": "the prior N(0, I), afresh every frame"}[c.prior_process]
           if c.posterior_sees_next else "the posterior on the model's own output")
     """),
@@ -859,7 +885,10 @@ NB06 = [
     (`prior_process = "fitted"`, `lab.models.latent_process`) is a Gaussian process fitted to those
     codes after training: per dimension a slow AR(1) part plus white noise, with the codes' mean,
     variance and lag-1 autocorrelation, drawn with one $\mathcal{N}(0, 1)$ per dimension and frame
-    like the white draws.
+    like the white draws. The shipped model stretches the slow part: `prior_timescale = 8` keeps
+    it eight times longer than the codes' own (each dimension's $\phi \to \phi^{1/8}$ at the same
+    variances), because with the codes' own timescale the body walked slower than the corpus's
+    walkers and stayed in one activity (README, known limitations).
     """),
     code(r"""
     from lab.evaluation import one_step_windows

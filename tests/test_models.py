@@ -255,7 +255,7 @@ def test_with_white_prior_draws_as_trained():
 def test_timescale_stretches_the_slow_part_at_the_same_variances():
     """timescale k: phi -> phi^(1/k), so the stretched process's autocorrelation at lag k*j is the
     fitted one's at lag j; the mean and the variance (a^2 + n^2) stay; k < 1 is refused, and a
-    model's prior_timescale reaches its fit (and needs the fitted process)."""
+    model's prior_timescale reaches its fit."""
     from lab.models.latent_process import autocorrelation, fit_latent_process, simulate_latent_process
 
     mu, var, _ = _ar_codes()
@@ -271,9 +271,10 @@ def test_timescale_stretches_the_slow_part_at_the_same_variances():
     for bad in (0.5, float("nan")):
         with pytest.raises(ValueError, match="timescale"):
             fit_latent_process(mu, var, timescale=bad)
-    for kw in (dict(prior_timescale=3.0), dict(prior_timescale=0.5, prior_process="fitted")):
+    for bad in (0.5, "2"):
         with pytest.raises(ValueError, match="prior_timescale"):
-            VRNNConfig(**TINY, posterior_sees_next=True, **kw)
+            VRNNConfig(**TINY, posterior_sees_next=True, prior_process="fitted", prior_timescale=bad)
+    VRNNConfig(**TINY, posterior_sees_next=True, prior_timescale=3.0)  # ignored by white draws: no error
     x = _x(B=16, T=30) * 3
     phis = {}
     for k in (1.0, 3.0):

@@ -50,11 +50,12 @@ def test_config_as_documented(model):
     assert isinstance(model, TwoStreamVRNN) and not model.training
     c = model.config
     assert c == MODEL_CONFIG  # the recipe in lab/pretrained/train_shipped.py is what was shipped
-    assert c.rnn == "gru" and c.alpha == 0.9
+    assert c.rnn == "gru" and c.alpha == 0.97 and c.residual == "linear_except_step"
     # generation's prior process was fitted after training (lab.models.latent_process), not
-    # left at its N(0, I) start: the codes of real motion change slowly from frame to frame
-    assert c.prior_process == "fitted" and float(model.z_phi.max()) > 0.9 and not torch.equal(model.z_gain,
-                                                                                               torch.ones_like(model.z_gain))
+    # left at its N(0, I) start, with its slow part stretched (prior_timescale): phi^(1/8) >= 0.9
+    # wherever the codes' own lag-1 autocorrelation is above 0.43
+    assert c.prior_process == "fitted" and c.prior_timescale == 8.0 and float(model.z_phi.median()) > 0.9
+    assert not torch.equal(model.z_gain, torch.ones_like(model.z_gain))
     tc = model.checkpoint_info["train_config"]
     # every stored field is the recipe's; fields added to TrainConfig since the checkpoint was
     # written (contact_labels, contact_windows) are absent from it and mean their defaults

@@ -133,7 +133,8 @@ def load_checkpoint(path, config=None, device: str | torch.device = "cpu") -> Se
 
 
 def load_pretrained(device: str | torch.device = "cpu") -> SequenceModel:
-    """The shipped C-model (alpha-residual, GRU), trained by ``python -m lab.pretrained.train_shipped``."""
+    """The shipped C-model (GRU, alpha-residual about a fitted linear forecast), trained by
+    ``python -m lab.pretrained.train_shipped``."""
     if not PRETRAINED_MODEL.exists():
         raise FileNotFoundError(f"{PRETRAINED_MODEL} missing; run `make pretrained` to train it")
     check_shipped(PRETRAINED_MODEL)  # the recorded sha256: a damaged file must not load silently

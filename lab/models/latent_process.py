@@ -2,9 +2,10 @@
 
 A conditional VAE whose posterior sees the next frame (``VRNNConfig.posterior_sees_next``) is
 trained with an N(0, I) prior for each frame's z on its own, but the codes its posterior gives
-real motion are not independent from frame to frame: on the corpus, the shipped family's
-posterior means keep a lag-1 autocorrelation of 0.94-0.99 (the codes of a walk change slowly
-through the walk), and a few dimensions (the step) are nearly deterministic. Drawing a fresh
+real motion are not independent from frame to frame: on the corpus, the posterior means of the
+model shipped until 2026-12-18 keep a lag-1 autocorrelation of 0.94-0.99 (the codes of a walk
+change slowly through the walk; the shipped model's, 0.5-0.9, which ``timescale`` stretches),
+and a few dimensions (the step) are nearly deterministic. Drawing a fresh
 z ~ N(0, I) every frame hands the decoder a different walk's code each frame: rollouts then
 jitter, and the feet slide unless a contact term slows the body down. ``prior_process="fitted"``
 instead draws z from a stationary Gaussian process fitted to those codes after training, per

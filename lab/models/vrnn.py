@@ -57,8 +57,9 @@ N(0, I) hands the decoder codes that jump from frame to frame, where the posteri
 motion change slowly; ``prior_process="fitted"`` (the shipped model) draws z instead from a
 Gaussian process fitted to those codes after training (``lab.models.latent_process``).
 
-Two more options (off in the paper's model and in the shipped one; ``lab/pretrained/OPTIONS.md``
-measures what each buys on top of the recipe shipped until 2026-12-17): ``learned_prior`` gives that
+More options (off in the paper's model; the shipped one uses ``residual="linear_except_step"``
+below; ``lab/pretrained/OPTIONS.md`` measures what the earlier ones buy on top of the recipe
+shipped until 2026-12-17, the README's known limitations the later ones): ``learned_prior`` gives that
 conditional VAE a prior that sees the past, p(z_{i+1} | X_{1:i}) -- a VRNN's prior, computed by
 the head the paper calls its posterior -- so the prior mean is a forecast and the KL pays only
 for what the past does not determine; ``residual="velocity"`` applies the alpha-residual to the
@@ -203,9 +204,10 @@ class VRNNConfig:
     # real motion -- their mean, variance and frame-to-frame autocorrelation --, with the same
     # N(0, I) training; ``lab.models.latent_process``, ``TwoStreamVRNN.fit_prior_process``).
     prior_process: str = "white"
-    # With "fitted": the slow part of the fitted process keeps its code k times longer than the
-    # posterior's codes do (phi -> phi^(1/k) at the same variances; ``fit_latent_process``); set
-    # before the fit (``lab.train.refit_prior_process`` refits a trained model). The lab's option.
+    # With "fitted" (ignored otherwise): the slow part of the fitted process keeps its code k
+    # times longer than the posterior's codes do (phi -> phi^(1/k) at the same variances;
+    # ``fit_latent_process``); set before the fit (``lab.train.refit_prior_process`` refits a
+    # trained model). The lab's option.
     # Why: the fitted phi of the "linear_except_step" family is only 0.5-0.9 (median 0.66), so z
     # forgets within a few frames; a slower z (k = 2-8) lets those models walk faster and change
     # activity more often without sliding their feet (README, known limitations).
@@ -238,8 +240,6 @@ class VRNNConfig:
             raise ValueError(f"VRNNConfig.prior_process must be one of {PRIOR_PROCESSES}, got {self.prior_process!r}")
         if not (isinstance(self.prior_timescale, (int, float)) and self.prior_timescale >= 1.0):
             raise ValueError(f"VRNNConfig.prior_timescale must be a number >= 1, got {self.prior_timescale!r}")
-        if self.prior_timescale != 1.0 and self.prior_process != "fitted":
-            raise ValueError("VRNNConfig.prior_timescale needs prior_process='fitted'")
         if self.prior_process == "fitted" and (self.learned_prior or not self.posterior_sees_next):
             raise ValueError("VRNNConfig.prior_process='fitted' needs posterior_sees_next=True and learned_prior=False "
                              "(it replaces the N(0, I) prior of that conditional VAE in generation)")

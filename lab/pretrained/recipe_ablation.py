@@ -63,6 +63,13 @@ from ..utils import atomic_write, check_writable
 from . import PRETRAINED_DIR
 from .train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
 
+# Both tables were measured on the recipe shipped until 2026-12-18 (the alpha-residual 0.9 about
+# the last frame, no forecast or joint-position term, the prior process at the codes' own
+# timescale); the three changes shipped since have no rows here yet (README, known limitations,
+# has their scratch runs). These fields turn the shipped recipe back into that one.
+BASE_UNTIL_1218_MODEL = dict(alpha=0.9, residual="alpha", prior_timescale=1.0)
+BASE_UNTIL_1218_TRAIN = dict(lambda_forecast=0.0, lambda_joint=0.0)
+
 # the paper's recipe on the corpus (world-frame velocity input, decoder sees z only, posterior
 # sees the past only, lambda_KL = 1, teacher forcing), then the shipped options one at a time
 PAPER_MODEL = dict(trans_input="velocity", decoder_sees_frame=False, posterior_sees_next=False, learned_prior=False,
@@ -78,11 +85,11 @@ ROWS: list[tuple[str, dict, dict]] = [
     ("+ own rollouts", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout)),
     # the two last rows each add one option to "+ own rollouts": the contact term (the recipe
-    # shipped until 2026-12-17), or the fitted prior process instead (the shipped recipe)
+    # shipped until 2026-12-17), or the fitted prior process instead (shipped until 2026-12-18)
     ("+ foot-contact term (shipped until 2026-12-17)",
      dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout, lambda_contact=5.0)),
-    ("+ fitted prior process, no contact term (= shipped recipe)",
+    ("+ fitted prior process, no contact term (shipped until 2026-12-18)",
      dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted"),
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout,
           lambda_contact=TRAIN_CONFIG.lambda_contact)),
@@ -191,7 +198,10 @@ def to_markdown(rows: list[dict], args) -> str:
         f"--minutes {args.minutes:g}`; do not edit by hand. Each row trains `TwoStreamVRNN` "
         f"({MODEL_CONFIG.trans_hidden}/{MODEL_CONFIG.pose_hidden} hidden) for {args.steps} steps on the corpus's "
         f"training subjects (seed {SEED}), adding one option to the row above (the last two rows each add theirs "
-        f"to '+ own rollouts'). Rollouts: {args.minutes:g} min "
+        f"to '+ own rollouts'), on the recipe shipped until 2026-12-18 (`recipe_ablation.BASE_UNTIL_1218_MODEL`, "
+        "`BASE_UNTIL_1218_TRAIN`: the three changes shipped since, the forecast-centred residual, the forecast and "
+        "joint-position terms and the slower prior process, have no rows yet; the README's known limitations has "
+        f"their scratch runs). Rollouts: {args.minutes:g} min "
         f"from the first frame of {args.seeds} test-subject clips; definitions in the module docstring. "
         "A short schedule: compare rows with each other, not with the shipped model's figures.",
         "",
@@ -228,10 +238,10 @@ def measure_rows(rows: list[tuple[str, dict, dict]], paper: bool, args) -> dict[
     prior = load_pose_prior(args.pose_prior)
     ref = corpus_reference()
     for name, model_kw, train_kw in tqdm(rows, desc="recipe ablation"):
-        mc = dataclasses.replace(MODEL_CONFIG, **({**PAPER_MODEL, **model_kw} if paper else
-                                                  {**OPTIONS_BASE_MODEL, **model_kw}))
-        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **({**PAPER_TRAIN, **train_kw} if paper else
-                                                                    {**OPTIONS_BASE_TRAIN, **train_kw}))
+        mc = dataclasses.replace(MODEL_CONFIG, **BASE_UNTIL_1218_MODEL, **({**PAPER_MODEL, **model_kw} if paper else
+                                                                          {**OPTIONS_BASE_MODEL, **model_kw}))
+        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **BASE_UNTIL_1218_TRAIN,
+                                 **({**PAPER_TRAIN, **train_kw} if paper else {**OPTIONS_BASE_TRAIN, **train_kw}))
         torch.manual_seed(SEED)  # the same initial weights in every row; TrainConfig.seed draws the batches and noise
         model = TwoStreamVRNN(mc)
         t = time.perf_counter()

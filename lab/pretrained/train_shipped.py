@@ -5,10 +5,22 @@
 1. ``pose_prior.pt``: ``PosePrior`` (VPoser architecture, 21 body joints, 32-D latent) on every
    pose of the CMU corpus's training subjects (``lab.data.load_corpus("train")``) and their
    mirror images;
-2. ``vrnn_c_ares_gru.pt``: the C-model (two-stream VRNN, alpha-residual 0.9, GRU, Charbonnier
-   KL) trained with ``lab.train.train`` on the same clips (mirrored), using that pose prior for
-   L_vp (lambda_vp = 1e-4), with the lab's documented departures from the paper, each of which
-   ``python -m lab.pretrained.recipe_ablation`` measures (``ABLATION.md``):
+2. ``vrnn_c_ares_gru.pt``: the C-model (two-stream VRNN, GRU, Charbonnier KL; the file keeps its
+   name from the alpha-residual 0.9 model shipped until 2026-12-18) trained with
+   ``lab.train.train`` on the same clips (mirrored), using that pose prior for L_vp (lambda_vp =
+   1e-4), with the lab's documented departures from the paper, each of which
+   ``python -m lab.pretrained.recipe_ablation`` measures (``ABLATION.md``) unless marked new:
+   - ``residual="linear_except_step"``, alpha = 0.97 (new): the alpha-residual's pull is centred
+     on a per-feature linear forecast fitted to the training windows (every feature but the
+     horizontal step, which keeps the paper's pull on the last frame), which alone forecasts the
+     test subjects better than constant velocity (``lab.models.vrnn``);
+   - ``lambda_forecast = 1`` and ``lambda_joint = 30`` (new): the decoder at the prior's mean is
+     also asked to forecast the next frame, and the predicted joints' distance from the real ones
+     (cm) is part of the loss; with them the one-step forecast beats constant velocity on both
+     figures (README, known limitations);
+   - ``prior_timescale = 8`` (new): the fitted prior process below keeps its slow part 8 times
+     longer than the posterior's codes do; the body then walks at the corpus's speed and changes
+     activity within ten minutes (README, known limitations);
    - ``trans_input="heading"``: root motion in the body's own heading frame;
    - ``decoder_sees_frame`` and ``posterior_sees_next``: a conditional VAE (the paper's
      posterior sees only the past, so its z cannot say what happens next; ``lab.models.vrnn``);
@@ -68,13 +80,15 @@ SEED = 0
 FPS = 30.0
 POSE_PRIOR_CONFIG = PosePriorConfig(hidden=128, latent=32, dropout=0.1)
 POSE_PRIOR_TRAIN = dict(steps=3000, batch_size=256, lr=1e-3, kl_weight=5e-3)
-MODEL_CONFIG = VRNNConfig(rnn="gru", alpha=0.9, trans_input="heading", trans_embed=16, pose_embed=64,
+MODEL_CONFIG = VRNNConfig(rnn="gru", alpha=0.97, trans_input="heading", trans_embed=16, pose_embed=64,
                           trans_hidden=32, pose_hidden=128, trans_latent=8, pose_latent=32,
-                          decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted")
+                          decoder_sees_frame=True, posterior_sees_next=True, residual="linear_except_step",
+                          prior_process="fitted", prior_timescale=8.0)
 TRAIN_CONFIG = TrainConfig(steps=2500, batch_size=32, seq_len=32, lr=3e-3, lr_final=1e-4, grad_clip=10.0, seed=SEED,
                            mirror=True, rotate_z=True, fps=FPS, lambda_ts=5.0, lambda_kl=0.1, lambda_vp=1e-4,
                            kl_mode="charbonnier_sequence", reduction="sum", rec_units="step",
-                           floor_height=True, own_rollout=0.5, own_rollout_ramp=0.5, lambda_contact=0.0)
+                           floor_height=True, own_rollout=0.5, own_rollout_ramp=0.5, lambda_contact=0.0,
+                           lambda_forecast=1.0, lambda_joint=30.0)
 
 
 def training_poses(clips) -> torch.Tensor:
