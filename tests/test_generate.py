@@ -80,8 +80,10 @@ def test_rollout_errors(model, walk):
 
 
 def test_pretrained_loads_and_rolls_out(walk):
+    from lab.pretrained.train_shipped import MODEL_CONFIG
+
     m = load_pretrained()
-    assert type(m).__name__ == "TwoStreamVRNN" and m.config.rnn == "gru" and m.config.alpha == 0.9
+    assert type(m).__name__ == "TwoStreamVRNN" and m.config.rnn == "gru" and m.config == MODEL_CONFIG
     out = rollout(m, walk[:1], 60, n_samples=2, seed=0)
     assert all(torch.isfinite(o.trans).all() for o in out)
     assert (out[0].trans[-1] - out[1].trans[-1]).norm() > 1e-4

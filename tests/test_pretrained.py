@@ -12,9 +12,10 @@ import torch
 from lab.data import load_sample, load_split
 from lab.generate import rollout
 from lab.models import TwoStreamVRNN, load_pose_prior, load_pretrained
+from lab.plausibility import THRESHOLDS, longest_frozen
 from lab.pretrained import C_MODEL_PATH, POSE_PRIOR_PATH
 from lab.pretrained.train_shipped import MODEL_CONFIG, TRAIN_CONFIG
-from lab.rollout_stats import pelvis_height, pose_std, reference_stats
+from lab.rollout_stats import pelvis_height, reference_stats
 from lab.train import train_config_from_dict
 
 N = 300  # 10 s at 30 fps
@@ -83,7 +84,9 @@ def test_short_rollout_finite_seeded_moving(model, seed_run, ref):
     for m in a + c:
         assert len(m) == N + 1
         assert torch.isfinite(m.trans).all() and torch.isfinite(m.rot).all()
-        assert pose_std(m[-150:]) > 0.25 * ref.pose_std  # still moving in the last 5 s
+        # still moving in the last 5 s: not one 1-s window frozen there (``longest_frozen``; the
+        # worst real clip's longest frozen stretch is a third of the calibrated threshold)
+        assert longest_frozen(m[-150:]) < min(5.0, THRESHOLDS["frozen_s"].value)
 
 
 def test_ten_seconds_stay_in_height_range(model, ref):
