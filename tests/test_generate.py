@@ -7,7 +7,7 @@ from lab.data import load_sample
 from lab.generate import rollout
 from lab.models import TwoStreamVRNN, VRNNConfig, load_pretrained
 from lab.motion import Motion
-from lab.rotations import geodesic_angle, rotation_about_z
+from lab.rotations import geodesic_angle, rot6d_to_matrix, rotation_about_z
 from lab.skeleton import SMPL22
 from lab.train import prepare_clips
 
@@ -232,14 +232,26 @@ def test_conform_seed_sets_what_the_training_data_held_fixed(corpus_model, walk)
     j6 = lambda v: v[:, 9:].unflatten(-1, (21, 6))  # noqa: E731  (frames, 21 joints, 6)
     mean = m.feat_mean[9:].unflatten(0, (21, 6))
     # the fixed joints take the training rotation; the seed was far from it there
-    assert torch.allclose(j6(y)[:, fixed], mean[fixed].expand(3, -1, -1), atol=1e-3)
+    assert torch.allclose(j6(y)[:, fixed], normalize_6d(mean[fixed]).expand(3, -1, -1), atol=1e-5)
     z = (j6(x)[:, fixed] - mean[fixed]).abs() / m.feat_std[9:].unflatten(0, (21, 6))[fixed]
     assert z.max() > 10
+    # their children are turned back: each child's orientation relative to the fixed joint's
+    # parent, R_j R_c, is the seed's, so the arms point where they did
+    R, R2 = rot6d_to_matrix(x[:, 3:].unflatten(-1, (22, 6))), rot6d_to_matrix(y[:, 3:].unflatten(-1, (22, 6)))
+    moved = set()
+    for j in (1 + fixed.nonzero()[:, 0]).tolist():
+        for c in SMPL22.children(j):
+            assert torch.allclose(R2[:, j] @ R2[:, c], R[:, j] @ R[:, c], atol=1e-5), (SMPL22.names[j], SMPL22.names[c])
+            moved.add(c)
+        moved.add(j)
+    assert {SMPL22.index("left_shoulder"), SMPL22.index("right_shoulder")} <= moved
     # pelvis, root orientation and every other joint are the seed's, bit for bit
-    assert torch.equal(y[:, :9], x[:, :9]) and torch.equal(j6(y)[:, ~fixed], j6(x)[:, ~fixed])
+    others = [k for k in range(1, 22) if k not in moved]
+    assert torch.equal(y[:, :9], x[:, :9])
+    assert torch.equal(y[:, 3:].unflatten(-1, (22, 6))[:, others], x[:, 3:].unflatten(-1, (22, 6))[:, others])
     r6 = y[:, 3:].unflatten(-1, (22, 6))
     assert torch.allclose(normalize_6d(r6), r6, atol=1e-6)  # still rotations
-    assert torch.allclose(m.conform_seed(y), y, atol=1e-6)  # idempotent
+    assert torch.allclose(m.conform_seed(y), y, atol=1e-5)  # idempotent
     # a model whose normalisation was never fitted changes nothing
     unfitted = TwoStreamVRNN(VRNNConfig(**TINY))
     assert torch.equal(unfitted.conform_seed(x), x)

@@ -111,6 +111,23 @@ def test_recipe_ablation_tables_have_one_cell_per_column():
     assert "0.0123" not in RA.to_markdown(rows, args)
 
 
+def test_recipe_ablation_ends_on_the_shipped_recipe():
+    """The paper table's last row trains exactly the shipped recipe (but for its short schedule),
+    and the rows before the changes of 2026-12-18 keep the recipe they were measured on."""
+    from lab.pretrained import recipe_ablation as RA
+
+    name, model_kw, train_kw = RA.ROWS[-1]
+    assert "(shipped)" in name
+    assert RA.row_configs(model_kw, train_kw, True, TRAIN_CONFIG.steps) == (MODEL_CONFIG, TRAIN_CONFIG)
+    old = [i for i, (n, _, _) in enumerate(RA.ROWS) if "shipped until 2026-12-18" in n][0]
+    for _, model_kw, train_kw in RA.ROWS[: old + 1]:
+        mc, tc = RA.row_configs(model_kw, train_kw, True, 2500)
+        assert (mc.alpha, mc.residual, mc.prior_timescale, tc.lambda_forecast, tc.lambda_joint) == (
+            0.9, "alpha", 1.0, 0.0, 0.0)
+    for _, model_kw, train_kw in RA.OPTION_ROWS:  # every options row builds (no clashing keywords)
+        RA.row_configs(model_kw, train_kw, False, 2500)
+
+
 def test_recipe_ablation_rows_come_from_the_stored_table_or_fail_early(tmp_path, capsys):
     """--rows trains only some rows; the rest must be stored, measured with the same settings.
     Every failure here happens before any data is loaded or model trained."""

@@ -30,7 +30,7 @@ import torch
 from torch import Tensor, nn
 
 from ..motion import FEATURE_DIM, TRANS_DIM
-from ..rotations import rot6d_to_matrix
+from ..rotations import matrix_to_rot6d, rot6d_to_matrix
 from ..skeleton import SMPL22, forward_kinematics, heading_direction
 
 __all__ = [
@@ -233,13 +233,18 @@ class SequenceModel(nn.Module):
 
     @torch.no_grad()
     def conform_seed(self, x: Tensor) -> Tensor:
-        """(..., 135) model-space seed features -> the same with every joint whose rotation the
-        training data held fixed given its training rotation:
+        """(..., 135) model-space seed features -> the same pose with every joint whose rotation
+        the training data held fixed given its training rotation, and its children turned back
+        so that every other bone keeps its world orientation:
 
-            x'_j = normalize_6d(feat_mean_j)  for a joint j in 1..21 whose six features all
-                                              have feat_std <= std_floor,
-            x'_j = x_j                        for every other joint, the pelvis position and
-                                              the root orientation.
+            R'_j = R(normalize_6d(feat_mean_j))   for a joint j in 1..21 whose six features all
+                                                  have feat_std <= std_floor,
+            R'_c = R'_j^T R_j R_c                 for each child c of such a joint (parents
+                                                  first, so a chain of them composes),
+
+        every other feature unchanged, bit for bit (pelvis position, root orientation, the
+        other joints). Only the fixed bones themselves turn, so the joints below them move (a
+        collar's turn moves the shoulder a few cm) while the arms keep pointing where they did.
 
         Why: a retarget that does not drive a joint leaves it fixed (the CMU corpus's collars,
         toes and spine2 never move), so the network never learned to read those features; a seed
@@ -249,12 +254,23 @@ class SequenceModel(nn.Module):
         The local joints' features are the same in every ``representation``, so this can act on
         ``x``. A model whose normalisation was never fitted (``feat_std`` all 1) is unchanged.
         """
-        fixed = (self.feat_std[9:] <= self.std_floor).unflatten(0, (-1, 6)).all(-1)  # (21,) joints 1..21
-        if not bool(fixed.any()):
+        fixed = (self.feat_std[9:] <= self.std_floor).unflatten(0, (-1, 6)).all(-1).tolist()  # joints 1..21
+        fixed = [j for j, f in enumerate(fixed, start=1) if f]
+        if not fixed:
             return x
         out = x.clone()
-        joints = out[..., 9:].unflatten(-1, (-1, 6))  # a view into out
-        joints[..., fixed.to(x.device), :] = normalize_6d(self.feat_mean[9:].unflatten(0, (-1, 6))[fixed]).to(x)
+        r6 = out[..., TRANS_DIM:].unflatten(-1, (-1, 6))  # (..., 22, 6), a view into out
+        R = rot6d_to_matrix(r6)
+        train = rot6d_to_matrix(normalize_6d(self.feat_mean[TRANS_DIM:].unflatten(0, (-1, 6)))).to(x)  # (22, 3, 3)
+        touched: set[int] = set()
+        for j in fixed:  # increasing index: SMPL22's parents come before their children
+            turn = train[j].transpose(-1, -2) @ R[..., j, :, :]  # R'_j^T R_j
+            R[..., j, :, :] = train[j]
+            for c in SMPL22.children(j):
+                R[..., c, :, :] = turn @ R[..., c, :, :]
+            touched.update([j, *SMPL22.children(j)])
+        for j in sorted(touched):
+            r6[..., j, :] = matrix_to_rot6d(R[..., j, :, :])
         return out
 
     # --- interface --------------------------------------------------------------------

@@ -63,10 +63,10 @@ from ..utils import atomic_write, check_writable
 from . import PRETRAINED_DIR
 from .train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
 
-# Both tables were measured on the recipe shipped until 2026-12-18 (the alpha-residual 0.9 about
-# the last frame, no forecast or joint-position term, the prior process at the codes' own
-# timescale); the three changes shipped since have no rows here yet (README, known limitations,
-# has their scratch runs). These fields turn the shipped recipe back into that one.
+# The rows up to "shipped until 2026-12-18" (and the whole options table) were measured on the
+# recipe shipped until 2026-12-18: the alpha-residual 0.9 about the last frame, no forecast or
+# joint-position term, the prior process at the codes' own timescale. These fields turn the
+# shipped recipe back into that one; the last three rows set them as shipped, one change a row.
 BASE_UNTIL_1218_MODEL = dict(alpha=0.9, residual="alpha", prior_timescale=1.0)
 BASE_UNTIL_1218_TRAIN = dict(lambda_forecast=0.0, lambda_joint=0.0)
 
@@ -75,6 +75,9 @@ BASE_UNTIL_1218_TRAIN = dict(lambda_forecast=0.0, lambda_joint=0.0)
 PAPER_MODEL = dict(trans_input="velocity", decoder_sees_frame=False, posterior_sees_next=False, learned_prior=False,
                    residual="alpha", prior_process="white")
 PAPER_TRAIN = dict(lambda_kl=1.0, own_rollout=0.0, lambda_contact=0.0, contact_labels="real", contact_windows="all")
+_FITTED = dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted")
+_FITTED_TRAIN = dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout,
+                     lambda_contact=TRAIN_CONFIG.lambda_contact)
 ROWS: list[tuple[str, dict, dict]] = [
     ("paper recipe (velocity input)", {}, {}),
     ("+ heading-frame input", dict(trans_input="heading"), {}),
@@ -89,10 +92,17 @@ ROWS: list[tuple[str, dict, dict]] = [
     ("+ foot-contact term (shipped until 2026-12-17)",
      dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout, lambda_contact=5.0)),
-    ("+ fitted prior process, no contact term (shipped until 2026-12-18)",
-     dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted"),
-     dict(lambda_kl=TRAIN_CONFIG.lambda_kl, own_rollout=TRAIN_CONFIG.own_rollout,
-          lambda_contact=TRAIN_CONFIG.lambda_contact)),
+    ("+ fitted prior process, no contact term (shipped until 2026-12-18)", _FITTED, _FITTED_TRAIN),
+    # then the changes shipped since, one at a time on that row; the last row is the shipped recipe
+    ("+ residual about a fitted linear forecast, alpha = 0.97",
+     {**_FITTED, "residual": MODEL_CONFIG.residual, "alpha": MODEL_CONFIG.alpha}, _FITTED_TRAIN),
+    ("+ forecast and joint-position terms",
+     {**_FITTED, "residual": MODEL_CONFIG.residual, "alpha": MODEL_CONFIG.alpha},
+     {**_FITTED_TRAIN, "lambda_forecast": TRAIN_CONFIG.lambda_forecast, "lambda_joint": TRAIN_CONFIG.lambda_joint}),
+    (f"+ prior process {MODEL_CONFIG.prior_timescale:g}x slower (shipped)",
+     {**_FITTED, "residual": MODEL_CONFIG.residual, "alpha": MODEL_CONFIG.alpha,
+      "prior_timescale": MODEL_CONFIG.prior_timescale},
+     {**_FITTED_TRAIN, "lambda_forecast": TRAIN_CONFIG.lambda_forecast, "lambda_joint": TRAIN_CONFIG.lambda_joint}),
 ]
 
 # The options table was measured on the recipe shipped until 2026-12-17: the shipped one with
@@ -197,11 +207,9 @@ def to_markdown(rows: list[dict], args) -> str:
         f"Written by `python -m lab.pretrained.recipe_ablation --steps {args.steps} --seeds {args.seeds} "
         f"--minutes {args.minutes:g}`; do not edit by hand. Each row trains `TwoStreamVRNN` "
         f"({MODEL_CONFIG.trans_hidden}/{MODEL_CONFIG.pose_hidden} hidden) for {args.steps} steps on the corpus's "
-        f"training subjects (seed {SEED}), adding one option to the row above (the last two rows each add theirs "
-        f"to '+ own rollouts'), on the recipe shipped until 2026-12-18 (`recipe_ablation.BASE_UNTIL_1218_MODEL`, "
-        "`BASE_UNTIL_1218_TRAIN`: the three changes shipped since, the forecast-centred residual, the forecast and "
-        "joint-position terms and the slower prior process, have no rows yet; the README's known limitations has "
-        f"their scratch runs). Rollouts: {args.minutes:g} min "
+        f"training subjects (seed {SEED}), adding one option to the row above (the foot-contact and the "
+        "fitted-prior rows each add theirs to '+ own rollouts'); the last row is the shipped recipe. "
+        f"Rollouts: {args.minutes:g} min "
         f"from the first frame of {args.seeds} test-subject clips; definitions in the module docstring. "
         "A short schedule: compare rows with each other, not with the shipped model's figures.",
         "",
@@ -226,6 +234,16 @@ def read_rows(path: Path, settings: dict) -> tuple[dict[str, dict], str | None]:
     return {r["name"]: r for r in rows}, stored.get("note")
 
 
+def row_configs(model_kw: dict, train_kw: dict, paper: bool, steps: int) -> tuple:
+    """(VRNNConfig, TrainConfig) of one row: the shipped recipe turned back into the one of
+    2026-12-18 (``BASE_UNTIL_1218_*``), then into the paper's (``PAPER_*``) or the options
+    table's base (``OPTIONS_BASE_*``), then the row's own options, each overriding the one before."""
+    model = {**BASE_UNTIL_1218_MODEL, **(PAPER_MODEL if paper else OPTIONS_BASE_MODEL), **model_kw}
+    training = {**BASE_UNTIL_1218_TRAIN, **(PAPER_TRAIN if paper else OPTIONS_BASE_TRAIN), **train_kw}
+    return (dataclasses.replace(MODEL_CONFIG, **model),
+            dataclasses.replace(TRAIN_CONFIG, **{**training, "steps": steps}))
+
+
 def measure_rows(rows: list[tuple[str, dict, dict]], paper: bool, args) -> dict[str, dict]:
     """Train and measure each (name, model options, train options) row; {name: row}."""
     done = {}
@@ -238,10 +256,7 @@ def measure_rows(rows: list[tuple[str, dict, dict]], paper: bool, args) -> dict[
     prior = load_pose_prior(args.pose_prior)
     ref = corpus_reference()
     for name, model_kw, train_kw in tqdm(rows, desc="recipe ablation"):
-        mc = dataclasses.replace(MODEL_CONFIG, **BASE_UNTIL_1218_MODEL, **({**PAPER_MODEL, **model_kw} if paper else
-                                                                          {**OPTIONS_BASE_MODEL, **model_kw}))
-        tc = dataclasses.replace(TRAIN_CONFIG, steps=args.steps, **BASE_UNTIL_1218_TRAIN,
-                                 **({**PAPER_TRAIN, **train_kw} if paper else {**OPTIONS_BASE_TRAIN, **train_kw}))
+        mc, tc = row_configs(model_kw, train_kw, paper, args.steps)
         torch.manual_seed(SEED)  # the same initial weights in every row; TrainConfig.seed draws the batches and noise
         model = TwoStreamVRNN(mc)
         t = time.perf_counter()
