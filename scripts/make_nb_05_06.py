@@ -30,7 +30,7 @@ from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
 PRETRAINED_LOAD = "load_pretrained()"
 # measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
-T05, T06 = 104, 259
+T05, T06 = 335, 402
 
 
 # ====================================================================== 05_train_vrnn
@@ -56,7 +56,7 @@ NB05 = [
        numeric examples (`lab.losses`, `lab.kl`), the $\lambda_{KL}$ the shipped model uses, and the
        lab's foot-contact term (not in the paper, and no longer in the shipped recipe);
     4. training a small model of the shipped architecture and recipe from scratch on a few walking
-       clips of the corpus, in about a minute (`lab.train`);
+       clips of the corpus, in a few minutes (`lab.train`);
     5. one-step predictions against trivial baselines, and first rollouts next to the shipped
        model's (`lab.evaluation`, `lab.generate`).
 
@@ -112,7 +112,7 @@ NB05 = [
     and "z = 0" would mean standing in one clip and lying in another).
 
     The shipped model learned from the **CMU corpus's training subjects** (notebook 10), about
-    100 minutes of motion. Section 4 trains a small model in a minute, so it uses a few walking
+    100 minutes of motion. Section 4 trains a small model in a few minutes, so it uses a few walking
     clips of the same corpus.
     """),
     code(r"""
@@ -255,7 +255,9 @@ NB05 = [
     ### The α-residual
 
     $\mathbf{x}_i = \alpha\,\mathbf{x}_{i-1} + (1-\alpha)\,f(\mathbf{X}_{1:i-1})$, with $\alpha$
-    fixed (0.9), is an exponential moving average: if $f$ stayed constant, after $k$ steps
+    fixed (0.9 here, the value of the lab's default; the shipped model uses 0.97 and pulls towards
+    a forecast instead of the last frame, section 3), is an exponential moving average: if $f$
+    stayed constant, after $k$ steps
     $\mathbf{x}_k = \alpha^k \mathbf{x}_0 + (1 - \alpha^k)\, f$, so the output approaches $f$ with
     a time constant of $1/(1-\alpha) = 10$ frames. An untrained network's $f$ is arbitrary: with
     $\alpha = 0$ the first predicted frame jumps to it (the **first-frame jump**), with
@@ -368,7 +370,7 @@ NB05 = [
     and its gradient vanishes as the KL goes to 0: the paper's argument that $\Psi$ avoids posterior
     collapse. But $\Psi'$ is noticeably below 1 only while the KL of a **whole sequence** is a few
     nats or less, i.e. once nearly every latent unit has already collapsed. The models of this lab
-    carry hundreds to a thousand or more nats per sequence (printed below for the shipped model), where
+    carry a hundred to a thousand or more nats per sequence (printed below for the shipped model), where
     $\Psi'(s) = 1 - O(s^{-2})$ and $\Psi(s) \approx s - 1$: $\Psi$ and the plain KL give the same
     gradients and train the same way (notebook 04 shows it on its toy models). The lab keeps
     $\Psi$ because the paper has it; what sets the balance between reconstruction and KL is
@@ -394,7 +396,7 @@ NB05 = [
     information about the next frame that $z$ carries. At $\lambda_{KL} = 1$ that price is high and
     the posterior carries little (about 20 nats per sequence, `lab/pretrained/train_shipped.py`):
     the model is nearly deterministic and its rollouts settle into one pose. At 0.1 the shipped
-    model's posterior carries the roughly 180 (translation) and 2 100 (pose) nats per sequence
+    model's posterior carries the roughly 100 (translation) and 430 (pose) nats per sequence
     printed above — information about the next frame that a forecast from the past, at the prior's
     mean, does not have (section 5). `lab/pretrained/ABLATION.md` has the row.
 
@@ -447,7 +449,7 @@ NB05 = [
     learns from its own errors, which are all a 10-minute rollout consists of — without the
     foot-contact term; after the last step `train` fits the generation prior process to the
     posterior's codes on real windows, `prior_process = "fitted"`), from scratch, on the five
-    walking clips, for 800 steps of 16 windows of 32 frames: about a minute on
+    walking clips, for 800 steps of 16 windows of 32 frames: about four minutes on
     one CPU core, where the shipped model had 2 500 steps of 32 windows on 100 minutes of motion.
     (2 500 is deliberate: longer runs of this recipe floated above the floor or sank into it,
     `lab/pretrained/train_shipped.py`.)
@@ -543,12 +545,11 @@ NB05 = [
     body) are harder to meet, so the training loss measures a moving target. The **fixed batch** of
     real windows shows the trend, and it splits in two: the reconstruction of the training
     objective (red), decoded from a posterior that sees the target, keeps falling, while the
-    **forecast** at the prior mean (blue) stops improving after about 250 steps (it rises a little
-    while the share of own-rollout windows grows, then levels off). The gap between
+    **forecast** at the prior mean (blue) falls less and levels off after about 350 steps. The gap between
     them is what $z$ has learned to carry about the next frame: information a forecast from the
     past does not have. The raw KL shows the same from the latent side: after a transient at the
-    start it rises to several hundred (translation) and about a thousand (pose) nats per sequence
-    and levels off after about 400 steps — the range where
+    start it rises to a few hundred (translation) and over a thousand (pose) nats per sequence
+    and levels off after about 300 steps — the range where
     $\Psi'(\mathrm{KL}) \approx 1$ (section 3) — and $\lambda_{KL} \mathcal{L}_{KL}$ (green) stays a
     small part of the total. 800 steps on five clips are only a start; the shipped model had
     2 500 steps of 32 windows on the whole corpus. Next, what they buy.
@@ -611,24 +612,27 @@ NB05 = [
     """),
     md(r"""
     Read this table plainly. From the past alone, at the prior's mean, the shipped model predicts
-    the next frame **about as well as copying the last frame**: a little worse in $e_{rec}$ (0.0213
-    against 0.0203), a little better in joint position (2.37 cm against 2.71 cm). **Constant
-    velocity** (0.0076, 0.68 cm) is about three times better than the model on both figures: the
-    benchmark's one-step target (the model below both baselines, `make benchmark`) **fails**. The
-    posterior that has seen the target (last row) scores 0.0128 and 1.77 cm. The gap between the two
-    shipped rows is the information about the next frame that the model puts into $z$ (the roughly
-    180 and 2 100 nats per sequence of section 3); decoding the prior's mean throws that away, and
-    the mean is not a typical value of $z$ either: in 40 dimensions a typical sample lies far from
-    the mean, and nothing in training asked the decoder to do well there. (The shipped model's
-    prior is the process fitted to the posterior's codes, notebook 06 section 0; its mean is their
-    mean, and `predict` at `eps = 0` decodes it at every step.) Reporting `model(x).pred` instead of
-    `predict` would have turned a row that does not beat copying into one that beats it clearly.
+    the next frame **three times better than copying the last frame** (e_rec 0.0070 against
+    0.0203, 0.68 cm against 2.71 cm) and a little better than **constant velocity** in $e_{rec}$
+    (0.0070 against 0.0076); in joint position the two tie on these windows (0.68 cm each; the
+    benchmark's one-step target, the model below both baselines on every test-subject window, is
+    in `lab/pretrained/README.md`). Most of that is the residual's pull towards a fitted linear
+    forecast (section 3): the untrained model of the next table, held there by α = 0.97, is
+    already close to constant velocity. The posterior that has seen the target (last row) scores
+    0.0064 and 0.65 cm. The gap between the two shipped rows is the information about the next
+    frame that the model puts into $z$ (the roughly 100 and 430 nats per sequence of section 3);
+    decoding the prior's mean throws that away, and the mean is not a typical value of $z$ either:
+    in 40 dimensions a typical sample lies far from the mean. (The shipped model's prior is the
+    process fitted to the posterior's codes, notebook 06 section 0; its mean is their mean, and
+    `predict` at `eps = 0` decodes it at every step.) Reporting `model(x).pred` instead of
+    `predict` would have made the model look better than it is.
 
-    The second table (not checked: it depends on the run) shows the same on a smaller scale: after
-    800 steps our model forecasts slightly worse than copying, which the untrained model, kept near
-    the last frame by its α-residual, about matches. One-step scores compare models trained on the
-    same data (the paper's Table 2); they say little about the motion a model generates, which is
-    what the rollouts below and notebook 06 look at.
+    The second table (not checked: it depends on the run) shows what 800 steps on five walking
+    clips do: our model forecasts worse than the untrained one, which its α-residual holds close
+    to the fitted forecast; the short run pulls it away from that forecast more than it teaches
+    it. One-step scores compare models trained on the same data (the paper's Table 2); they say
+    little about the motion a model generates, which is what the rollouts below and notebook 06
+    look at.
 
     Then the real use: both models continue the first frame of the DeepMimic walk clip for
     10 seconds (seed 0). Strips show every second; the given frame is grey, generated ones red.
@@ -671,12 +675,12 @@ NB05 = [
     Things to look for, in the strips and the player: does each model keep moving or settle into
     a still pose; do the feet stay on the ground (nothing but the data and the floor-height input
     holds the pelvis at a plausible height); does the pose stay human? Here, ours (800 steps on
-    five clips) stands upright and walks a small loop and then off to one side, about 5 m of path
-    in 10 s, with little arm motion. The shipped model moves more (its last-5-s pose spread is
-    about 1.3 × ours) and stays on the floor and upright, stepping with bent knees and lively arms;
-    it does not walk straight on like the seed (0.93 m/s): its pelvis curves round, about 6 m in
-    the 10 s. Notebook 06 asks the same over ten minutes, with numbers; there the shipped model
-    stays on its feet and keeps walking, but whatever the seed, it only walks.
+    five clips) stands upright and walks an arc about 2 m across, its arms often held stiffly out
+    from the body. The shipped model keeps walking, a little faster than the seed (which walks at
+    0.93 m/s; the shipped model covers about 12 m of path in the 10 s), feet on the floor, leaning
+    forward a little in the last seconds; its path goes 7 m out and curves back. The two move
+    about equally (last-5-s pose spread 0.22-0.24 × the data's). Notebook 06 asks the same over
+    ten minutes, with numbers.
     """),
     code(r"""
     print("both rollouts finite:", all(bool(torch.isfinite(m.rot).all() and torch.isfinite(m.trans).all())
@@ -741,7 +745,7 @@ NB05 = [
     standard KL: it neither prevents nor causes collapse there, and $\lambda_{KL}$ decides how much
     the posterior carries (notebook 04 shows the same on its toy models). To see it, train the
     small model again with `dataclasses.replace(tcfg, kl_mode="standard")` and plot its raw KL
-    curves over ours (about a minute): they lie nearly on top of each other.
+    curves over ours (about four minutes): they lie nearly on top of each other.
     """),
     solution_code(r"""
     s90 = 0.9 / np.sqrt(1 - 0.9**2)
@@ -758,7 +762,7 @@ NB05 = [
     to `feats`, and compare `m(walk, eps=z).pred` with `m.predict(walk, eps=z)` (`walk`: section 2's clip) at zero
     noise `z = torch.zeros(1, walk.shape[1] - 1, m.noise_dim)`. Is `model(x).pred` still a
     prediction that has seen the target? (To see what the wiring does to a trained model, train it
-    with `train(m, feats, tcfg)` and repeat section 5's tables and rollout: about a minute.)
+    with `train(m, feats, tcfg)` and repeat section 5's tables and rollout: about four minutes.)
     *Answer:* `answer =` the largest absolute difference between the two (a number).
     """),
     solution_md(r"""
@@ -812,8 +816,11 @@ NB06 = [
       decoder, which also sees the current frame, turns $z$ into the next frame:
 
     $$
-    \hat{\mathbf{x}}_{i+1} = \alpha\,\hat{\mathbf{x}}_i + (1-\alpha)\, f\big(z_{2:i+1}, \hat{\mathbf{X}}_{1:i}\big).
+    \hat{\mathbf{x}}_{i+1} = \alpha\,\hat{\mathbf{x}}_i + (1-\alpha)\, f\big(z_{2:i+1}, \hat{\mathbf{X}}_{1:i}\big)
     $$
+
+    (the paper's α-residual; the shipped model pulls towards a linear forecast from the last
+    three frames instead of $\hat{\mathbf{x}}_i$, notebook 05, section 3).
 
     Whether that prior stands in well for the posteriors the decoder saw in training, over
     thousands of steps of its own output, is what this notebook measures.
@@ -929,9 +936,10 @@ NB06 = [
     The posterior's means of real motion stay correlated for a second and more; its samples (the
     means plus the posterior's own noise) keep part of that, and the fitted process follows the
     samples, while white draws forget everything from one frame to the next. Handed white draws,
-    the shipped decoder gets another walk's code each frame: above, the body moves faster (0.67
-    m/s) but its feet slide twice as far as the threshold allows (`skating` 9.0) and it jitters
-    (3.23); from the fitted process the same weights walk at 0.42 m/s and pass every measure.
+    the shipped decoder gets another walk's code each frame: above, the body moves slower (0.23
+    m/s), its feet slide further than the threshold allows (`skating` 7.5, at most 4.8) and it
+    jitters (3.12, at most 2.9); from the fitted process the same weights walk at 0.49 m/s and
+    pass every measure.
     The recipe shipped until 2026-12-17 drew white $z$ and held the feet down with a foot-contact
     term instead, which made the body shuffle at 0.18 m/s (notebook 05, section 3;
     `lab/pretrained/ABLATION.md` has both rows).
@@ -998,13 +1006,14 @@ NB06 = [
           + " / ".join(f"{100 * d[int(s * FPS)]:.1f}" for s in (1, 5, 29.9)) + " cm")
     """),
     md(r"""
-    The four samples part after about one and a half seconds (1.40 s: the benchmark's target,
-    within 5 s, is met) and go different ways; after that their poses are mostly 10–20 cm apart
-    (15 cm at 30 s), around the distance of two unrelated poses of the corpus (19 cm), dipping
-    back to the "diverged" line now and then: the noise changes the motion, but the samples keep
-    doing similar things. The paths say what: four walks that wander, curve and turn back, each
-    ending between half a metre and 8 m from the start after 30 s, none the straight 0.93 m/s
-    walk of the seed.
+    The four samples part after about five and a half seconds (5.47 s: just over the benchmark's
+    5-s target from this seed; `make benchmark` takes the median over its 169 seeds,
+    `lab/pretrained/README.md`). Their poses are 7 cm apart within the first second and hover
+    under the "diverged" line for a few seconds, then rise to 10–18 cm (10.5 cm at 30 s), around
+    the distance of two unrelated poses of the corpus (19 cm), dipping back to the line now and
+    then: the noise changes the motion, but the samples keep doing similar things. The paths say
+    what: four walks that wander, loop and turn back, ending between 1 and 11 m from the start
+    after 30 s, none the straight 0.93 m/s walk of the seed.
     Whether each sample is a plausible motion is the next section's question.
     """),
     md(r"""
@@ -1013,15 +1022,15 @@ NB06 = [
     The real test of "perpetual": 10 minutes (18 000 frames at 30 fps) from the first frame of
     the walk clip. Generation runs one frame at a time without autograd, so this takes seconds,
     not minutes: for this model `rollout` runs the same step in numpy (`lab.models.vrnn_numpy`;
-    at batch 1 a step is ~60 tiny array operations, and numpy dispatches them about 3x faster
-    than torch), which agrees with the torch step to float rounding.
+    at batch 1 a step is ~60 tiny array operations, and numpy dispatches them faster than torch:
+    1.4-2x in the lab's benchmark runs), which agrees with the torch step to float rounding.
 
     `rollout` also applies **gravity** (`lab.gravity`, the lab's constraint, not the paper's): a
     body whose every joint stays more than 10 cm above the floor for 0.6 s falls from rest at
     $g$ until it lands, and the floor holds every joint above 7 cm below it. Neither ever acts on
     the real clips the measures below are calibrated on (their longest airborne stretch is
     0.47 s, their deepest joint 6.7 cm below the floor). Without it the shipped model now and
-    then lifts both feet for a second (section 3 counts it); `rollout(..., gravity=None)` shows the
+    then stays off the floor for seconds (section 3 shows where); `rollout(..., gravity=None)` shows the
     model's raw output, and `lab/pretrained/README.md` records the benchmark both ways.
     """),
     code(r"""
@@ -1118,6 +1127,15 @@ NB06 = [
     The same from the first frame of clips never seen in training: the three DeepMimic **test**
     clips and six clips of the CMU corpus's **test subjects**, one per activity category. One
     10-minute rollout each, all run as one batch (`lab.rollout_app.rollout_each`).
+
+    The DeepMimic clips (and the walk seed above) come from another retarget than the corpus:
+    their collars are identity, where the corpus's retarget holds them at one fixed rotation
+    (likewise its toes and spine2), tens of standard deviations away. The network never saw
+    those joints move, so `rollout` gives them the corpus's rotation before the model sees the
+    seed, turning the shoulders back so the arms keep pointing where they did
+    (`SequenceModel.conform_seed`; without it this model launched the body about 6 m in its
+    first second from every DeepMimic seed). The frames it returns start with the seed as given,
+    so the collars turn once, between the seed frame and the first generated one.
     """),
     code(r"""
     CMU_TEST = ["16_15", "16_35", "103_03", "90_05", "16_01", "139_01"]  # walk, run, dance, sport, jump, everyday
@@ -1151,7 +1169,7 @@ NB06 = [
     md(r"""
     The walk rollout of section 2 and the first held-out rollout (16_15) draw the **same noise**
     (`rollout_each` gives seed motion $k$ the noise of `rollout`'s sample $k$) from two different
-    first frames. Their timelines above are identical. The check: the body joints' rotations of
+    first frames. Their timelines above agree from minute 2 on. The check: the body joints' rotations of
     the two rollouts, second by second (the root differs: each rollout lives in its own seed's
     world frame). When they meet depends on float rounding (the two rollouts run at different
     batch sizes), so another CPU gives another second; that they meet, and stay together, does not.
@@ -1233,51 +1251,60 @@ NB06 = [
     **The shipped model passes the plausibility verdict from the walk seed, and it walks.**
     All 13 measures pass:
 
-    - **it stays on the floor**: the lowest joint is within 10 cm of the floor in nearly every
-      frame (`ground_contact` 0.978; real motion: at least 0.79), the longest stretch without
-      contact is 0.67 s (`airborne_s`; at most 0.94 s: gravity lets a body fall after 0.6 s), and
-      the feet go at most 7 cm below it (`penetration_m`, the floor's hold). The pelvis-height
-      panel stays between about 0.7 and 1.0 m for ten minutes;
+    - **it stays on the floor**: the lowest joint is within 10 cm of the floor in every frame
+      (`ground_contact` 1; real motion: at least 0.79), it is never in the air (`airborne_s` 0)
+      and the feet go at most 3.4 cm below the floor (`penetration_m`). The pelvis-height panel
+      stays between about 0.6 and 0.95 m for ten minutes;
     - **it stays upright** (the head above the pelvis in every frame) and the snapshots show a
-      standing body at every minute, some mid-step (its statures are the corpus's: `stature_w1`
-      0.017 m from the corpus's distribution, at most 0.076);
-    - each pose is near a real one (`nearest_pose` 0.72 × the held-out clips'), it never freezes
-      and never loops, and it keeps moving for all ten minutes (a pose spread of 0.6–0.77 × the
-      data's in every minute, above the 0.25 line); `jitter` is 2.02 (at most 2.9);
-    - the closest call is **foot skating**: 4.23 × the corpus's, where the threshold is 4.8 ×
+      standing body at every minute, mostly mid-step, once (minute 2) crouched on bent knees (its
+      statures are the corpus's: `stature_w1` 0.011 m from the corpus's distribution, at most
+      0.076);
+    - each pose is near a real one (`nearest_pose` 0.64 × the held-out clips'), it never freezes
+      and never loops, and it keeps moving for all ten minutes (a pose spread of 0.28–0.51 × the
+      data's per minute, above the 0.25 line); `jitter` is 1.14 (at most 2.9);
+    - the closest call is **foot skating**: 4.32 × the corpus's, where the threshold is 4.8 ×
       (2.5 × the worst real validation clip). The feet slide more than in real walking.
 
-    **It walks**: a median 0.46 m/s from this seed, inside the corpus's walking range
-    (0.31–0.97 m/s), turning 1 065 deg/min (the corpus: 176–2 591); the per-minute speeds stay at
-    0.37–0.71 m/s, and the speed panel shows a stop-and-go walk, between about 0.1 and 1.4 m/s
-    within each minute, wandering about 75 m in ten minutes (the top view). It is slower and
-    less steady than the seed (0.93 m/s). The one-step target fails (notebook 05: worse than
-    constant velocity).
+    **It walks**: a median 0.49 m/s from this seed, inside the corpus's walking range
+    (0.31–0.97 m/s), turning 837 deg/min (the corpus: 176–2 591); the per-minute mean speeds stay
+    at 0.42–0.76 m/s, and the speed panel shows a stop-and-go walk, between about 0.1 and 2 m/s
+    within each minute, wandering some 50 m in ten minutes (the top view). It is slower and less
+    steady than the seed (0.93 m/s). Its one-step forecast beats copying the last frame and
+    constant velocity in $e_{rec}$ (notebook 05, section 5).
 
-    **From the held-out seeds**, all 9 rollouts are plausible: every measure of every rollout
-    passes, and **gravity is part of that**: without it (section 3's last table) 7 of the 9
-    rollouts lift both feet for longer than a real jump (1.07–1.47 s) and fail `airborne_s`;
-    with it each comes down after about 0.67 s. Gravity acted in all 9 rollouts, first between
-    2 and 54 s in, and changed no other verdict. The pelvis-height panel shows no floating and
-    no sinking. But the seeds make no difference: whatever the first frame — a run, a dance, a
-    jump, a kick — the snapshots show the same standing, walking body from minute 2 on, and every
-    rollout has a median speed of 0.42–0.52 m/s. The model **forgets its seed**: the walk rollout
-    and the 16_15 rollout, which draw the same noise, become the same motion: after about 12 s
-    their body joints agree to within 0.001, and stay so (the check above; which second depends
-    on the CPU's float rounding). After that the motion is set by the noise, not by where it
-    started.
+    **From the held-out seeds**, all 9 rollouts are plausible, and **gravity is part of that**:
+    without it (section 3's last table) two of them (139_01, dance_b) stay off the floor for
+    almost 4 s and fail `airborne_s`; with gravity each comes down after 0.67 s. Gravity acted in
+    7 of the 9 rollouts, first between 94 and 583 s in, and changed no other verdict. Look at what
+    it caught (the frames above): in 139_01, five minutes in, the body **sits down on a chair that
+    is not there** (the corpus's everyday clips sit on chairs that the motion capture does not
+    record), thighs level, feet off the floor. Gravity drops it, and the model answers with two
+    hops of 0.4 m before it stands. No measure of the verdict fails on those few seconds; only
+    looking shows them. The seeds make little difference: whatever the first frame — a run, a
+    dance, a jump, a kick — the snapshots show the same standing, walking body from minute 2 on,
+    and every rollout has a median speed of 0.47–0.53 m/s. The model **forgets its seed**: the
+    walk rollout and the 16_15 rollout, which draw the same noise, become the same motion: after
+    about a minute their body joints agree to within 0.001, and stay so (the check above; which
+    second depends on the CPU's float rounding). After that the motion is set by the noise, not
+    by where it started.
 
-    **Activities.** The timeline names every minute of every rollout "walk": no rollout has two
-    categories, and the benchmark's activities target (at least two in half the rollouts) fails
-    at 0 % (`make benchmark`: 0 of 169). No rollout dances, jumps or kicks the way its seed did.
+    **Activities.** The timeline alternates "walk" and "jump" minutes in every rollout: 10 of
+    the 10 have two categories, the benchmark's target (at least two in half the rollouts) is
+    met here, and `make benchmark` counts it over all 169 seeds (`lab/pretrained/README.md`). But
+    read what "jump" means here: the snapshots of those minutes show upright bodies standing with
+    bent knees, crouching and straightening, bending over, arms raised, between stretches of
+    walking — the nearest corpus windows to standing in place belong to the jump clips' run-ups
+    and landings. No rollout runs, dances, kicks or cartwheels the way its seed did.
 
     So the paper's central claim — unbounded, varied, natural motion from one frame — holds only
     in part for this model: its motion is unbounded (ten minutes, nothing explodes, nothing
     freezes), plausible by every measure of the verdict in all 10 rollouts here (on the floor,
-    upright, walking at a walking speed), and the samples from one frame part within seconds.
-    It is **not varied** in the paper's sense: every seed ends in the same walk.
-    `make benchmark` measures the same over all 169 seeds; `lab/pretrained/ABLATION.md` shows what
-    each of the recipe's departures from the paper changes.
+    upright, walking at a walking speed), and the samples from one frame part within seconds
+    (5.47 s from the walk seed, 3.50 s from the dance of Exercise 1). It is **varied only
+    between walking and standing or crouching in place**: no seed's own activity survives its
+    first minute. `make benchmark` measures the same over all 169 seeds;
+    `lab/pretrained/ABLATION.md` shows what each of the recipe's departures from the paper
+    changes.
     """),
     md(r"""
     ## Exercises
@@ -1295,9 +1322,9 @@ NB06 = [
     solution_md(r"""
     **Solution 1.** The samples share the seed frame and draw different $z$ at every step; how soon they part
     depends on how much the seed pose constrains what comes next. From the middle of the dance
-    they part about as fast as from the walk, well within the benchmark's 5 s (printed below), and
-    then stay apart, by about as much as the walk's samples: from either seed the motion soon
-    becomes the same walk (section 4).
+    they part sooner than from the walk, within the benchmark's 5 s (printed below; the walk's
+    samples take a little longer), and then stay apart by about as much as the walk's samples:
+    from either seed the motion soon becomes the same walking and standing (section 4).
     """),
     solution_code(r"""
     # NBVAL_IGNORE_OUTPUT
@@ -1328,9 +1355,9 @@ NB06 = [
     **Solution 2.** From the middle of a cartwheel the model has to leave a pose it rarely saw; the pelvis
     height and the head-above-pelvis measure (`upright`) are the first things to watch. In the
     snapshots the body is bent over at 0.5 s, upright after about one second and then steps like
-    the other rollouts: `upright` and `ground_contact` pass, and so does every other measure (the
-    table below). `airborne_s`, 0.67 s, is held there by gravity (a body falls after 0.6 s in the
-    air), and `skating`, 3.85 ×, is the closest call.
+    the other rollouts (crouched at 20 s): `upright` and `ground_contact` pass, and so does every
+    other measure (the table below). `airborne_s` is 0.2 s, and `skating`, 4.35 ×, is the
+    closest call.
     """),
     solution_code(r"""
     # NBVAL_IGNORE_OUTPUT
@@ -1356,11 +1383,15 @@ NB06 = [
     *Answer:* `answer =` the ratio `angular_speed(long).max() / stats_ref.angular_speed_p999` (a number).
     """),
     solution_md(r"""
-    **Solution 3.** The rollout's fastest frame stays well below the line (printed below, about 0.8 × the
-    99.9th percentile), while a few tenths of a percent of the corpus's frames lie beyond it, the
-    fastest at almost three times the line: real motion spins much faster than this rollout ever
-    does, whose joints turn at most about 5 rad/s in all but a handful of frames. The 1.5 × line is a
-    guard against numerical spinning, which this model does not do.
+    **Solution 3.** The rollout's fastest frame is its first one (printed below: 1.62 × the corpus's
+    99.9th percentile, beyond the 1.5 × line), and it is the seed's doing, not the model's: the
+    DeepMimic seed's collars are identity, and `rollout` gives them the corpus's rotation before
+    the model sees them (`SequenceModel.conform_seed`, section 3), a turn of about 0.6 rad between
+    the seed frame and the first generated one. Every later frame stays far below the line (the
+    joints turn at most about 5 rad/s), while a few tenths of a percent of the corpus's frames
+    lie beyond it, the fastest at almost three times it: real motion spins much faster than this
+    rollout ever does. The 1.5 × line is a guard against numerical spinning; here it flags only
+    the seed's collars.
     """),
     solution_code(r"""
     # NBVAL_IGNORE_OUTPUT
