@@ -434,8 +434,8 @@ NB05 = [
     `lambda_joint = 30`, the predicted joints' mean distance from the real ones in cm per frame
     (`lab.losses.joint_loss`), on both. And the fitted prior process keeps its slow part eight
     times longer than the posterior's codes do (`prior_timescale = 8`, notebook 06, section 0).
-    Each of these was chosen from scratch runs over several training seeds; the README's
-    known-limitations section has their rows, failures included.
+    Each of these was chosen from scratch runs over several training seeds (the README has
+    them, failures included); `lab/pretrained/ABLATION.md` adds them one at a time.
     """),
     md(r"""
     ## 4 · Training a small model from scratch

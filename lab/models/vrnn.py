@@ -59,7 +59,8 @@ Gaussian process fitted to those codes after training (``lab.models.latent_proce
 
 More options (off in the paper's model; the shipped one uses ``residual="linear_except_step"``
 below; ``lab/pretrained/OPTIONS.md`` measures what the earlier ones buy on top of the recipe
-shipped until 2026-12-17, the README's known limitations the later ones): ``learned_prior`` gives that
+shipped until 2026-12-17, the last rows of ``ABLATION.md`` and the README's scratch runs the
+later ones): ``learned_prior`` gives that
 conditional VAE a prior that sees the past, p(z_{i+1} | X_{1:i}) -- a VRNN's prior, computed by
 the head the paper calls its posterior -- so the prior mean is a forecast and the KL pays only
 for what the past does not determine; ``residual="velocity"`` applies the alpha-residual to the
