@@ -41,10 +41,12 @@ def test_train_write_and_measure_again(script, tmp_path, capsys):
 
     model = load_checkpoint(out)
     phi, weights = model.z_phi.clone(), {k: v.clone() for k, v in model.state_dict().items() if not k.startswith("z_")}
-    script.refit_with_timescale(model, 1.0)
+    script.refit_with_timescale(model, model.config.prior_timescale)  # the shipped recipe's, which the run kept
     assert torch.allclose(model.z_phi, phi, atol=1e-6)  # the same windows as train's own fit
+    script.refit_with_timescale(model, 1.0)
+    own = model.z_phi.clone()  # the process at the codes' own timescale
     script.refit_with_timescale(model, 4.0)
-    assert model.config.prior_timescale == 4.0 and torch.allclose(model.z_phi, phi.clamp_max(0.999) ** 0.25, atol=1e-5)
+    assert model.config.prior_timescale == 4.0 and torch.allclose(model.z_phi, own.clamp_max(0.999) ** 0.25, atol=1e-5)
     assert all(torch.equal(v, model.state_dict()[k]) for k, v in weights.items())
     assert script.main(["--checkpoint", str(out), "--timescale", "4", "--seeds", "1", "--minutes", "0.05"]) == 0
     assert "refitted the prior process with prior_timescale 4" in capsys.readouterr().out
