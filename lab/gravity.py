@@ -66,13 +66,49 @@ _PARENTS = SMPL22.parents
 _OFFSETS = [tuple(float(v) for v in row) for row in SMPL22.offsets.tolist()]
 
 
-def _links() -> tuple[tuple[int, int, float, float, float, bool], ...]:
-    """(joint, parent, offset x, y, z, has children) for every joint but the root, parents first."""
+def _links(joints) -> tuple[tuple[int, int, float, float, float, bool], ...]:
+    """(joint, parent, offset x, y, z, has children) for ``joints`` (parents first)."""
     has_children = {p for p in _PARENTS[1:]}
-    return tuple((j, _PARENTS[j], *_OFFSETS[j], j in has_children) for j in range(1, len(_PARENTS)))
+    return tuple((j, _PARENTS[j], *_OFFSETS[j], j in has_children) for j in joints)
 
 
-_LINKS = _links()
+def _descendants(j: int) -> list[int]:
+    children = [c for c in range(1, len(_PARENTS)) if _PARENTS[c] == j]
+    return [d for c in children for d in [c, *_descendants(c)]]
+
+
+def _reach(j: int) -> float:
+    """The longest path (m) from joint j down to a joint below it: no joint under j is lower than
+    z_j - reach(j), whatever the rotations."""
+    return max((sum(v * v for v in _OFFSETS[c]) ** 0.5 + _reach(c) for c in range(1, len(_PARENTS))
+                if _PARENTS[c] == j), default=0.0)
+
+
+# The arms and the head hang from spine3: when spine3 is more than their reach above the lowest
+# joint so far (the legs', standing), they cannot be lower and their forward kinematics is
+# skipped -- the result is the same number, in half the time. The 1 mm covers float rounding.
+_UPPER_ROOT = SMPL22.index("spine3")
+_UPPER = set(_descendants(_UPPER_ROOT))
+_LOWER_LINKS = _links(sorted(set(range(1, len(_PARENTS))) - _UPPER))
+_UPPER_LINKS = _links(sorted(_UPPER))
+_UPPER_REACH = _reach(_UPPER_ROOT) + 1e-3
+
+
+def _forward_heights(x: list[float], links, rows: list, heights: list, lowest: float) -> float:
+    """Heights of ``links``' joints into ``heights`` (their rotations' third rows into ``rows``);
+    returns the lowest of them and ``lowest``."""
+    for j, p, o0, o1, o2, inner in links:
+        r0, r1, r2 = rows[p]
+        h = heights[p] + r0 * o0 + r1 * o1 + r2 * o2
+        if h < lowest:
+            lowest = h
+        if inner:
+            k = TRANS_DIM + 6 * j
+            a0, a1, a2, b0, b1, b2 = x[k:k + 6]
+            heights[j] = h
+            rows[j] = (r0 * a0 + r1 * a1 + r2 * a2, r0 * b0 + r1 * b1 + r2 * b2,
+                       r0 * (a1 * b2 - a2 * b1) + r1 * (a2 * b0 - a0 * b2) + r2 * (a0 * b1 - a1 * b0))
+    return lowest
 
 
 def lowest_joint_height(x: list[float], floor: float) -> float:
@@ -85,20 +121,11 @@ def lowest_joint_height(x: list[float], floor: float) -> float:
     """
     a2, b2 = x[TRANS_DIM + 2], x[TRANS_DIM + 5]
     c2 = x[TRANS_DIM] * x[TRANS_DIM + 4] - x[TRANS_DIM + 1] * x[TRANS_DIM + 3]
-    rows = {0: (a2, b2, c2)}  # the third row of the root's global rotation (= its local one)
-    heights = {0: x[2] - floor}
-    lowest = heights[0]
-    for j, p, o0, o1, o2, inner in _LINKS:
-        r0, r1, r2 = rows[p]
-        h = heights[p] + r0 * o0 + r1 * o1 + r2 * o2
-        if h < lowest:
-            lowest = h
-        if inner:
-            k = TRANS_DIM + 6 * j
-            a0, a1, a2, b0, b1, b2 = x[k:k + 6]
-            heights[j] = h
-            rows[j] = (r0 * a0 + r1 * a1 + r2 * a2, r0 * b0 + r1 * b1 + r2 * b2,
-                       r0 * (a1 * b2 - a2 * b1) + r1 * (a2 * b0 - a0 * b2) + r2 * (a0 * b1 - a1 * b0))
+    rows = [(a2, b2, c2)] + [None] * (len(_PARENTS) - 1)  # the third row of the root's global rotation (= its local one)
+    heights = [x[2] - floor] + [0.0] * (len(_PARENTS) - 1)
+    lowest = _forward_heights(x, _LOWER_LINKS, rows, heights, heights[0])
+    if heights[_UPPER_ROOT] - _UPPER_REACH < lowest:
+        lowest = _forward_heights(x, _UPPER_LINKS, rows, heights, lowest)
     return lowest
 
 

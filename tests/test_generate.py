@@ -1,5 +1,6 @@
 """Rollouts: shapes, finite, seeded, different seeds differ, back in the seed's world frame."""
 
+import numpy as np
 import pytest
 import torch
 
@@ -146,11 +147,12 @@ def _heading_model(walk, **kw):
     return m.eval()
 
 
+@pytest.mark.parametrize("batch", [1, 2])  # batch 1 has its own scalar heading (vrnn_numpy._heading_one)
 @pytest.mark.parametrize("name", list(NUMPY_CONFIGS))
-def test_numpy_loop_equals_the_reference_to_float_rounding(walk, name):
+def test_numpy_loop_equals_the_reference_to_float_rounding(walk, name, batch):
     m = _heading_model(walk, **NUMPY_CONFIGS[name])
-    a = rollout(m, walk[:3], 30, n_samples=2, seed=5, path="reference")
-    b = rollout(m, walk[:3], 30, n_samples=2, seed=5, path="numpy")
+    a = rollout(m, walk[:3], 30, n_samples=batch, seed=5, path="reference")
+    b = rollout(m, walk[:3], 30, n_samples=batch, seed=5, path="numpy")
     for x, y in zip(a, b):
         assert torch.equal(x.trans[:4], y.trans[:4]) and torch.equal(x.rot[:4], y.rot[:4])  # prefix + first step: torch
         # float32 rounding, grown by a recurrence whose weights were scaled up: ~1e-6 after 10 steps
@@ -158,16 +160,44 @@ def test_numpy_loop_equals_the_reference_to_float_rounding(walk, name):
         assert torch.allclose(x.trans, y.trans, atol=1e-3) and torch.allclose(x.rot, y.rot, atol=1e-3)
 
 
-def test_numpy_loop_breaks_when_its_geometry_is_wrong(walk, monkeypatch):
-    """The comparison above can fail: a heading turned the wrong way round is caught at once."""
+@pytest.mark.parametrize("batch, heading", [(1, "_heading_one"), (2, "_heading")])
+def test_numpy_loop_breaks_when_its_geometry_is_wrong(walk, monkeypatch, batch, heading):
+    """The comparison above can fail: a heading turned the wrong way round is caught at once
+    (at batch 1 and batch 2, each of which has its own heading code)."""
     from lab.models import vrnn_numpy
 
     m = _heading_model(walk, **NUMPY_CONFIGS["shipped-like"])
-    a = rollout(m, walk[:1], 10, seed=5, path="reference")[0]
-    real_heading = vrnn_numpy._heading
-    monkeypatch.setattr(vrnn_numpy, "_heading", lambda x: (lambda c, s: (c, -s))(*real_heading(x)))
-    b = rollout(m, walk[:1], 10, seed=5, path="numpy")[0]
-    assert not torch.allclose(a.rot, b.rot, atol=1e-3)
+    a = rollout(m, walk[:1], 10, n_samples=batch, seed=5, path="reference")
+    real_heading = getattr(vrnn_numpy, heading)
+    monkeypatch.setattr(vrnn_numpy, heading, lambda *x: (lambda c, s: (c, -s))(*real_heading(*x)))
+    b = rollout(m, walk[:1], 10, n_samples=batch, seed=5, path="numpy")
+    assert all(not torch.allclose(p.rot, q.rot, atol=1e-3) for p, q in zip(a, b))
+
+
+def test_batch_1_heading_and_turn_are_the_batched_code_bit_for_bit(walk):
+    """``_heading_one`` / ``_turn_one`` (float32 scalars) do the array code's IEEE operations:
+    on real frames and on random ones, the same bits."""
+    from lab.models import vrnn_numpy
+    from lab.models.common import normalize_6d
+
+    g = torch.Generator().manual_seed(0)
+    rand = torch.randn(200, 135, generator=g)
+    rand[:, 3:] = normalize_6d(rand[:, 3:].reshape(200, 22, 6)).reshape(200, -1)
+    frames = np.concatenate([walk.to_features().float().numpy(), rand.numpy()]).astype(np.float32)
+    cos, sin = vrnn_numpy._heading(frames)
+    for k in range(len(frames)):
+        c, s = vrnn_numpy._heading_one(*frames[k, 3:9])
+        assert (c, s) == (cos[k, 0], sin[k, 0]) and type(c) is np.float32
+    prev = np.roll(frames, 1, axis=0)
+    turned = frames[:, :9].reshape(-1, 3, 3)
+    u, v = turned[:, :, 0], turned[:, :, 1]
+    want_u, want_v = cos * u - sin * v, sin * u + cos * v
+    want_u[:, 0] += prev[:, 0]
+    want_v[:, 0] += prev[:, 1]
+    for k in range(len(frames)):
+        got = vrnn_numpy._turn_one(tuple(frames[k, :9]), cos[k, 0], sin[k, 0], prev[k, 0], prev[k, 1])
+        want = np.stack([want_u[k], want_v[k], turned[k, :, 2]], 1).reshape(9)
+        assert np.array_equal(np.array(got, dtype=np.float32), want)
 
 
 def test_generation_path_choice_and_errors(walk, model):
@@ -201,7 +231,7 @@ def test_numpy_loop_on_the_shipped_model_stays_with_the_reference_for_a_minute(m
     fast = rollout(shipped, walk[:1], 1800, seed=100, path="numpy")[0]
     assert (ref.trans - fast.trans).norm(dim=-1).max() < 0.01
     assert (ref.rot - fast.rot).abs().max() < 0.01
-    monkeypatch.setattr(vrnn_numpy, "_normalize_6d", lambda r6: r6 * 1.0)
+    monkeypatch.setattr(vrnn_numpy, "_normalize_6d_", lambda r6: None)
     bad = rollout(shipped, walk[:1], 1800, seed=100, path="numpy")[0]
     assert (ref.trans - bad.trans).norm(dim=-1).max() > 0.1
 

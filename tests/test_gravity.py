@@ -39,6 +39,33 @@ def test_lowest_joint_height_is_the_torch_forward_kinematics(val_clips):
         assert np.allclose(lowest_joint_height(f[0].tolist(), 0.25), ref[0] - 0.25, atol=1e-5)  # floor shift
 
 
+def test_lowest_joint_height_skips_the_arms_only_when_they_cannot_be_lowest():
+    """The arms' and head's forward kinematics is skipped when spine3 stands more than their
+    reach above the lowest joint so far: on random poses (arms often lowest) and upright ones
+    (skipped) the result is the full forward kinematics' either way."""
+    from lab.gravity import _UPPER, _UPPER_REACH, _UPPER_ROOT
+    from lab.models.common import normalize_6d
+    from lab.skeleton import SMPL22, forward_kinematics
+
+    g = torch.Generator().manual_seed(3)
+    f = torch.randn(400, 135, generator=g)
+    f[:, 3:] = normalize_6d(f[:, 3:].reshape(400, 22, 6)).reshape(400, -1)
+    upright = f[200:]
+    upright[:, 3:] = torch.tensor([1.0, 0, 0, 0, 0, 1] + [1.0, 0, 0, 0, 1, 0] * 21)  # the rest pose, Y up turned Z up
+    f[:, 2] = torch.rand(400, generator=g)
+    ref = (f[:, 2] - lowest_joint_drop(f)).numpy()
+    got = np.array([lowest_joint_height(row, 0.0) for row in f.tolist()])
+    assert np.allclose(got, ref, atol=1e-5)
+    # which joint is lowest, by full forward kinematics in the rows' own frame
+    from lab.rotations import rot6d_to_matrix
+    rot = rot6d_to_matrix(f[:, 3:].reshape(400, 22, 6))
+    z = forward_kinematics(SMPL22, rot, torch.zeros(400, 3))[..., 2]
+    arms_lowest = torch.isin(z.argmin(1), torch.tensor(sorted(_UPPER)))
+    assert arms_lowest[:200].sum() > 20  # the random poses exercise the arms' branch
+    spine3_clear = (z[:, _UPPER_ROOT] - z.min(1).values > _UPPER_REACH)[200:]
+    assert spine3_clear.all()  # and the upright ones the skip
+
+
 def test_gravity_never_touches_real_motion(val_clips):
     """Every validation and test clip of >= 10 s (the clips lab.plausibility calibrates
     airborne_s on), jumps and leaps included, fed through the rule: nothing falls (their longest

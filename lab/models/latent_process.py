@@ -33,7 +33,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["fit_latent_process", "latent_process_step", "latent_process_sequence", "simulate_latent_process",
+__all__ = ["fit_latent_process", "latent_process_step", "latent_process_innovation", "latent_process_next",
+           "latent_process_sequence", "simulate_latent_process",
            "autocorrelation", "PHI_MAX", "WHITE"]
 
 PHI_MAX = 0.999  # a fitted phi is clipped below 1: the process must stay stationary
@@ -78,7 +79,18 @@ def latent_process_step(z_prev, eps_prev, eps, mean, phi, gain, theta):
     z_prev, eps_prev, eps: (B, Z) (torch tensors or numpy arrays, all of one kind); the
     parameters (Z,) of the same kind (``fit_latent_process``). Returns z_t (B, Z).
     """
-    return mean + phi * (z_prev - mean) + gain * (eps - theta * eps_prev)
+    return latent_process_next(z_prev, latent_process_innovation(eps, eps_prev, gain, theta), mean, phi)
+
+
+def latent_process_innovation(eps, eps_prev, gain, theta):
+    """The step's noise term g (eps_t - theta eps_{t-1}), for any leading shape: it needs only the
+    noise, so a generation loop can take every step's at once."""
+    return gain * (eps - theta * eps_prev)
+
+
+def latent_process_next(z_prev, innovation, mean, phi):
+    """z_t = m + phi (z_{t-1} - m) + innovation (``latent_process_innovation``)."""
+    return mean + phi * (z_prev - mean) + innovation
 
 
 def latent_process_sequence(eps: Tensor, params: dict[str, Tensor]) -> Tensor:

@@ -27,12 +27,14 @@ shipped model to 1 cm (``tests/test_generate.py``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 
 from ..gravity import Fall, lowest_joint_height
 from ..motion import TRANS_DIM
-from .latent_process import latent_process_step
+from .latent_process import latent_process_innovation, latent_process_next
 from .vrnn import ALPHA_FEATURES, EXTRAPOLATED_FEATURES
 
 __all__ = ["NumpyRollout", "supports"]
@@ -53,43 +55,99 @@ def _without_height(x: torch.Tensor) -> torch.Tensor:
     return torch.cat([x[:, :2], x[:, 3:]], 1)
 
 
-def _sigmoid(v: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-v))
+def _silu_(v: np.ndarray) -> np.ndarray:
+    """v / (1 + exp(-v)), in place (returns v)."""
+    t = np.negative(v)
+    np.exp(t, out=t)
+    t += 1.0
+    return np.divide(v, t, out=v)
 
 
-def _silu(v: np.ndarray) -> np.ndarray:
-    return v / (1.0 + np.exp(-v))
+def _linear(x: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x @ w + b with (in, out) transposed weights."""
+    y = x @ w
+    y += b
+    return y
 
 
 def _gru(x: np.ndarray, h: np.ndarray, w_ih: np.ndarray, w_hh: np.ndarray, b_ih: np.ndarray,
          b_hh: np.ndarray) -> np.ndarray:
     """``torch.gru_cell`` with (in, 3H) transposed weights, gates stacked [r, z, n]."""
-    gi = x @ w_ih + b_ih
-    gh = h @ w_hh + b_hh
+    return _gru_gates(_linear(x, w_ih, b_ih), _linear(h, w_hh, b_hh), h)
+
+
+def _gru_gates(gi: np.ndarray, gh: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """The GRU's new state from its input's gate terms gi = W_ih x + b_ih and its state's
+    gh = W_hh h + b_hh, both (B, 3H)."""
     H = h.shape[1]
-    r = _sigmoid(gi[:, :H] + gh[:, :H])
-    z = _sigmoid(gi[:, H:2 * H] + gh[:, H:2 * H])
-    n = np.tanh(gi[:, 2 * H:] + r * gh[:, 2 * H:])
-    return (h - n) * z + n
+    rz = gi[:, :2 * H] + gh[:, :2 * H]  # the r and z gates: sigmoid, in place
+    np.negative(rz, out=rz)
+    np.exp(rz, out=rz)
+    rz += 1.0
+    np.divide(1.0, rz, out=rz)
+    n = gh[:, 2 * H:] * rz[:, :H]
+    n += gi[:, 2 * H:]
+    np.tanh(n, out=n)
+    h = h - n
+    h *= rz[:, H:]
+    h += n
+    return h  # (h - n) z + n
 
 
 def _heading(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(B, 135) features -> cos, sin (B,) of the root heading (``lab.models.common.features_heading``)."""
-    a, b = x[:, 3:6], x[:, 6:9]
-    hx = (a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]) + a[:, 1]  # facing_x + left_y
-    hy = (a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]) - a[:, 0]  # facing_y - left_x
-    norm = np.maximum(np.sqrt(hx * hx + hy * hy), 1e-8)
+    """(B, 135) features -> cos, sin (B, 1) of the root heading (``lab.models.common.features_heading``).
+
+    With the root's columns a = x[3:6], b = x[6:9]: (hx, hy) = (a1 b2 - a2 b1 + a1, a2 b0 - a0 b2 - a0)
+    (facing + the left axis turned a quarter), built from strided views so that it is a few
+    array operations, not one per component.
+    """
+    h = x[:, 4:6] * x[:, 8:5:-2]  # (a1 b2, a2 b0)
+    h -= x[:, 5:2:-2] * x[:, 7:9]  # - (a2 b1, a0 b2)
+    h += x[:, 4:2:-1] * _PLUS_MINUS  # + (a1, -a0)
+    norm = np.add.reduce(h * h, axis=1, keepdims=True)
+    np.sqrt(norm, out=norm)
+    np.maximum(norm, 1e-8, out=norm)
+    h /= norm
+    return h[:, :1], h[:, 1:]
+
+
+_PLUS_MINUS = np.array([1.0, -1.0], dtype=np.float32)
+_EPS = np.float32(1e-8)
+
+
+# At batch 1 the heading and its turn are a handful of numbers: numpy's float32 scalars do the
+# same IEEE single-precision operations as the array versions (one rounding each; the square
+# root taken in double and rounded once, which is the correctly rounded single result), so
+# the frames are bit for bit those of the batched code, in a tenth of the array calls.
+def _heading_one(a0, a1, a2, b0, b1, b2):
+    """The root's columns a, b (float32 scalars) -> cos, sin of its heading, as ``_heading``."""
+    hx = (a1 * b2 - a2 * b1) + a1
+    hy = (a2 * b0 - a0 * b2) - a0
+    norm = max(np.float32(math.sqrt(hx * hx + hy * hy)), _EPS)
     return hx / norm, hy / norm
 
 
-def _normalize_6d(r6: np.ndarray) -> np.ndarray:
-    """(B, J, 6) -> orthonormal 6D (``lab.models.common.normalize_6d``)."""
-    a = r6[..., :3]
-    a = a / np.maximum(np.sqrt((a * a).sum(-1, keepdims=True)), 1e-8)
-    b = r6[..., 3:]
-    b = b - (a * b).sum(-1, keepdims=True) * a
-    b = b / np.maximum(np.sqrt((b * b).sum(-1, keepdims=True)), 1e-8)
-    return np.concatenate([a, b], -1)
+def _turn_one(r9, cos, sin, x0, y0) -> tuple:
+    """A frame's first 9 representation features (pelvis step, height, the root's two columns;
+    float32 scalars) -> its features: the step and the columns turned by the heading (cos, sin),
+    the step added to the last pelvis position (x0, y0), as the batched code in ``run``."""
+    u0, v0, z, u1, v1, w1, u2, v2, w2 = r9
+    return ((cos * u0 - sin * v0) + x0, (sin * u0 + cos * v0) + y0, z,
+            cos * u1 - sin * v1, sin * u1 + cos * v1, w1, cos * u2 - sin * v2, sin * u2 + cos * v2, w2)
+
+
+def _normalize_6d_(r6: np.ndarray) -> None:
+    """(B, J, 2, 3) 6D columns a, b -> orthonormal (``lab.models.common.normalize_6d``), in place."""
+    a, b = r6[:, :, 0], r6[:, :, 1]
+    norm = np.add.reduce(a * a, axis=2, keepdims=True)
+    np.sqrt(norm, out=norm)
+    np.maximum(norm, 1e-8, out=norm)
+    a /= norm
+    b -= np.add.reduce(a * b, axis=2, keepdims=True) * a
+    norm = np.add.reduce(b * b, axis=2, keepdims=True)
+    np.sqrt(norm, out=norm)
+    np.maximum(norm, 1e-8, out=norm)
+    b /= norm
 
 
 class NumpyRollout:
@@ -138,6 +196,10 @@ class NumpyRollout:
         self.dec = (tr(w["dec"][0]), tr(w["dec"][1]), arr(w["dec"][2]), arr(w["dec"][3]))
         self.forecast = arr(w["forecast_coef"]) if c.residual in EXTRAPOLATED_FEATURES else None  # (a, b)
         self.W_h, self.b_h, self.W_o, self.b_o = tr(w["W_h"]), arr(w["b_h"]), tr(w["W_o"]), arr(w["b_o"])
+        # the decoder state feeds the output head now and the GRU's state gates next step: one
+        # matmul for both (the same bits as two: each column is its own dot product)
+        self.W_h_hh = np.ascontiguousarray(np.concatenate([self.W_h, self.dec[1]], 1))
+        self.b_h_hh = np.concatenate([self.b_h, self.dec[3]])
         self.skip = arr(w["skip"]) if c.skip else None
         self.x, self.r, self.r_last = arr(x), arr(prev[2]).copy(), arr(r_in)
         self.r_last2 = self.r_last if r_in2 is None else arr(r_in2)
@@ -151,50 +213,76 @@ class NumpyRollout:
         n, B = eps.shape[:2]
         out = np.empty((n, B, TRANS_DIM + 132), dtype=np.float32)
         x, r, r_last, r_last2, s_enc, s_dec = self.x, self.r, self.r_last, self.r_last2, self.s_enc, self.s_dec
-        one_m = np.float32(1.0) - self.alpha
+        # (1 - alpha) as an array: numpy multiplies by an array faster than by a scalar, with equal rounding
+        one_m = np.full(r.shape[1], np.float32(1.0) - self.alpha, dtype=np.float32)
         eps = eps.astype(np.float32, copy=False)
+        change_last = r_last - r_last2  # the forecast's second difference reuses the step before's change
+        if self.process is not None:  # the process's noise terms of all n steps at once (they need only eps)
+            mean, phi, gain, theta = self.process
+            innovation = latent_process_innovation(eps, np.concatenate([self.latent[1][None], eps[:-1]]), gain, theta)
+            z = self.latent[0]
+        w_ih, _, b_ih, b_hh = self.dec
+        n_hidden = self.W_h.shape[1]
+        gh = _linear(s_dec, self.dec[1], b_hh)  # the decoder GRU's state gates for the first step
+        one = B == 1  # see _heading_one
+        head = tuple(x[0, :9]) if one else None  # x's first 9 features (float32 scalars)
         with np.errstate(over="ignore"):  # exp(-v) overflows to inf for very negative v: silu -> -0, as in torch
             for j in range(n):
-                cos, sin = _heading(x)
-                e = _silu(r @ self.W_emb + self.b_emb)
+                cos, sin = _heading_one(*head[3:9]) if one else _heading(x)
+                e = _silu_(_linear(r, self.W_emb, self.b_emb))
                 if self.from_encoder:
                     s_enc = _gru(e, s_enc, *self.enc)
-                    mu, half_lv = np.split(s_enc @ self.W_post + self.b_post, 2, axis=1)
+                    mu, half_lv = np.split(_linear(s_enc, self.W_post, self.b_post), 2, axis=1)
                     z = mu + np.exp(half_lv) * eps[j]
                 elif self.process is not None:
-                    z = latent_process_step(*self.latent, eps[j], *self.process)
-                    self.latent = (z, eps[j])
+                    z = latent_process_next(z, innovation[j], mean, phi)
                 else:
                     z = eps[j]
-                d = _silu((np.concatenate([z, e], 1) if self.decoder_sees_frame else z) @ self.W_din + self.b_din)
-                s_dec = _gru(d, s_dec, *self.dec)
-                f = _silu(s_dec @ self.W_h + self.b_h) @ self.W_o + self.b_o
+                d = _silu_(_linear(np.concatenate([z, e], 1) if self.decoder_sees_frame else z, self.W_din, self.b_din))
+                s_dec = _gru_gates(_linear(d, w_ih, b_ih), gh, s_dec)
+                hidden_gh = _linear(s_dec, self.W_h_hh, self.b_h_hh)
+                f = _linear(_silu_(hidden_gh[:, :n_hidden]), self.W_o, self.b_o)
+                gh = hidden_gh[:, n_hidden:]
                 if self.skip is not None:
                     f = f + self.skip * r
                 # torch.lerp(start, end, w) for w >= 0.5 is end - (end - start)(1 - w): the same rounding
+                change = r - r_last
                 if self.residual == "alpha":
-                    r_next = r - (r - f) * one_m
+                    base = r
                 elif self.forecast is not None:
-                    base = r + (r - r_last) * self.forecast[0] + (r_last - r_last2) * self.forecast[1]
-                    r_next = base - (base - f) * one_m
+                    base = change * self.forecast[0]
+                    base += r
+                    base += change_last * self.forecast[1]  # r + (r - r') a + (r' - r'') b
                 else:
-                    r_next = r + ((r - r_last) - ((r - r_last) - f) * one_m)
+                    base = None
+                    r_next = r + (change - (change - f) * one_m)
                     if self.alpha_features:  # these keep the "alpha" form
                         k = self.alpha_features
-                        r_next[:, k] = r[:, k] - (r[:, k] - f[:, k]) * one_m
-                r_next[:, TRANS_DIM:] = _normalize_6d(r_next[:, TRANS_DIM:].reshape(B, -1, 6)).reshape(B, -1)
-                x_next = r_next.copy()
-                for i in (0, 3, 6):  # pelvis x, y and the root's two columns turn by the heading
-                    u, v = r_next[:, i], r_next[:, i + 1]
-                    x_next[:, i] = cos * u - sin * v
-                    x_next[:, i + 1] = sin * u + cos * v
-                x_next[:, :2] += x[:, :2]
+                        r_next[:, k] = r[:, k] - (r[:, k] - f[:, k]) * one_m[k]
+                if base is not None:
+                    r_next = base - f
+                    r_next *= one_m
+                    np.subtract(base, r_next, out=r_next)  # base - (base - f)(1 - alpha)
+                _normalize_6d_(r_next[:, TRANS_DIM:].reshape(B, -1, 2, 3))
+                x_next = out[j]
+                x_next[...] = r_next
+                # the pelvis's x, y and the root's two columns turn by the heading: (u, v) -> R(psi) (u, v)
+                if one:
+                    head = _turn_one(tuple(r_next[0, :9]), cos, sin, head[0], head[1])
+                    x_next[0, :9] = head
+                else:
+                    u, v = r_next[:, :9].reshape(B, 3, 3)[:, :, 0], r_next[:, :9].reshape(B, 3, 3)[:, :, 1]
+                    turned = x_next[:, :9].reshape(B, 3, 3)
+                    np.subtract(cos * u, sin * v, out=turned[:, :, 0])
+                    np.add(sin * u, cos * v, out=turned[:, :, 1])
+                    x_next[:, :2] += x[:, :2]
                 if self.fall is not None:
                     drop = self.fall([lowest_joint_height(row, fl) for row, fl in zip(x_next.tolist(), self.floor)])
                     if drop is not None:  # the pelvis height is feature 2 of x and of its representation r
                         x_next[:, 2] -= drop
                         r_next[:, 2] -= drop
-                out[j] = x_next
-                x, r_last2, r_last, r = x_next, r_last, r, r_next
+                x, r_last2, r_last, r, change_last = x_next, r_last, r, r_next, change
         self.x, self.r, self.r_last, self.r_last2, self.s_enc, self.s_dec = x, r, r_last, r_last2, s_enc, s_dec
+        if self.process is not None and n:
+            self.latent = (z, eps[n - 1])
         return out
