@@ -8,7 +8,7 @@ under ``torch.inference_mode``; the result goes back to the seed's original worl
 
 Two loops run a rollout (``generation_path`` says which one a call gets): the *reference*, the
 model's own ``step`` in torch, and for the shipped model's family at small batch the *numpy*
-loop of ``lab.models.vrnn_numpy`` -- the same computation, ~2.4x faster at batch 1, equal to
+loop of ``lab.models.vrnn_numpy`` -- the same computation, ~3.4x faster at batch 1 (``make benchmark``), equal to
 the reference to float32 rounding on the first frames (``tests/test_generate.py``).
 ``rollout`` takes the numpy loop where it can (``path="auto"``); ``rollout_features``, which
 training's own-rollout windows call, keeps the reference unless asked, so training is

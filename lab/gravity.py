@@ -33,8 +33,9 @@ the benchmark with and without it.
 Both generation loops (``lab.generate``, ``lab.models.vrnn_numpy``) count and fall with this
 one ``Fall``. The reference loop measures l_t with ``lab.models.common.lowest_joint_drop``
 (torch, batched); the numpy loop with ``lowest_joint_height`` here, the same forward kinematics
-for the z coordinate only, in plain Python floats (at batch 1 ~100 float operations, ~30 us,
-which no array library can dispatch as fast; a test keeps the two equal).
+for the z coordinate only, in plain Python floats (a few hundred float operations, ~5 us, which
+no array library can dispatch as fast; the arms and head are skipped when they cannot be lowest;
+tests keep the two equal, on real frames and on random poses).
 """
 
 from __future__ import annotations

@@ -23,6 +23,17 @@ rounding (different summation orders in the matmuls), and the shipped model does
 that: from 8 benchmark seeds the two loops' pelvis paths were within 5 mm after 10 minutes, with
 the same plausibility verdicts. The tests compare the first frames to 1e-5 and a minute of the
 shipped model to 1 cm (``tests/test_generate.py``).
+
+Where the time goes, and what keeps it down. At batch 1 a step is ~70 numpy calls and five
+matmuls over ~0.7 MB of weights; each call costs a few microseconds, more inside the loop than
+alone (the weights stream through the core's cache between calls). So the loop makes fewer
+calls without changing a bit of the result: gates, silu and the 6D normalisation work in place;
+one matmul gives the decoder state's output head and the next step's GRU state gates (each
+output column is its own dot product, so the bits are those of two matmuls); the fitted
+process's noise terms are taken for all steps at once; and at batch 1 the heading and its turn
+are float32 scalars (``_heading_one``). Measured on 2026-12-18: the frames are bit-identical to
+those of the loop before these changes (5 seeds, batch 1 and 3), which it beats 1.27x at batch 1
+(the two interleaved in one process on the lab's Intel machine, median of 30 pairs).
 """
 
 from __future__ import annotations
