@@ -1022,8 +1022,9 @@ NB06 = [
     The real test of "perpetual": 10 minutes (18 000 frames at 30 fps) from the first frame of
     the walk clip. Generation runs one frame at a time without autograd, so this takes seconds,
     not minutes: for this model `rollout` runs the same step in numpy (`lab.models.vrnn_numpy`;
-    at batch 1 a step is ~60 tiny array operations, and numpy dispatches them faster than torch:
-    1.4-2x in the lab's benchmark runs), which agrees with the torch step to float rounding.
+    at batch 1 a step is ~70 small numpy calls around five matmuls, and numpy dispatches them
+    faster than torch: 2.9-3.4x in the lab's benchmark runs), which agrees with the torch step to
+    float rounding.
 
     `rollout` also applies **gravity** (`lab.gravity`, the lab's constraint, not the paper's): a
     body whose every joint stays more than 10 cm above the floor for 0.6 s falls from rest at
