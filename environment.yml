@@ -20,6 +20,7 @@ dependencies:
   - nbformat=5.11.1
   - nbclient=0.11.0
   - scipy=1.17.1
+  - numba=0.68.1
   - playwright=1.66.0
   - ruff=0.17.7
   - pip:

@@ -22,8 +22,9 @@ thresholds and how each was calibrated on real data are in ``lab.evaluation`` (a
  5. one-step: teacher-forced e_rec and joint error of the model on the test subjects' windows
     against copy-the-last-frame and constant velocity (target: below both, both figures);
  6. speed: 10 minutes at batch 1 in <= 5 s (the median rollout; scaled with --minutes), the
-    generation loop ``rollout`` took (``lab.generate.generation_path``) beside the reference
-    loop's time in the same run, the batched throughput, FLOPs per frame and the achieved
+    generation loop ``rollout`` took (``lab.generate.generation_path``; the compiled loop is
+    compiled, or loaded from numba's cache, before anything is timed) beside every loop's time
+    in the same run, the batched throughput, FLOPs per frame and the achieved
     fraction of the matmul peak.
 
 A final OVERALL: PASS only if every target was measured and passes (exit status 0; else 1).
@@ -69,6 +70,15 @@ def matmul_peak_flops(n: int = 2048, repeats: int = 5) -> float:
         a @ b
         best = min(best, time.perf_counter() - t)
     return 2 * n**3 / best
+
+
+def _runs(model, path: str) -> bool:
+    """Whether ``rollout(..., path=path)`` runs ``model`` at batch 1."""
+    try:
+        generation_path(model, 1, path=path)
+    except ValueError:
+        return False
+    return True
 
 
 def cpu_name() -> str:
@@ -153,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{'no gravity (the raw model)' if gravity is None else f'with gravity (lab.gravity: {gravity})'}\n")
 
     # ---- the rollouts, evaluated one by one (a 10-minute motion is not kept)
+    t = time.perf_counter()  # compile (or load from numba's cache) the compiled loop before anything is timed
+    rollout(model, seeds[0].motion[:1], 2, seed=args.seed, gravity=gravity)
+    print(f"generation loop: {generation_path(model, 1)} at batch 1 (first call, with any compilation: "
+          f"{time.perf_counter() - t:.1f} s)")
     results, cpu_s = [], []
     # each rollout draws its own noise (seed + k): with one noise sequence for all, a model that
     # forgets its seed frame makes the same motion from every seed after a minute or so
@@ -191,8 +205,9 @@ def main(argv: list[str] | None = None) -> int:
     t = time.perf_counter()
     rollout(model, seeds[0].motion[:1], n_b, n_samples=B, seed=args.seed, gravity=gravity)
     batched_fps = B * n_b / (time.perf_counter() - t)
-    # the two generation loops side by side, 1 minute at batch 1, alternated (the machine is shared)
-    loops = {"reference": [], "numpy": []} if generation_path(model, 1) == "numpy" else {}
+    # the generation loops side by side, 1 minute at batch 1, alternated (the machine is shared)
+    fast = [p for p in ("numpy", "compiled") if _runs(model, p)]
+    loops = {name: [] for name in ["reference", *fast]} if fast else {}
     for _ in range(3 if loops else 0):
         for name, ts in loops.items():
             t = time.perf_counter()
@@ -289,9 +304,11 @@ def main(argv: list[str] | None = None) -> int:
           f"(lab.generate.generation_path); CPU time / wall time of the batch-1 rollouts: "
           f"{sum(cpu_s) / sum(walls):.2f} (1.00 = one core)")
     if loops:
-        t_ref, t_np = float(np.median(loops["reference"])), float(np.median(loops["numpy"]))
-        print(f"the two loops:        1 min at batch 1, median of 3 alternated: reference {t_ref:.2f} s, "
-              f"numpy {t_np:.2f} s: numpy {t_ref / t_np:.2f}x faster")
+        med = {name: float(np.median(ts)) for name, ts in loops.items()}
+        print("the loops:            1 min at batch 1 without gravity, median of 3 alternated: "
+              + ", ".join(f"{name} {t:.2f} s" for name, t in med.items()) + "; "
+              + ", ".join(f"{name} {med['reference'] / med[name]:.1f}x faster than the reference" for name in fast)
+              + (f", compiled {med['numpy'] / med['compiled']:.1f}x the numpy loop" if len(fast) == 2 else ""))
     print(f"batched throughput:   {batched_fps:.0f} frames/s ({B} samples x {n_b} frames)")
     print(f"FLOPs per frame:      {flops / 1e6:.3f} MFLOP (Linear + RNN matmuls, batch 1)")
     print(f"matmul peak:          {peak / 1e9:.1f} GFLOP/s (2048^3 float32, {torch.get_num_threads()} thread(s))")

@@ -6,13 +6,15 @@ back as the next input. For the VRNN, z is drawn from the *inference posterior* 
 the model's own previous outputs (there is no separate prior). All samples run as one batch,
 under ``torch.inference_mode``; the result goes back to the seed's original world frame.
 
-Two loops run a rollout (``generation_path`` says which one a call gets): the *reference*, the
-model's own ``step`` in torch, and for the shipped model's family at small batch the *numpy*
-loop of ``lab.models.vrnn_numpy`` -- the same computation, ~3.4x faster at batch 1 (``make benchmark``), equal to
-the reference to float32 rounding on the first frames (``tests/test_generate.py``).
-``rollout`` takes the numpy loop where it can (``path="auto"``); ``rollout_features``, which
-training's own-rollout windows call, keeps the reference unless asked, so training is
-unchanged by it.
+Three loops run a rollout (``generation_path`` says which one a call gets): the *reference*, the
+model's own ``step`` in torch; for the shipped model's family, the *numpy* loop of
+``lab.models.vrnn_numpy`` -- the same computation, ~3x faster at batch 1 -- and the *compiled*
+loop of ``lab.models.vrnn_compiled``, the numpy loop compiled with numba, ~14x faster than the
+reference and ~5x the numpy loop at batch 1 (``make benchmark`` measures all three). Each equals the reference to float32
+rounding on the first frames (``tests/test_generate.py``). ``rollout`` takes the fastest loop
+that runs (``path="auto"``: compiled where numba is installed, else numpy, at small batches);
+``rollout_features``, which training's own-rollout windows call, keeps the reference unless
+asked, so training is unchanged by them.
 
 ``rollout`` also applies ``lab.gravity.GRAVITY`` to every generated frame before it is fed back
 (a body cannot hover for longer than a real jump, nor sink into the floor); ``gravity=None``
@@ -29,6 +31,7 @@ from tqdm.auto import tqdm
 
 from .canonical import canonicalize
 from .gravity import GRAVITY, Fall, Gravity
+from .models import vrnn_compiled
 from .models.common import lowest_joint_drop
 from .models.vrnn_numpy import NumpyRollout, supports
 from .motion import Motion
@@ -36,11 +39,14 @@ from .motion import Motion
 __all__ = ["generation_path", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world", "PATHS"]
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
-PATHS = ("auto", "reference", "numpy")
+PATHS = ("auto", "reference", "numpy", "compiled")
 # Above this batch torch's batched matmuls beat numpy's per-op savings (measured on the lab's
 # 2-core machine without gravity: numpy 2.0x at batch 1, 1.2x at 32, 0.9x at 128; with gravity,
 # whose heights the reference loop gets by torch FK: 4.9x at batch 1, 1.6x at 16, 1.2x at 32).
 NUMPY_MAX_BATCH = 32
+# The compiled loop runs the samples one after another, so its time grows with the batch where
+# BLAS's does not (COMPILED_MAX_BATCH: see ``generation_path``).
+COMPILED_MAX_BATCH = 8
 
 
 def _train_setting(model, name: str, default):
@@ -57,11 +63,13 @@ def _model_fps(model, default: float) -> float:
 
 def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
                     path: str = "auto") -> str:
-    """Which loop ``rollout_features(..., path=path)`` runs: "numpy" or "reference".
+    """Which loop ``rollout_features(..., path=path)`` runs: "compiled", "numpy" or "reference".
 
-    "auto" is "numpy" where ``lab.models.vrnn_numpy`` runs the model (``supports``), on the CPU
-    in float32 with at most ``NUMPY_MAX_BATCH`` samples; "reference" otherwise. Asking for
-    "numpy" where it cannot run is a ValueError that says why.
+    "auto" is "compiled" where ``lab.models.vrnn_numpy`` runs the model (``supports``), on the
+    CPU in float32, numba is installed (``lab.models.vrnn_compiled.available``) and the batch is
+    at most ``COMPILED_MAX_BATCH``; else "numpy" under the same conditions (numba aside) with at
+    most ``NUMPY_MAX_BATCH`` samples; "reference" otherwise. Asking for "numpy" or "compiled"
+    where it cannot run is a ValueError that says why.
     """
     if path not in PATHS:
         raise ValueError(f"rollout: path must be one of {PATHS}, got {path!r}")
@@ -69,13 +77,17 @@ def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype
         return path
     reason = supports(model)
     if reason is None and torch.device(device).type != "cpu":
-        reason = f"the numpy path runs on the CPU, not {device}"
+        reason = f"the numpy and compiled paths run on the CPU, not {device}"
     if reason is None and dtype != torch.float32:
-        reason = f"the numpy path runs in float32, not {dtype}"
-    if path == "numpy":
-        if reason is not None:
-            raise ValueError(f"rollout: {reason}")
+        reason = f"the numpy and compiled paths run in float32, not {dtype}"
+    compiled_reason = reason or vrnn_compiled.available()
+    if path in ("numpy", "compiled"):
+        why = reason if path == "numpy" else compiled_reason
+        if why is not None:
+            raise ValueError(f"rollout: {why}")
         return path
+    if compiled_reason is None and batch <= COMPILED_MAX_BATCH:
+        return "compiled"
     return "numpy" if reason is None and batch <= NUMPY_MAX_BATCH else "reference"
 
 
@@ -90,8 +102,9 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     then ``n_frames`` steps.
     ``generator``: one ``torch.Generator`` for the whole batch, or a list of B generators, one
     per sample (then sample k's noise does not depend on how many samples run beside it).
-    ``path``: "reference" (``model.step``), "numpy" or "auto" (``generation_path``). Both loops
-    draw the same noise; the numpy one takes over after the first generated frame.
+    ``path``: "reference" (``model.step``), "numpy", "compiled" or "auto" (``generation_path``).
+    The loops draw the same noise; the numpy and compiled ones take over after the first
+    generated frame.
     ``gravity``: a ``lab.gravity.Gravity`` applied to every generated frame before it is fed
     back (None: the model's raw output), with ``floor`` (B,) the floor's height in the model's
     feature space (default 0: a model that sees the pelvis height above the floor).
@@ -102,7 +115,8 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     nd = model.noise_dim
     if isinstance(generator, (list, tuple)) and len(generator) != B:
         raise ValueError(f"rollout_features: {len(generator)} generators for a batch of {B}")
-    use_numpy = generation_path(model, B, dev, prefix.dtype, path) == "numpy"
+    loop = generation_path(model, B, dev, prefix.dtype, path)
+    use_numpy = loop != "reference"
 
     def noise(n):
         if not nd:
@@ -127,7 +141,7 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     state = model.warm_up(prefix, noise(P - 1) if P > 1 else None)
     x = prefix[:, -1]
     out = torch.empty(n_frames, B, prefix.shape[-1], device=dev, dtype=prefix.dtype)
-    bar = tqdm(total=n_frames, desc=f"rollout ({'numpy' if use_numpy else 'reference'} loop)", disable=not progress,
+    bar = tqdm(total=n_frames, desc=f"rollout ({loop} loop)", disable=not progress,
                mininterval=1.0)
     fast = None
     for start in range(0, n_frames, _CHUNK):
@@ -141,12 +155,12 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
                 out[start + j] = x
         else:
             done = 0
-            if fast is None:  # the first step in torch makes the state the numpy loop continues from
+            if fast is None:  # the first step in torch makes the state the fast loop continues from
                 x, state = model.step(x, state, eps[0])
                 if fall is not None:
                     x = falls(x)
                 out[start], done = x, 1
-                fast = NumpyRollout(model, x, state, fall, floor)
+                fast = (vrnn_compiled.CompiledRollout if loop == "compiled" else NumpyRollout)(model, x, state, fall, floor)
             out[start + done:start + n] = torch.from_numpy(fast.run(eps[done:].numpy()))
         bar.update(n)
     bar.close()
@@ -165,7 +179,8 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
         n_frames: frames to generate after the seed.
         seed: integer for reproducible noise (same seed -> same motion); None -> random.
         device: where to run (default: the model's device).
-        path: "auto" (the numpy loop where it runs, else the reference), "reference" or "numpy";
+        path: "auto" (the fastest loop that runs: compiled, numpy, reference), "reference",
+            "numpy" or "compiled";
             ``generation_path(model, n_samples, device)`` says which "auto" takes, and the
             progress bar names it.
         gravity: ``lab.gravity.GRAVITY`` (default): a body that stays in the air longer than a

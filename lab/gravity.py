@@ -30,12 +30,15 @@ deepest joint of those clips: 0.067 m below), and a fall that starts after 0.6 s
 applies ``GRAVITY`` unless called with ``gravity=None``, and ``lab/pretrained/README.md`` records
 the benchmark with and without it.
 
-Both generation loops (``lab.generate``, ``lab.models.vrnn_numpy``) count and fall with this
-one ``Fall``. The reference loop measures l_t with ``lab.models.common.lowest_joint_drop``
-(torch, batched); the numpy loop with ``lowest_joint_height`` here, the same forward kinematics
-for the z coordinate only, in plain Python floats (a few hundred float operations, ~5 us, which
-no array library can dispatch as fast; the arms and head are skipped when they cannot be lowest;
-tests keep the two equal, on real frames and on random poses).
+The reference and numpy loops (``lab.generate``, ``lab.models.vrnn_numpy``) count and fall with
+this one ``Fall``; the compiled loop (``lab.models.vrnn_compiled``) writes its rule out per sample,
+and a test keeps the three alike. The reference loop measures l_t with
+``lab.models.common.lowest_joint_drop`` (torch, batched); the numpy loop with
+``lowest_joint_height`` here, the same forward kinematics for the z coordinate only, in plain
+Python floats (a few hundred float operations, ~5 us, which no array library can dispatch as
+fast; the arms and head are skipped when they cannot be lowest; tests keep the two equal, on
+real frames and on random poses); the compiled loop with the same arithmetic on this module's
+link tables (``fk_link_table``), bit for bit.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ import numpy as np
 from .motion import TRANS_DIM
 from .skeleton import SMPL22
 
-__all__ = ["Gravity", "GRAVITY", "Fall", "lowest_joint_height"]
+__all__ = ["Gravity", "GRAVITY", "Fall", "fk_link_table", "lowest_joint_height"]
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,13 @@ def _forward_heights(x: list[float], links, rows: list, heights: list, lowest: f
             rows[j] = (r0 * a0 + r1 * a1 + r2 * a2, r0 * b0 + r1 * b1 + r2 * b2,
                        r0 * (a1 * b2 - a2 * b1) + r1 * (a2 * b0 - a0 * b2) + r2 * (a0 * b1 - a1 * b0))
     return lowest
+
+
+def fk_link_table() -> tuple[np.ndarray, np.ndarray, int, float]:
+    """``lowest_joint_height``'s tables as arrays, for the compiled loop (``lab.models.vrnn_compiled``):
+    (lower links (L, 6), upper links (U, 6), each row (joint, parent, offset x, y, z, has children)
+    in float64; spine3's index; the arms' and head's reach below it (m), 1 mm included)."""
+    return (np.array(_LOWER_LINKS, np.float64), np.array(_UPPER_LINKS, np.float64), _UPPER_ROOT, _UPPER_REACH)
 
 
 def lowest_joint_height(x: list[float], floor: float) -> float:

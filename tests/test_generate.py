@@ -147,12 +147,13 @@ def _heading_model(walk, **kw):
     return m.eval()
 
 
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
 @pytest.mark.parametrize("batch", [1, 2])  # batch 1 has its own scalar heading (vrnn_numpy._heading_one)
 @pytest.mark.parametrize("name", list(NUMPY_CONFIGS))
-def test_numpy_loop_equals_the_reference_to_float_rounding(walk, name, batch):
+def test_fast_loops_equal_the_reference_to_float_rounding(walk, name, batch, path):
     m = _heading_model(walk, **NUMPY_CONFIGS[name])
     a = rollout(m, walk[:3], 30, n_samples=batch, seed=5, path="reference")
-    b = rollout(m, walk[:3], 30, n_samples=batch, seed=5, path="numpy")
+    b = rollout(m, walk[:3], 30, n_samples=batch, seed=5, path=path)
     for x, y in zip(a, b):
         assert torch.equal(x.trans[:4], y.trans[:4]) and torch.equal(x.rot[:4], y.rot[:4])  # prefix + first step: torch
         # float32 rounding, grown by a recurrence whose weights were scaled up: ~1e-6 after 10 steps
@@ -200,40 +201,103 @@ def test_batch_1_heading_and_turn_are_the_batched_code_bit_for_bit(walk):
         assert np.array_equal(np.array(got, dtype=np.float32), want)
 
 
-def test_generation_path_choice_and_errors(walk, model):
-    from lab.generate import NUMPY_MAX_BATCH, generation_path
+def test_generation_path_choice_and_errors(walk, model, monkeypatch):
+    from lab.generate import COMPILED_MAX_BATCH, NUMPY_MAX_BATCH, generation_path
+    from lab.models import vrnn_compiled
 
     shipped = load_pretrained()
-    assert generation_path(shipped, 1) == "numpy" and generation_path(shipped, NUMPY_MAX_BATCH) == "numpy"
+    assert generation_path(shipped, 1) == "compiled" and generation_path(shipped, COMPILED_MAX_BATCH) == "compiled"
+    assert generation_path(shipped, COMPILED_MAX_BATCH + 1) == "numpy"  # the compiled loop runs samples one by one
+    assert generation_path(shipped, NUMPY_MAX_BATCH) == "numpy"
     assert generation_path(shipped, NUMPY_MAX_BATCH + 1) == "reference"  # batched torch matmuls win there
     assert generation_path(shipped, 1, path="reference") == "reference"
+    assert generation_path(shipped, 1, path="numpy") == "numpy"
     assert generation_path(shipped, 1, dtype=torch.float64) == "reference"
     assert generation_path(model, 1) == "reference"  # velocity input: no numpy loop
-    with pytest.raises(ValueError, match="trans_input='heading'"):
-        generation_path(model, 1, path="numpy")
-    with pytest.raises(ValueError, match="float32"):
-        generation_path(shipped, 1, dtype=torch.float64, path="numpy")
+    for path in ("numpy", "compiled"):
+        with pytest.raises(ValueError, match="trans_input='heading'"):
+            generation_path(model, 1, path=path)
+        with pytest.raises(ValueError, match="float32"):
+            generation_path(shipped, 1, dtype=torch.float64, path=path)
     with pytest.raises(ValueError, match="path must be one of"):
         rollout(shipped, walk[:1], 3, path="fast")
+    # without numba, "auto" falls back to the numpy loop and "compiled" says why it cannot run
+    monkeypatch.setattr(vrnn_compiled, "available", lambda: "numba cannot be imported (test)")
+    assert generation_path(shipped, 1) == "numpy"
+    with pytest.raises(ValueError, match="numba cannot be imported"):
+        rollout(shipped, walk[:1], 3, path="compiled")
 
 
-def test_numpy_loop_on_the_shipped_model_stays_with_the_reference_for_a_minute(monkeypatch):
-    """The shipped model is not chaotic at this precision: from a real walking seed the two loops'
-    pelvis paths stay within a centimetre for a minute (measured: under 5 mm after 10 minutes
-    from 8 benchmark seeds, with the same plausibility verdicts). A loop that is subtly wrong --
-    here the 6D fed back without re-orthonormalising it -- walks off within the minute."""
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
+def test_fast_loops_on_the_shipped_model_stay_with_the_reference_for_a_minute(monkeypatch, path):
+    """The shipped model is not chaotic at this precision: from a real walking seed each fast
+    loop's pelvis path stays within a centimetre of the reference's for a minute (measured: the
+    numpy loop under 5 mm after 10 minutes from 8 benchmark seeds, with the same plausibility
+    verdicts; the compiled loop 1 mm after the minute). A loop that is subtly wrong -- here the
+    6D fed back without re-orthonormalising it, or the forecast of the residual left out --
+    walks off within the minute."""
     from lab.evaluation import benchmark_seeds
-    from lab.models import vrnn_numpy
+    from lab.models import vrnn_compiled, vrnn_numpy
 
     shipped = load_pretrained()
     walk = next(s.motion for s in benchmark_seeds(30.0) if s.category == "walk")
     ref = rollout(shipped, walk[:1], 1800, seed=100, path="reference")[0]
-    fast = rollout(shipped, walk[:1], 1800, seed=100, path="numpy")[0]
+    fast = rollout(shipped, walk[:1], 1800, seed=100, path=path)[0]
     assert (ref.trans - fast.trans).norm(dim=-1).max() < 0.01
     assert (ref.rot - fast.rot).abs().max() < 0.01
-    monkeypatch.setattr(vrnn_numpy, "_normalize_6d_", lambda r6: None)
-    bad = rollout(shipped, walk[:1], 1800, seed=100, path="numpy")[0]
+    if path == "numpy":
+        monkeypatch.setattr(vrnn_numpy, "_normalize_6d_", lambda r6: None)
+    else:  # the compiled code cannot be patched; its inputs can: the residual without its forecast
+        init = vrnn_compiled.CompiledRollout.__init__
+
+        def no_forecast(self, *a, **k):
+            init(self, *a, **k)
+            self.residual_kind = vrnn_compiled.BASE_R
+
+        monkeypatch.setattr(vrnn_compiled.CompiledRollout, "__init__", no_forecast)
+    bad = rollout(shipped, walk[:1], 1800, seed=100, path=path)[0]
     assert (ref.trans - bad.trans).norm(dim=-1).max() > 0.1
+
+
+def test_compiled_loop_stays_in_the_numpy_loops_distribution_for_minutes():
+    """Over minutes float rounding sends any two loops apart (the compiled loop sums its matmuls
+    in another order than OpenBLAS); what must agree is the motion's kind. From one seed of
+    each benchmark category, 2-minute rollouts of both loops pass the same plausibility
+    measures and walk at speeds within 0.15 m/s of each other (their median pelvis speeds)."""
+    from lab.evaluation import benchmark_seeds
+    from lab.plausibility import assess, pelvis_speed
+
+    shipped = load_pretrained()
+    seeds = {}
+    for s in benchmark_seeds(30.0):
+        seeds.setdefault(s.category, s.motion)
+    for category, seed in seeds.items():
+        a = rollout(shipped, seed[:1], 3600, seed=7, path="numpy")[0]
+        b = rollout(shipped, seed[:1], 3600, seed=7, path="compiled")[0]
+        va, vb = assess(a), assess(b)
+        assert va.ok and vb.ok, (category, str(va), str(vb))
+        speed_a, speed_b = float(np.median(pelvis_speed(a))), float(np.median(pelvis_speed(b)))
+        assert abs(speed_a - speed_b) < 0.15, (category, speed_a, speed_b)
+
+
+def test_compiled_forward_kinematics_is_gravitys_bit_for_bit():
+    """The compiled loop's lowest joint (``vrnn_compiled_kernel.lowest_joint_height``) is
+    ``lab.gravity.lowest_joint_height``'s number, to the bit, on random poses (where the arms
+    are often lowest) and on upright ones (where it skips them)."""
+    from lab.gravity import fk_link_table, lowest_joint_height
+    from lab.models.common import normalize_6d
+    from lab.models.vrnn_compiled_kernel import lowest_joint_height as compiled_lowest
+
+    lower, upper, root, reach = fk_link_table()
+    rows, heights = np.zeros((22, 3)), np.zeros(22)
+    g = torch.Generator().manual_seed(0)
+    frames = torch.cat([torch.randn(200, 3, generator=g), torch.randn(200, 132, generator=g)], 1)
+    upright = torch.cat([torch.tensor([0.0, 0.0, 0.9]).expand(100, 3), torch.eye(3)[:, :2].T.reshape(6).repeat(100, 22)
+                         + 0.05 * torch.randn(100, 132, generator=g)], 1)
+    for x in torch.cat([frames, upright]):
+        x = torch.cat([x[:3], normalize_6d(x[3:].reshape(22, 6)).reshape(132)]).float().numpy()
+        want = lowest_joint_height(x.tolist(), 0.25)
+        assert compiled_lowest(x.astype(np.float64), 0.25, lower, upper, root, reach, rows, heights) == want
 
 
 # ------------------------------------------------------------------------- conforming the seed

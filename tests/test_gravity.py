@@ -142,11 +142,29 @@ def test_rollout_with_gravity_brings_a_hovering_model_down():
     assert h[1:] == pytest.approx(-GRAVITY.sink_m, abs=1e-4)  # lifted at once, and held there
 
 
-def test_both_loops_apply_gravity_alike_on_the_shipped_model(val_clips):
-    """With gravity on (the default), the numpy and the reference loop (torch FK for the
-    heights) stay within a centimetre of each other over 10 s of the shipped model."""
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
+def test_every_loop_applies_gravity_alike_on_the_shipped_model(val_clips, path):
+    """With gravity on (the default), the numpy and the compiled loop stay within a centimetre
+    of the reference loop (torch FK for the heights) over 10 s of the shipped model."""
     shipped = load_pretrained()
     walk = next(c for c in val_clips if len(c) > 30)[:1]
     a = rollout(shipped, walk, 300, seed=3, path="reference")[0]
-    b = rollout(shipped, walk, 300, seed=3, path="numpy")[0]
+    b = rollout(shipped, walk, 300, seed=3, path=path)[0]
+    assert (a.trans - b.trans).norm(dim=-1).max() < 0.01 and (a.rot - b.rot).abs().max() < 0.01
+
+
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
+def test_every_loop_applies_the_floor_and_the_fall_alike(val_clips, path):
+    """From a seed sunk 0.4 m into the floor, gravity acts at once: the floor pushes the body up
+    (the model's pelvis, which follows its own past, then overshoots into the air) and it falls
+    back. The fast loops do all of it as the reference loop does, to a centimetre."""
+    shipped = load_pretrained()
+    walk = next(c for c in val_clips if len(c) > 30)[:1]
+    sunk = Motion(walk.trans - torch.tensor([0.0, 0.0, 0.4]), walk.rot, walk.fps, walk.skeleton, "sunk")
+    raw = plausibility_height(rollout(shipped, sunk, 90, seed=3, path="reference", gravity=None)[0])
+    a = rollout(shipped, sunk, 90, seed=3, path="reference")[0]
+    b = rollout(shipped, sunk, 90, seed=3, path=path)[0]
+    h = plausibility_height(a)
+    assert raw[1:6].max() < -0.2 and h[1:].min() >= -GRAVITY.sink_m - 1e-3  # held up by the floor
+    assert (h > FLOOR_TOL).any()  # and in the air (so falling) somewhere
     assert (a.trans - b.trans).norm(dim=-1).max() < 0.01 and (a.rot - b.rot).abs().max() < 0.01

@@ -1,4 +1,5 @@
-"""A numpy generation loop for ``TwoStreamVRNN``: the fast path of ``lab.generate.rollout``.
+"""A numpy generation loop for ``TwoStreamVRNN``: ``lab.generate.rollout``'s fast path where numba
+is missing, and the loop that ``lab.models.vrnn_compiled`` compiles.
 
 ``TwoStreamVRNN.step`` (the reference) is ~60 tensor ops on a (B, 135) frame. At batch 1 each
 op is tiny and costs what torch's dispatch costs (~4 us on the lab's 2-core machine), so a
