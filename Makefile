@@ -53,7 +53,7 @@ corpus: venv
 pretrained: venv
 	$(PY) -m lab.pretrained.train_shipped
 
-# `make benchmark BENCH_ARGS="--minutes 1 --max-clips 6"` for a quick look (the full run: about 40 min alone, 50 with other work beside it)
+# `make benchmark BENCH_ARGS="--minutes 1 --max-clips 6"` for a quick look (the full run: about 27 min alone)
 BENCH_ARGS ?=
 benchmark: venv
 	$(PY) benchmarks/perpetual_rollout.py $(BENCH_ARGS)

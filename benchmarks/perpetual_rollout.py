@@ -28,9 +28,9 @@ thresholds and how each was calibrated on real data are in ``lab.evaluation`` (a
     fraction of the matmul peak.
 
 A final OVERALL: PASS only if every target was measured and passes (exit status 0; else 1).
-The full run (169 ten-minute rollouts) took 44 minutes on the lab's 2-core AMD EPYC with the
-reference loop (most of it the evaluation of each rollout); timings are printed, never asserted
-by the test suite.
+The full run (169 ten-minute rollouts) took 27 minutes alone on the lab's 2-core Intel Xeon with
+the compiled loop (most of it the evaluation of each rollout); timings are printed, never
+asserted by the test suite.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
 PRETRAINED_LOAD = "load_pretrained()"
 # measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
-T05, T06 = 335, 402
+T05, T06 = 335, 369
 
 
 # ====================================================================== 05_train_vrnn
@@ -675,7 +675,7 @@ NB05 = [
     Things to look for, in the strips and the player: does each model keep moving or settle into
     a still pose; do the feet stay on the ground (nothing but the data and the floor-height input
     holds the pelvis at a plausible height); does the pose stay human? Here, ours (800 steps on
-    five clips) stands upright and walks an arc about 2 m across, its arms often held stiffly out
+    five clips) stands upright and walks a loop about 3 m across, its arms often held stiffly out
     from the body. The shipped model keeps walking, a little faster than the seed (which walks at
     0.93 m/s; the shipped model covers about 12 m of path in the 10 s), feet on the floor, leaning
     forward a little in the last seconds; its path goes 7 m out and curves back. The two move
@@ -938,7 +938,7 @@ NB06 = [
     samples, while white draws forget everything from one frame to the next. Handed white draws,
     the shipped decoder gets another walk's code each frame: above, the body moves slower (0.23
     m/s), its feet slide further than the threshold allows (`skating` 7.5, at most 4.8) and it
-    jitters (3.12, at most 2.9); from the fitted process the same weights walk at 0.49 m/s and
+    jitters (3.11, at most 2.9); from the fitted process the same weights walk at 0.49 m/s and
     pass every measure.
     The recipe shipped until 2026-12-17 drew white $z$ and held the feet down with a foot-contact
     term instead, which made the body shuffle at 0.18 m/s (notebook 05, section 3;
@@ -1010,8 +1010,8 @@ NB06 = [
     5-s target from this seed; `make benchmark` takes the median over its 169 seeds,
     `lab/pretrained/README.md`). Their poses are 7 cm apart within the first second and hover
     under the "diverged" line for a few seconds, then rise to 10–18 cm (10.5 cm at 30 s), around
-    the distance of two unrelated poses of the corpus (19 cm), dipping back to the line now and
-    then: the noise changes the motion, but the samples keep doing similar things. The paths say
+    the distance of two unrelated poses of the corpus (19 cm), dipping below the line now and
+    then (to 4 cm at 24 s): the noise changes the motion, but the samples keep doing similar things. The paths say
     what: four walks that wander, loop and turn back, ending between 1 and 11 m from the start
     after 30 s, none the straight 0.93 m/s walk of the seed.
     Whether each sample is a plausible motion is the next section's question.
@@ -1020,11 +1020,14 @@ NB06 = [
     ## 2 · Ten minutes
 
     The real test of "perpetual": 10 minutes (18 000 frames at 30 fps) from the first frame of
-    the walk clip. Generation runs one frame at a time without autograd, so this takes seconds,
-    not minutes: for this model `rollout` runs the same step in numpy (`lab.models.vrnn_numpy`;
-    at batch 1 a step is ~70 small numpy calls around five matmuls, and numpy dispatches them
-    faster than torch: 2.9-3.4x in the lab's benchmark runs), which agrees with the torch step to
-    float rounding.
+    the walk clip. Generation runs one frame at a time without autograd, so this takes about a
+    second, not minutes: for this model `rollout` runs the same step compiled to machine code
+    (`lab.models.vrnn_compiled`, with numba). The model's own `step` in torch spends most of a
+    step dispatching ~60 tiny tensor ops; the same step in numpy (`lab.models.vrnn_numpy`, what
+    `rollout` runs where numba is missing) is ~70 small calls around five matmuls, ~3x faster;
+    compiled, a step costs its arithmetic, ~5x faster again. All three agree to float rounding
+    on the first frames; over minutes rounding sends any two apart, as it does in any chaotic
+    system, while the motion stays of one kind (`tests/test_generate.py`).
 
     `rollout` also applies **gravity** (`lab.gravity`, the lab's constraint, not the paper's): a
     body whose every joint stays more than 10 cm above the floor for 0.6 s falls from rest at
@@ -1262,7 +1265,7 @@ NB06 = [
       0.076);
     - each pose is near a real one (`nearest_pose` 0.64 × the held-out clips'), it never freezes
       and never loops, and it keeps moving for all ten minutes (a pose spread of 0.28–0.51 × the
-      data's per minute, above the 0.25 line); `jitter` is 1.14 (at most 2.9);
+      data's per minute, above the 0.25 line); `jitter` is 1.15 (at most 2.9);
     - the closest call is **foot skating**: 4.32 × the corpus's, where the threshold is 4.8 ×
       (2.5 × the worst real validation clip). The feet slide more than in real walking.
 
@@ -1389,7 +1392,7 @@ NB06 = [
     DeepMimic seed's collars are identity, and `rollout` gives them the corpus's rotation before
     the model sees them (`SequenceModel.conform_seed`, section 3), a turn of about 0.6 rad between
     the seed frame and the first generated one. Every later frame stays far below the line (the
-    joints turn at most about 5 rad/s), while a few tenths of a percent of the corpus's frames
+    joints turn at most about 6 rad/s), while a few tenths of a percent of the corpus's frames
     lie beyond it, the fastest at almost three times it: real motion spins much faster than this
     rollout ever does. The 1.5 × line is a guard against numerical spinning; here it flags only
     the seed's collars.
