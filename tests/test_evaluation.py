@@ -355,7 +355,8 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
     noise, real_rollout = [], bench.rollout
 
     def spy(*a, **kw):
-        noise.append(kw["seed"])
+        if a[2] > 2:  # not the 2-frame warm-up that compiles the compiled loop before the timing
+            noise.append(kw["seed"])
         return real_rollout(*a, **kw)
 
     bench.rollout = spy
@@ -366,7 +367,8 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
     assert rc == 1  # a quick run never passes: the activities target needs >= 2 minutes
     for s in ("1. plausibility", "2. walking", "3. activities", "4. divergence", "5. one-step", "6. speed",
               "batched throughput", "FLOPs per frame", "| target | figure | threshold | verdict |", "OVERALL: FAIL",
-              "generation loop:      numpy at batch 1, numpy at batch 2", "the two loops:"):
+              "generation loop:      compiled at batch 1, compiled at batch 2", "the loops:",
+              "compiled", "x faster than the reference", "x the numpy loop"):
         assert s in out
     assert "not the full protocol" in out and (tmp_path / "timeline.png").is_file()
     # each seed's rollout draws its own noise: with one noise sequence, a model that forgets its
