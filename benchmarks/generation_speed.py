@@ -41,7 +41,7 @@ from lab.models import load_checkpoint, load_pretrained
 from lab.models.vrnn_numpy import NumpyRollout, supports
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from perpetual_rollout import cpu_name  # noqa: E402  (benchmarks/ is not a package)
+from perpetual_rollout import cpu_name, matmul_peak_flops  # noqa: E402  (benchmarks/ is not a package)
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 SAMPLE_FRAMES = 7200  # sample-frames per timed run (frames x batch), at least 30 frames
@@ -67,18 +67,6 @@ def step_flops(model) -> tuple[int, int] | None:
     return 2 * sum(int(np.count_nonzero(m)) for m in mats), 2 * sum(m.size for m in mats)
 
 
-def matmul_peak(n: int = 2048, repeats: int = 5) -> float:
-    """Best-of-``repeats`` float32 FLOP/s of an (n x n) @ (n x n) torch matmul."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    a @ b
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - t)
-    return 2 * n**3 / best
-
-
 def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
     """One thread count's figures (run in a process whose thread variables are set)."""
     torch.set_num_threads(threads)
@@ -93,7 +81,7 @@ def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
             pass
     for path in loops:  # warm up: the compiled loop compiles (or loads numba's cache) here
         rollout(model, seed, 2, seed=0, path=path, gravity=None)
-    out = {"threads": threads, "peak": matmul_peak(), "runs": []}
+    out = {"threads": threads, "peak": matmul_peak_flops(), "runs": []}
     for batch in batches:
         n = max(30, SAMPLE_FRAMES // batch)
         times = {p: [] for p in loops}
