@@ -45,7 +45,8 @@ PATHS = ("auto", "reference", "numpy", "compiled")
 # whose heights the reference loop gets by torch FK: 4.9x at batch 1, 1.6x at 16, 1.2x at 32).
 NUMPY_MAX_BATCH = 32
 # The compiled loop runs the samples one after another, so its time grows with the batch where
-# BLAS's does not (COMPILED_MAX_BATCH: see ``generation_path``).
+# BLAS's does not: on the lab's Intel Xeon (benchmarks/generation_speed.py, 1 thread) it made
+# 16 800 frames/s at batch 1 and 16 700 at 32, where the numpy loop made 4 600 and 24 800.
 COMPILED_MAX_BATCH = 8
 
 
@@ -116,7 +117,7 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     if isinstance(generator, (list, tuple)) and len(generator) != B:
         raise ValueError(f"rollout_features: {len(generator)} generators for a batch of {B}")
     loop = generation_path(model, B, dev, prefix.dtype, path)
-    use_numpy = loop != "reference"
+    fast_loop = loop != "reference"
 
     def noise(n):
         if not nd:
@@ -147,7 +148,7 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     for start in range(0, n_frames, _CHUNK):
         n = min(_CHUNK, n_frames - start)
         eps = noise(n)
-        if not use_numpy:
+        if not fast_loop:
             for j in range(n):
                 x, state = model.step(x, state, eps[j] if eps is not None else None)
                 if fall is not None:
