@@ -136,12 +136,13 @@ def forward_kinematics(skeleton: Skeleton, rot: Tensor, trans: Tensor) -> Tensor
         G_j = G_parent @ R_j.
     """
     offsets = skeleton.offsets.to(dtype=rot.dtype, device=rot.device)
-    glob = [rot[..., 0, :, :]]
+    local = rot.unbind(-3)  # one view per joint; its backward stacks their gradients once
+    glob = [local[0]]
     pos = [trans]
     for j in range(1, skeleton.num_joints):
         p = skeleton.parents[j]
         pos.append(pos[p] + (glob[p] @ offsets[j, :, None])[..., 0])
-        glob.append(glob[p] @ rot[..., j, :, :])
+        glob.append(glob[p] @ local[j])
     return torch.stack(pos, dim=-2)
 
 
