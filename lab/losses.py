@@ -52,7 +52,7 @@ from .motion import TRANS_DIM
 from .skeleton import FOOT_CONTACT
 
 __all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss", "floor_loss",
-           "joint_loss", "FOOT_JOINTS", "CONTACT_STEP_M", "CONTACT_LABELS"]
+           "joint_loss", "joint_losses", "FOOT_JOINTS", "CONTACT_STEP_M", "CONTACT_LABELS"]
 
 FOOT_JOINTS = tuple(FOOT_CONTACT)  # SMPL22 left/right ankle, left/right foot (ball)
 CONTACT_STEP_M = 0.005  # a real foot that moves less than this per frame (horizontally) is planted
@@ -153,13 +153,17 @@ def total_loss(output, target: Tensor, config: LossConfig | None = None, pose_pr
     return out
 
 
-def _feature_joints(x: Tensor) -> Tensor:
-    """(..., 135) features -> (..., 22, 3) SMPL22 joint positions (forward kinematics), metres."""
+def _feature_joints(x: Tensor, compiled: bool = False) -> Tensor:
+    """(..., 135) features -> (..., 22, 3) SMPL22 joint positions (forward kinematics), metres;
+    ``compiled``: by ``lab.skeleton_compiled`` (float32 on the CPU; equal to float32 rounding)."""
     from .rotations import rot6d_to_matrix
     from .skeleton import SMPL22, forward_kinematics
+    from .skeleton_compiled import forward_kinematics_6d
 
-    rot = rot6d_to_matrix(x[..., TRANS_DIM:].unflatten(-1, (-1, 6)))
-    return forward_kinematics(SMPL22, rot, x[..., :TRANS_DIM])
+    r6 = x[..., TRANS_DIM:].unflatten(-1, (-1, 6))
+    if compiled:
+        return forward_kinematics_6d(SMPL22, r6, x[..., :TRANS_DIM])
+    return forward_kinematics(SMPL22, rot6d_to_matrix(r6), x[..., :TRANS_DIM])
 
 
 def foot_contact_loss(pred: Tensor, inputs: Tensor, real: Tensor, unit_m: float = 0.01,
@@ -230,6 +234,18 @@ def joint_loss(pred: Tensor, target: Tensor, unit_m: float = 0.01, reduction: st
     in the spine's rotation moves every joint above it, and the joint-position error of a
     forecast is what ``lab.evaluation.one_step_errors`` scores.
     """
-    d = _feature_joints(pred) - _feature_joints(target)
-    err = torch.sqrt(d.pow(2).sum(-1) + 1e-12).mean(-1) / unit_m  # (B, T-1): the norm's gradient at 0 kept finite
-    return err.sum(dim=1).mean() if reduction == "sum" else err.mean()
+    return joint_losses([pred], target, unit_m, reduction)[0]
+
+
+def joint_losses(preds: list[Tensor], target: Tensor, unit_m: float = 0.01, reduction: str = "sum",
+                 compiled: bool = False) -> list[Tensor]:
+    """``joint_loss`` of each of several predictions of one target (B, T-1, 135) -- the
+    prediction and the forecast of ``TrainConfig.lambda_forecast`` -- with one forward-kinematics
+    pass over all of them and the target stacked along the batch (the values are bit for bit
+    those of separate calls: forward kinematics is frame by frame). ``compiled``: the forward
+    kinematics of ``lab.skeleton_compiled`` (training's fast path, where numba runs)."""
+    B = target.shape[0]
+    joints = _feature_joints(torch.cat([*preds, target.detach()]), compiled)
+    d = joints[:-B].unflatten(0, (len(preds), B)) - joints[-B:]
+    err = torch.sqrt(d.pow(2).sum(-1) + 1e-12).mean(-1) / unit_m  # (P, B, T-1): the norm's gradient at 0 kept finite
+    return list(err.sum(dim=2).mean(1) if reduction == "sum" else err.mean((1, 2)))

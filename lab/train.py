@@ -38,7 +38,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from . import distributed
+from . import distributed, skeleton_compiled
 from .kl import kl_normal
 from .losses import (
     CONTACT_LABELS,
@@ -46,6 +46,7 @@ from .losses import (
     floor_loss,
     foot_contact_loss,
     joint_loss,
+    joint_losses,
     reconstruction_loss,
     step_scale,
     total_loss,
@@ -54,11 +55,12 @@ from .models.common import heading_repr, integrate_heading_repr, rotate_features
 from .motion import Motion
 from .prepare import PreparedClips, clip_features
 
-__all__ = ["TrainConfig", "PRECISIONS", "TrainResult", "prepare_clips", "sample_batch", "refit_prior_process", "train", "TrainingDiverged",
+__all__ = ["TrainConfig", "PRECISIONS", "TRAIN_PATHS", "TrainResult", "prepare_clips", "sample_batch", "refit_prior_process", "train", "TrainingDiverged",
            "own_rollout_targets"]
 
 
 PRECISIONS = ("float32", "bfloat16")
+TRAIN_PATHS = ("fast", "reference")
 
 
 class TrainingDiverged(FloatingPointError):
@@ -140,6 +142,15 @@ class TrainConfig:
     # with bfloat16 (Ampere and later); it runs on a CPU too. bfloat16 keeps float32's
     # exponent range, so no loss scaling is needed (float16 would need a GradScaler).
     precision: str = "float32"
+    # How a step is computed, not what it computes: "fast" (the default) decodes the forecast
+    # of ``lambda_forecast`` in the main forward pass (``TwoStreamVRNN.forward(forecast=True)``:
+    # the encoder once, both codes through the decoder as one batch), and scores the prediction
+    # and the forecast with one forward-kinematics pass (``lab.losses.joint_losses``), compiled
+    # with its hand-written gradient where numba runs (``lab.skeleton_compiled``; float32 on the
+    # CPU); "reference" computes each term on its own, as the lab did until 2026-12-23. Their
+    # losses agree to float32 rounding on the same weights and their curves drift apart as
+    # rounding does (``benchmarks/training_speed.py`` prints both, and the speed of each).
+    path: str = "fast"
 
     def __post_init__(self):
         if self.contact_labels not in CONTACT_LABELS:
@@ -148,6 +159,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.contact_windows must be 'all' or 'teacher_forced', got {self.contact_windows!r}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"TrainConfig.precision must be one of {PRECISIONS}, got {self.precision!r}")
+        if self.path not in TRAIN_PATHS:
+            raise ValueError(f"TrainConfig.path must be one of {TRAIN_PATHS}, got {self.path!r}")
 
     def loss_config(self) -> LossConfig:
         return LossConfig(self.lambda_ts, self.lambda_kl, self.lambda_vp, self.kl_mode, self.reduction, self.rec_units)
@@ -368,6 +381,11 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     # buffers now, and averages the gradients in every backward)
     net = model if ctx is None else torch.nn.parallel.DistributedDataParallel(
         model, device_ids=[device.index] if device.type == "cuda" else None)
+    # the fast path's one forward for prediction and forecast (one process: see the check above)
+    fast = cfg.path == "fast"
+    joint_forecast = fast and cfg.lambda_forecast > 0 and getattr(model, "decodes_forecast", False)
+    compiled_fk = (fast and device.type == "cpu" and cfg.precision == "float32"
+                   and skeleton_compiled.available() is None)
     end = cfg.steps if until is None else min(until, cfg.steps)
     bar = tqdm(range(step, end), desc=f"train {type(model).__name__}", disable=not progress or (ctx is not None and not ctx.main),
                initial=step, total=cfg.steps)
@@ -388,7 +406,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
             # the whole batch's noise, this rank's rows (all of it in one process)
             eps = torch.randn(cfg.batch_size, x.shape[1] - 1, model.noise_dim, generator=g)[rows].to(device)
         with autocast():
-            out = net(x, eps=eps)
+            out = net(x, eps=eps, forecast=True) if joint_forecast else net(x, eps=eps)
             parts = total_loss(out, target, loss_cfg, pose_prior, scale=rec_scale)
             if cfg.lambda_contact > 0:
                 k = n_own if cfg.contact_windows == "teacher_forced" else 0  # rows k: of the batch
@@ -398,16 +416,20 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
             if cfg.lambda_floor > 0:
                 parts["floor"] = floor_loss(out.pred, target, reduction=cfg.reduction)
                 parts["loss"] = parts["loss"] + cfg.lambda_floor * parts["floor"]
-            if cfg.lambda_joint > 0:
-                parts["joint"] = joint_loss(out.pred, target, reduction=cfg.reduction)
+            if cfg.lambda_forecast > 0:
+                forecast = out.extras["forecast"] if joint_forecast else \
+                    model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
+            if cfg.lambda_joint > 0:  # the prediction's joint term, and the forecast's with it
+                scored = [out.pred, forecast] if cfg.lambda_forecast > 0 else [out.pred]
+                joint = joint_losses(scored, target, reduction=cfg.reduction, compiled=compiled_fk) if fast else \
+                    [joint_loss(p, target, reduction=cfg.reduction) for p in scored]
+                parts["joint"] = joint[0]
                 parts["loss"] = parts["loss"] + cfg.lambda_joint * parts["joint"]
             if cfg.lambda_forecast > 0:
-                forecast = model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
                 parts["forecast"] = reconstruction_loss(forecast, target, loss_cfg.lambda_ts, cfg.reduction,
                                                         rec_scale)["rec"]
                 if cfg.lambda_joint > 0:
-                    parts["forecast"] = parts["forecast"] + cfg.lambda_joint * joint_loss(forecast, target,
-                                                                                          reduction=cfg.reduction)
+                    parts["forecast"] = parts["forecast"] + cfg.lambda_joint * joint[1]
                 parts["loss"] = parts["loss"] + cfg.lambda_forecast * parts["forecast"]
         loss = parts["loss"]
         finite = bool(torch.isfinite(loss))

@@ -129,3 +129,46 @@ def test_motion_refuses_non_finite_values(what, value):
 def test_motion_refuses_bad_fps(fps):
     with pytest.raises(ValueError, match="fps must be a positive finite number"):
         Motion(torch.zeros(2, 3), torch.eye(3).expand(2, 22, 3, 3), fps)
+
+
+# --- the compiled forward kinematics (lab.skeleton_compiled: training's fast joint term) --------
+def test_compiled_forward_kinematics_matches_torch_values_and_gradients():
+    from lab.rotations import rot6d_to_matrix
+    from lab.skeleton import SMPL22, forward_kinematics
+    from lab.skeleton_compiled import forward_kinematics_6d
+
+    g = torch.Generator().manual_seed(0)
+    r6, trans = torch.randn(4, 7, 22, 6, generator=g), torch.randn(4, 7, 3, generator=g)
+    r6[1, 2, 5, :3] = 0.0  # a first column of zeros: rot6d_to_matrix's clamped norm
+    r6[2, 3, 7] = torch.tensor([0.0, 1.0, 0.0, 0.0, 2.0, 0.0])  # parallel columns: the second norm clamped
+    w = torch.randn(4, 7, 22, 3, generator=g)
+
+    def run(fk, dtype):
+        r, t = r6.to(dtype).requires_grad_(), trans.to(dtype).requires_grad_()
+        pos = fk(r, t)
+        (pos * w.to(dtype)).sum().backward()
+        return pos, r.grad, t.grad
+
+    exact = run(lambda r, t: forward_kinematics(SMPL22, rot6d_to_matrix(r), t), torch.float64)
+    compiled = run(lambda r, t: forward_kinematics_6d(SMPL22, r, t), torch.float32)
+    clamped = [(1, 2, 5), (2, 3, 7)]  # where a norm is clamped the gradient is ~1e8 times larger: apart
+    g_exact, g_compiled = exact[1].clone(), compiled[1].clone()
+    for i in clamped:
+        torch.testing.assert_close(g_compiled[i].double(), g_exact[i], rtol=1e-4, atol=1e-3 * float(g_exact[i].abs().max()))
+        g_exact[i] = g_compiled[i] = 0.0
+    for a, b, name in zip((exact[0], g_exact, exact[2]), (compiled[0], g_compiled, compiled[2]),
+                          ("positions", "6D gradient", "root gradient")):
+        assert b.dtype == torch.float32 and b.shape == a.shape, name
+        torch.testing.assert_close(b.detach().double(), a.detach(), rtol=0, atol=1e-5 * float(a.abs().max()), msg=name)
+
+
+def test_compiled_forward_kinematics_rejects_what_it_cannot_run():
+    from lab.skeleton import SMPL22
+    from lab.skeleton_compiled import forward_kinematics_6d
+
+    with pytest.raises(ValueError, match="float32"):
+        forward_kinematics_6d(SMPL22, torch.zeros(2, 22, 6, dtype=torch.float64), torch.zeros(2, 3))
+    with pytest.raises(ValueError, match=r"r6 \(\.\.\., 22, 6\)"):
+        forward_kinematics_6d(SMPL22, torch.zeros(2, 21, 6), torch.zeros(2, 3))
+    with pytest.raises(ValueError, match="leading shape"):
+        forward_kinematics_6d(SMPL22, torch.zeros(2, 22, 6), torch.zeros(3, 3))

@@ -318,3 +318,60 @@ def test_training_with_the_floor_forecast_and_joint_terms_runs(clips):
     assert len(r.history["floor"]) == 4 and all(v >= 0 for v in r.history["floor"])
     assert len(r.history["forecast"]) == 4 and all(v > 0 for v in r.history["forecast"])
     assert len(r.history["joint"]) == 4 and all(v > 0 for v in r.history["joint"])
+
+
+# --- training's fast path (TrainConfig.path, issue 16) -----------------------------------------
+SHIPPED_LIKE = dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
+                    residual="linear_except_step", alpha=0.97)
+
+
+@pytest.mark.parametrize("extra", [{}, {"learned_prior": True}, {"posterior_sees_next": False}])
+def test_forward_with_forecast_decodes_predict_in_the_same_pass(clips, extra):
+    model = _model(**{**SHIPPED_LIKE, **extra}).train()
+    x = sample_batch(clips, 6, 20, torch.Generator().manual_seed(1))
+    eps = torch.randn(6, 19, model.noise_dim, generator=torch.Generator().manual_seed(2))
+    both = model(x, eps=eps, forecast=True)
+    alone = model(x, eps=eps)
+    torch.testing.assert_close(both.pred, alone.pred, rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(both.extras["forecast"], model.predict(x, eps=torch.zeros_like(eps)), rtol=1e-6, atol=1e-6)
+    for q_both, q_alone in zip(both.posteriors, alone.posteriors):
+        for a, b in zip(q_both, q_alone):
+            torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert "forecast" not in alone.extras
+
+
+@pytest.mark.parametrize("reduction", ["sum", "mean"])
+def test_joint_losses_are_the_separate_joint_losses(clips, reduction):
+    from lab.losses import joint_loss, joint_losses
+
+    target = sample_batch(clips, 5, 16, torch.Generator().manual_seed(4))[:, 1:]
+    preds = [target + 0.05 * torch.randn(target.shape, generator=torch.Generator().manual_seed(s)) for s in (5, 6)]
+    separate = [joint_loss(p, target, reduction=reduction) for p in preds]
+    for a, b in zip(joint_losses(preds, target, reduction=reduction), separate):
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=0)
+    # the compiled forward kinematics: the same values and gradients to float32 rounding
+    grads = []
+    for compiled in (False, True):
+        leaves = [p.clone().requires_grad_() for p in preds]
+        losses = joint_losses(leaves, target, reduction=reduction, compiled=compiled)
+        (losses[0] + 2 * losses[1]).backward()
+        grads.append([p.grad for p in leaves] + [torch.stack(losses).detach()])
+    for a, b in zip(*grads):
+        torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-4 * float(a.abs().max()))
+
+
+def test_fast_and_reference_paths_train_alike(clips):
+    cfg = dict(lambda_forecast=1.0, lambda_joint=30.0, own_rollout=0.5, own_rollout_ramp=0.0, floor_height=True,
+               steps=10, kl_mode="charbonnier_sequence", rec_units="step")
+    runs = {p: train(_model(**SHIPPED_LIKE), clips, _cfg(path=p, **cfg), progress=False) for p in ("reference", "fast")}
+    ref, fast = (torch.tensor(runs[p].history["loss"]) for p in ("reference", "fast"))
+    # the same seed draws the same windows and noise: the losses start equal and stay close
+    torch.testing.assert_close(fast[0], ref[0], rtol=1e-6, atol=0)
+    torch.testing.assert_close(fast, ref, rtol=1e-3, atol=0)
+    for key in ("joint", "forecast", "rec", "kl"):
+        torch.testing.assert_close(torch.tensor(runs["fast"].history[key]), torch.tensor(runs["reference"].history[key]),
+                                   rtol=1e-3, atol=1e-3)
+    for a, b in zip(runs["fast"].model.parameters(), runs["reference"].model.parameters()):
+        torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-4)
+    with pytest.raises(ValueError, match="TrainConfig.path"):
+        TrainConfig(path="turbo")

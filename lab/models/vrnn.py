@@ -307,6 +307,7 @@ class TwoStreamVRNN(SequenceModel):
     """Cross-conditional two-stream VRNN with alpha-residual (see the module docstring)."""
 
     config_class = VRNNConfig
+    decodes_forecast = True  # forward(..., forecast=True): see lab.train.TrainConfig.path
 
     def __init__(self, config: VRNNConfig | None = None):
         config = config or VRNNConfig()
@@ -398,7 +399,8 @@ class TwoStreamVRNN(SequenceModel):
         return torch.cat([x[..., :2], z.unsqueeze(-1), x[..., 3:]], -1)
 
     # --- teacher forcing ---------------------------------------------------------------
-    def forward(self, x: Tensor, eps: Tensor | None = None, from_prior: bool = False) -> ModelOutput:
+    def forward(self, x: Tensor, eps: Tensor | None = None, from_prior: bool = False,
+                forecast: bool = False) -> ModelOutput:
         """x (B, T, 135) canonical features -> ModelOutput with pred (B, T-1, 135) and the two
         streams' posteriors [(mu_t, logvar_t) (B, T-1, trans_latent), (mu_p, logvar_p)]; with
         ``learned_prior`` these are the posteriors in the prior's coordinates, u = (z - mu_p) /
@@ -408,6 +410,10 @@ class TwoStreamVRNN(SequenceModel):
         eps: optional (B, T-1, noise_dim) noise (translation dims first); drawn if None.
         from_prior: draw z = mu + sigma eps from the prior (N(0, I), or the learned one) instead
         of the posterior, as ``step`` does when the posterior sees the next frame.
+        forecast: also decode ``predict(x, eps=0)`` (the one-step forecast of
+        ``TrainConfig.lambda_forecast``) in the same pass, into ``extras["forecast"]`` (B, T-1,
+        135): the encoder runs once and the decoder once on both codes stacked along the
+        batch (training's fast path; ``predict`` alone runs the whole model a second time).
         """
         if x.dim() != 3 or x.shape[-1] != TRANS_DIM + POSE_DIM or x.shape[1] < 2:
             raise ValueError(f"TwoStreamVRNN.forward expects (B, T>=2, 135) features, got {tuple(x.shape)}")
@@ -426,12 +432,11 @@ class TwoStreamVRNN(SequenceModel):
         post = [self.post_t(h_t).chunk(2, dim=-1), self.post_p(h_p).chunk(2, dim=-1)]
         if eps is None:
             eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
-        if from_prior and prior is None:  # N(0, I), or the fitted process driven by eps
-            z = self._prior_process_z(eps) if c.prior_process == "fitted" else eps
-        else:
-            (m_t, v_t), (m_p, v_p) = prior if from_prior else post
-            z = torch.cat([m_t + torch.exp(0.5 * v_t) * eps[..., : c.trans_latent],
-                           m_p + torch.exp(0.5 * v_p) * eps[..., c.trans_latent :]], -1)
+        z = self._draw_z(post, prior, eps, from_prior)
+        x_prev = x[:, :-1]
+        if forecast:  # predict's code (eps = 0) stacked under this one: one decoder pass for both
+            z = torch.cat([z, self._draw_z(post, prior, torch.zeros_like(eps), c.posterior_sees_next)])
+            n, e_t, e_p, x_prev = (torch.cat([v, v]) for v in (n, e_t, e_p, x_prev))
         z_t, z_p = z[..., : c.trans_latent], z[..., c.trans_latent :]
         d_t, d_p = [z_t, z_p], [z_p, z_t]
         if c.decoder_sees_frame:
@@ -455,11 +460,23 @@ class TwoStreamVRNN(SequenceModel):
             r_next = self.denormalize(n_next)
         else:
             r_next = self.denormalize(alpha_residual(n, f, c.alpha))
-        pred = self._from_repr(r_next, x[:, :-1])
+        pred = self._from_repr(r_next, x_prev)
+        extras = {"forecast": pred[x.shape[0]:]} if forecast else {}
+        pred = pred[: x.shape[0]]
         if prior is None:
-            return ModelOutput(pred, [tuple(q) for q in post])
+            return ModelOutput(pred, [tuple(q) for q in post], extras)
         return ModelOutput(pred, [relative_posterior(q, p) for q, p in zip(post, prior)],
-                           {"q": [tuple(q) for q in post], "p": [tuple(p) for p in prior]})
+                           {"q": [tuple(q) for q in post], "p": [tuple(p) for p in prior]} | extras)
+
+    def _draw_z(self, post, prior, eps: Tensor, from_prior: bool) -> Tensor:
+        """z (B, T-1, noise_dim) for ``forward``: mu + sigma eps of the posterior, or of the prior
+        if ``from_prior`` (N(0, I): eps itself, or the fitted process driven by eps)."""
+        c = self.config
+        if from_prior and prior is None:
+            return self._prior_process_z(eps) if c.prior_process == "fitted" else eps
+        (m_t, v_t), (m_p, v_p) = prior if from_prior else post
+        return torch.cat([m_t + torch.exp(0.5 * v_t) * eps[..., : c.trans_latent],
+                          m_p + torch.exp(0.5 * v_p) * eps[..., c.trans_latent :]], -1)
 
     def prior_process_params(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         return self.z_mean, self.z_phi, self.z_gain, self.z_theta
