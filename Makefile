@@ -53,9 +53,13 @@ corpus: venv
 pretrained: venv
 	$(PY) -m lab.pretrained.train_shipped
 
-# `make benchmark BENCH_ARGS="--minutes 1 --max-clips 6"` for a quick look (the full run: about 27 min alone)
+# Speed against the machine's limit (generation, about 2 min; training old vs new, about 6 min),
+# then the 10-minute rollouts (about 27 min alone).
+# `make benchmark BENCH_ARGS="--minutes 1 --max-clips 6"` for a quick look at the rollouts
 BENCH_ARGS ?=
 benchmark: venv
+	$(PY) benchmarks/generation_speed.py
+	$(PY) benchmarks/training_speed.py
 	$(PY) benchmarks/perpetual_rollout.py $(BENCH_ARGS)
 
 constraints: venv
