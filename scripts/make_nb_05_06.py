@@ -30,7 +30,7 @@ from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
 PRETRAINED_LOAD = "load_pretrained()"
 # measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
-T05, T06 = 335, 369
+T05, T06 = 105, 369
 
 
 # ====================================================================== 05_train_vrnn
@@ -449,7 +449,7 @@ NB05 = [
     learns from its own errors, which are all a 10-minute rollout consists of — without the
     foot-contact term; after the last step `train` fits the generation prior process to the
     posterior's codes on real windows, `prior_process = "fitted"`), from scratch, on the five
-    walking clips, for 800 steps of 16 windows of 32 frames: about four minutes on
+    walking clips, for 800 steps of 16 windows of 32 frames: under a minute and a half on
     one CPU core, where the shipped model had 2 500 steps of 32 windows on 100 minutes of motion.
     (2 500 is deliberate: longer runs of this recipe floated above the floor or sank into it,
     `lab/pretrained/train_shipped.py`.)
@@ -745,7 +745,7 @@ NB05 = [
     standard KL: it neither prevents nor causes collapse there, and $\lambda_{KL}$ decides how much
     the posterior carries (notebook 04 shows the same on its toy models). To see it, train the
     small model again with `dataclasses.replace(tcfg, kl_mode="standard")` and plot its raw KL
-    curves over ours (about four minutes): they lie nearly on top of each other.
+    curves over ours (under a minute and a half): they lie nearly on top of each other.
     """),
     solution_code(r"""
     s90 = 0.9 / np.sqrt(1 - 0.9**2)
@@ -762,7 +762,7 @@ NB05 = [
     to `feats`, and compare `m(walk, eps=z).pred` with `m.predict(walk, eps=z)` (`walk`: section 2's clip) at zero
     noise `z = torch.zeros(1, walk.shape[1] - 1, m.noise_dim)`. Is `model(x).pred` still a
     prediction that has seen the target? (To see what the wiring does to a trained model, train it
-    with `train(m, feats, tcfg)` and repeat section 5's tables and rollout: about four minutes.)
+    with `train(m, feats, tcfg)` and repeat section 5's tables and rollout: a few minutes.)
     *Answer:* `answer =` the largest absolute difference between the two (a number).
     """),
     solution_md(r"""
