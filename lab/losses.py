@@ -239,13 +239,14 @@ def joint_loss(pred: Tensor, target: Tensor, unit_m: float = 0.01, reduction: st
 
 def joint_losses(preds: list[Tensor], target: Tensor, unit_m: float = 0.01, reduction: str = "sum",
                  compiled: bool = False) -> list[Tensor]:
-    """``joint_loss`` of each of several predictions of one target (B, T-1, 135) -- the
+    """``joint_loss`` of each of several predictions (B, T-1, 135) of one target -- the
     prediction and the forecast of ``TrainConfig.lambda_forecast`` -- with one forward-kinematics
-    pass over all of them and the target stacked along the batch (the values are bit for bit
-    those of separate calls: forward kinematics is frame by frame). ``compiled``: the forward
-    kinematics of ``lab.skeleton_compiled`` (training's fast path, where numba runs)."""
+    pass over the predictions stacked along the batch, and one over the target (apart, so that
+    backward runs only where a gradient is wanted; the values are bit for bit those of separate
+    calls: forward kinematics is frame by frame). ``compiled``: the forward kinematics of
+    ``lab.skeleton_compiled`` (training's fast path, where numba runs)."""
     B = target.shape[0]
-    joints = _feature_joints(torch.cat([*preds, target.detach()]), compiled)
-    d = joints[:-B].unflatten(0, (len(preds), B)) - joints[-B:]
+    joints = _feature_joints(torch.cat(preds) if len(preds) > 1 else preds[0], compiled)
+    d = joints.unflatten(0, (len(preds), B)) - _feature_joints(target, compiled)
     err = torch.sqrt(d.pow(2).sum(-1) + 1e-12).mean(-1) / unit_m  # (P, B, T-1): the norm's gradient at 0 kept finite
     return list(err.sum(dim=2).mean(1) if reduction == "sum" else err.mean((1, 2)))

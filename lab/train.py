@@ -16,6 +16,14 @@ The L1 of L_rec is measured in units of each feature's mean one-step change in t
 windows (``TrainConfig.rec_units="step"``, computed once per run; ``lab.losses`` explains why
 raw units make the posterior collapse).
 
+One step, as ``train`` runs it (each a public function, so a notebook can run one by hand):
+
+    rec_scale = fit_statistics(model, clips, cfg)        # normalisation, L1 scale (own seeds)
+    for step in range(cfg.steps):
+        batch = draw_batch(model, clips, cfg, step, g)   # windows, own rollouts, noise
+        parts, out = train_step(model, opt, batch, cfg, pose_prior, rec_scale)
+                     # step_losses (forward, every term), backward, clip, optimiser step
+
 Everything random (batches, rotations, the model's sampling noise) comes from one
 ``torch.Generator`` seeded with ``TrainConfig.seed`` and saved in checkpoints, so a run is
 reproducible and a resumed run continues exactly as an uninterrupted one.
@@ -51,11 +59,12 @@ from .losses import (
     step_scale,
     total_loss,
 )
-from .models.common import heading_repr, integrate_heading_repr, rotate_features_z
+from .models.common import ModelOutput, heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
 from .prepare import PreparedClips, clip_features
 
-__all__ = ["TrainConfig", "PRECISIONS", "TRAIN_PATHS", "TrainResult", "prepare_clips", "sample_batch", "refit_prior_process", "train", "TrainingDiverged",
+__all__ = ["TrainConfig", "PRECISIONS", "TRAIN_PATHS", "TrainResult", "prepare_clips", "sample_batch", "refit_prior_process",
+           "fit_statistics", "learning_rate", "Batch", "draw_batch", "step_losses", "train_step", "train", "TrainingDiverged",
            "own_rollout_targets"]
 
 
@@ -284,9 +293,142 @@ def _own_fraction(cfg: TrainConfig, step: int) -> float:
 
 
 # ------------------------------------------------------------------------------ training
-def _lr_at(cfg: TrainConfig, step: int) -> float:
+def learning_rate(cfg: TrainConfig, step: int) -> float:
+    """The learning rate of step ``step``: cosine from ``cfg.lr`` down to ``cfg.lr_final`` over ``cfg.steps``."""
     t = min(step / max(cfg.steps, 1), 1.0)
     return cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1 + math.cos(math.pi * t))
+
+
+# ---------------------------------------------------------------------------- one step
+def fit_statistics(model, clips: list[Tensor] | PreparedClips, cfg: TrainConfig, normalization: bool = True) -> Tensor | None:
+    """What ``train`` fits from the data before its first step, each from 512 windows drawn by a
+    generator of its own (seed + 1, seed + 2), so that the training generator stays untouched:
+
+    - the model's normalisation (``model.fit_normalization``), on augmented windows: with
+      rotate_z the root orientation and the horizontal velocity spread over every heading,
+      which the raw clips' statistics would not cover (skipped if not ``normalization``: a
+      resumed run has its own);
+    - returned: the per-feature scale of L_rec in "step" units (``lab.losses.step_scale``,
+      (135,)), a fixed function of the data and the seed, so a resumed run recomputes the same;
+      None if ``cfg.rec_units`` is not "step".
+
+    Call it to score a model the way ``train`` will score it before training starts (notebook 05).
+    """
+    if normalization:
+        windows = sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 1), cfg.rotate_z)
+        model.fit_normalization(list(windows))
+    if cfg.rec_units != "step":
+        return None
+    return step_scale(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 2), cfg.rotate_z))
+
+
+@dataclass
+class Batch:
+    """One step's data. x (B, T, 135) the inputs: real windows, the first ``n_own`` of them
+    continued by the model's own rollout; target (B, T-1, 135) what each input frame should be
+    followed by (``own_rollout_targets``); real (B, T, 135) the real windows; eps (B, T-1,
+    noise_dim) the step's noise, or None for a model without latents."""
+
+    x: Tensor
+    target: Tensor
+    real: Tensor
+    n_own: int
+    eps: Tensor | None
+
+
+def draw_batch(model, clips: list[Tensor] | PreparedClips, cfg: TrainConfig, step: int, generator: torch.Generator,
+               device: str | torch.device = "cpu") -> Batch:
+    """Step ``step``'s batch, drawn from ``generator`` as ``train`` draws it: the windows
+    (``sample_batch``), the own-rollout windows (``TrainConfig.own_rollout``, ramped), the noise.
+    Under torchrun, this rank's rows of the global batch (``lab.distributed``)."""
+    ctx = distributed.context()
+    rows = slice(0, cfg.batch_size) if ctx is None else ctx.rows(cfg.batch_size)
+    x = sample_batch(clips, cfg.batch_size, cfg.seq_len, generator, cfg.rotate_z,
+                     rows=None if ctx is None else rows).to(device)
+    real, target = x, x[:, 1:]
+    n_own = int(round(_own_fraction(cfg, step) * x.shape[0]))
+    if n_own:
+        g_own = generator if ctx is None else distributed.rank_generator(cfg.seed, step, ctx.rank)
+        x = _own_rollout_inputs(model, x, n_own, g_own)
+        target = own_rollout_targets(real, x)
+    eps = None
+    if model.noise_dim:  # the whole batch's noise, this rank's rows (all of it in one process)
+        eps = torch.randn(cfg.batch_size, x.shape[1] - 1, model.noise_dim, generator=generator)[rows].to(device)
+    return Batch(x, target, real, n_own, eps)
+
+
+def step_losses(model, batch: Batch, cfg: TrainConfig, pose_prior=None, rec_scale: Tensor | None = None,
+                net=None) -> tuple[dict[str, Tensor], ModelOutput]:
+    """The forward pass and every loss term of ``cfg`` on one batch: ({"loss": the total, and
+    each term}, the model's output). ``net``: the module to call (DDP's wrapper under torchrun;
+    default ``model``). ``TrainConfig.path`` chooses how, not what, is computed."""
+    net = model if net is None else net
+    x, target, eps = batch.x, batch.target, batch.eps
+    cpu = next(model.parameters()).device.type == "cpu"
+    fast = cfg.path == "fast"
+    joint_forecast = fast and cfg.lambda_forecast > 0 and getattr(model, "decodes_forecast", False)
+    compiled_fk = fast and cpu and cfg.precision == "float32" and skeleton_compiled.available() is None
+    autocast = (torch.autocast("cpu" if cpu else "cuda", dtype=torch.bfloat16) if cfg.precision == "bfloat16"
+                else contextlib.nullcontext())
+    with autocast:
+        out = net(x, eps=eps, forecast=True) if joint_forecast else net(x, eps=eps)
+        parts = total_loss(out, target, cfg.loss_config(), pose_prior, scale=rec_scale)
+        if cfg.lambda_contact > 0:
+            k = batch.n_own if cfg.contact_windows == "teacher_forced" else 0  # rows k: of the batch
+            parts["contact"] = foot_contact_loss(out.pred[k:], x[k:], batch.real[k:], reduction=cfg.reduction,
+                                                 labels=cfg.contact_labels) if k < x.shape[0] else x.new_zeros(())
+            parts["loss"] = parts["loss"] + cfg.lambda_contact * parts["contact"]
+        if cfg.lambda_floor > 0:
+            parts["floor"] = floor_loss(out.pred, target, reduction=cfg.reduction)
+            parts["loss"] = parts["loss"] + cfg.lambda_floor * parts["floor"]
+        if cfg.lambda_forecast > 0:  # the one-step forecast at the prior's mean (eps = 0)
+            forecast = out.extras["forecast"] if joint_forecast else \
+                model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
+        if cfg.lambda_joint > 0:  # the prediction's joint term, and the forecast's with it
+            scored = [out.pred, forecast] if cfg.lambda_forecast > 0 else [out.pred]
+            joint = joint_losses(scored, target, reduction=cfg.reduction, compiled=compiled_fk) if fast else \
+                [joint_loss(p, target, reduction=cfg.reduction) for p in scored]
+            parts["joint"] = joint[0]
+            parts["loss"] = parts["loss"] + cfg.lambda_joint * parts["joint"]
+        if cfg.lambda_forecast > 0:
+            parts["forecast"] = reconstruction_loss(forecast, target, cfg.lambda_ts, cfg.reduction, rec_scale)["rec"]
+            if cfg.lambda_joint > 0:
+                parts["forecast"] = parts["forecast"] + cfg.lambda_joint * joint[1]
+            parts["loss"] = parts["loss"] + cfg.lambda_forecast * parts["forecast"]
+    return parts, out
+
+
+def train_step(model, optimizer: torch.optim.Optimizer, batch: Batch, cfg: TrainConfig, pose_prior=None,
+               rec_scale: Tensor | None = None, net=None, step: int = 0) -> tuple[dict[str, float], ModelOutput]:
+    """One step of ``train``: forward and loss (``step_losses``), backward, gradient clipping
+    (``cfg.grad_clip``), the optimiser's step. Returns ({each loss term, "grad_norm", and the raw
+    KL of each stream "kl_raw_i" (nats per sequence)} as floats, the model's output).
+
+    Raises TrainingDiverged (on every rank at once under torchrun) if the loss or the gradient
+    norm is not finite; ``step`` only names the step in that message.
+    """
+    parts, out = step_losses(model, batch, cfg, pose_prior, rec_scale, net)
+    loss = parts["loss"]
+    finite = bool(torch.isfinite(loss))
+    if distributed.context() is not None:  # every rank stops, or none (a lone rank's raise would leave the others waiting)
+        finite = distributed.all_ranks(finite)
+    if not finite:
+        bad = {k: float(v.detach()) for k, v in parts.items()}
+        raise TrainingDiverged(
+            f"non-finite loss at step {step}: {bad}. Lower TrainConfig.lr (now {cfg.lr}) or grad_clip, or check "
+            f"the data for NaN (any non-finite input: {not torch.isfinite(batch.x).all().item()})."
+        )
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    gnorm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+    if not torch.isfinite(gnorm):
+        raise TrainingDiverged(f"non-finite gradient norm at step {step} (loss {loss.item():.4g}); lower the learning rate")
+    optimizer.step()
+    rec = {k: float(v.detach()) for k, v in parts.items()}
+    rec["grad_norm"] = float(gnorm)
+    for i, (mu, lv) in enumerate(out.posteriors):  # raw KL (nats per sequence) per stream
+        rec[f"kl_raw_{i}"] = float(kl_normal(mu, lv).detach().sum((1, 2)).mean())
+    return rec, out
 
 
 def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resume: str | Path | None = None,
@@ -326,12 +468,10 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         clips = [c.float() for c in clips]
     if not len(clips):
         raise ValueError("train: no clips")
-    rows = slice(0, cfg.batch_size) if ctx is None else ctx.rows(cfg.batch_size)
     if ctx is not None and cfg.lambda_forecast > 0:
         raise ValueError("lambda_forecast > 0 is not supported in distributed training (its second forward "
                          "pass bypasses DistributedDataParallel); train it in one process")
     model.to(device)
-    loss_cfg = cfg.loss_config()
     if pose_prior is None and cfg.lambda_vp > 0:
         pose_prior = load_pose_prior()
     if pose_prior is not None:
@@ -354,19 +494,9 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
             raise CheckpointError(resume, f"cannot restore the training state ({e})") from None
         history = {k: list(v) for k, v in ck.get("history", {}).items()}
         step = int(ck.get("step", 0))
-    else:
-        # Statistics of what the model will actually see: augmented windows (with rotate_z the
-        # root orientation and the horizontal velocity spread over every heading, which the
-        # raw clips' statistics would not cover). A separate generator keeps ``g`` untouched.
-        g_stats = torch.Generator().manual_seed(cfg.seed + 1)
-        model.fit_normalization(list(sample_batch(clips, 512, cfg.seq_len, g_stats, cfg.rotate_z)))
-
-    # the per-feature Laplace scale of L_rec when rec_units="step" (see lab.losses): a fixed
-    # function of the data and the seed, so a resumed run recomputes the same one
-    rec_scale = None
-    if cfg.rec_units == "step":
-        rec_scale = step_scale(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 2),
-                                            cfg.rotate_z)).to(device)
+    rec_scale = fit_statistics(model, clips, cfg, normalization=resume is None)
+    if rec_scale is not None:
+        rec_scale = rec_scale.to(device)
     if getattr(model.config, "prior_process", "white") == "fitted":
         # the model trains, and rolls its own windows out, with the N(0, I) prior; the process is
         # fitted after the loop. A checkpoint of a stopped run (``until``) carries its fit: reset
@@ -374,83 +504,18 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         model.reset_prior_process()
     model.train()
 
-    def autocast():
-        return torch.autocast(device.type, dtype=torch.bfloat16) if cfg.precision == "bfloat16" else contextlib.nullcontext()
-
     # the module whose forward trains: under torchrun, DDP (it broadcasts rank 0's weights and
     # buffers now, and averages the gradients in every backward)
     net = model if ctx is None else torch.nn.parallel.DistributedDataParallel(
         model, device_ids=[device.index] if device.type == "cuda" else None)
-    # the fast path's one forward for prediction and forecast (one process: see the check above)
-    fast = cfg.path == "fast"
-    joint_forecast = fast and cfg.lambda_forecast > 0 and getattr(model, "decodes_forecast", False)
-    compiled_fk = (fast and device.type == "cpu" and cfg.precision == "float32"
-                   and skeleton_compiled.available() is None)
     end = cfg.steps if until is None else min(until, cfg.steps)
     bar = tqdm(range(step, end), desc=f"train {type(model).__name__}", disable=not progress or (ctx is not None and not ctx.main),
                initial=step, total=cfg.steps)
     for step in bar:
         for group in opt.param_groups:
-            group["lr"] = _lr_at(cfg, step)
-        x = sample_batch(clips, cfg.batch_size, cfg.seq_len, g, cfg.rotate_z,
-                         rows=None if ctx is None else rows).to(device)
-        target = x[:, 1:]
-        n_own = int(round(_own_fraction(cfg, step) * x.shape[0]))
-        if n_own:
-            real = x
-            g_own = g if ctx is None else distributed.rank_generator(cfg.seed, step, ctx.rank)
-            x = _own_rollout_inputs(model, x, n_own, g_own)
-            target = own_rollout_targets(real, x)
-        eps = None
-        if model.noise_dim:
-            # the whole batch's noise, this rank's rows (all of it in one process)
-            eps = torch.randn(cfg.batch_size, x.shape[1] - 1, model.noise_dim, generator=g)[rows].to(device)
-        with autocast():
-            out = net(x, eps=eps, forecast=True) if joint_forecast else net(x, eps=eps)
-            parts = total_loss(out, target, loss_cfg, pose_prior, scale=rec_scale)
-            if cfg.lambda_contact > 0:
-                k = n_own if cfg.contact_windows == "teacher_forced" else 0  # rows k: of the batch
-                parts["contact"] = foot_contact_loss(out.pred[k:], x[k:], (real if n_own else x)[k:], reduction=cfg.reduction,
-                                                     labels=cfg.contact_labels) if k < x.shape[0] else x.new_zeros(())
-                parts["loss"] = parts["loss"] + cfg.lambda_contact * parts["contact"]
-            if cfg.lambda_floor > 0:
-                parts["floor"] = floor_loss(out.pred, target, reduction=cfg.reduction)
-                parts["loss"] = parts["loss"] + cfg.lambda_floor * parts["floor"]
-            if cfg.lambda_forecast > 0:
-                forecast = out.extras["forecast"] if joint_forecast else \
-                    model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
-            if cfg.lambda_joint > 0:  # the prediction's joint term, and the forecast's with it
-                scored = [out.pred, forecast] if cfg.lambda_forecast > 0 else [out.pred]
-                joint = joint_losses(scored, target, reduction=cfg.reduction, compiled=compiled_fk) if fast else \
-                    [joint_loss(p, target, reduction=cfg.reduction) for p in scored]
-                parts["joint"] = joint[0]
-                parts["loss"] = parts["loss"] + cfg.lambda_joint * parts["joint"]
-            if cfg.lambda_forecast > 0:
-                parts["forecast"] = reconstruction_loss(forecast, target, loss_cfg.lambda_ts, cfg.reduction,
-                                                        rec_scale)["rec"]
-                if cfg.lambda_joint > 0:
-                    parts["forecast"] = parts["forecast"] + cfg.lambda_joint * joint[1]
-                parts["loss"] = parts["loss"] + cfg.lambda_forecast * parts["forecast"]
-        loss = parts["loss"]
-        finite = bool(torch.isfinite(loss))
-        if ctx is not None:  # every rank stops, or none (a lone rank's raise would leave the others waiting)
-            finite = distributed.all_ranks(finite)
-        if not finite:
-            bad = {k: float(v.detach()) for k, v in parts.items()}
-            raise TrainingDiverged(
-                f"non-finite loss at step {step}: {bad}. Lower TrainConfig.lr (now {cfg.lr}) or "
-                f"grad_clip, or check the data for NaN (any non-finite input: {not torch.isfinite(x).all().item()})."
-            )
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        gnorm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-        if not torch.isfinite(gnorm):
-            raise TrainingDiverged(f"non-finite gradient norm at step {step} (loss {loss.item():.4g}); lower the learning rate")
-        opt.step()
-        rec = {k: float(v.detach()) for k, v in parts.items()}
-        rec["grad_norm"] = float(gnorm)
-        for i, (mu, lv) in enumerate(out.posteriors):  # raw KL (nats per sequence) per stream
-            rec[f"kl_raw_{i}"] = float(kl_normal(mu, lv).detach().sum((1, 2)).mean())
+            group["lr"] = learning_rate(cfg, step)
+        batch = draw_batch(model, clips, cfg, step, g, device)
+        rec, _ = train_step(model, opt, batch, cfg, pose_prior, rec_scale, net=net, step=step)
         if ctx is not None:  # the global batch's figures: the mean of the ranks' equal shares
             rec = distributed.mean_over_ranks(rec)
         for k, v in rec.items():

@@ -1,5 +1,7 @@
 """Training: loss goes down, seeded reproducibility, NaN detection, checkpoints, resume."""
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -375,3 +377,26 @@ def test_fast_and_reference_paths_train_alike(clips):
         torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-4)
     with pytest.raises(ValueError, match="TrainConfig.path"):
         TrainConfig(path="turbo")
+
+
+def test_a_step_by_hand_is_the_first_step_of_train(clips):
+    """fit_statistics + draw_batch + train_step, the loop train() runs, give train()'s own first
+    step bit for bit: no hidden seed a notebook would have to copy."""
+    import copy
+
+    from lab.train import draw_batch, fit_statistics, learning_rate, train_step
+
+    cfg = _cfg(lambda_forecast=1.0, lambda_joint=30.0, own_rollout=0.5, own_rollout_ramp=0.0, rec_units="step", steps=2)
+    model = _model(**SHIPPED_LIKE)
+    hand = copy.deepcopy(model)
+    scale = fit_statistics(hand, clips, cfg)
+    assert scale.shape == (135,) and bool((scale > 0).all())
+    assert fit_statistics(copy.deepcopy(model), clips, dataclasses.replace(cfg, rec_units="raw")) is None
+    hand.train()
+    opt = torch.optim.Adam(hand.parameters(), lr=learning_rate(cfg, 0))
+    batch = draw_batch(hand, clips, cfg, 0, torch.Generator().manual_seed(cfg.seed))
+    assert batch.n_own == 4 and batch.x.shape == (8, 24, 135) and batch.target.shape == (8, 23, 135)
+    parts, out = train_step(hand, opt, batch, cfg, rec_scale=scale)
+    result = train(model, clips, cfg, progress=False)
+    assert {k: result.history[k][0] for k in parts} == parts
+    assert set(parts) >= {"loss", "rec", "kl", "joint", "forecast", "grad_norm", "kl_raw_0", "kl_raw_1"}
