@@ -30,7 +30,7 @@ from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 
 PRETRAINED_LOAD = "load_pretrained()"
 # measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
-T05, T06 = 105, 369
+T05, T06 = 101, 369
 
 
 # ====================================================================== 05_train_vrnn
@@ -72,6 +72,7 @@ NB05 = [
            "01 (6D rotations), 02 (the canonical frame), 03 (the ELBO) and 04 (the Charbonnier KL); "
            "10 describes the corpus the shipped model was trained on.", 60, T05),
     code(r"""
+    import copy
     import dataclasses
     import time
 
@@ -89,7 +90,8 @@ NB05 = [
     from lab.models import TwoStreamVRNN, VRNNConfig, load_checkpoint, load_pretrained
     from lab.models.common import heading_repr, rotate_features_z, velocity_repr
     from lab.rollout_stats import pose_std, reference_stats
-    from lab.train import prepare_clips, sample_batch, train, train_config_from_dict
+    from lab.train import (draw_batch, fit_statistics, learning_rate, prepare_clips, sample_batch, train,
+                           train_config_from_dict, train_step)
     from lab.utils import seed_everything
     from lab.viz import MotionPlayer, plot_frames, plot_trajectory
 
@@ -468,12 +470,11 @@ NB05 = [
           f"KL {tcfg.kl_mode}, L1 in {tcfg.rec_units} units, "
           f"floor_height {tcfg.floor_height}, lr {tcfg.lr:g} -> {tcfg.lr_final:g}")
     fixed = sample_batch(feats, 64, tcfg.seq_len, torch.Generator().manual_seed(1))
-    # the L1 scale train() uses (lab.train: step_scale of 512 windows drawn with seed + 2)
-    train_scale = step_scale(sample_batch(feats, 512, tcfg.seq_len, torch.Generator().manual_seed(tcfg.seed + 2)))
     fixed_eps = torch.randn(64, tcfg.seq_len - 1, small.trans_latent + small.pose_latent,
                             generator=torch.Generator().manual_seed(2))
     torch.manual_seed(0)
     model = TwoStreamVRNN(small)
+    train_scale = fit_statistics(model, feats, tcfg)  # what train() fits first: the normalisation and L1 scale
 
 
     @torch.no_grad()
@@ -490,14 +491,35 @@ NB05 = [
         if (step + 1) % 25 == 0:
             curve[step + 1] = fixed_loss(model)
     """),
+    md(r"""
+    `train` is a loop of public calls you can make yourself (`lab.train`): `fit_statistics` once
+    (above: the normalisation and the L1 scale, each from a generator of its own), then for every
+    step `draw_batch` (the windows, the own-rollout windows, the noise, all from one generator
+    seeded with `tcfg.seed`) and `train_step`: `step_losses` (the forward pass and every term of
+    the recipe), backward, gradient clipping, Adam's step. Here is step 0 by hand, on a copy of
+    the model; after training we check that it is exactly the first step `train` took.
+    """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    model.fit_normalization(list(sample_batch(feats, 512, tcfg.seq_len, torch.Generator().manual_seed(1))))
-    curve[0] = fixed_loss(model)  # before the first step (train() refits the same statistics)
+    hand = copy.deepcopy(model).train()
+    hand_opt = torch.optim.Adam(hand.parameters(), lr=learning_rate(tcfg, 0))
+    batch = draw_batch(hand, feats, tcfg, 0, torch.Generator().manual_seed(tcfg.seed))
+    hand_parts, _ = train_step(hand, hand_opt, batch, tcfg, rec_scale=train_scale)
+    print(f"step 0: {batch.x.shape[0]} windows of {batch.x.shape[1]} frames, {batch.n_own} of them continued by "
+          f"the model's own rollout (the ramp starts at 0)")
+    print("  " + ", ".join(f"{k} {hand_parts[k]:.4g}" for k in ("loss", "rec", "kl", "joint", "forecast", "grad_norm")))
+    """),
+    code(r"""
+    # NBVAL_IGNORE_OUTPUT
+    curve[0] = fixed_loss(model)  # before the first step (train() fits the same statistics again)
     start = time.perf_counter()
     result = train(model, feats, tcfg, callback=track)
     seconds = time.perf_counter() - start
     print(f"{tcfg.steps} steps in {seconds:.0f} s; fixed-batch loss {curve[0]['loss']:.4g} -> {curve[tcfg.steps]['loss']:.4g}")
+    """),
+    code(r"""
+    print("train()'s step 0 is the step by hand, every term bit for bit:",
+          all(result.history[k][0] == v for k, v in hand_parts.items()))
     """),
     code(r"""
     h = {k: np.asarray(v) for k, v in result.history.items()}
