@@ -14,8 +14,43 @@ import time
 NOTEBOOKS_DIR = pathlib.Path(__file__).resolve().parents[1] / "notebooks"
 
 
+def strip_run_metadata(nb) -> None:
+    """Drop what only says when and where a run happened, so that re-executing an unchanged
+    notebook rewrites only the outputs that really change: each cell's ``metadata.execution``
+    (nbclient's timestamps) and the kernel's version details in ``metadata.language_info``."""
+    for cell in nb.cells:
+        cell.metadata.pop("execution", None)
+    if "language_info" in nb.metadata:
+        nb.metadata["language_info"] = {"name": nb.metadata["language_info"].get("name", "python")}
+    _renumber_widgets(nb)
+
+
+def _renumber_widgets(nb) -> None:
+    """Widget model ids are random uuids, new at every run: rename each saved widget model to a
+    stable id (by the order its first reference appears in the outputs, then in the saved state),
+    everywhere it is referenced, so that an unchanged widget rewrites nothing."""
+    import hashlib
+    import json
+    import re
+
+    import nbformat
+
+    state = nb.metadata.get("widgets", {}).get("application/vnd.jupyter.widget-state+json", {}).get("state")
+    if not state:
+        return
+    text = json.dumps([c.get("outputs", []) for c in nb.cells]) + json.dumps(state)
+    order = list(dict.fromkeys(i for i in re.findall(r"[0-9a-f]{32}", text) if i in state))
+    order += [i for i in state if i not in order]
+    new = {old: hashlib.md5(f"widget {n}".encode()).hexdigest() for n, old in enumerate(order)}
+    pattern = re.compile("|".join(map(re.escape, new)))
+    renamed = json.loads(pattern.sub(lambda m: new[m[0]], nbformat.writes(nb)))
+    nb.cells = nbformat.from_dict(renamed["cells"])
+    nb.metadata = nbformat.from_dict(renamed["metadata"])
+
+
 def execute(path: pathlib.Path, timeout: int = 900) -> float:
-    """Execute one notebook in place in the current environment; returns seconds taken."""
+    """Execute one notebook in place in the current environment (its run metadata stripped,
+    ``strip_run_metadata``); returns seconds taken."""
     import nbformat
     from nbclient import NotebookClient
 
@@ -23,6 +58,7 @@ def execute(path: pathlib.Path, timeout: int = 900) -> float:
     start = time.perf_counter()
     NotebookClient(nb, timeout=timeout, kernel_name="python3",
                    resources={"metadata": {"path": str(path.parent)}}).execute()
+    strip_run_metadata(nb)
     from .utils import atomic_path
 
     with atomic_path(path) as tmp:  # an interrupted run keeps the committed notebook intact

@@ -149,3 +149,38 @@ def test_nbval_cells_wait_longer_for_their_output():
     assert items[0].output_timeout == pytest_plugin.NBVAL_OUTPUT_WAIT_S > 5 and items[1].output_timeout == 5
     source = inspect.getsource(NbvalCell)
     assert "self.output_timeout = 5" in source and "timeout=self.output_timeout" in source
+
+
+def test_run_metadata_is_stripped_and_widget_ids_are_stable():
+    """Re-executing an unchanged notebook rewrites only what really changed: nbclient's
+    timestamps go, and widget model ids (random at every run) are renamed by their order."""
+    import uuid
+
+    import nbformat
+
+    from lab.notebooks import strip_run_metadata
+
+    def run():  # what one execution leaves: fresh random ids, timestamps
+        a, b = uuid.uuid4().hex, uuid.uuid4().hex
+        nb = nbformat.v4.new_notebook()
+        cell = nbformat.v4.new_code_cell("player", id="player")
+        cell.metadata["execution"] = {"iopub.execute_input": str(uuid.uuid4())}
+        cell.outputs = [nbformat.v4.new_output("display_data", data={
+            "application/vnd.jupyter.widget-view+json": {"model_id": a, "version_major": 2, "version_minor": 0},
+            "text/plain": "Box()"})]
+        nb.cells = [cell]
+        nb.metadata["language_info"] = {"name": "python", "version": "3.11.9"}
+        nb.metadata["widgets"] = {"application/vnd.jupyter.widget-state+json": {"state": {
+            b: {"model_name": "LayoutModel", "state": {}},
+            a: {"model_name": "BoxModel", "state": {"layout": f"IPY_MODEL_{b}"}}}, "version_major": 2, "version_minor": 0}}
+        strip_run_metadata(nb)
+        return nb, a, b
+
+    (one, a1, b1), (two, _, _) = run(), run()
+    assert nbformat.writes(one) == nbformat.writes(two)
+    text = nbformat.writes(one)
+    assert a1 not in text and b1 not in text and "iopub" not in text and "3.11.9" not in text
+    state = one.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
+    view = one.cells[0].outputs[0]["data"]["application/vnd.jupyter.widget-view+json"]["model_id"]
+    assert state[view]["model_name"] == "BoxModel"  # the output still points at its model ...
+    assert state[state[view]["state"]["layout"][len("IPY_MODEL_"):]]["model_name"] == "LayoutModel"  # ... and it at its child
