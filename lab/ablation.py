@@ -22,8 +22,9 @@ functions of ``lab.experiments`` / ``lab.metrics``, and returns one *row*:
 
 Rows and the first ``keep_s`` seconds of each rollout are cached on disk, one JSON + one npz per
 configuration hash, in ``.cache/ablations/`` (git-ignored): moving a slider back to a value
-already trained is instant. The hash covers the configuration, the torch version and the source
-of the code that trains and evaluates (so an edited model or loss never serves stale rows).
+already trained is instant. The hash covers the configuration, the torch version and every
+source and data file of the ``lab`` package (so no edit to a model, a loss or an evaluator ever
+serves stale rows).
 
 Instructors precompute a grid before class: ``python -m lab ablations --grid`` (default grid
 4 α × 3 λ_KL × 2 KL × 2 cells = 48 configurations, 30-60 s each).
@@ -56,9 +57,9 @@ ROOT = Path(__file__).resolve().parents[1]
 CACHE_DIR = ROOT / ".cache" / "ablations"
 KL_CHOICES = {"charbonnier": "charbonnier_sequence", "standard": "standard"}  # UI name -> lab.kl mode
 CELL_CHOICES = ("gru", "lstm")
-# code whose behaviour a cached row depends on (hashed into the key)
-_CODE = ("train.py", "losses.py", "kl.py", "generate.py", "metrics.py", "canonical.py", "motion.py",
-         "models/vrnn.py", "models/common.py", "ablation.py")
+# the code a cached row depends on, hashed into its key: every .py and .json file of the package (a
+# hand-written list once left out the evaluators it calls, and so could serve stale rows)
+LAB_DIR = Path(__file__).resolve().parent
 _CACHE_FORMAT = 1
 
 
@@ -115,8 +116,8 @@ class AblationConfig:
 @lru_cache(maxsize=1)
 def _code_fingerprint() -> str:
     h = hashlib.sha256(torch.__version__.encode())
-    for rel in _CODE:
-        h.update((Path(__file__).parent / rel).read_bytes())
+    for path in sorted(p for p in LAB_DIR.rglob("*") if p.suffix in (".py", ".json") and "__pycache__" not in p.parts):
+        h.update(path.relative_to(LAB_DIR).as_posix().encode() + b"\0" + path.read_bytes())
     return h.hexdigest()[:16]
 
 

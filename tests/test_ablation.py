@@ -19,6 +19,23 @@ def tiny(**kw) -> A.AblationConfig:
     return A.AblationConfig(**{**TINY, **kw})
 
 
+def test_cache_key_covers_every_source_file_of_the_package(tmp_path, monkeypatch):
+    """An edit anywhere in lab/ -- an evaluator, a data table, a subpackage -- gives new keys."""
+    (tmp_path / "metrics.py").write_text("A = 1\n")
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "vrnn.py").write_text("B = 1\n")
+    (tmp_path / "calibration.json").write_text("{}")
+    monkeypatch.setattr(A, "LAB_DIR", tmp_path)
+    keys = []
+    for edit in (None, "metrics.py", "models/vrnn.py", "calibration.json"):
+        if edit:
+            (tmp_path / edit).write_text((tmp_path / edit).read_text() + " ")
+        A._code_fingerprint.cache_clear()
+        keys.append(A.config_key(A.AblationConfig()))
+    A._code_fingerprint.cache_clear()
+    assert len(set(keys)) == len(keys)
+
+
 def test_config_validation_and_rounding():
     assert A.AblationConfig(alpha=0.9000000001).alpha == 0.9
     assert A.AblationConfig(lambda_kl=0.031622776).lambda_kl == 0.0316
