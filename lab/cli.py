@@ -462,7 +462,7 @@ def _load_seed(name: str, fps: float):
 def cmd_generate(args) -> int:
     import torch
 
-    from .generate import _model_fps, generation_path, rollout
+    from .generate import generation_path, model_fps, rollout
     from .gravity import GRAVITY
     from .io import save_amass, save_bvh
     from .models import load_checkpoint, load_pretrained
@@ -480,7 +480,7 @@ def cmd_generate(args) -> int:
     device = args.device or "cpu"
     model = load_pretrained(device) if args.checkpoint is None else load_checkpoint(args.checkpoint, device=device)
     source = "the pretrained model" if args.checkpoint is None else args.checkpoint
-    fps = _model_fps(model, 30.0)
+    fps = model_fps(model, 30.0)
     n_frames = args.frames if args.frames is not None else int(round(args.minutes * 60 * fps))
     if n_frames < 1:
         raise CliError(f"nothing to generate: {n_frames} frames (use --frames N or --minutes M > 0)")

@@ -36,7 +36,7 @@ from .models.common import lowest_joint_drop
 from .models.vrnn_numpy import NumpyRollout, supports
 from .motion import Motion
 
-__all__ = ["generation_path", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world", "PATHS"]
+__all__ = ["generation_path", "model_fps", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world", "PATHS"]
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 PATHS = ("auto", "reference", "numpy", "compiled")
@@ -56,7 +56,9 @@ def _train_setting(model, name: str, default):
     return (info.get("train_config") or {}).get(name, default)
 
 
-def _model_fps(model, default: float) -> float:
+def model_fps(model, default: float) -> float:
+    """The frame rate ``model`` was trained at (its checkpoint's ``train_config["fps"]``), or
+    ``default`` for a model without one."""
     info = getattr(model, "checkpoint_info", None) or {}
     tc = info.get("train_config") or {}
     return float(tc.get("fps", default))
@@ -129,7 +131,7 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
         return torch.randn(n, B, nd, generator=generator, device=generator.device, dtype=prefix.dtype).to(dev)
 
     floor = np.zeros(B, dtype=np.float32) if floor is None else np.asarray(floor, dtype=np.float32).reshape(B)
-    fall = Fall(gravity, _model_fps(model, 30.0), B) if gravity is not None else None
+    fall = Fall(gravity, model_fps(model, 30.0), B) if gravity is not None else None
 
     def falls(x):  # the reference loop's gravity: heights by torch FK; a new tensor where a body falls
         drop = fall((x[:, 2] - lowest_joint_drop(x)).cpu().numpy() - floor)
@@ -203,7 +205,7 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
     p = next(model.parameters())
     device = torch.device(device) if device is not None else p.device
     model.to(device)
-    fps = _model_fps(model, seed_motion.fps)
+    fps = model_fps(model, seed_motion.fps)
     seed_m = seed_motion.to(torch.float32)
     if seed_m.fps != fps:
         seed_m = seed_m.resample(fps)

@@ -43,9 +43,9 @@ def make_rollouts(model, req: RolloutRequest, fps: float | None = None) -> tuple
     random seed that is not an integer >= 0.
     """
     from .data import load_sample
-    from .generate import _model_fps, rollout
+    from .generate import model_fps, rollout
 
-    fps = fps or _model_fps(model, 30.0)
+    fps = fps or model_fps(model, 30.0)
     clip = load_sample(req.clip)
     clip = clip.resample(fps) if clip.fps != fps else clip
     T, s, P = len(clip), int(req.seed_frame), int(req.prefix_frames)
@@ -73,9 +73,9 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     """
     import torch
 
-    from .generate import _model_fps, rollout_features, sample_seed, seed_features, to_world
+    from .generate import model_fps, rollout_features, sample_seed, seed_features, to_world
 
-    fps = _model_fps(model, 30.0)
+    fps = model_fps(model, 30.0)
     seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
     if not seeds or len({len(m) for m in seeds}) != 1 or len(seeds[0]) < 1:
         raise ValueError(f"rollout_each needs seed motions of one common length >= 1, got {[len(m) for m in seeds]}")
@@ -104,10 +104,10 @@ class RolloutApp:
         import ipywidgets as W
 
         from .data import list_samples
-        from .generate import _model_fps
+        from .generate import model_fps
 
         self.model, self.width, self.height = model, width, height
-        self.fps = _model_fps(model, 30.0)
+        self.fps = model_fps(model, 30.0)
         r = request or RolloutRequest()
         style = {"description_width": "110px"}
         self.clip = W.Dropdown(options=list_samples(), value=r.clip, description="seed clip", style=style)
