@@ -689,7 +689,7 @@ def mean_spectrum(x, fps: float = 30.0, reference=None) -> tuple[np.ndarray, np.
     """(frequencies in Hz, mean over features of the normalised power spectrum) for the
     non-negative frequencies of a (T, D) clip, as ``lab.metrics.power_spectrum`` computes it
     (DC included). Features inactive in ``reference`` (default: ``x``) are left out."""
-    x = M._np(x)
+    x = M.as_float64(x)
     mask = M.active_features(x if reference is None else reference)
     p = M.power_spectrum(x[:, mask]).mean(axis=1)
     f = np.fft.fftfreq(len(x), d=1.0 / fps)

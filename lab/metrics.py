@@ -56,6 +56,7 @@ import torch
 from .motion import TRANS_DIM
 
 __all__ = [
+    "as_float64",
     "e_rec",
     "e_trec",
     "neg_log_p",
@@ -80,7 +81,7 @@ PS_EPS = 1e-8  # added to every power-spectrum bin, as in the reference code
 ZERO_FEATURE_TOL = 1e-8  # a reference feature with max |x| below this is "identically zero"
 
 
-def _np(x) -> np.ndarray:
+def as_float64(x) -> np.ndarray:
     """Tensor or array-like -> float64 NumPy array (a copy for tensors)."""
     if isinstance(x, torch.Tensor):
         x = x.detach().cpu().double().numpy()
@@ -154,7 +155,7 @@ def power_spectrum(x) -> np.ndarray:
     p_d(f) = (|FFT(x_{:,d})(f)|² + 1e-8) / Σ_f (|FFT(x_{:,d})(f)|² + 1e-8), over all T FFT bins
     (positive and negative frequencies, as in the reference code). No mean removal.
     """
-    x = _np(x)
+    x = as_float64(x)
     _check_2d(x, "power_spectrum input")
     ps = np.abs(np.fft.fft(x, axis=0)) ** 2 + PS_EPS
     return ps / ps.sum(axis=0, keepdims=True)
@@ -171,13 +172,13 @@ def ps_entropy(x) -> np.ndarray:
 
 def active_features(reference, tol: float = ZERO_FEATURE_TOL) -> np.ndarray:
     """Boolean mask (D,) of the reference features that are not identically zero (max |x| > tol)."""
-    ref = _np(reference)
+    ref = as_float64(reference)
     _check_2d(ref, "reference")
     return np.abs(ref).max(axis=0) > tol
 
 
 def _pair(generated, reference, features):
-    gen, ref = _np(generated), _np(reference)
+    gen, ref = as_float64(generated), as_float64(reference)
     _check_2d(gen, "generated")
     _check_2d(ref, "reference")
     if gen.shape != ref.shape:
@@ -233,7 +234,7 @@ def frequency_metrics(generated, reference, features=None) -> dict[str, float]:
 # Diversity (Sec. 4.4.2)
 # --------------------------------------------------------------------------------------------
 def _samples(samples) -> np.ndarray:
-    s = np.stack([_np(m) for m in samples]) if isinstance(samples, (list, tuple)) else _np(samples)
+    s = np.stack([as_float64(m) for m in samples]) if isinstance(samples, (list, tuple)) else as_float64(samples)
     if s.ndim != 3 or s.shape[0] < 2:
         raise ValueError(f"samples must be (S >= 2, T, D), got shape {s.shape}")
     return s
@@ -277,7 +278,7 @@ def foot_contacts(foot_heights, ground: float | None = None, threshold: float = 
     Default ground: each joint's own lowest height in the clip (an ankle sits ~5 cm above the
     ball of the foot when the foot is planted, so one common height would miss the ankles).
     """
-    h = _np(foot_heights)
+    h = as_float64(foot_heights)
     if h.ndim != 2:
         raise ValueError(f"foot_heights must be (T, F), got {h.shape}")
     g = h.min(axis=0, keepdims=True) if ground is None else ground
@@ -300,7 +301,7 @@ def foot_skating(joints, fps: float, foot_joints=(7, 8, 10, 11), up_axis: int = 
     if no foot ever touches the ground. Pivoting on a foot (spins) also counts: the retargeted
     DeepMimic clips score 0.06-0.9 m/s, so compare models with the data, not with 0.
     """
-    p = _np(joints)
+    p = as_float64(joints)
     if p.ndim != 3 or p.shape[-1] != 3 or p.shape[0] < 2:
         raise ValueError(f"joints must be (T >= 2, J, 3), got {p.shape}")
     feet = p[:, list(foot_joints)]  # (T, F, 3)
@@ -318,7 +319,7 @@ def autocorrelation(x, max_lag: int | None = None) -> np.ndarray:
     overlapping frames, x̃ = x minus its per-feature mean over the whole clip. r(0) = 1; a signal
     that repeats exactly with period L gives r(L) = 1. Computed with the FFT (O(T log T · D)).
     """
-    x = _np(x)
+    x = as_float64(x)
     _check_2d(x, "autocorrelation input")
     T = x.shape[0]
     max_lag = T - 2 if max_lag is None else min(max_lag, T - 2)
@@ -355,7 +356,7 @@ def loop_score(x, fps: float, min_lag_s: float = 3.0, max_lag_frac: float = 0.5)
     "infinite loop"); cyclic real actions (running) also score high, so compare with the data,
     not with 0. A frozen rollout (v = 0) scores 0: that failure is ``freeze_score``'s.
     """
-    x = _np(x)
+    x = as_float64(x)
     _check_2d(x, "loop_score input")
     v = np.diff(x, axis=0)
     lo, hi = int(round(min_lag_s * fps)), int(max_lag_frac * v.shape[0])
@@ -372,7 +373,7 @@ def motion_energy(joints, fps: float, window_s: float = 1.0) -> np.ndarray:
     speed_t = mean_j ||p_{t+1,j} - p_{t,j}|| · fps; energy_k = mean of speed_t over the w =
     round(window_s · fps) frames of window k (stride 1).
     """
-    p = _np(joints)
+    p = as_float64(joints)
     if p.ndim != 3 or p.shape[-1] != 3:
         raise ValueError(f"joints must be (T, J, 3), got {p.shape}")
     w = max(1, int(round(window_s * fps)))
