@@ -32,26 +32,18 @@ import torch
 from torch import Tensor
 
 from .skeleton import Skeleton
+from .utils import numba_unavailable
 
 __all__ = ["available", "forward_kinematics_6d"]
 
 EPS = 1e-8  # rot6d_to_matrix's clamp of the two norms
 
 _KERNELS = None
-_IMPORT_ERROR: str | None = None
 
 
 def available() -> str | None:
     """None if numba can be imported (the compiled kernels can run); otherwise why not."""
-    global _IMPORT_ERROR
-    if _KERNELS is not None:
-        return None
-    if _IMPORT_ERROR is None:
-        try:
-            import numba  # noqa: F401
-        except Exception as e:  # an ImportError, or a numba that does not load with this numpy
-            _IMPORT_ERROR = f"numba cannot be imported ({type(e).__name__}: {e})"
-    return _IMPORT_ERROR
+    return numba_unavailable()
 
 
 def _kernels():

@@ -13,6 +13,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
+_NUMBA_ERROR: str | None = None
+
+
+def numba_unavailable() -> str | None:
+    """None if numba can be imported (the lab's compiled kernels can run: ``lab.models.vrnn_compiled``,
+    ``lab.skeleton_compiled``); otherwise why not. numba is optional and a large import: it is
+    imported here only when a compiled kernel is first wanted."""
+    global _NUMBA_ERROR
+    if _NUMBA_ERROR is None:
+        try:
+            import numba  # noqa: F401
+        except Exception as e:  # an ImportError, or a numba that does not load with this numpy
+            _NUMBA_ERROR = f"numba cannot be imported ({type(e).__name__}: {e})"
+    return _NUMBA_ERROR
+
 
 def seed_everything(seed: int = 0) -> torch.Generator:
     """Seed Python, NumPy and torch so notebook outputs are reproducible.

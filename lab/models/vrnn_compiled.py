@@ -29,26 +29,18 @@ from __future__ import annotations
 import numpy as np
 
 from ..gravity import fk_link_table
+from ..utils import numba_unavailable
 from .latent_process import latent_process_innovation
 from .vrnn_numpy import NumpyRollout, supports
 
 __all__ = ["CompiledRollout", "available", "supports"]
 
 _KERNEL = None
-_IMPORT_ERROR: str | None = None
 
 
 def available() -> str | None:
-    """None if numba can be imported (the compiled loop can run); otherwise why not."""
-    global _IMPORT_ERROR
-    if _KERNEL is not None:
-        return None
-    if _IMPORT_ERROR is None:
-        try:
-            import numba  # noqa: F401
-        except Exception as e:  # an ImportError, or a numba that does not load with this numpy
-            _IMPORT_ERROR = f"numba cannot be imported ({type(e).__name__}: {e})"
-    return _IMPORT_ERROR
+    """None if numba can be imported (the compiled kernels can run); otherwise why not."""
+    return numba_unavailable()
 
 
 # residual kinds of the kernel: r_next = base - (base - f)(1 - alpha) with base r ("alpha") or
