@@ -945,23 +945,32 @@ NB06 = [
     $z$), measured by the plausibility verdict of section 2.
     """),
     code(r"""
+    # NBVAL_IGNORE_OUTPUT: three minutes amplify float rounding, so the last digit of these figures
+    # moves with the CPU's float kernels (the cell below checks the verdicts, which do not)
     walk_seed = load_sample("walk").resample(FPS)[:1]
     ref_c = benchmark_reference(FPS)
+    prior_runs = {}
     for name, m in [("white N(0, I)", model.with_white_prior()), ("fitted (shipped)", model)]:
         r = rollout(m, walk_seed, int(180 * FPS), seed=0)[0]
         v = assess(r, ref_c.plausibility)
+        prior_runs[name] = (median_speed(r), v)
         print(f"{name:17s} median speed {median_speed(r):.2f} m/s | skating {v.measures['skating'].value:.1f} "
               f"(at most {v.measures['skating'].threshold.value:g}) | jitter {v.measures['jitter'].value:.2f} "
               f"(at most {v.measures['jitter'].threshold.value:g}) | plausible: {v.ok}, failing: {v.failed() or '-'}")
+    """),
+    code(r"""
+    (white_speed, white), (fitted_speed, fitted) = prior_runs.values()
+    print(f"white: plausible {white.ok}, failing {white.failed()}; fitted: plausible {fitted.ok}; "
+          f"white slower than fitted: {white_speed < fitted_speed}")
     """),
     md(r"""
     The posterior's means of real motion stay correlated for a second and more; its samples (the
     means plus the posterior's own noise) keep part of that, and the fitted process follows the
     samples, while white draws forget everything from one frame to the next. Handed white draws,
-    the shipped decoder gets another walk's code each frame: above, the body moves slower (0.23
-    m/s), its feet slide further than the threshold allows (`skating` 7.5, at most 4.8) and it
-    jitters (3.11, at most 2.9); from the fitted process the same weights walk at 0.49 m/s and
-    pass every measure.
+    the shipped decoder gets another walk's code each frame: above, the body moves slower (about
+    0.23 m/s), its feet slide further than the threshold allows (`skating` about 7.5, at most 4.8)
+    and it jitters (about 3.1, at most 2.9); from the fitted process the same weights walk at about
+    0.49 m/s and pass every measure.
     The recipe shipped until 2026-12-17 drew white $z$ and held the feet down with a foot-contact
     term instead, which made the body shuffle at 0.18 m/s (notebook 05, section 3;
     `lab/pretrained/ABLATION.md` has both rows).
@@ -1081,8 +1090,12 @@ NB06 = [
     constructed bad motion (`tests/test_plausibility.py`).
     """),
     code(r"""
+    # NBVAL_IGNORE_OUTPUT: ten minutes amplify float rounding, so the last digit of a figure moves
+    # with the CPU's float kernels (the verdict below does not)
     v_walk = assess(long)
     print(v_walk.table())
+    """),
+    code(r"""
     print("plausible:", v_walk.ok, "| fails:", ", ".join(v_walk.failed()) or "none")
     """),
     md(r"""
@@ -1287,7 +1300,7 @@ NB06 = [
       0.076);
     - each pose is near a real one (`nearest_pose` 0.64 × the held-out clips'), it never freezes
       and never loops, and it keeps moving for all ten minutes (a pose spread of 0.28–0.51 × the
-      data's per minute, above the 0.25 line); `jitter` is 1.15 (at most 2.9);
+      data's per minute, above the 0.25 line); `jitter` is about 1.15 (at most 2.9);
     - the closest call is **foot skating**: 4.32 × the corpus's, where the threshold is 4.8 ×
       (2.5 × the worst real validation clip). The feet slide more than in real walking.
 
