@@ -1,6 +1,6 @@
 """How fast does the shipped recipe train now, beside the lab before issue 16? (issue 16, item 1)
 
-    .venv/bin/python benchmarks/training_speed.py [--baseline COMMIT] [--steps 30] [--repeats 3]
+    .venv/bin/python benchmarks/training_speed.py [--baseline COMMIT] [--rounds 8] [--chunk 4]
                                                   [--curve-steps 300] [--threads 1]
 
 Three trainings of the shipped C-model recipe (``lab.pretrained.train_shipped``: its model and
@@ -12,12 +12,14 @@ torch threads:
 - **reference** and **fast**: today's ``lab.train.train`` with ``TrainConfig.path`` =
   "reference" (every term computed on its own, as before) and "fast" (the default).
 
-Speed: each variant runs ``--steps`` steps in a fresh process, ``--repeats`` times, the
-variants interleaved; the recipe's own-rollout ramp is set to 0, so every step is a
-late-training step (half the windows continued by the model's own rollout: the dearest step
-the recipe takes). A step's time is the gap between two calls of ``train``'s callback; a
-run's figure is the median over its steps after the first two. Printed: the median over
-repeats and the min-max, steps/s, and the ratio to old.
+Speed: one process per variant, all started, then stepped in turn ``--chunk`` steps at a time
+for ``--rounds`` rounds (the order rotated every round, a first warm-up round dropped), so that
+every variant sees the shared machine's slow spells alike. The recipe's own-rollout ramp is set
+to 0, so every step is a late-training step (half the windows continued by the model's own
+rollout: the dearest step the recipe takes). A step's time is the gap between two calls of
+``train``'s callback, the wait between rounds left out. Printed per variant: the median step
+over all rounds, the min-max of the rounds' medians, steps/s and the ratio to old; and the
+fast/old ratio round by round.
 
 Loss curve: old and fast each train ``--curve-steps`` steps of the recipe as shipped (its ramp
 and schedules scaled to that length) from the same seed; printed: the largest relative

@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 __all__ = [
+    "ROT6D_EPS",
     "axis_angle_to_matrix",
     "matrix_to_axis_angle",
     "quat_to_matrix",
@@ -160,7 +161,10 @@ def matrix_to_rot6d(R: Tensor) -> Tensor:
     return torch.cat([R[..., :, 0], R[..., :, 1]], dim=-1)
 
 
-def rot6d_to_matrix(r6: Tensor, eps: float = 1e-8) -> Tensor:
+ROT6D_EPS = 1e-8  # the floor under the two norms of rot6d_to_matrix's Gram-Schmidt
+
+
+def rot6d_to_matrix(r6: Tensor, eps: float = ROT6D_EPS) -> Tensor:
     """6D (..., 6) -> R (..., 3, 3) by Gram-Schmidt (Zhou et al. 2019).
 
     Any 6 numbers whose two 3-vectors are not parallel map to a valid rotation, which is why

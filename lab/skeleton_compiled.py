@@ -19,7 +19,7 @@ children before their parents,
 
 then through Gram-Schmidt for each joint (``skeleton_compiled_kernel.backward``). The numbers
 are float32 like torch's, summed in another order: they agree with the torch version to float32
-rounding, not bit for bit (``tests/test_skeleton.py`` checks values and gradients). numba is
+rounding, not bit for bit (``tests/test_skeleton_motion.py`` checks values and gradients). numba is
 imported on first use; where it is missing, ``available()`` says why and the callers keep the
 torch version. The kernels are cached in ``lab/__pycache__`` (numba's ``cache=True``): the
 first run on a machine compiles them (a few seconds).
@@ -31,12 +31,12 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from .rotations import ROT6D_EPS
 from .skeleton import Skeleton
 from .utils import numba_unavailable
 
 __all__ = ["available", "forward_kinematics_6d"]
 
-EPS = 1e-8  # rot6d_to_matrix's clamp of the two norms
 
 _KERNELS = None
 
@@ -66,7 +66,7 @@ class _CompiledFK(torch.autograd.Function):
         N, J = x.shape[:2]
         rot, glob = np.empty((N, J, 3, 3), np.float32), np.empty((N, J, 3, 3), np.float32)
         pos = np.empty((N, J, 3), np.float32)
-        forward(x, trans.detach().contiguous().numpy(), parents, offsets, np.float32(EPS), rot, glob, pos)
+        forward(x, trans.detach().contiguous().numpy(), parents, offsets, np.float32(ROT6D_EPS), rot, glob, pos)
         ctx.saved = x, rot, glob, parents, offsets
         return torch.from_numpy(pos)
 
@@ -75,7 +75,7 @@ class _CompiledFK(torch.autograd.Function):
         _, backward = _kernels()
         x, rot, glob, parents, offsets = ctx.saved
         g_r6, g_trans = np.empty_like(x), np.empty((x.shape[0], 3), np.float32)
-        backward(x, rot, glob, parents, offsets, np.float32(EPS), g_pos.detach().contiguous().numpy(), g_r6, g_trans)
+        backward(x, rot, glob, parents, offsets, np.float32(ROT6D_EPS), g_pos.detach().contiguous().numpy(), g_r6, g_trans)
         return torch.from_numpy(g_r6), torch.from_numpy(g_trans), None, None
 
 
