@@ -1,62 +1,87 @@
-"""The paper's experiments (Sec. 4.3-4.4) on the lab's samples: ``python -m lab experiments``.
+"""The paper's experiments (Sec. 4.3-4.4) on the CMU corpus, with seeds, intervals and trivial rows.
 
-Trains the model family on the training split with fixed seeds and evaluates on the test split:
+``python -m lab experiments`` trains the model family (``MODEL_NAMES``) on the corpus's training
+subjects (``lab.data.load_corpus("train")``, mirrored), each from ``ExperimentConfig.seeds``
+(3 training seeds), scores the three trivial predictors (``lab.models.extrapolate``:
+zero velocity, constant velocity, a line through the last frames) beside them, and evaluates
+everything on the same clips of the held-out **test subjects**:
 
-- Table 2 (representation power, Sec. 4.3): teacher-forced ``e_rec``, ``e_trec``, ``-log P``
-  on each test clip (canonicalised at its first frame), averaged over clips (and over 3 draws of
-  the posterior noise).
+- test clips (``test_set``): every test clip at least ``clip_s`` seconds long, cropped to its
+  first ``clip_s`` seconds, at most ``clips_per_category`` per activity (evenly spaced), each in
+  its canonical frame at its first frame;
+- Table 2 (representation power, Sec. 4.3): teacher-forced ``e_rec``, ``e_trec`` (the paper's
+  per-element figures, raw units) and ``-log P`` as the paper defines it, the training loss
+  without the VPoser term, *with the KL term the model was trained with* (Psi of each window's
+  KL for the C-models and VQ, the plain KL for the standard-KL C-model, STCN's KL to its learned
+  prior for S): nats per window of ``seq_len`` frames, L1 in step units (``lab.losses``), each
+  test clip cut into such windows. A deterministic predictor (Q, the trivial rows) has a
+  point-mass latent: its -log P is its reconstruction term. Active latent units (Burda et al.)
+  of each seed's posterior means over all test windows;
 - Table 3 (motion frequency, Sec. 4.4.1): from the first frame, the first 10 % and the first
-  50 % of each test clip (``lab.study.prefix_frames``), generate the rest of the clip 3 times;
-  PSER / PSKLD of each generated continuation against the real one (``lab.metrics``, 135-D
-  features), averaged over samples and clips.
-- Table 4 (diversity, Sec. 4.4.2): std across the 3 samples, averaged over frames and features;
-  and APD of the joint positions (metres).
-- Beyond the paper: ``--long-s`` seconds (10 minutes by default) from the first frame of every
-  test clip: foot skating, freeze score, loop score, and whether the rollout stays finite.
-- Posterior collapse: active units (Burda et al.) of each stochastic model's posterior means on
-  the test clips.
+  50 % of each test clip (``lab.study.prefix_frames``), ``n_samples`` continuations to the
+  clip's length; PSER / PSKLD (both directions) of each against the real rest, 135-D features;
+- Table 4 (diversity, Sec. 4.4.2): std across the samples (features), APD (joints, metres);
+- beyond the paper: ``long_s`` seconds (10 minutes) from the first frame of ``long_clips`` test
+  clips (one per activity first), judged by ``lab.plausibility.assess`` (every calibrated
+  measure; "plausible" = all pass), the models' raw output (no gravity).
+
+Every figure is a (seeds x clips) matrix; ``lab.intervals`` gives its mean and a 95 % two-level
+bootstrap interval, and judges each of the paper's claims (``CLAIMS``) from the interval of the
+difference: reproduced, contradicted or undecided.
 
 The results (JSON + Markdown, with the command, seeds, versions and timings) go to
 ``results/experiments{_quick}.{json,md}``; ``results/rollouts{_quick}.npz`` keeps the first
-seconds of every model's long rollout from each test clip's first frame (for notebook 07).
+``keep_s`` seconds of seed 0's long rollouts (world frame) and its continuations of one dance
+clip (for notebook 07).
 
-Scale. The stored run is CPU-sized (widths in ``ExperimentConfig.full``: about 0.1-0.3 M
-parameters per model, 2400 Adam steps on batches of 16 one-second windows, one torch thread;
-about 15 minutes for the whole family on a shared 2-core CPU). The paper's scale (GRU width 1000, noise 32, AMASS ACCAD/CMU, many epochs) is
-documented in ``PAPER_SCALE`` and not run here.
+Scale. The stored run is CPU-sized (widths in ``ExperimentConfig``: about 0.2-0.3 M parameters
+per model, 2400 Adam steps on batches of 16 one-second windows, one torch thread per model, two
+models at a time: about an hour on a shared 2-core CPU). The paper's scale (GRU width 1000,
+noise 32, AMASS ACCAD/CMU, many epochs) is documented in ``PAPER_SCALE`` and not run here.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import platform
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from . import intervals as I
 from . import metrics as M
+from .canonical import canonicalize
+from .data import corpus_manifest, load_corpus
+from .evaluation import evenly
+from .generate import rollout_features, to_world
+from .kl import active_units
+from .losses import LossConfig, total_loss
+from .models.extrapolate import EXTRAPOLATORS, Extrapolator
 from .motion import Motion
-from .utils import atomic_path, atomic_write
+from .study import prefix_frames
+from .utils import atomic_path, atomic_write, seed_everything
 
 __all__ = [
-    "ExperimentConfig", "MODEL_NAMES", "PAPER", "PAPER_SCALE", "build_model", "evaluate_representation",
-    "evaluate_generation", "evaluate_long", "run", "check_claims", "to_markdown", "main", "RESULTS_DIR",
-    "load_results", "load_rollouts", "markdown_sections", "test_features", "mean_spectrum", "plot_comparison",
-    "plot_spectra", "plot_samples",
+    "ExperimentConfig", "MODEL_NAMES", "BASELINE_NAMES", "CLAIMS", "PAPER", "PAPER_SCALE", "PREFIXES", "TestSet",
+    "build_model", "test_set", "evaluate", "run", "summarize", "check_claims", "to_markdown", "main",
+    "RESULTS_DIR", "load_results", "load_rollouts", "markdown_sections", "test_features", "mean_spectrum",
+    "plot_comparison", "plot_spectra", "plot_samples",
 ]
 
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
 PREFIXES = ("1-frame", "10%", "50%")
-SAMPLE_CLIP = "dance_b"  # the test clip whose 3 generated continuations (1-frame prefix) are stored
+SAMPLE_CATEGORY = "dance"  # the continuations of the first test clip of this activity are stored
 
-# name -> (model family, short description). α in the Markdown, "a" in names you can type.
+# name -> short description. α in the Markdown, "a" in names you can type.
 MODEL_NAMES: dict[str, str] = {
     "C-aRes-GRU": "two-stream VRNN, α-residual (α = 0.9), GRU, Charbonnier KL (the paper's model)",
     "C-aRes-LSTM": "same with LSTM cells",
@@ -67,6 +92,12 @@ MODEL_NAMES: dict[str, str] = {
     "Q": "QuaterNet-style 2-layer GRU, deterministic, α-residual, L_rec only",
     "S": "STCN-style dilated causal conv (128-frame receptive field), 3 latent layers, learned prior",
 }
+BASELINE_NAMES: dict[str, str] = {
+    "zero-velocity": "hold the last frame (trivial; no training)",
+    "constant-velocity": "x_{t+1} = 2 x_t - x_{t-1} on the features (trivial; no training)",
+    "linear": "least-squares line through the last 8 frames, one frame on (trivial; no training)",
+}
+assert tuple(BASELINE_NAMES) == EXTRAPOLATORS
 
 PAPER_SCALE = {
     "data": "AMASS ACCAD (252 seqs) or CMU (2061 seqs) at 120 Hz; test HumanEva (28) and MPI-Mosh (77)",
@@ -134,25 +165,32 @@ PAPER: dict = {
 }
 
 
+
 @dataclass
 class ExperimentConfig:
     """What ``run`` trains and evaluates. ``full()`` is the stored run, ``quick()`` the CI one."""
 
     name: str = "full"
     models: tuple[str, ...] = tuple(MODEL_NAMES)
+    baselines: tuple[str, ...] = tuple(BASELINE_NAMES)
+    seeds: tuple[int, ...] = (0, 1, 2)  # training seeds of every learned model
     steps: int = 2400
     batch_size: int = 16
-    seq_len: int = 32  # ~1 s windows: with 60, 5 of the 12 training clips (< 60 frames at 30 fps) were never sampled
+    seq_len: int = 32  # ~1 s windows
     lr: float = 2e-3
-    lambda_vp: float = 0.0  # the lab's pose prior is optional; -log P excludes it anyway (Sec. 4.3)
-    train_seed: int = 0
+    lambda_vp: float = 1e-4  # the paper's full loss (Sec. 3.3), with the lab's stand-in VPoser; -log P excludes it
     eval_seed: int = 1
     n_samples: int = 3  # samples per initial condition (the paper: 3)
     n_draws: int = 3  # posterior noise draws averaged in Table 2
+    clip_s: float = 4.0  # test clips at least this long, cropped to it
+    clips_per_category: int = 8  # at most this many test clips per activity (walking is 2/3 of the test subjects')
     long_s: float = 600.0  # length of the beyond-paper rollouts (seconds)
-    keep_s: float = 6.0  # seconds of each long rollout stored for the notebooks (keeps rollouts.npz < 5 MB)
+    long_clips: int = 8  # rollouts from the first frame of this many test clips
+    keep_s: float = 4.0  # seconds of each long rollout stored for the notebooks ...
+    keep_clips: int = 4  # ... from the first this many long-rollout clips (keeps rollouts.npz near 3 MB)
     fps: float = 30.0
-    threads: int = 1  # torch threads: on a shared 2-core machine 1 is many times faster than 2
+    threads: int = 1  # torch threads per model: on a shared 2-core machine 1 is many times faster than 2
+    workers: int = 2  # models trained at once, one process each
     # widths
     c_embed: tuple[int, int] = (16, 64)  # translation, pose embedding
     c_hidden: tuple[int, int] = (32, 128)
@@ -169,20 +207,26 @@ class ExperimentConfig:
 
     @classmethod
     def quick(cls, **kw) -> "ExperimentConfig":
-        base = dict(name="quick", steps=30, batch_size=8, seq_len=24, long_s=20.0, keep_s=2.0, n_draws=1,
+        base = dict(name="quick", seeds=(0, 1), steps=30, batch_size=8, seq_len=24, n_draws=1, clip_s=3.0,
+                    clips_per_category=1, long_s=20.0, long_clips=3, keep_s=2.0, keep_clips=3, workers=1,
                     c_embed=(8, 16), c_hidden=(8, 32), c_latent=(4, 8), q_hidden=32, q_noise=8,
                     s_channels=16, s_latent=4, s_hidden=32)
         base.update(kw)
         return cls(**base)
 
     def __post_init__(self):
-        unknown = [m for m in self.models if m not in MODEL_NAMES]
-        if unknown:
-            raise ValueError(f"unknown model(s) {unknown}; choose from {list(MODEL_NAMES)}")
+        for field_name, known in (("models", MODEL_NAMES), ("baselines", BASELINE_NAMES)):
+            unknown = [m for m in getattr(self, field_name) if m not in known]
+            if unknown:
+                raise ValueError(f"ExperimentConfig.{field_name}: unknown {unknown}; choose from {list(known)}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"ExperimentConfig.seeds must be distinct and at least one, got {self.seeds}")
+        if self.clip_s * self.fps < 2 * self.seq_len:
+            raise ValueError(f"ExperimentConfig: clip_s = {self.clip_s} s holds fewer than two {self.seq_len}-frame windows")
 
 
-def build_model(name: str, cfg: ExperimentConfig):
-    """(model, TrainConfig) for one of ``MODEL_NAMES`` at the widths of ``cfg``."""
+def build_model(name: str, cfg: ExperimentConfig, seed: int = 0):
+    """(model, TrainConfig) for one of ``MODEL_NAMES`` at the widths of ``cfg``, trained from ``seed``."""
     from .models import TwoStreamVRNN, VRNNConfig
     from .models.baselines import STCN, QuaterNetConfig, QuaterNetRNN, STCNConfig
     from .train import TrainConfig
@@ -209,15 +253,15 @@ def build_model(name: str, cfg: ExperimentConfig):
     else:
         raise ValueError(f"unknown model {name!r}; choose from {list(MODEL_NAMES)}")
     tc = TrainConfig(steps=cfg.steps, batch_size=cfg.batch_size, seq_len=cfg.seq_len, lr=cfg.lr,
-                     lr_final=cfg.lr / 10, seed=cfg.train_seed, fps=cfg.fps, lambda_kl=lambda_kl,
+                     lr_final=cfg.lr / 10, seed=seed, fps=cfg.fps, lambda_kl=lambda_kl,
                      lambda_vp=cfg.lambda_vp if name != "Q" else 0.0, kl_mode=kl)
     return model, tc
 
 
-# ------------------------------------------------------------------------------ evaluation
+# --------------------------------------------------------------------------------- data
 def test_features(fps: float = 30.0) -> list[tuple[str, torch.Tensor]]:
-    """[(name, (T, 135) canonical features)] of the test split, each clip canonicalised at its first frame."""
-    from .canonical import canonicalize
+    """[(name, (T, 135) canonical features)] of the lab's three DeepMimic test samples, each
+    canonicalised at its first frame (the worked examples of notebook 07 and the ablations)."""
     from .data import load_split
 
     out = []
@@ -227,152 +271,238 @@ def test_features(fps: float = 30.0) -> list[tuple[str, torch.Tensor]]:
     return out
 
 
-_test_features = test_features
+@dataclass
+class TestSet:
+    """The evaluation clips. feats (C, N, 135) canonical features of each clip's first N frames
+    (its canonical frame at frame 0); clips, categories, subjects (C,); long (K,) indices of the
+    clips the long rollouts start from; seeds [Motion] the first frame of each clip in the world
+    (for ``lab.generate.to_world``); frames [CanonicalFrame]."""
+
+    feats: torch.Tensor
+    clips: list[str]
+    categories: list[str]
+    subjects: list[int]
+    long: list[int]
+    seeds: list[Motion]
+    frames: list
+    fps: float
+
+    @property
+    def sample(self) -> int:
+        """The clip whose continuations are stored: the first of ``SAMPLE_CATEGORY`` (else the first)."""
+        return next((i for i, c in enumerate(self.categories) if c == SAMPLE_CATEGORY), 0)
 
 
-def _per_element_kl(posteriors) -> float:
-    """KL(q || N(0, I)) per latent element, averaged over streams (0 without streams)."""
-    from .kl import kl_normal
+def test_set(cfg: ExperimentConfig) -> TestSet:
+    """The test subjects' clips of at least ``clip_s`` seconds, cropped to it, at most
+    ``clips_per_category`` per activity (evenly spaced in the corpus's order), activities in
+    the order of the corpus's categories; ``long_clips`` of them (the first of each activity,
+    then the second, ...) seed the long rollouts."""
+    info = {c["clip"]: c for c in corpus_manifest()["clips"]}
+    n = int(round(cfg.clip_s * cfg.fps))
+    by_cat: dict[str, list[Motion]] = {}
+    for m in load_corpus("test", fps=cfg.fps):
+        if len(m) >= n:
+            by_cat.setdefault(info[m.name]["category"], []).append(m)
+    if not by_cat:
+        raise ValueError(f"test_set: no test clip has {n} frames (clip_s = {cfg.clip_s} s)")
+    chosen = [m for cat in sorted(by_cat) for m in evenly(by_cat[cat], cfg.clips_per_category)]
+    feats, frames, seeds = [], [], []
+    for m in chosen:
+        m = m[:n].to(torch.float32)
+        canon, frame = canonicalize(m)
+        feats.append(canon.to_features().float())
+        frames.append(frame)
+        seeds.append(m[:1])
+    cats = [info[m.name]["category"] for m in chosen]
+    rank = [sum(c == cats[i] for c in cats[:i]) for i in range(len(cats))]  # 0 for each activity's first clip
+    long = sorted(range(len(chosen)), key=lambda i: (rank[i], i))[: cfg.long_clips]
+    return TestSet(torch.stack(feats), [m.name for m in chosen], cats, [int(info[m.name]["subject"]) for m in chosen],
+                   sorted(long), seeds, frames, cfg.fps)
 
-    if not posteriors:
-        return 0.0
-    return float(torch.stack([kl_normal(mu, lv).mean() for mu, lv in posteriors]).mean())
+
+def test_windows(test: TestSet, seq_len: int) -> torch.Tensor:
+    """(C, W, seq_len, 135): each test clip's canonical features cut into W non-overlapping
+    windows, as ``lab.train.sample_batch`` cuts its training windows from canonical clips."""
+    N = test.feats.shape[1]
+    return torch.stack([test.feats[:, a:a + seq_len] for a in range(0, N - seq_len + 1, seq_len)], 1)
 
 
-@torch.no_grad()
-def evaluate_representation(model, clips, n_draws: int = 3, generator: torch.Generator | None = None,
-                            lambda_ts: float = 5.0, lambda_kl: float = 1.0) -> dict:
-    """Table 2 for one model: teacher-forced e_rec, e_trec, -log P, KL and active units.
-
-    clips: [(name, (T, 135))]. -log P = e_rec + λ_ts e_trec + λ_KL KL, with the KL per latent
-    element (``_per_element_kl``; for S, to its learned prior) so that every term is a
-    per-element average like e_rec (the paper's numbers satisfy -log P ≈ e_rec + 5 e_trec + KL).
-    """
-    from .kl import active_units
-
-    g = generator or torch.Generator().manual_seed(0)
-    model.eval()
-    rows, mus = [], []
-    for name, x in clips:
-        x = x[None]
-        er, et, kl = [], [], []
-        for _ in range(n_draws if model.noise_dim else 1):
-            eps = torch.randn(1, x.shape[1] - 1, model.noise_dim, generator=g) if model.noise_dim else None
-            out = model(x, eps=eps)
-            er.append(M.e_rec(out.pred, x[:, 1:]))
-            et.append(M.e_trec(out.pred, x[:, 1:]))
-            kl.append(_per_element_kl(out.posteriors))
-        if out.posteriors:
-            mus.append(torch.cat([mu[0] for mu, _ in out.posteriors], -1))
-        r = {"clip": name, "e_rec": float(np.mean(er)), "e_trec": float(np.mean(et)), "kl": float(np.mean(kl))}
-        r["neg_log_p"] = M.neg_log_p(r["e_rec"], r["e_trec"], r["kl"], lambda_ts, lambda_kl) if model.noise_dim else None
-        rows.append(r)
-    res = {k: float(np.mean([r[k] for r in rows])) for k in ("e_rec", "e_trec", "kl")}
-    res["neg_log_p"] = float(np.mean([r["neg_log_p"] for r in rows])) if model.noise_dim else None
-    res["per_clip"] = rows
-    if mus:
-        mu = torch.cat(mus, 0)
-        res["active_units"], res["latent_dim"] = active_units(mu), int(mu.shape[-1])
-    return res
+# ---------------------------------------------------------------------------- evaluation
+def _generate(model, prefix: torch.Tensor, n: int, g: torch.Generator) -> torch.Tensor:
+    if isinstance(model, Extrapolator):
+        return model.continue_features(prefix, n)
+    return rollout_features(model, prefix, n, g, path="auto")
 
 
 def _joints(feats: torch.Tensor, fps: float) -> np.ndarray:
-    """(T, 135) canonical features -> (T, 22, 3) joint positions (metres)."""
+    """(T, 135) features -> (T, 22, 3) joint positions (metres)."""
     return Motion.from_features(feats.float(), fps).joint_positions().numpy()
 
 
 @torch.no_grad()
-def evaluate_generation(model, clips, n_samples: int = 3, fps: float = 30.0,
-                        generator: torch.Generator | None = None, prefixes: tuple[str, ...] = PREFIXES,
-                        samples: dict | None = None) -> dict:
-    """Tables 3 and 4 for one model: per prefix, PSER / PSKLD (both directions) of the generated
-    rest of each clip against the real rest, and the diversity (std) and APD (joint positions,
-    metres) of ``n_samples`` continuations; averaged over samples and clips.
+def evaluate_representation(model, windows: torch.Tensor, loss_config: LossConfig, rec_scale: torch.Tensor,
+                            n_draws: int, g: torch.Generator) -> dict:
+    """Table 2 per clip from (C, W, L, 135) ``windows``: {"e_rec", "e_trec", "neg_log_p", "kl"}
+    each (C,) (means over the clip's windows and ``n_draws`` posterior draws), and
+    "active_units", "latent_dim" over all windows (None for a deterministic model).
 
-    prefixes: a subset of ``PREFIXES`` ("1-frame", "10%", "50%") to evaluate.
-    samples: if a dict, ``samples[(prefix, clip)]`` receives the generated continuations,
-        (n_samples, T - P, 135) float32 NumPy arrays (for the notebooks' plots)."""
-    from .generate import rollout_features
-    from .study import prefix_frames
-
-    g = generator or torch.Generator().manual_seed(0)
-    res = {}
-    for pre in prefixes:
-        rows = []
-        for name, x in clips:
-            P = prefix_frames(len(x), pre)
-            prefix = x[:P][None].expand(n_samples, -1, -1).contiguous()
-            gen = rollout_features(model, prefix, len(x) - P, g)
-            real = x[P:]
-            if samples is not None:
-                samples[(pre, name)] = gen.numpy().astype(np.float32)
-            if not torch.isfinite(gen).all():
-                rows.append({"clip": name, "diverged": True})
-                continue
-            f = [M.frequency_metrics(s, real) for s in gen]
-            rows.append({
-                "clip": name, "given": P, "generated": len(x) - P,
-                **{k: float(np.mean([fi[k] for fi in f])) for k in f[0]},
-                "diversity": M.diversity(gen),
-                "apd_m": M.apd(np.stack([_joints(s, fps).reshape(len(s), -1) for s in gen])),
-            })
-        ok = [r for r in rows if not r.get("diverged")]
-        keys = ("pser", "pskld", "pskld_reverse", "diversity", "apd_m")
-        res[pre] = {k: (float(np.mean([r[k] for r in ok])) if ok else None) for k in keys}
-        res[pre]["per_clip"] = rows
+    neg_log_p: the training loss without L_vp (``lab.losses.total_loss`` with ``loss_config``,
+    whose KL term is the model's own), nats per window; kl: the plain KL of the posterior to
+    N(0, I) (to S's prior), nats per window."""
+    model.eval()
+    cfg = replace(loss_config, lambda_vp=0.0)
+    plain = replace(cfg, kl_mode="standard")
+    nd = model.noise_dim
+    rows = {k: [] for k in ("e_rec", "e_trec", "neg_log_p", "kl")}
+    mus = []
+    for x in windows:
+        acc = {k: [] for k in rows}
+        for _ in range(n_draws if nd else 1):
+            eps = torch.randn(x.shape[0], x.shape[1] - 1, nd, generator=g) if nd else None
+            out = model(x, eps=eps)
+            target = x[:, 1:]
+            acc["e_rec"].append(M.e_rec(out.pred, target))
+            acc["e_trec"].append(M.e_trec(out.pred, target))
+            acc["neg_log_p"].append(float(total_loss(out, target, cfg, None, rec_scale)["loss"]))
+            acc["kl"].append(float(total_loss(out, target, plain, None, rec_scale)["kl"]) if out.posteriors else 0.0)
+        for k in rows:
+            rows[k].append(float(np.mean(acc[k])))
+        if out.posteriors:
+            mus.append(torch.cat([mu for mu, _ in out.posteriors], -1).flatten(0, 1))
+    res = {k: v for k, v in rows.items()}
+    if mus:
+        mu = torch.cat(mus, 0)
+        res["active_units"], res["latent_dim"] = active_units(mu), int(mu.shape[-1])
+    else:
+        res["active_units"] = res["latent_dim"] = None
     return res
 
 
 @torch.no_grad()
-def evaluate_long(model, clips, seconds: float, fps: float = 30.0, keep_s: float = 8.0,
-                  generator: torch.Generator | None = None, progress: bool = False) -> tuple[dict, np.ndarray]:
-    """Beyond-paper metrics on ``seconds``-long rollouts from the first frame of every clip.
+def evaluate_generation(model, test: TestSet, n_samples: int, g: torch.Generator,
+                        prefixes: tuple[str, ...] = PREFIXES) -> tuple[dict, np.ndarray | None]:
+    """Tables 3 and 4 per clip: {prefix: {"pser", "pskld", "pskld_reverse", "diversity",
+    "apd_m"} each (C,) (NaN where a continuation is not finite)}, and the (S, N-1, 135) 1-frame
+    continuations of the sample clip."""
+    C, N, _ = test.feats.shape
+    res, sample = {}, None
+    for pre in prefixes:
+        P = prefix_frames(N, pre)
+        prefix = test.feats[:, :P].repeat_interleave(n_samples, 0)  # (C*S, P, 135), each clip's samples together
+        gen = _generate(model, prefix, N - P, g).float().reshape(C, n_samples, N - P, -1)
+        if pre == "1-frame":
+            sample = gen[test.sample].numpy().astype(np.float32)
+        rows = {k: [] for k in ("pser", "pskld", "pskld_reverse", "diversity", "apd_m")}
+        for c in range(C):
+            if not torch.isfinite(gen[c]).all():
+                for k in rows:
+                    rows[k].append(float("nan"))
+                continue
+            real = test.feats[c, P:]
+            f = [M.frequency_metrics(s, real) for s in gen[c]]
+            for k in ("pser", "pskld", "pskld_reverse"):
+                rows[k].append(float(np.mean([fi[k] for fi in f])))
+            rows["diversity"].append(M.diversity(gen[c]))
+            rows["apd_m"].append(M.apd(np.stack([_joints(s, test.fps).reshape(len(s), -1) for s in gen[c]])))
+        res[pre] = rows
+    return res, sample
 
-    Returns (metrics averaged over the rollouts, plus per rollout; (n_clips, keep_s * fps, 135)
-    float32 features of the first ``keep_s`` seconds, for the notebooks).
-    """
-    from .generate import rollout_features
 
-    g = generator or torch.Generator().manual_seed(0)
-    n = int(round(seconds * fps))
-    first = torch.stack([x[:1] for _, x in clips])  # (B, 1, 135): every clip's first frame
-    gen = rollout_features(model, first, n, g, progress=progress)
-    rows = []
-    for (name, _), feats in zip(clips, gen):
-        feats = torch.cat([first[len(rows)], feats], 0)
+@torch.no_grad()
+def evaluate_long(model, test: TestSet, seconds: float, keep_s: float, g: torch.Generator) -> tuple[dict, np.ndarray]:
+    """``seconds`` of motion from the first frame of each of the ``test.long`` clips, in the
+    world, judged by ``lab.plausibility.assess``. Returns ({"clips", "plausible" (K,) 0/1,
+    "failed" [[measure names]], "measures" {name: (K,) values}, "passed" {name: (K,) 0/1}},
+    (K, keep, 135) float32 world-frame features of the first ``keep_s`` seconds)."""
+    from .plausibility import assess
+
+    n = int(round(seconds * test.fps))
+    first = test.feats[test.long, :1]  # (K, 1, 135)
+    gen = _generate(model, first, n, g).float()
+    res = {"clips": [test.clips[i] for i in test.long], "plausible": [], "failed": [], "measures": {}, "passed": {}}
+    keep = min(int(round(keep_s * test.fps)), n + 1)
+    excerpt = []
+    for k, i in enumerate(test.long):
+        feats = torch.cat([first[k], gen[k]], 0)
+        m = to_world(feats, test.seeds[i], test.frames[i], 0.0, name=f"{test.clips[i]} rollout")
+        excerpt.append(m.to_features()[:keep].numpy().astype(np.float32))
         if not torch.isfinite(feats).all():
-            rows.append({"clip": name, "finite": False})
+            res["plausible"].append(0.0)
+            res["failed"].append(["finite"])
             continue
-        p = _joints(feats, fps)
-        loop = M.loop_score(feats[:, 3:].numpy(), fps)
-        rows.append({
-            "clip": name, "finite": True,
-            "foot_skating_mps": M.foot_skating(p, fps),
-            "freeze": M.freeze_score(p, fps),
-            "loop": loop["score"], "loop_lag_s": loop["lag_s"],
-            "pelvis_height_m": [float(feats[:, 2].min()), float(feats[:, 2].max())],
-            "distance_m": float(np.linalg.norm(np.diff(feats[:, :2].numpy(), axis=0), axis=1).sum()),
-        })
-    ok = [r for r in rows if r["finite"]]
-    res = {"seconds": seconds, "finite": len(ok), "rollouts": len(rows), "per_rollout": rows}
-    for k in ("foot_skating_mps", "freeze", "loop"):
-        res[k] = float(np.mean([r[k] for r in ok])) if ok else None
-    keep = min(int(round(keep_s * fps)), n + 1)
-    excerpt = torch.cat([first, gen[:, : keep - 1]], 1).numpy().astype(np.float32)
-    return res, excerpt
+        v = assess(m)
+        res["plausible"].append(float(v.ok))
+        res["failed"].append(v.failed())
+        for name, meas in v.measures.items():
+            if meas.applies:
+                res["measures"].setdefault(name, {})[k] = float(meas.value)
+                res["passed"].setdefault(name, {})[k] = float(meas.passed)
+    K = len(test.long)
+    for part in ("measures", "passed"):  # every rollout's entry, NaN where a measure did not apply
+        res[part] = {name: [d.get(k, float("nan")) for k in range(K)] for name, d in res[part].items()}
+    return res, np.stack(excerpt)
 
 
-def data_reference(clips, fps: float = 30.0) -> dict:
-    """The beyond-paper metrics on the real test clips (what 'good' looks like on this data)."""
-    rows = []
-    for name, x in clips:
-        p = _joints(x, fps)
-        rows.append({"clip": name, "foot_skating_mps": M.foot_skating(p, fps),
-                     "freeze": M.freeze_score(p, fps) if len(x) > fps + 1 else None, "frames": len(x)})
-    return {"foot_skating_mps": float(np.mean([r["foot_skating_mps"] for r in rows])), "per_clip": rows}
+def evaluate(model, test: TestSet, windows: torch.Tensor, loss_config: LossConfig, rec_scale: torch.Tensor,
+             cfg: ExperimentConfig, seed: int) -> tuple[dict, dict]:
+    """Every figure of one trained model (or trivial predictor) from one training seed:
+    ({"table2", "table3_4", "long", "timings_s"}, {"long": excerpt, "sample": continuations})."""
+    g = torch.Generator().manual_seed(cfg.eval_seed * 1_000_003 + seed)
+    t0 = time.time()
+    rep = evaluate_representation(model, windows, loss_config, rec_scale, cfg.n_draws, g)
+    gen, sample = evaluate_generation(model, test, cfg.n_samples, g)
+    t1 = time.time()
+    long, excerpt = evaluate_long(model, test, cfg.long_s, cfg.keep_s, g)
+    return ({"table2": rep, "table3_4": gen, "long": long, "timings_s": {"eval": round(t1 - t0, 1), "long": round(time.time() - t1, 1)}},
+            {"long": excerpt, "sample": sample})
 
 
-# ----------------------------------------------------------------------------- the runner
+# ------------------------------------------------------------------------------- the runner
+_DATA: dict = {}  # per process: the training clips, the test set, its windows and the L1 scale
+
+
+def _data(cfg: ExperimentConfig) -> dict:
+    key = (cfg.fps, cfg.clip_s, cfg.clips_per_category, cfg.long_clips, cfg.seq_len)
+    if _DATA.get("key") != key:
+        from .train import TrainConfig, fit_statistics, prepare_clips
+
+        train_clips = prepare_clips(load_corpus("train", fps=cfg.fps), cfg.fps, mirror=True)
+        test = test_set(cfg)
+        # one L1 scale for every row's -log P: the one train() fits for seed 0 (each model trained
+        # with its own seed's estimate, which differs from it by the noise of 512 windows)
+        scale = fit_statistics(None, train_clips, TrainConfig(seq_len=cfg.seq_len, seed=0, fps=cfg.fps), normalization=False)
+        _DATA.clear()
+        _DATA.update(key=key, train=train_clips, test=test, windows=test_windows(test, cfg.seq_len), scale=scale)
+    return _DATA
+
+
+def _task(name: str, seed: int, cfg: ExperimentConfig) -> tuple[str, int, dict, dict]:
+    """Train (learned models) and evaluate one row for one seed, in this process."""
+    from .train import train
+
+    torch.set_num_threads(cfg.threads)
+    d = _data(cfg)
+    t0 = time.time()
+    if name in BASELINE_NAMES:
+        model, info, loss_config = Extrapolator(name), {"parameters": 0}, LossConfig(lambda_kl=1.0)
+    else:
+        seed_everything(seed)  # the initial weights: the same in any process, whatever ran before
+        model, tc = build_model(name, cfg, seed)
+        res = train(model, d["train"], tc, progress=False)
+        hist = res.history
+        loss_config = tc.loss_config()
+        info = {"parameters": model.num_parameters(), "model_config": asdict(model.config),
+                "train": {"seed": seed, "steps": tc.steps, "kl_mode": tc.kl_mode, "lambda_kl": tc.lambda_kl,
+                          "lambda_vp": tc.lambda_vp, "final_loss": float(np.mean(hist["loss"][-20:])),
+                          "final_rec": float(np.mean(hist["rec"][-20:])), "final_kl": float(np.mean(hist["kl"][-20:]))}}
+    t_train = round(time.time() - t0, 1)
+    out, arrays = evaluate(model, d["test"], d["windows"], loss_config, d["scale"], cfg, seed)
+    out["timings_s"]["train"] = t_train
+    out.update(info, cls=type(model).__name__)
+    return name, seed, out, arrays
+
+
 def _versions() -> dict:
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
@@ -387,68 +517,115 @@ def _versions() -> dict:
 
 def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progress: bool = True,
         command: str | None = None) -> dict:
-    """Train and evaluate every model of ``cfg``; write JSON/Markdown/npz to ``out_dir`` (None:
-    write nothing) and return the results dict."""
-    from .data import load_split
-    from .train import prepare_clips, train
-    from .utils import seed_everything
-
-    old_threads = torch.get_num_threads()
-    torch.set_num_threads(cfg.threads)
+    """Train and evaluate every row of ``cfg`` (learned models once per seed, trivial rows once);
+    write JSON/Markdown/npz to ``out_dir`` (None: write nothing) and return the results dict."""
     t_all = time.time()
-    try:
-        seed_everything(cfg.train_seed)
-        train_clips = prepare_clips(load_split("train", fps=cfg.fps), cfg.fps, mirror=True)
-        test = _test_features(cfg.fps)
-        results = {
-            "command": command or "python -m lab experiments" + (" --quick" if cfg.name == "quick" else ""),
-            "config": asdict(cfg), "versions": _versions(), "paper_scale": PAPER_SCALE,
-            "seeds": {"train": cfg.train_seed, "eval": cfg.eval_seed},
-            "data": {"train": [n for n in load_split_names("train")], "test": [n for n, _ in test],
-                     "test_frames": {n: len(x) for n, x in test}, "fps": cfg.fps,
-                     "reference": data_reference(test, cfg.fps)},
-            "paper": PAPER, "models": {}, "timings_s": {},
+    tasks = [(n, s) for n in cfg.models for s in cfg.seeds] + [(b, 0) for b in cfg.baselines]
+    done: dict[str, dict[int, tuple[dict, dict]]] = {}
+    bar = tqdm(total=len(tasks), desc="experiments (model x seed)", disable=not progress)
+    if cfg.workers > 1:
+        with ProcessPoolExecutor(cfg.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_task, n, s, cfg) for n, s in tasks]
+            for f in as_completed(futures):
+                n, s, out, arrays = f.result()
+                done.setdefault(n, {})[s] = (out, arrays)
+                bar.update(1)
+    else:
+        old = torch.get_num_threads()
+        try:
+            for n, s in tasks:
+                done.setdefault(n, {})[s] = _task(n, s, cfg)[2:]
+                bar.update(1)
+        finally:
+            torch.set_num_threads(old)
+    bar.close()
+    test = _data(cfg)["test"] if cfg.workers <= 1 else test_set(cfg)
+    man = corpus_manifest()
+    train_clips = [c for c in man["clips"] if c["split"] == "train"]
+    results = {
+        "command": command or "python -m lab experiments" + (" --quick" if cfg.name == "quick" else ""),
+        "config": asdict(cfg), "versions": _versions(), "paper_scale": PAPER_SCALE,
+        "data": {"train": {"clips": len(train_clips), "minutes": round(sum(c["seconds"] for c in train_clips) / 60, 1),
+                           "subjects": man["splits"]["train"], "mirrored": True},
+                 "test": {"clips": test.clips, "categories": test.categories, "subjects": test.subjects,
+                          "frames": int(test.feats.shape[1]), "long_clips": [test.clips[i] for i in test.long],
+                          "sample_clip": test.clips[test.sample]}, "fps": cfg.fps},
+        "paper": PAPER, "models": {}, "timings_s": {},
+    }
+    order = list(cfg.models) + list(cfg.baselines)
+    for n in order:
+        per_seed = [done[n][s][0] for s in sorted(done[n])]
+        first = per_seed[0]
+        results["models"][n] = {
+            "description": (MODEL_NAMES | BASELINE_NAMES)[n], "kind": "trivial" if n in BASELINE_NAMES else "learned",
+            "class": first["cls"], "parameters": first["parameters"], "model_config": first.get("model_config"),
+            "seeds": sorted(done[n]) if n not in BASELINE_NAMES else [],
+            "train": [r["train"] for r in per_seed if "train" in r],
+            "active_units": [r["table2"]["active_units"] for r in per_seed], "latent_dim": first["table2"]["latent_dim"],
+            "values": _values(per_seed),
+            "failed_long": [r["long"]["failed"] for r in per_seed],
         }
-        excerpts = {}
-        for name in tqdm(cfg.models, desc="experiments", disable=not progress):
-            model, tc = build_model(name, cfg)
-            t0 = time.time()
-            res = train(model, train_clips, tc, progress=progress)
-            t1 = time.time()
-            g = torch.Generator().manual_seed(cfg.eval_seed)
-            rep = evaluate_representation(model, test, cfg.n_draws, g, tc.lambda_ts, tc.lambda_kl)
-            samples = {}
-            gen = evaluate_generation(model, test, cfg.n_samples, cfg.fps, g, samples=samples)
-            t2 = time.time()
-            long, excerpt = evaluate_long(model, test, cfg.long_s, cfg.fps, cfg.keep_s, g)
-            t3 = time.time()
-            excerpts[name] = excerpt
-            if ("1-frame", SAMPLE_CLIP) in samples:
-                excerpts[f"gen__{name}"] = samples[("1-frame", SAMPLE_CLIP)]
-            hist = res.history
-            results["models"][name] = {
-                "description": MODEL_NAMES[name], "class": type(model).__name__,
-                "model_config": asdict(model.config), "parameters": model.num_parameters(),
-                "train": {"steps": tc.steps, "kl_mode": tc.kl_mode, "lambda_kl": tc.lambda_kl,
-                          "final_loss": float(np.mean(hist["loss"][-20:])), "final_rec": float(np.mean(hist["rec"][-20:]))},
-                "table2": rep, "table3_4": gen, "long": long,
-            }
-            results["timings_s"][name] = {"train": round(t1 - t0, 1), "eval": round(t2 - t1, 1), "long": round(t3 - t2, 1)}
-        results["timings_s"]["total"] = round(time.time() - t_all, 1)
-        results["claims"] = check_claims(results)
-    finally:
-        torch.set_num_threads(old_threads)
+        results["models"][n]["summary"] = summarize(results["models"][n]["values"])
+        results["timings_s"][n] = {k: round(sum(r["timings_s"][k] for r in per_seed), 1) for k in ("train", "eval", "long")}
+    results["timings_s"]["total"] = round(time.time() - t_all, 1)
+    results["claims"] = check_claims(results)
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         suffix = "" if cfg.name == "full" else f"_{cfg.name}"
+        arrays = {}
+        for n in order:
+            s0 = done[n][min(done[n])][1]
+            arrays[n] = s0["long"][: cfg.keep_clips]
+            arrays[f"gen__{n}"] = s0["sample"]
         atomic_write(out / f"experiments{suffix}.json", json.dumps(results, indent=1, default=_json_default) + "\n")
         atomic_write(out / f"experiments{suffix}.md", to_markdown(results))
         with atomic_path(out / f"rollouts{suffix}.npz") as tmp:
-            np.savez_compressed(tmp, fps=np.float32(cfg.fps),
-                                clips=np.array([n for n, _ in test]), sample_clip=np.array(SAMPLE_CLIP),
-                                real=dict(test)[SAMPLE_CLIP].numpy().astype(np.float32), **excerpts)
+            np.savez_compressed(tmp, fps=np.float32(cfg.fps), clips=np.array([test.clips[i] for i in test.long][: cfg.keep_clips]),
+                                sample_clip=np.array(test.clips[test.sample]),
+                                real=test.feats[test.sample].numpy().astype(np.float32), **arrays)
     return results
+
+
+def _values(per_seed: list[dict]) -> dict[str, list[list[float]]]:
+    """Every figure of a row as a (seeds, clips) matrix (lists, for JSON): Table 2's per clip,
+    Tables 3-4's per prefix and averaged over the prefixes, active units as a fraction (one
+    column), the long rollouts' plausibility per rollout."""
+    v: dict[str, list] = {}
+
+    def put(key, row):
+        v.setdefault(key, []).append([float(x) for x in row])
+
+    for r in per_seed:
+        t2 = r["table2"]
+        for k in ("e_rec", "e_trec", "neg_log_p", "kl"):
+            put(k, t2[k])
+        if t2["latent_dim"]:
+            put("active_fraction", [t2["active_units"] / t2["latent_dim"]])
+        g = r["table3_4"]
+        for p in PREFIXES:
+            for k in ("pser", "pskld", "pskld_reverse", "diversity", "apd_m"):
+                put(f"{k}@{p}", g[p][k])
+        put("abs_pser", np.mean([np.abs(g[p]["pser"]) for p in PREFIXES], 0))
+        for k in ("pskld", "diversity", "apd_m"):
+            put(k, np.mean([g[p][k] for p in PREFIXES], 0))
+        lg = r["long"]
+        put("plausible", lg["plausible"])
+        for name, vals in lg["measures"].items():
+            put(f"long:{name}", vals)
+        for name, vals in lg["passed"].items():
+            put(f"pass:{name}", vals)
+    return v
+
+
+def summarize(values: dict[str, list[list[float]]]) -> dict[str, dict | None]:
+    """{figure: ``lab.intervals.estimate`` of its matrix}, None where an entry is NaN (a
+    diverged continuation, a measure that did not apply)."""
+    out = {}
+    for k, m in values.items():
+        a = np.asarray(m, dtype=np.float64)
+        out[k] = I.estimate(a) if a.size and np.isfinite(a).all() else None
+    return out
 
 
 def load_results(path: Path | str | None = None) -> dict:
@@ -469,10 +646,11 @@ def load_results(path: Path | str | None = None) -> dict:
 def load_rollouts(path: Path | str | None = None) -> dict:
     """The stored rollouts (default ``results/rollouts.npz``) as Motions.
 
-    Returns {"fps", "clips": [test clip names], "long": {model: [Motion per clip]} (the first
-    ``keep_s`` seconds of each long rollout from the clip's first frame, canonical frame; frame 0
-    is real), "samples": {model: (S, T, 135) array} (the continuations of ``sample_clip`` from its
-    first frame), "sample_clip", "real": (T, 135) that clip's real features}.
+    Returns {"fps", "clips": [the first ``keep_clips`` long rollouts' test clips], "long": {row: [Motion per clip]}
+    (the first ``keep_s`` seconds of seed 0's long rollouts from each clip's first frame, in the
+    world; frame 0 is real), "samples": {row: (S, T-1, 135) array} (seed 0's continuations of
+    ``sample_clip`` from its first frame, canonical frame), "sample_clip", "real": (T, 135) that
+    clip's real canonical features}.
     """
     path = Path(path) if path is not None else RESULTS_DIR / "rollouts.npz"
     if not path.exists():
@@ -494,24 +672,6 @@ def load_rollouts(path: Path | str | None = None) -> dict:
     return out
 
 
-def markdown_sections(results: dict) -> dict[str, str]:
-    """``to_markdown`` split at its "## " headings: {"header", "Table 2", "Table 3", "Table 4",
-    "Beyond the paper", "claims"} -> Markdown text, for showing one table at a time."""
-    parts = to_markdown(results).split("\n## ")
-    out = {"header": parts[0]}
-    for p in parts[1:]:
-        title = p.split("\n", 1)[0]
-        key = next((k for k in ("Table 2", "Table 3", "Table 4", "Beyond the paper") if title.startswith(k)), "claims")
-        out[key] = "## " + p
-    return out
-
-
-def load_split_names(split: str) -> list[str]:
-    from .data import splits
-
-    return list(splits.TRAIN if split == "train" else splits.TEST)
-
-
 def _json_default(o):
     if isinstance(o, (np.floating, np.integer)):
         return o.item()
@@ -521,60 +681,61 @@ def _json_default(o):
 
 
 # -------------------------------------------------------------------------------- claims
-def _get(results, name, *path):
-    d = results["models"].get(name)
-    for p in path:
-        if d is None:
-            return None
-        d = d.get(p) if isinstance(d, dict) else None
-    return d
+_C = ("C-aRes-GRU", "C-aRes-LSTM")
+_B = ("VQ-aRes", "S")
+_CB = tuple((c, b) for c in _C for b in _B)
+_PSI = (("C-aRes-GRU", "C-aRes-GRU-stdKL"),)
+
+# (key, claim, where, figure, "lower"/"higher" (A than B), pairs (A, B))
+CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
+    ("alpha_residual", "the α-residual lowers e_rec", "Tab. 2", "e_rec", "lower",
+     (("C-aRes-LSTM", "C-LSTM"), ("VQ-aRes", "VQ"))),
+    ("pser", "C-models have PSER nearer 0 than VQ-αRes and S (|PSER| over the 3 prefixes)", "Tab. 3", "abs_pser", "lower", _CB),
+    ("pskld", "C-models have a lower PSKLD than VQ-αRes and S (over the 3 prefixes)", "Tab. 3", "pskld", "lower", _CB),
+    ("diversity", "C-models are more diverse than VQ-αRes and S (std over the 3 prefixes)", "Tab. 4", "diversity", "higher", _CB),
+    ("active_units", "Ψ(KL) keeps more latent units active than the standard KL", "Sec. 3.3, Prop. 1 (3)",
+     "active_fraction", "higher", _PSI),
+    ("elbo", "Ψ(KL) gives a higher ELBO (a lower −log P) than the standard KL", "Prop. 1 (1)", "neg_log_p", "lower", _PSI),
+    ("plausible", "C-models' ten-minute rollouts pass every plausibility measure more often than VQ-αRes's and S's",
+     "beyond the paper (its 'perpetual motion')", "plausible", "higher", _CB),
+    ("beats_trivial_e_rec", "the C-model predicts the next frame better than constant velocity and the line (e_rec)",
+     "beyond the paper", "e_rec", "lower", (("C-aRes-GRU", "constant-velocity"), ("C-aRes-GRU", "linear"))),
+    ("beats_trivial_pser", "the C-model's motion frequency is nearer the real one than the trivial rows' (|PSER|)",
+     "beyond the paper", "abs_pser", "lower", (("C-aRes-GRU", "linear"), ("C-aRes-GRU", "zero-velocity"))),
+)
 
 
-def _mean_over_prefixes(results, name, key, fn=lambda v: v):
-    vals = [_get(results, name, "table3_4", p, key) for p in PREFIXES]
-    return None if any(v is None for v in vals) else float(np.mean([fn(v) for v in vals]))
+def _matrix(results: dict, name: str, figure: str) -> np.ndarray | None:
+    m = (results["models"].get(name) or {}).get("values", {}).get(figure)
+    if m is None:
+        return None
+    a = np.asarray(m, dtype=np.float64)
+    return a if a.size and np.isfinite(a).all() else None
 
 
 def check_claims(results: dict) -> list[dict]:
-    """The paper's claims, each judged on our numbers: {"claim", "reproduced": bool|None, "evidence"}.
+    """Each of ``CLAIMS`` judged from the intervals: {"key", "claim", "where", "figure",
+    "verdict", "pairs": [{"a", "b", "a_mean", "b_mean", "diff": Estimate, "verdict"}]}.
 
-    None means a model needed for the comparison was not run (or diverged).
-    """
-    claims = []
-
-    def add(claim, pairs, better):
-        """pairs: [(a, b, value_a, value_b)]; reproduced if better(value_a, value_b) for all."""
-        if not pairs or any(va is None or vb is None for _, _, va, vb in pairs):
-            claims.append({"claim": claim, "reproduced": None, "evidence": "models missing or diverged"})
-            return
-        ok = [better(va, vb) for _, _, va, vb in pairs]
-        ev = "; ".join(f"{a} {va:.4g} vs {b} {vb:.4g}" for a, b, va, vb in pairs)
-        claims.append({"claim": claim, "reproduced": all(ok), "partly": any(ok) and not all(ok), "evidence": ev})
-
-    er = lambda n: _get(results, n, "table2", "e_rec")  # noqa: E731
-    add("α-residual lowers e_rec (Tab. 2)",
-        [(a, b, er(a), er(b)) for a, b in (("C-aRes-LSTM", "C-LSTM"), ("VQ-aRes", "VQ"))
-         if a in results["models"] and b in results["models"]], lambda x, y: x < y)
-    c_models = [n for n in ("C-aRes-GRU", "C-aRes-LSTM") if n in results["models"]]
-    baselines = [n for n in ("VQ-aRes", "S") if n in results["models"]]
-    ps = lambda n: _mean_over_prefixes(results, n, "pser", abs)  # noqa: E731
-    add("C-models have PSER nearer 0 than VQ and S (Tab. 3; |PSER| averaged over the 3 prefixes)",
-        [(c, b, ps(c), ps(b)) for c in c_models for b in baselines], lambda x, y: x < y)
-    dv = lambda n: _mean_over_prefixes(results, n, "diversity")  # noqa: E731
-    add("C-models are more diverse than VQ and S (Tab. 4; std averaged over the 3 prefixes)",
-        [(c, b, dv(c), dv(b)) for c in c_models for b in baselines], lambda x, y: x > y)
-    au = lambda n: (None if _get(results, n, "table2", "active_units") is None  # noqa: E731
-                    else _get(results, n, "table2", "active_units") / _get(results, n, "table2", "latent_dim"))
-    if "C-aRes-GRU" in results["models"] and "C-aRes-GRU-stdKL" in results["models"]:
-        add("Charbonnier KL avoids posterior collapse (Sec. 3.3; fraction of active latent units, "
-            "Ψ(KL) vs standard KL)", [("C-aRes-GRU", "C-aRes-GRU-stdKL", au("C-aRes-GRU"), au("C-aRes-GRU-stdKL"))],
-            lambda x, y: x > y)
-        kls = [_get(results, n, "table2", "kl") for n in ("C-aRes-GRU", "C-aRes-GRU-stdKL")]
-        if claims[-1]["reproduced"] is not None and None not in kls:
-            claims[-1]["evidence"] += f" (KL per latent element {kls[0]:.2g} vs {kls[1]:.2g} nats)"
-            if au("C-aRes-GRU") == 0 and au("C-aRes-GRU-stdKL") == 0:
-                claims[-1]["evidence"] += "; both posteriors collapsed"
-    return claims
+    A pair's verdict comes from the 95 % interval of A - B (``lab.intervals.verdict``); the
+    claim's is that verdict if every pair agrees, "mixed" if they do not, and "not tested" where
+    a row was not run or has a NaN figure (diverged, or a measure that did not apply)."""
+    out = []
+    for key, claim, where, figure, better, pairs in CLAIMS:
+        rows = []
+        for a, b in pairs:
+            ma, mb = _matrix(results, a, figure), _matrix(results, b, figure)
+            if ma is None or mb is None or ma.shape[1] != mb.shape[1]:
+                rows.append({"a": a, "b": b, "verdict": "not tested"})
+                continue
+            d = I.difference(ma, mb)
+            rows.append({"a": a, "b": b, "a_mean": float(ma.mean()), "b_mean": float(mb.mean()), "diff": d,
+                         "verdict": I.verdict(d, better)})
+        vs = {r["verdict"] for r in rows}
+        verdict = "not tested" if "not tested" in vs else (vs.pop() if len(vs) == 1 else "mixed")
+        out.append({"key": key, "claim": claim, "where": where, "figure": figure, "better": better,
+                    "verdict": verdict, "pairs": rows})
+    return out
 
 
 # ------------------------------------------------------------------------------ markdown
@@ -585,103 +746,134 @@ def _disp(name: str) -> str:
 def _f(v, nd=3):
     if v is None:
         return "–"
-    if isinstance(v, float) and (abs(v) >= 1e3 or (0 < abs(v) < 10 ** -nd)):
+    if isinstance(v, float) and (abs(v) >= 1e6 or (0 < abs(v) < 10 ** -nd)):
         return f"{v:.2e}"
     return f"{v:.{nd}f}"
 
 
+def _ci(e: dict | None, nd: int = 3, scale: float = 1.0) -> str:
+    """'mean [lo, hi]' of an estimate."""
+    if e is None:
+        return "–"
+    if e["lo"] == e["hi"] == e["mean"]:
+        return _f(e["mean"] * scale, nd)
+    return f"{_f(e['mean'] * scale, nd)} [{_f(e['lo'] * scale, nd)}, {_f(e['hi'] * scale, nd)}]"
+
+
 def _paper_key(name: str) -> str | None:
     """Our model name -> the paper's ACCAD-trained row (ACCAD is the smaller training set)."""
-    if name == "C-aRes-GRU-stdKL":
+    if name == "C-aRes-GRU-stdKL" or name in BASELINE_NAMES:
         return None
     return f"{name}-ACCAD"
 
 
 def to_markdown(results: dict) -> str:
-    """Tables 2-4 and the beyond-paper metrics, ours beside the paper's, plus the claims."""
+    """Tables 2-4 and the long rollouts, means with 95 % intervals beside the paper's numbers,
+    and the claims with their verdicts."""
     cfg = results["config"]
     models = results["models"]
+    data = results["data"]
+    v = results["versions"]
+    tst = data["test"]
+    cats = {c: tst["categories"].count(c) for c in dict.fromkeys(tst["categories"])}
     L = [f"# Experiments ({cfg['name']})", "",
          f"Command: `{results['command']}`  ",
-         f"Seeds: train {results['seeds']['train']}, eval {results['seeds']['eval']}. "
-         f"Versions: python {results['versions']['python']}, torch {results['versions']['torch']}, "
-         f"numpy {results['versions']['numpy']}, lab {results['versions']['lab']} "
-         f"(commit {str(results['versions']['git_commit'])[:10]}).  ",
-         f"Data: train {', '.join(results['data']['train'])} (+ mirrored); test "
-         + ", ".join(f"{n} ({k} frames)" for n, k in results['data']['test_frames'].items())
-         + f" at {cfg['fps']:g} fps.  ",
+         f"Training seeds {', '.join(map(str, cfg['seeds']))} for every learned model; evaluation seed {cfg['eval_seed']}. "
+         f"Versions: python {v['python']}, torch {v['torch']}, numpy {v['numpy']}, lab {v['lab']} "
+         f"(commit {str(v['git_commit'])[:10]}).  ",
+         f"Data: the CMU corpus's training subjects ({data['train']['clips']} clips, {data['train']['minutes']:g} min, "
+         f"+ mirrored); test: {len(tst['clips'])} clips of the held-out test subjects {sorted(set(tst['subjects']))}, "
+         f"the first {tst['frames']} frames ({cfg['clip_s']:g} s) of each, at most {cfg['clips_per_category']} per activity ("
+         + ", ".join(f"{c} {k}" for c, k in cats.items()) + f"), {cfg['fps']:g} fps.  ",
          f"Training: {cfg['steps']} Adam steps, batch {cfg['batch_size']} × {cfg['seq_len']} frames, lr {cfg['lr']:g} "
-         f"(cosine to 1/10), λ_ts = 5, λ_KL = 1, λ_vp = {cfg['lambda_vp']:g}, {cfg['threads']} torch thread(s). "
-         f"Total time {results['timings_s']['total']:.0f} s.", "",
-         "Ours: the lab's 15 retargeted DeepMimic clips (12 train, 3 test), CPU-sized models. Paper: AMASS, "
-         "models trained on ACCAD, tested on HumanEva (H) — the paper's CMU-trained and MPI-Mosh numbers are in the "
-         "JSON (`paper`). The scales differ by orders of magnitude in data and compute: compare the *orderings*, "
-         "not the values.", ""]
+         f"(cosine to 1/10), λ_ts = 5, λ_KL = 1, λ_vp = {cfg['lambda_vp']:g}, {cfg['threads']} torch thread(s) per model, "
+         f"{cfg['workers']} at a time. Total time {results['timings_s']['total']:.0f} s.", "",
+         "Every figure: mean over seeds and test clips, and in brackets its 95 % bootstrap interval (seeds and clips "
+         "resampled, `lab.intervals`). The trivial rows are deterministic and untrained: their intervals are over "
+         "clips only. Paper: AMASS, models trained on ACCAD, tested on HumanEva; the scales differ by orders of "
+         "magnitude in data and compute: compare the *orderings*, not the values.", ""]
+    S = lambda n, k: models[n]["summary"].get(k)  # noqa: E731
 
-    # Table 2
     L += ["## Table 2: representation power (teacher-forced, test clips)", "",
-          "e_rec = mean|T̂−T| + mean|Θ̂−Θ|, e_trec the same on frame differences, −log P = e_rec + 5 e_trec + KL "
-          "(KL per latent element; for S to its learned prior, not comparable: *). AU = active latent units "
-          "(posterior-mean variance > 0.01).", "",
-          "| model | e_rec | e_trec | −log P | AU | paper e_rec | paper e_trec | paper −log P |",
-          "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+          f"e_rec = mean|T̂−T| + mean|Θ̂−Θ|, e_trec the same on frame differences (raw units, per element). −log P = the "
+          f"training loss without L_vp, with each model's own KL term (Ψ(KL) or KL; S: KL to its learned prior, *), "
+          f"nats per {cfg['seq_len']}-frame window, L1 in step units; a deterministic row's is its reconstruction "
+          "term alone (†). KL = the plain KL of the posterior, nats per window. AU = fraction of active latent units "
+          "(posterior-mean variance > 0.01), one figure per seed.", "",
+          "| model | e_rec | e_trec | −log P | KL | AU | paper e_rec | paper e_trec | paper −log P |",
+          "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     p2 = PAPER["table2"]["H"]
     for n, r in models.items():
-        t = r["table2"]
         pk = _paper_key(n)
         pv = p2.get(pk) if pk else None
-        au = f"{t['active_units']}/{t['latent_dim']}" if "active_units" in t else "–"
-        star = "*" if n == "S" else ""
-        L.append(f"| {_disp(n)} | {_f(t['e_rec'])} | {_f(t['e_trec'])} | {_f(t['neg_log_p'])}{star if t['neg_log_p'] is not None else ''} | {au} | "
-                 + (" | ".join(_f(v) + (star if i == 2 and v is not None else "") for i, v in enumerate(pv)) if pv else "– | – | –") + " |")
+        mark = "*" if n == "S" else ("†" if r["class"] == "Extrapolator" or n == "Q" else "")
+        L.append(f"| {_disp(n)} | {_ci(S(n, 'e_rec'))} | {_ci(S(n, 'e_trec'))} | {_ci(S(n, 'neg_log_p'), 0)}{mark} | "
+                 f"{_ci(S(n, 'kl'), 1) if S(n, 'active_fraction') else '–'} | {_ci(S(n, 'active_fraction'), 2)} | "
+                 + (" | ".join(_f(x) + ("*" if i == 2 and x is not None and n == "S" else "") for i, x in enumerate(pv))
+                    if pv else "– | – | –") + " |")
 
-    # Table 3
-    L += ["", "## Table 3: motion frequency, PSER / PSKLD (×10⁻³) from the 1-frame, 10 % and 50 % prefixes", "",
-          "PSKLD = KL(generated ‖ real) per feature, averaged (the reverse direction is in the JSON as "
-          "`pskld_reverse`). Spectra of the 135-D features, DC included (as MotionGAN's `compute_ent_metrics`).", "",
-          "| model | 1-frame | 10 % | 50 % | paper 1-frame | paper 10 % | paper 50 % |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    L += ["", "## Table 3: motion frequency, PSER and PSKLD (×10⁻³) from the 1-frame, 10 % and 50 % prefixes", "",
+          "PSER = spectral entropy ratio − 1 (0 best), PSKLD = KL(generated ‖ real) per feature (the reverse direction "
+          "is in the JSON), spectra of the 135-D features, DC included (MotionGAN's `compute_ent_metrics`).", "",
+          "| model | PSER 1-frame | PSER 10 % | PSER 50 % | PSKLD 1-frame | PSKLD 10 % | PSKLD 50 % | paper PSER / PSKLD (1-frame, 10 %, 50 %) |",
+          "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     p3 = PAPER["table3"]["H"]
-    for n, r in models.items():
-        g = r["table3_4"]
-        cells = [f"{_f(g[p]['pser'], 2)} / {_f(g[p]['pskld'] * 1e3 if g[p]['pskld'] is not None else None, 2)}" for p in PREFIXES]
+    for n in models:
         pv = p3.get(_paper_key(n) or "")
-        pc = [f"{v['pser']:.2f} / {v['pskld_1e3']:.2f}" for v in pv] if pv else ["–"] * 3
-        L.append(f"| {_disp(n)} | " + " | ".join(cells + pc) + " |")
+        paper = "; ".join(f"{x['pser']:.2f} / {x['pskld_1e3']:.2f}" for x in pv) if pv else "–"
+        L.append(f"| {_disp(n)} | " + " | ".join([_ci(S(n, f'pser@{p}'), 2) for p in PREFIXES]
+                                                 + [_ci(S(n, f'pskld@{p}'), 0, 1e3) for p in PREFIXES]) + f" | {paper} |")
 
-    # Table 4
-    L += ["", "## Table 4: diversity (std of 3 samples from the same prefix) and APD (joint positions, m)", "",
-          "| model | std 1-frame | std 10 % | std 50 % | APD 1-frame | APD 10 % | APD 50 % | paper std 1-frame | 10 % | 50 % |",
-          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    L += ["", f"## Table 4: diversity (std of {cfg['n_samples']} samples from the same prefix) and APD (joint positions, m)", "",
+          "| model | std 1-frame | std 10 % | std 50 % | APD 1-frame | APD 10 % | APD 50 % | paper std (1-frame, 10 %, 50 %) |",
+          "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     p4 = PAPER["table4"]["H"]
-    for n, r in models.items():
-        g = r["table3_4"]
+    for n in models:
         pv = p4.get(_paper_key(n) or "")
-        L.append(f"| {_disp(n)} | " + " | ".join([_f(g[p]["diversity"]) for p in PREFIXES] + [_f(g[p]["apd_m"]) for p in PREFIXES]
-                                              + ([f"{v:g}" for v in pv] if pv else ["–"] * 3)) + " |")
+        L.append(f"| {_disp(n)} | " + " | ".join([_ci(S(n, f'diversity@{p}')) for p in PREFIXES]
+                                                 + [_ci(S(n, f'apd_m@{p}')) for p in PREFIXES])
+                 + f" | {', '.join(f'{x:g}' for x in pv) if pv else '–'} |")
 
-    # long rollouts
-    ref = results["data"]["reference"]
-    L += ["", f"## Beyond the paper: {cfg['long_s']:g}-second rollouts from each test clip's first frame", "",
-          "foot skating = mean horizontal speed of feet in ground contact (m/s; the real test clips: "
-          f"{ref['foot_skating_mps']:.3f}); freeze = fraction of 1-s windows with mean joint speed < 5 cm/s; "
-          "loop = peak autocorrelation of the pose velocity at lags ≥ 3 s (1 = exact repetition).", "",
-          "| model | finite | foot skating (m/s) | freeze | loop | loop lag (s) | train (s) | eval (s) | long (s) |",
-          "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    L += ["", f"## Beyond the paper: {cfg['long_s']:g}-second rollouts from the first frame of {len(tst['long_clips'])} test clips", "",
+          "`lab.plausibility.assess` on each rollout in the world (the models' raw output, no gravity): plausible = "
+          "every calibrated measure that applies passes. Then the fraction of rollouts passing four of the measures, "
+          "and the measures failed most often (rollouts of every seed).", "",
+          "| model | plausible | ground contact | skating | jitter | nearest pose | failed most often | train (s) | eval (s) | long (s) |",
+          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for n, r in models.items():
-        lg, tm = r["long"], results["timings_s"][n]
-        lags = [x["loop_lag_s"] for x in lg["per_rollout"] if x["finite"]]
-        L.append(f"| {_disp(n)} | {lg['finite']}/{lg['rollouts']} | {_f(lg['foot_skating_mps'])} | {_f(lg['freeze'], 2)} | "
-                 f"{_f(lg['loop'], 2)} | {', '.join(f'{v:.1f}' for v in lags) or '–'} | {tm['train']:.0f} | {tm['eval']:.0f} | {tm['long']:.0f} |")
+        counts: dict[str, int] = {}
+        for seed_failed in r["failed_long"]:
+            for f in seed_failed:
+                for name in f:
+                    counts[name] = counts.get(name, 0) + 1
+        top = ", ".join(f"{k} ({c})" for k, c in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[:3]) or "none"
+        tm = results["timings_s"][n]
+        L.append(f"| {_disp(n)} | {_ci(S(n, 'plausible'), 2)} | "
+                 + " | ".join(_ci(S(n, f"pass:{k}"), 2) for k in ("ground_contact", "skating", "jitter", "nearest_pose"))
+                 + f" | {top} | {tm['train']:.0f} | {tm['eval']:.0f} | {tm['long']:.0f} |")
 
-    # claims
-    L += ["", "## The paper's claims on these samples", ""]
+    L += ["", "## The paper's claims, judged from the intervals", "",
+          "A pair is *reproduced* when the 95 % interval of the difference lies on the claimed side of 0, "
+          "*contradicted* when it lies on the other side, *undecided* when it contains 0; a claim is *mixed* when its "
+          "pairs disagree.", ""]
     for c in results["claims"]:
-        verdict = {True: "**reproduces**", False: "**does not reproduce**", None: "not tested"}[c["reproduced"]]
-        if c.get("partly"):
-            verdict = "**partly** (not in every pair)"
-        L.append(f"- {c['claim']}: {verdict}. {c['evidence']}.")
+        ev = "; ".join(f"{_disp(p['a'])} − {_disp(p['b'])} = {_ci(p['diff'], 3)} ({p['verdict']})" if "diff" in p
+                       else f"{_disp(p['a'])} vs {_disp(p['b'])}: not tested" for p in c["pairs"])
+        L.append(f"- {c['claim']} ({c['where']}; {c['figure']}, {c['better']} is the claim): **{c['verdict']}**. {ev}.")
     L.append("")
     return "\n".join(L)
+
+
+def markdown_sections(results: dict) -> dict[str, str]:
+    """``to_markdown`` split at its "## " headings: {"header", "Table 2", "Table 3", "Table 4",
+    "Beyond the paper", "claims"} -> Markdown text, for showing one table at a time."""
+    parts = to_markdown(results).split("\n## ")
+    out = {"header": parts[0]}
+    for p in parts[1:]:
+        title = p.split("\n", 1)[0]
+        key = next((k for k in ("Table 2", "Table 3", "Table 4", "Beyond the paper") if title.startswith(k)), "claims")
+        out[key] = "## " + p
+    return out
 
 
 # -------------------------------------------------------------------------------- plots
@@ -723,8 +915,9 @@ def _paper_values(metric: str, name: str):
     return None if v is None else list(v)
 
 
-def plot_comparison(results: dict, metric: str, ax=None, log: bool = False):
-    """Ours (solid) next to the paper's ACCAD/HumanEva numbers (hatched) for every model.
+def plot_comparison(results: dict, metric: str, ax=None, log: bool = False, rows: list[str] | None = None):
+    """Ours (solid, with the 95 % interval as an error bar) next to the paper's ACCAD/HumanEva
+    numbers (hatched) for every row (default: all, trivial rows included).
 
     metric: "e_rec" (Table 2), "pser" (Table 3, 3 prefixes) or "diversity" (Table 4, 3 prefixes).
     """
@@ -732,17 +925,20 @@ def plot_comparison(results: dict, metric: str, ax=None, log: bool = False):
 
     if metric not in ("e_rec", "pser", "diversity"):
         raise ValueError(f"metric must be 'e_rec', 'pser' or 'diversity', got {metric!r}")
-    names = list(results["models"])
-    ax = ax or plt.subplots(figsize=(9, 3.2))[1]
+    names = rows or list(results["models"])
+    ax = ax or plt.subplots(figsize=(10, 3.4))[1]
     groups = ["teacher-forced"] if metric == "e_rec" else list(PREFIXES)
+    keys = ["e_rec"] if metric == "e_rec" else [f"{metric}@{p}" for p in PREFIXES]
     w = 0.8 / (2 * len(groups))
     for i, n in enumerate(names):
-        r = results["models"][n]
-        ours = [r["table2"]["e_rec"]] if metric == "e_rec" else [r["table3_4"][p][metric] for p in PREFIXES]
+        summ = results["models"][n]["summary"]
         paper = _paper_values(metric, n)
-        for k, g in enumerate(groups):
+        for k, (g, key) in enumerate(zip(groups, keys)):
+            e = summ.get(key)
             x0 = i - 0.4 + w * (2 * k + 0.5)
-            ax.bar(x0, ours[k] if ours[k] is not None else np.nan, w, color=f"C{k}", label=f"ours {g}" if i == 0 else None)
+            if e is not None:
+                ax.bar(x0, e["mean"], w, color=f"C{k}", label=f"ours {g}" if i == 0 else None,
+                       yerr=[[e["mean"] - e["lo"]], [e["hi"] - e["mean"]]], error_kw={"lw": 0.8, "capsize": 2})
             if paper is not None:
                 ax.bar(x0 + w, paper[k], w, color=f"C{k}", alpha=0.35, hatch="//", edgecolor=f"C{k}",
                        label=f"paper {g}" if n == "C-aRes-GRU" else None)
@@ -792,23 +988,29 @@ def plot_samples(samples: dict, real: np.ndarray, feature: int = 2, fps: float =
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from .cli import COUNT, POSITIVE
 
-    p.add_argument("--quick", action="store_true", help="small CI configuration (a few minutes)")
+    p.add_argument("--quick", action="store_true", help="small CI configuration (about a minute)")
     p.add_argument("--out", default=str(RESULTS_DIR), help="output folder (default: results/)")
-    p.add_argument("--models", nargs="+", default=None, choices=list(MODEL_NAMES), help="subset of models")
+    p.add_argument("--models", nargs="+", default=None, choices=list(MODEL_NAMES), help="subset of the learned models")
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds (default: 0 1 2; --quick: 0 1)")
     p.add_argument("--steps", type=COUNT, default=None, help="override the training steps")
     p.add_argument("--long-s", type=POSITIVE, default=None, help="override the long-rollout length (seconds)")
+    p.add_argument("--workers", type=COUNT, default=None, help="models trained at once, one process each (default 2; --quick 1)")
     p.add_argument("--no-progress", action="store_true")
 
 
 def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     kw = {}
-    if args.models:
-        kw["models"] = tuple(args.models)
-    if args.steps is not None:
-        kw["steps"] = args.steps
-    if args.long_s is not None:
-        kw["long_s"] = args.long_s
-    cfg = ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig.full(**kw)
+    for key in ("models", "seeds"):
+        if getattr(args, key):
+            kw[key] = tuple(getattr(args, key))
+    for key in ("steps", "long_s", "workers"):
+        if getattr(args, key) is not None:
+            kw[key] = getattr(args, key)
+    try:
+        cfg = ExperimentConfig.quick(**kw) if args.quick else ExperimentConfig.full(**kw)
+    except ValueError as e:
+        print(f"python -m lab experiments: error: {e}", file=sys.stderr)
+        return 2
     cmd = "python -m lab experiments" + ("" if argv is None else " " + " ".join(argv))
     from .utils import check_writable
 
@@ -819,8 +1021,7 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
         return 2
     res = run(cfg, args.out, progress=not args.no_progress, command=cmd.strip())
     for c in res["claims"]:
-        mark = "partly" if c.get("partly") else {True: "yes", False: "no", None: "--"}[c["reproduced"]]
-        print(f"[{mark}] {c['claim']}")
+        print(f"[{c['verdict']}] {c['claim']}")
     print(f"wrote {args.out}/experiments{'' if cfg.name == 'full' else '_' + cfg.name}.{{json,md}} in {res['timings_s']['total']:.0f} s")
     return 0
 
