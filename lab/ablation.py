@@ -46,6 +46,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import metrics as M
+from .experiments import PREFIXES, test_features
+from .motion import Motion
 from .utils import atomic_path, atomic_write
 
 __all__ = [
@@ -127,12 +130,148 @@ def config_key(cfg: AblationConfig) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+# ------------------------------------------------------- evaluation on the three test samples
+# The paper's figures on the DeepMimic test samples (clips of different lengths, one at a time),
+# as lab.experiments computed them until it moved onto the corpus (2026-12-23): notebook 08's
+# cached rows and figures are these. Issue 12, item 6 moves the ablations onto the corpus and
+# lab.experiments' evaluators, and these go.
+def _per_element_kl(posteriors) -> float:
+    """KL(q || N(0, I)) per latent element, averaged over streams (0 without streams)."""
+    from .kl import kl_normal
+
+    if not posteriors:
+        return 0.0
+    return float(torch.stack([kl_normal(mu, lv).mean() for mu, lv in posteriors]).mean())
+
+
+@torch.no_grad()
+def _evaluate_representation(model, clips, n_draws: int = 3, generator: torch.Generator | None = None,
+                            lambda_ts: float = 5.0, lambda_kl: float = 1.0) -> dict:
+    """Table 2 for one model: teacher-forced e_rec, e_trec, -log P, KL and active units.
+
+    clips: [(name, (T, 135))]. -log P = e_rec + λ_ts e_trec + λ_KL KL, with the KL per latent
+    element (``_per_element_kl``; for S, to its learned prior) so that every term is a
+    per-element average like e_rec (the paper's numbers satisfy -log P ≈ e_rec + 5 e_trec + KL).
+    """
+    from .kl import active_units
+
+    g = generator or torch.Generator().manual_seed(0)
+    model.eval()
+    rows, mus = [], []
+    for name, x in clips:
+        x = x[None]
+        er, et, kl = [], [], []
+        for _ in range(n_draws if model.noise_dim else 1):
+            eps = torch.randn(1, x.shape[1] - 1, model.noise_dim, generator=g) if model.noise_dim else None
+            out = model(x, eps=eps)
+            er.append(M.e_rec(out.pred, x[:, 1:]))
+            et.append(M.e_trec(out.pred, x[:, 1:]))
+            kl.append(_per_element_kl(out.posteriors))
+        if out.posteriors:
+            mus.append(torch.cat([mu[0] for mu, _ in out.posteriors], -1))
+        r = {"clip": name, "e_rec": float(np.mean(er)), "e_trec": float(np.mean(et)), "kl": float(np.mean(kl))}
+        r["neg_log_p"] = M.neg_log_p(r["e_rec"], r["e_trec"], r["kl"], lambda_ts, lambda_kl) if model.noise_dim else None
+        rows.append(r)
+    res = {k: float(np.mean([r[k] for r in rows])) for k in ("e_rec", "e_trec", "kl")}
+    res["neg_log_p"] = float(np.mean([r["neg_log_p"] for r in rows])) if model.noise_dim else None
+    res["per_clip"] = rows
+    if mus:
+        mu = torch.cat(mus, 0)
+        res["active_units"], res["latent_dim"] = active_units(mu), int(mu.shape[-1])
+    return res
+
+
+def _joints(feats: torch.Tensor, fps: float) -> np.ndarray:
+    """(T, 135) canonical features -> (T, 22, 3) joint positions (metres)."""
+    return Motion.from_features(feats.float(), fps).joint_positions().numpy()
+
+
+@torch.no_grad()
+def _evaluate_generation(model, clips, n_samples: int = 3, fps: float = 30.0,
+                        generator: torch.Generator | None = None, prefixes: tuple[str, ...] = PREFIXES,
+                        samples: dict | None = None) -> dict:
+    """Tables 3 and 4 for one model: per prefix, PSER / PSKLD (both directions) of the generated
+    rest of each clip against the real rest, and the diversity (std) and APD (joint positions,
+    metres) of ``n_samples`` continuations; averaged over samples and clips.
+
+    prefixes: a subset of ``PREFIXES`` ("1-frame", "10%", "50%") to evaluate.
+    samples: if a dict, ``samples[(prefix, clip)]`` receives the generated continuations,
+        (n_samples, T - P, 135) float32 NumPy arrays (for the notebooks' plots)."""
+    from .generate import rollout_features
+    from .study import prefix_frames
+
+    g = generator or torch.Generator().manual_seed(0)
+    res = {}
+    for pre in prefixes:
+        rows = []
+        for name, x in clips:
+            P = prefix_frames(len(x), pre)
+            prefix = x[:P][None].expand(n_samples, -1, -1).contiguous()
+            gen = rollout_features(model, prefix, len(x) - P, g)
+            real = x[P:]
+            if samples is not None:
+                samples[(pre, name)] = gen.numpy().astype(np.float32)
+            if not torch.isfinite(gen).all():
+                rows.append({"clip": name, "diverged": True})
+                continue
+            f = [M.frequency_metrics(s, real) for s in gen]
+            rows.append({
+                "clip": name, "given": P, "generated": len(x) - P,
+                **{k: float(np.mean([fi[k] for fi in f])) for k in f[0]},
+                "diversity": M.diversity(gen),
+                "apd_m": M.apd(np.stack([_joints(s, fps).reshape(len(s), -1) for s in gen])),
+            })
+        ok = [r for r in rows if not r.get("diverged")]
+        keys = ("pser", "pskld", "pskld_reverse", "diversity", "apd_m")
+        res[pre] = {k: (float(np.mean([r[k] for r in ok])) if ok else None) for k in keys}
+        res[pre]["per_clip"] = rows
+    return res
+
+
+@torch.no_grad()
+def _evaluate_long(model, clips, seconds: float, fps: float = 30.0, keep_s: float = 8.0,
+                  generator: torch.Generator | None = None, progress: bool = False) -> tuple[dict, np.ndarray]:
+    """Beyond-paper metrics on ``seconds``-long rollouts from the first frame of every clip.
+
+    Returns (metrics averaged over the rollouts, plus per rollout; (n_clips, keep_s * fps, 135)
+    float32 features of the first ``keep_s`` seconds, for the notebooks).
+    """
+    from .generate import rollout_features
+
+    g = generator or torch.Generator().manual_seed(0)
+    n = int(round(seconds * fps))
+    first = torch.stack([x[:1] for _, x in clips])  # (B, 1, 135): every clip's first frame
+    gen = rollout_features(model, first, n, g, progress=progress)
+    rows = []
+    for (name, _), feats in zip(clips, gen):
+        feats = torch.cat([first[len(rows)], feats], 0)
+        if not torch.isfinite(feats).all():
+            rows.append({"clip": name, "finite": False})
+            continue
+        p = _joints(feats, fps)
+        loop = M.loop_score(feats[:, 3:].numpy(), fps)
+        rows.append({
+            "clip": name, "finite": True,
+            "foot_skating_mps": M.foot_skating(p, fps),
+            "freeze": M.freeze_score(p, fps),
+            "loop": loop["score"], "loop_lag_s": loop["lag_s"],
+            "pelvis_height_m": [float(feats[:, 2].min()), float(feats[:, 2].max())],
+            "distance_m": float(np.linalg.norm(np.diff(feats[:, :2].numpy(), axis=0), axis=1).sum()),
+        })
+    ok = [r for r in rows if r["finite"]]
+    res = {"seconds": seconds, "finite": len(ok), "rollouts": len(rows), "per_rollout": rows}
+    for k in ("foot_skating_mps", "freeze", "loop"):
+        res[k] = float(np.mean([r[k] for r in ok])) if ok else None
+    keep = min(int(round(keep_s * fps)), n + 1)
+    excerpt = torch.cat([first, gen[:, : keep - 1]], 1).numpy().astype(np.float32)
+    return res, excerpt
+
+
 # ------------------------------------------------------------------------------ data (once)
 @lru_cache(maxsize=2)
 def _data(fps: float):
     """(training feature clips incl. mirrors, [(name, (T, 135))] canonical test clips)."""
     from .data import load_split
-    from .experiments import test_features
     from .train import prepare_clips
 
     return prepare_clips(load_split("train", fps=fps), fps, mirror=True), test_features(fps)
@@ -191,7 +330,6 @@ def run_config(cfg: AblationConfig | None = None, cache_dir: Path | str | None =
         dict with the configuration (``config``, and its four knobs at the top level), the metrics
         listed in the module docstring, ``train_s`` (seconds), ``key`` and ``cached`` (bool).
     """
-    from . import experiments as E
     from .train import train
     from .utils import seed_everything
 
@@ -210,9 +348,9 @@ def run_config(cfg: AblationConfig | None = None, cache_dir: Path | str | None =
         res = train(model, train_clips, tc, progress=progress)
         t1 = time.time()
         g = torch.Generator().manual_seed(cfg.eval_seed)
-        rep = E.evaluate_representation(model, test, 1, g, tc.lambda_ts, tc.lambda_kl)
-        gen = E.evaluate_generation(model, test, cfg.n_samples, cfg.fps, g, prefixes=("1-frame",))["1-frame"]
-        long, excerpt = E.evaluate_long(model, test, cfg.long_s, cfg.fps, cfg.keep_s, g)
+        rep = _evaluate_representation(model, test, 1, g, tc.lambda_ts, tc.lambda_kl)
+        gen = _evaluate_generation(model, test, cfg.n_samples, cfg.fps, g, prefixes=("1-frame",))["1-frame"]
+        long, excerpt = _evaluate_long(model, test, cfg.long_s, cfg.fps, cfg.keep_s, g)
     finally:
         torch.set_num_threads(old)
     key = config_key(cfg)

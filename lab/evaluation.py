@@ -438,7 +438,7 @@ def one_step_errors(model, windows: torch.Tensor) -> dict[str, dict[str, float]]
 
     each scored on the same targets x_{t+1}, t = 1..L-2 (the first step, which has no velocity,
     is left out for all three), by ``lab.metrics.e_rec`` (the paper's Eq. 3 / Table 2 figure,
-    computed as ``lab.experiments.evaluate_representation`` computes it, except with eps = 0
+    computed as ``lab.experiments.evaluate_representation`` computes it per window, except with eps = 0
     instead of 3 random draws) and ``joint_error`` (m). Returns {predictor: {"e_rec", "joint_m"}}.
     """
     model.eval()

@@ -63,7 +63,7 @@ from .canonical import canonicalize
 from .data import corpus_manifest, load_corpus
 from .evaluation import evenly
 from .generate import rollout_features, to_world
-from .kl import active_units
+from .kl import active_units, charbonnier_grad, kl_normal
 from .losses import LossConfig, total_loss
 from .models.extrapolate import EXTRAPOLATORS, Extrapolator
 from .motion import Motion
@@ -98,6 +98,23 @@ BASELINE_NAMES: dict[str, str] = {
     "linear": "least-squares line through the last 8 frames, one frame on (trivial; no training)",
 }
 assert tuple(BASELINE_NAMES) == EXTRAPOLATORS
+
+# The KL regime study (issue 12): the paper's model trained with Ψ(KL) and with the plain KL where
+# Ψ can make a difference. Ψ'(s) = s / sqrt(1 + s²) is within 1 % of 1 once s > 7, so Eq. 7's
+# Ψ of a window's KL (hundreds of nats at λ_KL = 1) trains like the KL itself; a large λ_KL
+# squeezes the KL towards the few nats where Ψ' falls, and the per-element variant (the first
+# author's later code) applies Ψ to a KL of ~0.1 nats, where Ψ' ≈ s.
+# id -> (kl_mode, lambda_kl, reduction)
+KL_STUDY_MODEL = "C-aRes-GRU"
+KL_REGIMES: dict[str, tuple[str, float, str]] = {
+    "psi-seq-1": ("charbonnier_sequence", 1.0, "sum"), "kl-seq-1": ("standard", 1.0, "sum"),
+    "psi-seq-100": ("charbonnier_sequence", 100.0, "sum"), "kl-seq-100": ("standard", 100.0, "sum"),
+    "psi-seq-1000": ("charbonnier_sequence", 1000.0, "sum"), "kl-seq-1000": ("standard", 1000.0, "sum"),
+    "psi-elem-1": ("charbonnier_mean", 1.0, "mean"), "kl-elem-1": ("standard_mean", 1.0, "mean"),
+}
+KL_REGIME_NAMES = {r: f"{'Ψ(KL)' if r.startswith('psi') else 'KL'} per {'window (Eq. 7)' if '-seq-' in r else 'element'}, "
+                      f"λ_KL = {KL_REGIMES[r][1]:g}" for r in KL_REGIMES}
+PARTS = ("family", "kl")
 
 PAPER_SCALE = {
     "data": "AMASS ACCAD (252 seqs) or CMU (2061 seqs) at 120 Hz; test HumanEva (28) and MPI-Mosh (77)",
@@ -349,12 +366,16 @@ def evaluate_representation(model, windows: torch.Tensor, loss_config: LossConfi
 
     neg_log_p: the training loss without L_vp (``lab.losses.total_loss`` with ``loss_config``,
     whose KL term is the model's own), nats per window; kl: the plain KL of the posterior to
-    N(0, I) (to S's prior), nats per window."""
+    N(0, I) (to S's prior), nats per window; psi_grad_sequence, psi_grad_element: Ψ'(s) where
+    s is what Eq. 7 applies Ψ to (each window's KL summed over time and dimensions, per
+    stream) or what the per-element variant does (the KL averaged over the clip's windows,
+    time and dimensions, per stream), averaged over the streams: how much of the KL's gradient
+    Ψ passes on (1: Ψ and the KL train alike)."""
     model.eval()
     cfg = replace(loss_config, lambda_vp=0.0)
     plain = replace(cfg, kl_mode="standard")
     nd = model.noise_dim
-    rows = {k: [] for k in ("e_rec", "e_trec", "neg_log_p", "kl")}
+    rows = {k: [] for k in ("e_rec", "e_trec", "neg_log_p", "kl", "psi_grad_sequence", "psi_grad_element")}
     mus = []
     for x in windows:
         acc = {k: [] for k in rows}
@@ -366,6 +387,9 @@ def evaluate_representation(model, windows: torch.Tensor, loss_config: LossConfi
             acc["e_trec"].append(M.e_trec(out.pred, target))
             acc["neg_log_p"].append(float(total_loss(out, target, cfg, None, rec_scale)["loss"]))
             acc["kl"].append(float(total_loss(out, target, plain, None, rec_scale)["kl"]) if out.posteriors else 0.0)
+            kls = [kl_normal(mu, lv) for mu, lv in out.posteriors]  # per stream (W, T-1, D)
+            acc["psi_grad_sequence"].append(float(np.mean([charbonnier_grad(k.sum((1, 2))).mean() for k in kls])) if kls else 0.0)
+            acc["psi_grad_element"].append(float(np.mean([charbonnier_grad(k.mean()) for k in kls])) if kls else 0.0)
         for k in rows:
             rows[k].append(float(np.mean(acc[k])))
         if out.posteriors:
@@ -445,15 +469,16 @@ def evaluate_long(model, test: TestSet, seconds: float, keep_s: float, g: torch.
 
 
 def evaluate(model, test: TestSet, windows: torch.Tensor, loss_config: LossConfig, rec_scale: torch.Tensor,
-             cfg: ExperimentConfig, seed: int) -> tuple[dict, dict]:
+             cfg: ExperimentConfig, seed: int, long: bool = True) -> tuple[dict, dict]:
     """Every figure of one trained model (or trivial predictor) from one training seed:
-    ({"table2", "table3_4", "long", "timings_s"}, {"long": excerpt, "sample": continuations})."""
+    ({"table2", "table3_4", "long", "timings_s"}, {"long": excerpt, "sample": continuations});
+    without ``long`` the long rollouts are skipped ("long" None)."""
     g = torch.Generator().manual_seed(cfg.eval_seed * 1_000_003 + seed)
     t0 = time.time()
     rep = evaluate_representation(model, windows, loss_config, rec_scale, cfg.n_draws, g)
     gen, sample = evaluate_generation(model, test, cfg.n_samples, g)
     t1 = time.time()
-    long, excerpt = evaluate_long(model, test, cfg.long_s, cfg.keep_s, g)
+    long, excerpt = evaluate_long(model, test, cfg.long_s, cfg.keep_s, g) if long else (None, None)
     return ({"table2": rep, "table3_4": gen, "long": long, "timings_s": {"eval": round(t1 - t0, 1), "long": round(time.time() - t1, 1)}},
             {"long": excerpt, "sample": sample})
 
@@ -477,8 +502,10 @@ def _data(cfg: ExperimentConfig) -> dict:
     return _DATA
 
 
-def _task(name: str, seed: int, cfg: ExperimentConfig) -> tuple[str, int, dict, dict]:
-    """Train (learned models) and evaluate one row for one seed, in this process."""
+def _task(name: str, seed: int, cfg: ExperimentConfig, regime: str | None = None) -> tuple[str, int, dict, dict]:
+    """Train (learned models) and evaluate one row for one seed, in this process; with a
+    ``regime`` (a key of ``KL_REGIMES``), model ``name`` trained with that KL term instead, and
+    evaluated without the long rollouts."""
     from .train import train
 
     torch.set_num_threads(cfg.threads)
@@ -489,15 +516,18 @@ def _task(name: str, seed: int, cfg: ExperimentConfig) -> tuple[str, int, dict, 
     else:
         seed_everything(seed)  # the initial weights: the same in any process, whatever ran before
         model, tc = build_model(name, cfg, seed)
+        if regime is not None:
+            kl_mode, lambda_kl, reduction = KL_REGIMES[regime]
+            tc = replace(tc, kl_mode=kl_mode, lambda_kl=lambda_kl, reduction=reduction)
         res = train(model, d["train"], tc, progress=False)
         hist = res.history
         loss_config = tc.loss_config()
         info = {"parameters": model.num_parameters(), "model_config": asdict(model.config),
                 "train": {"seed": seed, "steps": tc.steps, "kl_mode": tc.kl_mode, "lambda_kl": tc.lambda_kl,
-                          "lambda_vp": tc.lambda_vp, "final_loss": float(np.mean(hist["loss"][-20:])),
+                          "lambda_vp": tc.lambda_vp, "reduction": tc.reduction, "final_loss": float(np.mean(hist["loss"][-20:])),
                           "final_rec": float(np.mean(hist["rec"][-20:])), "final_kl": float(np.mean(hist["kl"][-20:]))}}
     t_train = round(time.time() - t0, 1)
-    out, arrays = evaluate(model, d["test"], d["windows"], loss_config, d["scale"], cfg, seed)
+    out, arrays = evaluate(model, d["test"], d["windows"], loss_config, d["scale"], cfg, seed, long=regime is None)
     out["timings_s"]["train"] = t_train
     out.update(info, cls=type(model).__name__)
     return name, seed, out, arrays
@@ -515,36 +545,78 @@ def _versions() -> dict:
             "lab": lab.__version__, "git_commit": commit, "platform": platform.platform()}
 
 
-def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progress: bool = True,
-        command: str | None = None) -> dict:
-    """Train and evaluate every row of ``cfg`` (learned models once per seed, trivial rows once);
-    write JSON/Markdown/npz to ``out_dir`` (None: write nothing) and return the results dict."""
-    t_all = time.time()
-    tasks = [(n, s) for n in cfg.models for s in cfg.seeds] + [(b, 0) for b in cfg.baselines]
+def _run_tasks(tasks: list[tuple[str, str, int, str | None]], cfg: ExperimentConfig, progress: bool,
+               desc: str) -> dict[str, dict[int, tuple[dict, dict]]]:
+    """Run ``_task`` for every (key, model, seed, regime) of ``tasks``, ``cfg.workers`` at a
+    time (in this process if 1); {key: {seed: (figures, arrays)}}."""
     done: dict[str, dict[int, tuple[dict, dict]]] = {}
-    bar = tqdm(total=len(tasks), desc="experiments (model x seed)", disable=not progress)
+    bar = tqdm(total=len(tasks), desc=desc, disable=not progress)
     if cfg.workers > 1:
         with ProcessPoolExecutor(cfg.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = [pool.submit(_task, n, s, cfg) for n, s in tasks]
+            futures = {pool.submit(_task, n, s, cfg, r): k for k, n, s, r in tasks}
             for f in as_completed(futures):
-                n, s, out, arrays = f.result()
-                done.setdefault(n, {})[s] = (out, arrays)
+                _, s, out, arrays = f.result()
+                done.setdefault(futures[f], {})[s] = (out, arrays)
                 bar.update(1)
     else:
         old = torch.get_num_threads()
         try:
-            for n, s in tasks:
-                done.setdefault(n, {})[s] = _task(n, s, cfg)[2:]
+            for k, n, s, r in tasks:
+                done.setdefault(k, {})[s] = _task(n, s, cfg, r)[2:]
                 bar.update(1)
         finally:
             torch.set_num_threads(old)
     bar.close()
+    return done
+
+
+def _row(per_seed: list[dict], description: str, kind: str, seeds: list[int]) -> dict:
+    first = per_seed[0]
+    row = {
+        "description": description, "kind": kind, "class": first["cls"], "parameters": first["parameters"],
+        "model_config": first.get("model_config"), "seeds": seeds,
+        "train": [r["train"] for r in per_seed if "train" in r],
+        "active_units": [r["table2"]["active_units"] for r in per_seed], "latent_dim": first["table2"]["latent_dim"],
+        "values": _values(per_seed),
+    }
+    if first["long"] is not None:
+        row["failed_long"] = [r["long"]["failed"] for r in per_seed]
+    row["summary"] = summarize(row["values"])
+    return row
+
+
+def _header(cfg: ExperimentConfig, command: str | None, default: str) -> dict:
+    return {"command": command or default + (" --quick" if cfg.name == "quick" else ""),
+            "config": asdict(cfg), "versions": _versions()}
+
+
+def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progress: bool = True,
+        command: str | None = None, parts: tuple[str, ...] = PARTS) -> dict:
+    """Train and evaluate the rows of ``parts``: "family" (every model of ``cfg`` once per seed,
+    the trivial rows once; ``experiments{_quick}.{json,md}``, ``rollouts{_quick}.npz``) and "kl"
+    (the KL regime study, ``KL_REGIMES``; ``kl_study{_quick}.{json,md}``). Writes to ``out_dir``
+    (None: nothing) and returns {part: results dict}."""
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown or not parts:
+        raise ValueError(f"run: parts must be some of {PARTS}, got {parts}")
+    out = {}
+    suffix = "" if cfg.name == "full" else f"_{cfg.name}"
+    if "family" in parts:
+        out["family"] = _run_family(cfg, out_dir, progress, command, suffix)
+    if "kl" in parts:
+        out["kl"] = _run_kl_study(cfg, out_dir, progress, command, suffix)
+    return out
+
+
+def _run_family(cfg: ExperimentConfig, out_dir, progress: bool, command: str | None, suffix: str) -> dict:
+    t_all = time.time()
+    tasks = [(n, n, s, None) for n in cfg.models for s in cfg.seeds] + [(b, b, 0, None) for b in cfg.baselines]
+    done = _run_tasks(tasks, cfg, progress, "experiments: the family (model x seed)")
     test = _data(cfg)["test"] if cfg.workers <= 1 else test_set(cfg)
     man = corpus_manifest()
     train_clips = [c for c in man["clips"] if c["split"] == "train"]
-    results = {
-        "command": command or "python -m lab experiments" + (" --quick" if cfg.name == "quick" else ""),
-        "config": asdict(cfg), "versions": _versions(), "paper_scale": PAPER_SCALE,
+    results = _header(cfg, command, "python -m lab experiments") | {
+        "paper_scale": PAPER_SCALE,
         "data": {"train": {"clips": len(train_clips), "minutes": round(sum(c["seconds"] for c in train_clips) / 60, 1),
                            "subjects": man["splits"]["train"], "mirrored": True},
                  "test": {"clips": test.clips, "categories": test.categories, "subjects": test.subjects,
@@ -555,24 +627,15 @@ def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progres
     order = list(cfg.models) + list(cfg.baselines)
     for n in order:
         per_seed = [done[n][s][0] for s in sorted(done[n])]
-        first = per_seed[0]
-        results["models"][n] = {
-            "description": (MODEL_NAMES | BASELINE_NAMES)[n], "kind": "trivial" if n in BASELINE_NAMES else "learned",
-            "class": first["cls"], "parameters": first["parameters"], "model_config": first.get("model_config"),
-            "seeds": sorted(done[n]) if n not in BASELINE_NAMES else [],
-            "train": [r["train"] for r in per_seed if "train" in r],
-            "active_units": [r["table2"]["active_units"] for r in per_seed], "latent_dim": first["table2"]["latent_dim"],
-            "values": _values(per_seed),
-            "failed_long": [r["long"]["failed"] for r in per_seed],
-        }
-        results["models"][n]["summary"] = summarize(results["models"][n]["values"])
+        trivial = n in BASELINE_NAMES
+        results["models"][n] = _row(per_seed, (MODEL_NAMES | BASELINE_NAMES)[n], "trivial" if trivial else "learned",
+                                    [] if trivial else sorted(done[n]))
         results["timings_s"][n] = {k: round(sum(r["timings_s"][k] for r in per_seed), 1) for k in ("train", "eval", "long")}
     results["timings_s"]["total"] = round(time.time() - t_all, 1)
     results["claims"] = check_claims(results)
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        suffix = "" if cfg.name == "full" else f"_{cfg.name}"
         arrays = {}
         for n in order:
             s0 = done[n][min(done[n])][1]
@@ -587,6 +650,27 @@ def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progres
     return results
 
 
+def _run_kl_study(cfg: ExperimentConfig, out_dir, progress: bool, command: str | None, suffix: str) -> dict:
+    t_all = time.time()
+    tasks = [(r, KL_STUDY_MODEL, s, r) for r in KL_REGIMES for s in cfg.seeds]
+    done = _run_tasks(tasks, cfg, progress, "experiments: the KL study (regime x seed)")
+    results = _header(cfg, command, "python -m lab experiments --part kl") | {
+        "model": KL_STUDY_MODEL, "regimes": {r: dict(zip(("kl_mode", "lambda_kl", "reduction"), v)) for r, v in KL_REGIMES.items()},
+        "models": {}, "timings_s": {}}
+    for r in KL_REGIMES:
+        per_seed = [done[r][s][0] for s in sorted(done[r])]
+        results["models"][r] = _row(per_seed, KL_REGIME_NAMES[r], "learned", sorted(done[r]))
+        results["timings_s"][r] = {k: round(sum(x["timings_s"][k] for x in per_seed), 1) for k in ("train", "eval")}
+    results["timings_s"]["total"] = round(time.time() - t_all, 1)
+    results["claims"] = check_claims(results, KL_CLAIMS)
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(out / f"kl_study{suffix}.json", json.dumps(results, indent=1, default=_json_default) + "\n")
+        atomic_write(out / f"kl_study{suffix}.md", kl_markdown(results))
+    return results
+
+
 def _values(per_seed: list[dict]) -> dict[str, list[list[float]]]:
     """Every figure of a row as a (seeds, clips) matrix (lists, for JSON): Table 2's per clip,
     Tables 3-4's per prefix and averaged over the prefixes, active units as a fraction (one
@@ -598,7 +682,7 @@ def _values(per_seed: list[dict]) -> dict[str, list[list[float]]]:
 
     for r in per_seed:
         t2 = r["table2"]
-        for k in ("e_rec", "e_trec", "neg_log_p", "kl"):
+        for k in ("e_rec", "e_trec", "neg_log_p", "kl", "psi_grad_sequence", "psi_grad_element"):
             put(k, t2[k])
         if t2["latent_dim"]:
             put("active_fraction", [t2["active_units"] / t2["latent_dim"]])
@@ -610,6 +694,8 @@ def _values(per_seed: list[dict]) -> dict[str, list[list[float]]]:
         for k in ("pskld", "diversity", "apd_m"):
             put(k, np.mean([g[p][k] for p in PREFIXES], 0))
         lg = r["long"]
+        if lg is None:
+            continue
         put("plausible", lg["plausible"])
         for name, vals in lg["measures"].items():
             put(f"long:{name}", vals)
@@ -704,6 +790,14 @@ CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
      "beyond the paper", "abs_pser", "lower", (("C-aRes-GRU", "linear"), ("C-aRes-GRU", "zero-velocity"))),
 )
 
+_KL_PAIRS = tuple((f"psi-{g}", f"kl-{g}") for g in ("seq-1", "seq-100", "seq-1000", "elem-1"))
+KL_CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
+    ("active_units", "Ψ(KL) keeps more latent units active than the KL", "Prop. 1 (3)", "active_fraction", "higher", _KL_PAIRS),
+    ("elbo", "Ψ(KL) gives a higher ELBO (a lower −log P) than the KL", "Prop. 1 (1)", "neg_log_p", "lower", _KL_PAIRS),
+    ("posterior", "Ψ(KL) keeps more information in the posterior (a larger KL) than the KL", "Sec. 3.3", "kl", "higher", _KL_PAIRS),
+    ("diversity", "Ψ(KL) gives more diverse samples than the KL", "Tab. 4's reason", "diversity", "higher", _KL_PAIRS),
+)
+
 
 def _matrix(results: dict, name: str, figure: str) -> np.ndarray | None:
     m = (results["models"].get(name) or {}).get("values", {}).get(figure)
@@ -713,15 +807,15 @@ def _matrix(results: dict, name: str, figure: str) -> np.ndarray | None:
     return a if a.size and np.isfinite(a).all() else None
 
 
-def check_claims(results: dict) -> list[dict]:
-    """Each of ``CLAIMS`` judged from the intervals: {"key", "claim", "where", "figure",
+def check_claims(results: dict, claims: tuple = CLAIMS) -> list[dict]:
+    """Each of ``claims`` (default ``CLAIMS``; ``KL_CLAIMS`` for the KL study) judged from the intervals: {"key", "claim", "where", "figure",
     "verdict", "pairs": [{"a", "b", "a_mean", "b_mean", "diff": Estimate, "verdict"}]}.
 
     A pair's verdict comes from the 95 % interval of A - B (``lab.intervals.verdict``); the
     claim's is that verdict if every pair agrees, "mixed" if they do not, and "not tested" where
     a row was not run or has a NaN figure (diverged, or a measure that did not apply)."""
     out = []
-    for key, claim, where, figure, better, pairs in CLAIMS:
+    for key, claim, where, figure, better, pairs in claims:
         rows = []
         for a, b in pairs:
             ma, mb = _matrix(results, a, figure), _matrix(results, b, figure)
@@ -852,15 +946,43 @@ def to_markdown(results: dict) -> str:
                  + " | ".join(_ci(S(n, f"pass:{k}"), 2) for k in ("ground_contact", "skating", "jitter", "nearest_pose"))
                  + f" | {top} | {tm['train']:.0f} | {tm['eval']:.0f} | {tm['long']:.0f} |")
 
-    L += ["", "## The paper's claims, judged from the intervals", "",
-          "A pair is *reproduced* when the 95 % interval of the difference lies on the claimed side of 0, "
-          "*contradicted* when it lies on the other side, *undecided* when it contains 0; a claim is *mixed* when its "
-          "pairs disagree.", ""]
-    for c in results["claims"]:
+    L += ["", "## The paper's claims, judged from the intervals", ""] + _claims_markdown(results["claims"])
+    return "\n".join(L)
+
+
+def _claims_markdown(claims: list[dict]) -> list[str]:
+    L = ["A pair is *reproduced* when the 95 % interval of the difference lies on the claimed side of 0, "
+         "*contradicted* when it lies on the other side, *undecided* when it contains 0; a claim is *mixed* when its "
+         "pairs disagree.", ""]
+    for c in claims:
         ev = "; ".join(f"{_disp(p['a'])} − {_disp(p['b'])} = {_ci(p['diff'], 3)} ({p['verdict']})" if "diff" in p
                        else f"{_disp(p['a'])} vs {_disp(p['b'])}: not tested" for p in c["pairs"])
         L.append(f"- {c['claim']} ({c['where']}; {c['figure']}, {c['better']} is the claim): **{c['verdict']}**. {ev}.")
-    L.append("")
+    return L + [""]
+
+
+def kl_markdown(results: dict) -> str:
+    """The KL regime study as Markdown: one row per regime, means with 95 % intervals, and the
+    claims about Ψ judged regime by regime."""
+    cfg = results["config"]
+    L = [f"# The KL regime study ({cfg['name']})", "",
+         f"Command: `{results['command']}`  ",
+         f"Model: {_disp(results['model'])} at the widths of the family, {cfg['steps']} Adam steps, λ_vp = {cfg['lambda_vp']:g}, "
+         f"training seeds {', '.join(map(str, cfg['seeds']))}; the test clips of `experiments{'' if cfg['name'] == 'full' else '_' + cfg['name']}.md`. "
+         f"Total time {results['timings_s']['total']:.0f} s.", "",
+         "Ψ′ = the factor Ψ puts on the KL's gradient, at the KL Ψ is applied to (per window and stream for Eq. 7, "
+         "per element for the later code's variant): 1 means Ψ(KL) and the KL train alike. KL = the plain KL, nats per "
+         f"{cfg['seq_len']}-frame window. −log P with the row's own KL term (per window for Eq. 7, per element for the "
+         "per-element rows: compare within a regime). Diversity: std of the samples, over the 3 prefixes.", "",
+         "| regime | KL (nats / window) | Ψ′ | active units | −log P | e_rec | diversity | abs(PSER) |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r, row in results["models"].items():
+        S = row["summary"]
+        grad = S["psi_grad_sequence" if results["regimes"][r]["reduction"] == "sum" else "psi_grad_element"]
+        L.append(f"| {row['description']} | {_ci(S['kl'], 1)} | {_ci(grad, 3)} | {_ci(S.get('active_fraction'), 2)} | "
+                 f"{_ci(S['neg_log_p'], 0 if results['regimes'][r]['reduction'] == 'sum' else 3)} | {_ci(S['e_rec'])} | "
+                 f"{_ci(S['diversity'], 4)} | {_ci(S['abs_pser'], 2)} |")
+    L += ["", "## The claims about Ψ, regime by regime", ""] + _claims_markdown(results["claims"])
     return "\n".join(L)
 
 
@@ -995,6 +1117,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=COUNT, default=None, help="override the training steps")
     p.add_argument("--long-s", type=POSITIVE, default=None, help="override the long-rollout length (seconds)")
     p.add_argument("--workers", type=COUNT, default=None, help="models trained at once, one process each (default 2; --quick 1)")
+    p.add_argument("--part", nargs="+", default=list(PARTS), choices=list(PARTS),
+                   help="what to run: the model family (Tables 2-4, long rollouts) and/or the KL regime study (default: both)")
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -1019,10 +1143,13 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
     except OSError as e:
         print(f"python -m lab experiments: error: {e}", file=sys.stderr)
         return 2
-    res = run(cfg, args.out, progress=not args.no_progress, command=cmd.strip())
-    for c in res["claims"]:
-        print(f"[{c['verdict']}] {c['claim']}")
-    print(f"wrote {args.out}/experiments{'' if cfg.name == 'full' else '_' + cfg.name}.{{json,md}} in {res['timings_s']['total']:.0f} s")
+    res = run(cfg, args.out, progress=not args.no_progress, command=cmd.strip(), parts=tuple(args.part))
+    suffix = "" if cfg.name == "full" else "_" + cfg.name
+    for part, stem in (("family", "experiments"), ("kl", "kl_study")):
+        if part in res:
+            for c in res[part]["claims"]:
+                print(f"[{c['verdict']}] {c['claim']}")
+            print(f"wrote {args.out}/{stem}{suffix}.{{json,md}} in {res[part]['timings_s']['total']:.0f} s")
     return 0
 
 

@@ -6,8 +6,9 @@ The paper replaces the usual KL to a standard normal prior by
 
 and applies it *per sequence*, to the KL summed over time (Eq. 7). The first author's later
 code (GAMMA, Zhang & Tang 2022) applies Psi instead to the KL *averaged* over batch, time and
-latent dimension. Both live here as modes of :func:`kl_loss`, next to the plain KL, so the
-notebooks and the models can compare them on equal terms.
+latent dimension. Both live here as modes of :func:`kl_loss`, next to the plain KL (summed per
+sequence, or averaged per element as the later code's counterpart), so the notebooks and the
+models can compare them on equal terms.
 
 Shapes: ``B`` batch, ``T`` time steps, ``D`` latent dimensions.
 """
@@ -28,7 +29,7 @@ __all__ = [
     "active_units",
 ]
 
-KL_MODES = ("standard", "charbonnier_sequence", "charbonnier_mean")
+KL_MODES = ("standard", "charbonnier_sequence", "charbonnier_mean", "standard_mean")
 
 
 def charbonnier(s: Tensor) -> Tensor:
@@ -88,6 +89,8 @@ def kl_loss(mu: Tensor, logvar: Tensor, mode: str = "charbonnier_sequence") -> T
                 batch, time and dimensions: Psi(mean_{b,t,d} KL_{b,t,d}). A *per-element*
                 scale, ~T*D times smaller than the others before Psi, and Psi then shrinks
                 it further when that mean is < 1.
+            ``"standard_mean"``: the plain KL averaged over batch, time and dimensions: what
+                ``"charbonnier_mean"`` is without Psi (its counterpart in a comparison).
     Returns:
         scalar tensor.
     """
@@ -103,6 +106,8 @@ def kl_loss(mu: Tensor, logvar: Tensor, mode: str = "charbonnier_sequence") -> T
         return charbonnier(kl.sum(dim=(1, 2))).mean()
     if mode == "charbonnier_mean":
         return charbonnier(kl.mean())
+    if mode == "standard_mean":
+        return kl.mean()
     raise ValueError(f"unknown kl_loss mode {mode!r}; expected one of {KL_MODES}")
 
 

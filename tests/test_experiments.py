@@ -29,77 +29,142 @@ def test_build_model_family():
     q, tq = E.build_model("Q", cfg)
     assert q.noise_dim == 0 and tq.lambda_vp == 0.0
     assert E.build_model("VQ", cfg)[0].noise_dim == cfg.q_noise
-    with pytest.raises(ValueError, match="unknown model"):
+    with pytest.raises(ValueError, match=r"models: unknown \['C-nope'\]"):
         E.ExperimentConfig(models=("C-nope",))
 
 
-def _fake(table2=None, gen=None):
+def _rows(**figures):
+    """A results dict whose rows have the given (seeds, clips) matrices: name=(figure, matrix)."""
     models = {}
-    for n, er in (table2 or {}).items():
-        models.setdefault(n, {})["table2"] = {"e_rec": er}
-    for n, (pser, div) in (gen or {}).items():
-        models.setdefault(n, {})["table3_4"] = {p: {"pser": pser, "diversity": div} for p in E.PREFIXES}
+    for name, (figure, m) in figures.items():
+        models.setdefault(name.replace("_", "-"), {"values": {}})["values"][figure] = m
     return {"models": models}
 
 
-def test_claims_logic():
-    r = _fake({"C-aRes-LSTM": 0.01, "C-LSTM": 0.2, "VQ-aRes": 0.02, "VQ": 0.3},
-              {"C-aRes-GRU": (-0.1, 0.2), "C-aRes-LSTM": (0.2, 0.3), "VQ-aRes": (-0.5, 0.1), "S": (0.6, 0.05)})
-    c = {x["claim"].split(" (")[0]: x for x in E.check_claims(r)}
-    assert c["α-residual lowers e_rec"]["reproduced"] is True
-    assert c["C-models have PSER nearer 0 than VQ and S"]["reproduced"] is True  # |-0.1| < |-0.5|, |0.6|
-    assert c["C-models are more diverse than VQ and S"]["reproduced"] is True
-    r = _fake({"C-aRes-LSTM": 0.3, "C-LSTM": 0.2},
-              {"C-aRes-GRU": (-0.9, 0.01), "C-aRes-LSTM": (-0.9, 0.01), "VQ-aRes": (-0.5, 0.1)})
-    c = {x["claim"].split(" (")[0]: x for x in E.check_claims(r)}
-    assert c["α-residual lowers e_rec"]["reproduced"] is False
-    assert c["C-models have PSER nearer 0 than VQ and S"]["reproduced"] is False
-    assert c["C-models are more diverse than VQ and S"]["reproduced"] is False
-    assert E.check_claims({"models": {}})[0]["reproduced"] is None  # nothing to compare
+def _claim(results, key):
+    return next(c for c in E.check_claims(results) if c["key"] == key)
+
+
+def test_claims_are_judged_from_intervals():
+    rng = np.random.default_rng(0)
+    low = (rng.normal(0.02, 0.002, (3, 40))).tolist()
+    high = (rng.normal(0.2, 0.002, (3, 40))).tolist()
+    same = (rng.normal(0.02, 0.002, (3, 40))).tolist()
+    r = {"models": {"C-aRes-LSTM": {"values": {"e_rec": low}}, "C-LSTM": {"values": {"e_rec": high}},
+                    "VQ-aRes": {"values": {"e_rec": low}}, "VQ": {"values": {"e_rec": high}}}}
+    c = _claim(r, "alpha_residual")
+    assert c["verdict"] == "reproduced" and all(p["diff"]["hi"] < 0 for p in c["pairs"])
+    r["models"]["C-LSTM"]["values"]["e_rec"] = low  # reversed: the residual row is worse
+    r["models"]["C-aRes-LSTM"]["values"]["e_rec"] = high
+    r["models"]["VQ-aRes"]["values"]["e_rec"] = high
+    r["models"]["VQ"]["values"]["e_rec"] = low
+    assert _claim(r, "alpha_residual")["verdict"] == "contradicted"
+    r["models"]["VQ-aRes"]["values"]["e_rec"] = same  # VQ pair indistinguishable, C pair contradicted
+    assert _claim(r, "alpha_residual")["verdict"] == "mixed"
+    r["models"]["C-aRes-LSTM"]["values"]["e_rec"] = same
+    r["models"]["C-LSTM"]["values"]["e_rec"] = low
+    assert _claim(r, "alpha_residual")["verdict"] == "undecided"
+    del r["models"]["VQ"]
+    assert _claim(r, "alpha_residual")["verdict"] == "not tested"
+    r["models"]["VQ"] = {"values": {"e_rec": [[float("nan")] * 40] * 3}}  # a diverged row is not a number
+    assert _claim(r, "alpha_residual")["verdict"] == "not tested"
+    assert all(c["verdict"] == "not tested" for c in E.check_claims({"models": {}}))
+
+
+def test_higher_claims_and_seed_level_figures():
+    psi = [[0.9], [0.8], [0.85]]  # active fraction: one figure per seed
+    std = [[0.1], [0.2], [0.15]]
+    r = {"models": {"C-aRes-GRU": {"values": {"active_fraction": psi}},
+                    "C-aRes-GRU-stdKL": {"values": {"active_fraction": std}}}}
+    assert _claim(r, "active_units")["verdict"] == "reproduced"
+    r["models"]["C-aRes-GRU"]["values"]["active_fraction"] = std
+    r["models"]["C-aRes-GRU-stdKL"]["values"]["active_fraction"] = psi
+    assert _claim(r, "active_units")["verdict"] == "contradicted"
 
 
 def test_quick_run_end_to_end(tmp_path, capsys):
-    """The CI configuration itself: ``python -m lab experiments --quick`` (all models, ~30 s)."""
+    """The CI configuration itself: ``python -m lab experiments --quick`` (every row, 2 seeds, about 90 s)."""
     assert E.main(["--quick", "--out", str(tmp_path), "--no-progress"]) == 0
     assert "wrote" in capsys.readouterr().out
     cfg = E.ExperimentConfig.quick()
     j = json.loads((tmp_path / "experiments_quick.json").read_text())
-    res = j
     assert j["command"] == f"python -m lab experiments --quick --out {tmp_path} --no-progress"
     md = (tmp_path / "experiments_quick.md").read_text()
-    assert set(j["models"]) == set(cfg.models) and j["seeds"] == {"train": 0, "eval": 1}
+    assert list(j["models"]) == list(cfg.models) + list(E.BASELINE_NAMES)
     assert j["paper"]["table2"]["H"]["C-aRes-GRU-ACCAD"] == [0.031, 0.002, 0.043]  # the paper's numbers ride along
+    test = j["data"]["test"]
+    C, K = len(test["clips"]), len(test["long_clips"])
+    assert C == 8 and len(set(test["categories"])) == 8 and K == 3  # one clip per activity
+    man = {c["clip"]: c for c in E.corpus_manifest()["clips"]}
+    assert all(man[c]["split"] == "test" for c in test["clips"])  # held-out subjects only
     for name, m in j["models"].items():
-        t2 = m["table2"]
-        assert np.isfinite([t2["e_rec"], t2["e_trec"]]).all() and t2["e_rec"] > 0
-        assert (t2["neg_log_p"] is None) == (name == "Q")
-        for p in E.PREFIXES:
-            g = m["table3_4"][p]
-            assert g["pser"] is not None and g["pskld"] >= 0 and g["pskld_reverse"] >= 0
-            # Q is deterministic, the rest sample; "0" up to float rounding: on some CPUs a batched
-            # matmul rounds each row of the batch differently (measured on AMD EPYC: 1.4e-9)
-            assert (g["diversity"] < 1e-6) == (name == "Q"), (name, g["diversity"])
-        assert m["long"]["rollouts"] == 3
-    assert j["models"]["Q"]["table3_4"]["1-frame"]["apd_m"] < 1e-6
+        v, s = m["values"], m["summary"]
+        seeds = 1 if m["kind"] == "trivial" else len(cfg.seeds)
+        for key in ("e_rec", "e_trec", "neg_log_p", "abs_pser", "pskld", "diversity") + tuple(f"pser@{p}" for p in E.PREFIXES):
+            assert np.asarray(v[key]).shape == (seeds, C), (name, key)
+            e = s[key]
+            assert e["lo"] <= e["mean"] <= e["hi"] and e["seeds"] == seeds and e["clips"] == C, (name, key)
+        assert np.asarray(v["plausible"]).shape == (seeds, K)
+        assert set(np.unique(v["plausible"])) <= {0.0, 1.0}
+        stochastic = name not in ("Q", *E.BASELINE_NAMES)
+        assert ("active_fraction" in v) == stochastic
+        # the deterministic rows repeat themselves ("0" up to float rounding: on some CPUs a batched
+        # matmul rounds each row of the batch differently, measured on AMD EPYC: 1.4e-9)
+        assert (s["diversity"]["mean"] < 1e-6) == (not stochastic), (name, s["diversity"])
+        if not stochastic:  # a point-mass latent: -log P is the reconstruction term alone
+            assert np.asarray(v["kl"]).max() == 0
+    zv, cv, lin = (np.asarray(j["models"][n]["values"]["e_rec"]) for n in E.BASELINE_NAMES)
+    assert cv.mean() < zv.mean()  # real motion at 30 fps: the velocity carries over
+    assert [c["key"] for c in j["claims"]] == [c[0] for c in E.CLAIMS]
+    assert all(c["verdict"] in (*E.I.VERDICTS, "mixed", "not tested") for c in j["claims"])
     for header in ("Table 2", "Table 3", "Table 4", "Beyond the paper", "claims"):
         assert header in md
-    assert md == E.to_markdown(res)
+    assert md == E.to_markdown(j)
     z = np.load(tmp_path / "rollouts_quick.npz", allow_pickle=False)
-    assert z["C-aRes-GRU"].shape == (3, 60, 135) and list(z["clips"]) == ["run", "dance_b", "spinkick"]
-    T = j["data"]["test_frames"]["dance_b"]
-    assert z["gen__S"].shape == (3, T - 1, 135) and z["real"].shape == (T, 135)
+    keep = int(cfg.keep_s * cfg.fps)
+    assert z["C-aRes-GRU"].shape == (cfg.keep_clips, keep, 135) and list(z["clips"]) == test["long_clips"]
+    assert z["gen__S"].shape == (cfg.n_samples, test["frames"] - 1, 135) and z["real"].shape == (test["frames"], 135)
 
     # the loaders the notebooks use
     assert E.load_results(tmp_path / "experiments_quick.json")["models"].keys() == j["models"].keys()
     ro = E.load_rollouts(tmp_path / "rollouts_quick.npz")
-    assert set(ro["long"]) == set(ro["samples"]) == set(cfg.models) and ro["sample_clip"] == "dance_b"
-    first = ro["long"]["Q"][1]
-    assert len(first) == 60 and np.allclose(first.to_features()[0].numpy(), z["real"][0], atol=1e-5)
-    qd = np.abs(ro["samples"]["Q"][0] - ro["samples"]["Q"][1]).max()
-    assert qd < 1e-4, qd  # deterministic Q: 3 identical samples (up to each row's float rounding, see above)
-    secs = E.markdown_sections(res)
+    assert set(ro["long"]) == set(ro["samples"]) == set(j["models"]) and ro["sample_clip"] == test["sample_clip"]
+    first = ro["long"]["zero-velocity"][0]  # in the world, on the floor: frame 0 is the real clip's
+    real0 = E.load_corpus("test")
+    real0 = next(m for m in real0 if m.name == test["long_clips"][0])
+    assert len(first) == keep and np.allclose(first.trans[0].numpy(), real0.trans[0].numpy(), atol=1e-4)
+    assert np.abs(ro["samples"]["Q"][0] - ro["samples"]["Q"][1]).max() < 1e-4  # deterministic Q
+    secs = E.markdown_sections(j)
     assert set(secs) == {"header", "Table 2", "Table 3", "Table 4", "Beyond the paper", "claims"}
     assert secs["Table 2"].startswith("## Table 2") and "C-αRes-GRU" in secs["Table 2"]
+
+    # the KL regime study: every regime from every seed, Ψ's gradient factor where each applies Ψ
+    k = json.loads((tmp_path / "kl_study_quick.json").read_text())
+    assert list(k["models"]) == list(E.KL_REGIMES) and k["model"] == "C-aRes-GRU"
+    for r, row in k["models"].items():
+        assert [t["kl_mode"] for t in row["train"]] == [E.KL_REGIMES[r][0]] * len(cfg.seeds)
+        assert [t["lambda_kl"] for t in row["train"]] == [E.KL_REGIMES[r][1]] * len(cfg.seeds)
+        g = np.asarray(row["values"]["psi_grad_sequence"])
+        assert g.shape == (len(cfg.seeds), C) and ((0 <= g) & (g < 1)).all()
+        assert "plausible" not in row["values"]  # no long rollouts in the study
+    assert [c["key"] for c in k["claims"]] == [c[0] for c in E.KL_CLAIMS]
+    assert (tmp_path / "kl_study_quick.md").read_text() == E.kl_markdown(k)
+
+
+def test_one_process_and_two_workers_agree(tmp_path):
+    """A row's figures do not depend on where it ran or what ran before it (seeded weights)."""
+    args = ["--quick", "--part", "family", "--models", "C-aRes-GRU", "--seeds", "3", "--long-s", "2", "--no-progress"]
+    assert E.main(args + ["--out", str(tmp_path / "a"), "--workers", "1"]) == 0
+    assert E.main(args + ["--out", str(tmp_path / "b"), "--workers", "2"]) == 0
+    a, b = (json.loads((tmp_path / d / "experiments_quick.json").read_text()) for d in ("a", "b"))
+    assert a["models"]["C-aRes-GRU"]["values"] == b["models"]["C-aRes-GRU"]["values"]
+
+
+def test_bad_configurations_are_refused(capsys):
+    assert E.main(["--quick", "--seeds", "1", "1", "--out", "/tmp"]) == 2
+    assert "seeds must be distinct" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="unknown"):
+        E.ExperimentConfig(baselines=("copy",))
 
 
 def test_loaders_reject_bad_files(tmp_path):
@@ -115,15 +180,25 @@ def test_loaders_reject_bad_files(tmp_path):
 
 
 def test_stored_results_are_consistent():
-    """The committed results: Markdown regenerated from the JSON, every model present."""
+    """The committed results: Markdown regenerated from the JSON, every row present, the
+    configuration the README and notebook 07 describe."""
     path = E.RESULTS_DIR / "experiments.json"
     if not path.exists():
         pytest.skip("results/experiments.json not produced yet (python -m lab experiments)")
     j = json.loads(path.read_text())
-    assert set(j["models"]) == set(E.MODEL_NAMES)
+    assert list(j["models"]) == list(E.MODEL_NAMES) + list(E.BASELINE_NAMES)
     assert (E.RESULTS_DIR / "experiments.md").read_text() == E.to_markdown(j)
-    assert j["config"]["long_s"] == 600.0 and j["command"].startswith("python -m lab experiments")
-    assert (E.RESULTS_DIR / "rollouts.npz").exists()
+    cfg = E.ExperimentConfig.full()
+    assert j["config"]["long_s"] == 600.0 and j["config"]["seeds"] == list(cfg.seeds)
+    assert j["config"]["lambda_vp"] == 1e-4 and j["command"].startswith("python -m lab experiments")
+    assert j["claims"] == E.check_claims(j)  # the verdicts follow from the stored matrices
+    assert (E.RESULTS_DIR / "rollouts.npz").stat().st_size < 5e6
+    path = E.RESULTS_DIR / "kl_study.json"
+    if path.exists():
+        k = json.loads(path.read_text())
+        assert list(k["models"]) == list(E.KL_REGIMES) and k["config"]["seeds"] == list(cfg.seeds)
+        assert (E.RESULTS_DIR / "kl_study.md").read_text() == E.kl_markdown(k)
+        assert k["claims"] == E.check_claims(k, E.KL_CLAIMS)
 
 
 def test_mean_spectrum_finds_the_frequency():
@@ -140,24 +215,13 @@ def test_comparison_plot_has_ours_and_the_papers_bars():
     import matplotlib
 
     matplotlib.use("Agg")
-    models = {n: {"table2": {"e_rec": 0.1}, "table3_4": {p: {"pser": -0.2, "diversity": 0.01} for p in E.PREFIXES}}
-              for n in ("C-aRes-GRU", "C-aRes-GRU-stdKL", "Q")}
+    est = {"mean": 0.1, "lo": 0.08, "hi": 0.12, "seeds": 3, "clips": 4}
+    summary = {"e_rec": est} | {f"{k}@{p}": est for k in ("pser", "diversity") for p in E.PREFIXES}
+    models = {n: {"summary": summary} for n in ("C-aRes-GRU", "C-aRes-GRU-stdKL", "Q", "linear")}
     ax = E.plot_comparison({"models": models}, "e_rec")
-    # 3 of ours + the paper's C-aRes-GRU-ACCAD and Q-ACCAD (stdKL has no paper row)
-    assert len(ax.patches) == 5
+    # 4 of ours + the paper's C-aRes-GRU-ACCAD and Q-ACCAD (stdKL and the trivial row have no paper row)
+    assert len(ax.patches) == 6
     ax = E.plot_comparison({"models": models}, "pser")
-    assert len(ax.patches) == 3 * 3 + 3  # 3 prefixes; of the three, only C-aRes-GRU has a Table-3 row in the paper
+    assert len(ax.patches) == 4 * 3 + 3  # 3 prefixes; only C-aRes-GRU has a Table-3 row in the paper
     with pytest.raises(ValueError, match="metric"):
         E.plot_comparison({"models": models}, "e_trec")
-
-
-def test_collapse_claim_uses_active_units():
-    def r(au_psi, au_std):
-        return {"models": {"C-aRes-GRU": {"table2": {"active_units": au_psi, "latent_dim": 24, "kl": 0.01}},
-                           "C-aRes-GRU-stdKL": {"table2": {"active_units": au_std, "latent_dim": 24, "kl": 0.001}}}}
-
-    claim = lambda res: [c for c in E.check_claims(res) if c["claim"].startswith("Charbonnier")][0]  # noqa: E731
-    assert claim(r(10, 2))["reproduced"] is True
-    c = claim(r(0, 0))
-    assert c["reproduced"] is False and "both posteriors collapsed" in c["evidence"]
-    assert claim(r(1, 3))["reproduced"] is False

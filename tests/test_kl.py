@@ -111,6 +111,9 @@ def test_kl_loss_sequence_mode_is_below_standard_and_differs_from_mean_mode():
     assert seq <= std
     assert std - seq <= 1.0 + 1e-6  # Psi(s) >= s - 1
     assert mean < seq / 10  # per-element scale: ~T*D times smaller
+    plain_mean = kl_loss(mu, logvar, "standard_mean")
+    torch.testing.assert_close(plain_mean, kl_normal(mu, logvar).mean())
+    torch.testing.assert_close(mean, charbonnier(plain_mean))  # the same per-element KL, with and without Psi
 
 
 def test_kl_loss_rejects_bad_input():
@@ -118,7 +121,7 @@ def test_kl_loss_rejects_bad_input():
         kl_loss(torch.zeros(1, 1, 1), torch.zeros(1, 1, 1), "nope")
     with pytest.raises(ValueError, match=r"\(B, T, D\)"):
         kl_loss(torch.zeros(3, 2), torch.zeros(3, 2))
-    assert set(KL_MODES) == {"standard", "charbonnier_sequence", "charbonnier_mean"}
+    assert set(KL_MODES) == {"standard", "charbonnier_sequence", "charbonnier_mean", "standard_mean"}
 
 
 def test_kl_per_dim():
