@@ -74,7 +74,8 @@ __all__ = [
     "ExperimentConfig", "MODEL_NAMES", "BASELINE_NAMES", "CLAIMS", "PAPER", "PAPER_SCALE", "PREFIXES", "TestSet",
     "build_model", "test_set", "evaluate", "run", "summarize", "check_claims", "to_markdown", "main",
     "RESULTS_DIR", "load_results", "load_rollouts", "markdown_sections", "test_features", "mean_spectrum",
-    "plot_comparison", "plot_spectra", "plot_samples",
+    "plot_comparison", "plot_spectra", "plot_samples", "plot_plausibility", "plot_claims", "plot_kl_study",
+    "KL_REGIMES", "KL_CLAIMS", "kl_markdown", "kl_table", "load_kl_study",
 ]
 
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
@@ -714,19 +715,32 @@ def summarize(values: dict[str, list[list[float]]]) -> dict[str, dict | None]:
     return out
 
 
-def load_results(path: Path | str | None = None) -> dict:
-    """The stored results (default ``results/experiments.json``) as a dict."""
-    path = Path(path) if path is not None else RESULTS_DIR / "experiments.json"
+def _read_results(path: Path, run: str, keys: tuple[str, ...], what: str) -> dict:
+    """A results JSON file as a dict; a clear error naming the file if it is missing, not JSON,
+    or lacks one of ``keys``."""
     if not path.exists():
-        raise FileNotFoundError(f"{path} not found: run `python -m lab experiments` (or --quick) first")
+        raise FileNotFoundError(f"{path} not found: run `{run}` (or --quick) first")
     try:
         res = json.loads(path.read_text())
     except ValueError as e:
         raise ValueError(f"{path}: not valid JSON ({e})") from e
-    missing = [k for k in ("command", "config", "models", "claims") if k not in res]
+    missing = [k for k in keys if k not in res]
     if missing:
-        raise ValueError(f"{path}: not an experiments file (missing {missing})")
+        raise ValueError(f"{path}: not {what} (missing {missing})")
     return res
+
+
+def load_results(path: Path | str | None = None) -> dict:
+    """The stored results (default ``results/experiments.json``) as a dict."""
+    path = Path(path) if path is not None else RESULTS_DIR / "experiments.json"
+    return _read_results(path, "python -m lab experiments", ("command", "config", "models", "claims"), "an experiments file")
+
+
+def load_kl_study(path: Path | str | None = None) -> dict:
+    """The stored KL regime study (default ``results/kl_study.json``) as a dict."""
+    path = Path(path) if path is not None else RESULTS_DIR / "kl_study.json"
+    return _read_results(path, "python -m lab experiments --part kl", ("command", "config", "regimes", "models", "claims"),
+                         "a KL study file")
 
 
 def load_rollouts(path: Path | str | None = None) -> dict:
@@ -961,6 +975,20 @@ def _claims_markdown(claims: list[dict]) -> list[str]:
     return L + [""]
 
 
+def kl_table(results: dict) -> str:
+    """The KL study's Markdown table: one row per regime, means with 95 % intervals."""
+    L = [
+         "| regime | KL (nats / window) | Ψ′ | active units | −log P | e_rec | diversity | abs(PSER) |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r, row in results["models"].items():
+        S = row["summary"]
+        grad = S["psi_grad_sequence" if results["regimes"][r]["reduction"] == "sum" else "psi_grad_element"]
+        L.append(f"| {row['description']} | {_ci(S['kl'], 1)} | {_ci(grad, 3)} | {_ci(S.get('active_fraction'), 2)} | "
+                 f"{_ci(S['neg_log_p'], 0 if results['regimes'][r]['reduction'] == 'sum' else 3)} | {_ci(S['e_rec'])} | "
+                 f"{_ci(S['diversity'], 4)} | {_ci(S['abs_pser'], 2)} |")
+    return "\n".join(L)
+
+
 def kl_markdown(results: dict) -> str:
     """The KL regime study as Markdown: one row per regime, means with 95 % intervals, and the
     claims about Ψ judged regime by regime."""
@@ -974,14 +1002,7 @@ def kl_markdown(results: dict) -> str:
          "per element for the later code's variant): 1 means Ψ(KL) and the KL train alike. KL = the plain KL, nats per "
          f"{cfg['seq_len']}-frame window. −log P with the row's own KL term (per window for Eq. 7, per element for the "
          "per-element rows: compare within a regime). Diversity: std of the samples, over the 3 prefixes.", "",
-         "| regime | KL (nats / window) | Ψ′ | active units | −log P | e_rec | diversity | abs(PSER) |",
-         "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for r, row in results["models"].items():
-        S = row["summary"]
-        grad = S["psi_grad_sequence" if results["regimes"][r]["reduction"] == "sum" else "psi_grad_element"]
-        L.append(f"| {row['description']} | {_ci(S['kl'], 1)} | {_ci(grad, 3)} | {_ci(S.get('active_fraction'), 2)} | "
-                 f"{_ci(S['neg_log_p'], 0 if results['regimes'][r]['reduction'] == 'sum' else 3)} | {_ci(S['e_rec'])} | "
-                 f"{_ci(S['diversity'], 4)} | {_ci(S['abs_pser'], 2)} |")
+         ] + kl_table(results).split("\n")
     L += ["", "## The claims about Ψ, regime by regime", ""] + _claims_markdown(results["claims"])
     return "\n".join(L)
 
@@ -1102,6 +1123,93 @@ def plot_samples(samples: dict, real: np.ndarray, feature: int = 2, fps: float =
             ax.set_xlabel("time (s)")
     axes[0].set_ylabel(ylabel)
     axes[0].legend(fontsize=7)
+    axes[0].figure.tight_layout()
+    return axes
+
+
+def plot_plausibility(results: dict, ax=None, measures: tuple[str, ...] | None = None):
+    """Heat map of the long rollouts: for every row (y) the fraction of its rollouts (all seeds)
+    that pass each plausibility measure (x), and "plausible" (all of them) first."""
+    import matplotlib.pyplot as plt
+
+    names = list(results["models"])
+    found = [k[5:] for k in results["models"][names[0]]["summary"] if k.startswith("pass:")]
+    cols = ["plausible"] + list(measures or found)
+    grid = np.full((len(names), len(cols)), np.nan)
+    for i, n in enumerate(names):
+        summ = results["models"][n]["summary"]
+        for j, c in enumerate(cols):
+            e = summ.get("plausible" if c == "plausible" else f"pass:{c}")
+            if e is not None:
+                grid[i, j] = e["mean"]
+    ax = ax or plt.subplots(figsize=(1.0 + 0.62 * len(cols), 0.9 + 0.33 * len(names)))[1]
+    im = ax.imshow(grid, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+    for i in range(len(names)):
+        for j in range(len(cols)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(cols)), cols, rotation=40, ha="right", fontsize=8)
+    ax.set_yticks(range(len(names)), [_disp(n) for n in names], fontsize=8)
+    ax.set_title(f"fraction of {results['config']['long_s']:g}-s rollouts passing (blank: does not apply)", fontsize=9)
+    ax.figure.colorbar(im, ax=ax, fraction=0.03)
+    return ax
+
+
+def plot_claims(claims: list[dict], ax=None):
+    """Every pair of every claim: the difference A - B with its 95 % interval over A + B (the
+    figures are all >= 0, so the mean lies in [-1, 1]), signed so that the claim holds to the
+    right of 0 (green: reproduced, red: contradicted, grey: undecided)."""
+    import matplotlib.pyplot as plt
+
+    rows = [(c, p) for c in claims for p in c["pairs"] if "diff" in p]
+    ax = ax or plt.subplots(figsize=(8, 0.5 + 0.28 * len(rows)))[1]
+    colour = {"reproduced": "tab:green", "contradicted": "tab:red", "undecided": "tab:grey"}
+    labels = []
+    for i, (c, p) in enumerate(rows):
+        d = p["diff"]
+        sign = -1.0 if c["better"] == "lower" else 1.0
+        lo, hi = sorted((sign * d["lo"], sign * d["hi"]))
+        scale = max(abs(p["a_mean"]) + abs(p["b_mean"]), 1e-12)  # every figure is >= 0: the mean lies in [-1, 1]
+        ax.plot([lo / scale, hi / scale], [i, i], color=colour[p["verdict"]], lw=3)
+        ax.plot([sign * d["mean"] / scale], [i], "o", color=colour[p["verdict"]], ms=4)
+        labels.append(f"{c['key']}: {_disp(p['a'])} vs {_disp(p['b'])}")
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_yticks(range(len(rows)), labels, fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("(A − B) / (A + B), signed in the claim's favour: mean and 95 % interval")
+    return ax
+
+
+def plot_kl_study(kl_results: dict, axes=None):
+    """The KL regime study: Ψ's gradient factor at the KL each regime ends with (left), and
+    each regime's fraction of active latent units (right), means and 95 % intervals."""
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        _, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+    regimes = kl_results["regimes"]
+    for r, row in kl_results["models"].items():
+        S = row["summary"]
+        grad = S["psi_grad_sequence" if regimes[r]["reduction"] == "sum" else "psi_grad_element"]
+        kl = S["kl"]
+        marker = "o" if r.startswith("psi") else "s"
+        colour = {1.0: "C0", 100.0: "C1", 1000.0: "C3"}[regimes[r]["lambda_kl"]] if "-seq-" in r else "C2"
+        axes[0].errorbar(kl["mean"], grad["mean"], xerr=[[kl["mean"] - kl["lo"]], [kl["hi"] - kl["mean"]]],
+                         yerr=[[grad["mean"] - grad["lo"]], [grad["hi"] - grad["mean"]]], fmt=marker, color=colour,
+                         mfc="none" if r.startswith("kl") else colour, label=row["description"])
+        au = S.get("active_fraction")
+        if au is not None:
+            i = list(kl_results["models"]).index(r)
+            axes[1].bar(i, au["mean"], color=colour, alpha=1.0 if r.startswith("psi") else 0.45,
+                        yerr=[[au["mean"] - au["lo"]], [au["hi"] - au["mean"]]], capsize=2)
+    axes[0].set_xscale("log")
+    axes[0].axhline(1, color="k", lw=0.8, ls="--")
+    axes[0].set_xlabel("KL per window (nats), the trained model on the test clips")
+    axes[0].set_ylabel("Ψ′ at the KL Ψ is applied to")
+    axes[0].legend(fontsize=6)
+    names = list(kl_results["models"])
+    axes[1].set_xticks(range(len(names)), names, rotation=40, ha="right", fontsize=7)
+    axes[1].set_ylabel("fraction of active latent units")
     axes[0].figure.tight_layout()
     return axes
 

@@ -885,6 +885,24 @@ NB04 = [
             print(f"{data:11s} {name:22s}: effective KL weight per element ~ {w.item():.1g} x standard")
     """),
     md(r"""
+    **The same question on the lab's real model.** The stored KL regime study (notebook 07, Section 8;
+    `results/kl_study.md`, written by `python -m lab experiments`) trained the paper's C-αRes-GRU on the CMU
+    corpus with $\Psi$(KL) and with the plain KL, three seeds each, at $\lambda_{KL}$ = 1, 100 and 1000 (Eq. 7)
+    and in the per-element form. Below: the KL each ends with on the test clips, and $\Psi'$ at the KL $\Psi$ is
+    applied to (1: $\Psi$ and the KL push alike):
+    """),
+    code(r"""
+    from lab import experiments as E
+
+    study = E.load_kl_study()
+    for r, row in study["models"].items():
+        S = row["summary"]
+        grad = S["psi_grad_sequence" if study["regimes"][r]["reduction"] == "sum" else "psi_grad_element"]
+        au = S["active_fraction"]["mean"]
+        print(f"{row['description']:38s} KL {S['kl']['mean']:7.1f} nats/window  Psi' {grad['mean']:.3f}  active units {au:.2f}")
+    """),
+    md("{KL_STUDY_DISCUSSION}"),
+    md(r"""
     ## 4 · Claim (4): low cost
 
     $\Psi$ is one scalar function applied to $B$ numbers (one per sequence) after the usual KL; a
@@ -1240,7 +1258,22 @@ NB04 = NB04[:_SPLIT] + [
 ]
 
 
+# The reading of the stored KL regime study (results/kl_study.md), written after its run.
+KL_STUDY_DISCUSSION = r"""
+Where Ψ′ is 1 the two terms train the same model: at λ_KL = 1 the KL is 61.9 nats per window, Ψ′
+0.997, and both keep 0.85–0.89 of the units active within the seeds' spread. Where Ψ′ falls, they
+part. At λ_KL = 100 the plain KL collapses the posterior in every seed (a KL below a thousandth of a
+nat, no active unit), while Ψ(KL) settles where its gradient has halved (0.6 nats, Ψ′ 0.487) and
+keeps a unit or three active (0.07 of the units); at λ_KL = 1000 both collapse. In the per-element
+form Ψ′ is 0.234 and Ψ(KL) keeps 0.85 of the units, where the plain per-element KL collapses in
+two of three seeds (0.21 on average). So claim (3) holds where the KL that Ψ sees is small — a
+large λ_KL, or the later code's per-element average — and cannot show at the paper's λ_KL = 1 on
+this data, where nothing collapses to begin with.
+"""
+KL_STUDY_QUOTES = ["61.9", "0.997", "0.6", "0.487", "0.07", "0.234", "0.85", "0.21"]
+
 if __name__ == "__main__":
     write(NB03, "03_elbo.ipynb")
-    write(NB04, "04_charbonnier_kl.ipynb")
+    write([md(KL_STUDY_DISCUSSION, quotes=KL_STUDY_QUOTES) if c.source == "{KL_STUDY_DISCUSSION}" else c for c in NB04],
+          "04_charbonnier_kl.ipynb")
     write(NB04B, "04b_charbonnier_kl_critique.ipynb")

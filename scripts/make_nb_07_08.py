@@ -254,44 +254,49 @@ NB07 = [
     related to how fast the body moves (correlation +0.20). The score is not calibrated: a foot
     counts as "in contact" whenever it is within 3 cm of its lowest height, which includes every
     pivot and the start and end of every swing, so how much a clip "skates" depends on its action.
-    Read a model's foot skating only against real clips of the same action (Sec. 5 compares the
-    rollouts from the test clips with those clips' own 0.532 m/s), and a value *below* the real
-    clips is not evidence of better contact. `lab.plausibility.foot_skating`, used by notebook
-    06, is the calibrated measure: the most planted foot joint only, compared with the training
+    Read a model's foot skating only against real clips of the same action, and a value *below*
+    the real clips is not evidence of better contact. `lab.plausibility.foot_skating`, used by
+    notebook 06 and by the stored run below, is the calibrated measure: the most planted foot joint only, compared with the training
     corpus's own value. Likewise cyclic real actions (running) score high on the loop score;
     what the paper fears is a *ten-minute* rollout that settles into one short cycle.
     """, quotes=["0.06", "0.85", "0.32", "0.16", "0.52", "+0.20"]),
     md(r"""
     ## 5 · The stored experiment
 
-    `python -m lab experiments` trained the model family on the 12 training clips (plus their
-    mirror images) and evaluated it on the 3 test clips; it wrote the JSON/Markdown read below.
-    How it was run:
+    `python -m lab experiments` trained the model family on the CMU corpus's training subjects
+    (plus their mirror images), **three times each from different seeds**, and evaluated every
+    model, beside the three trivial predictors of Sec. 1 (hold the last frame, constant velocity,
+    and a line through the last 8 frames), on the same clips of the **held-out test subjects**:
+    every test clip of at least 4 s, cropped to its first 4 s, at most 8 per activity. Each figure
+    is a mean over seeds and clips with a 95 % bootstrap interval (seeds and clips resampled,
+    `lab.intervals`); a claim is called reproduced or contradicted only where the interval of the
+    difference excludes 0. How it was run:
     """),
     code(r"""
     res = E.load_results()
     cfg = res["config"]
-    print("command:", res["command"])
-    print("seeds:", res["seeds"], "| versions:", {k: res["versions"][k] for k in ("python", "torch", "numpy")})
-    print(f"{cfg['steps']} Adam steps, batch {cfg['batch_size']} x {cfg['seq_len']} frames; "
-          f"long rollouts {cfg['long_s']:g} s; total {res['timings_s']['total'] / 60:.0f} min on {cfg['threads']} CPU thread")
-    print("models:", ", ".join(f"{n} ({r['parameters'] / 1e3:.0f} k params)" for n, r in res["models"].items()))
+    print("command:", res["command"], "| commit", str(res["versions"]["git_commit"])[:10])
+    print("training seeds:", cfg["seeds"], "| versions:", {k: res["versions"][k] for k in ("python", "torch", "numpy")})
+    print(f"{cfg['steps']} Adam steps, batch {cfg['batch_size']} x {cfg['seq_len']} frames, lambda_vp = {cfg['lambda_vp']:g}; "
+          f"long rollouts {cfg['long_s']:g} s; {res['timings_s']['total'] / 60:.0f} min, {cfg['workers']} models at a time on 1 thread each")
+    tst = res["data"]["test"]
+    print(f"train: {res['data']['train']['clips']} clips ({res['data']['train']['minutes']:g} min); test: {len(tst['clips'])} clips of "
+          f"subjects {sorted(set(tst['subjects']))},", {c: tst["categories"].count(c) for c in dict.fromkeys(tst["categories"])})
+    print("rows:", ", ".join(f"{n} ({r['parameters'] / 1e3:.0f} k params)" for n, r in res["models"].items()))
     tables = E.markdown_sections(res)
     """),
     md(r"""
     ### Table 2: representation power
 
     Ours beside the paper's ACCAD-trained models on HumanEva (the paper's CMU and MPI-Mosh
-    columns are in `E.PAPER`). The data differ by orders of magnitude (15 short DeepMimic clips
-    vs. thousands of AMASS sequences), so compare **orderings**, not values.
+    columns are in `E.PAPER`). The data and the models differ by orders of magnitude, so compare
+    **orderings**, not values; and compare every learned row with the trivial rows below it.
+    $-\log P$ is the training loss without the VPoser term, as the paper defines it, with each
+    model's own KL term (Ψ(KL) for the C-models and VQ), in nats per 32-frame window.
     """),
     code(r"""
     display(Markdown(tables["Table 2"]))
-    fig, ax = plt.subplots(figsize=(9, 3.2))
-    E.plot_comparison(res, "e_rec", ax=ax)
-    ax.axhline(copy_all, color="k", ls="--", lw=1, label="copy the last frame")
-    ax.axhline(const_vel, color="k", ls=":", lw=1, label="constant velocity")
-    ax.legend(fontsize=7)
+    E.plot_comparison(res, "e_rec")
     plt.show()
     """),
     md(r"""
@@ -308,23 +313,20 @@ NB07 = [
     code(r"""
     ro = E.load_rollouts()
     clip, real_b = ro["sample_clip"], ro["real"]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 3.6), sharey=True)
-    for ax, group in zip(axes, (["C-aRes-GRU", "C-aRes-LSTM", "C-LSTM", "C-aRes-GRU-stdKL"], ["VQ-aRes", "VQ", "Q", "S"])):
+    groups = (["C-aRes-GRU", "C-aRes-LSTM", "C-LSTM", "C-aRes-GRU-stdKL"], ["VQ-aRes", "VQ", "Q", "S"],
+              ["zero-velocity", "constant-velocity", "linear"])
+    fig, axes = plt.subplots(1, 3, figsize=(15, 3.6), sharey=True)
+    for ax, group in zip(axes, groups):
         spectra = {"real": real_b[1:]} | {n: ro["samples"][n][0] for n in group if n in ro["samples"]}
         E.plot_spectra(spectra, ro["fps"], reference=real_b[1:], ax=ax, styles={"real": {"color": "k", "lw": 2.5}})
-        ax.set_title(f"{clip}, generated from its first frame (sample 0)")
+        ax.set_title(f"{clip} (dance), from its first frame (sample 0, seed 0)", fontsize=9)
     plt.show()
     """),
     md(r"""
-    Read the spectra against the PSER column: the generated dances put more of their power at
-    $f = 0$ and less at 1–4 Hz (the dance's beat) than the real one — too little motion, hence
-    PSER < 0 — while carrying a faint high-frequency floor (frame-to-frame jitter) that the real
-    clip does not have. One number per clip hides both.
-
     ### Table 4: diversity, and the samples behind it
 
     Three continuations of the same first frame; the plot shows one feature (the pelvis height)
-    of each model's three samples against the real clip.
+    of each row's three samples against the real clip.
     """),
     code(r"""
     display(Markdown(tables["Table 4"]))
@@ -334,36 +336,70 @@ NB07 = [
     plt.show()
     """),
     md(r"""
-    ### Beyond the paper: ten-minute rollouts
+    ### Beyond the paper: ten-minute rollouts, judged for plausibility
+
+    From the first frame of 8 test clips (one per activity), ten minutes of each row's raw output
+    (no gravity), judged by `lab.plausibility.assess` (notebook 06): every measure calibrated on
+    real held-out motion. The map shows, per row, the fraction of its rollouts (all seeds) that pass
+    each measure; "plausible" means all of them.
     """),
     code(r"""
     display(Markdown(tables["Beyond the paper"]))
+    E.plot_plausibility(res)
+    plt.show()
     """),
     md(r"""
     ## 6 · The rollouts, side by side
 
-    The first seconds of each model's long rollout from the first frame of `dance_b` (grey: the
-    given frame, red: generated), in the canonical frame of that frame. Press play; the slider
+    The first seconds of each row's ten-minute rollout (seed 0) from the first frame of a test clip
+    (grey: the given frame, red: generated), in the world, on the floor. Press play; the slider
     scrubs.
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
     from lab.viz import MotionPlayer
 
-    k = ro["clips"].index("dance_b")
-    motions = [ro["long"][n][k] for n in ro["long"]]
+    motions = [ro["long"][n][0] for n in ro["long"]]
     MotionPlayer(motions, labels=[E._disp(n) for n in ro["long"]], given_frames=1, width=900, height=360)
     """),
     md(r"""
-    ## 7 · Which of the paper's claims reproduce on the samples?
+    ## 7 · Which of the paper's claims reproduce here?
 
-    Each claim is judged on the stored numbers by `E.check_claims` (the same text ends
-    `results/experiments.md`):
+    `E.check_claims` judges each claim from the stored matrices (the same text ends
+    `results/experiments.md`): each pair's difference, with its 95 % interval, is *reproduced* when
+    the interval lies on the claimed side of 0, *contradicted* on the other side, *undecided* when it
+    contains 0. The figure shows every pair, signed so that the claim holds to the right.
     """),
     code(r"""
-    for c in res["claims"]:
-        verdict = "partly" if c.get("partly") else {True: "reproduces", False: "does not reproduce", None: "not tested"}[c["reproduced"]]
-        print(f"- {c['claim']}\n    -> {verdict}")
+    print("the figures the claims compare (means over seeds and clips; Tables 3-4 averaged over the 3 prefixes):")
+    for n, r in res["models"].items():
+        S = r["summary"]
+        au = "" if r["latent_dim"] is None else f"  active units per seed {r['active_units']} of {r['latent_dim']}"
+        print(f"  {E._disp(n):18s} |PSER| {S['abs_pser']['mean']:.2f}  PSKLD {S['pskld']['mean']:.3f}  "
+              f"std {S['diversity']['mean']:.2g}  plausible {S['plausible']['mean']:.2f}{au}")
+    display(Markdown(tables["claims"]))
+    E.plot_claims(res["claims"])
+    plt.show()
+    """),
+    md(r"""
+    ## 8 · The KL claim, tested where it can be true
+
+    Notebook 04 showed why Eq. 7's $\Psi$ and the plain KL coincide on this data: $\Psi'(s) = s/\sqrt{1+s^2}$
+    is within 1 % of 1 once $s > 7$, and a window's KL is tens to hundreds of nats. So the
+    family's C-αRes-GRU against C-αRes-GRU-stdKL cannot show a difference. `python -m lab experiments`
+    therefore also runs a **KL regime study** (`results/kl_study.md`): the same model trained with
+    $\Psi$(KL) and with the KL where $\Psi'$ falls below 1 — a large $\lambda_{KL}$ squeezes the KL
+    towards a few nats; the per-element variant of the first author's later code applies $\Psi$ to a
+    KL of a fraction of a nat — three seeds each.
+    """),
+    code(r"""
+    kl = E.load_kl_study()
+    print(kl["command"], "| commit", str(kl["versions"]["git_commit"])[:10], f"| {kl['timings_s']['total'] / 60:.0f} min")
+    display(Markdown(E.kl_table(kl)))
+    E.plot_kl_study(kl)
+    plt.show()
+    for c in kl["claims"]:
+        print(f"- [{c['verdict']}] {c['claim']}:", "; ".join(f"{p['a']} vs {p['b']} {p['verdict']}" for p in c["pairs"]))
     """),
     md("{CLAIMS_DISCUSSION}"),
     md(r"""
@@ -436,40 +472,46 @@ NB07 = [
 
 # The discussion of the verdicts, written after reading the stored results/experiments.md.
 CLAIMS_DISCUSSION = r"""
-How to read these verdicts (numbers from the stored run above; one training seed, three test clips
-of 0.8–2.6 s, models of ~0.2 M parameters — a sanity check of the paper's *orderings*, not a
-replication):
+How to read these verdicts (the stored run above: every model from three training seeds, 41 clips of
+the six held-out test subjects, models of ~0.2 M parameters trained for 2400 steps — the paper's *orderings*
+at CPU scale, not a replication):
 
-* **α-residual lowers $e_{rec}$ — reproduces**, in both families (C-LSTM 0.151 → C-αRes-LSTM
-  0.039; VQ 0.144 → VQ-αRes 0.036). But every α-residual model lands at 0.036–0.042, between the
-  copy-the-last-frame (0.049) and constant-velocity (0.022) yardsticks of Sec. 1: the residual
-  pulls each prediction towards the real input frame, which lowers teacher-forced $e_{rec}$
-  whatever the network learns (the paper's own explanation). No model here beats constant
-  velocity on $e_{rec}$.
-* **C-models have PSER nearer 0 than VQ and S — partly.** All PSER are negative (too little
-  high-frequency motion), as in the paper, and the C-models beat VQ-αRes; but S is nearer 0 than
-  both C-models here (|PSER| 0.23 vs 0.31). This verdict is fragile: the same run with
-  `--steps 1200` (not stored) had S at 0.39, behind both C-models.
-* **C-models are more diverse than VQ and S — reproduces**, by a wide margin (std 0.007–0.012 vs
-  VQ-αRes 0.0003 and S 0.002) — partly for a reason the paper does not report: VQ-αRes's posterior
-  collapsed (2 of 32 active units), so its three samples are nearly identical. All our diversities
-  are ~10× below the paper's (0.1), with 15 clips of data.
-* **Charbonnier KL avoids posterior collapse — does not reproduce**: neither model collapsed at
-  λ_KL = 1 (19/24 active units with Ψ(KL), 22/24 with the standard KL), so there is no collapse
-  for Ψ to avoid. With λ_KL = 100 both collapse in notebook 08's small runs. Per sequence, the KL
-  is hundreds of nats (≈ 0.4 nats per element × 24 × 31 steps), where $\Psi(s) \approx s - 1$ and
-  $\Psi'(s) \approx 1$: the two terms push almost equally hard.
-* **Beyond the paper**, the failures of Sec. 5 show up: VQ-αRes freezes (freeze score 1.00) and
-  C-αRes-GRU freezes in 65 % of its 1-s windows; C-αRes-LSTM and S keep moving but fall into
-  3–5 s cycles (loop score 0.63 and 0.50). Foot skating, read against the real test clips' own
-  0.532 m/s (the uncalibrated score of Sec. 4): C-LSTM (2.4 m/s) and Q (1.6 m/s) glide far beyond
-  any real clip (at most 0.85); C-αRes-GRU-stdKL (0.22) and S (0.31) score *below* the test
-  clips, which this score cannot tell from better contact or from feet that move less.
+* **The α-residual lowers $e_{rec}$ — reproduced** in both families (C-LSTM 0.083 → C-αRes-LSTM
+  0.017; VQ 0.095 → VQ-αRes 0.018), with intervals far from 0. But read the trivial rows: every
+  α-residual model lands on the hold-the-last-frame figure (0.018), and **constant velocity
+  (0.008) beats every learned model**, Q (0.012) included. The residual pulls each prediction 90 %
+  of the way to the real input frame; that is what lowers $e_{rec}$, not forecasting.
+* **$-\log P$**, the paper's negative ELBO with each model's own KL term: holding the last frame
+  scores 15667 nats per window, below every stochastic model (C-αRes-GRU 16869). At this scale the
+  C-models' ELBO is no better than a rule with no latent at all.
+* **C-models have PSER nearer 0 than VQ-αRes and S — mixed, and contradicted in three of four
+  pairs**: |PSER| 0.40 for C-αRes-GRU and 0.32 for C-αRes-LSTM against 0.29 for VQ-αRes and 0.33
+  for S. VQ-αRes's figure is that of a deterministic model: its posterior collapsed in every seed
+  (active units [0, 0, 0] of 32), so its three samples coincide. PSKLD barely separates anyone.
+* **C-models are more diverse than VQ-αRes and S — reproduced** (std 0.004–0.006 against
+  2.28e-05 and 3.74e-04 from one frame), against a collapsed VQ and a nearly deterministic S; every
+  diversity here is ~20 times below the paper's 0.1.
+* **Ψ(KL) against the standard KL in the family — undecided on both counts** (active units 0.85
+  against 0.89, the ELBO equal within a nat): at a KL of tens of nats per window Ψ′ is 0.997, and
+  the two terms train the same model. Section 8 tests the claim where Ψ′ is below 1, and there it
+  holds: at λ_KL = 100 the standard KL collapses the posterior in every seed (3.17e-04 nats per
+  window, no active unit) while Ψ(KL) stops where its gradient has halved (0.6 nats, Ψ′ 0.487)
+  and keeps a few units and twice the diversity of λ_KL = 1; in the per-element form of the later
+  code (Ψ′ 0.234) Ψ keeps most units in every seed, while the plain per-element KL collapses in two
+  of three seeds. At λ_KL = 1000 both collapse.
+* **Beyond the paper: no row makes ten plausible minutes.** Every rollout of every row fails, the
+  trivial ones included. The α-residual C-models, VQ-αRes and S stand still (`frozen_s`,
+  `speed_w1` and `spread_m` fail in all 24 of their rollouts: frozen_s (24) in the table, a
+  body standing in place in the player), C-LSTM crumples, VQ lies flat in the air, Q and C-LSTM
+  fall into loops. The claim that the C-models' rollouts are plausible more often is undecided at
+  0 against 0. The paper's recipe at this scale does not make perpetual motion; the shipped model
+  of notebook 06 gets there only with the departures listed in the README.
 """
 
 # numbers the discussion quotes from the outputs above it (checked by tests/test_notebook_conventions.py)
-CLAIMS_QUOTES = ["0.151", "0.039", "0.144", "0.036", "0.049", "0.022", "0.532", "0.63", "0.50", "19/24", "22/24",
-                 "0.85"]
+CLAIMS_QUOTES = ["0.083", "0.017", "0.095", "0.018", "0.008", "0.012", "15667", "16869", "0.40", "0.32", "0.29", "0.33",
+                 "[0, 0, 0] of 32", "2.28e-05", "3.74e-04", "0.85", "0.89", "0.997", "3.17e-04", "0.487", "0.234",
+                 "frozen_s (24)"]
 
 # ====================================================================== 08_ablations
 NB08 = [
@@ -565,17 +607,17 @@ NB08 = [
     md(r"""
     ## What the bigger stored run says
 
-    `python -m lab experiments` (notebook 07) trained the same model at these widths for longer,
-    with the paper's knob settings and the three ablations the paper reports. Its rows for the
-    C-models:
+    `python -m lab experiments` (notebook 07) trained the same model at these widths for longer, on
+    the CMU corpus rather than the 12 samples used here, three times from different seeds, with the
+    paper's knob settings and the ablations the paper reports. Its rows for the C-models (means over
+    seeds and test clips; the intervals are in `results/experiments.md`):
     """),
     code(r"""
     res = E.load_results()
     for n in ("C-aRes-GRU", "C-aRes-LSTM", "C-LSTM", "C-aRes-GRU-stdKL"):
-        r = res["models"][n]
-        t2, g = r["table2"], r["table3_4"]["1-frame"]
-        print(f"{E._disp(n):18s} e_rec {t2['e_rec']:.3f}  active units {t2['active_units']}/{t2['latent_dim']}  "
-              f"PSER {g['pser']:+.2f}  diversity {g['diversity']:.2g}")
+        S = res["models"][n]["summary"]
+        print(f"{E._disp(n):18s} e_rec {S['e_rec']['mean']:.3f}  active units {S['active_fraction']['mean']:.2f}  "
+              f"PSER {S['pser@1-frame']['mean']:+.2f}  diversity {S['diversity@1-frame']['mean']:.2g}  (1-frame prefix)")
     """),
     md(r"""
     ## Things to try

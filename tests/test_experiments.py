@@ -174,6 +174,10 @@ def test_loaders_reject_bad_files(tmp_path):
     bad.write_text("{}")
     with pytest.raises(ValueError, match="bad.json: not an experiments file"):
         E.load_results(bad)
+    with pytest.raises(ValueError, match="bad.json: not a KL study file"):
+        E.load_kl_study(bad)
+    with pytest.raises(FileNotFoundError, match="--part kl"):
+        E.load_kl_study(tmp_path / "nope.json")
     np.savez(tmp_path / "r.npz", fps=np.float32(30))
     with pytest.raises(ValueError, match="r.npz: not a rollouts file"):
         E.load_rollouts(tmp_path / "r.npz")
