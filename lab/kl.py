@@ -25,11 +25,15 @@ __all__ = [
     "kl_normal",
     "kl_loss",
     "KL_MODES",
+    "PAPER_KL_MODES",
     "kl_per_dim",
     "active_units",
 ]
 
 KL_MODES = ("standard", "charbonnier_sequence", "charbonnier_mean", "standard_mean")
+# the standard KL and the paper's two Charbonnier forms (Eq. 7 and the later code's), which
+# notebooks 04 and 04b compare; "standard_mean" is the per-element form's control (lab.experiments)
+PAPER_KL_MODES = KL_MODES[:3]
 
 
 def charbonnier(s: Tensor) -> Tensor:

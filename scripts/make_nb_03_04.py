@@ -487,7 +487,7 @@ NB04 = [
     import torch
     from ipywidgets import FloatSlider, interact
 
-    from lab.kl import (KL_MODES, active_units, charbonnier, charbonnier_grad, charbonnier_naive,
+    from lab.kl import (PAPER_KL_MODES, active_units, charbonnier, charbonnier_grad, charbonnier_naive,
                         kl_loss, kl_normal, kl_per_dim)
     from lab.data import load_split
     from lab.toy import (AR1SSM, LinearGaussian, gaussian_kl, motion_windows, seq_vae_log_lik, sine_sequences,
@@ -584,7 +584,7 @@ NB04 = [
     # NBVAL_IGNORE_OUTPUT
     t0 = time.perf_counter()
     real = {mode: train_seq_vae(real_train, real_test, mode, steps=400, z_dim=D, obs_sigma=SIGMA, eval_every=20, seed=0)
-            for mode in KL_MODES}
+            for mode in PAPER_KL_MODES}
     print(f"real motion: 3 runs in {time.perf_counter() - t0:.0f} s")
     """),
     code(r"""
@@ -935,7 +935,7 @@ NB04 = [
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    fns = {m: (lambda m=m: kl_loss(mu_t, logvar_t, m)) for m in KL_MODES} | {"learned prior (GRU)": learned_prior_kl}
+    fns = {m: (lambda m=m: kl_loss(mu_t, logvar_t, m)) for m in PAPER_KL_MODES} | {"learned prior (GRU)": learned_prior_kl}
     t_ms = {name: bench(fn) for name, fn in fns.items()}
     for name, t in t_ms.items():
         print(f"{name:22s}: {t:7.2f} ms  ({t / t_ms['standard']:5.2f} x standard)")
@@ -1043,7 +1043,7 @@ NB04 = [
     kl_el = kl_normal(mu_b, logvar_b)  # (B, T', D), real test windows, from the setup cell
     Bv, Tv, Dv = kl_el.shape
     S_b, kbar = kl_el.sum(dim=(1, 2)), kl_el.mean()  # KL per sequence (B,), mean KL per element
-    loss = {mode: kl_loss(mu_b, logvar_b, mode) for mode in KL_MODES}
+    loss = {mode: kl_loss(mu_b, logvar_b, mode) for mode in PAPER_KL_MODES}
     print(f"B = {Bv} sequences, T' D = {Tv} x {Dv} = {Tv * Dv} KL elements per sequence")
     """),
     code(r"""
@@ -1058,7 +1058,7 @@ NB04 = [
           f"later code {(charbonnier_grad(kbar) / (Tv * Dv)).item():.2g} (= 1/{(Tv * Dv / charbonnier_grad(kbar)).item():.0f})")
     """),
     code(r"""
-    std, eq7, later = (loss[m].item() for m in KL_MODES)
+    std, eq7, later = (loss[m].item() for m in PAPER_KL_MODES)
     print("Eq. 7 lies within 1 nat below the standard KL (standard - 1 <= Eq. 7 <= standard):", std - 1 <= eq7 <= std)
     print("the later code's value is below the standard KL / (T'D), the per-element scale     :", later < std / (Tv * Dv))
     print("rescaling the later code by T'D does not give Eq. 7 (they differ by > 10%)        :",
@@ -1210,7 +1210,7 @@ NB04B = [
     from ipywidgets import FloatSlider, interact
 
     from lab.data import load_split
-    from lab.kl import KL_MODES, charbonnier, charbonnier_grad, kl_loss, kl_normal
+    from lab.kl import PAPER_KL_MODES, charbonnier, charbonnier_grad, kl_loss, kl_normal
     from lab.toy import (AR1SSM, LinearGaussian, gaussian_kl, motion_windows, seq_vae_log_lik, toy_vae_objective,
                          toy_vae_optimum, train_seq_vae)
     from lab.train import prepare_clips
