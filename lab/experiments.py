@@ -36,7 +36,8 @@ clip (for notebook 07).
 
 Scale. The stored run is CPU-sized (widths in ``ExperimentConfig``: about 0.2-0.3 M parameters
 per model, 2400 Adam steps on batches of 16 one-second windows, one torch thread per model, two
-models at a time: about an hour on a shared 2-core CPU). The paper's scale (GRU width 1000,
+models at a time; the family and the KL study each take well under an hour on a 2-core CPU, and
+record their times in their results). The paper's scale (GRU width 1000,
 noise 32, AMASS ACCAD/CMU, many epochs) is documented in ``PAPER_SCALE`` and not run here.
 """
 
@@ -314,8 +315,8 @@ class TestSet:
 def test_set(cfg: ExperimentConfig) -> TestSet:
     """The test subjects' clips of at least ``clip_s`` seconds, cropped to it, at most
     ``clips_per_category`` per activity (evenly spaced in the corpus's order), activities in
-    the order of the corpus's categories; ``long_clips`` of them (the first of each activity,
-    then the second, ...) seed the long rollouts."""
+    alphabetical order; ``long_clips`` of them (the first of each activity, then the second,
+    ...) seed the long rollouts."""
     info = {c["clip"]: c for c in corpus_manifest()["clips"]}
     n = int(round(cfg.clip_s * cfg.fps))
     by_cat: dict[str, list[Motion]] = {}
