@@ -65,7 +65,7 @@ from .data import corpus_manifest, load_corpus
 from .evaluation import evenly
 from .generate import rollout_features, to_world
 from .kl import active_units, charbonnier_grad, kl_normal
-from .losses import LossConfig, total_loss
+from .losses import LossConfig, kl_term, total_loss
 from .models.extrapolate import EXTRAPOLATORS, Extrapolator
 from .motion import Motion
 from .study import prefix_frames
@@ -375,7 +375,6 @@ def evaluate_representation(model, windows: torch.Tensor, loss_config: LossConfi
     Ψ passes on (1: Ψ and the KL train alike)."""
     model.eval()
     cfg = replace(loss_config, lambda_vp=0.0)
-    plain = replace(cfg, kl_mode="standard")
     nd = model.noise_dim
     rows = {k: [] for k in ("e_rec", "e_trec", "neg_log_p", "kl", "psi_grad_sequence", "psi_grad_element")}
     mus = []
@@ -388,7 +387,7 @@ def evaluate_representation(model, windows: torch.Tensor, loss_config: LossConfi
             acc["e_rec"].append(M.e_rec(out.pred, target))
             acc["e_trec"].append(M.e_trec(out.pred, target))
             acc["neg_log_p"].append(float(total_loss(out, target, cfg, None, rec_scale)["loss"]))
-            acc["kl"].append(float(total_loss(out, target, plain, None, rec_scale)["kl"]) if out.posteriors else 0.0)
+            acc["kl"].append(float(kl_term(out.posteriors, "standard")))  # 0 without posteriors
             kls = [kl_normal(mu, lv) for mu, lv in out.posteriors]  # per stream (W, T-1, D)
             acc["psi_grad_sequence"].append(float(np.mean([charbonnier_grad(k.sum((1, 2))).mean() for k in kls])) if kls else 0.0)
             acc["psi_grad_element"].append(float(np.mean([charbonnier_grad(k.mean()) for k in kls])) if kls else 0.0)
