@@ -32,12 +32,15 @@ difference: reproduced, contradicted or undecided.
 The results (JSON + Markdown, with the command, seeds, versions and timings) go to
 ``results/experiments{_quick}.{json,md}``; ``results/rollouts{_quick}.npz`` keeps the first
 ``keep_s`` seconds of seed 0's long rollouts (world frame) and its continuations of one dance
-clip (for notebook 07).
+clip (for notebook 07). Two regime studies train one model under several KL terms
+(``STUDIES``, ``--part kl`` / ``vq``): the paper's model where Ψ and the KL can differ
+(``kl_study``), and VQ-αRes, whose posterior collapses under the paper's recipe, under weaker
+KL terms (``vq_study``).
 
 Scale. The stored run is CPU-sized (widths in ``ExperimentConfig``: about 0.2-0.3 M parameters
 per model, 2400 Adam steps on batches of 16 one-second windows, one torch thread per model, two
-models at a time; the family and the KL study each take well under an hour on a 2-core CPU, and
-record their times in their results). The paper's scale (GRU width 1000,
+models at a time; the family and the regime studies each take under an hour on a 2-core CPU,
+and record their times in their results). The paper's scale (GRU width 1000,
 noise 32, AMASS ACCAD/CMU, many epochs) is documented in ``PAPER_SCALE`` and not run here.
 """
 
@@ -76,7 +79,8 @@ __all__ = [
     "build_model", "test_set", "evaluate", "run", "summarize", "check_claims", "to_markdown", "main",
     "RESULTS_DIR", "load_results", "load_rollouts", "markdown_sections", "test_features", "mean_spectrum",
     "plot_comparison", "plot_spectra", "plot_samples", "plot_plausibility", "plot_claims", "plot_kl_study",
-    "KL_REGIMES", "KL_CLAIMS", "kl_markdown", "kl_table", "load_kl_study",
+    "KL_REGIMES", "KL_CLAIMS", "VQ_REGIMES", "VQ_CLAIMS", "REGIMES", "STUDIES", "study_markdown", "kl_table",
+    "load_kl_study", "load_study", "prepared_data", "figure_values", "test_windows", "versions",
 ]
 
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
@@ -106,17 +110,26 @@ assert tuple(BASELINE_NAMES) == EXTRAPOLATORS
 # Ψ of a window's KL (hundreds of nats at λ_KL = 1) trains like the KL itself; a large λ_KL
 # squeezes the KL towards the few nats where Ψ' falls, and the per-element variant (the first
 # author's later code) applies Ψ to a KL of ~0.1 nats, where Ψ' ≈ s.
-# id -> (kl_mode, lambda_kl, reduction)
-KL_STUDY_MODEL = "C-aRes-GRU"
-KL_REGIMES: dict[str, tuple[str, float, str]] = {
+# id -> (kl_mode, lambda_kl, reduction): every KL regime a study trains
+REGIMES: dict[str, tuple[str, float, str]] = {
     "psi-seq-1": ("charbonnier_sequence", 1.0, "sum"), "kl-seq-1": ("standard", 1.0, "sum"),
     "psi-seq-100": ("charbonnier_sequence", 100.0, "sum"), "kl-seq-100": ("standard", 100.0, "sum"),
     "psi-seq-1000": ("charbonnier_sequence", 1000.0, "sum"), "kl-seq-1000": ("standard", 1000.0, "sum"),
     "psi-elem-1": ("charbonnier_mean", 1.0, "mean"), "kl-elem-1": ("standard_mean", 1.0, "mean"),
+    "psi-seq-0.1": ("charbonnier_sequence", 0.1, "sum"), "psi-seq-0.01": ("charbonnier_sequence", 0.01, "sum"),
 }
-KL_REGIME_NAMES = {r: f"{'Ψ(KL)' if r.startswith('psi') else 'KL'} per {'window (Eq. 7)' if '-seq-' in r else 'element'}, "
-                      f"λ_KL = {KL_REGIMES[r][1]:g}" for r in KL_REGIMES}
-PARTS = ("family", "kl")
+REGIME_NAMES = {r: f"{'Ψ(KL)' if r.startswith('psi') else 'KL'} per {'window (Eq. 7)' if '-seq-' in r else 'element'}, "
+                   f"λ_KL = {REGIMES[r][1]:g}" for r in REGIMES}
+KL_STUDY_MODEL = "C-aRes-GRU"
+KL_REGIMES = {r: REGIMES[r] for r in ("psi-seq-1", "kl-seq-1", "psi-seq-100", "kl-seq-100", "psi-seq-1000",
+                                      "kl-seq-1000", "psi-elem-1", "kl-elem-1")}
+KL_REGIME_NAMES = {r: REGIME_NAMES[r] for r in KL_REGIMES}
+# The VQ study (issue 12, item 4): VQ-αRes's posterior collapses under the paper's recipe (its
+# "posterior" sees only the past, and with the α-residual the decoder does well without it), so
+# the KL term is weakened three ways: a smaller λ_KL in Eq. 7, and the later code's per-element Ψ.
+VQ_STUDY_MODEL = "VQ-aRes"
+VQ_REGIMES = {r: REGIMES[r] for r in ("psi-seq-1", "psi-seq-0.1", "psi-seq-0.01", "psi-elem-1")}
+PARTS = ("family", "kl", "vq")
 
 PAPER_SCALE = {
     "data": "AMASS ACCAD (252 seqs) or CMU (2061 seqs) at 120 Hz; test HumanEva (28) and MPI-Mosh (77)",
@@ -488,7 +501,10 @@ def evaluate(model, test: TestSet, windows: torch.Tensor, loss_config: LossConfi
 _DATA: dict = {}  # per process: the training clips, the test set, its windows and the L1 scale
 
 
-def _data(cfg: ExperimentConfig) -> dict:
+def prepared_data(cfg: ExperimentConfig) -> dict:
+    """What training and evaluation at ``cfg``'s sizes read, built once per process:
+    {"train": the training subjects' feature clips with mirrors, "test": ``test_set(cfg)``,
+    "windows": its ``test_windows``, "scale": (135,) the L1 scale every row's -log P uses}."""
     key = (cfg.fps, cfg.clip_s, cfg.clips_per_category, cfg.long_clips, cfg.seq_len)
     if _DATA.get("key") != key:
         from .train import TrainConfig, fit_statistics, prepare_clips
@@ -505,12 +521,12 @@ def _data(cfg: ExperimentConfig) -> dict:
 
 def _task(name: str, seed: int, cfg: ExperimentConfig, regime: str | None = None) -> tuple[str, int, dict, dict]:
     """Train (learned models) and evaluate one row for one seed, in this process; with a
-    ``regime`` (a key of ``KL_REGIMES``), model ``name`` trained with that KL term instead, and
+    ``regime`` (a key of ``REGIMES``), model ``name`` trained with that KL term instead, and
     evaluated without the long rollouts."""
     from .train import train
 
     torch.set_num_threads(cfg.threads)
-    d = _data(cfg)
+    d = prepared_data(cfg)
     t0 = time.time()
     if name in BASELINE_NAMES:
         model, info, loss_config = Extrapolator(name), {"parameters": 0}, LossConfig(lambda_kl=1.0)
@@ -518,7 +534,7 @@ def _task(name: str, seed: int, cfg: ExperimentConfig, regime: str | None = None
         seed_everything(seed)  # the initial weights: the same in any process, whatever ran before
         model, tc = build_model(name, cfg, seed)
         if regime is not None:
-            kl_mode, lambda_kl, reduction = KL_REGIMES[regime]
+            kl_mode, lambda_kl, reduction = REGIMES[regime]
             tc = replace(tc, kl_mode=kl_mode, lambda_kl=lambda_kl, reduction=reduction)
         res = train(model, d["train"], tc, progress=False)
         hist = res.history
@@ -534,7 +550,8 @@ def _task(name: str, seed: int, cfg: ExperimentConfig, regime: str | None = None
     return name, seed, out, arrays
 
 
-def _versions() -> dict:
+def versions() -> dict:
+    """Python, torch, numpy, lab versions, the git commit (None outside a checkout) and the platform."""
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
                                 text=True, timeout=10).stdout.strip() or None
@@ -578,7 +595,7 @@ def _row(per_seed: list[dict], description: str, kind: str, seeds: list[int]) ->
         "model_config": first.get("model_config"), "seeds": seeds,
         "train": [r["train"] for r in per_seed if "train" in r],
         "active_units": [r["table2"]["active_units"] for r in per_seed], "latent_dim": first["table2"]["latent_dim"],
-        "values": _values(per_seed),
+        "values": figure_values(per_seed),
     }
     if first["long"] is not None:
         row["failed_long"] = [r["long"]["failed"] for r in per_seed]
@@ -588,14 +605,15 @@ def _row(per_seed: list[dict], description: str, kind: str, seeds: list[int]) ->
 
 def _header(cfg: ExperimentConfig, command: str | None, default: str) -> dict:
     return {"command": command or default + (" --quick" if cfg.name == "quick" else ""),
-            "config": asdict(cfg), "versions": _versions()}
+            "config": asdict(cfg), "versions": versions()}
 
 
 def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progress: bool = True,
         command: str | None = None, parts: tuple[str, ...] = PARTS) -> dict:
     """Train and evaluate the rows of ``parts``: "family" (every model of ``cfg`` once per seed,
-    the trivial rows once; ``experiments{_quick}.{json,md}``, ``rollouts{_quick}.npz``) and "kl"
-    (the KL regime study, ``KL_REGIMES``; ``kl_study{_quick}.{json,md}``). Writes to ``out_dir``
+    the trivial rows once; ``experiments{_quick}.{json,md}``, ``rollouts{_quick}.npz``), "kl"
+    (the KL regime study, ``KL_REGIMES``; ``kl_study{_quick}.{json,md}``) and "vq" (VQ-αRes
+    under weaker KL terms, ``VQ_REGIMES``; ``vq_study{_quick}.{json,md}``). Writes to ``out_dir``
     (None: nothing) and returns {part: results dict}."""
     unknown = [p for p in parts if p not in PARTS]
     if unknown or not parts:
@@ -604,8 +622,9 @@ def run(cfg: ExperimentConfig, out_dir: Path | str | None = RESULTS_DIR, progres
     suffix = "" if cfg.name == "full" else f"_{cfg.name}"
     if "family" in parts:
         out["family"] = _run_family(cfg, out_dir, progress, command, suffix)
-    if "kl" in parts:
-        out["kl"] = _run_kl_study(cfg, out_dir, progress, command, suffix)
+    for part in ("kl", "vq"):
+        if part in parts:
+            out[part] = _run_study(part, cfg, out_dir, progress, command, suffix)
     return out
 
 
@@ -613,7 +632,7 @@ def _run_family(cfg: ExperimentConfig, out_dir, progress: bool, command: str | N
     t_all = time.time()
     tasks = [(n, n, s, None) for n in cfg.models for s in cfg.seeds] + [(b, b, 0, None) for b in cfg.baselines]
     done = _run_tasks(tasks, cfg, progress, "experiments: the family (model x seed)")
-    test = _data(cfg)["test"] if cfg.workers <= 1 else test_set(cfg)
+    test = prepared_data(cfg)["test"] if cfg.workers <= 1 else test_set(cfg)
     man = corpus_manifest()
     train_clips = [c for c in man["clips"] if c["split"] == "train"]
     results = _header(cfg, command, "python -m lab experiments") | {
@@ -651,28 +670,32 @@ def _run_family(cfg: ExperimentConfig, out_dir, progress: bool, command: str | N
     return results
 
 
-def _run_kl_study(cfg: ExperimentConfig, out_dir, progress: bool, command: str | None, suffix: str) -> dict:
+def _run_study(part: str, cfg: ExperimentConfig, out_dir, progress: bool, command: str | None, suffix: str) -> dict:
+    """One regime study of ``STUDIES``: its model trained in each of its regimes from every seed."""
     t_all = time.time()
-    tasks = [(r, KL_STUDY_MODEL, s, r) for r in KL_REGIMES for s in cfg.seeds]
-    done = _run_tasks(tasks, cfg, progress, "experiments: the KL study (regime x seed)")
-    results = _header(cfg, command, "python -m lab experiments --part kl") | {
-        "model": KL_STUDY_MODEL, "regimes": {r: dict(zip(("kl_mode", "lambda_kl", "reduction"), v)) for r, v in KL_REGIMES.items()},
+    model, regimes, claims, stem, title = STUDIES[part]
+    tasks = [(r, model, s, r) for r in regimes for s in cfg.seeds]
+    done = _run_tasks(tasks, cfg, progress, f"experiments: {title[4:]} (regime x seed)")
+    results = _header(cfg, command, f"python -m lab experiments --part {part}") | {
+        "model": model, "regimes": {r: dict(zip(("kl_mode", "lambda_kl", "reduction"), v)) for r, v in regimes.items()},
         "models": {}, "timings_s": {}}
-    for r in KL_REGIMES:
+    if part != "kl":  # the stored KL study predates the field; a file without it is the KL study
+        results["study"] = part
+    for r in regimes:
         per_seed = [done[r][s][0] for s in sorted(done[r])]
-        results["models"][r] = _row(per_seed, KL_REGIME_NAMES[r], "learned", sorted(done[r]))
+        results["models"][r] = _row(per_seed, REGIME_NAMES[r], "learned", sorted(done[r]))
         results["timings_s"][r] = {k: round(sum(x["timings_s"][k] for x in per_seed), 1) for k in ("train", "eval")}
     results["timings_s"]["total"] = round(time.time() - t_all, 1)
-    results["claims"] = check_claims(results, KL_CLAIMS)
+    results["claims"] = check_claims(results, claims)
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write(out / f"kl_study{suffix}.json", json.dumps(results, indent=1, default=_json_default) + "\n")
-        atomic_write(out / f"kl_study{suffix}.md", kl_markdown(results))
+        atomic_write(out / f"{stem}{suffix}.json", json.dumps(results, indent=1, default=_json_default) + "\n")
+        atomic_write(out / f"{stem}{suffix}.md", study_markdown(results))
     return results
 
 
-def _values(per_seed: list[dict]) -> dict[str, list[list[float]]]:
+def figure_values(per_seed: list[dict]) -> dict[str, list[list[float]]]:
     """Every figure of a row as a (seeds, clips) matrix (lists, for JSON): Table 2's per clip,
     Tables 3-4's per prefix and averaged over the prefixes, active units as a fraction (one
     column), the long rollouts' plausibility per rollout."""
@@ -738,9 +761,15 @@ def load_results(path: Path | str | None = None) -> dict:
 
 def load_kl_study(path: Path | str | None = None) -> dict:
     """The stored KL regime study (default ``results/kl_study.json``) as a dict."""
-    path = Path(path) if path is not None else RESULTS_DIR / "kl_study.json"
-    return _read_results(path, "python -m lab experiments --part kl", ("command", "config", "regimes", "models", "claims"),
-                         "a KL study file")
+    return load_study("kl", path)
+
+
+def load_study(part: str, path: Path | str | None = None) -> dict:
+    """The stored regime study ``part`` ("kl" or "vq"; default ``results/<its stem>.json``) as a dict."""
+    stem = STUDIES[part][3]
+    path = Path(path) if path is not None else RESULTS_DIR / f"{stem}.json"
+    return _read_results(path, f"python -m lab experiments --part {part}", ("command", "config", "regimes", "models", "claims"),
+                         f"a {STUDIES[part][4][4:]} file")
 
 
 def load_rollouts(path: Path | str | None = None) -> dict:
@@ -811,6 +840,20 @@ KL_CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
     ("posterior", "Ψ(KL) keeps more information in the posterior (a larger KL) than the KL", "Sec. 3.3", "kl", "higher", _KL_PAIRS),
     ("diversity", "Ψ(KL) gives more diverse samples than the KL", "Tab. 4's reason", "diversity", "higher", _KL_PAIRS),
 )
+_VQ_PAIRS = tuple((r, "psi-seq-1") for r in VQ_REGIMES if r != "psi-seq-1")  # each weaker KL vs the paper's recipe
+VQ_CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
+    ("active_units", "a weaker KL term keeps more of VQ-αRes's latent units active than the paper's recipe",
+     "A.1 (VQ as strong as the paper's)", "active_fraction", "higher", _VQ_PAIRS),
+    ("posterior", "a weaker KL term keeps more information in VQ-αRes's posterior (a larger KL)", "Sec. 3.3",
+     "kl", "higher", _VQ_PAIRS),
+    ("diversity", "a weaker KL term makes VQ-αRes's samples more diverse", "Tab. 4", "diversity", "higher", _VQ_PAIRS),
+    ("e_rec", "a weaker KL term lowers VQ-αRes's e_rec", "Tab. 2", "e_rec", "lower", _VQ_PAIRS),
+)
+# part -> (model, {regime: settings}, claims, file stem, title): the regime studies ``run`` knows
+STUDIES: dict[str, tuple[str, dict, tuple, str, str]] = {
+    "kl": (KL_STUDY_MODEL, KL_REGIMES, KL_CLAIMS, "kl_study", "The KL regime study"),
+    "vq": (VQ_STUDY_MODEL, VQ_REGIMES, VQ_CLAIMS, "vq_study", "The VQ collapse study"),
+}
 
 
 def _matrix(results: dict, name: str, figure: str) -> np.ndarray | None:
@@ -822,7 +865,7 @@ def _matrix(results: dict, name: str, figure: str) -> np.ndarray | None:
 
 
 def check_claims(results: dict, claims: tuple = CLAIMS) -> list[dict]:
-    """Each of ``claims`` (default ``CLAIMS``; ``KL_CLAIMS`` for the KL study) judged from the intervals: {"key", "claim", "where", "figure",
+    """Each of ``claims`` (default ``CLAIMS``; ``KL_CLAIMS``, ``VQ_CLAIMS`` for the studies) judged from the intervals: {"key", "claim", "where", "figure",
     "verdict", "pairs": [{"a", "b", "a_mean", "b_mean", "diff": Estimate, "verdict"}]}.
 
     A pair's verdict comes from the 95 % interval of A - B (``lab.intervals.verdict``); the
@@ -989,11 +1032,13 @@ def kl_table(results: dict) -> str:
     return "\n".join(L)
 
 
-def kl_markdown(results: dict) -> str:
-    """The KL regime study as Markdown: one row per regime, means with 95 % intervals, and the
-    claims about Ψ judged regime by regime."""
+def study_markdown(results: dict) -> str:
+    """A regime study (the KL study, or the VQ study) as Markdown: one row per regime, means
+    with 95 % intervals, and the study's claims judged regime by regime."""
     cfg = results["config"]
-    L = [f"# The KL regime study ({cfg['name']})", "",
+    part = results.get("study", "kl")
+    title = STUDIES[part][4]
+    L = [f"# {title} ({cfg['name']})", "",
          f"Command: `{results['command']}`  ",
          f"Model: {_disp(results['model'])} at the widths of the family, {cfg['steps']} Adam steps, λ_vp = {cfg['lambda_vp']:g}, "
          f"training seeds {', '.join(map(str, cfg['seeds']))}; the test clips of `experiments{'' if cfg['name'] == 'full' else '_' + cfg['name']}.md`. "
@@ -1003,7 +1048,9 @@ def kl_markdown(results: dict) -> str:
          f"{cfg['seq_len']}-frame window. −log P with the row's own KL term (per window for Eq. 7, per element for the "
          "per-element rows: compare within a regime). Diversity: std of the samples, over the 3 prefixes.", "",
          ] + kl_table(results).split("\n")
-    L += ["", "## The claims about Ψ, regime by regime", ""] + _claims_markdown(results["claims"])
+    heading = "The claims about Ψ, regime by regime" if part == "kl" else \
+        "The claims about a weaker KL term, each against the paper's recipe (Ψ per window, λ_KL = 1)"
+    L += ["", f"## {heading}", ""] + _claims_markdown(results["claims"])
     return "\n".join(L)
 
 
@@ -1181,7 +1228,7 @@ def plot_claims(claims: list[dict], ax=None):
 
 
 def plot_kl_study(kl_results: dict, axes=None):
-    """The KL regime study: Ψ's gradient factor at the KL each regime ends with (left), and
+    """A regime study (the KL study, or the VQ study): Ψ's gradient factor at the KL each regime ends with (left), and
     each regime's fraction of active latent units (right), means and 95 % intervals."""
     import matplotlib.pyplot as plt
 
@@ -1193,7 +1240,8 @@ def plot_kl_study(kl_results: dict, axes=None):
         grad = S["psi_grad_sequence" if regimes[r]["reduction"] == "sum" else "psi_grad_element"]
         kl = S["kl"]
         marker = "o" if r.startswith("psi") else "s"
-        colour = {1.0: "C0", 100.0: "C1", 1000.0: "C3"}[regimes[r]["lambda_kl"]] if "-seq-" in r else "C2"
+        colour = {0.01: "C5", 0.1: "C4", 1.0: "C0", 100.0: "C1", 1000.0: "C3"}.get(regimes[r]["lambda_kl"], "C7") \
+            if "-seq-" in r else "C2"
         axes[0].errorbar(kl["mean"], grad["mean"], xerr=[[kl["mean"] - kl["lo"]], [kl["hi"] - kl["mean"]]],
                          yerr=[[grad["mean"] - grad["lo"]], [grad["hi"] - grad["mean"]]], fmt=marker, color=colour,
                          mfc="none" if r.startswith("kl") else colour, label=row["description"])
@@ -1226,7 +1274,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--long-s", type=POSITIVE, default=None, help="override the long-rollout length (seconds)")
     p.add_argument("--workers", type=COUNT, default=None, help="models trained at once, one process each (default 2; --quick 1)")
     p.add_argument("--part", nargs="+", default=list(PARTS), choices=list(PARTS),
-                   help="what to run: the model family (Tables 2-4, long rollouts) and/or the KL regime study (default: both)")
+                   help="what to run: the model family (Tables 2-4, long rollouts), the KL regime study, the VQ collapse study "
+                        "(default: all three)")
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -1253,7 +1302,7 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
         return 2
     res = run(cfg, args.out, progress=not args.no_progress, command=cmd.strip(), parts=tuple(args.part))
     suffix = "" if cfg.name == "full" else "_" + cfg.name
-    for part, stem in (("family", "experiments"), ("kl", "kl_study")):
+    for part, stem in (("family", "experiments"), *((k, v[3]) for k, v in STUDIES.items())):
         if part in res:
             for c in res[part]["claims"]:
                 print(f"[{c['verdict']}] {c['claim']}")

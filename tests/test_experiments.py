@@ -148,7 +148,20 @@ def test_quick_run_end_to_end(tmp_path, capsys):
         assert g.shape == (len(cfg.seeds), C) and ((0 <= g) & (g < 1)).all()
         assert "plausible" not in row["values"]  # no long rollouts in the study
     assert [c["key"] for c in k["claims"]] == [c[0] for c in E.KL_CLAIMS]
-    assert (tmp_path / "kl_study_quick.md").read_text() == E.kl_markdown(k)
+    assert (tmp_path / "kl_study_quick.md").read_text() == E.study_markdown(k)
+    assert "study" not in k and E.load_kl_study(tmp_path / "kl_study_quick.json") == k
+
+    # the VQ study: VQ-αRes in the paper's regime and three weaker KL terms, each claim against the first
+    v = E.load_study("vq", tmp_path / "vq_study_quick.json")
+    assert v["study"] == "vq" and v["model"] == "VQ-aRes" and list(v["models"]) == list(E.VQ_REGIMES)
+    assert list(v["models"])[0] == "psi-seq-1"
+    for r, row in v["models"].items():
+        assert row["class"] == "QuaterNetRNN" and [t["lambda_kl"] for t in row["train"]] == [E.REGIMES[r][1]] * len(cfg.seeds)
+        assert np.asarray(row["values"]["active_fraction"]).shape == (len(cfg.seeds), 1)
+    assert [c["key"] for c in v["claims"]] == [c[0] for c in E.VQ_CLAIMS]
+    assert all(p["b"] == "psi-seq-1" for c in v["claims"] for p in c["pairs"])
+    md = (tmp_path / "vq_study_quick.md").read_text()
+    assert md == E.study_markdown(v) and md.startswith("# The VQ collapse study (quick)")
 
 
 def test_one_process_and_two_workers_agree(tmp_path):
@@ -174,7 +187,7 @@ def test_loaders_reject_bad_files(tmp_path):
     bad.write_text("{}")
     with pytest.raises(ValueError, match="bad.json: not an experiments file"):
         E.load_results(bad)
-    with pytest.raises(ValueError, match="bad.json: not a KL study file"):
+    with pytest.raises(ValueError, match="bad.json: not a KL regime study file"):
         E.load_kl_study(bad)
     with pytest.raises(FileNotFoundError, match="--part kl"):
         E.load_kl_study(tmp_path / "nope.json")
@@ -197,11 +210,17 @@ def test_stored_results_are_consistent():
     assert j["config"]["lambda_vp"] == 1e-4 and j["command"].startswith("python -m lab experiments")
     assert j["claims"] == E.check_claims(j)  # the verdicts follow from the stored matrices
     assert (E.RESULTS_DIR / "rollouts.npz").stat().st_size < 5e6
+    path = E.RESULTS_DIR / "vq_study.json"
+    if path.exists():
+        v = E.load_study("vq")
+        assert list(v["models"]) == list(E.VQ_REGIMES) and v["config"]["seeds"] == list(cfg.seeds)
+        assert (E.RESULTS_DIR / "vq_study.md").read_text() == E.study_markdown(v)
+        assert v["claims"] == E.check_claims(v, E.VQ_CLAIMS)
     path = E.RESULTS_DIR / "kl_study.json"
     if path.exists():
         k = json.loads(path.read_text())
         assert list(k["models"]) == list(E.KL_REGIMES) and k["config"]["seeds"] == list(cfg.seeds)
-        assert (E.RESULTS_DIR / "kl_study.md").read_text() == E.kl_markdown(k)
+        assert (E.RESULTS_DIR / "kl_study.md").read_text() == E.study_markdown(k)
         assert k["claims"] == E.check_claims(k, E.KL_CLAIMS)
 
 
