@@ -1,33 +1,38 @@
-"""Ablations of the C-model one configuration at a time (notebook 08, ``python -m lab ablations``).
+"""Ablations of the C-model one knob at a time, each from several seeds (notebook 08, ``python -m lab ablations``).
 
-One *configuration* is the four knobs the paper discusses (Sec. 3.2-3.3, 4.3):
+One *configuration* is the four knobs the paper discusses (Sec. 3.2-3.3, 4.3) and the run's sizes:
 
     alpha       the α-residual, n_{i+1} = α n_i + (1 - α) f_i            (0 = none, paper 0.9)
     lambda_kl   the weight of the KL term in the loss                      (paper 1; the slider spans
                 1e-3 .. 1e3, since L_rec, summed over a window in lab.train's "step" units, is ~1e4)
-    kl          "charbonnier" (Ψ(KL) per sequence, Eq. 7, the paper's) or "standard" (plain KL)
+    kl          "charbonnier" (Ψ(KL) per window, Eq. 7, the paper's), "standard" (plain KL per window)
+                or "charbonnier_element" (Ψ of the per-element KL, the first author's later code)
     cell        "gru" or "lstm"
 
-``run_config`` trains a small ``TwoStreamVRNN`` for one configuration on the training split
-(about a minute on one CPU thread, with a progress bar), evaluates it on the test split with the
-functions of ``lab.experiments`` / ``lab.metrics``, and returns one *row*:
+A *run* is one configuration trained from one ``seed``. ``run_config`` trains a small
+``TwoStreamVRNN`` for one run on the CMU corpus's training subjects (mirrored, as
+``lab.experiments``; well under a minute of training on one CPU thread, with a progress bar) and
+evaluates it with ``lab.experiments.evaluate`` on a smaller test set of the held-out subjects
+(``ablation_test_config``: 4-s clips, two per activity; 60-s rollouts from four of them, judged
+by ``lab.plausibility``), so a row here means what the same figure means in notebook 07. It
+returns one *row* of figures, each the mean over the test clips (``ROW_FIGURES``):
 
-    e_rec, e_trec       teacher-forced reconstruction errors (Table 2)
-    kl                  KL per latent element on the test clips (nats)
-    active_units        posterior units whose mean varies with the data (Burda et al.), of latent_dim
-    pser, pskld         spectra of the continuation generated from each test clip's first frame
-                        vs the real clip (Table 3, 1-frame column; PSKLD in nats)
-    diversity, apd_m    std across 3 samples from the same first frame (Table 4) and their APD (m)
-    foot_skating_mps, freeze, loop   on ``long_s``-second rollouts (Sec. 5 limitations)
+    e_rec, e_trec, neg_log_p, kl_nats  Table 2 (-log P and the KL in nats per 32-frame window)
+    active_fraction                    posterior units whose mean varies with the data (Burda et al.)
+    abs_pser, pskld, diversity, apd_m  Tables 3-4, over the three prefixes
+    plausible                          the fraction of the long rollouts that pass every measure
 
-Rows and the first ``keep_s`` seconds of each rollout are cached on disk, one JSON + one npz per
-configuration hash, in ``.cache/ablations/`` (git-ignored): moving a slider back to a value
-already trained is instant. The hash covers the configuration, the torch version and every
-source and data file of the ``lab`` package (so no edit to a model, a loss or an evaluator ever
-serves stale rows).
+``run_seeds`` runs a configuration from several seeds (at least two: a single run cannot tell a
+knob from seed noise), and ``configurations`` groups rows into configurations with the mean and
+range of each figure over their seeds; the table and the plot show those.
+
+Runs and the first ``keep_s`` seconds of their rollouts are cached on disk, one JSON + one npz per
+run hash, in ``.cache/ablations/`` (git-ignored): moving a slider back to a value already trained
+is instant. The hash covers the run, the torch version and every source and data file of the
+``lab`` package (so no edit to a model, a loss or an evaluator ever serves stale rows).
 
 Instructors precompute a grid before class: ``python -m lab ablations --grid`` (default grid
-4 α × 3 λ_KL × 2 KL × 2 cells = 48 configurations, 30-60 s each).
+4 α × 3 λ_KL × 2 KL × 2 cells = 48 configurations from seeds 0 and 1, 96 runs of about a minute).
 """
 
 from __future__ import annotations
@@ -46,29 +51,41 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import metrics as M
-from .experiments import PREFIXES, test_features
+from . import experiments as E
+from .models import TwoStreamVRNN, VRNNConfig
 from .motion import Motion
-from .utils import atomic_path, atomic_write
+from .train import TrainConfig, train
+from .utils import atomic_path, atomic_write, check_writable, seed_everything
 
 __all__ = [
-    "AblationConfig", "CACHE_DIR", "KL_CHOICES", "CELL_CHOICES", "config_key", "run_config", "load_cached",
-    "load_rollout", "cached_rows", "grid", "rows_to_markdown", "plot_rows", "AblationApp", "main",
+    "AblationConfig", "CACHE_DIR", "KL_CHOICES", "CELL_CHOICES", "DEFAULT_SEEDS", "ROW_FIGURES", "config_key",
+    "ablation_test_config", "run_config", "run_seeds", "load_cached", "load_rollout", "cached_rows", "configurations",
+    "grid", "sweep", "save_rows", "load_stored", "stored_markdown", "rows_to_markdown", "plot_rows", "figure_image", "AblationApp", "main",
 ]
 
 ROOT = Path(__file__).resolve().parents[1]
 CACHE_DIR = ROOT / ".cache" / "ablations"
-KL_CHOICES = {"charbonnier": "charbonnier_sequence", "standard": "standard"}  # UI name -> lab.kl mode
+# UI name -> (lab.kl mode, lab.losses reduction)
+KL_CHOICES = {"charbonnier": ("charbonnier_sequence", "sum"), "standard": ("standard", "sum"),
+              "charbonnier_element": ("charbonnier_mean", "mean")}
+KL_LABELS = {"charbonnier": "Ψ(KL) per window (paper)", "standard": "standard KL", "charbonnier_element": "Ψ(KL) per element"}
 CELL_CHOICES = ("gru", "lstm")
+DEFAULT_SEEDS = (0, 1)
+# the figures of a row -> the lab.experiments (seeds x clips) matrix each averages over the clips
+# ("kl_nats": the row's "kl" is the knob)
+ROW_FIGURES = {"e_rec": "e_rec", "e_trec": "e_trec", "neg_log_p": "neg_log_p", "kl_nats": "kl",
+               "active_fraction": "active_fraction", "abs_pser": "abs_pser", "pser@1-frame": "pser@1-frame",
+               "pskld": "pskld", "diversity": "diversity", "apd_m": "apd_m", "plausible": "plausible"}
 # the code a cached row depends on, hashed into its key: every .py and .json file of the package (a
 # hand-written list once left out the evaluators it calls, and so could serve stale rows)
 LAB_DIR = Path(__file__).resolve().parent
-_CACHE_FORMAT = 1
+_CACHE_FORMAT = 2  # 2: on the corpus with lab.experiments' evaluators (1: the DeepMimic samples)
 
 
 @dataclass(frozen=True)
 class AblationConfig:
-    """One ablation run. The four knobs first; the rest sizes the run (≤ 60 s on one CPU thread).
+    """One ablation run. The four knobs first, then the seed; the rest sizes the run (≤ a minute
+    on one CPU thread).
 
     Floats are rounded on construction (α to 2 decimals, λ_KL to 3 significant digits) so that a
     slider's float noise (0.9000000001) maps to the same cache entry as 0.9.
@@ -78,19 +95,22 @@ class AblationConfig:
     lambda_kl: float = 1.0
     kl: str = "charbonnier"
     cell: str = "gru"
-    # training (a smaller ``ExperimentConfig.full``: same widths, fewer steps, shorter windows)
+    seed: int = 0
+    # training (a smaller ``ExperimentConfig.full``: same widths and loss, fewer steps)
     steps: int = 400
     batch_size: int = 16
-    seq_len: int = 32  # ~1 s windows: every training clip is longer (walk, the shortest, has 39 frames)
+    seq_len: int = 32  # ~1 s windows
     lr: float = 2e-3
-    seed: int = 0
+    lambda_vp: float = 1e-4  # the paper's full loss, as the stored experiments
     fps: float = 30.0
     embed: tuple[int, int] = (16, 64)  # translation, pose
     hidden: tuple[int, int] = (32, 128)
     latent: tuple[int, int] = (8, 16)
-    # evaluation
+    # evaluation (``ablation_test_config``)
     n_samples: int = 3
-    long_s: float = 20.0  # seconds of rollout for foot skating / freeze / loop
+    clips_per_category: int = 2
+    long_s: float = 60.0  # seconds of rollout judged by lab.plausibility (60 s: every measure but speed_w1)
+    long_clips: int = 4
     keep_s: float = 8.0  # seconds of it kept in the cache for the player
     eval_seed: int = 1
 
@@ -103,9 +123,10 @@ class AblationConfig:
             raise ValueError(f"AblationConfig.kl must be one of {list(KL_CHOICES)}, got {self.kl!r}")
         if self.cell not in CELL_CHOICES:
             raise ValueError(f"AblationConfig.cell must be one of {list(CELL_CHOICES)}, got {self.cell!r}")
-        if self.steps < 1 or self.n_samples < 2 or self.long_s < 7.0 or self.keep_s <= 0:
-            raise ValueError("AblationConfig: need steps >= 1, n_samples >= 2, keep_s > 0 and long_s >= 7 s "
-                             "(the loop score looks at lags from 3 s to half the rollout)")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ValueError(f"AblationConfig.seed must be an integer >= 0, got {self.seed!r}")
+        if self.steps < 1 or self.n_samples < 2 or self.long_s < 1.0 or self.keep_s <= 0 or self.long_clips < 1:
+            raise ValueError("AblationConfig: need steps >= 1, n_samples >= 2, long_clips >= 1, keep_s > 0 and long_s >= 1 s")
         object.__setattr__(self, "alpha", round(float(self.alpha), 2))
         object.__setattr__(self, "lambda_kl", float(f"{float(self.lambda_kl):.3g}"))
         for f in ("embed", "hidden", "latent"):
@@ -113,6 +134,7 @@ class AblationConfig:
 
     @property
     def label(self) -> str:
+        """The configuration's knobs (without the seed)."""
         return f"α={self.alpha:g} λ_KL={self.lambda_kl:g} {self.kl} {self.cell.upper()}"
 
 
@@ -125,168 +147,36 @@ def _code_fingerprint() -> str:
 
 
 def config_key(cfg: AblationConfig) -> str:
-    """16 hex digits identifying ``cfg`` and the code that would train it (the cache file stem)."""
+    """16 hex digits identifying the run ``cfg`` and the code that would train it (the cache file stem)."""
     blob = json.dumps({"config": asdict(cfg), "code": _code_fingerprint(), "format": _CACHE_FORMAT}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-# ------------------------------------------------------- evaluation on the three test samples
-# The paper's figures on the DeepMimic test samples (clips of different lengths, one at a time),
-# as lab.experiments computed them until it moved onto the corpus (2026-12-23): notebook 08's
-# cached rows and figures are these. Issue 12, item 6 moves the ablations onto the corpus and
-# lab.experiments' evaluators, and these go.
-def _per_element_kl(posteriors) -> float:
-    """KL(q || N(0, I)) per latent element, averaged over streams (0 without streams)."""
-    from .kl import kl_normal
-
-    if not posteriors:
-        return 0.0
-    return float(torch.stack([kl_normal(mu, lv).mean() for mu, lv in posteriors]).mean())
+def _configuration(config: dict) -> str:
+    """A run's configuration without its seed, as a string: the rows of one configuration share it."""
+    return json.dumps({k: v for k, v in config.items() if k != "seed"}, sort_keys=True)
 
 
-@torch.no_grad()
-def _evaluate_representation(model, clips, n_draws: int = 3, generator: torch.Generator | None = None,
-                            lambda_ts: float = 5.0, lambda_kl: float = 1.0) -> dict:
-    """Table 2 for one model: teacher-forced e_rec, e_trec, -log P, KL and active units.
-
-    clips: [(name, (T, 135))]. -log P = e_rec + λ_ts e_trec + λ_KL KL, with the KL per latent
-    element (``_per_element_kl``; for S, to its learned prior) so that every term is a
-    per-element average like e_rec (the paper's numbers satisfy -log P ≈ e_rec + 5 e_trec + KL).
-    """
-    from .kl import active_units
-
-    g = generator or torch.Generator().manual_seed(0)
-    model.eval()
-    rows, mus = [], []
-    for name, x in clips:
-        x = x[None]
-        er, et, kl = [], [], []
-        for _ in range(n_draws if model.noise_dim else 1):
-            eps = torch.randn(1, x.shape[1] - 1, model.noise_dim, generator=g) if model.noise_dim else None
-            out = model(x, eps=eps)
-            er.append(M.e_rec(out.pred, x[:, 1:]))
-            et.append(M.e_trec(out.pred, x[:, 1:]))
-            kl.append(_per_element_kl(out.posteriors))
-        if out.posteriors:
-            mus.append(torch.cat([mu[0] for mu, _ in out.posteriors], -1))
-        r = {"clip": name, "e_rec": float(np.mean(er)), "e_trec": float(np.mean(et)), "kl": float(np.mean(kl))}
-        r["neg_log_p"] = M.neg_log_p(r["e_rec"], r["e_trec"], r["kl"], lambda_ts, lambda_kl) if model.noise_dim else None
-        rows.append(r)
-    res = {k: float(np.mean([r[k] for r in rows])) for k in ("e_rec", "e_trec", "kl")}
-    res["neg_log_p"] = float(np.mean([r["neg_log_p"] for r in rows])) if model.noise_dim else None
-    res["per_clip"] = rows
-    if mus:
-        mu = torch.cat(mus, 0)
-        res["active_units"], res["latent_dim"] = active_units(mu), int(mu.shape[-1])
-    return res
+def ablation_test_config(cfg: AblationConfig) -> E.ExperimentConfig:
+    """The ``lab.experiments`` configuration a run is evaluated with: its widths and loss, and a
+    smaller test set (4-s test-subject clips, ``clips_per_category`` per activity; ``long_s``
+    seconds from ``long_clips`` of them) so a run takes about a minute."""
+    return E.ExperimentConfig(
+        name="ablation", models=("C-aRes-GRU",), baselines=(), seeds=(cfg.seed,), steps=cfg.steps,
+        batch_size=cfg.batch_size, seq_len=cfg.seq_len, lr=cfg.lr, lambda_vp=cfg.lambda_vp, eval_seed=cfg.eval_seed,
+        n_samples=cfg.n_samples, n_draws=1, clip_s=4.0, clips_per_category=cfg.clips_per_category, long_s=cfg.long_s,
+        long_clips=cfg.long_clips, keep_s=cfg.keep_s, keep_clips=cfg.long_clips, fps=cfg.fps, threads=1, workers=1,
+        c_embed=cfg.embed, c_hidden=cfg.hidden, c_latent=cfg.latent)
 
 
-def _joints(feats: torch.Tensor, fps: float) -> np.ndarray:
-    """(T, 135) canonical features -> (T, 22, 3) joint positions (metres)."""
-    return Motion.from_features(feats.float(), fps).joint_positions().numpy()
-
-
-@torch.no_grad()
-def _evaluate_generation(model, clips, n_samples: int = 3, fps: float = 30.0,
-                        generator: torch.Generator | None = None, prefixes: tuple[str, ...] = PREFIXES,
-                        samples: dict | None = None) -> dict:
-    """Tables 3 and 4 for one model: per prefix, PSER / PSKLD (both directions) of the generated
-    rest of each clip against the real rest, and the diversity (std) and APD (joint positions,
-    metres) of ``n_samples`` continuations; averaged over samples and clips.
-
-    prefixes: a subset of ``PREFIXES`` ("1-frame", "10%", "50%") to evaluate.
-    samples: if a dict, ``samples[(prefix, clip)]`` receives the generated continuations,
-        (n_samples, T - P, 135) float32 NumPy arrays (for the notebooks' plots)."""
-    from .generate import rollout_features
-    from .study import prefix_frames
-
-    g = generator or torch.Generator().manual_seed(0)
-    res = {}
-    for pre in prefixes:
-        rows = []
-        for name, x in clips:
-            P = prefix_frames(len(x), pre)
-            prefix = x[:P][None].expand(n_samples, -1, -1).contiguous()
-            gen = rollout_features(model, prefix, len(x) - P, g)
-            real = x[P:]
-            if samples is not None:
-                samples[(pre, name)] = gen.numpy().astype(np.float32)
-            if not torch.isfinite(gen).all():
-                rows.append({"clip": name, "diverged": True})
-                continue
-            f = [M.frequency_metrics(s, real) for s in gen]
-            rows.append({
-                "clip": name, "given": P, "generated": len(x) - P,
-                **{k: float(np.mean([fi[k] for fi in f])) for k in f[0]},
-                "diversity": M.diversity(gen),
-                "apd_m": M.apd(np.stack([_joints(s, fps).reshape(len(s), -1) for s in gen])),
-            })
-        ok = [r for r in rows if not r.get("diverged")]
-        keys = ("pser", "pskld", "pskld_reverse", "diversity", "apd_m")
-        res[pre] = {k: (float(np.mean([r[k] for r in ok])) if ok else None) for k in keys}
-        res[pre]["per_clip"] = rows
-    return res
-
-
-@torch.no_grad()
-def _evaluate_long(model, clips, seconds: float, fps: float = 30.0, keep_s: float = 8.0,
-                  generator: torch.Generator | None = None, progress: bool = False) -> tuple[dict, np.ndarray]:
-    """Beyond-paper metrics on ``seconds``-long rollouts from the first frame of every clip.
-
-    Returns (metrics averaged over the rollouts, plus per rollout; (n_clips, keep_s * fps, 135)
-    float32 features of the first ``keep_s`` seconds, for the notebooks).
-    """
-    from .generate import rollout_features
-
-    g = generator or torch.Generator().manual_seed(0)
-    n = int(round(seconds * fps))
-    first = torch.stack([x[:1] for _, x in clips])  # (B, 1, 135): every clip's first frame
-    gen = rollout_features(model, first, n, g, progress=progress)
-    rows = []
-    for (name, _), feats in zip(clips, gen):
-        feats = torch.cat([first[len(rows)], feats], 0)
-        if not torch.isfinite(feats).all():
-            rows.append({"clip": name, "finite": False})
-            continue
-        p = _joints(feats, fps)
-        loop = M.loop_score(feats[:, 3:].numpy(), fps)
-        rows.append({
-            "clip": name, "finite": True,
-            "foot_skating_mps": M.foot_skating(p, fps),
-            "freeze": M.freeze_score(p, fps),
-            "loop": loop["score"], "loop_lag_s": loop["lag_s"],
-            "pelvis_height_m": [float(feats[:, 2].min()), float(feats[:, 2].max())],
-            "distance_m": float(np.linalg.norm(np.diff(feats[:, :2].numpy(), axis=0), axis=1).sum()),
-        })
-    ok = [r for r in rows if r["finite"]]
-    res = {"seconds": seconds, "finite": len(ok), "rollouts": len(rows), "per_rollout": rows}
-    for k in ("foot_skating_mps", "freeze", "loop"):
-        res[k] = float(np.mean([r[k] for r in ok])) if ok else None
-    keep = min(int(round(keep_s * fps)), n + 1)
-    excerpt = torch.cat([first, gen[:, : keep - 1]], 1).numpy().astype(np.float32)
-    return res, excerpt
-
-
-# ------------------------------------------------------------------------------ data (once)
-@lru_cache(maxsize=2)
-def _data(fps: float):
-    """(training feature clips incl. mirrors, [(name, (T, 135))] canonical test clips)."""
-    from .data import load_split
-    from .train import prepare_clips
-
-    return prepare_clips(load_split("train", fps=fps), fps, mirror=True), test_features(fps)
-
-
-# ------------------------------------------------------------------------------- one run
-def _build(cfg: AblationConfig):
-    from .models import TwoStreamVRNN, VRNNConfig
-    from .train import TrainConfig
-
+def _build(cfg: AblationConfig) -> tuple[TwoStreamVRNN, TrainConfig]:
     (te, pe), (th, ph), (tl, pl) = cfg.embed, cfg.hidden, cfg.latent
     model = TwoStreamVRNN(VRNNConfig(rnn=cfg.cell, alpha=cfg.alpha, trans_embed=te, pose_embed=pe, trans_hidden=th,
                                      pose_hidden=ph, trans_latent=tl, pose_latent=pl))
+    kl_mode, reduction = KL_CHOICES[cfg.kl]
     tc = TrainConfig(steps=cfg.steps, batch_size=cfg.batch_size, seq_len=cfg.seq_len, lr=cfg.lr, lr_final=cfg.lr / 10,
-                     seed=cfg.seed, fps=cfg.fps, lambda_kl=cfg.lambda_kl, lambda_vp=0.0, kl_mode=KL_CHOICES[cfg.kl])
+                     seed=cfg.seed, fps=cfg.fps, lambda_kl=cfg.lambda_kl, lambda_vp=cfg.lambda_vp, kl_mode=kl_mode,
+                     reduction=reduction)
     return model, tc
 
 
@@ -295,7 +185,7 @@ def _paths(key: str, cache_dir: Path) -> tuple[Path, Path]:
 
 
 def load_cached(cfg: AblationConfig, cache_dir: Path | str = CACHE_DIR) -> dict | None:
-    """The cached row of ``cfg`` (with ``"cached": True``), or None if there is none.
+    """The cached row of the run ``cfg`` (with ``"cached": True``), or None if there is none.
 
     An unreadable or inconsistent cache entry is reported with a warning naming the file and
     treated as missing (it is recomputed and overwritten).
@@ -317,74 +207,101 @@ def load_cached(cfg: AblationConfig, cache_dir: Path | str = CACHE_DIR) -> dict 
     return row
 
 
+def _mean(m) -> float | None:
+    """The mean of a (1, clips) figure matrix over its finite entries (None if there are none:
+    every continuation diverged, or a measure applied to no rollout)."""
+    a = np.asarray(m, dtype=np.float64)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else None
+
+
 def run_config(cfg: AblationConfig | None = None, cache_dir: Path | str | None = CACHE_DIR, progress: bool = True,
                threads: int = 1) -> dict:
-    """Train and evaluate one configuration, or return its cached row.
+    """Train and evaluate one run (one configuration, one seed), or return its cached row.
 
     Args:
-        cfg: the configuration (default ``AblationConfig()``: the paper's choices).
+        cfg: the run (default ``AblationConfig()``: the paper's choices, seed 0).
         cache_dir: where rows and rollouts are cached (None: no cache, always train).
         progress: show tqdm bars (training steps).
         threads: torch threads while training (1 is fastest for these small models on a shared CPU).
     Returns:
-        dict with the configuration (``config``, and its four knobs at the top level), the metrics
-        listed in the module docstring, ``train_s`` (seconds), ``key`` and ``cached`` (bool).
+        dict with the run (``config``, its four knobs and seed at the top level), the ``ROW_FIGURES``
+        (None where no clip gave a finite value), ``long_measures`` {measure: mean over the long
+        rollouts where it applies}, ``failed_long`` (the measures each long rollout failed),
+        ``train_s`` (seconds), ``key``, ``configuration`` (shared by the seeds of one configuration)
+        and ``cached`` (bool).
     """
-    from .train import train
-    from .utils import seed_everything
-
     cfg = cfg or AblationConfig()
     if cache_dir is not None:
         row = load_cached(cfg, cache_dir)
         if row is not None:
             return row
+    ecfg = ablation_test_config(cfg)
     old = torch.get_num_threads()
     torch.set_num_threads(threads)
     try:
-        seed_everything(cfg.seed)
-        train_clips, test = _data(cfg.fps)
+        d = E.prepared_data(ecfg)
+        seed_everything(cfg.seed)  # the initial weights
         model, tc = _build(cfg)
         t0 = time.time()
-        res = train(model, train_clips, tc, progress=progress)
+        res = train(model, d["train"], tc, progress=progress)
         t1 = time.time()
-        g = torch.Generator().manual_seed(cfg.eval_seed)
-        rep = _evaluate_representation(model, test, 1, g, tc.lambda_ts, tc.lambda_kl)
-        gen = _evaluate_generation(model, test, cfg.n_samples, cfg.fps, g, prefixes=("1-frame",))["1-frame"]
-        long, excerpt = _evaluate_long(model, test, cfg.long_s, cfg.fps, cfg.keep_s, g)
+        out, arrays = E.evaluate(model, d["test"], d["windows"], tc.loss_config(), d["scale"], ecfg, cfg.seed)
     finally:
         torch.set_num_threads(old)
+    values = E.figure_values([out])
     key = config_key(cfg)
+    config = json.loads(json.dumps(asdict(cfg)))
     row = {
-        "key": key, "label": cfg.label, "alpha": cfg.alpha, "lambda_kl": cfg.lambda_kl, "kl": cfg.kl, "cell": cfg.cell,
-        "e_rec": rep["e_rec"], "e_trec": rep["e_trec"], "kl_per_element": rep["kl"],
-        "active_units": rep["active_units"], "latent_dim": rep["latent_dim"],
-        "pser": gen["pser"], "pskld": gen["pskld"], "pskld_reverse": gen["pskld_reverse"],
-        "diversity": gen["diversity"], "apd_m": gen["apd_m"],
-        "foot_skating_mps": long["foot_skating_mps"], "freeze": long["freeze"], "loop": long["loop"],
-        "finite": long["finite"], "rollouts": long["rollouts"],
+        "key": key, "label": cfg.label, "configuration": _configuration(config), "alpha": cfg.alpha,
+        "lambda_kl": cfg.lambda_kl, "kl": cfg.kl, "cell": cfg.cell, "seed": cfg.seed,
+        **{k: _mean(values[v]) for k, v in ROW_FIGURES.items()},
+        "active_units": out["table2"]["active_units"], "latent_dim": out["table2"]["latent_dim"],
+        "long_measures": {k[5:]: _mean(v) for k, v in values.items() if k.startswith("long:")},
+        "failed_long": out["long"]["failed"], "long_clips": out["long"]["clips"],
         "final_loss": float(np.mean(res.history["loss"][-20:])), "train_s": round(t1 - t0, 1),
-        "config": json.loads(json.dumps(asdict(cfg))), "code": _code_fingerprint(), "torch": torch.__version__,
+        "config": config, "code": _code_fingerprint(), "torch": torch.__version__,
     }
     if cache_dir is not None:
         js, nz = _paths(key, Path(cache_dir))
         js.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(nz) as tmp:
-            np.savez_compressed(tmp, features=excerpt, clips=np.array([n for n, _ in test]), fps=np.float32(cfg.fps))
+            np.savez_compressed(tmp, features=arrays["long"], clips=np.array(row["long_clips"]), fps=np.float32(cfg.fps))
         atomic_write(js, json.dumps(row, indent=1) + "\n")  # written last: a row on disk means a complete entry
     row["cached"] = False
-    row["_rollout"] = excerpt  # in memory only, so an uncached run can still be played
-    row["_clips"] = [n for n, _ in test]  # ... and labelled by its clips' names, as a cached one is
+    row["_rollout"] = arrays["long"]  # in memory only, so an uncached run can still be played
     return row
 
 
-def load_rollout(row: dict, cache_dir: Path | str = CACHE_DIR):
-    """The cached rollouts of a row as ``Motion``s (one per test clip, canonical frame of its first
-    frame; frame 0 is the real first frame, the rest is generated)."""
-    from .motion import Motion
+def run_seeds(cfg: AblationConfig | None = None, seeds: tuple[int, ...] = DEFAULT_SEEDS,
+              cache_dir: Path | str | None = CACHE_DIR, progress: bool = True, threads: int = 1,
+              log=print) -> list[dict]:
+    """``run_config`` for the configuration ``cfg`` from each of ``seeds`` (at least two distinct
+    ones: one run cannot tell the effect of a knob from seed noise); one row per seed.
+    ``log(str)`` is told where each row came from."""
+    cfg = cfg or AblationConfig()
+    seeds = tuple(int(s) for s in seeds)
+    if len(set(seeds)) < 2 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"run_seeds: need at least two distinct seeds, got {seeds}")
+    rows = []
+    for s in seeds:
+        run = replace(cfg, seed=s)
+        row = load_cached(run, cache_dir) if cache_dir is not None else None
+        if row is None:
+            log(f"{cfg.label}, seed {s}: training ...")
+            row = run_config(run, cache_dir, progress=progress, threads=threads)
+            log(f"{cfg.label}, seed {s}: trained in {row['train_s']:.0f} s")
+        else:
+            log(f"{cfg.label}, seed {s}: from the cache")
+        rows.append(row)
+    return rows
 
+
+def load_rollout(row: dict, cache_dir: Path | str = CACHE_DIR) -> list[Motion]:
+    """The cached rollouts of a row as ``Motion``s in the world (one per long-rollout clip; frame
+    0 is that clip's real first frame, the rest is generated)."""
     if "_rollout" in row:
-        feats, fps = row["_rollout"], row["config"]["fps"]
-        names = row.get("_clips") or [f"rollout {i}" for i in range(len(feats))]
+        feats, fps, names = row["_rollout"], row["config"]["fps"], row["long_clips"]
     else:
         path = _paths(row["key"], Path(cache_dir))[1]
         if not path.exists():
@@ -395,58 +312,136 @@ def load_rollout(row: dict, cache_dir: Path | str = CACHE_DIR):
 
 
 def cached_rows(cache_dir: Path | str = CACHE_DIR, current_code_only: bool = True) -> list[dict]:
-    """Every row in the cache (by default only those computed with the current code)."""
+    """Every row in the cache (by default only those computed with the current code and format)."""
     rows = []
     for js in sorted(Path(cache_dir).glob("*.json")):
         try:
             row = json.loads(js.read_text())
         except ValueError:
             continue
-        if current_code_only and row.get("code") != _code_fingerprint():
+        if current_code_only and (row.get("code") != _code_fingerprint() or "configuration" not in row):
             continue
         row["cached"] = True
         rows.append(row)
     return rows
 
 
-def grid(alphas=(0.0, 0.5, 0.9, 0.99), lambdas=(0.01, 1.0, 100.0), kls=tuple(KL_CHOICES), cells=CELL_CHOICES,
-         base: AblationConfig | None = None) -> list[AblationConfig]:
-    """The product of the knob values, on top of ``base``'s run sizes."""
+def configurations(rows: list[dict]) -> list[dict]:
+    """Rows grouped by configuration (everything but the seed), in order of first appearance:
+    [{"label", "alpha", "lambda_kl", "kl", "cell", "seeds", "rows", and per figure of
+    ``ROW_FIGURES`` {"mean", "min", "max"} over the seeds (None if a seed has none)}]."""
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(r["configuration"], []).append(r)
+    out = []
+    for rs in groups.values():
+        rs = sorted({r["seed"]: r for r in rs}.values(), key=lambda r: r["seed"])  # one row per seed
+        g = {k: rs[0][k] for k in ("label", "alpha", "lambda_kl", "kl", "cell")}
+        g.update(seeds=[r["seed"] for r in rs], rows=rs)
+        for k in ROW_FIGURES:
+            v = [r[k] for r in rs]
+            g[k] = None if any(x is None for x in v) else {"mean": float(np.mean(v)), "min": min(v), "max": max(v)}
+        out.append(g)
+    return out
+
+
+def sweep(base: AblationConfig | None = None) -> list[AblationConfig]:
+    """One knob at a time around the paper's configuration (α 0.9, λ_KL 1, Ψ per window, GRU):
+    α over 0, 0.5, 0.9, 0.99 and λ_KL over 0.01, 1, 100, each with Ψ(KL) and with the plain KL;
+    the per-element Ψ and the LSTM at the paper's setting (14 configurations; the stored
+    ``results/ablations.json``)."""
+    base = base or AblationConfig()
+    alphas = [replace(base, alpha=a, kl=k) for k in ("charbonnier", "standard") for a in (0.0, 0.5, 0.9, 0.99)]
+    lambdas = [replace(base, lambda_kl=lk, kl=k) for k in ("charbonnier", "standard") for lk in (0.01, 100.0)]
+    return alphas + lambdas + [replace(base, kl="charbonnier_element"), replace(base, cell="lstm")]
+
+
+def grid(alphas=(0.0, 0.5, 0.9, 0.99), lambdas=(0.01, 1.0, 100.0), kls=("charbonnier", "standard"),
+         cells=CELL_CHOICES, base: AblationConfig | None = None) -> list[AblationConfig]:
+    """The product of the knob values, on top of ``base``'s run sizes (the seeds are ``run_seeds``')."""
     base = base or AblationConfig()
     return [replace(base, alpha=a, lambda_kl=lk, kl=k, cell=c) for a in alphas for lk in lambdas for k in kls for c in cells]
 
 
+def save_rows(rows: list[dict], path: Path | str, command: str) -> None:
+    """Write ``rows`` (with the command and versions) to ``path`` (JSON) and its Markdown table
+    beside it (``.md``), each atomically."""
+    path = Path(path)
+    keep = [{k: v for k, v in r.items() if not k.startswith("_") and k != "cached"} for r in rows]
+    doc = {"command": command, "versions": E.versions(), "seeds": sorted({r["seed"] for r in rows}), "rows": keep}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, json.dumps(doc, indent=1) + "\n")
+    atomic_write(path.with_suffix(".md"), stored_markdown(doc))
+
+
+def stored_markdown(doc: dict) -> str:
+    """The Markdown beside a stored ablation file: how it was made, and its table."""
+    v = doc["versions"]
+    return "\n".join([f"# Ablations, one knob at a time ({len(configurations(doc['rows']))} configurations)", "",
+                      f"Command: `{doc['command']}`  ", f"Code: lab {v['lab']}, commit {v['git_commit']}, torch {v['torch']}.", "",
+                      "Each figure: the mean over the training seeds, and in brackets its range (lowest–highest seed); "
+                      "each seed's figure is the mean over the test clips.", "", rows_to_markdown(doc["rows"]), ""])
+
+
+def load_stored(path: Path | str | None = None) -> list[dict]:
+    """The rows of a stored ablation file (default ``results/ablations.json``, written by
+    ``python -m lab ablations --sweep --save results/ablations.json``); a clear error naming the
+    file if it is missing or not one."""
+    path = Path(path) if path is not None else E.RESULTS_DIR / "ablations.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: run `python -m lab ablations --sweep --save {path}` first")
+    try:
+        doc = json.loads(path.read_text())
+    except ValueError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from e
+    if not isinstance(doc, dict) or not isinstance(doc.get("rows"), list) or \
+            any(not isinstance(r, dict) or "configuration" not in r for r in doc["rows"]):
+        raise ValueError(f"{path}: not a stored ablation file (no list of rows)")
+    return doc["rows"]
+
+
 # --------------------------------------------------------------------------- presentation
 COLUMNS = (("α", "alpha", "{:g}"), ("λ_KL", "lambda_kl", "{:g}"), ("KL", "kl", "{}"), ("cell", "cell", "{}"),
-           ("e_rec", "e_rec", "{:.3f}"), ("AU", None, None), ("PSER", "pser", "{:.2f}"),
-           ("PSKLD", "pskld", "{:.2f}"), ("diversity", "diversity", "{:.2g}"), ("APD (m)", "apd_m", "{:.2g}"),
-           ("foot skate (m/s)", "foot_skating_mps", "{:.2f}"), ("freeze", "freeze", "{:.2f}"))
+           ("seeds", "seeds", None), ("e_rec", "e_rec", "{:.3f}"), ("active units", "active_fraction", "{:.2f}"),
+           ("KL (nats)", "kl_nats", "{:.3g}"), ("abs(PSER)", "abs_pser", "{:.2f}"), ("PSKLD", "pskld", "{:.2f}"),
+           ("diversity", "diversity", "{:.2g}"), ("APD (m)", "apd_m", "{:.2g}"), ("plausible", "plausible", "{:.2f}"))
+FIGURE_NAMES = {"e_rec": "e_rec", "e_trec": "e_trec", "abs_pser": "|PSER| (0 best)", "pser@1-frame": "PSER, 1-frame",
+                "diversity": "diversity (std)", "active_fraction": "active units (fraction)", "pskld": "PSKLD",
+                "apd_m": "APD (m)", "kl_nats": "KL (nats / window)", "neg_log_p": "−log P (nats / window)",
+                "plausible": "plausible rollouts (fraction)"}
 
 
 def rows_to_markdown(rows: list[dict]) -> str:
-    """A Markdown table of rows (3 significant digits or fewer)."""
+    """A Markdown table with one line per configuration: each figure's mean over the seeds and,
+    in brackets, its range (lowest–highest seed)."""
     head = "| " + " | ".join(c for c, _, _ in COLUMNS) + " |"
     out = [head, "| " + " | ".join("---" for _ in COLUMNS) + " |"]
-    for r in rows:
+    for g in configurations(rows):
         cells = []
-        for _, k, fmt in COLUMNS:
-            if k is None:
-                cells.append(f"{r['active_units']}/{r['latent_dim']}")
+        for i, (_, k, fmt) in enumerate(COLUMNS):
+            if k == "seeds":
+                cells.append(",".join(map(str, g["seeds"])))
+            elif i < 4:  # the knobs
+                cells.append(fmt.format(g[k]))
+            elif g[k] is None:
+                cells.append("–")
             else:
-                v = r.get(k)
-                cells.append("–" if v is None else fmt.format(v))
+                e = g[k]
+                cells.append(f"{fmt.format(e['mean'])} ({fmt.format(e['min'])}–{fmt.format(e['max'])})")
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
-def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_frac"), axes=None,
+def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "active_fraction"), axes=None,
               at: AblationConfig | None = None):
-    """Each metric against α (top row) and λ_KL (bottom row, log axis); marker = KL mode, colour = cell.
+    """Each figure against α (top row) and λ_KL (bottom row, log axis), one configuration per
+    point: the mean over its seeds, a bar from the lowest to the highest seed, and each seed as a
+    small dot. Marker = KL term, colour = cell.
 
-    A panel varies one knob only: the α row shows the runs at ``at``'s λ_KL, the λ_KL row those at
-    ``at``'s α (default ``AblationConfig()``, the paper's α = 0.9, λ_KL = 1), so a point never mixes in
-    another setting of the knob that the panel does not plot. "active_frac" is active_units / latent_dim.
-    Without ``axes`` it draws on a new bare ``matplotlib.figure.Figure`` (no pyplot state, so it is safe
+    A panel varies one knob only: the α row shows the configurations at ``at``'s λ_KL, the λ_KL
+    row those at ``at``'s α (default ``AblationConfig()``, the paper's α = 0.9, λ_KL = 1), so a
+    point never mixes in another setting of the knob that the panel does not plot. Without
+    ``axes`` it draws on a new bare ``matplotlib.figure.Figure`` (no pyplot state, so it is safe
     in a widget callback). Returns the (2, len(metrics)) array of axes.
     """
     at = at or AblationConfig()
@@ -455,41 +450,41 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "pser", "diversity", "active_f
 
         axes = Figure(figsize=(3.2 * len(metrics), 5.6)).subplots(2, len(metrics), squeeze=False)
     held = {"alpha": ("lambda_kl", at.lambda_kl, "λ_KL"), "lambda_kl": ("alpha", at.alpha, "α")}
-    names = {"e_rec": "e_rec", "pser": "PSER (0 best)", "diversity": "diversity (std)", "active_frac": "active units (fraction)",
-             "pskld": "PSKLD", "foot_skating_mps": "foot skating (m/s)", "apd_m": "APD (m)", "freeze": "freeze"}
-    marker = {"charbonnier": "o", "standard": "x"}
+    marker = {"charbonnier": "o", "standard": "x", "charbonnier_element": "^"}
     color = {"gru": "C0", "lstm": "C3"}
+    groups = configurations(rows)
     for j, m in enumerate(metrics):
         for i, (x, xl) in enumerate((("alpha", "α"), ("lambda_kl", "λ_KL"))):
             ax = axes[i, j]
+            other, value, oname = held[x]
             for kl in marker:
                 for cell in color:
-                    other, value, _ = held[x]
-                    sel = [r for r in rows if r["kl"] == kl and r["cell"] == cell and r[other] == value]
+                    sel = [g for g in groups if g["kl"] == kl and g["cell"] == cell and g[other] == value and g[m]]
                     if not sel:
                         continue
-                    ys = [r["active_units"] / r["latent_dim"] if m == "active_frac" else r[m] for r in sel]
-                    ys = [np.nan if y is None else y for y in ys]  # None: every rollout diverged
-                    ax.scatter([r[x] for r in sel], ys, marker=marker[kl], color=color[cell],
-                               label=f"{kl}, {cell.upper()}")
+                    xs = np.array([g[x] for g in sel], dtype=float)
+                    mean = np.array([g[m]["mean"] for g in sel])
+                    err = np.array([[g[m]["mean"] - g[m]["min"] for g in sel], [g[m]["max"] - g[m]["mean"] for g in sel]])
+                    ax.errorbar(xs, mean, yerr=err, fmt=marker[kl], color=color[cell], capsize=3,
+                                label=f"{KL_LABELS[kl]}, {cell.upper()}")
+                    dots = [(g[x], r[m]) for g in sel for r in g["rows"]]
+                    ax.scatter(*zip(*dots), s=9, color=color[cell], alpha=0.45, linewidths=0)
             if x == "lambda_kl":  # the slider ranges, so points land where the knobs are
                 ax.set_xscale("log")
                 ax.set_xlim(10 ** -3.3, 10 ** 3.3)
             else:
                 ax.set_xlim(-0.04, 1.03)
-            if m == "active_frac":
+            if m in ("active_fraction", "plausible"):
                 ax.set_ylim(-0.05, 1.05)
-            other, value, oname = held[x]
             ax.set_xlabel(f"{xl}   (runs at {oname} = {value:g})")
-            ax.set_ylabel(names.get(m, m))
-            if m == "pser":
-                ax.axhline(0, color="grey", lw=0.8)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+            ax.set_ylabel(FIGURE_NAMES.get(m, m))
+    handles, _ = axes[0, 0].get_legend_handles_labels()
     if handles:
         axes[0, 0].legend(fontsize=7)
-    n = len(rows)
-    axes[0, 0].figure.suptitle(f"{n} trained configuration{'' if n == 1 else 's'}; each panel varies one knob, "
-                               "the other held at the value in its axis label", fontsize=9)
+    n, s = len(groups), sum(len(g["rows"]) for g in groups)
+    axes[0, 0].figure.suptitle(f"{n} configuration{'' if n == 1 else 's'} ({s} runs): mean over seeds, bar = lowest to highest "
+                               "seed, dots = seeds; each panel varies one knob, the other held at the value in its axis label",
+                               fontsize=9)
     axes[0, 0].figure.tight_layout()
     return axes
 
@@ -507,13 +502,17 @@ def figure_image(fig, dpi: int = 100):
 
 
 class AblationApp:
-    """Sliders + dropdowns + a Train button; each run is played and added to a running table/plot.
+    """Sliders + dropdowns + a seed range + a Train button; each configuration is trained from
+    every seed of the range, its first seed's rollouts are played, and it is added to a running
+    table and plot.
 
     ``app.widget`` is the ipywidgets box to display; ``app.train()`` is what the button calls
-    (it also returns the row, so a notebook can call it directly). ``base`` sets the run sizes.
+    (it also returns the configuration's rows, one per seed, so a notebook can call it directly).
+    ``base`` sets the run sizes.
     """
 
-    def __init__(self, base: AblationConfig | None = None, cache_dir: Path | str | None = CACHE_DIR):
+    def __init__(self, base: AblationConfig | None = None, cache_dir: Path | str | None = CACHE_DIR,
+                 seeds: tuple[int, int] = (DEFAULT_SEEDS[0], DEFAULT_SEEDS[-1])):
         import ipywidgets as W
 
         self.base = base or AblationConfig()
@@ -523,17 +522,24 @@ class AblationApp:
         self.alpha = W.FloatSlider(value=b.alpha, min=0.0, max=0.99, step=0.01, description="α", readout_format=".2f")
         self.lambda_kl = W.FloatLogSlider(value=b.lambda_kl, base=10, min=-3, max=3, step=0.5, description="λ_KL",
                                           readout_format=".3g")
-        self.kl = W.Dropdown(options=[("Charbonnier Ψ(KL) (paper)", "charbonnier"), ("standard KL", "standard")],
-                             value=b.kl, description="KL")
+        self.kl = W.Dropdown(options=[(label, k) for k, label in KL_LABELS.items()], value=b.kl, description="KL")
         self.cell = W.Dropdown(options=[("GRU", "gru"), ("LSTM", "lstm")], value=b.cell, description="cell")
+        # the training seeds, a range of at least two: one run cannot tell a knob from seed noise
+        self.seeds = W.IntRangeSlider(value=seeds, min=0, max=9, step=1, description="seeds")
+        self.seeds.observe(self._keep_two_seeds, names="value")
         self.button = W.Button(description="Train", button_style="primary", icon="play")
         self.button.on_click(self._on_click)
         self.log = W.Output()
         self.player = W.Output()
         self.table = W.Output()
         self.plot = W.Output()
-        self.widget = W.VBox([W.HBox([W.VBox([self.alpha, self.lambda_kl]), W.VBox([self.kl, self.cell]), self.button]),
-                              self.log, self.player, self.table, self.plot])
+        self.widget = W.VBox([W.HBox([W.VBox([self.alpha, self.lambda_kl, self.seeds]), W.VBox([self.kl, self.cell]),
+                                      self.button]), self.log, self.player, self.table, self.plot])
+
+    def _keep_two_seeds(self, change) -> None:
+        lo, hi = change["new"]
+        if lo == hi:
+            self.seeds.value = (lo, hi + 1) if hi < self.seeds.max else (lo - 1, hi)
 
     def _on_click(self, _button) -> None:
         try:
@@ -543,36 +549,50 @@ class AblationApp:
                 print(f"training failed: {type(e).__name__}: {e}")
 
     def config(self) -> AblationConfig:
+        """The configuration the widgets show (seed: the first of the range)."""
         return replace(self.base, alpha=self.alpha.value, lambda_kl=self.lambda_kl.value, kl=self.kl.value,
-                       cell=self.cell.value)
+                       cell=self.cell.value, seed=self.seeds.value[0])
 
-    def train(self) -> dict:
-        """Train (or fetch from the cache) the configuration the widgets show; update the views."""
+    def seed_list(self) -> tuple[int, ...]:
+        lo, hi = self.seeds.value
+        return tuple(range(lo, hi + 1))
+
+    def train(self) -> list[dict]:
+        """Train (or fetch from the cache) the configuration the widgets show from each seed of
+        the range; update the views. Returns its rows, one per seed."""
         from IPython.display import Markdown, display
 
         from .viz import MotionPlayer
 
         cfg = self.config()
         self.button.disabled = True
+        lines: list[str] = []
+
+        def log(line: str) -> None:  # the log shows how each seed's run ended, not that it started
+            if line.endswith("training ..."):
+                with self.log:
+                    print(line)
+                return
+            lines.append(line)
+            self.log.clear_output()
+            with self.log:
+                print("\n".join(lines))
+
         try:
             self.log.clear_output()
-            with self.log:
-                row = load_cached(cfg, self.cache_dir) if self.cache_dir is not None else None
-                print(f"{cfg.label}: " + ("from the cache" if row else "training ..."))
-                row = row or run_config(cfg, self.cache_dir, progress=True)
-            self.log.clear_output()
-            with self.log:
-                print(f"{cfg.label}: " + ("from the cache" if row["cached"] else f"trained in {row['train_s']:.0f} s"))
+            rows = run_seeds(cfg, self.seed_list(), self.cache_dir, progress=True, log=log)
         finally:
             self.button.disabled = False
-        self.rows = [r for r in self.rows if r["key"] != row["key"]] + [row]
-        motions = [m for m in load_rollout(row, self.cache_dir or CACHE_DIR) if torch.isfinite(m.trans).all()]
+        keys = {r["key"] for r in rows}
+        self.rows = [r for r in self.rows if r["key"] not in keys] + rows
+        motions = [m for m in load_rollout(rows[0], self.cache_dir or CACHE_DIR) if torch.isfinite(m.trans).all()]
         self.player.clear_output()
         with self.player:
             if motions:
+                print(f"seed {rows[0]['seed']}'s rollouts, {len(motions[0]) / cfg.fps:g} s of each (frame 0 is the real clip's):")
                 display(MotionPlayer(motions, labels=[m.name for m in motions], given_frames=1, width=640, height=300))
             else:
-                print("every rollout of this configuration diverged (non-finite): nothing to play")
+                print("every rollout of this run diverged (non-finite): nothing to play")
         self.table.clear_output()
         with self.table:
             display(Markdown(rows_to_markdown(self.rows)))
@@ -582,50 +602,69 @@ class AblationApp:
         self.plot.clear_output(wait=True)
         with self.plot:
             display(figure_image(axes[0, 0].figure))
-        return row
+        return rows
 
 
 # -------------------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
-    """``python -m lab ablations``: one configuration, or ``--grid`` to precompute many."""
+    """``python -m lab ablations``: one configuration, or ``--grid`` to precompute many, each from ``--seeds``."""
+    from tqdm.auto import tqdm
+
     from .cli import COUNT, NONNEG, POSITIVE, number
 
     p = argparse.ArgumentParser(prog="python -m lab ablations", description=__doc__.split("\n")[0])
     p.add_argument("--grid", action="store_true", help="precompute the product of --alphas, --lambdas, --kl, --cells")
+    p.add_argument("--sweep", action="store_true", help="one knob at a time around the paper's configuration (14 configurations)")
+    p.add_argument("--save", default=None, metavar="FILE", help="also write the rows to FILE (.json) and its table (.md)")
     p.add_argument("--alphas", type=number(float, 0, 1, hi_open=True), nargs="+", default=None, help="α values (grid default: 0 0.5 0.9 0.99)")
     p.add_argument("--lambdas", type=NONNEG, nargs="+", default=None, help="λ_KL values (grid default: 0.01 1 100)")
-    p.add_argument("--kl", nargs="+", choices=list(KL_CHOICES), default=None, help="KL modes (grid default: both)")
+    p.add_argument("--kl", nargs="+", choices=list(KL_CHOICES), default=None, help="KL terms (grid default: charbonnier standard)")
     p.add_argument("--cells", nargs="+", choices=list(CELL_CHOICES), default=None, help="cells (grid default: both)")
+    p.add_argument("--seeds", nargs="+", type=number(int, 0), default=list(DEFAULT_SEEDS),
+                   help="training seeds of every configuration, at least two (default: 0 1)")
     p.add_argument("--steps", type=COUNT, default=None, help=f"training steps (default {AblationConfig.steps})")
     p.add_argument("--long-s", type=POSITIVE, default=None, help=f"rollout seconds (default {AblationConfig.long_s:g})")
     p.add_argument("--cache-dir", default=str(CACHE_DIR), help="cache folder (default .cache/ablations/)")
-    p.add_argument("--list", action="store_true", help="print the cached rows (current code) and exit")
+    p.add_argument("--list", action="store_true", help="print the cached configurations (current code) and exit")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(sys.argv[1:] if argv is None else argv)
     if a.list:
         rows = cached_rows(a.cache_dir)
         print(rows_to_markdown(rows) if rows else f"no cached ablation rows in {a.cache_dir}")
         return 0
+    if len(set(a.seeds)) < 2 or len(set(a.seeds)) != len(a.seeds):
+        p.error(f"--seeds: need at least two distinct seeds, got {' '.join(map(str, a.seeds))}")
+    if a.save:  # the rows are written after minutes of training: find an unwritable --save now
+        try:
+            check_writable(Path(a.save), what="--save file")
+        except OSError as e:
+            p.error(str(e))
     base_kw = {k: v for k, v in (("steps", a.steps), ("long_s", a.long_s)) if v is not None}
-    base = AblationConfig(**base_kw)
-    if a.grid:
-        cfgs = grid(a.alphas or (0.0, 0.5, 0.9, 0.99), a.lambdas or (0.01, 1.0, 100.0), a.kl or tuple(KL_CHOICES),
+    try:
+        base = AblationConfig(**base_kw)
+    except ValueError as e:
+        p.error(str(e))
+    if a.sweep:
+        cfgs = sweep(base)
+    elif a.grid:
+        cfgs = grid(a.alphas or (0.0, 0.5, 0.9, 0.99), a.lambdas or (0.01, 1.0, 100.0), a.kl or ("charbonnier", "standard"),
                     a.cells or CELL_CHOICES, base)
     else:  # one configuration: the first value of each option, else the default
         cfgs = [replace(base, alpha=(a.alphas or [base.alpha])[0], lambda_kl=(a.lambdas or [base.lambda_kl])[0],
                         kl=(a.kl or [base.kl])[0], cell=(a.cells or [base.cell])[0])]
-    from tqdm.auto import tqdm
-
     rows, t0 = [], time.time()
+    quiet = lambda line: None  # noqa: E731  (the bar and the summary say it)
     for cfg in tqdm(cfgs, desc="ablations", disable=a.no_progress or len(cfgs) == 1):
-        rows.append(run_config(cfg, a.cache_dir, progress=not a.no_progress))
+        rows += run_seeds(cfg, tuple(a.seeds), a.cache_dir, progress=not a.no_progress, log=quiet)
     print(rows_to_markdown(rows))
     n_new = sum(not r["cached"] for r in rows)
-    print(f"{len(rows)} configurations ({n_new} trained, {len(rows) - n_new} from the cache) in {time.time() - t0:.0f} s; "
-          f"cache: {a.cache_dir}")
+    if a.save:
+        save_rows(rows, a.save, "python -m lab ablations " + " ".join(sys.argv[1:] if argv is None else argv))
+        print(f"wrote {a.save} and {Path(a.save).with_suffix('.md')}")
+    print(f"{len(cfgs)} configurations x {len(a.seeds)} seeds ({n_new} runs trained, {len(rows) - n_new} from the cache) "
+          f"in {time.time() - t0:.0f} s; cache: {a.cache_dir}")
     return 0
 
 
 if __name__ == "__main__":
     sys.exit(main())
-
