@@ -566,21 +566,20 @@ class AblationApp:
 
         cfg = self.config()
         self.button.disabled = True
-        lines: list[str] = []
+        done: list[str] = []  # how each seed's run ended: what the log keeps once they all have
 
-        def log(line: str) -> None:  # the log shows how each seed's run ended, not that it started
-            if line.endswith("training ..."):
-                with self.log:
-                    print(line)
-                return
-            lines.append(line)
-            self.log.clear_output()
-            with self.log:
-                print("\n".join(lines))
+        def log(line: str) -> None:
+            if not line.endswith("training ..."):
+                done.append(line)
+            print(line)
 
         try:
             self.log.clear_output()
-            rows = run_seeds(cfg, self.seed_list(), self.cache_dir, progress=True, log=log)
+            with self.log:  # the training's progress bars show here too
+                rows = run_seeds(cfg, self.seed_list(), self.cache_dir, progress=True, log=log)
+            self.log.clear_output()
+            with self.log:
+                print("\n".join(done))
         finally:
             self.button.disabled = False
         keys = {r["key"] for r in rows}
