@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import queue
 import sys
 import time
 
@@ -48,16 +49,49 @@ def _renumber_widgets(nb) -> None:
     nb.metadata = nbformat.from_dict(renamed["metadata"])
 
 
+POLL_SLICE_S = 1.0
+
+
+def poll_in_slices(channel, slice_s: float = POLL_SLICE_S) -> None:
+    """Make ``channel.get_msg(timeout=T)`` wait in polls of at most ``slice_s`` seconds until T.
+
+    nbclient waits for a cell's reply with one poll of the cell's whole time limit (900 s). On
+    this machine that poll sometimes misses the reply's wake-up (measured with notebook 08: the
+    kernel idle with the reply sent, nbclient asleep until the 900 s were up, then reading it at
+    once), so a one-minute notebook took 15. A fresh poll sees a message that is already there,
+    so polling in slices costs at most ``slice_s`` per missed wake-up; Empty still comes at T.
+    """
+    get = channel.get_msg
+
+    async def get_msg(timeout: float | None = None, **kw):
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = None if deadline is None else deadline - time.monotonic()
+            step = slice_s if left is None else max(0.0, min(slice_s, left))
+            try:
+                return await get(timeout=step, **kw)
+            except queue.Empty:
+                if left is not None and left <= slice_s:
+                    raise
+
+    channel.get_msg = get_msg
+
+
 def execute(path: pathlib.Path, timeout: int = 900) -> float:
     """Execute one notebook in place in the current environment (its run metadata stripped,
     ``strip_run_metadata``); returns seconds taken."""
     import nbformat
     from nbclient import NotebookClient
 
+    class Client(NotebookClient):
+        async def async_start_new_kernel_client(self):
+            kc = await super().async_start_new_kernel_client()
+            poll_in_slices(kc.shell_channel)
+            return kc
+
     nb = nbformat.read(path, as_version=4)
     start = time.perf_counter()
-    NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                   resources={"metadata": {"path": str(path.parent)}}).execute()
+    Client(nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
     strip_run_metadata(nb)
     from .utils import atomic_path
 

@@ -184,3 +184,37 @@ def test_run_metadata_is_stripped_and_widget_ids_are_stable():
     view = one.cells[0].outputs[0]["data"]["application/vnd.jupyter.widget-view+json"]["model_id"]
     assert state[view]["model_name"] == "BoxModel"  # the output still points at its model ...
     assert state[state[view]["state"]["layout"][len("IPY_MODEL_"):]]["model_name"] == "LayoutModel"  # ... and it at its child
+
+
+def test_notebook_runner_polls_for_replies_in_slices():
+    """A poll that misses its wake-up costs one slice, not the cell's whole time limit, and Empty
+    still comes when the time limit is up (``lab.notebooks.poll_in_slices``)."""
+    import asyncio
+    import queue
+    import time
+
+    from lab.notebooks import poll_in_slices
+
+    class MissingWakeups:  # only a fresh poll sees a message that came in while it slept
+        def __init__(self, ready_after_s):
+            self.ready_at, self.polls = time.monotonic() + ready_after_s, []
+
+        async def get_msg(self, timeout=None):
+            fresh = time.monotonic() >= self.ready_at
+            self.polls.append(timeout)
+            if fresh:
+                return {"msg_type": "execute_reply"}
+            await asyncio.sleep(timeout)  # asleep for the whole poll, whatever arrives
+            raise queue.Empty
+
+    ch = MissingWakeups(0.3)
+    poll_in_slices(ch, slice_s=0.2)
+    t0 = time.monotonic()
+    assert asyncio.run(ch.get_msg(timeout=60)) == {"msg_type": "execute_reply"}
+    assert time.monotonic() - t0 < 2 and all(p <= 0.2 for p in ch.polls) and len(ch.polls) >= 2
+    ch = MissingWakeups(1e9)
+    poll_in_slices(ch, slice_s=0.2)
+    t0 = time.monotonic()
+    with pytest.raises(queue.Empty):
+        asyncio.run(ch.get_msg(timeout=0.5))
+    assert 0.45 < time.monotonic() - t0 < 1.5
