@@ -80,7 +80,7 @@ __all__ = [
     "RESULTS_DIR", "load_results", "load_rollouts", "markdown_sections", "test_features", "mean_spectrum",
     "plot_comparison", "plot_spectra", "plot_samples", "plot_plausibility", "plot_claims", "plot_kl_study",
     "KL_REGIMES", "KL_CLAIMS", "VQ_REGIMES", "VQ_CLAIMS", "REGIMES", "STUDIES", "study_markdown", "kl_table",
-    "load_kl_study", "load_study", "prepared_data", "figure_values", "test_windows", "versions",
+    "load_kl_study", "load_study", "claims_against_study", "prepared_data", "figure_values", "test_windows", "versions",
 ]
 
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
@@ -849,6 +849,22 @@ VQ_CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
     ("diversity", "a weaker KL term makes VQ-αRes's samples more diverse", "Tab. 4", "diversity", "higher", _VQ_PAIRS),
     ("e_rec", "a weaker KL term lowers VQ-αRes's e_rec", "Tab. 2", "e_rec", "lower", _VQ_PAIRS),
 )
+def claims_against_study(results: dict, study: dict, regime: str, row: str = "VQ-aRes",
+                         keys: tuple[str, ...] = ("pser", "pskld", "diversity")) -> list[dict]:
+    """The family's claims ``keys`` with ``row`` replaced by the study's ``regime`` (trained on the
+    same data, scored on the same clips), judged on the pairs that involve ``row``: the C-models
+    against a VQ-αRes whose posterior did not collapse."""
+    models = dict(results["models"]) | {row: study["models"][regime]}
+    name = f"{_disp(row)} ({REGIME_NAMES[regime]})"
+    def rename(claim: str) -> str:  # the pairs without S are judged, so "VQ-αRes and S" becomes the study's row
+        both = f"{_disp(row)} and S"
+        return claim.replace(both, name) if both in claim else claim.replace(_disp(row), name)
+
+    sel = tuple((k, rename(claim), where, figure, better, tuple(p for p in pairs if row in p))
+                for k, claim, where, figure, better, pairs in CLAIMS if k in keys)
+    return check_claims({"models": models}, sel)
+
+
 # part -> (model, {regime: settings}, claims, file stem, title): the regime studies ``run`` knows
 STUDIES: dict[str, tuple[str, dict, tuple, str, str]] = {
     "kl": (KL_STUDY_MODEL, KL_REGIMES, KL_CLAIMS, "kl_study", "The KL regime study"),

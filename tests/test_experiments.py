@@ -71,6 +71,18 @@ def test_claims_are_judged_from_intervals():
     assert all(c["verdict"] == "not tested" for c in E.check_claims({"models": {}}))
 
 
+def test_claims_against_a_study_row_swap_only_that_row():
+    C = 10
+    div = lambda v: {"values": {"diversity": [[v] * C] * 3}}  # noqa: E731
+    family = {"models": {"C-aRes-GRU": div(0.004), "C-aRes-LSTM": div(0.005), "VQ-aRes": div(0.01), "S": div(0.0)}}
+    study = {"models": {"psi-seq-0.01": div(0.001)}}
+    assert _claim(family, "diversity")["verdict"] == "mixed"  # beats S, not the family's VQ-αRes
+    (c,) = E.claims_against_study(family, study, "psi-seq-0.01", keys=("diversity",))
+    assert [(p["a"], p["b"]) for p in c["pairs"]] == [("C-aRes-GRU", "VQ-aRes"), ("C-aRes-LSTM", "VQ-aRes")]
+    assert c["verdict"] == "reproduced" and c["claim"].count("λ_KL = 0.01") == 1 and " and S" not in c["claim"]
+    assert family["models"]["VQ-aRes"] == div(0.01)  # the family's results are left alone
+
+
 def test_higher_claims_and_seed_level_figures():
     psi = [[0.9], [0.8], [0.85]]  # active fraction: one figure per seed
     std = [[0.1], [0.2], [0.15]]
@@ -216,6 +228,11 @@ def test_stored_results_are_consistent():
         assert list(v["models"]) == list(E.VQ_REGIMES) and v["config"]["seeds"] == list(cfg.seeds)
         assert (E.RESULTS_DIR / "vq_study.md").read_text() == E.study_markdown(v)
         assert v["claims"] == E.check_claims(v, E.VQ_CLAIMS)
+        # the study's paper-recipe regime is the family's VQ-αRes, trained and scored again: the same numbers
+        fam, again = j["models"]["VQ-aRes"]["values"], v["models"]["psi-seq-1"]["values"]
+        common = set(again) & set(fam)  # the family's run predates the Ψ' figures
+        assert {"e_rec", "neg_log_p", "kl", "active_fraction", "abs_pser", "pskld", "diversity"} <= common
+        assert all(again[k] == fam[k] for k in common), [k for k in common if again[k] != fam[k]]
     path = E.RESULTS_DIR / "kl_study.json"
     if path.exists():
         k = json.loads(path.read_text())
