@@ -478,14 +478,16 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "acti
                 ax.set_ylim(-0.05, 1.05)
             ax.set_xlabel(f"{xl}   (runs at {oname} = {value:g})")
             ax.set_ylabel(FIGURE_NAMES.get(m, m))
-    handles, _ = axes[0, 0].get_legend_handles_labels()
-    if handles:
-        axes[0, 0].legend(fontsize=7)
+    fig = axes[0, 0].figure
+    legend = {}  # every marker and colour drawn, once, below the panels (over a panel it hides points)
+    for ax in axes.flat:
+        legend.update(zip(*reversed(ax.get_legend_handles_labels())))
+    if legend:
+        fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=min(4, len(legend)), fontsize=7)
     n, s = len(groups), sum(len(g["rows"]) for g in groups)
-    axes[0, 0].figure.suptitle(f"{n} configuration{'' if n == 1 else 's'} ({s} runs): mean over seeds, bar = lowest to highest "
-                               "seed, dots = seeds; each panel varies one knob, the other held at the value in its axis label",
-                               fontsize=9)
-    axes[0, 0].figure.tight_layout()
+    fig.suptitle(f"{n} configuration{'' if n == 1 else 's'} ({s} runs): mean over seeds, bar = lowest to highest "
+                 "seed, dots = seeds; each panel varies one knob, the other held at the value in its axis label", fontsize=9)
+    fig.tight_layout(rect=(0, 0.06 if legend else 0, 1, 1))
     return axes
 
 

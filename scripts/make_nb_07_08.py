@@ -25,7 +25,7 @@ from nbgen import (  # scripts/nbgen.py (run as scripts/make_nb_*.py)
 )
 
 # measured seconds of `python -m lab.notebooks NAME` on the lab's 2-core machine (shown in the header)
-T07, T08 = 11, 27
+T07, T08 = 15, 92
 
 # ====================================================================== 07_evaluation
 NB07 = [
@@ -401,6 +401,45 @@ NB07 = [
     for c in kl["claims"]:
         print(f"- [{c['verdict']}] {c['claim']}:", "; ".join(f"{p['a']} vs {p['b']} {p['verdict']}" for p in c["pairs"]))
     """),
+    md(r"""
+    ## 9 · A VQ baseline as strong as the paper's?
+
+    VQ-αRes's posterior collapses in every seed of the family (Table 2: no active unit), so the
+    C-models' wins over it are wins over a deterministic model. Its "posterior" sees only the past
+    (Fig. A.1: $q(z_{i+1} \mid X_{1:i})$), and with the α-residual the decoder does well from the
+    last frame alone, so the KL to $\mathcal{N}(0, I)$ buys it nothing. `python -m lab experiments`
+    therefore also trains VQ-αRes with weaker KL terms (**the VQ collapse study**,
+    `results/vq_study.md`): the paper's recipe, λ_KL = 0.1 and 0.01 in Eq. 7, and Ψ of the
+    per-element KL (the later code's form, which kept the C-model's units in the KL study), three
+    seeds each; every claim compares a weaker term with the paper's recipe.
+    """),
+    code(r"""
+    vq = E.load_study("vq")
+    print(vq["command"], "| commit", str(vq["versions"]["git_commit"])[:10], f"| {vq['timings_s']['total'] / 60:.0f} min")
+    display(Markdown(E.kl_table(vq)))
+    E.plot_kl_study(vq)
+    plt.show()
+    for c in vq["claims"]:
+        print(f"- [{c['verdict']}] {c['claim']}:", "; ".join(f"{p['a']} {p['verdict']}" for p in c["pairs"]))
+    print("active units per seed:", {r: m["active_units"] for r, m in vq["models"].items()})
+    """),
+    md(r"""
+    λ_KL = 0.01 keeps every unit of VQ-αRes active. Is the C-model still more diverse, and nearer
+    the real motion's frequencies, than *that* VQ? The same claims as in section 7, with the
+    family's VQ-αRes swapped for the study's λ_KL = 0.01 rows (the same training data, seeds and
+    test clips, so the pairs stay paired):
+    """),
+    code(r"""
+    for c in E.claims_against_study(res, vq, "psi-seq-0.01"):
+        print(f"- [{c['verdict']}] {c['claim']}")
+        for p in c["pairs"]:
+            d = p["diff"]
+            print(f"    {p['a']} {p['a_mean']:.3g} vs {p['b_mean']:.3g}: difference {d['mean']:+.3g} "
+                  f"[{d['lo']:+.3g}, {d['hi']:+.3g}] -> {p['verdict']}")
+    strong = vq["models"]["psi-seq-0.01"]["summary"]
+    print(f"VQ-αRes at λ_KL = 0.01: e_rec {strong['e_rec']['mean']:.3f}, −log P {strong['neg_log_p']['mean']:.0f} "
+          f"(zero velocity: {res['models']['zero-velocity']['summary']['neg_log_p']['mean']:.0f})")
+    """),
     md("{CLAIMS_DISCUSSION}"),
     md(r"""
     ## Exercises
@@ -499,6 +538,14 @@ at CPU scale, not a replication):
   and keeps a few units and twice the diversity of λ_KL = 1; in the per-element form of the later
   code (Ψ′ 0.234) Ψ keeps most units in every seed, while the plain per-element KL collapses in two
   of three seeds. At λ_KL = 1000 both collapse.
+* **A VQ as strong as the paper's (section 9).** Under the paper's recipe VQ-αRes keeps 0.1 nats
+  per window and no active unit. A weaker KL term fixes it: at λ_KL = 0.01 every unit is active in
+  every seed (a KL of 4737.3 nats per window), $e_{rec}$ falls to 0.014 and −log P to 15373, the
+  first stochastic row below holding the last frame (15667); λ_KL = 0.1 keeps a fifth of the units,
+  the per-element Ψ one unit of 32. Against that VQ the C-models are still more diverse
+  (reproduced: 0.00428 and 0.00559 against 0.000304), and still not nearer the real frequencies
+  (PSER mixed, PSKLD undecided): its posterior now follows the data, but its samples still hardly
+  differ, as at λ_KL = 0.01 in notebook 08.
 * **Beyond the paper: no row makes ten plausible minutes.** Every rollout of every row fails, the
   trivial ones included. The α-residual C-models, VQ-αRes and S stand still (`frozen_s`,
   `speed_w1` and `spread_m` fail in all 24 of their rollouts: frozen_s (24) in the table, a
@@ -511,7 +558,7 @@ at CPU scale, not a replication):
 # numbers the discussion quotes from the outputs above it (checked by tests/test_notebook_conventions.py)
 CLAIMS_QUOTES = ["0.083", "0.017", "0.095", "0.018", "0.008", "0.012", "15667", "16869", "0.40", "0.32", "0.29", "0.33",
                  "[0, 0, 0] of 32", "2.28e-05", "3.74e-04", "0.85", "0.89", "0.997", "3.17e-04", "0.487", "0.234",
-                 "frozen_s (24)"]
+                 "frozen_s (24)", "4737.3", "0.014", "15373", "15667", "0.00428", "0.00559", "0.000304"]
 
 # ====================================================================== 08_ablations
 NB08 = [
@@ -523,26 +570,30 @@ NB08 = [
     * the **α-residual** (Sec. 3.2): the network predicts a correction to the current frame,
       $\mathbf{n}_{i+1} = \alpha\,\mathbf{n}_i + (1-\alpha)\,f(\cdot)$ (normalised features); $\alpha = 0$
       is a plain autoregressive output, the paper uses $\alpha = 0.9$;
-    * the **KL weight** $\lambda_{KL}$ in $\mathcal{L} = L_{rec} + \lambda_{KL}\,L_{KL} (+\lambda_{vp} L_{vp})$;
-    * the **KL term** (Sec. 3.3, Eq. 7): the standard $\mathrm{KL}(q\|\mathcal{N}(0, I))$ or the
-      paper's Charbonnier-penalised
-      $\Psi\big(\sum_t \mathrm{KL}_t\big)$, $\Psi(s) = \sqrt{1+s^2}-1$, which pushes less once the KL is
-      large and is meant to avoid **posterior collapse** (latent units the decoder ignores);
+    * the **KL weight** $\lambda_{KL}$ in $\mathcal{L} = L_{rec} + \lambda_{KL}\,L_{KL} + \lambda_{vp} L_{vp}$;
+    * the **KL term** (Sec. 3.3, Eq. 7): the standard $\mathrm{KL}(q\|\mathcal{N}(0, I))$ per window, the
+      paper's Charbonnier-penalised $\Psi\big(\sum_t \mathrm{KL}_t\big)$, $\Psi(s) = \sqrt{1+s^2}-1$, which
+      pushes less once the KL is small and is meant to avoid **posterior collapse** (latent units the
+      decoder ignores), or Ψ of the per-element KL (the first author's later code, notebook 04);
     * the **RNN cell**, GRU or LSTM (Tab. 2–4 compare both).
 
     Set them with the sliders and press **Train**: a small two-stream VRNN (≈ 0.2 M parameters)
-    trains on the 12 training clips for 400 steps (under a minute on one CPU thread), is
-    evaluated on the 3 test clips with the metrics of notebook 07, and its rollouts play below.
-    Every configuration is cached on disk (`.cache/ablations/`), so going back to one you
-    trained is instant. Instructors can fill the cache before class with
-    `python -m lab ablations --grid` (48 configurations, about half an hour), and list it with
+    trains for 400 steps on the CMU corpus's training subjects — once from **each seed** of the
+    seed range (two by default), because one run cannot tell the effect of a knob from the noise of
+    its random initialisation. Each run is evaluated with notebook 07's evaluator
+    (`lab.experiments.evaluate`) on 15 four-second clips of the held-out subjects (two per activity),
+    and 60 s of its motion from four of them are judged by the plausibility measures of notebook 06;
+    its rollouts play below. Every run is cached on disk (`.cache/ablations/`), so going back to
+    one you trained is instant. Instructors can fill the cache before class with
+    `python -m lab ablations --grid` (48 configurations from 2 seeds) and list it with
     `python -m lab ablations --list`.
     """),
-    header(["change one design choice of the C-model at a time (α-residual, λ_KL, KL term, cell) and train it",
-            "read e_rec, PSER, diversity and active units against that one knob",
+    header(["change one design choice of the C-model at a time (α-residual, λ_KL, KL term, cell) and train it from several seeds",
+            "tell a knob's effect from seed noise by the spread over seeds",
+            "read e_rec, PSER, diversity, active units and plausibility against one knob at a time",
             "explain why a low teacher-forced e_rec is no evidence of a good generator",
-            "judge whether the Charbonnier KL changes collapse at the KL scale these models reach"],
-           "04 (the Charbonnier KL, collapse), 05 (training) and 07 (the metrics).", 40, T08),
+            "judge where the Charbonnier KL changes collapse and where it cannot"],
+           "04 (the Charbonnier KL, collapse), 05 (training), 06 (plausibility) and 07 (the metrics).", 45, T08),
     code(r"""
     import matplotlib.pyplot as plt
     import numpy as np
@@ -557,12 +608,14 @@ NB08 = [
     seed_everything(0)
     cfg = A.AblationConfig()
     print(cfg)
+    print("seeds of each configuration (default):", A.DEFAULT_SEEDS)
     print("cache key:", len(A.config_key(cfg)), "hex digits; cache folder:", A.CACHE_DIR.relative_to(A.ROOT))
     """),
     md(r"""
-    Besides the four knobs, the configuration fixes the run size (steps, batch, widths, seeds):
-    the key hashes all of it **and** the source of the training and evaluation code, so an
-    edited model never serves a stale cached row.
+    Besides the four knobs, a run fixes its seed and its size (steps, batch, widths, the test
+    clips): the key hashes all of it **and** the source of the training and evaluation code, so an
+    edited model never serves a stale cached row. The seeds of one configuration share everything
+    but the seed.
 
     ## The controls
     """),
@@ -572,52 +625,99 @@ NB08 = [
     app.widget
     """),
     md(r"""
-    Pressing **Train** calls `app.train()`. Here the notebook calls it once itself, with the
-    default configuration (the paper's: α = 0.9, λ_KL = 1, Charbonnier KL, GRU), so the views
-    above fill in even when the notebook runs unattended. (On a fresh clone this trains; later it
-    is read from the cache. The numbers depend slightly on the CPU, hence no comparison of this
-    cell's output in CI.)
+    Pressing **Train** calls `app.train()`, which trains the configuration once per seed of the
+    `seeds` range (it keeps at least two). Here the notebook calls it itself, with the default
+    configuration (the paper's: α = 0.9, λ_KL = 1, Ψ(KL) per window, GRU) and seeds 0 and 1, so
+    the views above fill in even when the notebook runs unattended. (On a fresh clone this trains
+    two models; later they are read from the cache. The numbers depend slightly on the CPU, hence
+    no comparison of this cell's output in CI.)
     """),
     code(r"""
     # NBVAL_IGNORE_OUTPUT
-    row = app.train()
+    rows = app.train()
     display(Markdown(A.rows_to_markdown(app.rows)))
-    print(f"trained in {row['train_s']:.0f} s" if not row["cached"] else "from the cache")
+    for r in rows:
+        print(f"seed {r['seed']}: " + ("from the cache" if r["cached"] else f"trained in {r['train_s']:.0f} s"))
     """),
     code(r"""
-    metrics = ("e_rec", "e_trec", "pser", "pskld", "diversity", "apd_m", "foot_skating_mps", "freeze", "loop")
-    print("configuration as set:", (row["alpha"], row["lambda_kl"], row["kl"], row["cell"]) == (0.9, 1.0, "charbonnier", "gru"))
-    print("all metrics finite:", all(np.isfinite(row[k]) for k in metrics))
-    print("rollouts finite:", row["finite"] == row["rollouts"] == 3)
-    again = A.run_config(app.config())
-    print("pressing Train again reads the cache:", again["cached"])
-    print("same row:", all(again[k] == row[k] for k in metrics + ("active_units", "key")))
-    print("frames per cached rollout:", [len(m) for m in A.load_rollout(again)])
+    print("configuration as set:", all((r["alpha"], r["lambda_kl"], r["kl"], r["cell"]) == (0.9, 1.0, "charbonnier", "gru") for r in rows))
+    print("seeds:", [r["seed"] for r in rows], "- one configuration:", len(A.configurations(rows)) == 1)
+    print("every figure finite:", all(r[k] is not None and np.isfinite(r[k]) for r in rows for k in A.ROW_FIGURES))
+    print("long rollouts judged per seed:", [len(r["failed_long"]) for r in rows])
+    again = A.run_seeds(app.config(), app.seed_list(), log=lambda line: None)
+    print("pressing Train again reads the cache:", all(r["cached"] for r in again))
+    print("same rows:", all(a[k] == r[k] for a, r in zip(again, rows) for k in (*A.ROW_FIGURES, "key")))
+    print("frames per cached rollout:", [len(m) for m in A.load_rollout(again[0])])
     """),
     md(r"""
-    The running table and the metrics against α (top) and λ_KL (bottom), one point per trained
-    configuration (circles: Charbonnier KL, crosses: standard KL; blue GRU, red LSTM). Each panel
-    varies one knob: the α row shows the runs at the λ_KL you set (here 1), the λ_KL row those at
-    your α (here 0.9), so no panel mixes in another setting of the knob it does not plot. Train a
-    few more with the controls and watch the points appear:
+    The running table gives each configuration's figures as the mean over its seeds and, in
+    brackets, the lowest and the highest seed. The plot shows the figures against α (top) and λ_KL
+    (bottom): a point is a configuration's mean over its seeds, its bar spans the seeds, the dots
+    are the seeds (circles: Ψ(KL) per window, crosses: standard KL, triangles: Ψ per element; blue
+    GRU, red LSTM). Each panel varies one knob: the α row shows the runs at the λ_KL you set (here 1),
+    the λ_KL row those at your α (here 0.9), so no panel mixes in another setting of the knob it does
+    not plot. Train a few more with the controls and watch the points appear:
     """),
     code(r"""
     A.figure_image(A.plot_rows(app.rows)[0, 0].figure)
     """),
     md(r"""
+    ## One knob at a time, from two seeds: the stored sweep
+
+    Two seeds of the same configuration already differ: how much, and is a knob's effect bigger?
+    `results/ablations.json` holds the answer for the knobs the paper discusses, written by
+    `python -m lab ablations --sweep --save results/ablations.json` (14 configurations around the
+    paper's, each from seeds 0 and 1, at exactly these sizes; the command and commit are in
+    `results/ablations.md`): α over 0, 0.5, 0.9, 0.99 and λ_KL over 0.01, 1, 100, each with Ψ(KL)
+    and with the plain KL, plus the per-element Ψ and the LSTM at the paper's setting.
+    """),
+    code(r"""
+    stored = A.load_stored()
+    display(Markdown(A.rows_to_markdown(stored)))
+    """),
+    code(r"""
+    A.figure_image(A.plot_rows(stored, metrics=("e_rec", "abs_pser", "diversity", "active_fraction", "plausible"))[0, 0].figure)
+    """),
+    code(r"""
+    groups = {g["label"]: g for g in A.configurations(stored)}
+    paper = groups[A.AblationConfig().label]
+    print(f"the paper's configuration, seeds {paper['seeds']}: e_rec {paper['e_rec']['min']:.4f} to {paper['e_rec']['max']:.4f}, "
+          f"active units {paper['active_fraction']['min']:.2f} to {paper['active_fraction']['max']:.2f}")
+    for a in (0.0, 0.5, 0.99):
+        g = groups[A.AblationConfig(alpha=a).label]
+        overlap = g["e_rec"]["min"] <= paper["e_rec"]["max"] and paper["e_rec"]["min"] <= g["e_rec"]["max"]
+        print(f"α = {a:g}: e_rec {g['e_rec']['mean']:.4f} (seeds {g['e_rec']['min']:.4f} to {g['e_rec']['max']:.4f}); "
+              f"seeds overlap α = 0.9's: {overlap}")
+    for lk in (0.01, 100.0):
+        for kl in ("charbonnier", "standard"):
+            g = groups[A.AblationConfig(lambda_kl=lk, kl=kl).label]
+            print(f"λ_KL = {lk:g}, {kl:11s}: active units {g['active_fraction']['mean']:.2f} ({g['active_fraction']['min']:.2f} to "
+                  f"{g['active_fraction']['max']:.2f}), KL {g['kl_nats']['mean']:.3g} nats, diversity {g['diversity']['mean']:.2g}")
+    el = groups[A.AblationConfig(kl="charbonnier_element").label]
+    std = groups[A.AblationConfig(kl="standard").label]
+    print(f"λ_KL = 1: Ψ per window {paper['active_fraction']['mean']:.2f}, KL per window {std['active_fraction']['mean']:.2f}, "
+          f"Ψ per element {el['active_fraction']['mean']:.2f} of the units active")
+    print("plausible 60-s rollouts, every configuration:", sorted({round(g["plausible"]["mean"], 2) for g in groups.values()}))
+    """),
+    md("{SWEEP_DISCUSSION}"),
+    md(r"""
     ## What the bigger stored run says
 
-    `python -m lab experiments` (notebook 07) trained the same model at these widths for longer, on
-    the CMU corpus rather than the 12 samples used here, three times from different seeds, with the
-    paper's knob settings and the ablations the paper reports. Its rows for the C-models (means over
-    seeds and test clips; the intervals are in `results/experiments.md`):
+    `python -m lab experiments` (notebook 07) trained the same model at these widths six times
+    longer (2400 steps), from three seeds, with 95 % intervals over seeds and 41 test clips. Its
+    rows for the C-models, and the KL study's:
     """),
     code(r"""
     res = E.load_results()
     for n in ("C-aRes-GRU", "C-aRes-LSTM", "C-LSTM", "C-aRes-GRU-stdKL"):
         S = res["models"][n]["summary"]
-        print(f"{E._disp(n):18s} e_rec {S['e_rec']['mean']:.3f}  active units {S['active_fraction']['mean']:.2f}  "
-              f"PSER {S['pser@1-frame']['mean']:+.2f}  diversity {S['diversity@1-frame']['mean']:.2g}  (1-frame prefix)")
+        print(f"{n:18s} e_rec {S['e_rec']['mean']:.3f} [{S['e_rec']['lo']:.3f}, {S['e_rec']['hi']:.3f}]  "
+              f"active units {S['active_fraction']['mean']:.2f}  |PSER| {S['abs_pser']['mean']:.2f}  "
+              f"diversity {S['diversity']['mean']:.2g}  plausible {S['plausible']['mean']:.2f}")
+    kl = E.load_kl_study()
+    for r in ("psi-seq-1", "kl-seq-1", "psi-seq-100", "kl-seq-100", "psi-elem-1", "kl-elem-1"):
+        S = kl["models"][r]["summary"]
+        print(f"KL study, {kl['models'][r]['description']:38s}: active units {S['active_fraction']['mean']:.2f}")
     """),
     md(r"""
     ## Things to try
@@ -627,8 +727,11 @@ NB08 = [
     * **λ_KL = 100**, standard KL and Charbonnier: how many active units are left, and what happens
       to the rollout? (The reconstruction term, summed over a 32-frame window in `lab.train`'s
       "step" units, is of order $10^4$, which is why the slider reaches $10^3$.)
+    * **Ψ per element** at λ_KL = 1 against Ψ per window: the KL term of the later code.
     * **λ_KL = 0.001**: the KL barely constrains the posterior. Does diversity go up or down, and
       does the rollout stay plausible?
+    * **More seeds** (a seed range up to 0–4): does the spread of your favourite figure shrink, or
+      was a difference you saw between two configurations seed noise?
     * GRU against LSTM at the paper's setting.
 
     ## Exercises
@@ -638,7 +741,7 @@ NB08 = [
     """),
     exercise("08.1", r"""
     **Exercise 1.** With α close to 1, $e_{rec}$ falls. Show that for α → 1 teacher-forced $e_{rec}$ tends to the
-    copy-the-last-frame error of notebook 07, whatever the network does. Why is a low $e_{rec}$ then
+    error of notebook 07's zero-velocity row (copy the last frame), whatever the network does. Why is a low $e_{rec}$ then
     no evidence of a good *generator*?
     *Answer:* `answer =` a letter: as α → 1, teacher-forced $e_{rec}$ tends to (a) 0, (b) the copy-the-last-frame
     error, (c) the constant-velocity error, (d) a value that depends on the network.
@@ -646,10 +749,12 @@ NB08 = [
     solution_md(r"""
     **Solution 1.** The prediction is $\hat{\mathbf{n}}_{i+1} = \alpha\mathbf{n}_i + (1-\alpha) f$; as α → 1 it
     tends to $\mathbf{n}_i$ for any bounded $f$, i.e. to the input frame, and $e_{rec}$ tends to
-    the mean |frame difference| (≈ the copy-last-frame value). Under teacher forcing every step
+    the mean |frame difference| (the zero-velocity row's value). Under teacher forcing every step
     restarts from a real frame, so the model is never asked to keep a motion going; in a rollout
     the same model can slow down and freeze (see the freeze score), since each step keeps
-    90 % of the previous frame and the network must supply all the motion through $1-\alpha$.
+    90 % of the previous frame and the network must supply all the motion through $1-\alpha$. Notebook 07
+    measures both halves: constant velocity (0.008) predicts the next frame better than every learned
+    model, and no model's ten-minute rollout passes the plausibility measures.
     """),
     solution_code(r"""
     import lab.exercises
@@ -677,13 +782,15 @@ NB08 = [
     *Answer:* `answer =` the ratio $\Psi'(50) / 1$ of the two gradients.
     """),
     solution_md(r"""
-    **Solution 3.** $\Psi'(50) = 50/\sqrt{2501} \approx 0.9998$: at 50 nats, and all the more at the hundreds
-    of nats per sequence these models reach, Ψ pushes almost exactly as hard as the standard KL
-    (gradient 1), so it cannot keep units from collapsing there. Notebook 04 measures it: with Eq. 7
-    the synthetic runs collapse the same units as with the standard KL, and on real motion
-    neither collapses. The two differ only below about one nat per sequence, where
-    $\Psi'(s) \approx s$; the averaged form of the later code avoids collapse on the synthetic data
-    by dividing the KL weight by $T'D$, as the control without Ψ shows. `lab.kl.charbonnier_grad`
+    **Solution 3.** $\Psi'(50) = 50/\sqrt{2501} \approx 0.9998$: at 50 nats, and at the 62 nats per window the
+    paper's model reaches at λ_KL = 1 (notebook 07's KL study: Ψ′ = 0.997), Ψ pushes almost exactly as
+    hard as the standard KL (gradient 1), so it cannot change collapse there — and there is none to
+    prevent: both keep most units active, and the study cannot tell them apart. Ψ differs only where
+    the KL it sees is a few nats or less, where $\Psi'(s) \approx s$: a large λ_KL squeezes the KL there
+    (at λ_KL = 100 the plain KL collapses every unit in every seed, while Ψ settles at 0.6 nats with
+    Ψ′ ≈ 0.5 and keeps a unit or three), and so does the later code's per-element average (Ψ keeps
+    0.85 of the units, the plain per-element KL collapses in two of three seeds). Notebook 04 shows
+    the same on synthetic data; the stored sweep above shows it at 400 steps. `lab.kl.charbonnier_grad`
     computes Ψ'.
     """),
     solution_code(r"""
@@ -696,8 +803,35 @@ NB08 = [
     checklist(["I can train one configuration with the widgets and find it again in the cache",
                "I read each panel as one knob varied with the others held fixed",
                "I can explain why α → 1 lowers teacher-forced e_rec whatever the network learns",
-               "I can say at which KL scale the Charbonnier penalty differs from the standard KL, and what that means for collapse"]),
+               "I can say at which KL scale the Charbonnier penalty differs from the standard KL, and what that means for collapse",
+               "I train a configuration from at least two seeds before I believe a difference between two configurations"]),
 ]
+
+
+# The reading of the stored sweep (results/ablations.json), written after its run.
+SWEEP_DISCUSSION = r"""
+Two seeds of one configuration agree closely — the paper's configuration's $e_{rec}$ runs from 0.0205
+to 0.0206 over its seeds, its active units from 0.83 to 0.88 — and the knobs move the figures far
+more than that:
+
+* **α decides $e_{rec}$**: 0.1064 at α = 0, 0.0586 at 0.5, 0.0150 at 0.99, and no seed of one value
+  comes near another's. At α = 0.99 the posterior collapses (no active unit) and the samples stop
+  differing: the residual carries the motion, and the latent is not needed.
+* **λ_KL decides collapse**: at λ_KL = 100 no unit survives with either KL term (Ψ leaves 0.0623
+  nats per window, the plain KL 0.0113); after 400 steps Ψ has not yet kept the unit or three that
+  the 2400-step KL study of notebook 07 finds. At λ_KL = 0.01 every unit is active (a KL of
+  1.15e+03 nats), and yet the samples are *less* diverse (0.00032, against 0.0045 at λ_KL = 1): the
+  posterior has moved far from $\mathcal{N}(0, I)$ and its mean follows the data, but the noise the
+  model samples hardly moves what it generates. Active units count what the posterior's mean
+  carries, not how much the samples vary.
+* **Ψ against the KL** at λ_KL = 1: 0.85 against 0.81 of the units, inside each other's seed range
+  — the same model, as notebooks 04 and 07 found at this KL scale. Ψ per element keeps every unit
+  (1.00).
+* **No configuration makes 60 plausible seconds** (plausible 0.0 everywhere): the α-residual models
+  freeze in place, α = 0 loops — the failures of notebook 07's ten-minute rollouts.
+"""
+SWEEP_QUOTES = ["0.0205", "0.0206", "0.83", "0.88", "0.1064", "0.0586", "0.0150", "0.0623", "0.0113", "1.15e+03",
+                "0.00032", "0.0045", "0.85", "0.81", "1.00"]
 
 
 def main(argv=None) -> int:
@@ -707,7 +841,8 @@ def main(argv=None) -> int:
         write([md(CLAIMS_DISCUSSION, quotes=CLAIMS_QUOTES) if c.source == "{CLAIMS_DISCUSSION}" else c for c in NB07],
               "07_evaluation.ipynb")
     if "08" in which:
-        write(NB08, "08_ablations.ipynb")
+        write([md(SWEEP_DISCUSSION, quotes=SWEEP_QUOTES) if c.source == "{SWEEP_DISCUSSION}" else c for c in NB08],
+              "08_ablations.ipynb")
     return 0
 
 
