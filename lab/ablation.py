@@ -388,14 +388,8 @@ def load_stored(path: Path | str | None = None) -> list[dict]:
     ``python -m lab ablations --sweep --save results/ablations.json``); a clear error naming the
     file if it is missing or not one."""
     path = Path(path) if path is not None else E.RESULTS_DIR / "ablations.json"
-    if not path.exists():
-        raise FileNotFoundError(f"{path} not found: run `python -m lab ablations --sweep --save {path}` first")
-    try:
-        doc = json.loads(path.read_text())
-    except ValueError as e:
-        raise ValueError(f"{path}: not valid JSON ({e})") from e
-    if not isinstance(doc, dict) or not isinstance(doc.get("rows"), list) or \
-            any(not isinstance(r, dict) or "configuration" not in r for r in doc["rows"]):
+    doc = E.read_results(path, f"python -m lab ablations --sweep --save {path}", ("rows",), "a stored ablation file")
+    if not isinstance(doc["rows"], list) or any(not isinstance(r, dict) or "configuration" not in r for r in doc["rows"]):
         raise ValueError(f"{path}: not a stored ablation file (no list of rows)")
     return doc["rows"]
 

@@ -80,7 +80,7 @@ __all__ = [
     "RESULTS_DIR", "load_results", "load_rollouts", "markdown_sections", "test_features", "mean_spectrum",
     "plot_comparison", "plot_spectra", "plot_samples", "plot_plausibility", "plot_claims", "plot_kl_study",
     "KL_REGIMES", "KL_CLAIMS", "VQ_REGIMES", "VQ_CLAIMS", "REGIMES", "STUDIES", "study_markdown", "kl_table",
-    "load_kl_study", "load_study", "claims_against_study", "prepared_data", "figure_values", "test_windows", "versions",
+    "load_kl_study", "load_study", "claims_against_study", "prepared_data", "figure_values", "test_windows", "versions", "read_results", "show_study",
 ]
 
 RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
@@ -738,16 +738,16 @@ def summarize(values: dict[str, list[list[float]]]) -> dict[str, dict | None]:
     return out
 
 
-def _read_results(path: Path, run: str, keys: tuple[str, ...], what: str) -> dict:
-    """A results JSON file as a dict; a clear error naming the file if it is missing, not JSON,
-    or lacks one of ``keys``."""
+def read_results(path: Path, run: str, keys: tuple[str, ...], what: str) -> dict:
+    """A results JSON file (an object with ``keys``) as a dict; a clear error naming the file if
+    it is missing (saying to run the command ``run`` that writes it), not JSON, or not ``what``."""
     if not path.exists():
-        raise FileNotFoundError(f"{path} not found: run `{run}` (or --quick) first")
+        raise FileNotFoundError(f"{path} not found: run `{run}` first")
     try:
         res = json.loads(path.read_text())
     except ValueError as e:
         raise ValueError(f"{path}: not valid JSON ({e})") from e
-    missing = [k for k in keys if k not in res]
+    missing = [k for k in keys if k not in res] if isinstance(res, dict) else list(keys)
     if missing:
         raise ValueError(f"{path}: not {what} (missing {missing})")
     return res
@@ -756,7 +756,7 @@ def _read_results(path: Path, run: str, keys: tuple[str, ...], what: str) -> dic
 def load_results(path: Path | str | None = None) -> dict:
     """The stored results (default ``results/experiments.json``) as a dict."""
     path = Path(path) if path is not None else RESULTS_DIR / "experiments.json"
-    return _read_results(path, "python -m lab experiments", ("command", "config", "models", "claims"), "an experiments file")
+    return read_results(path, "python -m lab experiments", ("command", "config", "models", "claims"), "an experiments file")
 
 
 def load_kl_study(path: Path | str | None = None) -> dict:
@@ -768,7 +768,7 @@ def load_study(part: str, path: Path | str | None = None) -> dict:
     """The stored regime study ``part`` ("kl" or "vq"; default ``results/<its stem>.json``) as a dict."""
     stem = STUDIES[part][3]
     path = Path(path) if path is not None else RESULTS_DIR / f"{stem}.json"
-    return _read_results(path, f"python -m lab experiments --part {part}", ("command", "config", "regimes", "models", "claims"),
+    return read_results(path, f"python -m lab experiments --part {part}", ("command", "config", "regimes", "models", "claims"),
                          f"a {STUDIES[part][4][4:]} file")
 
 
@@ -1068,6 +1068,20 @@ def study_markdown(results: dict) -> str:
         "The claims about a weaker KL term, each against the paper's recipe (Ψ per window, λ_KL = 1)"
     L += ["", f"## {heading}", ""] + _claims_markdown(results["claims"])
     return "\n".join(L)
+
+
+def show_study(study: dict) -> None:
+    """Notebook 07's view of a stored regime study: the command, commit and time that made it,
+    its table, its plot (``plot_kl_study``) and each claim's verdict pair by pair."""
+    import matplotlib.pyplot as plt
+    from IPython.display import Markdown, display
+
+    print(f"{study['command']} | commit {str(study['versions']['git_commit'])[:10]} | {study['timings_s']['total'] / 60:.0f} min")
+    display(Markdown(kl_table(study)))
+    plot_kl_study(study)
+    plt.show()
+    for c in study["claims"]:
+        print(f"- [{c['verdict']}] {c['claim']}:", "; ".join(f"{p['a']} vs {p['b']} {p['verdict']}" for p in c["pairs"]))
 
 
 def markdown_sections(results: dict) -> dict[str, str]:

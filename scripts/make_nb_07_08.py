@@ -394,12 +394,7 @@ NB07 = [
     """),
     code(r"""
     kl = E.load_kl_study()
-    print(kl["command"], "| commit", str(kl["versions"]["git_commit"])[:10], f"| {kl['timings_s']['total'] / 60:.0f} min")
-    display(Markdown(E.kl_table(kl)))
-    E.plot_kl_study(kl)
-    plt.show()
-    for c in kl["claims"]:
-        print(f"- [{c['verdict']}] {c['claim']}:", "; ".join(f"{p['a']} vs {p['b']} {p['verdict']}" for p in c["pairs"]))
+    E.show_study(kl)
     """),
     md(r"""
     ## 9 · A VQ baseline as strong as the paper's?
@@ -415,12 +410,7 @@ NB07 = [
     """),
     code(r"""
     vq = E.load_study("vq")
-    print(vq["command"], "| commit", str(vq["versions"]["git_commit"])[:10], f"| {vq['timings_s']['total'] / 60:.0f} min")
-    display(Markdown(E.kl_table(vq)))
-    E.plot_kl_study(vq)
-    plt.show()
-    for c in vq["claims"]:
-        print(f"- [{c['verdict']}] {c['claim']}:", "; ".join(f"{p['a']} {p['verdict']}" for p in c["pairs"]))
+    E.show_study(vq)
     print("active units per seed:", {r: m["active_units"] for r, m in vq["models"].items()})
     """),
     md(r"""
