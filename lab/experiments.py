@@ -75,7 +75,7 @@ from .study import prefix_frames
 from .utils import atomic_path, atomic_write, seed_everything
 
 __all__ = [
-    "ExperimentConfig", "MODEL_NAMES", "BASELINE_NAMES", "CLAIMS", "PAPER", "PAPER_SCALE", "PREFIXES", "TestSet",
+    "ExperimentConfig", "ModelSpec", "MODELS", "MODEL_NAMES", "BASELINE_NAMES", "CLAIMS", "PAPER", "PAPER_SCALE", "PREFIXES", "TestSet",
     "build_model", "test_set", "evaluate", "run", "summarize", "check_claims", "to_markdown", "main",
     "RESULTS_DIR", "load_results", "load_rollouts", "markdown_sections", "test_features", "mean_spectrum",
     "plot_comparison", "plot_spectra", "plot_samples", "plot_plausibility", "plot_claims", "plot_kl_study",
@@ -87,17 +87,45 @@ RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
 PREFIXES = ("1-frame", "10%", "50%")
 SAMPLE_CATEGORY = "dance"  # the continuations of the first test clip of this activity are stored
 
-# name -> short description. α in the Markdown, "a" in names you can type.
-MODEL_NAMES: dict[str, str] = {
-    "C-aRes-GRU": "two-stream VRNN, α-residual (α = 0.9), GRU, Charbonnier KL (the paper's model)",
-    "C-aRes-LSTM": "same with LSTM cells",
-    "C-LSTM": "LSTM cells without the α-residual",
-    "C-aRes-GRU-stdKL": "C-αRes-GRU trained with the standard KL to N(0, I) instead of Ψ(KL) (posterior-collapse check)",
-    "VQ-aRes": "QuaterNet-style 2-layer GRU + sampling layer (noise 32), α-residual, C-model loss",
-    "VQ": "same without the α-residual",
-    "Q": "QuaterNet-style 2-layer GRU, deterministic, α-residual, L_rec only",
-    "S": "STCN-style dilated causal conv (128-frame receptive field), 3 latent layers, learned prior",
+@dataclass(frozen=True)
+class ModelSpec:
+    """One learned row of the family: what it is, how ``build_model`` builds it and trains it.
+
+    family: "C" (``TwoStreamVRNN``), "Q" (``QuaterNetRNN``: Q when not ``stochastic``, else VQ)
+    or "S" (``STCN``); rnn and alpha: the C-model's cell and α-residual (alpha also Q's/VQ's);
+    kl_mode, lambda_kl: the KL term; vpose: trained with L_vp; paper_row: the key of the paper's
+    ACCAD-trained row in ``PAPER`` (None: the paper has none)."""
+
+    description: str
+    family: str
+    rnn: str = "gru"
+    alpha: float = 0.9
+    stochastic: bool = True
+    kl_mode: str = "charbonnier_sequence"
+    lambda_kl: float = 1.0
+    vpose: bool = True
+    paper_row: str | None = None
+
+
+# name -> its spec, the one place a model variant is added. α in the Markdown, "a" in names you can type.
+MODELS: dict[str, ModelSpec] = {
+    "C-aRes-GRU": ModelSpec("two-stream VRNN, α-residual (α = 0.9), GRU, Charbonnier KL (the paper's model)", "C",
+                            paper_row="C-aRes-GRU-ACCAD"),
+    "C-aRes-LSTM": ModelSpec("same with LSTM cells", "C", rnn="lstm", paper_row="C-aRes-LSTM-ACCAD"),
+    "C-LSTM": ModelSpec("LSTM cells without the α-residual", "C", rnn="lstm", alpha=0.0, paper_row="C-LSTM-ACCAD"),
+    "C-aRes-GRU-stdKL": ModelSpec("C-αRes-GRU trained with the standard KL to N(0, I) instead of Ψ(KL) "
+                                  "(posterior-collapse check)", "C", kl_mode="standard"),
+    "VQ-aRes": ModelSpec("QuaterNet-style 2-layer GRU + sampling layer (noise 32), α-residual, C-model loss", "Q",
+                         paper_row="VQ-aRes-ACCAD"),
+    "VQ": ModelSpec("same without the α-residual", "Q", alpha=0.0, paper_row="VQ-ACCAD"),
+    # L_rec only (A.1): no KL, and no VPoser term
+    "Q": ModelSpec("QuaterNet-style 2-layer GRU, deterministic, α-residual, L_rec only", "Q", stochastic=False,
+                   lambda_kl=0.0, vpose=False, paper_row="Q-ACCAD"),
+    # STCN's own KL(q || p) to its learned prior, no Charbonnier
+    "S": ModelSpec("STCN-style dilated causal conv (128-frame receptive field), 3 latent layers, learned prior", "S",
+                   kl_mode="standard", paper_row="S-ACCAD"),
 }
+MODEL_NAMES: dict[str, str] = {n: m.description for n, m in MODELS.items()}
 BASELINE_NAMES: dict[str, str] = {
     "zero-velocity": "hold the last frame (trivial; no training)",
     "constant-velocity": "x_{t+1} = 2 x_t - x_{t-1} on the features (trivial; no training)",
@@ -258,35 +286,27 @@ class ExperimentConfig:
 
 
 def build_model(name: str, cfg: ExperimentConfig, seed: int = 0):
-    """(model, TrainConfig) for one of ``MODEL_NAMES`` at the widths of ``cfg``, trained from ``seed``."""
+    """(model, TrainConfig) for one of ``MODELS`` at the widths of ``cfg``, trained from ``seed``."""
     from .models import TwoStreamVRNN, VRNNConfig
     from .models.baselines import STCN, QuaterNetConfig, QuaterNetRNN, STCNConfig
     from .train import TrainConfig
 
-    kl = "charbonnier_sequence"
-    lambda_kl = 1.0
-    if name.startswith("C-"):
-        rnn = "lstm" if "LSTM" in name else "gru"
-        alpha = 0.9 if "aRes" in name else 0.0
+    spec = MODELS.get(name)
+    if spec is None:
+        raise ValueError(f"unknown model {name!r}; choose from {list(MODELS)}")
+    if spec.family == "C":
         (te, pe), (th, ph), (tl, pl) = cfg.c_embed, cfg.c_hidden, cfg.c_latent
-        model = TwoStreamVRNN(VRNNConfig(rnn=rnn, alpha=alpha, trans_embed=te, pose_embed=pe, trans_hidden=th,
+        model = TwoStreamVRNN(VRNNConfig(rnn=spec.rnn, alpha=spec.alpha, trans_embed=te, pose_embed=pe, trans_hidden=th,
                                          pose_hidden=ph, trans_latent=tl, pose_latent=pl))
-        if name.endswith("stdKL"):
-            kl = "standard"
-    elif name in ("VQ-aRes", "VQ", "Q"):
-        model = QuaterNetRNN(QuaterNetConfig(hidden=cfg.q_hidden, noise=cfg.q_noise, stochastic=name != "Q",
-                                             alpha=0.0 if name == "VQ" else 0.9))
-        if name == "Q":
-            lambda_kl = 0.0  # L_rec only (A.1); Q has no KL anyway
-    elif name == "S":
+    elif spec.family == "Q":
+        model = QuaterNetRNN(QuaterNetConfig(hidden=cfg.q_hidden, noise=cfg.q_noise, stochastic=spec.stochastic,
+                                             alpha=spec.alpha))
+    else:
         model = STCN(STCNConfig(channels=cfg.s_channels, latent=cfg.s_latent, latent_hidden=cfg.s_hidden,
                                 dec_hidden=2 * cfg.s_hidden))
-        kl = "standard"  # STCN's own KL(q || p) to its learned prior
-    else:
-        raise ValueError(f"unknown model {name!r}; choose from {list(MODEL_NAMES)}")
     tc = TrainConfig(steps=cfg.steps, batch_size=cfg.batch_size, seq_len=cfg.seq_len, lr=cfg.lr,
-                     lr_final=cfg.lr / 10, seed=seed, fps=cfg.fps, lambda_kl=lambda_kl,
-                     lambda_vp=cfg.lambda_vp if name != "Q" else 0.0, kl_mode=kl)
+                     lr_final=cfg.lr / 10, seed=seed, fps=cfg.fps, lambda_kl=spec.lambda_kl,
+                     lambda_vp=cfg.lambda_vp if spec.vpose else 0.0, kl_mode=spec.kl_mode)
     return model, tc
 
 
@@ -928,10 +948,9 @@ def _ci(e: dict | None, nd: int = 3, scale: float = 1.0) -> str:
 
 
 def _paper_key(name: str) -> str | None:
-    """Our model name -> the paper's ACCAD-trained row (ACCAD is the smaller training set)."""
-    if name == "C-aRes-GRU-stdKL" or name in BASELINE_NAMES:
-        return None
-    return f"{name}-ACCAD"
+    """Our model name -> the paper's ACCAD-trained row (ACCAD is the smaller training set), or None."""
+    spec = MODELS.get(name)
+    return spec.paper_row if spec else None
 
 
 def to_markdown(results: dict) -> str:

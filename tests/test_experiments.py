@@ -185,6 +185,28 @@ def test_one_process_and_two_workers_agree(tmp_path):
     assert a["models"]["C-aRes-GRU"]["values"] == b["models"]["C-aRes-GRU"]["values"]
 
 
+def test_every_model_is_built_from_its_spec():
+    """A variant is one entry of ``MODELS``: its builder, cell, α, KL term, L_vp and paper row come
+    from it (none from parsing its display name)."""
+    cfg = E.ExperimentConfig.quick()
+    classes = {"C": "TwoStreamVRNN", "Q": "QuaterNetRNN", "S": "STCN"}
+    for name, spec in E.MODELS.items():
+        model, tc = E.build_model(name, cfg, seed=3)
+        assert type(model).__name__ == classes[spec.family], name
+        assert (tc.kl_mode, tc.lambda_kl, tc.seed) == (spec.kl_mode, spec.lambda_kl, 3), name
+        assert tc.lambda_vp == (cfg.lambda_vp if spec.vpose else 0.0), name
+        if spec.family in ("C", "Q"):
+            assert model.config.alpha == spec.alpha, name
+        if spec.family == "C":
+            assert model.config.rnn == spec.rnn, name
+        if spec.family == "Q":
+            assert model.config.stochastic == spec.stochastic, name
+        assert spec.paper_row is None or spec.paper_row in E.PAPER["table2"]["H"], name
+    assert E.MODEL_NAMES == {n: m.description for n, m in E.MODELS.items()}
+    with pytest.raises(ValueError, match="unknown model 'C-RNN'"):
+        E.build_model("C-RNN", cfg)
+
+
 def test_bad_configurations_are_refused(capsys):
     assert E.main(["--quick", "--seeds", "1", "1", "--out", "/tmp"]) == 2
     assert "seeds must be distinct" in capsys.readouterr().err
