@@ -55,11 +55,11 @@ POLL_SLICE_S = 1.0
 def poll_in_slices(channel, slice_s: float = POLL_SLICE_S) -> None:
     """Make ``channel.get_msg(timeout=T)`` wait in polls of at most ``slice_s`` seconds until T.
 
-    nbclient waits for a cell's reply with one poll of the cell's whole time limit (900 s). On
-    this machine that poll sometimes misses the reply's wake-up (measured with notebook 08: the
-    kernel idle with the reply sent, nbclient asleep until the 900 s were up, then reading it at
-    once), so a one-minute notebook took 15. A fresh poll sees a message that is already there,
-    so polling in slices costs at most ``slice_s`` per missed wake-up; Empty still comes at T.
+    nbclient waits for a cell's reply with one poll of the cell's whole time limit. That poll can
+    miss the reply's wake-up (seen with notebook 08: the kernel idle with its reply sent, nbclient
+    asleep until the limit was up, then reading the reply at once). A fresh poll sees a message
+    that is already there, so polling in slices costs at most ``slice_s`` per missed wake-up;
+    Empty still comes at T.
     """
     get = channel.get_msg
 
