@@ -33,9 +33,11 @@ lab: venv
 test: venv
 	$(PY) -m pytest
 
-# Re-execute every notebook in place, top to bottom (commit the result).
+# Sync each notebook with its script (notebooks/NAME.py, jupytext; the file edited last wins), then
+# re-execute it in place, top to bottom (commit the result). NB="03_elbo 07_evaluation": only those.
+NB ?=
 notebooks: venv
-	$(PY) -m lab.notebooks
+	$(PY) -m lab.notebooks $(NB)
 
 # The student edition: solutions removed, a check cell after every exercise (dist/student/, not committed).
 student: venv

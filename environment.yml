@@ -15,6 +15,7 @@ dependencies:
   - pillow=13.0.0
   - jupyterlab=4.6.7
   - ipykernel=7.4.0
+  - jupytext=1.19.8
   - pytest=9.2.0
   - nbval=0.11.0
   - nbformat=5.11.1

@@ -1,7 +1,20 @@
-"""Re-execute the course notebooks in place, top to bottom: ``python -m lab.notebooks [NAMES]``.
+"""Sync and re-execute the course notebooks in place: ``python -m lab.notebooks [NAMES]``.
 
-Instructors run this (``make notebooks``) after changing ``lab`` so the committed notebooks
-carry fresh outputs; nbval then checks those outputs in CI.
+Every notebook ``notebooks/NAME.ipynb`` is paired (jupytext) with ``notebooks/NAME.py``, its
+cells as a percent-format Python script: ``# %%`` starts a code cell, ``# %% [markdown]`` a
+markdown cell, and the header line carries the cell's metadata (``tags=["exercise"]``,
+``exercise="07.1"``, ``quotes=[...]``). Either file may be edited: in JupyterLab (where jupytext
+saves both) or the script in any editor. Instructors run this (``make notebooks``) after
+changing a notebook or ``lab``:
+
+1. **sync**: where a pair's cells disagree, the file modified last is the source and the other
+   is rewritten from it (the notebook keeps the outputs of the cells the script did not change);
+2. **execute** each notebook top to bottom, in place, its run metadata stripped;
+3. rewrite the script, so it is never older than its notebook (JupyterLab's jupytext refuses to
+   open a pair whose script is older and differs).
+
+``--sync`` stops after step 1; ``--check`` changes nothing and exits 1 where a pair disagrees
+(a test runs it). nbval then checks the stored outputs in CI.
 """
 
 from __future__ import annotations
@@ -12,7 +25,84 @@ import queue
 import sys
 import time
 
+from .utils import atomic_path
+
 NOTEBOOKS_DIR = pathlib.Path(__file__).resolve().parents[1] / "notebooks"
+PAIR_FORMAT = "py:percent"  # the text half of each notebook's jupytext pair (notebook metadata says so too)
+
+
+def pair_path(notebook: str | pathlib.Path) -> pathlib.Path:
+    """The script paired with ``notebook`` (``NAME.ipynb`` -> ``NAME.py``)."""
+    return pathlib.Path(notebook).with_suffix(".py")
+
+
+def pair_text(nb) -> str:
+    """The percent-format script of notebook ``nb`` (an nbformat node), as jupytext writes it."""
+    import jupytext
+
+    return jupytext.writes(nb, fmt=PAIR_FORMAT)
+
+
+def _read_notebook(path: pathlib.Path):
+    import nbformat
+
+    try:
+        return nbformat.read(path, as_version=4)
+    except Exception as err:  # a person's edit broke the JSON: name the file, not nbformat's stack
+        raise ValueError(f"{path}: not a readable notebook ({type(err).__name__}: {err})") from None
+
+
+def pair_difference(notebook: str | pathlib.Path) -> str | None:
+    """None where ``notebook``'s script holds exactly its cells (``pair_text``); else what
+    differs, for a person: the missing file, or the first lines that differ (a unified diff)."""
+    import difflib
+
+    notebook = pathlib.Path(notebook)
+    script = pair_path(notebook)
+    if not script.exists():
+        return f"{script.name} is missing (python -m lab.notebooks --sync {notebook.name} writes it)"
+    want, have = pair_text(_read_notebook(notebook)), script.read_text(encoding="utf-8")
+    if want == have:
+        return None
+    diff = difflib.unified_diff(have.splitlines(), want.splitlines(), script.name, f"{notebook.name} as a script",
+                                lineterm="", n=1)
+    return "\n".join(list(diff)[:14])
+
+
+def sync_pair(notebook: str | pathlib.Path) -> str:
+    """Make ``notebook`` and its script hold the same cells; returns what was done, in words.
+
+    Where they already agree nothing is written. Otherwise the file modified last is the source:
+    a newer script rewrites the notebook's cells (jupytext's ``combine_inputs_with_outputs``:
+    cells it did not change keep their outputs and ids; a changed code cell's outputs are stale
+    until the notebook is executed), a newer notebook rewrites the script. Both writes are atomic.
+    A missing script is written from the notebook.
+    """
+    import jupytext
+    import nbformat
+    from jupytext.combine import combine_inputs_with_outputs
+
+    notebook = pathlib.Path(notebook)
+    script = pair_path(notebook)
+    if pair_difference(notebook) is None:
+        return f"{notebook.name}: in sync"
+    if script.exists() and script.stat().st_mtime > notebook.stat().st_mtime:
+        try:
+            cells = jupytext.read(script, fmt=PAIR_FORMAT)
+        except Exception as err:
+            raise ValueError(f"{script}: not a readable percent-format script ({type(err).__name__}: {err})") from None
+        nb = combine_inputs_with_outputs(cells, _read_notebook(notebook), fmt=PAIR_FORMAT)
+        with atomic_path(notebook) as tmp:
+            nbformat.write(nb, tmp)
+        _write_script(notebook, nb)  # jupytext's own spelling of what was read (an edit may not be)
+        return f"{notebook.name}: cells taken from {script.name} (modified last)"
+    _write_script(notebook, _read_notebook(notebook))
+    return f"{script.name}: written from {notebook.name} (modified last)"
+
+
+def _write_script(notebook: pathlib.Path, nb) -> None:
+    with atomic_path(pair_path(notebook)) as tmp:
+        tmp.write_text(pair_text(nb), encoding="utf-8")
 
 
 def strip_run_metadata(nb) -> None:
@@ -93,8 +183,6 @@ def execute(path: pathlib.Path, timeout: int = 900) -> float:
     start = time.perf_counter()
     Client(nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
     strip_run_metadata(nb)
-    from .utils import atomic_path
-
     with atomic_path(path) as tmp:  # an interrupted run keeps the committed notebook intact
         nbformat.write(nb, tmp)
     return time.perf_counter() - start
@@ -112,7 +200,7 @@ def nearest_heading(cells, position: int) -> str | None:
 
 def describe_cell(path: str | pathlib.Path, cells, cell) -> str:
     """Where a (failing) cell is, for a person: its position in the file counting markdown cells
-    (0-based, as the issues and the notebook generators count), the nearest heading above it, and
+    (0-based, as the issues count), the nearest heading above it, and
     the command that re-executes the notebook so its stored outputs are fresh."""
     path = pathlib.Path(path)
     pos = next((i for i, c in enumerate(cells) if c is cell), None)
@@ -126,21 +214,47 @@ def describe_cell(path: str | pathlib.Path, cells, cell) -> str:
         lines.append(f"the cell starts: {first[:100]}")
     lines.append("if the change in lab/ is intended, refresh the stored outputs with:")
     lines.append(f"    python -m lab.notebooks {path.name}")
-    lines.append("(or re-run its generator first if you changed the cells: scripts/make_nb_*.py)")
+    lines.append(f"(it syncs {pair_path(path).name}, the notebook's script, first: either file may be edited)")
     return "\n".join(lines)
 
 
+def _notebook_path(name: str) -> pathlib.Path:
+    """A notebook named on the command line: a bare name (``03_elbo``, ``03_elbo.ipynb`` or its
+    script ``03_elbo.py``) is in ``notebooks/``; a name with a folder is taken as it is."""
+    path = pathlib.Path(name).with_suffix(".ipynb")
+    return NOTEBOOKS_DIR / path if path.parent == pathlib.Path(".") else path
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("names", nargs="*", help="notebook file names (default: all in notebooks/)")
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("names", nargs="*", help="notebooks: names in notebooks/ or paths (default: all in notebooks/)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--sync", action="store_true", help="only sync each notebook with its script")
+    mode.add_argument("--check", action="store_true", help="change nothing; exit 1 where a pair disagrees")
     args = parser.parse_args(argv)
-    paths = [NOTEBOOKS_DIR / n for n in args.names] or sorted(NOTEBOOKS_DIR.glob("*.ipynb"))
-    for p in paths:
-        if not p.exists():
-            print(f"{p}: no such notebook", file=sys.stderr)
-            return 2
-        print(f"executing {p.name} ...", flush=True)
-        print(f"  done in {execute(p):.0f} s", flush=True)
+    paths = [_notebook_path(n) for n in args.names] or sorted(NOTEBOOKS_DIR.glob("*.ipynb"))
+    missing = [p for p in paths if not p.exists()]
+    if missing:
+        print(f"{missing[0]}: no such notebook", file=sys.stderr)
+        return 2
+    try:
+        if args.check:
+            differ = [(p, d) for p in paths if (d := pair_difference(p)) is not None]
+            for p, d in differ:
+                print(f"{p.name} and {pair_path(p).name} disagree:\n{d}\n", file=sys.stderr)
+            print(f"{len(paths) - len(differ)} of {len(paths)} pairs agree")
+            return 1 if differ else 0
+        for p in paths:
+            print(sync_pair(p), flush=True)
+        if args.sync:
+            return 0
+        for p in paths:
+            print(f"executing {p.name} ...", flush=True)
+            print(f"  done in {execute(p):.0f} s", flush=True)
+            _write_script(p, _read_notebook(p))
+    except ValueError as err:  # an unreadable notebook or script: its name and the problem
+        print(err, file=sys.stderr)
+        return 2
     return 0
 
 

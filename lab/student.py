@@ -71,6 +71,7 @@ def student_notebook(nb, name: str = "notebook"):
             cells.append(check)
     out.cells = cells
     out.metadata.pop("widgets", None)
+    out.metadata.pop("jupytext", None)  # a handout: no script beside each notebook
     return out
 
 

@@ -62,10 +62,12 @@ def _free_port() -> int:
 
 
 def _stripped_copy(src: Path, dst: Path) -> None:
-    """Copy ``notebooks/`` without outputs, so the browser really has to produce them."""
+    """Copy ``notebooks/`` without outputs, so the browser really has to produce them. The
+    notebooks' scripts stay behind: JupyterLab's jupytext refuses a notebook that a test edited
+    while its script, older, still holds the old cells."""
     import nbformat
 
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".ipynb_checkpoints"))
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".ipynb_checkpoints", "*.py"))
     for path in dst.glob("*.ipynb"):
         nb = nbformat.read(path, as_version=4)
         for cell in nb.cells:

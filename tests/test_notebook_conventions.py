@@ -1,6 +1,7 @@
 """Course conventions every notebook keeps: a header (learning goals, prerequisites, measured
 time) after the title, a closing checklist, and numbers quoted in markdown that match the outputs
-they quote (cells list them in ``metadata.quotes``; see scripts/nbgen.py); plus the nbval failure
+they quote (cells list them in ``metadata.quotes``: ``quotes=[...]`` on the cell's line of its
+script, notebooks/NAME.py); plus the nbval failure
 report that names a cell by its position in the file and the command that refreshes it."""
 
 import json
