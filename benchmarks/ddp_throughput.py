@@ -7,7 +7,7 @@
 
 1. prepare: the CMU corpus's training clips (``lab.data.load_corpus("train")``, about 1.5 h)
    are written as an AMASS tree (CMU/<subject>/<clip>_poses.npz) into ``--work-dir`` and
-   prepared with ``lab.prepare.prepare_dataset`` in 2 worker processes; printed: files, hours
+   prepared with ``lab.data.prepare.prepare_dataset`` in 2 worker processes; printed: files, hours
    and frames per second of wall time (a second run shows the resume: nothing to convert).
 2. training: for each N in ``--procs``, ``torchrun --standalone --nproc_per_node=N`` runs this
    script's ``--worker`` mode, which trains a TwoStreamVRNN (``--config``, a ``lab.cli``
@@ -38,9 +38,9 @@ import torch
 from lab import distributed
 from lab.cli import MODEL_PRESETS
 from lab.data import load_corpus
+from lab.data.prepare import PreparedClips, prepare_dataset
 from lab.io import save_amass
 from lab.models import TwoStreamVRNN, VRNNConfig
-from lab.prepare import PreparedClips, prepare_dataset
 from lab.train import TrainConfig, train
 
 WARMUP = 5

@@ -4,13 +4,13 @@
                                                      [--seed 0] [--threads 1] [--figure-dir artifacts/benchmark/]
 
 From the first frame of every seed, the 154 clips of the CMU corpus's test subjects and the 15
-DeepMimic samples (``lab.evaluation.benchmark_seeds``; ``--max-clips N``: N of them, evenly
+DeepMimic samples (``lab.eval.benchmark.benchmark_seeds``; ``--max-clips N``: N of them, evenly
 spaced, for a quick look), the model (default: the shipped one, ``lab.models.load_pretrained``)
 generates a ``--minutes``-long rollout at its training fps, batch 1. The measures, their
-thresholds and how each was calibrated on real data are in ``lab.evaluation`` (and
-``lab.plausibility``); this script runs them and prints, each figure beside its threshold:
+thresholds and how each was calibrated on real data are in ``lab.eval.benchmark`` (and
+``lab.eval.plausibility``); this script runs them and prints, each figure beside its threshold:
 
- 1. plausibility: per measure of ``lab.plausibility.assess``, the pass rate over the rollouts
+ 1. plausibility: per measure of ``lab.eval.plausibility.assess``, the pass rate over the rollouts
     (target >= 95 % each), beside the same measures of real motion (the test split played back
     to back) and two trivial baselines (a frozen first frame, a clip replayed);
  2. walking: from walking seeds, median pelvis speed and turning rate against the training
@@ -47,12 +47,12 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from lab import evaluation as E
 from lab.data import load_corpus
+from lab.eval import benchmark as E
+from lab.eval.plausibility import concatenate
 from lab.generate import generation_path, rollout
-from lab.gravity import GRAVITY
 from lab.models import load_checkpoint, load_pretrained
-from lab.plausibility import concatenate
+from lab.motion.gravity import GRAVITY
 from lab.utils import atomic_write, check_writable
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the timeline figure goes (default artifacts/benchmark/)")
     ap.add_argument("--batch", type=int, default=32, help="samples for the batched-throughput figure")
     ap.add_argument("--no-gravity", action="store_true",
-                    help="the model's raw output: rollouts without lab.gravity's constraint (default: with it, as rollout())")
+                    help="the model's raw output: rollouts without lab.motion.gravity's constraint (default: with it, as rollout())")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     ap.add_argument("--record", action="store_true",
                     help="write the target table into lab/pretrained/README.md (its 'Measured by make benchmark' section)")
@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"rollouts: {args.minutes:g} min = {n_frames} frames at batch 1 from the first frame of {len(seeds)} seeds "
           f"({sum(s.source == 'cmu test' for s in seeds)} CMU test-subject clips, "
           f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), noise seed {args.seed} + k for the k-th; "
-          f"{'no gravity (the raw model)' if gravity is None else f'with gravity (lab.gravity: {gravity})'}\n")
+          f"{'no gravity (the raw model)' if gravity is None else f'with gravity (lab.motion.gravity: {gravity})'}\n")
 
     # ---- the rollouts, evaluated one by one (a 10-minute motion is not kept)
     t = time.perf_counter()  # compile (or load from numba's cache) the compiled loop before anything is timed
@@ -288,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     os_ = E.one_step_summary(errors)
     print(f"\n5. one-step prediction, teacher-forced, on {windows.shape[0]} windows of {windows.shape[1]} frames of the "
           f"{len(test_clips)} test-subject clips (targets: frames 2..{windows.shape[1] - 1} of each window)\n")
-    print("| predictor | e_rec (lab.metrics.e_rec) | joint error (m) |")
+    print("| predictor | e_rec (lab.eval.metrics.e_rec) | joint error (m) |")
     print("|---|---|---|")
     for k, v in errors.items():
         print(f"| {k} | {v['e_rec']:.4f} | {v['joint_m']:.4f} |")
@@ -329,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.record:
         header = (f"Measured {time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC by `{' '.join(['benchmarks/perpetual_rollout.py', *(argv if argv is not None else sys.argv[1:])])}` "
                   f"on {cpu_name()}, {torch.get_num_threads()} torch thread(s): {len(results)} rollouts of {args.minutes:g} min, "
-                  f"{'without gravity (the raw model)' if gravity is None else 'with gravity (lab.gravity, as rollout() generates)'}.")
+                  f"{'without gravity (the raw model)' if gravity is None else 'with gravity (lab.motion.gravity, as rollout() generates)'}.")
         path = record_benchmark(PRETRAINED_README, [header, "", *table, "", verdict])
         print(f"recorded in {path}")
     return 0 if ok else 1

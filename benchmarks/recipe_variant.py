@@ -11,9 +11,9 @@ initial weights ``torch.manual_seed(SEED)``, the shipped pose prior for L_vp) wi
 ``--model`` / ``--train`` replaced, on the corpus's training subjects (~6 min on one core for
 2500 steps), then prints
 
-1. the one-step table of ``lab.evaluation.one_step_errors`` on the test subjects' 32-frame
+1. the one-step table of ``lab.eval.benchmark.one_step_errors`` on the test subjects' 32-frame
    windows: the model's forecast beside copy-the-last-frame and constant velocity, and the
-   decoder's ceiling (``lab.evaluation.decoder_ceiling``: given the true next frame's code);
+   decoder's ceiling (``lab.eval.benchmark.decoder_ceiling``: given the true next frame's code);
 2. one ``--minutes`` rollout (batch 1, with gravity, as ``rollout`` generates) from the first
    frame of each of ``--seeds`` evenly spaced benchmark seeds (the k-th with noise seed k): its
    per-minute timeline, median pelvis speed and failing plausibility measures;
@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lab import evaluation as E
 from lab.data import load_corpus
+from lab.eval import benchmark as E
 from lab.generate import rollout
 from lab.models import TwoStreamVRNN, VRNNConfig, load_checkpoint
 from lab.models.pose_prior import load_pose_prior

@@ -1,16 +1,54 @@
 """Perpetual Motion Lab: a small, readable library behind the teaching notebooks.
 
 Implements and explains *Perpetual Motion: Generating Unbounded Human Motion*
-(Zhang, Black, Tang, 2020). Submodules are imported on demand, so ``import lab`` is cheap:
+(Zhang, Black, Tang, 2020). Submodules are imported on demand, so ``import lab`` is cheap.
 
-- ``lab.rotations``  rotation conversions (axis-angle, quaternion w,x,y,z, matrix, 6D columns)
-- ``lab.skeleton``   the SMPL 22-joint tree and forward kinematics
-- ``lab.motion``     the ``Motion`` container and the paper's 135-D feature vector
-- ``lab.io``         AMASS ``.npz``, BVH and DeepMimic loaders/writers
-- ``lab.data``       the shipped real mocap samples and the train/test split
-- ``lab.canonical``  the paper's "AMASS coordinate" canonical frame
-- ``lab.kl``         KL terms and the Charbonnier penalty
-- ``lab.models``     the two-stream VRNN, baselines and the pose prior
+The library is built in layers, bottom first (``LAYERS``). A module imports only from its own
+layer and the layers below it (``tests/test_layers.py`` reads every import and checks it):
+
+    base       lab.utils, lab.intervals              atomic writes, seeding, argparse values, intervals
+    geometry   lab.geometry                          rotations (6D = first two columns), the SMPL
+                                                     skeleton and its forward kinematics
+    motion     lab.motion                            ``Motion`` and the 135-D features, the canonical
+                                                     frame (lab.motion.canonical), gravity
+    viz        lab.viz                               colours, matplotlib figures, the 3D player
+    data       lab.io, lab.data                      AMASS/BVH/FBX/DeepMimic readers, the corpus,
+                                                     the shipped samples, prepared collections
+    models     lab.models                            the two-stream VRNN, baselines, the pose prior,
+                                                     the numpy and compiled generation loops
+    losses     lab.losses                            the training terms; lab.losses.kl: KL and Ψ
+    generate   lab.generate                          rollouts from a seed clip (perpetual motion)
+    train      lab.train, lab.distributed            the training loop (one process or DDP)
+    eval       lab.eval                              metrics, plausibility, long-rollout statistics,
+                                                     the benchmark's targets
+    runs       lab.runs, lab.pretrained              the paper's experiments, the ablations, the
+                                                     shipped model's recipe
+    study      lab.study                             the blinded naturalness study
+    lessons    lab.lessons                           toy models, rotation regression, diagrams
+    apps       lab.apps                              the notebooks' widgets
+    course     lab.exercises, lab.notebooks,         exercise checks, notebook sync and execution,
+               lab.student, lab.pytest_plugin        the student edition, nbval's failure report
+    cli        lab.cli, lab.__main__                 ``python -m lab``
 """
 
 __version__ = "0.2.0"
+
+# (layer, modules under lab.), bottom first; a module's layer is the one naming its longest prefix
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("base", ("utils", "intervals")),
+    ("geometry", ("geometry",)),
+    ("motion", ("motion",)),
+    ("viz", ("viz",)),
+    ("data", ("io", "data")),
+    ("models", ("models",)),
+    ("losses", ("losses",)),
+    ("generate", ("generate",)),
+    ("train", ("train", "distributed")),
+    ("eval", ("eval",)),
+    ("runs", ("runs", "pretrained")),
+    ("study", ("study",)),
+    ("lessons", ("lessons",)),
+    ("apps", ("apps",)),
+    ("course", ("exercises", "notebooks", "student", "pytest_plugin")),
+    ("cli", ("cli", "__main__")),
+)

@@ -1,10 +1,10 @@
 """The lab's command line: ``python -m lab {train, generate, prepare, experiments, ablations} ...``.
 
     python -m lab train --steps 2000 --out runs/c_gru.pt          # train a C-model on the samples
-    python -m lab prepare ~/AMASS --out prepared/amass             # a large collection, once (lab.prepare)
+    python -m lab prepare ~/AMASS --out prepared/amass             # a large collection, once (lab.data.prepare)
     torchrun --standalone --nproc_per_node=2 -m lab train --data prepared/amass --out runs/amass.pt
     python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz --gif walk10.gif
-    python -m lab experiments --quick                             # the paper's tables (lab.experiments)
+    python -m lab experiments --quick                             # the paper's tables (lab.runs.experiments)
 
 Every subcommand has ``--help``. Bad input (an unknown seed clip, a missing checkpoint, a seed
 frame out of range, ...) ends with a one-line ``error:`` message on stderr and exit status 2.
@@ -14,14 +14,35 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
-import importlib.util
-import math
 import sys
 import time
 from pathlib import Path
 
-__all__ = ["main", "build_parser", "CliError", "MODEL_PRESETS", "output_paths", "number", "MAX_FRAMES"]
+import torch
+
+from . import distributed
+from .data import list_samples, load_sample, load_split
+from .data.prepare import PreparedClips, prepare_dataset
+from .eval.plausibility import CALIBRATION_MIN_S, assess, corpus_reference
+from .generate import generation_path, model_fps, rollout
+from .io import MotionFormatError, load_amass, load_bvh, save_amass, save_bvh
+from .models import (
+    CheckpointError,
+    TwoStreamVRNN,
+    VRNNConfig,
+    load_checkpoint,
+    load_pose_prior,
+    load_pretrained,
+    read_checkpoint,
+)
+from .motion.gravity import GRAVITY
+from .pretrained import train_shipped
+from .runs import ablation, experiments
+from .train import PRECISIONS, TrainConfig, TrainingDiverged, train, train_config_from_dict
+from .utils import COUNT, FPS, NONNEG, POSITIVE, check_writable, number
+from .viz import save_gif
+
+__all__ = ["main", "build_parser", "CliError", "MODEL_PRESETS", "output_paths", "MAX_FRAMES"]
 
 PROG = "python -m lab"
 
@@ -33,42 +54,6 @@ class CliError(Exception):
 # The most frames one `generate` may ask for, samples together: 2 M frames of 135 float32 features
 # and 22 rotation matrices are ~2.6 GB in memory; --minutes 1e9 must be an error, not an OOM kill.
 MAX_FRAMES = 2_000_000
-
-
-def number(kind: type = float, lo: float | None = None, hi: float | None = None, *,
-           lo_open: bool = False, hi_open: bool = False):
-    """An argparse ``type=``: a finite ``kind`` (int or float) in [lo, hi] (``*_open``: excluded).
-
-    ``--fps 0``, ``--minutes nan``, ``--lambda-kl -5`` or ``--steps 2.5`` are then refused by
-    argparse with one line naming the option (``argument --fps: '0' must be > 0``).
-    """
-    def parse(text: str):
-        try:
-            value = kind(text)  # int("2.5") raises: a count is never rounded silently
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
-        below = lo is not None and (value < lo or (lo_open and value == lo))
-        above = hi is not None and (value > hi or (hi_open and value == hi))
-        if below or above:
-            raise argparse.ArgumentTypeError(f"{text!r} must be {_range_text(lo, hi, lo_open, hi_open)}")
-        return value
-
-    parse.__name__ = kind.__name__  # argparse names the type in some messages
-    return parse
-
-
-def _range_text(lo, hi, lo_open, hi_open) -> str:
-    if hi is None:
-        return f"{'>' if lo_open else '>='} {lo:g}"
-    if lo is None:
-        return f"{'<' if hi_open else '<='} {hi:g}"
-    return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-
-
-COUNT, POSITIVE, NONNEG = number(int, 1), number(float, 0, lo_open=True), number(float, 0)
-FPS = number(float, 0, 1000, lo_open=True)  # mocap is 24-480 fps; 1e6 would only exhaust memory
 
 
 # Model widths per --config. "small" is VRNNConfig's default (CPU training in minutes), "paper"
@@ -118,7 +103,7 @@ examples:
 
 Files that cannot be read are skipped, each with a one-line reason; the rest is kept. The folder
 holds a memory-mapped feature array (float32, 135 per frame) and index.json (clips, subjects,
-subsets, offsets, the split by subject); see lab.prepare.
+subsets, offsets, the split by subject); see lab.data.prepare.
 """
 
 GENERATE_EPILOG = """\
@@ -137,7 +122,7 @@ Seed clips: the shipped samples (walk, run, jump, ...; see lab.data.list_samples
 to an AMASS .npz / .bvh file. Frame numbers count at the model's frame rate (30 fps for the
 shipped model). The outputs hold the seed frames first, then the generated ones, in the seed
 clip's world frame (Z up, metres). With --samples > 1, sample k goes to NAME_sample<k>.EXT.
-Motions of 10 s or more end with the plausibility verdict of lab.plausibility.assess (each
+Motions of 10 s or more end with the plausibility verdict of lab.eval.plausibility.assess (each
 measure, its threshold calibrated on real held-out clips, PASS/FAIL); the files are written
 either way.
 """
@@ -153,8 +138,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .train import PRECISIONS, TrainConfig
-
     d = TrainConfig()  # the defaults shown in --help are the library's
     p = _Parser(
         prog=PROG,
@@ -216,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pr = sub.add_parser("prepare", help="convert a large collection (AMASS tree, BVH/FBX folder) for training",
                         description="Convert every motion file under SOURCE into a memory-mapped feature array "
-                                    "and an index split by subject (lab.prepare), in parallel; resumable.",
+                                    "and an index split by subject (lab.data.prepare), in parallel; resumable.",
                         epilog=PREPARE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     pr.add_argument("source", metavar="SOURCE", help="an AMASS tree or a folder of .bvh / .fbx files")
     pr.add_argument("--out", required=True, metavar="DIR", help="the prepared folder (created; re-running resumes)")
@@ -253,14 +236,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="GIF frame rate; every k-th frame is drawn, k = model fps / F (default 15)")
     g.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
     g.add_argument("--no-gravity", action="store_true",
-                   help="the model's raw output, without lab.gravity (a body in the air for 0.6 s falls; the floor holds)")
+                   help="the model's raw output, without lab.motion.gravity (a body in the air for 0.6 s falls; the floor holds)")
     g.add_argument("--threads", type=COUNT, default=None, metavar="N", help="torch CPU threads (default: torch's choice)")
     g.add_argument("--force", action="store_true", help="replace output files that exist (always atomically)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    sub.add_parser("experiments", add_help=False, help="the paper's experiments and tables (lab.experiments; "
+    sub.add_parser("experiments", add_help=False, help="the paper's experiments and tables (lab.runs.experiments; "
                    "see `python -m lab experiments --help`)")
-    sub.add_parser("ablations", add_help=False, help="ablation studies (lab.ablation; "
+    sub.add_parser("ablations", add_help=False, help="ablation studies (lab.runs.ablation; "
                    "see `python -m lab ablations --help`)")
     return p
 
@@ -268,8 +251,6 @@ def build_parser() -> argparse.ArgumentParser:
 # ------------------------------------------------------------------------------- train
 def _model_and_train_configs(args):
     """(VRNNConfig, TrainConfig) from --config / --resume, then the explicitly given options."""
-    from .models import VRNNConfig, read_checkpoint
-    from .train import TrainConfig, train_config_from_dict
 
     if args.resume is not None:
         ck, _ = read_checkpoint(args.resume)  # validated; FileNotFoundError / CheckpointError naming the file
@@ -280,8 +261,6 @@ def _model_and_train_configs(args):
             model_kw.update(MODEL_PRESETS[args.config])
         tcfg = train_config_from_dict(ck.get("train_config") or {})
     elif args.config == "shipped":
-        from .pretrained import train_shipped
-
         model_kw = dataclasses.asdict(train_shipped.MODEL_CONFIG)
         tcfg = train_shipped.TRAIN_CONFIG
     else:
@@ -309,8 +288,6 @@ def _model_and_train_configs(args):
 
 
 def cmd_train(args) -> int:
-    from . import distributed
-
     # under torchrun: join the group first (every rank runs this same command)
     ctx = distributed.init_from_env(args.device or "cpu")
     try:
@@ -320,13 +297,6 @@ def cmd_train(args) -> int:
 
 
 def _train(args, ctx) -> int:
-    import torch
-
-    from .data import load_split
-    from .models import TwoStreamVRNN, load_pose_prior
-    from .prepare import PreparedClips
-    from .train import train
-
     if args.threads:
         torch.set_num_threads(args.threads)
     main_rank = ctx is None or ctx.main
@@ -372,8 +342,6 @@ def _train(args, ctx) -> int:
 
 
 def cmd_prepare(args) -> int:
-    from .prepare import prepare_dataset
-
     start = time.perf_counter()
     print(f"preparing {args.source} -> {args.out} at {args.fps:g} fps ({args.workers} workers)", flush=True)
     try:
@@ -424,7 +392,6 @@ def _check_outputs(outputs: list[tuple[str, Path]], force: bool, inputs: tuple =
     """Refuse, before any work, outputs that cannot be written, exist (without ``--force``), are
     named twice, or are one of the command's ``inputs`` (replacing the seed clip or the
     checkpoint the motion comes from is never what was meant)."""
-    from .utils import check_writable
 
     ins = {Path(p).resolve() for p in inputs if p is not None}
     seen: dict[Path, str] = {}
@@ -443,8 +410,6 @@ def _check_outputs(outputs: list[tuple[str, Path]], force: bool, inputs: tuple =
 
 def _load_seed(name: str, fps: float):
     """The seed clip at the model's fps: a shipped sample name or an .npz/.bvh path."""
-    from .data import list_samples, load_sample
-    from .io import load_amass, load_bvh
 
     p = Path(name)
     if p.suffix.lower() in (".npz", ".bvh"):
@@ -460,13 +425,6 @@ def _load_seed(name: str, fps: float):
 
 
 def cmd_generate(args) -> int:
-    import torch
-
-    from .generate import generation_path, model_fps, rollout
-    from .gravity import GRAVITY
-    from .io import save_amass, save_bvh
-    from .models import load_checkpoint, load_pretrained
-
     if args.threads:
         torch.set_num_threads(args.threads)
     outputs = []
@@ -518,8 +476,6 @@ def cmd_generate(args) -> int:
         for m, p in zip(motions, output_paths(args.bvh, args.samples)):
             written.append(save_bvh(m, p))
     if args.gif is not None:
-        from .viz import save_gif
-
         # drawing a 3D frame takes ~0.1-0.3 s: a GIF of the first seconds, every k-th frame
         n_gif = min(len(motions[0]), P + int(round(args.gif_seconds * fps)))
         stride = max(1, int(round(fps / args.gif_fps)))
@@ -532,8 +488,7 @@ def cmd_generate(args) -> int:
 
 
 def _print_plausibility(motions) -> None:
-    """The ``lab.plausibility.assess`` verdict: the table for the first sample, one line for the others."""
-    from .plausibility import CALIBRATION_MIN_S, assess, corpus_reference
+    """The ``lab.eval.plausibility.assess`` verdict: the table for the first sample, one line for the others."""
 
     if motions[0].duration < CALIBRATION_MIN_S:
         print(f"plausibility: not assessed (the motion lasts {motions[0].duration:.1f} s; the thresholds are "
@@ -554,13 +509,10 @@ def _print_plausibility(motions) -> None:
 
 
 # -------------------------------------------------------------------------- delegation
-def _delegate(module: str, argv: list[str]) -> int:
-    if importlib.util.find_spec(f"lab.{module}") is None:
-        print(f"{PROG} {'ablations' if module == 'ablation' else module}: error: lab.{module} is not part of "
-              f"this checkout yet, so this command is unavailable", file=sys.stderr)
-        return 2
+def _delegate(main, argv: list[str]) -> int:
+    """Run a runner's own command line (``lab.runs.experiments.main``, ``lab.runs.ablation.main``)."""
     try:
-        return int(importlib.import_module(f"lab.{module}").main(argv) or 0)
+        return int(main(argv) or 0)
     except SystemExit as e:  # argparse's --help / usage errors inside the delegate
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
 
@@ -569,17 +521,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m lab``; returns the exit status (0 ok, 2 bad input)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "experiments":
-        return _delegate("experiments", argv[1:])
+        return _delegate(experiments.main, argv[1:])
     if argv and argv[0] == "ablations":
-        return _delegate("ablation", argv[1:])
+        return _delegate(ablation.main, argv[1:])
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help (0) or a usage error (2, message already printed)
         return int(e.code or 0)
-    from .io import MotionFormatError
-    from .models import CheckpointError
-    from .train import TrainingDiverged
 
     try:
         return {"train": cmd_train, "generate": cmd_generate, "prepare": cmd_prepare}[args.command](args)

@@ -8,15 +8,16 @@ under ``torch.inference_mode``; the result goes back to the seed's original worl
 
 Three loops run a rollout (``generation_path`` says which one a call gets): the *reference*, the
 model's own ``step`` in torch; for the shipped model's family, the *numpy* loop of
-``lab.models.vrnn_numpy`` -- the same computation, ~3x faster at batch 1 -- and the *compiled*
-loop of ``lab.models.vrnn_compiled``, the numpy loop compiled with numba, ~14x faster than the
-reference and ~5x the numpy loop at batch 1 (``make benchmark`` measures all three). Each equals the reference to float32
+``lab.models.vrnn_numpy`` -- the same computation in fewer, fused operations, faster at small
+batches -- and the *compiled* loop of ``lab.models.vrnn_compiled``, the numpy loop compiled with
+numba, the fastest at batch 1 (``benchmarks/generation_speed.py`` measures all three; the README
+quotes its figures). Each equals the reference to float32
 rounding on the first frames (``tests/test_generate.py``). ``rollout`` takes the fastest loop
 that runs (``path="auto"``: compiled where numba is installed, else numpy, at small batches);
 ``rollout_features``, which training's own-rollout windows call, keeps the reference unless
 asked, so training is unchanged by them.
 
-``rollout`` also applies ``lab.gravity.GRAVITY`` to every generated frame before it is fed back
+``rollout`` also applies ``lab.motion.gravity.GRAVITY`` to every generated frame before it is fed back
 (a body cannot hover for longer than a real jump, nor sink into the floor); ``gravity=None``
 gives the model's raw output. ``rollout_features`` applies it only when given one.
 """
@@ -29,24 +30,22 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .canonical import canonicalize
-from .gravity import GRAVITY, Fall, Gravity
 from .models import vrnn_compiled
 from .models.common import lowest_joint_drop
 from .models.vrnn_numpy import NumpyRollout, supports
 from .motion import Motion
+from .motion.canonical import canonicalize
+from .motion.gravity import GRAVITY, Fall, Gravity
 
 __all__ = ["generation_path", "model_fps", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world", "PATHS"]
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 PATHS = ("auto", "reference", "numpy", "compiled")
-# Above this batch torch's batched matmuls beat numpy's per-op savings (measured on the lab's
-# 2-core machine without gravity: numpy 2.0x at batch 1, 1.2x at 32, 0.9x at 128; with gravity,
-# whose heights the reference loop gets by torch FK: 4.9x at batch 1, 1.6x at 16, 1.2x at 32).
+# Above this batch torch's batched matmuls beat numpy's per-op savings (where the two cross on
+# the lab's 2-core machine, benchmarks/generation_speed.py)
 NUMPY_MAX_BATCH = 32
 # The compiled loop runs the samples one after another, so its time grows with the batch where
-# BLAS's does not: on the lab's Intel Xeon (benchmarks/generation_speed.py, 1 thread) it made
-# 16 800 frames/s at batch 1 and 16 700 at 32, where the numpy loop made 4 600 and 24 800.
+# BLAS's does not (the same benchmark: level with the numpy loop at batch 1-8, behind it by 32)
 COMPILED_MAX_BATCH = 8
 
 
@@ -108,7 +107,7 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     ``path``: "reference" (``model.step``), "numpy", "compiled" or "auto" (``generation_path``).
     The loops draw the same noise; the numpy and compiled ones take over after the first
     generated frame.
-    ``gravity``: a ``lab.gravity.Gravity`` applied to every generated frame before it is fed
+    ``gravity``: a ``lab.motion.gravity.Gravity`` applied to every generated frame before it is fed
     back (None: the model's raw output), with ``floor`` (B,) the floor's height in the model's
     feature space (default 0: a model that sees the pelvis height above the floor).
     """
@@ -186,8 +185,8 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
             "numpy" or "compiled";
             ``generation_path(model, n_samples, device)`` says which "auto" takes, and the
             progress bar names it.
-        gravity: ``lab.gravity.GRAVITY`` (default): a body that stays in the air longer than a
-            real jump falls (``lab.gravity``; the lab's constraint, not the paper's); None: the
+        gravity: ``lab.motion.gravity.GRAVITY`` (default): a body that stays in the air longer than a
+            real jump falls (``lab.motion.gravity``; the lab's constraint, not the paper's); None: the
             model's raw output.
     Returns:
         list of ``n_samples`` Motions of P + n_frames frames each (the seed frames first,

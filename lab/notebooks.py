@@ -20,8 +20,12 @@ changing a notebook or ``lab``:
 from __future__ import annotations
 
 import argparse
+import difflib
+import hashlib
+import json
 import pathlib
 import queue
+import re
 import sys
 import time
 
@@ -55,7 +59,6 @@ def _read_notebook(path: pathlib.Path):
 def pair_difference(notebook: str | pathlib.Path) -> str | None:
     """None where ``notebook``'s script holds exactly its cells (``pair_text``); else what
     differs, for a person: the missing file, or the first lines that differ (a unified diff)."""
-    import difflib
 
     notebook = pathlib.Path(notebook)
     script = pair_path(notebook)
@@ -120,9 +123,6 @@ def _renumber_widgets(nb) -> None:
     """Widget model ids are random uuids, new at every run: rename each saved widget model to a
     stable id (by the order its first reference appears in the outputs, then in the saved state),
     everywhere it is referenced, so that an unchanged widget rewrites nothing."""
-    import hashlib
-    import json
-    import re
 
     import nbformat
 

@@ -13,6 +13,8 @@ notebook 04, 2026-12-18). The cell's own time limit stays ``--nbval-cell-timeout
 
 import pytest
 
+from lab.notebooks import describe_cell
+
 NBVAL_OUTPUT_WAIT_S = 60
 
 
@@ -29,7 +31,6 @@ def pytest_runtest_makereport(item, call):
     report = outcome.get_result()
     if not report.failed or type(item).__name__ != "IPyNbCell":
         return
-    from lab.notebooks import describe_cell
 
     notebook = item.parent
     report.sections.append(("where in the notebook", describe_cell(notebook.fspath, notebook.nb.cells, item.cell)))

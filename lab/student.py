@@ -10,8 +10,12 @@ is, for instructors.
 from __future__ import annotations
 
 import argparse
+import copy
 import pathlib
 import sys
+
+from .exercises import EXERCISES
+from .utils import atomic_path
 
 NOTEBOOKS_DIR = pathlib.Path(__file__).resolve().parents[1] / "notebooks"
 DEFAULT_OUT = NOTEBOOKS_DIR.parent / "dist" / "student"
@@ -26,8 +30,6 @@ def _tags(cell) -> list[str]:
 
 
 def check_cell_source(ex_id: str) -> str:
-    from .exercises import EXERCISES
-
     ex = EXERCISES[ex_id]
     return (f"# Exercise {ex_id}: set `answer` to {ex.expects}, then run this cell.\n"
             "import lab.exercises\n\n"
@@ -37,11 +39,8 @@ def check_cell_source(ex_id: str) -> str:
 
 def student_notebook(nb, name: str = "notebook"):
     """The student edition of one notebook (an ``nbformat`` node; the input is not changed)."""
-    import copy
 
     import nbformat
-
-    from .exercises import EXERCISES
 
     out = copy.deepcopy(nb)
     cells = []
@@ -79,8 +78,6 @@ def build(out_dir: str | pathlib.Path = DEFAULT_OUT, src_dir: str | pathlib.Path
           names: list[str] | None = None) -> list[pathlib.Path]:
     """Write the student edition of every notebook in ``src_dir`` (or ``names``) to ``out_dir``."""
     import nbformat
-
-    from .utils import atomic_path
 
     src_dir, out_dir = pathlib.Path(src_dir), pathlib.Path(out_dir)
     paths = [src_dir / n for n in names] if names else sorted(src_dir.glob("*.ipynb"))

@@ -13,7 +13,7 @@ The pieces, in the order a class uses them:
   and prefix made a clip is in a separate *key* (``key.json``) that raters never need.
   ``Study.save`` / ``Study.load``: ``study.json`` (what raters see), ``key.json``,
   ``clips/<id>.npz`` (AMASS format).
-- ``RatingWidget``: the 3D player for the clip, 0-5 buttons, "next"; every rating is appended
+- ``lab.apps.study_app.RatingWidget``: the 3D player for the clip, 0-5 buttons, "next"; every rating is appended
   to the rater's CSV at once.
 - ``append_ratings`` / ``read_ratings`` / ``merge_ratings``: the ratings CSV (a marker line with
   format version and study id, then ``rater_id,clip_id,score,timestamp``). Files are only ever
@@ -43,9 +43,14 @@ from datetime import datetime, timezone
 from itertools import combinations
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import torch
+from scipy.stats import mannwhitneyu
+from tqdm.auto import tqdm
 
+from .eval.metrics import PREFIXES, foot_skating, prefix_frames
+from .generate import rollout
 from .io import load_amass, save_amass
 from .motion import Motion
 from .utils import atomic_write
@@ -55,19 +60,17 @@ __all__ = [
     "prefix_frames", "build_study", "zero_velocity", "rollout_generator",
     "Rating", "append_ratings", "read_ratings", "merge_ratings",
     "MergeResult", "Cell", "StudyResults", "analyse", "MannWhitney", "mann_whitney", "pairwise_tests",
-    "motion_statistics", "reference_bands", "plausibility", "SimulatedRater", "RatingWidget",
+    "motion_statistics", "reference_bands", "plausibility", "SimulatedRater", "rated_by", "RATER_ID_RE",
 ]
 
-PREFIXES = ("1-frame", "10%", "50%")
 GROUND_TRUTH = "ground truth"
-_PERCENT = {"10%": 10, "50%": 50}
 STUDY_FORMAT, KEY_FORMAT, FORMAT_VERSION = "perpetual-motion-lab study", "perpetual-motion-lab study key", 1
 RATINGS_MARKER = "# perpetual-motion-lab ratings"
 RATINGS_VERSION = 1
 COLUMNS = ("rater_id", "clip_id", "score", "timestamp")
 # ids go into file names, CSV fields and the header line: ASCII only, matched in full (with
 # re.match, "$" also matches before a final newline, so "eve\n" used to pass)
-_RATER_RE = re.compile(r"[A-Za-z0-9_.@+-]{1,64}")
+RATER_ID_RE = re.compile(r"[A-Za-z0-9_.@+-]{1,64}")
 _CLIP_RE = re.compile(r"[A-Za-z0-9_-]{1,64}")  # a clip id names clips/<id>.npz: no separators, no ".."
 _HEADER_RE = re.compile(r"^# perpetual-motion-lab ratings v(\d+); study=(\S+)$")
 
@@ -89,18 +92,6 @@ class StudyFormatError(ValueError):
 
 
 # ============================================================================ the study
-def prefix_frames(n_frames: int, prefix: str) -> int:
-    """How many frames are *given* (grey) for a clip of ``n_frames``: 1, 10 % or 50 % (>= 1).
-
-    Integer arithmetic, so 10 % of 240 is exactly 24.
-    """
-    if prefix == "1-frame":
-        return 1
-    if prefix not in _PERCENT:
-        raise ValueError(f"unknown prefix {prefix!r}; expected one of {PREFIXES}")
-    return max(1, n_frames * _PERCENT[prefix] // 100)
-
-
 @dataclass(frozen=True)
 class StudyClip:
     """What a rater may know about a clip: its opaque id, its length and where grey turns red."""
@@ -280,7 +271,6 @@ def build_study(
                     (see ``rollout_generator`` and ``zero_velocity``).
         seed:       fixes the prefixes of the controls, the rollout seeds, the order and the ids.
     """
-    from tqdm.auto import tqdm
 
     names = [m.name for m in seed_clips]
     if not seed_clips or any(not n for n in names) or len(set(names)) != len(names):
@@ -291,7 +281,7 @@ def build_study(
         prefix_frames(10, p)  # validates the name
     if GROUND_TRUTH in generators:
         raise ValueError(f"{GROUND_TRUTH!r} is reserved for the real clips")
-    if study_id is not None and not _RATER_RE.fullmatch(study_id):  # it goes into every CSV's first line
+    if study_id is not None and not RATER_ID_RE.fullmatch(study_id):  # it goes into every CSV's first line
         raise ValueError(f"study id {study_id!r} is not 1-64 ASCII letters, digits or _ . @ + -")
     rng = random.Random(seed)
     plan = []  # (source, clip, prefix, sample, rollout seed)
@@ -345,7 +335,6 @@ def rollout_generator(model) -> Generator:
     ``n_frames`` generated frames, so a clip of ``n_total`` frames asks for
     ``n_total - len(prefix)`` new ones.
     """
-    from .generate import rollout
 
     def generate(prefix: Motion, n_total: int, seed: int) -> Motion:
         out = rollout(model, prefix, n_total - len(prefix), n_samples=1, seed=seed)[0]
@@ -379,7 +368,7 @@ class Rating:
 
 def _check_rating(r: Rating, study: Study) -> str | None:
     """The problem with a rating, or None."""
-    if not isinstance(r.rater_id, str) or not _RATER_RE.fullmatch(r.rater_id):
+    if not isinstance(r.rater_id, str) or not RATER_ID_RE.fullmatch(r.rater_id):
         return (f"rater id {r.rater_id!r} is not 1-64 ASCII letters, digits or _ . @ + - "
                 "(no spaces or commas)")
     if r.clip_id not in set(study.ids):
@@ -600,7 +589,6 @@ class StudyResults:
 
     def plot(self, ax=None):
         """Grouped bars: mean ± std per source and prefix (the "all" column left out)."""
-        import matplotlib.pyplot as plt
 
         ax = ax or plt.subplots(figsize=(7, 3.5))[1]
         cols = [c for c in self.columns if c != "all"]
@@ -689,7 +677,6 @@ class MannWhitney:
 def mann_whitney(x: Sequence[int], y: Sequence[int], a: str = "a", b: str = "b", column: str = "all") -> MannWhitney:
     """Mann-Whitney U, not a t-test: the scores are ordinal (is 4 - 3 the same step as 2 - 1?)
     and bounded, with many ties; the U test uses only their order. scipy corrects for ties."""
-    from scipy.stats import mannwhitneyu
 
     if len(x) == 0 or len(y) == 0:
         raise ValueError(f"Mann-Whitney test {a} vs {b} [{column}] needs scores on both sides")
@@ -725,10 +712,9 @@ def motion_statistics(motion: Motion) -> dict[str, float]:
 
     - joint speed (m/s): mean over joints and frames; a statue has ~0, an explosion a lot;
     - joint acceleration (m/s²): mean; jitter and pops make it large;
-    - foot skating (m/s): ``lab.metrics.foot_skating``, the mean horizontal speed of the feet
+    - foot skating (m/s): ``lab.eval.metrics.foot_skating``, the mean horizontal speed of the feet
       while they touch the ground; real feet barely slide.
     """
-    from .metrics import foot_skating
 
     if len(motion) < 3:
         raise ValueError(f"motion {motion.name!r}: statistics need at least 3 frames, got {len(motion)}")
@@ -792,84 +778,6 @@ class SimulatedRater:
 
 
 # ============================================================================ rating widget
-def _rated_by(path: Path, study: Study, rater_id: str) -> set[str]:
+def rated_by(path: Path, study: Study, rater_id: str) -> set[str]:
+    """The ids of the clips ``rater_id`` has rated in the CSV at ``path`` (none if it does not exist)."""
     return {r.clip_id for r in read_ratings(path, study) if r.rater_id == rater_id} if path.exists() else set()
-
-
-class RatingWidget:
-    """One rater's session: the 3D player for the clip (grey = given, red = generated),
-    buttons 0-5, and "next", which appends the rating to ``csv_path`` straight away.
-
-    Clips come in the rater's own order (``Study.order_for``); clips this rater already
-    rated in the file are skipped, so a session can be resumed. Display ``widget.view``.
-    """
-
-    LABELS = (("0: could not play", 0), ("1: unnatural", 1), ("2", 2), ("3", 3), ("4", 4),
-              ("5: very natural", 5))
-
-    def __init__(self, study: Study, csv_path: str | os.PathLike, rater_id: str, **player_kwargs):
-        import ipywidgets as widgets
-
-        if not _RATER_RE.fullmatch(rater_id):
-            raise ValueError(f"rater id {rater_id!r} is not 1-64 ASCII letters, digits or _ . @ + -")
-        self.study, self.csv_path, self.rater_id = study, Path(csv_path), rater_id
-        self.player_kwargs = {"height": 360, "width": 640, **player_kwargs}
-        done = _rated_by(self.csv_path, study, rater_id)
-        self.queue = [c for c in study.order_for(rater_id) if c not in done]
-        self.total, self.player = len(study.ids), None
-        # buttons as wide as their labels, on one row (at the default fixed width "5: very natural" wrapped
-        # under "0" in a browser)
-        self.buttons = widgets.ToggleButtons(options=self.LABELS, value=None, description="score",
-                                             style={"button_width": "auto"},
-                                             layout=widgets.Layout(flex_flow="row nowrap", width="auto"))
-        self.next_button = widgets.Button(description="next", button_style="primary", disabled=True)
-        self.status = widgets.HTML()
-        self.buttons.observe(lambda ch: setattr(self.next_button, "disabled", ch["new"] is None), "value")
-        self.next_button.on_click(lambda _: self.submit())
-        self.view = widgets.VBox([self.status])
-        self._show()
-
-    @property
-    def current(self) -> str | None:
-        """The clip id on screen (None when every clip is rated)."""
-        return self.queue[0] if self.queue else None
-
-    def _show(self) -> None:
-        import ipywidgets as widgets
-
-        from .viz import MotionPlayer
-
-        cid = self.current
-        if cid is None:
-            self.player = None
-            self.status.value = f"<b>All {self.total} clips rated — thank you, {self.rater_id}.</b>"
-            self.view.children = [self.status]
-            return
-        clip = self.study.clip(cid)
-        rated = self.total - len(self.queue)
-        self.status.value = (f"<b>{self.rater_id}</b>: clip {rated + 1} of {self.total}. How natural is the "
-                             "motion? (grey: given frames, red: generated)")
-        self.player = MotionPlayer(self.study.motion(cid), labels=["clip"], given_frames=clip.given_frames,
-                                   **self.player_kwargs)
-        self.buttons.value = None
-        self.view.children = [self.status, self.player,
-                              widgets.HBox([self.buttons, self.next_button],
-                                           layout=widgets.Layout(flex_flow="row nowrap", align_items="center"))]
-
-    def submit(self, score: int | None = None) -> Rating:
-        """Record ``score`` (default: the selected button) for the current clip; show the next."""
-        if self.current is None:
-            raise RuntimeError("every clip is already rated")
-        score = self.buttons.value if score is None else score
-        if score is None:
-            raise ValueError("choose a score 0-5 first")
-        r = Rating(self.rater_id, self.current, int(score), Rating.now())
-        append_ratings(self.csv_path, self.study, [r])
-        self.queue.pop(0)
-        self._show()
-        return r
-
-    def _ipython_display_(self):
-        from IPython.display import display
-
-        display(self.view)

@@ -5,7 +5,7 @@
     result = train(model, clips, TrainConfig(steps=2000))    # fits normalisation, trains
     save_checkpoint("m.pt", model, ...) / result.save("m.pt")
 
-Data: each clip is taken into the paper's canonical frame (``lab.canonical.canonicalize``),
+Data: each clip is taken into the paper's canonical frame (``lab.motion.canonical.canonicalize``),
 turned into (T, 135) features, and its mirror image is added (augmentation). A batch is
 ``batch_size`` random sub-sequences of ``seq_len`` frames (clips drawn in proportion to their
 length), optionally rotated about the vertical axis by a random angle (``rotate_z``; a
@@ -28,7 +28,7 @@ Everything random (batches, rotations, the model's sampling noise) comes from on
 ``torch.Generator`` seeded with ``TrainConfig.seed`` and saved in checkpoints, so a run is
 reproducible and a resumed run continues exactly as an uninterrupted one.
 
-At scale: ``clips`` may be a ``lab.prepare.PreparedClips`` (a prepared AMASS or CMU folder,
+At scale: ``clips`` may be a ``lab.data.prepare.PreparedClips`` (a prepared AMASS or CMU folder,
 windows read from a memory-mapped array) instead of a list, and a process started by torchrun
 trains data-parallel with PyTorch's DistributedDataParallel (``lab.distributed`` says how the
 global batch is shared); a single process without torchrun runs as it always has.
@@ -46,8 +46,10 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from . import distributed, skeleton_compiled
-from .kl import kl_normal
+from . import distributed
+from .data.prepare import PreparedClips, clip_features
+from .generate import rollout_features
+from .geometry import skeleton_compiled
 from .losses import (
     CONTACT_LABELS,
     LossConfig,
@@ -59,9 +61,10 @@ from .losses import (
     step_scale,
     total_loss,
 )
+from .losses.kl import kl_normal
+from .models import CheckpointError, check_config, load_pose_prior, read_checkpoint, save_checkpoint
 from .models.common import ModelOutput, heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
-from .prepare import PreparedClips, clip_features
 
 __all__ = ["TrainConfig", "PRECISIONS", "TRAIN_PATHS", "TrainResult", "prepare_clips", "sample_batch", "refit_prior_process",
            "fit_statistics", "learning_rate", "Batch", "draw_batch", "step_losses", "train_step", "train", "TrainingDiverged",
@@ -155,7 +158,7 @@ class TrainConfig:
     # of ``lambda_forecast`` in the main forward pass (``TwoStreamVRNN.forward(forecast=True)``:
     # the encoder once, both codes through the decoder as one batch), and scores the prediction
     # and the forecast with one forward-kinematics pass (``lab.losses.joint_losses``), compiled
-    # with its hand-written gradient where numba runs (``lab.skeleton_compiled``; float32 on the
+    # with its hand-written gradient where numba runs (``lab.geometry.skeleton_compiled``; float32 on the
     # CPU); "reference" computes each term on its own, as the lab did until 2026-12-23. Their
     # losses agree to float32 rounding on the same weights and their curves drift apart as
     # rounding does (``benchmarks/training_speed.py`` prints both, and the speed of each).
@@ -185,8 +188,6 @@ class TrainResult:
     step: int = 0
 
     def save(self, path) -> None:
-        from .models import save_checkpoint
-
         save_checkpoint(path, self.model, train_config=self.config, optimizer=self.optimizer,
                         step=self.step, history=self.history, generator=self.generator)
 
@@ -205,7 +206,7 @@ def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True,
     for m in motions:
         if not isinstance(m, Motion):
             raise TypeError(f"prepare_clips expects lab.motion.Motion clips, got {type(m).__name__}")
-        feats, origin_z = clip_features(m, fps, mirror)  # the one conversion, shared with ``lab.prepare``
+        feats, origin_z = clip_features(m, fps, mirror)  # the one conversion, shared with ``lab.data.prepare``
         for f, z in zip(feats, origin_z):
             f = torch.from_numpy(f)
             if floor_height:
@@ -275,7 +276,6 @@ def own_rollout_targets(real: Tensor, inputs: Tensor) -> Tensor:
 def _own_rollout_inputs(model, x: Tensor, n: int, g: torch.Generator) -> Tensor:
     """x (B, T, 135) with its first ``n`` windows continued by the model's own rollout after a
     real prefix of P frames (P uniform in 1..T // 2)."""
-    from .generate import rollout_features
 
     T = x.shape[1]
     P = int(torch.randint(1, T // 2 + 1, (1,), generator=g))
@@ -441,7 +441,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
 
     Args:
         clips: list of ``Motion`` (world frame; canonicalised and mirrored here), of already
-            prepared (T, 135) canonical feature tensors, or a ``lab.prepare.PreparedClips``
+            prepared (T, 135) canonical feature tensors, or a ``lab.data.prepare.PreparedClips``
             (opened with this config's fps, mirror and floor_height).
         pose_prior: a ``PosePrior`` for L_vp; ``None`` with lambda_vp > 0 loads the shipped one.
         resume: a checkpoint written by ``save_checkpoint``/``TrainResult.save``; model weights,
@@ -455,7 +455,6 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     Raises:
         TrainingDiverged if the loss or gradient norm becomes non-finite.
     """
-    from .models import CheckpointError, check_config, load_pose_prior, read_checkpoint
 
     cfg = config or TrainConfig()
     ctx = distributed.context()  # None: one process, as always

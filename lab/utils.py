@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import math
 import os
 import random
 import stat
@@ -18,7 +20,7 @@ _NUMBA_ERROR: str | None = None
 
 def numba_unavailable() -> str | None:
     """None if numba can be imported (the lab's compiled kernels can run: ``lab.models.vrnn_compiled``,
-    ``lab.skeleton_compiled``); otherwise why not. numba is optional and a large import: it is
+    ``lab.geometry.skeleton_compiled``); otherwise why not. numba is optional and a large import: it is
     imported here only when a compiled kernel is first wanted."""
     global _NUMBA_ERROR
     if _NUMBA_ERROR is None:
@@ -115,3 +117,40 @@ def check_writable(path: str | os.PathLike, *, what: str = "output", force: bool
         raise PermissionError(f"{what} {path}: cannot write to the folder {path.parent} "
                               f"({e.strerror or e})") from None
     return path
+
+
+# ------------------------------------------------------------- command-line values
+def number(kind: type = float, lo: float | None = None, hi: float | None = None, *,
+           lo_open: bool = False, hi_open: bool = False):
+    """An argparse ``type=``: a finite ``kind`` (int or float) in [lo, hi] (``*_open``: excluded).
+
+    ``--fps 0``, ``--minutes nan``, ``--lambda-kl -5`` or ``--steps 2.5`` are then refused by
+    argparse with one line naming the option (``argument --fps: '0' must be > 0``).
+    """
+    def parse(text: str):
+        try:
+            value = kind(text)  # int("2.5") raises: a count is never rounded silently
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        below = lo is not None and (value < lo or (lo_open and value == lo))
+        above = hi is not None and (value > hi or (hi_open and value == hi))
+        if below or above:
+            raise argparse.ArgumentTypeError(f"{text!r} must be {_range_text(lo, hi, lo_open, hi_open)}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in some messages
+    return parse
+
+
+def _range_text(lo, hi, lo_open, hi_open) -> str:
+    if hi is None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    if lo is None:
+        return f"{'<' if hi_open else '<='} {hi:g}"
+    return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
+COUNT, POSITIVE, NONNEG = number(int, 1), number(float, 0, lo_open=True), number(float, 0)
+FPS = number(float, 0, 1000, lo_open=True)  # mocap is 24-480 fps; 1e6 would only exhaust memory

@@ -21,7 +21,7 @@
 # useful for back-propagation" (Sec. 3.1). A frame is then 3 (pelvis position) + 22 × 6 = 135
 # numbers. This notebook explains why 6D and not the usual suspects:
 #
-# 1. the five representations, and converting between them (`lab.rotations`);
+# 1. the five representations, and converting between them (`lab.geometry.rotations`);
 # 2. round trips, and the **rows-vs-columns 6D pitfall**;
 # 3. **continuity**: every representation with 3 or 4 numbers jumps somewhere (Zhou et al.,
 #    CVPR 2019), 6D does not; seen numerically and in a plot;
@@ -34,7 +34,7 @@
 # %% [markdown] tags=["header"]
 # **Learning goals.**
 #
-# - convert between rotation matrices, axis-angle, quaternions (w, x, y, z), Euler angles and 6D with `lab.rotations`
+# - convert between rotation matrices, axis-angle, quaternions (w, x, y, z), Euler angles and 6D with `lab.geometry.rotations`
 # - tell the 6D columns layout from pytorch3d's rows layout, and what mixing them does
 # - explain why every 3- or 4-number representation jumps somewhere and 6D does not
 # - read a regression experiment: where on SO(3) each representation fails
@@ -49,8 +49,8 @@ import math
 import matplotlib.pyplot as plt
 import torch
 
-from lab import rotations as rot
-from lab import rotreg
+from lab.geometry import rotations as rot
+from lab.lessons import rotreg
 from lab.utils import seed_everything
 
 gen = seed_everything(0)
@@ -222,7 +222,7 @@ fig.tight_layout()
 # A small MLP sees a point cloud rotated by a random $R$ (8 fixed points, flattened) and must
 # output $R$, in each representation; the output is decoded to a matrix and every run uses
 # the same loss $\lVert R_\text{pred} - R\rVert^2$, data, seed and budget (600 Adam steps,
-# float64, CPU). The code is `lab.rotreg.train_regressor`. Errors are geodesic angles on
+# float64, CPU). The code is `lab.lessons.rotreg.train_regressor`. Errors are geodesic angles on
 # 2000 new random rotations.
 
 # %%
@@ -340,7 +340,7 @@ torch.set_default_dtype(torch.float32)  # back to the library default
 # %% [markdown] tags=["checklist"]
 # ## Checklist
 #
-# - [ ] I can convert a rotation into each of the five representations and back with `lab.rotations`
+# - [ ] I can convert a rotation into each of the five representations and back with `lab.geometry.rotations`
 # - [ ] I know which layout (rows or columns) a 6D code is in before I decode it
 # - [ ] I can say where axis-angle, quaternions and Euler angles jump, and why 6D does not
 # - [ ] I can explain why the paper's network outputs 6D per joint

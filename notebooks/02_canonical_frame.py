@@ -37,7 +37,7 @@
 # **Learning goals.**
 #
 # - load a real clip and play it in the 3D player (`lab.viz.MotionPlayer`)
-# - build the paper's canonical frame (Z up, X along the hips, origin at the first pelvis) by hand and with `lab.canonical`
+# - build the paper's canonical frame (Z up, X along the hips, origin at the first pelvis) by hand and with `lab.motion.canonical`
 # - show that canonical features do not depend on the world frame
 # - avoid the pelvis-offset pitfall of raw AMASS `trans`, and take generated motion back to the world
 #
@@ -55,10 +55,10 @@ import numpy as np
 import torch
 
 import lab.data
-from lab.canonical import CanonicalFrame, canonicalize
+from lab.geometry.rotations import rotation_about_z
+from lab.geometry.skeleton import SMPL22
 from lab.motion import Motion
-from lab.rotations import rotation_about_z
-from lab.skeleton import SMPL22
+from lab.motion.canonical import CanonicalFrame, canonicalize
 from lab.utils import seed_everything
 from lab.viz import MotionPlayer, plot_frame_axes, plot_frames, plot_skeleton, plot_trajectory, save_gif
 

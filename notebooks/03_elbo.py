@@ -50,7 +50,7 @@ import math
 import matplotlib.pyplot as plt
 import torch
 
-from lab.toy import AR1SSM, gaussian_kl
+from lab.lessons.toy import AR1SSM, gaussian_kl
 from lab.utils import seed_everything
 
 torch.set_num_threads(1)  # small tensors: one thread is faster, and the numbers do not depend on the core count

@@ -26,7 +26,7 @@
 # $\phi_m = D_{KL}(q(z_m\mid\dots)\,\|\,\mathcal{N}(0,1))$, Eq. 7 reads
 # $\Psi\big(\sum_m\phi_m\big) = \sqrt{1+\sum_{m,n}\phi_m\phi_n} - 1 \le \sum_m\phi_m$.
 # (The paper writes $\phi_{q,m} = \sigma_{q,m}^2+\mu_{q,m}^2-1-\log\sigma_{q,m}^2$, without the factor $\tfrac12$ of the Gaussian
-# KL; that is twice the KL. We use the true KL, $\tfrac12(\dots)$, as `lab.kl.kl_normal` does.)
+# KL; that is twice the KL. We use the true KL, $\tfrac12(\dots)$, as `lab.losses.kl.kl_normal` does.)
 #
 # **Proposition 1** claims this term (1) gives a higher ELBO than the standard-normal prior,
 # (2) introduces temporal dependencies in the latent space, (3) avoids posterior collapse, and
@@ -35,7 +35,7 @@
 # author's later code applies $\Psi$ to the batch- and dimension-*averaged* KL instead of Eq. 7's
 # per-sequence sum?
 #
-# The functions used here live in `lab.kl` (tested in `tests/test_kl.py`): `charbonnier`,
+# The functions used here live in `lab.losses.kl` (tested in `tests/test_kl.py`): `charbonnier`,
 # `charbonnier_grad`, `kl_normal`, `kl_loss(mu, logvar, mode)` with modes `"standard"`,
 # `"charbonnier_sequence"` (Eq. 7, the default) and `"charbonnier_mean"` (the later code), and
 # `active_units`.
@@ -59,8 +59,8 @@ import numpy as np
 import torch
 
 from lab.data import load_split
-from lab.kl import PAPER_KL_MODES, charbonnier, charbonnier_grad, charbonnier_naive, kl_loss, kl_normal
-from lab.toy import motion_windows, seq_vae_log_lik, sine_sequences, train_seq_vae
+from lab.lessons.toy import motion_windows, seq_vae_log_lik, sine_sequences, train_seq_vae
+from lab.losses.kl import PAPER_KL_MODES, charbonnier, charbonnier_grad, charbonnier_naive, kl_loss, kl_normal
 from lab.train import prepare_clips
 from lab.utils import seed_everything
 
@@ -73,7 +73,7 @@ gen = seed_everything(0)
 # $\sqrt{1+s^2}-1$ subtracts two nearly equal numbers when $s$ is small: once $s^2$ is below the
 # machine epsilon, $1+s^2$ rounds to $1$ and the result is exactly $0$, although $\Psi(s)\approx s^2/2$ is a
 # perfectly representable number. Multiplying by the conjugate gives the same function with no
-# cancellation, $\Psi(s) = \dfrac{s^2}{\sqrt{1+s^2}+1}$, which `lab.kl.charbonnier` uses (in a form that
+# cancellation, $\Psi(s) = \dfrac{s^2}{\sqrt{1+s^2}+1}$, which `lab.losses.kl.charbonnier` uses (in a form that
 # also never overflows $s^2$). A KL near zero is exactly the regime of posterior collapse, so this matters.
 
 # %%
@@ -100,7 +100,7 @@ plt.tight_layout(); plt.show()
 # ## Setup: a small sequence VAE for the experiments
 #
 # Several claims are about training. Rather than take them on trust we train a small predictive
-# sequence VAE (`lab.toy.SeqVAE`: a GRU encoder reads $\mathbf{x}_{1:t}$ and gives $q(\mathbf{z}_t\mid\mathbf{x}_{1:t})$, a GRU
+# sequence VAE (`lab.lessons.toy.SeqVAE`: a GRU encoder reads $\mathbf{x}_{1:t}$ and gives $q(\mathbf{z}_t\mid\mathbf{x}_{1:t})$, a GRU
 # decoder reads $\mathbf{z}_{1:t}$ and predicts $\mathbf{x}_{t+1}$ — the encoder predicts, as in the paper), with 16 latent
 # dimensions, a Gaussian decoder with $\sigma=0.5$, $\lambda_{KL}=1$ and 400 Adam steps, on two data sets:
 #
@@ -369,7 +369,7 @@ plt.xlabel("KL the penalty sees (nats)"); plt.legend(fontsize=8); plt.tight_layo
 # ### The experiment: active units and KL per dimension during training
 #
 # A latent unit $d$ is *active* if its posterior mean varies with the data,
-# $A_d = \operatorname{Var}_{x}\big(\mathbb{E}_{q}[z_d]\big) > 10^{-2}$ (Burda et al. 2016; `lab.kl.active_units`; each
+# $A_d = \operatorname{Var}_{x}\big(\mathbb{E}_{q}[z_d]\big) > 10^{-2}$ (Burda et al. 2016; `lab.losses.kl.active_units`; each
 # (sequence, frame) counts as one sample). A collapsed unit has $q(z_d\mid\cdot) = \mathcal{N}(0,1)$ everywhere:
 # $A_d = 0$ and zero KL.
 
@@ -459,7 +459,7 @@ for data, runs, n_el in (("synthetic", results, T_pred * D), ("real motion", rea
 # applied to (1: $\Psi$ and the KL push alike):
 
 # %%
-from lab import experiments as E
+from lab.runs import experiments as E
 
 study = E.load_kl_study()
 for r, row in study["models"].items():

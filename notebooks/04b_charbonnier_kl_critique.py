@@ -42,8 +42,7 @@ import torch
 from ipywidgets import FloatSlider, interact
 
 from lab.data import load_split
-from lab.kl import PAPER_KL_MODES, charbonnier, charbonnier_grad, kl_loss, kl_normal
-from lab.toy import (
+from lab.lessons.toy import (
     AR1SSM,
     LinearGaussian,
     gaussian_kl,
@@ -53,6 +52,7 @@ from lab.toy import (
     toy_vae_optimum,
     train_seq_vae,
 )
+from lab.losses.kl import PAPER_KL_MODES, charbonnier, charbonnier_grad, kl_loss, kl_normal
 from lab.train import prepare_clips
 from lab.utils import seed_everything
 
@@ -234,9 +234,9 @@ fig.suptitle(f"T'D = {N} elements per sequence"); plt.tight_layout(); plt.show()
 #
 # One data point $x$, posterior $q = \mathcal{N}(\mu, v)$, decoder $x\sim\mathcal{N}(z,\sigma^2)$, loss
 # $\frac{(x-\mu)^2+v}{2\sigma^2} + \lambda_{KL}\,R(\mathrm{KL})$ with $R(s)=s$ or $R=\Psi$
-# (`lab.toy.toy_vae_objective`). With the standard KL the optimum is $\mu^\star = x/(1+\lambda\sigma^2)$,
+# (`lab.lessons.toy.toy_vae_objective`). With the standard KL the optimum is $\mu^\star = x/(1+\lambda\sigma^2)$,
 # $v^\star = \lambda\sigma^2/(1+\lambda\sigma^2)$ (**Exercise 4**). With $\Psi$ it is the standard optimum at the *effective*
-# weight $w = \lambda\Psi'(\mathrm{KL}(w))$ (`lab.toy.toy_vae_optimum`). Static picture first, then sliders.
+# weight $w = \lambda\Psi'(\mathrm{KL}(w))$ (`lab.lessons.toy.toy_vae_optimum`). Static picture first, then sliders.
 
 # %%
 x0, sig0 = 2.0, 1.0

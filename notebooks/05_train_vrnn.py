@@ -31,12 +31,12 @@
 # 2. the architecture, drawn from the code (`lab.models.vrnn`): the paper's wiring, the
 #    shipped variant (a conditional VAE), and the α-residual;
 # 3. the loss: Eq. 3 (reconstruction), Eq. 4 (pose prior), Eq. 5–7 (Charbonnier KL), with small
-#    numeric examples (`lab.losses`, `lab.kl`), the $\lambda_{KL}$ the shipped model uses, and the
+#    numeric examples (`lab.losses`, `lab.losses.kl`), the $\lambda_{KL}$ the shipped model uses, and the
 #    lab's foot-contact term (not in the paper, and no longer in the shipped recipe);
 # 4. training a small model of the shipped architecture and recipe from scratch on a few walking
 #    clips of the corpus, in a few minutes (`lab.train`);
 # 5. one-step predictions against trivial baselines, and first rollouts next to the shipped
-#    model's (`lab.evaluation`, `lab.generate`).
+#    model's (`lab.eval.benchmark`, `lab.generate`).
 #
 # The same training runs from the command line: `python -m lab train --help`.
 
@@ -61,16 +61,16 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from lab import metrics
 from lab.data import load_corpus, load_sample
-from lab.diagrams import draw_vrnn
-from lab.evaluation import joint_error, one_step_errors, one_step_windows
+from lab.eval import metrics
+from lab.eval.benchmark import joint_error, one_step_errors, one_step_windows
+from lab.eval.rollout_stats import pose_std, reference_stats
 from lab.generate import rollout
-from lab.kl import charbonnier, kl_loss
+from lab.lessons.diagrams import draw_vrnn
 from lab.losses import LossConfig, reconstruction_loss, step_scale, total_loss
+from lab.losses.kl import charbonnier, kl_loss
 from lab.models import TwoStreamVRNN, VRNNConfig, load_pretrained
 from lab.models.common import heading_repr, rotate_features_z, velocity_repr
-from lab.rollout_stats import pose_std, reference_stats
 from lab.train import (
     draw_batch,
     fit_statistics,
@@ -366,7 +366,7 @@ print(f"typical one-step change: pelvis {scale[:3].mean():.4f} (m or m/frame), 6
 # $\Psi'(s) = 1 - O(s^{-2})$ and $\Psi(s) \approx s - 1$: $\Psi$ and the plain KL give the same
 # gradients and train the same way (notebook 04 shows it on its toy models). The lab keeps
 # $\Psi$ because the paper has it; what sets the balance between reconstruction and KL is
-# $\lambda_{KL}$. The three modes of `lab.kl.kl_loss`:
+# $\lambda_{KL}$. The three modes of `lab.losses.kl.kl_loss`:
 
 # %%
 g = torch.Generator().manual_seed(0)
@@ -586,10 +586,10 @@ print(f"ours:    the same architecture and recipe; trained {result.step} steps o
 
 # %% [markdown]
 # First the one-step view: teacher-forced predictions on windows of the CMU corpus's **test
-# subjects** (never seen in training; `lab.evaluation.one_step_windows`), each frame predicted
+# subjects** (never seen in training; `lab.eval.benchmark.one_step_windows`), each frame predicted
 # from the real frames before it by `predict` at the prior mean, against two trivial
 # predictors: **copy the last frame** and **constant velocity** ($2\mathbf{x}_t - \mathbf{x}_{t-1}$).
-# Two figures (`lab.evaluation.one_step_errors`): $e_{rec}$ of Sec. 4.3 (frame-wise L1 in
+# Two figures (`lab.eval.benchmark.one_step_errors`): $e_{rec}$ of Sec. 4.3 (frame-wise L1 in
 # metres and 6D, averaged over elements) and the mean joint-position error in cm. The last row is
 # what `model(x).pred` would report: the posterior that sees the target.
 
@@ -673,7 +673,7 @@ MotionPlayer([walk_m, ours, theirs], labels=["walk (real)", "ours", "shipped"],
              colors=["#1f77b4", "#d62728", "#d62728"], given_frames=[None, 1, 1], width=720, height=340)
 
 # %% [markdown]
-# A number for "does it keep moving": the pose standard deviation (`lab.rollout_stats.pose_std`,
+# A number for "does it keep moving": the pose standard deviation (`lab.eval.rollout_stats.pose_std`,
 # the spread of the body joints' 6D entries over time) of the last 5 seconds, relative to that
 # of the corpus's training clips. A rollout that has settled into a still pose scores 0.
 

@@ -43,7 +43,7 @@
 # 0. where $z$ comes from: the codes of real motion, white $\mathcal{N}(0, I)$ draws, and the
 #    fitted process, and what each does to a rollout;
 # 1. pick a seed clip, frame, number of samples, length and random seed, and play the samples
-#    next to the real clip (`lab.rollout_app`); how fast do samples from one frame part ways?
+#    next to the real clip (`lab.apps.rollout_app`); how fast do samples from one frame part ways?
 # 2. a **10-minute** rollout from the walk clip: the plausibility verdict, snapshots once a
 #    minute, the nearest activity of the corpus per minute, and the whole rollout in the player;
 # 3. the same from held-out clips: the DeepMimic test clips and clips of the CMU corpus's test
@@ -76,8 +76,9 @@ import numpy as np
 import torch
 from IPython.display import Image, display
 
+from lab.apps.rollout_app import RolloutApp, RolloutRequest, make_rollouts, rollout_each
 from lab.data import TEST, corpus_manifest, load_corpus, load_sample
-from lab.evaluation import (
+from lab.eval.benchmark import (
     benchmark_reference,
     deepmimic_category,
     distinct_categories,
@@ -87,11 +88,16 @@ from lab.evaluation import (
     median_speed,
     plot_timeline,
 )
+from lab.eval.plausibility import assess, longest_airborne, lowest_joint_height
+from lab.eval.rollout_stats import (
+    angular_speed,
+    pelvis_height,
+    per_window_stats,
+    plot_summary,
+    reference_stats,
+)
 from lab.generate import rollout
 from lab.models import load_pretrained
-from lab.plausibility import assess, longest_airborne, lowest_joint_height
-from lab.rollout_app import RolloutApp, RolloutRequest, make_rollouts, rollout_each
-from lab.rollout_stats import angular_speed, pelvis_height, per_window_stats, plot_summary, reference_stats
 from lab.utils import seed_everything
 from lab.viz import MotionPlayer, plot_frames, plot_trajectory
 
@@ -126,7 +132,7 @@ print("z at generation:", {"fitted": f"the prior process fitted to the posterior
 # walkers and stayed in one activity (README, known limitations).
 
 # %%
-from lab.evaluation import one_step_windows
+from lab.eval.benchmark import one_step_windows
 from lab.models.latent_process import autocorrelation, simulate_latent_process
 
 val_windows = one_step_windows(model, load_corpus("val", fps=FPS), length=96, max_windows=256)
@@ -216,7 +222,7 @@ plt.show()
 
 # %% [markdown]
 # **Diversity.** Samples from one frame share everything but their noise. How far apart are
-# their *poses* over time? `lab.evaluation.divergence_curve` takes the heading-free poses (21
+# their *poses* over time? `lab.eval.benchmark.divergence_curve` takes the heading-free poses (21
 # joints relative to the pelvis, turned to face one way) and gives the mean over pairs of
 # samples of the RMS joint distance at each frame. For scale: two random poses of the training
 # corpus from different clips are a median 0.19 m apart (the dotted line); the benchmark counts the
@@ -266,7 +272,7 @@ print(f"diverged after {t_div:.2f} s; pose distance at 1 / 5 / 30 s: "
 # on the first frames; over minutes rounding sends any two apart, as it does in any chaotic
 # system, while the motion stays of one kind (`tests/test_generate.py`).
 #
-# `rollout` also applies **gravity** (`lab.gravity`, the lab's constraint, not the paper's): a
+# `rollout` also applies **gravity** (`lab.motion.gravity`, the lab's constraint, not the paper's): a
 # body whose every joint stays more than 10 cm above the floor for 0.6 s falls from rest at
 # $g$ until it lands, and the floor holds every joint above 7 cm below it. Neither ever acts on
 # the real clips the measures below are calibrated on (their longest airborne stretch is
@@ -285,14 +291,14 @@ print(f"{len(long) - 1} frames ({minutes} min) in {took:.1f} s = {(len(long) - 1
 # %% [markdown]
 # **Does it look like a person?** Finite numbers and a pelvis inside a height band are not
 # enough: a body can float in mid-air, head down, crumpled, and pass them. The verdict below
-# (`lab.plausibility.assess`) looks at what a viewer sees: ground contact (the lowest joint
+# (`lab.eval.plausibility.assess`) looks at what a viewer sees: ground contact (the lowest joint
 # within 10 cm of the floor), the longest airborne stretch, floor penetration, the head above
 # the pelvis, foot skating, jitter, the distance from each pose to the nearest real pose of
 # the CMU training corpus, freezing, the pelvis-speed distribution, the stature distribution
 # (how high the pelvis stands above the lowest joint: a body that crouches or lunges for
 # minutes keeps its feet on the floor and every pose near some real pose, and only this sees
 # it), the pose spread per minute and loops. Every threshold was calibrated on real held-out CMU clips, so real motion
-# passes (`lab/plausibility_calibration.json` has the figures), and each one fails on
+# passes (`lab/eval/plausibility_calibration.json` has the figures), and each one fails on
 # constructed bad motion (`tests/test_plausibility.py`).
 
 # %%
@@ -320,7 +326,7 @@ plt.show()
 
 # %% [markdown]
 # Over time: the pose spread per minute (against the training data's), the pelvis height, the
-# walking speed and the path seen from above (`lab.rollout_stats.plot_summary`).
+# walking speed and the path seen from above (`lab.eval.rollout_stats.plot_summary`).
 
 # %%
 stats_ref = reference_stats(load_corpus("train", fps=FPS), fps=FPS)
@@ -341,10 +347,10 @@ lo, hi = ref.walking.speed_range
 assert lo < np.median(per_min["speed_mean"]) < hi  # a walk: inside the corpus's walking speeds
 
 # %% [markdown]
-# **What is it doing, minute by minute?** `lab.evaluation.minute_categories` names each minute
+# **What is it doing, minute by minute?** `lab.eval.benchmark.minute_categories` names each minute
 # by the activity category of the corpus (walk, run, dance, jump, sport, acrobatics, everyday)
 # whose short windows of motion lie nearest: one query per second, a weighted vote per minute
-# (the classifier and its calibration are described in `lab.evaluation`; on real test clips it
+# (the classifier and its calibration are described in `lab.eval.benchmark`; on real test clips it
 # names 79 % of the minutes right). `evaluate_rollout` computes it with the verdict and the
 # walking figures.
 
@@ -371,7 +377,7 @@ MotionPlayer([long], labels=["walk seed, 10 min"], given_frames=[1], width=720, 
 #
 # The same from the first frame of clips never seen in training: the three DeepMimic **test**
 # clips and six clips of the CMU corpus's **test subjects**, one per activity category. One
-# 10-minute rollout each, all run as one batch (`lab.rollout_app.rollout_each`).
+# 10-minute rollout each, all run as one batch (`lab.apps.rollout_app.rollout_each`).
 #
 # The DeepMimic clips (and the walk seed above) come from another retarget than the corpus:
 # their collars are identity, where the corpus's retarget holds them at one fixed rotation
@@ -458,7 +464,7 @@ plt.show()
 
 # %% [markdown]
 # **What gravity did.** The same nine rollouts without it (`gravity=None`: the model's raw
-# output, the same noise), and where `lab.gravity` first acted in each: the verdicts side by
+# output, the same noise), and where `lab.motion.gravity` first acted in each: the verdicts side by
 # side, then the frames around the first fall of the rollout that stayed longest in the air.
 
 # %%
@@ -620,7 +626,7 @@ assert result.ok and v2.measures["upright"].passed and v2.measures["ground_conta
 result
 
 # %% [markdown] exercise="06.3" tags=["exercise"]
-# **Exercise 3.** **Angular speeds.** `lab.rollout_stats`'s stability check flags a frame whose fastest joint turns
+# **Exercise 3.** **Angular speeds.** `lab.eval.rollout_stats`'s stability check flags a frame whose fastest joint turns
 # faster than 1.5 × the corpus's 99.9th percentile of joint angular speeds
 # (`stats_ref.angular_speed_p999`). Plot a histogram of `angular_speed(long).max(axis=1)` against
 # the same quantity on the training corpus (`load_corpus("train", fps=FPS)`). Where does the

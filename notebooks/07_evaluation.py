@@ -54,9 +54,9 @@ import numpy as np
 import torch
 from IPython.display import Markdown, display
 
-from lab import experiments as E
-from lab import metrics as M
+from lab.eval import metrics as M
 from lab.motion import Motion
+from lab.runs import experiments as E
 from lab.utils import seed_everything
 
 torch.set_num_threads(1)
@@ -246,7 +246,7 @@ print(f"correlation of skating with pelvis speed over the real clips: {r:+.2f}")
 # counts as "in contact" whenever it is within 3 cm of its lowest height, which includes every
 # pivot and the start and end of every swing, so how much a clip "skates" depends on its action.
 # Read a model's foot skating only against real clips of the same action, and a value *below*
-# the real clips is not evidence of better contact. `lab.plausibility.foot_skating`, used by
+# the real clips is not evidence of better contact. `lab.eval.plausibility.foot_skating`, used by
 # notebook 06 and by the stored run below, is the calibrated measure: the most planted foot joint only, compared with the training
 # corpus's own value. Likewise cyclic real actions (running) score high on the loop score;
 # what the paper fears is a *ten-minute* rollout that settles into one short cycle.
@@ -330,7 +330,7 @@ plt.show()
 # ### Beyond the paper: ten-minute rollouts, judged for plausibility
 #
 # From the first frame of 8 test clips (one per activity), ten minutes of each row's raw output
-# (no gravity), judged by `lab.plausibility.assess` (notebook 06): every measure calibrated on
+# (no gravity), judged by `lab.eval.plausibility.assess` (notebook 06): every measure calibrated on
 # real held-out motion. The map shows, per row, the fraction of its rollouts (all seeds) that pass
 # each measure; "plausible" means all of them.
 

@@ -32,7 +32,7 @@
 # trains for 400 steps on the CMU corpus's training subjects — once from **each seed** of the
 # seed range (two by default), because one run cannot tell the effect of a knob from the noise of
 # its random initialisation. Each run is evaluated with notebook 07's evaluator
-# (`lab.experiments.evaluate`) on 15 four-second clips of the held-out subjects (two per activity),
+# (`lab.runs.experiments.evaluate`) on 15 four-second clips of the held-out subjects (two per activity),
 # and 60 s of its motion from four of them are judged by the plausibility measures of notebook 06;
 # its rollouts play below. Every run is cached on disk (`.cache/ablations/`), so going back to
 # one you trained is instant. Instructors can fill the cache before class with
@@ -57,9 +57,11 @@ import numpy as np
 import torch
 from IPython.display import Markdown, display
 
-from lab import ablation as A
-from lab import experiments as E
+from lab.apps.ablation_app import AblationApp
+from lab.runs import ablation as A
+from lab.runs import experiments as E
 from lab.utils import seed_everything
+from lab.viz import figure_image
 
 torch.set_num_threads(1)
 seed_everything(0)
@@ -78,7 +80,7 @@ print("cache key:", len(A.config_key(cfg)), "hex digits; cache folder:", A.CACHE
 
 # %%
 # NBVAL_IGNORE_OUTPUT
-app = A.AblationApp()
+app = AblationApp()
 app.widget
 
 # %% [markdown]
@@ -116,7 +118,7 @@ print("frames per cached rollout:", [len(m) for m in A.load_rollout(again[0])])
 # not plot. Train a few more with the controls and watch the points appear:
 
 # %%
-A.figure_image(A.plot_rows(app.rows)[0, 0].figure)
+figure_image(A.plot_rows(app.rows)[0, 0].figure)
 
 # %% [markdown]
 # ## One knob at a time, from two seeds: the stored sweep
@@ -133,7 +135,7 @@ stored = A.load_stored()
 display(Markdown(A.rows_to_markdown(stored)))
 
 # %%
-A.figure_image(A.plot_rows(stored, metrics=("e_rec", "abs_pser", "diversity", "active_fraction", "plausible"))[0, 0].figure)
+figure_image(A.plot_rows(stored, metrics=("e_rec", "abs_pser", "diversity", "active_fraction", "plausible"))[0, 0].figure)
 
 # %%
 groups = {g["label"]: g for g in A.configurations(stored)}
@@ -267,11 +269,11 @@ lab.exercises.check("08.2", "b")
 # (at λ_KL = 100 the plain KL collapses every unit in every seed, while Ψ settles at 0.6 nats with
 # Ψ′ ≈ 0.5 and keeps a unit or three), and so does the later code's per-element average (Ψ keeps
 # 0.85 of the units, the plain per-element KL collapses in two of three seeds). Notebook 04 shows
-# the same on synthetic data; the stored sweep above shows it at 400 steps. `lab.kl.charbonnier_grad`
+# the same on synthetic data; the stored sweep above shows it at 400 steps. `lab.losses.kl.charbonnier_grad`
 # computes Ψ'.
 
 # %% tags=["solution"]
-from lab.kl import charbonnier_grad
+from lab.losses.kl import charbonnier_grad
 
 g50 = charbonnier_grad(torch.tensor(50.0, dtype=torch.float64)).item()
 print(f"Psi'(50) = {g50:.5f}")

@@ -59,6 +59,7 @@ from IPython.display import Markdown, display
 import lab.data
 import lab.models
 from lab import study as S
+from lab.apps.study_app import RatingWidget
 from lab.utils import seed_everything
 from lab.viz import MotionPlayer, plot_frames
 
@@ -185,7 +186,7 @@ MY_RATINGS = Path("my_ratings").resolve()  # your own file: beside the notebook,
 RATER_ID = ""  # <- your own id, unique in the class, e.g. "ana.k"; no shared default
 if RATER_ID:
     MY_RATINGS.mkdir(exist_ok=True)  # re-running this cell resumes where you stopped
-    you = S.RatingWidget(blind, MY_RATINGS / f"{RATER_ID}.csv", rater_id=RATER_ID)
+    you = RatingWidget(blind, MY_RATINGS / f"{RATER_ID}.csv", rater_id=RATER_ID)
     print(f"your ratings are saved to {you.csv_path} ({you.total - len(you.queue)} of {you.total} rated so far)")
     display(you.view)
 else:
@@ -196,7 +197,7 @@ else:
 # **next**, and one line is appended and the next clip comes up.
 
 # %%
-scratch = S.RatingWidget(blind, WORK / "scratch.csv", rater_id="sim-clicker")
+scratch = RatingWidget(blind, WORK / "scratch.csv", rater_id="sim-clicker")
 shown = scratch.current
 scratch.buttons.value = 4
 scratch.next_button.click()
@@ -214,7 +215,7 @@ print("file holds:", [(r.rater_id, r.clip_id == shown, r.score) for r in S.read_
 # | --- | --- |
 # | mean joint speed (m/s) | statues (≈ 0) and explosions |
 # | mean joint acceleration (m/s²) | jitter, pops |
-# | foot skating (m/s, `lab.metrics.foot_skating`) | feet sliding while on the ground |
+# | foot skating (m/s, `lab.eval.metrics.foot_skating`) | feet sliding while on the ground |
 #
 # and compares each with the 5-95 % band $[\ell_s, h_s]$ of the same statistic over 1-s windows of
 # the **training** clips. With $v_s$ the clip's value of statistic $s$,
@@ -377,7 +378,7 @@ print("zero-velocity (a statue after the prefix) scores higher the more of the c
 #
 # 1. Instructor: `S.build_study(...)` and `study.save(folder)`; hand out `study.json` and `clips/`,
 #    keep `key.json`.
-# 2. Each student: `S.RatingWidget(S.Study.load(folder, with_key=False), "<name>.csv", rater_id="<name>")`
+# 2. Each student: `RatingWidget(S.Study.load(folder, with_key=False), "<name>.csv", rater_id="<name>")`
 #    and rate every clip (about 10 s each; 45 clips ≈ 8 minutes).
 # 3. Instructor: `S.merge_ratings(all_csvs, S.Study.load(folder))`, then `S.analyse` and
 #    `S.pairwise_tests`.

@@ -51,7 +51,7 @@ import torch
 
 import lab.data
 from lab.data import corpus
-from lab.skeleton import SMPL22
+from lab.geometry.skeleton import SMPL22
 from lab.viz import MotionPlayer, plot_frames
 
 man = lab.data.corpus_manifest()

@@ -24,8 +24,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 
 import lab.data  # noqa: E402
+from lab.geometry.skeleton import SMPL22  # noqa: E402
 from lab.io.deepmimic import HUMANOID3D, load_deepmimic_source, source_in_lab_world  # noqa: E402
-from lab.skeleton import SMPL22  # noqa: E402
 
 
 def _colour(name: str) -> str:

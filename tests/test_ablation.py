@@ -1,4 +1,4 @@
-"""lab.ablation: configuration checks, one tiny real run, the on-disk cache, the CLI and the app."""
+"""lab.runs.ablation: configuration checks, one tiny real run, the on-disk cache, the CLI and the app."""
 
 import json
 import warnings
@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from lab import ablation as A
-from lab import experiments as E
+from lab.apps.ablation_app import AblationApp
 from lab.motion import Motion
+from lab.runs import ablation as A
+from lab.runs import experiments as E
+from lab.viz import figure_image
 
 torch.set_num_threads(1)
 
@@ -116,7 +118,7 @@ def test_run_cache_and_rollout(tmp_path, monkeypatch):
     _, tc = A._build(tiny(kl="charbonnier_element"))
     assert (tc.kl_mode, tc.reduction) == ("charbonnier_mean", "mean")
 
-    # the figures are lab.experiments' on its test clips: the same evaluator, the same numbers
+    # the figures are lab.runs.experiments' on its test clips: the same evaluator, the same numbers
     e = A.ablation_test_config(cfg)
     test = E.prepared_data(e)["test"]
     assert len(test.clips) == 15 and len(set(test.categories)) == 8 and all(s in (16, 90, 103, 120, 133, 139) for s in test.subjects)
@@ -225,7 +227,7 @@ def test_markdown_and_plot():
     assert "λ_KL = 1" in axes[0, 0].get_xlabel() and "α = 0.9" in axes[1, 0].get_xlabel()
     axes = A.plot_rows(rows, at=A.AblationConfig(alpha=0.5, lambda_kl=10.0))
     assert [points(axes[i, 0]) for i in (0, 1)] == [[], []]  # neither configuration differs in one knob only
-    img = A.figure_image(axes[0, 0].figure)
+    img = figure_image(axes[0, 0].figure)
     assert img.data[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -252,7 +254,7 @@ def test_main_grid_and_list(tmp_path, capsys):
 
 
 def test_app_trains_the_widget_configuration(tmp_path, capsys):
-    app = A.AblationApp(base=tiny(), cache_dir=tmp_path)
+    app = AblationApp(base=tiny(), cache_dir=tmp_path)
     app.alpha.value, app.lambda_kl.value, app.kl.value, app.cell.value = 0.3, 0.1, "standard", "gru"
     assert app.config() == tiny(alpha=0.3, lambda_kl=0.1, kl="standard") and app.seed_list() == (0, 1)
     app.seeds.value = (4, 4)  # the seed control keeps a range of two or more
@@ -288,7 +290,7 @@ def test_button_reports_a_failed_run(tmp_path, monkeypatch, capsys):
         raise TrainingDiverged("non-finite loss at step 7")
 
     monkeypatch.setattr(A, "run_config", diverge)
-    app = A.AblationApp(base=tiny(), cache_dir=tmp_path)
+    app = AblationApp(base=tiny(), cache_dir=tmp_path)
     app.button.click()  # what pressing Train does
     assert "training failed: TrainingDiverged: non-finite loss at step 7" in capsys.readouterr().out
     assert app.rows == [] and not app.button.disabled

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from lab.kl import kl_normal
+from lab.losses.kl import kl_normal
 from lab.models import MODEL_REGISTRY, load_checkpoint
 from lab.models.baselines import STCN, QuaterNetConfig, QuaterNetRNN, STCNConfig
 
@@ -18,7 +18,7 @@ def tiny(kind, **kw):
 
 def features(B=2, T=12, seed=0):
     """Random but valid features: a pelvis path and orthonormal 6D (from random rotations)."""
-    from lab.rotations import axis_angle_to_matrix, matrix_to_rot6d
+    from lab.geometry.rotations import axis_angle_to_matrix, matrix_to_rot6d
 
     g = torch.Generator().manual_seed(seed)
     aa = 0.3 * torch.randn(B, T, 22, 3, generator=g)

@@ -306,8 +306,8 @@ def test_notebook_08_train_button_twice_shows_no_traceback(tmp_path, artifacts_d
     _require_browser()
 
     def small_runs(cells):  # the widgets, the button and the drawing as in class, on a 20-step model
-        cell = next(c for c in cells if "app = A.AblationApp()" in c.source)
-        cell.source = cell.source.replace("A.AblationApp()", "A.AblationApp(A.AblationConfig(steps=20, long_s=7.0, keep_s=2.0))")
+        cell = next(c for c in cells if "app = AblationApp()" in c.source)
+        cell.source = cell.source.replace("AblationApp()", "AblationApp(A.AblationConfig(steps=20, long_s=7.0, keep_s=2.0))")
 
     with notebook_page("08_ablations.ipynb", tmp_path, artifacts_dir, edit=small_runs) as (page, _):
         app = page.locator(".widget-vbox").filter(has=page.locator("button", has_text="Train")).first

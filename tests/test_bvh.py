@@ -12,11 +12,11 @@ from conftest import ROOT
 from scipy.spatial.transform import Rotation
 
 from lab.data.splits import SAMPLES_DIR
+from lab.geometry.rotations import axis_angle_to_matrix, geodesic_angle
+from lab.geometry.skeleton import SMPL22, SMPL22_NAMES
 from lab.io import MotionFormatError, load_amass, load_bvh, save_bvh
 from lab.io.bvh import DEFAULT_JOINT_MAP, detect_scale, read_bvh
 from lab.motion import Motion
-from lab.rotations import axis_angle_to_matrix, geodesic_angle
-from lab.skeleton import SMPL22, SMPL22_NAMES
 
 with warnings.catch_warnings():  # bvhio imports PyGLM the old way
     warnings.simplefilter("ignore", PendingDeprecationWarning)
@@ -28,7 +28,7 @@ CMU_UNIT = 0.0254 / 0.45  # metres per unit of the CMU BVH conversions
 A = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
 
 
-# hand-written elementary rotations (degrees), independent of lab.rotations
+# hand-written elementary rotations (degrees), independent of lab.geometry.rotations
 def Rx(d):
     c, s = np.cos(np.radians(d)), np.sin(np.radians(d))
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])

@@ -8,9 +8,9 @@ from dataclasses import replace
 import torch
 
 from lab.data import load_sample
+from lab.geometry.rotations import axis_angle_to_matrix, euler_to_matrix, geodesic_angle
+from lab.geometry.skeleton import SMPL22
 from lab.io import load_bvh, save_bvh
-from lab.rotations import axis_angle_to_matrix, euler_to_matrix, geodesic_angle
-from lab.skeleton import SMPL22
 
 
 def aa(x, y, z):

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from lab.canonical import CanonicalFrame, canonicalize
+from lab.geometry.rotations import axis_angle_to_matrix, euler_to_matrix, rotation_about_z
+from lab.geometry.skeleton import SMPL22
 from lab.motion import Motion
-from lab.rotations import axis_angle_to_matrix, euler_to_matrix, rotation_about_z
-from lab.skeleton import SMPL22
+from lab.motion.canonical import CanonicalFrame, canonicalize
 
 L_HIP, R_HIP = SMPL22.index("left_hip"), SMPL22.index("right_hip")
 

@@ -1,6 +1,5 @@
 """``python -m lab``: help texts, a tiny train -> generate round trip through the files, resume, bad input."""
 
-import importlib.util
 import subprocess
 import sys
 
@@ -47,11 +46,8 @@ def test_entry_point_subprocess():
 def test_delegates(capsys):
     assert main(["experiments", "--help"]) == 0
     assert "usage: python -m lab experiments" in capsys.readouterr().out
-    rc = main(["ablations", "--help"])
-    if importlib.util.find_spec("lab.ablation") is None:
-        assert rc == 2 and "lab.ablation is not part of this checkout" in capsys.readouterr().err
-    else:
-        assert rc == 0
+    assert main(["ablations", "--help"]) == 0
+    assert "usage: python -m lab ablations" in capsys.readouterr().out
 
 
 def test_train_writes_a_loadable_checkpoint(ckpt, capsys):

@@ -12,9 +12,9 @@ import torch
 
 from lab.data import corpus as C
 from lab.data import load_corpus
+from lab.geometry.skeleton import SMPL22
 from lab.io.fbx import read_fbx, retarget_fbx
 from lab.io.retarget import bone_direction_errors
-from lab.skeleton import SMPL22
 
 HAVE_SOURCE = C.SOURCE_DIR.is_dir()
 needs_source = pytest.mark.skipif(not HAVE_SOURCE and not os.environ.get("LAB_REQUIRE_MOCAP"),

@@ -11,6 +11,8 @@ import xml.etree.ElementTree as ET
 import pytest
 import torch
 
+from lab.geometry.rotations import geodesic_angle
+from lab.geometry.skeleton import SMPL22, forward_kinematics
 from lab.io import MotionFormatError, load_deepmimic
 from lab.io.deepmimic import (
     C_BODY,
@@ -25,8 +27,6 @@ from lab.io.deepmimic import (
     source_in_lab_world,
 )
 from lab.motion import Motion
-from lab.rotations import geodesic_angle
-from lab.skeleton import SMPL22, forward_kinematics
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

@@ -1,11 +1,11 @@
-"""lab.diagrams: the VRNN block diagram is drawn from the config it is given."""
+"""lab.lessons.diagrams: the VRNN block diagram is drawn from the config it is given."""
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from lab.diagrams import draw_vrnn  # noqa: E402
+from lab.lessons.diagrams import draw_vrnn  # noqa: E402
 from lab.models import VRNNConfig  # noqa: E402
 
 

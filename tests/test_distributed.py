@@ -15,8 +15,8 @@ import torch
 from lab import distributed
 from lab.cli import main
 from lab.data import load_sample
+from lab.data.prepare import PreparedClips, prepare_dataset
 from lab.io import save_amass
-from lab.prepare import PreparedClips, prepare_dataset
 from lab.train import prepare_clips, sample_batch
 
 TRAIN = ["--config", "tiny", "--steps", "4", "--batch-size", "8", "--seq-len", "16", "--lambda-vp", "0",
@@ -93,7 +93,7 @@ RESUME_SCRIPT = textwrap.dedent("""
     import torch
     from lab import distributed
     from lab.models import TwoStreamVRNN, VRNNConfig
-    from lab.prepare import PreparedClips
+    from lab.data.prepare import PreparedClips
     from lab.train import TrainConfig, train
 
     data, out = sys.argv[1], sys.argv[2]

@@ -1,4 +1,4 @@
-"""The benchmark's measures (``lab.evaluation``): real held-out motion passes every calibrated
+"""The benchmark's measures (``lab.eval.benchmark``): real held-out motion passes every calibrated
 threshold, constructed bad motion fails it, and the formulas hold on known signals."""
 
 from __future__ import annotations
@@ -11,14 +11,14 @@ import pytest
 import torch
 from torch import nn
 
-from lab import evaluation as E
-from lab import metrics as M
 from lab.data import corpus_manifest, load_corpus
+from lab.eval import benchmark as E
+from lab.eval import metrics as M
+from lab.eval.plausibility import THRESHOLDS, concatenate, windows
+from lab.geometry.rotations import axis_angle_to_matrix
+from lab.geometry.skeleton import SMPL22
 from lab.models import ModelOutput
 from lab.motion import Motion
-from lab.plausibility import THRESHOLDS, concatenate, windows
-from lab.rotations import axis_angle_to_matrix
-from lab.skeleton import SMPL22
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -229,7 +229,7 @@ def test_different_real_motions_diverge_and_identical_or_frozen_ones_do_not(ref,
 def test_divergence_curve_and_summary(test_clips):
     a, b = test_clips[0][:60], test_clips[1][:60]
     d = E.divergence_curve([a, b, a])  # pairs (a, b), (a, a), (b, a)
-    from lab.plausibility import heading_free_pose
+    from lab.eval.plausibility import heading_free_pose
 
     direct = E.pose_distance(heading_free_pose(a), heading_free_pose(b))
     np.testing.assert_allclose(d, 2 * direct / 3, rtol=1e-9)

@@ -10,7 +10,7 @@ import torch
 from conftest import ROOT
 
 import lab.exercises as X
-from lab import rotations as rot
+from lab.geometry import rotations as rot
 
 # right answers, as a student would write them (the notebooks' solution cells check the same)
 RIGHT = {
@@ -91,11 +91,11 @@ def test_wrong_answer_is_refused_with_a_reason(ex_id):
 
 
 def test_data_grounded_answers():
-    from lab import experiments as E
-    from lab import metrics as M
-    from lab.canonical import canonicalize
     from lab.data import load_sample
     from lab.data.corpus import corpus_manifest, minutes_by
+    from lab.eval import metrics as M
+    from lab.motion.canonical import canonicalize
+    from lab.runs import experiments as E
 
     walk = load_sample("walk")
     diff = (canonicalize(walk[10:])[0].trans - canonicalize(walk)[0][10:].trans).abs().max().item()

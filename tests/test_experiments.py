@@ -1,11 +1,11 @@
-"""lab.experiments: model family, claims logic, a tiny end-to-end run, the stored results."""
+"""lab.runs.experiments: model family, claims logic, a tiny end-to-end run, the stored results."""
 
 import json
 
 import numpy as np
 import pytest
 
-from lab import experiments as E
+from lab.runs import experiments as E
 
 
 def test_build_model_family():

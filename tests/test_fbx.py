@@ -8,10 +8,10 @@ import torch
 from conftest import ROOT
 from scipy.spatial.transform import Rotation
 
+from lab.geometry.rotations import geodesic_angle
 from lab.io import MotionFormatError, load_bvh
 from lab.io.bvh import detect_scale, read_bvh
 from lab.io.fbx import FBX_TICKS_PER_SECOND, load_fbx, read_fbx
-from lab.rotations import geodesic_angle
 
 # scipy's as_euler warns at the fixture's exact 90° angles; the angles still compose to R
 pytestmark = pytest.mark.filterwarnings("ignore:Gimbal lock detected")

@@ -6,10 +6,10 @@ import torch
 
 from lab.data import load_sample
 from lab.generate import rollout
+from lab.geometry.rotations import geodesic_angle, rot6d_to_matrix, rotation_about_z
+from lab.geometry.skeleton import SMPL22
 from lab.models import TwoStreamVRNN, VRNNConfig, load_pretrained
 from lab.motion import Motion
-from lab.rotations import geodesic_angle, rot6d_to_matrix, rotation_about_z
-from lab.skeleton import SMPL22
 from lab.train import prepare_clips
 
 TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8)
@@ -236,7 +236,7 @@ def test_fast_loops_on_the_shipped_model_stay_with_the_reference_for_a_minute(mo
     verdicts; the compiled loop 1 mm after the minute). A loop that is subtly wrong -- here the
     6D fed back without re-orthonormalising it, or the forecast of the residual left out --
     walks off within the minute."""
-    from lab.evaluation import benchmark_seeds
+    from lab.eval.benchmark import benchmark_seeds
     from lab.models import vrnn_compiled, vrnn_numpy
 
     shipped = load_pretrained()
@@ -264,8 +264,8 @@ def test_compiled_loop_stays_in_the_numpy_loops_distribution_for_minutes():
     in another order than OpenBLAS); what must agree is the motion's kind. From one seed of
     each benchmark category, 2-minute rollouts of both loops pass the same plausibility
     measures and walk at speeds within 0.15 m/s of each other (their median pelvis speeds)."""
-    from lab.evaluation import benchmark_seeds
-    from lab.plausibility import assess, pelvis_speed
+    from lab.eval.benchmark import benchmark_seeds
+    from lab.eval.plausibility import assess, pelvis_speed
 
     shipped = load_pretrained()
     seeds = {}
@@ -282,11 +282,11 @@ def test_compiled_loop_stays_in_the_numpy_loops_distribution_for_minutes():
 
 def test_compiled_forward_kinematics_is_gravitys_bit_for_bit():
     """The compiled loop's lowest joint (``vrnn_compiled_kernel.lowest_joint_height``) is
-    ``lab.gravity.lowest_joint_height``'s number, to the bit, on random poses (where the arms
+    ``lab.motion.gravity.lowest_joint_height``'s number, to the bit, on random poses (where the arms
     are often lowest) and on upright ones (where it skips them)."""
-    from lab.gravity import fk_link_table, lowest_joint_height
     from lab.models.common import normalize_6d
     from lab.models.vrnn_compiled_kernel import lowest_joint_height as compiled_lowest
+    from lab.motion.gravity import fk_link_table, lowest_joint_height
 
     lower, upper, root, reach = fk_link_table()
     rows, heights = np.zeros((22, 3)), np.zeros(22)

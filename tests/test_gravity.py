@@ -1,4 +1,4 @@
-"""lab.gravity: the heights it measures, the rule on real and constructed motion, both loops."""
+"""lab.motion.gravity: the heights it measures, the rule on real and constructed motion, both loops."""
 
 from dataclasses import dataclass
 
@@ -8,13 +8,13 @@ import torch
 from torch import nn
 
 from lab.data import load_corpus
+from lab.eval.plausibility import FLOOR_TOL, longest_airborne
+from lab.eval.plausibility import lowest_joint_height as plausibility_height
 from lab.generate import rollout
-from lab.gravity import GRAVITY, Fall, Gravity, lowest_joint_height
 from lab.models import load_pretrained
 from lab.models.common import SequenceModel, lowest_joint_drop
 from lab.motion import Motion
-from lab.plausibility import FLOOR_TOL, longest_airborne
-from lab.plausibility import lowest_joint_height as plausibility_height
+from lab.motion.gravity import GRAVITY, Fall, Gravity, lowest_joint_height
 
 
 @pytest.fixture(scope="module")
@@ -43,9 +43,9 @@ def test_lowest_joint_height_skips_the_arms_only_when_they_cannot_be_lowest():
     """The arms' and head's forward kinematics is skipped when spine3 stands more than their
     reach above the lowest joint so far: on random poses (arms often lowest) and upright ones
     (skipped) the result is the full forward kinematics' either way."""
-    from lab.gravity import _UPPER, _UPPER_REACH, _UPPER_ROOT
+    from lab.geometry.skeleton import SMPL22, forward_kinematics
     from lab.models.common import normalize_6d
-    from lab.skeleton import SMPL22, forward_kinematics
+    from lab.motion.gravity import _UPPER, _UPPER_REACH, _UPPER_ROOT
 
     g = torch.Generator().manual_seed(3)
     f = torch.randn(400, 135, generator=g)
@@ -57,7 +57,7 @@ def test_lowest_joint_height_skips_the_arms_only_when_they_cannot_be_lowest():
     got = np.array([lowest_joint_height(row, 0.0) for row in f.tolist()])
     assert np.allclose(got, ref, atol=1e-5)
     # which joint is lowest, by full forward kinematics in the rows' own frame
-    from lab.rotations import rot6d_to_matrix
+    from lab.geometry.rotations import rot6d_to_matrix
     rot = rot6d_to_matrix(f[:, 3:].reshape(400, 22, 6))
     z = forward_kinematics(SMPL22, rot, torch.zeros(400, 3))[..., 2]
     arms_lowest = torch.isin(z.argmin(1), torch.tensor(sorted(_UPPER)))
@@ -67,7 +67,7 @@ def test_lowest_joint_height_skips_the_arms_only_when_they_cannot_be_lowest():
 
 
 def test_gravity_never_touches_real_motion(val_clips):
-    """Every validation and test clip of >= 10 s (the clips lab.plausibility calibrates
+    """Every validation and test clip of >= 10 s (the clips lab.eval.plausibility calibrates
     airborne_s on), jumps and leaps included, fed through the rule: nothing falls (their longest
     airborne stretch is 0.47 s, under hold_s = 0.6 s; their deepest joint 0.067 m below the floor,
     above -sink_m)."""

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
+from lab.geometry.rotations import axis_angle_to_matrix
+from lab.geometry.skeleton import SMPL22
 from lab.io import MotionFormatError, load_amass, save_amass
 from lab.motion import Motion
-from lab.rotations import axis_angle_to_matrix
-from lab.skeleton import SMPL22
 
 
 def _motion():

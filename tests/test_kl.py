@@ -1,4 +1,4 @@
-"""Tests for lab.kl: the Charbonnier penalty, the Gaussian KL, the KL loss modes, active units."""
+"""Tests for lab.losses.kl: the Charbonnier penalty, the Gaussian KL, the KL loss modes, active units."""
 
 import math
 
@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch.distributions import Normal, kl_divergence
 
-from lab.kl import (
+from lab.losses.kl import (
     KL_MODES,
     active_units,
     charbonnier,

@@ -1,4 +1,4 @@
-"""lab.metrics on signals whose answers are known."""
+"""lab.eval.metrics on signals whose answers are known."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from lab import metrics as M
+from lab.eval import metrics as M
 
 
 def smooth_motion(T=240, D=12, seed=0):

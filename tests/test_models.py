@@ -6,8 +6,9 @@ import math
 import pytest
 import torch
 
-from lab.kl import kl_loss, kl_normal
+from lab.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
 from lab.losses import LossConfig, kl_term, reconstruction_loss, total_loss
+from lab.losses.kl import kl_loss, kl_normal
 from lab.models import (
     MODEL_REGISTRY,
     ModelOutput,
@@ -29,7 +30,6 @@ from lab.models.common import (
 )
 from lab.models.pose_prior import pose_prior_loss
 from lab.models.vrnn import fit_linear_forecast
-from lab.rotations import matrix_to_rot6d, rot6d_to_matrix
 
 TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=24, trans_latent=4, pose_latent=6)
 

@@ -216,14 +216,14 @@ def test_every_row_points_somewhere(text):
 
 
 BROKEN = """\
-Intro: see [the table](#no-such-heading) and `lab/kl.py:charbonnier`.
+Intro: see [the table](#no-such-heading) and `lab/losses/kl.py:charbonnier`.
 
 ## Sec. 3.3 · Training loss
 
 | Paper | Code | Notebook | Notes |
 | --- | --- | --- | --- |
-| Eq. 5 | `lab/kl.py:charbonier_typo` | `04_charbonnier_kl.ipynb` § "0 · Computing $\\Psi$ stably" | ok |
-| Eq. 7 | `lab/kl.py:kl_loss.mode` | `04_charbonnier_kl.ipynb` § "9 · A section nobody wrote" | — |
+| Eq. 5 | `lab/losses/kl.py:charbonier_typo` | `04_charbonnier_kl.ipynb` § "0 · Computing $\\Psi$ stably" | ok |
+| Eq. 7 | `lab/losses/kl.py:kl_loss.mode` | `04_charbonnier_kl.ipynb` § "9 · A section nobody wrote" | — |
 | Eq. 10 | `lab/nope.py:anything` | `99_missing.ipynb` § "1 · Anything" | — |
 | Fig. 2 | `lab/models/vrnn.py:TwoStreamVRNN.no_such_method` | `05_train_vrnn.ipynb` § "The α-residual" | — |
 | Sec. 3.2 | `lab/models/vrnn.py:VRNNConfig.alpha` | see § "2 · The architecture" | — |
@@ -256,13 +256,13 @@ def test_the_checker_catches_broken_references():
 
 
 def test_code_references_support_methods_fields_and_constants():
-    assert code_problem("lab/kl.py", "charbonnier") is None  # function
-    assert code_problem("lab/kl.py", "KL_MODES") is None  # module constant
-    assert code_problem("lab/canonical.py", "CanonicalFrame.invert") is None  # method
+    assert code_problem("lab/losses/kl.py", "charbonnier") is None  # function
+    assert code_problem("lab/losses/kl.py", "KL_MODES") is None  # module constant
+    assert code_problem("lab/motion/canonical.py", "CanonicalFrame.invert") is None  # method
     assert code_problem("lab/models/vrnn.py", "VRNNConfig.posterior_sees_next") is None  # dataclass field
-    assert code_problem("lab/canonical.py", "CanonicalFrame.nope") is not None
-    assert code_problem("lab/kl.py", "kl_loss.mode") is not None
-    assert code_problem("lab/kl.py", "torch") is not None  # imported, not defined there
+    assert code_problem("lab/motion/canonical.py", "CanonicalFrame.nope") is not None
+    assert code_problem("lab/losses/kl.py", "kl_loss.mode") is not None
+    assert code_problem("lab/losses/kl.py", "torch") is not None  # imported, not defined there
 
 
 def test_labels_do_not_match_a_prefix_of_a_longer_number():

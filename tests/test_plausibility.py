@@ -1,4 +1,4 @@
-"""lab.plausibility: every measure passes on real held-out motion (CMU test and validation
+"""lab.eval.plausibility: every measure passes on real held-out motion (CMU test and validation
 subjects, DeepMimic samples) and fails, each for its own reason, on bad motion built from a real
 clip; the thresholds are the ones the calibration rule derives from the recorded real figures."""
 
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-import lab.plausibility as P
+import lab.eval.plausibility as P
 from lab.data import corpus_manifest, list_samples, load_corpus, load_sample
+from lab.geometry.rotations import axis_angle_to_matrix, rotation_about_z
+from lab.geometry.skeleton import SMPL22
 from lab.motion import Motion
-from lab.rotations import axis_angle_to_matrix, rotation_about_z
-from lab.skeleton import SMPL22
 
 torch.set_num_threads(1)
 

@@ -1,4 +1,4 @@
-"""``lab.prepare``: an AMASS-layout tree (with broken files) -> memory-mapped features + index,
+"""``lab.data.prepare``: an AMASS-layout tree (with broken files) -> memory-mapped features + index,
 split by subject, resumable, and training on it equal to training on the same clips in memory."""
 
 import json
@@ -10,9 +10,9 @@ import torch
 
 from lab.cli import main
 from lab.data import list_samples, load_sample
+from lab.data.prepare import PreparedClips, find_motion_files, prepare_dataset, read_index, subject_split
 from lab.io import load_amass, save_amass, save_bvh
 from lab.models import TwoStreamVRNN, VRNNConfig
-from lab.prepare import PreparedClips, find_motion_files, prepare_dataset, read_index, subject_split
 from lab.train import TrainConfig, prepare_clips, train
 
 TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8)

@@ -10,12 +10,12 @@ import pytest
 import torch
 
 from lab.data import load_sample, load_split
+from lab.eval.plausibility import THRESHOLDS, longest_frozen
+from lab.eval.rollout_stats import pelvis_height, reference_stats
 from lab.generate import rollout
 from lab.models import TwoStreamVRNN, load_pose_prior, load_pretrained
-from lab.plausibility import THRESHOLDS, longest_frozen
 from lab.pretrained import C_MODEL_PATH, POSE_PRIOR_PATH
 from lab.pretrained.train_shipped import MODEL_CONFIG, TRAIN_CONFIG
-from lab.rollout_stats import pelvis_height, reference_stats
 from lab.train import train_config_from_dict
 
 N = 300  # 10 s at 30 fps

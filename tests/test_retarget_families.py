@@ -13,9 +13,9 @@ import pytest
 import torch
 from conftest import ROOT
 
+from lab.geometry.skeleton import SMPL22
 from lab.io import load_bvh
 from lab.io.retarget import JOINT_MAP_FAMILIES, canonical_joint_name, detect_family
-from lab.skeleton import SMPL22
 
 CMU = ROOT / "tests" / "data" / "bvh" / "cmu_like.bvh"
 LIMBS = [(f"{s}_{a}", f"{s}_{b}") for s in ("left", "right")

@@ -1,11 +1,11 @@
-"""lab.rollout_app: the widget panel of notebook 06 drives real rollouts."""
+"""lab.apps.rollout_app: the widget panel of notebook 06 drives real rollouts."""
 
 import pytest
 import torch
 
+from lab.apps.rollout_app import RolloutApp, RolloutRequest, make_rollouts
 from lab.data import load_sample
 from lab.models import TwoStreamVRNN, VRNNConfig
-from lab.rollout_app import RolloutApp, RolloutRequest, make_rollouts
 from lab.train import TrainConfig, train
 from lab.viz import MotionPlayer
 
@@ -58,8 +58,8 @@ def test_app_clip_change_bounds_the_seed_frame(model):
 
 
 def test_rollout_each_matches_rollout_and_keeps_each_world_frame(model):
+    from lab.apps.rollout_app import rollout_each
     from lab.generate import rollout
-    from lab.rollout_app import rollout_each
 
     seeds = [load_sample(n).resample(30.0)[:1] for n in ("walk", "run", "jump")]
     one = rollout_each(model, seeds[:1], 20, seed=4)[0]
@@ -75,8 +75,8 @@ def test_rollout_each_matches_rollout_and_keeps_each_world_frame(model):
 
 
 def test_rollout_each_follows_a_floor_height_model(model):
+    from lab.apps.rollout_app import rollout_each
     from lab.generate import rollout
-    from lab.rollout_app import rollout_each
 
     seed = load_sample("walk").resample(30.0)[:1]
     model.checkpoint_info = {"train_config": {"fps": 30.0, "floor_height": True}}

@@ -1,4 +1,4 @@
-"""lab.rollout_stats on signals with known answers and on the real samples."""
+"""lab.eval.rollout_stats on signals with known answers and on the real samples."""
 
 import math
 
@@ -7,8 +7,7 @@ import pytest
 import torch
 
 from lab.data import load_sample, load_split
-from lab.motion import Motion
-from lab.rollout_stats import (
+from lab.eval.rollout_stats import (
     ReferenceStats,
     angular_speed,
     format_verdict,
@@ -19,7 +18,8 @@ from lab.rollout_stats import (
     reference_stats,
     verdict,
 )
-from lab.rotations import rotation_about_z
+from lab.geometry.rotations import rotation_about_z
+from lab.motion import Motion
 
 FPS = 30.0
 
@@ -120,7 +120,7 @@ def test_plot_summary_draws_the_four_panels(ref):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from lab.rollout_stats import plot_summary
+    from lab.eval.rollout_stats import plot_summary
 
     m = _tiled_walk(130.0)
     axes = plot_summary(m, ref)

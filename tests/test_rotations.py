@@ -7,7 +7,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation as SciRot
 
-from lab import rotations as rt
+from lab.geometry import rotations as rt
 
 N = 4000
 

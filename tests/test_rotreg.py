@@ -3,8 +3,8 @@ import math
 import pytest
 import torch
 
-from lab.rotations import geodesic_angle
-from lab.rotreg import (
+from lab.geometry.rotations import geodesic_angle
+from lab.lessons.rotreg import (
     REPRESENTATIONS,
     decode,
     encode,

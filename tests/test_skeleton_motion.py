@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 import torch
 
+from lab.geometry.rotations import axis_angle_to_matrix, geodesic_angle
+from lab.geometry.skeleton import (
+    MIRROR_SMPL22,
+    SMPL22,
+    SMPL22_NAMES,
+    SMPL22_PARENTS,
+    Skeleton,
+    forward_kinematics,
+)
 from lab.motion import FEATURE_DIM, Motion
-from lab.rotations import axis_angle_to_matrix, geodesic_angle
-from lab.skeleton import MIRROR_SMPL22, SMPL22, SMPL22_NAMES, SMPL22_PARENTS, Skeleton, forward_kinematics
 
 # smplx.joint_names.JOINT_NAMES[:22] and the SMPL kintree parents, written out here so the
 # test does not need smplx installed.
@@ -131,11 +138,11 @@ def test_motion_refuses_bad_fps(fps):
         Motion(torch.zeros(2, 3), torch.eye(3).expand(2, 22, 3, 3), fps)
 
 
-# --- the compiled forward kinematics (lab.skeleton_compiled: training's fast joint term) --------
+# --- the compiled forward kinematics (lab.geometry.skeleton_compiled: training's fast joint term) --------
 def test_compiled_forward_kinematics_matches_torch_values_and_gradients():
-    from lab.rotations import rot6d_to_matrix
-    from lab.skeleton import SMPL22, forward_kinematics
-    from lab.skeleton_compiled import forward_kinematics_6d
+    from lab.geometry.rotations import rot6d_to_matrix
+    from lab.geometry.skeleton import SMPL22, forward_kinematics
+    from lab.geometry.skeleton_compiled import forward_kinematics_6d
 
     g = torch.Generator().manual_seed(0)
     r6, trans = torch.randn(4, 7, 22, 6, generator=g), torch.randn(4, 7, 3, generator=g)
@@ -163,8 +170,8 @@ def test_compiled_forward_kinematics_matches_torch_values_and_gradients():
 
 
 def test_compiled_forward_kinematics_rejects_what_it_cannot_run():
-    from lab.skeleton import SMPL22
-    from lab.skeleton_compiled import forward_kinematics_6d
+    from lab.geometry.skeleton import SMPL22
+    from lab.geometry.skeleton_compiled import forward_kinematics_6d
 
     with pytest.raises(ValueError, match="float32"):
         forward_kinematics_6d(SMPL22, torch.zeros(2, 22, 6, dtype=torch.float64), torch.zeros(2, 3))

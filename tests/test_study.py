@@ -10,6 +10,7 @@ import torch
 
 import lab.data
 from lab import study as S
+from lab.apps.study_app import RatingWidget
 from lab.study import GROUND_TRUTH, Rating, StudyFormatError
 
 
@@ -311,7 +312,7 @@ def test_plausibility_prefers_real_motion(study):
 def test_rating_widget_appends_and_resumes(study, tmp_path):
     pytest.importorskip("pythreejs")
     p = tmp_path / "ana.csv"
-    w = S.RatingWidget(study, p, "ana")
+    w = RatingWidget(study, p, "ana")
     first = w.current
     assert first == study.order_for("ana")[0] and w.next_button.disabled
     w.buttons.value = 4
@@ -320,7 +321,7 @@ def test_rating_widget_appends_and_resumes(study, tmp_path):
     assert w.current == study.order_for("ana")[1] and w.buttons.value is None
     w.submit(0)
     assert [(r.clip_id, r.score) for r in S.read_ratings(p, study)] == [(first, 4), (study.order_for("ana")[1], 0)]
-    again = S.RatingWidget(study, p, "ana")  # a new session skips what ana already rated
+    again = RatingWidget(study, p, "ana")  # a new session skips what ana already rated
     assert again.current == study.order_for("ana")[2] and len(again.queue) == len(study.ids) - 2
     with pytest.raises(ValueError, match="choose a score"):
         again.submit()

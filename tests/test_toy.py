@@ -1,4 +1,4 @@
-"""Tests for lab.toy: exact linear-Gaussian quantities against independent computations."""
+"""Tests for lab.lessons.toy: exact linear-Gaussian quantities against independent computations."""
 
 import math
 
@@ -8,7 +8,7 @@ import torch
 from scipy import integrate, optimize
 from torch.distributions import MultivariateNormal, kl_divergence
 
-from lab.toy import (
+from lab.lessons.toy import (
     AR1SSM,
     LinearGaussian,
     SeqVAE,

@@ -278,7 +278,7 @@ def test_floor_loss_sees_a_body_off_its_real_height_only():
     glide[..., 0] += 0.03
     assert float(floor_loss(glide, target)) < 1e-6
     # both knees bent 90 degrees more at the real pelvis height: the feet leave the floor
-    from lab.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
+    from lab.geometry.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
 
     bent = target.clone()
     bend = axis_angle_to_matrix(torch.tensor([torch.pi / 2, 0.0, 0.0], dtype=x.dtype))
@@ -290,9 +290,9 @@ def test_floor_loss_sees_a_body_off_its_real_height_only():
 
 def test_joint_loss_is_the_mean_joint_distance_in_cm():
     from lab.data import load_sample
+    from lab.geometry.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
+    from lab.geometry.skeleton import SMPL22
     from lab.losses import joint_loss
-    from lab.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
-    from lab.skeleton import SMPL22
 
     x = prepare_clips([load_sample("walk")], mirror=False, floor_height=True)[0][None].double()
     target = x[:, 1:]

@@ -47,11 +47,11 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from ..geometry.rotations import matrix_to_quat, quat_to_matrix
+from ..geometry.skeleton import SMPL22
 from ..io import MotionFormatError
 from ..io.fbx import read_fbx, retarget_fbx
 from ..motion import Motion
-from ..rotations import matrix_to_quat, quat_to_matrix
-from ..skeleton import SMPL22
 from .splits import SAMPLES_DIR
 
 __all__ = [

@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from ..geometry.skeleton import SMPL22
 from ..motion import Motion
-from ..rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from ..skeleton import SMPL22
 from ..utils import atomic_path
 from .errors import MotionFormatError
 
@@ -71,7 +71,7 @@ def load_amass(path: str | os.PathLike, name: str | None = None) -> Motion:
     """Load an AMASS ``.npz`` as a ``Motion`` on ``SMPL22`` (float32).
 
     The 22 body-joint rotations are kept (hands and face are dropped). ``Motion.trans`` is the
-    pelvis position: AMASS ``trans`` plus ``SMPL22.root_offset`` (see ``lab.skeleton``). The
+    pelvis position: AMASS ``trans`` plus ``SMPL22.root_offset`` (see ``lab.geometry.skeleton``). The
     lab's offsets are an approximate mean body, so for a real AMASS file with its own
     ``betas`` the pelvis is placed to within a few centimetres.
     """

@@ -6,7 +6,7 @@ closed by ``End Site``), each with an ``OFFSET`` from its parent in the rest pos
 Zrotation``. ``MOTION`` gives ``Frames:``, ``Frame Time:`` (seconds) and one row of numbers per
 frame, the channels of all joints in hierarchy order. Rotation channels are degrees and compose
 *intrinsically* in the listed order: ``Zrotation Xrotation Yrotation`` means
-``R = Rz @ Rx @ Ry`` (``lab.rotations.euler_to_matrix(angles, "ZXY")``). Position channels,
+``R = Rz @ Rx @ Ry`` (``lab.geometry.rotations.euler_to_matrix(angles, "ZXY")``). Position channels,
 where present, replace the joint's ``OFFSET`` on those axes (the convention of Blender and
 MotionBuilder; for the usual root ``OFFSET 0 0 0`` every convention agrees).
 
@@ -48,9 +48,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..geometry.rotations import euler_to_matrix, matrix_to_euler
+from ..geometry.skeleton import SMPL22, SMPL22_NAMES, Skeleton
 from ..motion import Motion
-from ..rotations import euler_to_matrix, matrix_to_euler
-from ..skeleton import SMPL22, SMPL22_NAMES, Skeleton
+from ..utils import atomic_write
 from .errors import MotionFormatError
 from .retarget import DEFAULT_JOINT_MAP, fit_root, resolve_joint_map, retarget_to_smpl22, up_to_lab
 
@@ -392,7 +393,7 @@ def _fk(parents: list[int], rot: Tensor, trans: Tensor) -> tuple[Tensor, Tensor]
     """Forward kinematics with per-frame local translations.
 
     rot (T, J, 3, 3), trans (T, J, 3) local -> global rotations (T, J, 3, 3), positions (T, J, 3).
-    (``lab.skeleton.forward_kinematics`` takes constant offsets; BVH joints may animate theirs.)
+    (``lab.geometry.skeleton.forward_kinematics`` takes constant offsets; BVH joints may animate theirs.)
     """
     glob, pos = [], []
     for j, p in enumerate(parents):
@@ -559,6 +560,5 @@ def save_bvh(motion: Motion, path: str | os.PathLike) -> Path:
     values = torch.cat([root_cm, euler], dim=1).numpy()
     lines += ["MOTION", f"Frames: {len(motion)}", f"Frame Time: {1.0 / motion.fps:.9g}"]
     lines += [" ".join(f"{v:.6f}" for v in row) for row in values]
-    from ..utils import atomic_write  # written whole or not at all
 
     return atomic_write(path, "\n".join(lines) + "\n")

@@ -40,9 +40,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, quat_to_matrix, slerp
+from ..geometry.skeleton import SMPL22, Skeleton, forward_kinematics
 from ..motion import Motion
-from ..rotations import axis_angle_to_matrix, matrix_to_axis_angle, quat_to_matrix, slerp
-from ..skeleton import SMPL22, Skeleton, forward_kinematics
 from .errors import MotionFormatError
 
 __all__ = [

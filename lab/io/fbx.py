@@ -45,16 +45,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..geometry.rotations import euler_to_matrix, geodesic_angle
+from ..geometry.skeleton import SMPL22
 from ..motion import Motion
-from ..rotations import euler_to_matrix, geodesic_angle
-from ..skeleton import SMPL22
 from .errors import MotionFormatError
 from .retarget import fit_root, resolve_joint_map, retarget_to_smpl22, up_to_lab
 
 __all__ = ["FBX_TICKS_PER_SECOND", "FbxNode", "FbxSkeleton", "parse_fbx_ascii", "read_fbx", "retarget_fbx", "load_fbx"]
 
 FBX_TICKS_PER_SECOND = 46_186_158_000
-# RotationOrder enum -> lab.rotations order (intrinsic, first letter outermost). FBX "XYZ"
+# RotationOrder enum -> lab.geometry.rotations order (intrinsic, first letter outermost). FBX "XYZ"
 # applies X first, so R = Rz Ry Rx: intrinsic "ZYX" with the angles reversed.
 _ROTATION_ORDERS = {0: "XYZ", 1: "XZY", 2: "YZX", 3: "YXZ", 4: "ZXY", 5: "ZYX"}
 _SKELETON_TYPES = {"Limb", "LimbNode", "Root", "Null", "Skeleton"}

@@ -33,8 +33,8 @@ import re
 import torch
 from torch import Tensor
 
-from ..rotations import axis_angle_to_matrix
-from ..skeleton import SMPL22, SMPL22_NAMES, forward_kinematics
+from ..geometry.rotations import axis_angle_to_matrix
+from ..geometry.skeleton import SMPL22, SMPL22_NAMES, forward_kinematics
 from .errors import MotionFormatError
 
 __all__ = [

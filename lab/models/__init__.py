@@ -27,6 +27,7 @@ from pathlib import Path
 import torch
 
 from ..utils import atomic_path
+from . import baselines  # noqa: E402, F401  (the baselines Q, VQ, S register themselves on import)
 from .common import MODEL_REGISTRY, ModelOutput, SequenceModel, register_model
 from .pose_prior import PosePrior, PosePriorConfig, load_pose_prior, save_pose_prior
 from .validate import (
@@ -41,11 +42,6 @@ from .validate import (
     state_sha256,
 )
 from .vrnn import TwoStreamVRNN, VRNNConfig
-
-try:  # the evaluation engineer's baselines (Q, VQ, S) register themselves on import
-    from . import baselines  # noqa: F401
-except ImportError:  # pragma: no cover
-    pass
 
 __all__ = [
     "MODEL_REGISTRY", "ModelOutput", "SequenceModel", "register_model",

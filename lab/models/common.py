@@ -29,9 +29,9 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from ..geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
+from ..geometry.skeleton import SMPL22, forward_kinematics, heading_direction
 from ..motion import FEATURE_DIM, TRANS_DIM
-from ..rotations import matrix_to_rot6d, rot6d_to_matrix
-from ..skeleton import SMPL22, forward_kinematics, heading_direction
 
 __all__ = [
     "ModelOutput",
@@ -87,7 +87,7 @@ def relative_posterior(q: tuple[Tensor, Tensor], p: tuple[Tensor, Tensor]) -> tu
     """The posterior q = N(mu_q, exp(lv_q)) in the coordinates of a learned prior p = N(mu_p,
     exp(lv_p)), u = (z - mu_p) / sigma_p: (mu, logvar) = ((mu_q - mu_p) exp(-lv_p / 2), lv_q - lv_p).
 
-    The KL is unchanged by that change of variables, so ``lab.kl``'s KL to N(0, I) of the
+    The KL is unchanged by that change of variables, so ``lab.losses.kl``'s KL to N(0, I) of the
     returned pair is KL(q || p): the generic loss needs no second KL formula. Shapes (..., D)."""
     (mq, vq), (mp, vp) = q, p
     return (mq - mp) * torch.exp(-0.5 * vp), vq - vp
@@ -123,7 +123,7 @@ def rotate_features_z(x: Tensor, cos: Tensor, sin: Tensor) -> Tensor:
 
 def features_heading(x: Tensor) -> Tensor:
     """(..., 135) features -> (..., 2) unit heading (cos psi, sin psi) of the root, from its 6D
-    columns a = R e_x and b = R e_y (facing R e_z = a x b); ``lab.skeleton.heading_direction``."""
+    columns a = R e_x and b = R e_y (facing R e_z = a x b); ``lab.geometry.skeleton.heading_direction``."""
     a, b = x[..., 3:6], x[..., 6:9]
     return heading_direction(a, torch.linalg.cross(a, b, dim=-1))
 
@@ -154,7 +154,7 @@ def integrate_heading_repr(r_next: Tensor, x_prev: Tensor) -> Tensor:
 
 def lowest_joint_drop(x: Tensor) -> Tensor:
     """Features (..., 135) -> (...,) d = z_pelvis - min_j z_j >= 0 (m): how far the body's lowest
-    joint hangs below its pelvis, by forward kinematics (``lab.skeleton.forward_kinematics``,
+    joint hangs below its pelvis, by forward kinematics (``lab.geometry.skeleton.forward_kinematics``,
     SMPL22 rest offsets) of the frame's joint rotations. A turn about Z changes no height, so
     world-frame and heading-frame features give the same d.
     """

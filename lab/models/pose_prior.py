@@ -19,12 +19,23 @@ Input: axis-angle of the 21 body joints (root excluded), (N, 63) or (N, 21, 3), 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import torch
 from torch import Tensor, nn
 from tqdm.auto import tqdm
 
-from ..rotations import matrix_to_axis_angle, rot6d_to_matrix
+from ..geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, rot6d_to_matrix
+from ..utils import atomic_path
+from .validate import (
+    build_checked,
+    check_sha,
+    check_shipped,
+    config_from_dict,
+    load_file,
+    require,
+    state_sha256,
+)
 
 __all__ = ["PosePriorConfig", "PosePrior", "train_pose_prior", "pose_prior_loss", "save_pose_prior", "load_pose_prior"]
 
@@ -132,7 +143,6 @@ def train_pose_prior(
     plus ``kl_weight`` x KL(q(z|x) || N(0, I)) summed over latent dims (as VPoser's training).
     Returns the prior in eval mode and the loss curve.
     """
-    from ..rotations import axis_angle_to_matrix
 
     g = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
@@ -158,8 +168,6 @@ def train_pose_prior(
 
 def save_pose_prior(prior: PosePrior, path) -> None:
     """Write ``prior`` to ``path`` atomically, with the sha256 of its weights."""
-    from ..utils import atomic_path
-    from .validate import state_sha256
 
     state = {k: v.detach().cpu() for k, v in prior.state_dict().items()}
     with atomic_path(path) as tmp:
@@ -173,9 +181,6 @@ def load_pose_prior(path=None) -> PosePrior:
     The file is validated like every checkpoint (``lab.models.validate``): a damaged or foreign
     one raises ``CheckpointError`` naming it; the shipped one must match its recorded sha256.
     """
-    from pathlib import Path
-
-    from .validate import build_checked, check_sha, check_shipped, config_from_dict, load_file, require
 
     shipped = path is None
     path = Path(path) if path is not None else Path(__file__).resolve().parents[1] / "pretrained" / "pose_prior.pt"

@@ -156,7 +156,7 @@ class VRNNConfig:
     # (buffer ``change_scale``, set by ``fit_normalization``). The lab's option. Why: the frame's
     # own embedding holds the pose, and the next frame differs from the current one by a few
     # hundredths of a feature's spread, so a code computed from the two embeddings carries that
-    # difference only as a small difference of large numbers (``lab.evaluation.decoder_ceiling``
+    # difference only as a small difference of large numbers (``lab.eval.benchmark.decoder_ceiling``
     # measures what the decoder makes of the code). Generation does not use the posterior.
     posterior_sees_change: bool = False
     # With posterior_sees_next: z's prior is learned, p(z_{i+1} | X_{1:i}) = N(mu, sigma^2) with

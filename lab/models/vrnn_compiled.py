@@ -8,7 +8,7 @@ numpy loop written out element by element, in the same order of operations:
 
     per sample b and step i:  heading of x_i; e = silu(W_emb r + b); z from the encoder's GRU,
     the fitted prior process or eps; d = silu(W_din [z, e] + b); the decoder GRU; the output
-    head; the residual; the 6D normalisation; the turn by the heading; gravity (``lab.gravity``:
+    head; the residual; the 6D normalisation; the turn by the heading; gravity (``lab.motion.gravity``:
     the lowest joint by forward kinematics in double precision, then ``Fall``'s rule)
 
 with the samples one after another (they never meet). The numbers are float32 like the numpy
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..gravity import fk_link_table
+from ..motion.gravity import fk_link_table
 from ..utils import numba_unavailable
 from .latent_process import latent_process_innovation
 from .vrnn_numpy import NumpyRollout, supports

@@ -1,7 +1,7 @@
 """The machine code of ``lab.models.vrnn_compiled``: its loop as numba functions.
 
 Imported only by ``vrnn_compiled._kernel`` (numba is a large import, and optional). Each
-function is the numpy loop's (``lab.models.vrnn_numpy``) or ``lab.gravity``'s, element by
+function is the numpy loop's (``lab.models.vrnn_numpy``) or ``lab.motion.gravity``'s, element by
 element in the same order of operations, in float32 (the constants are float32 so that numba
 keeps them so) and the forward kinematics in double. Cached beside this file (``cache=True``).
 """
@@ -62,7 +62,7 @@ def normalize_6d_(r, start):
 
 @njit
 def forward_heights(xd, links, rows, heights, lowest):
-    """``lab.gravity._forward_heights`` on a link table (``fk_link_table``), in double."""
+    """``lab.motion.gravity._forward_heights`` on a link table (``fk_link_table``), in double."""
     for m in range(links.shape[0]):
         j, p = int(links[m, 0]), int(links[m, 1])
         o0, o1, o2 = links[m, 2], links[m, 3], links[m, 4]
@@ -82,7 +82,7 @@ def forward_heights(xd, links, rows, heights, lowest):
 
 @njit
 def lowest_joint_height(xd, floor, lower, upper, upper_root, upper_reach, rows, heights):
-    """``lab.gravity.lowest_joint_height`` (xd: the frame in double)."""
+    """``lab.motion.gravity.lowest_joint_height`` (xd: the frame in double)."""
     rows[0, 0], rows[0, 1] = xd[5], xd[8]
     rows[0, 2] = xd[3] * xd[7] - xd[4] * xd[6]
     heights[0] = xd[2] - floor
@@ -180,7 +180,7 @@ def run(out, eps, innovation, x_all, r_all, r_last_all, r_last2_all, s_enc_all, 
             for k in (3, 6):
                 u, v = r_next[k], r_next[k + 1]
                 xo[k], xo[k + 1], xo[k + 2] = cos * u - sin * v, sin * u + cos * v, r_next[k + 2]
-            if gravity:  # lab.gravity.Fall, one sample
+            if gravity:  # lab.motion.gravity.Fall, one sample
                 for k in range(D):
                     xd[k] = xo[k]
                 h = lowest_joint_height(xd, floors[b], lower, upper, upper_root, upper_reach, rows, heights)

@@ -44,8 +44,8 @@ import math
 import numpy as np
 import torch
 
-from ..gravity import Fall, lowest_joint_height
 from ..motion import TRANS_DIM
+from ..motion.gravity import Fall, lowest_joint_height
 from .latent_process import latent_process_innovation, latent_process_next
 from .vrnn import ALPHA_FEATURES, EXTRAPOLATED_FEATURES
 
@@ -168,7 +168,7 @@ class NumpyRollout:
     ``x`` (B, 135) is the frame ``step`` just produced and ``state`` the state it returned with
     it; ``run(eps)`` then produces the next len(eps) frames, each fed back as the next input,
     exactly as repeated ``step`` calls would (to float rounding), and can be called again to go
-    on. ``model`` must pass ``supports``. ``fall``: a ``lab.gravity.Fall`` that has counted the
+    on. ``model`` must pass ``supports``. ``fall``: a ``lab.motion.gravity.Fall`` that has counted the
     frames so far, applied to every frame before it is fed back, with ``floor`` (B,) the floor's
     height in the model's feature space; None: no gravity.
     """

@@ -11,7 +11,7 @@ paper's recipe on the same corpus, with the same seed and a short schedule (``--
     KL pose            raw KL of the pose stream (nats per 32-frame sequence) on the same windows
     plausible          fraction of ``--minutes``-long rollouts (batch 1, from the first frame of
                        ``--seeds`` test-subject clips, one sample each) that pass every measure of
-                       ``lab.plausibility.assess``
+                       ``lab.eval.plausibility.assess``
     failing            the measures that fail most often, with their counts
     speed m/s          median horizontal pelvis speed over all rollouts
     diverge 3 s (m)    mean distance between two samples' heading-free poses 3 s after the seed
@@ -23,9 +23,9 @@ comparison, not the shipped model's figures (those are in ``README.md`` and ``ma
 ``--table options`` trains instead the options the lab offers but does not ship, each added
 alone to the shipped recipe (``OPTION_ROWS``), with one more column,
 
-    one-step e_rec     ``lab.metrics.e_rec`` of the one-step forecast (``model.predict`` at
+    one-step e_rec     ``lab.eval.metrics.e_rec`` of the one-step forecast (``model.predict`` at
                        eps = 0) on the same validation windows, beside copy-the-last-frame and
-                       constant velocity on the same targets (``lab.evaluation.one_step_errors``)
+                       constant velocity on the same targets (``lab.eval.benchmark.one_step_errors``)
 
 and writes ``lab/pretrained/OPTIONS.md``: what each would buy, and what it breaks.
 
@@ -51,13 +51,13 @@ import torch
 from tqdm.auto import tqdm
 
 from ..data import load_corpus
-from ..evaluation import one_step_errors
+from ..eval.benchmark import one_step_errors
+from ..eval.plausibility import assess, corpus_reference, heading_free_pose, pelvis_speed
 from ..generate import rollout
-from ..kl import kl_normal
 from ..losses import step_scale, total_loss
+from ..losses.kl import kl_normal
 from ..models import ModelOutput, TwoStreamVRNN
 from ..models.pose_prior import load_pose_prior
-from ..plausibility import assess, corpus_reference, heading_free_pose, pelvis_speed
 from ..train import prepare_clips, sample_batch, train
 from ..utils import atomic_write, check_writable
 from . import PRETRAINED_DIR

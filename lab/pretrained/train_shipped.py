@@ -69,9 +69,9 @@ import numpy as np
 import torch
 
 from ..data import load_corpus
+from ..geometry.rotations import matrix_to_axis_angle
 from ..models import TwoStreamVRNN, VRNNConfig, save_checkpoint
 from ..models.pose_prior import PosePriorConfig, save_pose_prior, train_pose_prior
-from ..rotations import matrix_to_axis_angle
 from ..train import TrainConfig, train
 from ..utils import atomic_write
 from . import PRETRAINED_DIR

@@ -13,7 +13,7 @@
 
 from .colors import GENERATED_RED, GIVEN_GREY, PALETTE
 from .player import MotionPlayer
-from .plots import plot_frame_axes, plot_frames, plot_skeleton, plot_trajectory, save_gif
+from .plots import figure_image, plot_frame_axes, plot_frames, plot_skeleton, plot_trajectory, save_gif
 
 __all__ = [
     "MotionPlayer",
@@ -22,6 +22,7 @@ __all__ = [
     "plot_trajectory",
     "plot_frame_axes",
     "save_gif",
+    "figure_image",
     "GIVEN_GREY",
     "GENERATED_RED",
     "PALETTE",

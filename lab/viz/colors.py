@@ -4,12 +4,25 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["GIVEN_GREY", "GENERATED_RED", "PALETTE", "as_given_list", "frame_colors"]
+__all__ = ["GIVEN_GREY", "GENERATED_RED", "PALETTE", "as_given_list", "frame_colors", "labels_and_colors"]
 
 # The paper's user study (App. A.3) paints given frames grey and generated frames red.
 GIVEN_GREY = "#8c8c8c"
 GENERATED_RED = "#d62728"
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#17becf", "#bcbd22", "#e377c2")
+
+
+def labels_and_colors(names: Sequence[str | None], labels: Sequence[str] | None, colors: Sequence[str] | None,
+                      who: str) -> tuple[list[str], list[str]]:
+    """One label and one colour per motion (``names``: their ``Motion.name``s): the given ones, or
+    by default each motion's name (else "motion i") and the palette in turn. ``who`` names the
+    caller in the error where the counts differ."""
+    n = len(names)
+    labels = [name or f"motion {i}" for i, name in enumerate(names)] if labels is None else list(labels)
+    colors = [PALETTE[i % len(PALETTE)] for i in range(n)] if colors is None else list(colors)
+    if len(labels) != n or len(colors) != n:
+        raise ValueError(f"{who}: got {n} motions but {len(labels)} labels and {len(colors)} colors")
+    return labels, colors
 
 
 def as_given_list(given_frames: int | Sequence[int | None] | None, n: int) -> list[int | None]:

@@ -24,9 +24,10 @@ import ipywidgets as widgets
 import numpy as np
 import pythreejs as p3
 import torch
+from matplotlib.colors import to_rgb
 
 from ..motion import Motion
-from .colors import GENERATED_RED, GIVEN_GREY, PALETTE, as_given_list
+from .colors import GENERATED_RED, GIVEN_GREY, as_given_list, labels_and_colors
 
 __all__ = ["MotionPlayer"]
 
@@ -102,15 +103,11 @@ class MotionPlayer(widgets.VBox):
             raise TypeError("MotionPlayer needs a Motion or a non-empty list of Motions")
         if any(len(m) == 0 for m in motions):
             raise ValueError("MotionPlayer: every motion needs at least one frame")
-        n = len(motions)
-        labels = [m.name or f"motion {i}" for i, m in enumerate(motions)] if labels is None else list(labels)
-        colors = [PALETTE[i % len(PALETTE)] for i in range(n)] if colors is None else list(colors)
-        if len(labels) != n or len(colors) != n:
-            raise ValueError(f"MotionPlayer: got {n} motions but {len(labels)} labels and {len(colors)} colors")
+        labels, colors = labels_and_colors([m.name for m in motions], labels, colors, "MotionPlayer")
         if arrangement not in ("side_by_side", "true"):
             raise ValueError(f"arrangement must be 'side_by_side' or 'true', got {arrangement!r}")
         self.motions, self.labels, self.colors = motions, labels, colors
-        self.given = as_given_list(given_frames, n)
+        self.given = as_given_list(given_frames, len(motions))
         self.fps = float(fps if fps is not None else motions[0].fps)
         if not self.fps > 0:
             raise ValueError(f"fps must be positive, got {fps}")
@@ -124,7 +121,7 @@ class MotionPlayer(widgets.VBox):
         self._build_controls(loop)
         super().__init__([self._legend, self.renderer, self._controls])
         self.add_class("motion-player")  # lets the browser test find it
-        self._shown = [None] * n
+        self._shown = [None] * len(motions)
         self._update(0)
 
     # --- data ---------------------------------------------------------------------------
@@ -284,8 +281,6 @@ class MotionPlayer(widgets.VBox):
 
 
 def _rgb(color: str) -> tuple[float, float, float]:
-    from matplotlib.colors import to_rgb
-
     return to_rgb(color)
 
 

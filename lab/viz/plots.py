@@ -7,6 +7,7 @@ body faces +Y, so ``"yz"`` is a side view and ``"xz"`` a view from behind.
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -14,13 +15,15 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
+from IPython.display import Image
+from matplotlib.animation import FuncAnimation, PillowWriter
 
+from ..geometry.skeleton import SMPL22, Skeleton
 from ..motion import Motion
-from ..skeleton import SMPL22, Skeleton
 from ..utils import atomic_path
-from .colors import GENERATED_RED, GIVEN_GREY, PALETTE, as_given_list, frame_colors
+from .colors import GENERATED_RED, GIVEN_GREY, PALETTE, as_given_list, frame_colors, labels_and_colors
 
-__all__ = ["plot_skeleton", "plot_frames", "plot_trajectory", "plot_frame_axes", "save_gif"]
+__all__ = ["plot_skeleton", "plot_frames", "plot_trajectory", "plot_frame_axes", "save_gif", "figure_image"]
 
 _PLANES = {"xz": (0, 2), "yz": (1, 2), "xy": (0, 1)}
 
@@ -137,12 +140,8 @@ def plot_trajectory(motions: Motion | Sequence[Motion], labels: Sequence[str] | 
     Returns the axes.
     """
     motions = [motions] if isinstance(motions, Motion) else list(motions)
-    n = len(motions)
-    labels = [m.name or f"motion {i}" for i, m in enumerate(motions)] if labels is None else list(labels)
-    colors = [PALETTE[i % len(PALETTE)] for i in range(n)] if colors is None else list(colors)
-    if len(labels) != n or len(colors) != n:
-        raise ValueError(f"got {n} motions but {len(labels)} labels and {len(colors)} colors")
-    given = as_given_list(given_frames, n)
+    labels, colors = labels_and_colors([m.name for m in motions], labels, colors, "plot_trajectory")
+    given = as_given_list(given_frames, len(motions))
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 5))
     for m, lab, col, g in zip(motions, labels, colors, given):
@@ -175,7 +174,7 @@ def plot_frame_axes(ax, rotation, origin, length: float = 0.5, plane: str = "xy"
                     colors=("#d62728", "#2ca02c", "#1f77b4")):
     """Draw a frame's axes (rows of ``rotation`` (3, 3), at ``origin`` (3,)) on a 2D or 3D axes.
 
-    For a ``lab.canonical.CanonicalFrame`` pass ``frame.rotation, frame.origin``: the rows
+    For a ``lab.motion.canonical.CanonicalFrame`` pass ``frame.rotation, frame.origin``: the rows
     are the canonical X, Y, Z in world coordinates (red, green, blue).
     """
     _check_plane(plane)
@@ -208,7 +207,6 @@ def save_gif(motion: Motion, path: str | os.PathLike, fps: float | None = None, 
         plane:  ``"3d"`` or a 2D view ``"xz"``/``"yz"``/``"xy"``; axes are fixed to the clip.
         stride: draw every ``stride``-th frame (GIFs of long clips get big).
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
 
     _check_plane(plane)
     if stride < 1:
@@ -248,3 +246,10 @@ def save_gif(motion: Motion, path: str | os.PathLike, fps: float | None = None, 
         plt.close(fig)
     return path
 
+
+def figure_image(fig, dpi: int = 100):
+    """``fig`` rendered to PNG as an ``IPython.display.Image`` (a bare Figure has no inline display of
+    its own, and rendering it here keeps pyplot out of widget callbacks)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    return Image(data=buf.getvalue(), format="png")

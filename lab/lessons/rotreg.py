@@ -23,7 +23,7 @@ import torch
 from torch import Tensor, nn
 from tqdm.auto import tqdm
 
-from .rotations import (
+from ..geometry.rotations import (
     axis_angle_to_matrix,
     euler_to_matrix,
     geodesic_angle,

@@ -18,11 +18,11 @@ everything on the same clips of the held-out **test subjects**:
   point-mass latent: its -log P is its reconstruction term. Active latent units (Burda et al.)
   of each seed's posterior means over all test windows;
 - Table 3 (motion frequency, Sec. 4.4.1): from the first frame, the first 10 % and the first
-  50 % of each test clip (``lab.study.prefix_frames``), ``n_samples`` continuations to the
+  50 % of each test clip (``lab.eval.metrics.prefix_frames``), ``n_samples`` continuations to the
   clip's length; PSER / PSKLD (both directions) of each against the real rest, 135-D features;
 - Table 4 (diversity, Sec. 4.4.2): std across the samples (features), APD (joints, metres);
 - beyond the paper: ``long_s`` seconds (10 minutes) from the first frame of ``long_clips`` test
-  clips (one per activity first), judged by ``lab.plausibility.assess`` (every calibrated
+  clips (one per activity first), judged by ``lab.eval.plausibility.assess`` (every calibrated
   measure; "plausible" = all pass), the models' raw output (no gravity).
 
 Every figure is a (seeds x clips) matrix; ``lab.intervals`` gives its mean and a 95 % two-level
@@ -57,22 +57,30 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import torch
+from IPython.display import Markdown, display
 from tqdm.auto import tqdm
 
-from . import intervals as I
-from . import metrics as M
-from .canonical import canonicalize
-from .data import corpus_manifest, load_corpus
-from .evaluation import evenly
-from .generate import rollout_features, to_world
-from .kl import active_units, charbonnier_grad, kl_normal
-from .losses import LossConfig, kl_term, total_loss
-from .models.extrapolate import EXTRAPOLATORS, Extrapolator
-from .motion import Motion
-from .study import prefix_frames
-from .utils import atomic_path, atomic_write, seed_everything
+import lab
+
+from .. import intervals as I
+from ..data import corpus_manifest, load_corpus, load_split
+from ..eval import metrics as M
+from ..eval.benchmark import evenly
+from ..eval.metrics import prefix_frames
+from ..eval.plausibility import assess
+from ..generate import rollout_features, to_world
+from ..losses import LossConfig, kl_term, total_loss
+from ..losses.kl import active_units, charbonnier_grad, kl_normal
+from ..models import TwoStreamVRNN, VRNNConfig
+from ..models.baselines import STCN, QuaterNetConfig, QuaterNetRNN, STCNConfig
+from ..models.extrapolate import EXTRAPOLATORS, Extrapolator
+from ..motion import Motion
+from ..motion.canonical import canonicalize
+from ..train import TrainConfig, fit_statistics, prepare_clips, train
+from ..utils import COUNT, POSITIVE, atomic_path, atomic_write, check_writable, seed_everything
 
 __all__ = [
     "ExperimentConfig", "ModelSpec", "MODELS", "MODEL_NAMES", "BASELINE_NAMES", "CLAIMS", "PAPER", "PAPER_SCALE", "PREFIXES", "TestSet",
@@ -83,7 +91,7 @@ __all__ = [
     "load_kl_study", "load_study", "claims_against_study", "prepared_data", "figure_values", "test_windows", "versions", "read_results", "show_study",
 ]
 
-RESULTS_DIR = Path(__file__).resolve().parents[1] / "results"
+RESULTS_DIR = Path(__file__).resolve().parents[2] / "results"
 PREFIXES = ("1-frame", "10%", "50%")
 SAMPLE_CATEGORY = "dance"  # the continuations of the first test clip of this activity are stored
 
@@ -93,8 +101,8 @@ class ModelSpec:
 
     family: "C" (``TwoStreamVRNN``), "Q" (``QuaterNetRNN``: Q when not ``stochastic``, else VQ)
     or "S" (``STCN``); rnn and alpha: the C-model's cell and α-residual (alpha also Q's/VQ's);
-    kl_mode, lambda_kl: the KL term; vpose: trained with L_vp; paper_row: the key of the paper's
-    ACCAD-trained row in ``PAPER`` (None: the paper has none)."""
+    kl_mode, lambda_kl, reduction: the KL term; vpose: trained with L_vp; paper_row: the key of
+    the paper's ACCAD-trained row in ``PAPER`` (None: the paper has none)."""
 
     description: str
     family: str
@@ -103,6 +111,7 @@ class ModelSpec:
     stochastic: bool = True
     kl_mode: str = "charbonnier_sequence"
     lambda_kl: float = 1.0
+    reduction: str = "sum"
     vpose: bool = True
     paper_row: str | None = None
 
@@ -151,7 +160,6 @@ REGIME_NAMES = {r: f"{'Ψ(KL)' if r.startswith('psi') else 'KL'} per {'window (E
 KL_STUDY_MODEL = "C-aRes-GRU"
 KL_REGIMES = {r: REGIMES[r] for r in ("psi-seq-1", "kl-seq-1", "psi-seq-100", "kl-seq-100", "psi-seq-1000",
                                       "kl-seq-1000", "psi-elem-1", "kl-elem-1")}
-KL_REGIME_NAMES = {r: REGIME_NAMES[r] for r in KL_REGIMES}
 # The VQ study (issue 12, item 4): VQ-αRes's posterior collapses under the paper's recipe (its
 # "posterior" sees only the past, and with the α-residual the decoder does well without it), so
 # the KL term is weakened three ways: a smaller λ_KL in Eq. 7, and the later code's per-element Ψ.
@@ -225,7 +233,6 @@ PAPER: dict = {
 }
 
 
-
 @dataclass
 class ExperimentConfig:
     """What ``run`` trains and evaluates. ``full()`` is the stored run, ``quick()`` the CI one."""
@@ -285,13 +292,10 @@ class ExperimentConfig:
             raise ValueError(f"ExperimentConfig: clip_s = {self.clip_s} s holds fewer than two {self.seq_len}-frame windows")
 
 
-def build_model(name: str, cfg: ExperimentConfig, seed: int = 0):
-    """(model, TrainConfig) for one of ``MODELS`` at the widths of ``cfg``, trained from ``seed``."""
-    from .models import TwoStreamVRNN, VRNNConfig
-    from .models.baselines import STCN, QuaterNetConfig, QuaterNetRNN, STCNConfig
-    from .train import TrainConfig
-
-    spec = MODELS.get(name)
+def build_model(name: str | ModelSpec, cfg: ExperimentConfig, seed: int = 0):
+    """(model, TrainConfig) for one of ``MODELS`` (or a ``ModelSpec`` of one's own, as the
+    ablations build theirs) at the widths of ``cfg``, trained from ``seed``."""
+    spec = name if isinstance(name, ModelSpec) else MODELS.get(name)
     if spec is None:
         raise ValueError(f"unknown model {name!r}; choose from {list(MODELS)}")
     if spec.family == "C":
@@ -306,7 +310,7 @@ def build_model(name: str, cfg: ExperimentConfig, seed: int = 0):
                                 dec_hidden=2 * cfg.s_hidden))
     tc = TrainConfig(steps=cfg.steps, batch_size=cfg.batch_size, seq_len=cfg.seq_len, lr=cfg.lr,
                      lr_final=cfg.lr / 10, seed=seed, fps=cfg.fps, lambda_kl=spec.lambda_kl,
-                     lambda_vp=cfg.lambda_vp if spec.vpose else 0.0, kl_mode=spec.kl_mode)
+                     lambda_vp=cfg.lambda_vp if spec.vpose else 0.0, kl_mode=spec.kl_mode, reduction=spec.reduction)
     return model, tc
 
 
@@ -314,7 +318,6 @@ def build_model(name: str, cfg: ExperimentConfig, seed: int = 0):
 def test_features(fps: float = 30.0) -> list[tuple[str, torch.Tensor]]:
     """[(name, (T, 135) canonical features)] of the lab's three DeepMimic test samples, each
     canonicalised at its first frame (the worked examples of notebook 07 and the ablations)."""
-    from .data import load_split
 
     out = []
     for m in load_split("test", fps=fps):
@@ -470,10 +473,9 @@ def evaluate_generation(model, test: TestSet, n_samples: int, g: torch.Generator
 @torch.no_grad()
 def evaluate_long(model, test: TestSet, seconds: float, keep_s: float, g: torch.Generator) -> tuple[dict, np.ndarray]:
     """``seconds`` of motion from the first frame of each of the ``test.long`` clips, in the
-    world, judged by ``lab.plausibility.assess``. Returns ({"clips", "plausible" (K,) 0/1,
+    world, judged by ``lab.eval.plausibility.assess``. Returns ({"clips", "plausible" (K,) 0/1,
     "failed" [[measure names]], "measures" {name: (K,) values}, "passed" {name: (K,) 0/1}},
     (K, keep, 135) float32 world-frame features of the first ``keep_s`` seconds)."""
-    from .plausibility import assess
 
     n = int(round(seconds * test.fps))
     first = test.feats[test.long, :1]  # (K, 1, 135)
@@ -527,8 +529,6 @@ def prepared_data(cfg: ExperimentConfig) -> dict:
     "windows": its ``test_windows``, "scale": (135,) the L1 scale every row's -log P uses}."""
     key = (cfg.fps, cfg.clip_s, cfg.clips_per_category, cfg.long_clips, cfg.seq_len)
     if _DATA.get("key") != key:
-        from .train import TrainConfig, fit_statistics, prepare_clips
-
         train_clips = prepare_clips(load_corpus("train", fps=cfg.fps), cfg.fps, mirror=True)
         test = test_set(cfg)
         # one L1 scale for every row's -log P: the one train() fits for seed 0 (each model trained
@@ -543,7 +543,6 @@ def _task(name: str, seed: int, cfg: ExperimentConfig, regime: str | None = None
     """Train (learned models) and evaluate one row for one seed, in this process; with a
     ``regime`` (a key of ``REGIMES``), model ``name`` trained with that KL term instead, and
     evaluated without the long rollouts."""
-    from .train import train
 
     torch.set_num_threads(cfg.threads)
     d = prepared_data(cfg)
@@ -577,7 +576,6 @@ def versions() -> dict:
                                 text=True, timeout=10).stdout.strip() or None
     except Exception:  # not a git checkout
         commit = None
-    import lab
 
     return {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__,
             "lab": lab.__version__, "git_commit": commit, "platform": platform.platform()}
@@ -1021,7 +1019,7 @@ def to_markdown(results: dict) -> str:
                  + f" | {', '.join(f'{x:g}' for x in pv) if pv else '–'} |")
 
     L += ["", f"## Beyond the paper: {cfg['long_s']:g}-second rollouts from the first frame of {len(tst['long_clips'])} test clips", "",
-          "`lab.plausibility.assess` on each rollout in the world (the models' raw output, no gravity): plausible = "
+          "`lab.eval.plausibility.assess` on each rollout in the world (the models' raw output, no gravity): plausible = "
           "every calibrated measure that applies passes. Then the fraction of rollouts passing four of the measures, "
           "and the measures failed most often (rollouts of every seed).", "",
           "| model | plausible | ground contact | skating | jitter | nearest pose | failed most often | train (s) | eval (s) | long (s) |",
@@ -1092,8 +1090,6 @@ def study_markdown(results: dict) -> str:
 def show_study(study: dict) -> None:
     """Notebook 07's view of a stored regime study: the command, commit and time that made it,
     its table, its plot (``plot_kl_study``) and each claim's verdict pair by pair."""
-    import matplotlib.pyplot as plt
-    from IPython.display import Markdown, display
 
     print(f"{study['command']} | commit {str(study['versions']['git_commit'])[:10]} | {study['timings_s']['total'] / 60:.0f} min")
     display(Markdown(kl_table(study)))
@@ -1118,7 +1114,7 @@ def markdown_sections(results: dict) -> dict[str, str]:
 # -------------------------------------------------------------------------------- plots
 def mean_spectrum(x, fps: float = 30.0, reference=None) -> tuple[np.ndarray, np.ndarray]:
     """(frequencies in Hz, mean over features of the normalised power spectrum) for the
-    non-negative frequencies of a (T, D) clip, as ``lab.metrics.power_spectrum`` computes it
+    non-negative frequencies of a (T, D) clip, as ``lab.eval.metrics.power_spectrum`` computes it
     (DC included). Features inactive in ``reference`` (default: ``x``) are left out."""
     x = M.as_float64(x)
     mask = M.active_features(x if reference is None else reference)
@@ -1130,7 +1126,6 @@ def mean_spectrum(x, fps: float = 30.0, reference=None) -> tuple[np.ndarray, np.
 
 def plot_spectra(clips: dict, fps: float = 30.0, reference=None, ax=None, styles: dict | None = None):
     """Mean normalised power spectrum of each (T, D) clip in ``clips`` ({label: array}), log scale."""
-    import matplotlib.pyplot as plt
 
     ax = ax or plt.subplots(figsize=(6, 3.5))[1]
     for label, x in clips.items():
@@ -1160,7 +1155,6 @@ def plot_comparison(results: dict, metric: str, ax=None, log: bool = False, rows
 
     metric: "e_rec" (Table 2), "pser" (Table 3, 3 prefixes) or "diversity" (Table 4, 3 prefixes).
     """
-    import matplotlib.pyplot as plt
 
     if metric not in ("e_rec", "pser", "diversity"):
         raise ValueError(f"metric must be 'e_rec', 'pser' or 'diversity', got {metric!r}")
@@ -1197,7 +1191,6 @@ def plot_samples(samples: dict, real: np.ndarray, feature: int = 2, fps: float =
 
     samples: {model: (S, T-1, 135)} continuations from the first frame of ``real`` (T, 135).
     """
-    import matplotlib.pyplot as plt
 
     names = list(samples)
     if axes is None:
@@ -1226,7 +1219,6 @@ def plot_samples(samples: dict, real: np.ndarray, feature: int = 2, fps: float =
 def plot_plausibility(results: dict, ax=None, measures: tuple[str, ...] | None = None):
     """Heat map of the long rollouts: for every row (y) the fraction of its rollouts (all seeds)
     that pass each plausibility measure (x), and "plausible" (all of them) first."""
-    import matplotlib.pyplot as plt
 
     names = list(results["models"])
     found = [k[5:] for k in results["models"][names[0]]["summary"] if k.startswith("pass:")]
@@ -1255,7 +1247,6 @@ def plot_claims(claims: list[dict], ax=None):
     """Every pair of every claim: the difference A - B with its 95 % interval over A + B (the
     figures are all >= 0, so the mean lies in [-1, 1]), signed so that the claim holds to the
     right of 0 (green: reproduced, red: contradicted, grey: undecided)."""
-    import matplotlib.pyplot as plt
 
     rows = [(c, p) for c in claims for p in c["pairs"] if "diff" in p]
     ax = ax or plt.subplots(figsize=(8, 0.5 + 0.28 * len(rows)))[1]
@@ -1279,7 +1270,6 @@ def plot_claims(claims: list[dict], ax=None):
 def plot_kl_study(kl_results: dict, axes=None):
     """A regime study (the KL study, or the VQ study): Ψ's gradient factor at the KL each regime ends with (left), and
     each regime's fraction of active latent units (right), means and 95 % intervals."""
-    import matplotlib.pyplot as plt
 
     if axes is None:
         _, axes = plt.subplots(1, 2, figsize=(11, 3.6))
@@ -1313,8 +1303,6 @@ def plot_kl_study(kl_results: dict, axes=None):
 
 # -------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .cli import COUNT, POSITIVE
-
     p.add_argument("--quick", action="store_true", help="small CI configuration (about a minute)")
     p.add_argument("--out", default=str(RESULTS_DIR), help="output folder (default: results/)")
     p.add_argument("--models", nargs="+", default=None, choices=list(MODEL_NAMES), help="subset of the learned models")
@@ -1342,7 +1330,6 @@ def run_from_args(args: argparse.Namespace, argv: list[str] | None = None) -> in
         print(f"python -m lab experiments: error: {e}", file=sys.stderr)
         return 2
     cmd = "python -m lab experiments" + ("" if argv is None else " " + " ".join(argv))
-    from .utils import check_writable
 
     try:  # the results are written after minutes of training: find an unwritable --out now
         check_writable(Path(args.out) / "experiments.json", what="--out folder")

@@ -11,10 +11,10 @@ One *configuration* is the four knobs the paper discusses (Sec. 3.2-3.3, 4.3) an
 
 A *run* is one configuration trained from one ``seed``. ``run_config`` trains a small
 ``TwoStreamVRNN`` for one run on the CMU corpus's training subjects (mirrored, as
-``lab.experiments``; well under a minute of training on one CPU thread, with a progress bar) and
-evaluates it with ``lab.experiments.evaluate`` on a smaller test set of the held-out subjects
+``lab.runs.experiments``; well under a minute of training on one CPU thread, with a progress bar) and
+evaluates it with ``lab.runs.experiments.evaluate`` on a smaller test set of the held-out subjects
 (``ablation_test_config``: 4-s clips, two per activity; 60-s rollouts from four of them, judged
-by ``lab.plausibility``), so a row here means what the same figure means in notebook 07. It
+by ``lab.eval.plausibility``), so a row here means what the same figure means in notebook 07. It
 returns one *row* of figures, each the mean over the test clips (``ROW_FIGURES``):
 
     e_rec, e_trec, neg_log_p, kl_nats  Table 2 (-log P and the KL in nats per 32-frame window)
@@ -50,36 +50,47 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from matplotlib.figure import Figure
+from tqdm.auto import tqdm
 
+from ..models import TwoStreamVRNN
+from ..motion import Motion
+from ..train import TrainConfig, train
+from ..utils import (
+    COUNT,
+    NONNEG,
+    POSITIVE,
+    atomic_path,
+    atomic_write,
+    check_writable,
+    number,
+    seed_everything,
+)
 from . import experiments as E
-from .models import TwoStreamVRNN, VRNNConfig
-from .motion import Motion
-from .train import TrainConfig, train
-from .utils import atomic_path, atomic_write, check_writable, seed_everything
 
 __all__ = [
     "AblationConfig", "CACHE_DIR", "KL_CHOICES", "CELL_CHOICES", "DEFAULT_SEEDS", "ROW_FIGURES", "config_key",
     "ablation_test_config", "run_config", "run_seeds", "load_cached", "load_rollout", "cached_rows", "configurations",
-    "grid", "sweep", "save_rows", "load_stored", "stored_markdown", "rows_to_markdown", "plot_rows", "figure_image", "AblationApp", "main",
+    "grid", "sweep", "save_rows", "load_stored", "stored_markdown", "rows_to_markdown", "plot_rows", "main",
 ]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CACHE_DIR = ROOT / ".cache" / "ablations"
-# UI name -> (lab.kl mode, lab.losses reduction)
+# UI name -> (lab.losses.kl mode, lab.losses reduction)
 KL_CHOICES = {"charbonnier": ("charbonnier_sequence", "sum"), "standard": ("standard", "sum"),
               "charbonnier_element": ("charbonnier_mean", "mean")}
 KL_LABELS = {"charbonnier": "Ψ(KL) per window (paper)", "standard": "standard KL", "charbonnier_element": "Ψ(KL) per element"}
 CELL_CHOICES = ("gru", "lstm")
 DEFAULT_SEEDS = (0, 1)
-# the figures of a row -> the lab.experiments (seeds x clips) matrix each averages over the clips
+# the figures of a row -> the lab.runs.experiments (seeds x clips) matrix each averages over the clips
 # ("kl_nats": the row's "kl" is the knob)
 ROW_FIGURES = {"e_rec": "e_rec", "e_trec": "e_trec", "neg_log_p": "neg_log_p", "kl_nats": "kl",
                "active_fraction": "active_fraction", "abs_pser": "abs_pser", "pser@1-frame": "pser@1-frame",
                "pskld": "pskld", "diversity": "diversity", "apd_m": "apd_m", "plausible": "plausible"}
 # the code a cached row depends on, hashed into its key: every .py and .json file of the package (a
 # hand-written list once left out the evaluators it calls, and so could serve stale rows)
-LAB_DIR = Path(__file__).resolve().parent
-_CACHE_FORMAT = 2  # 2: on the corpus with lab.experiments' evaluators (1: the DeepMimic samples)
+LAB_DIR = Path(__file__).resolve().parents[1]
+_CACHE_FORMAT = 2  # 2: on the corpus with lab.runs.experiments' evaluators (1: the DeepMimic samples)
 
 
 @dataclass(frozen=True)
@@ -109,7 +120,7 @@ class AblationConfig:
     # evaluation (``ablation_test_config``)
     n_samples: int = 3
     clips_per_category: int = 2
-    long_s: float = 60.0  # seconds of rollout judged by lab.plausibility (60 s: every measure but speed_w1)
+    long_s: float = 60.0  # seconds of rollout judged by lab.eval.plausibility (60 s: every measure but speed_w1)
     long_clips: int = 4
     keep_s: float = 8.0  # seconds of it kept in the cache for the player
     eval_seed: int = 1
@@ -158,7 +169,7 @@ def _configuration(config: dict) -> str:
 
 
 def ablation_test_config(cfg: AblationConfig) -> E.ExperimentConfig:
-    """The ``lab.experiments`` configuration a run is evaluated with: its widths and loss, and a
+    """The ``lab.runs.experiments`` configuration a run is evaluated with: its widths and loss, and a
     smaller test set (4-s test-subject clips, ``clips_per_category`` per activity; ``long_s``
     seconds from ``long_clips`` of them) so a run takes about a minute."""
     return E.ExperimentConfig(
@@ -170,14 +181,11 @@ def ablation_test_config(cfg: AblationConfig) -> E.ExperimentConfig:
 
 
 def _build(cfg: AblationConfig) -> tuple[TwoStreamVRNN, TrainConfig]:
-    (te, pe), (th, ph), (tl, pl) = cfg.embed, cfg.hidden, cfg.latent
-    model = TwoStreamVRNN(VRNNConfig(rnn=cfg.cell, alpha=cfg.alpha, trans_embed=te, pose_embed=pe, trans_hidden=th,
-                                     pose_hidden=ph, trans_latent=tl, pose_latent=pl))
+    """The run's C-model and TrainConfig, built as the experiments build theirs (``build_model``)."""
     kl_mode, reduction = KL_CHOICES[cfg.kl]
-    tc = TrainConfig(steps=cfg.steps, batch_size=cfg.batch_size, seq_len=cfg.seq_len, lr=cfg.lr, lr_final=cfg.lr / 10,
-                     seed=cfg.seed, fps=cfg.fps, lambda_kl=cfg.lambda_kl, lambda_vp=cfg.lambda_vp, kl_mode=kl_mode,
-                     reduction=reduction)
-    return model, tc
+    spec = E.ModelSpec(f"C-model, {cfg.cell}, α = {cfg.alpha:g}, {cfg.kl} KL", "C", rnn=cfg.cell, alpha=cfg.alpha,
+                       kl_mode=kl_mode, lambda_kl=cfg.lambda_kl, reduction=reduction)
+    return E.build_model(spec, ablation_test_config(cfg), seed=cfg.seed)
 
 
 def _paths(key: str, cache_dir: Path) -> tuple[Path, Path]:
@@ -440,8 +448,6 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "acti
     """
     at = at or AblationConfig()
     if axes is None:
-        from matplotlib.figure import Figure
-
         axes = Figure(figsize=(3.2 * len(metrics), 5.6)).subplots(2, len(metrics), squeeze=False)
     held = {"alpha": ("lambda_kl", at.lambda_kl, "λ_KL"), "lambda_kl": ("alpha", at.alpha, "α")}
     marker = {"charbonnier": "o", "standard": "x", "charbonnier_element": "^"}
@@ -485,127 +491,9 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "acti
     return axes
 
 
-def figure_image(fig, dpi: int = 100):
-    """``fig`` rendered to PNG as an ``IPython.display.Image`` (a bare Figure has no inline display of
-    its own, and rendering it here keeps pyplot out of widget callbacks)."""
-    import io
-
-    from IPython.display import Image
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    return Image(data=buf.getvalue(), format="png")
-
-
-class AblationApp:
-    """Sliders + dropdowns + a seed range + a Train button; each configuration is trained from
-    every seed of the range, its first seed's rollouts are played, and it is added to a running
-    table and plot.
-
-    ``app.widget`` is the ipywidgets box to display; ``app.train()`` is what the button calls
-    (it also returns the configuration's rows, one per seed, so a notebook can call it directly).
-    ``base`` sets the run sizes.
-    """
-
-    def __init__(self, base: AblationConfig | None = None, cache_dir: Path | str | None = CACHE_DIR,
-                 seeds: tuple[int, int] = (DEFAULT_SEEDS[0], DEFAULT_SEEDS[-1])):
-        import ipywidgets as W
-
-        self.base = base or AblationConfig()
-        self.cache_dir = cache_dir
-        self.rows: list[dict] = []
-        b = self.base
-        self.alpha = W.FloatSlider(value=b.alpha, min=0.0, max=0.99, step=0.01, description="α", readout_format=".2f")
-        self.lambda_kl = W.FloatLogSlider(value=b.lambda_kl, base=10, min=-3, max=3, step=0.5, description="λ_KL",
-                                          readout_format=".3g")
-        self.kl = W.Dropdown(options=[(label, k) for k, label in KL_LABELS.items()], value=b.kl, description="KL")
-        self.cell = W.Dropdown(options=[("GRU", "gru"), ("LSTM", "lstm")], value=b.cell, description="cell")
-        # the training seeds, a range of at least two: one run cannot tell a knob from seed noise
-        self.seeds = W.IntRangeSlider(value=seeds, min=0, max=9, step=1, description="seeds")
-        self.seeds.observe(self._keep_two_seeds, names="value")
-        self.button = W.Button(description="Train", button_style="primary", icon="play")
-        self.button.on_click(self._on_click)
-        self.log = W.Output()
-        self.player = W.Output()
-        self.table = W.Output()
-        self.plot = W.Output()
-        self.widget = W.VBox([W.HBox([W.VBox([self.alpha, self.lambda_kl, self.seeds]), W.VBox([self.kl, self.cell]),
-                                      self.button]), self.log, self.player, self.table, self.plot])
-
-    def _keep_two_seeds(self, change) -> None:
-        lo, hi = change["new"]
-        if lo == hi:
-            self.seeds.value = (lo, hi + 1) if hi < self.seeds.max else (lo - 1, hi)
-
-    def _on_click(self, _button) -> None:
-        try:
-            self.train()
-        except Exception as e:  # a widget callback has nowhere to raise to: say it in the log
-            with self.log:
-                print(f"training failed: {type(e).__name__}: {e}")
-
-    def config(self) -> AblationConfig:
-        """The configuration the widgets show (seed: the first of the range)."""
-        return replace(self.base, alpha=self.alpha.value, lambda_kl=self.lambda_kl.value, kl=self.kl.value,
-                       cell=self.cell.value, seed=self.seeds.value[0])
-
-    def seed_list(self) -> tuple[int, ...]:
-        lo, hi = self.seeds.value
-        return tuple(range(lo, hi + 1))
-
-    def train(self) -> list[dict]:
-        """Train (or fetch from the cache) the configuration the widgets show from each seed of
-        the range; update the views. Returns its rows, one per seed."""
-        from IPython.display import Markdown, display
-
-        from .viz import MotionPlayer
-
-        cfg = self.config()
-        self.button.disabled = True
-        done: list[str] = []  # how each seed's run ended: what the log keeps once they all have
-
-        def log(line: str) -> None:
-            if not line.endswith("training ..."):
-                done.append(line)
-            print(line)
-
-        try:
-            self.log.clear_output()
-            with self.log:  # the training's progress bars show here too
-                rows = run_seeds(cfg, self.seed_list(), self.cache_dir, progress=True, log=log)
-            self.log.clear_output()
-            with self.log:
-                print("\n".join(done))
-        finally:
-            self.button.disabled = False
-        keys = {r["key"] for r in rows}
-        self.rows = [r for r in self.rows if r["key"] not in keys] + rows
-        motions = [m for m in load_rollout(rows[0], self.cache_dir or CACHE_DIR) if torch.isfinite(m.trans).all()]
-        self.player.clear_output()
-        with self.player:
-            if motions:
-                print(f"seed {rows[0]['seed']}'s rollouts, {len(motions[0]) / cfg.fps:g} s of each (frame 0 is the real clip's):")
-                display(MotionPlayer(motions, labels=[m.name for m in motions], given_frames=1, width=640, height=300))
-            else:
-                print("every rollout of this run diverged (non-finite): nothing to play")
-        self.table.clear_output()
-        with self.table:
-            display(Markdown(rows_to_markdown(self.rows)))
-        # a bare Figure shown as an image: pyplot's figure manager (and its automatic redraw, which raced
-        # with this callback and showed a log-axis ValueError in a browser) is not involved
-        axes = plot_rows(self.rows, at=cfg)
-        self.plot.clear_output(wait=True)
-        with self.plot:
-            display(figure_image(axes[0, 0].figure))
-        return rows
-
-
 # -------------------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
     """``python -m lab ablations``: one configuration, or ``--grid`` to precompute many, each from ``--seeds``."""
-    from tqdm.auto import tqdm
-
-    from .cli import COUNT, NONNEG, POSITIVE, number
 
     p = argparse.ArgumentParser(prog="python -m lab ablations", description=__doc__.split("\n")[0])
     p.add_argument("--grid", action="store_true", help="precompute the product of --alphas, --lambdas, --kl, --cells")

@@ -28,11 +28,13 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from .motion import Motion
-from .rotations import geodesic_angle
+from ..geometry.rotations import geodesic_angle
+from ..motion import Motion
+from ..viz import plot_trajectory
 
 __all__ = ["ReferenceStats", "reference_stats", "pose_std", "pelvis_height", "horizontal_speed",
            "angular_speed", "per_window_stats", "verdict", "format_verdict", "plot_summary"]
@@ -188,9 +190,6 @@ def plot_summary(motion: Motion, ref: ReferenceStats, window_s: float = 60.0, ax
     """Four panels of a long rollout over time: pose std per window (with the data's and 25% of it),
     pelvis height (with the data's range +- 0.2 m), horizontal speed (1-s average), top-view path.
     ``axes``: four matplotlib axes, or None for a new 2 x 2 figure. Returns the axes (flat list)."""
-    import matplotlib.pyplot as plt
-
-    from .viz import plot_trajectory
 
     if axes is None:
         _, axes = plt.subplots(2, 2, figsize=(13, 8))

@@ -2,7 +2,7 @@
 
 - ``reconstruction_loss``: Eq. 3, frame-wise L1 plus lambda_ts (= 5) times the L1 of the
   time differences, for translation and pose.
-- L_KL: ``lab.kl.kl_loss`` per stream, averaged over the two streams (the paper's "average of
+- L_KL: ``lab.losses.kl.kl_loss`` per stream, averaged over the two streams (the paper's "average of
   the two KL terms"); default mode ``"charbonnier_sequence"`` (Eq. 7: Psi of each sequence's KL
   summed over time and dimensions, averaged over the batch). ``"charbonnier_mean"`` (Psi of the
   batch/time/dimension-averaged KL, the first author's later code) and ``"standard"`` are
@@ -47,9 +47,12 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from ..geometry.rotations import rot6d_to_matrix
+from ..geometry.skeleton import FOOT_CONTACT, SMPL22, forward_kinematics
+from ..geometry.skeleton_compiled import forward_kinematics_6d
+from ..models.pose_prior import pose_prior_loss
+from ..motion import TRANS_DIM
 from .kl import KL_MODES, kl_loss
-from .motion import TRANS_DIM
-from .skeleton import FOOT_CONTACT
 
 __all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss", "floor_loss",
            "joint_loss", "joint_losses", "FOOT_JOINTS", "CONTACT_STEP_M", "CONTACT_LABELS"]
@@ -121,7 +124,7 @@ def reconstruction_loss(pred: Tensor, target: Tensor, lambda_ts: float = 5.0, re
 
 
 def kl_term(posteriors: list[tuple[Tensor, Tensor]], mode: str = "charbonnier_sequence") -> Tensor:
-    """L_KL: the mean over streams of ``lab.kl.kl_loss(mu, logvar, mode)``; 0 if no streams."""
+    """L_KL: the mean over streams of ``lab.losses.kl.kl_loss(mu, logvar, mode)``; 0 if no streams."""
     if not posteriors:
         return torch.zeros(())
     return torch.stack([kl_loss(mu, lv, mode) for mu, lv in posteriors]).mean()
@@ -137,7 +140,6 @@ def total_loss(output, target: Tensor, config: LossConfig | None = None, pose_pr
     ``pose_prior``: a ``PosePrior`` (eval mode) for L_vp, or None to skip it (then "vp" = 0).
     Returns a dict of scalar tensors: the Eq. 3 parts, ``rec``, ``kl``, ``vp`` and ``loss``.
     """
-    from .models.pose_prior import pose_prior_loss
 
     c = config or LossConfig()
     if c.rec_units == "step" and scale is None:
@@ -155,10 +157,7 @@ def total_loss(output, target: Tensor, config: LossConfig | None = None, pose_pr
 
 def _feature_joints(x: Tensor, compiled: bool = False) -> Tensor:
     """(..., 135) features -> (..., 22, 3) SMPL22 joint positions (forward kinematics), metres;
-    ``compiled``: by ``lab.skeleton_compiled`` (float32 on the CPU; equal to float32 rounding)."""
-    from .rotations import rot6d_to_matrix
-    from .skeleton import SMPL22, forward_kinematics
-    from .skeleton_compiled import forward_kinematics_6d
+    ``compiled``: by ``lab.geometry.skeleton_compiled`` (float32 on the CPU; equal to float32 rounding)."""
 
     r6 = x[..., TRANS_DIM:].unflatten(-1, (-1, 6))
     if compiled:
@@ -178,7 +177,7 @@ def foot_contact_loss(pred: Tensor, inputs: Tensor, real: Tensor, unit_m: float 
                         c_{t,j} = [|p^real_{t+1,j} - p^real_{t,j}|_xy < 5 mm];
         labels="own":   the fed and the predicted foot are both on the floor, c_{t,j} =
                         [z^in_{t,j} < h_j and z^pred_{t+1,j} < h_j] (h_j: ``FOOT_CONTACT``, the
-                        heights ``lab.plausibility.foot_skating`` uses; features with the
+                        heights ``lab.eval.plausibility.foot_skating`` uses; features with the
                         pelvis height above the floor, ``TrainConfig.floor_height``). Where the
                         model walks out of step with the real window (its own rollouts), the
                         real labels plant the feet it is swinging; these follow its own gait.
@@ -232,7 +231,7 @@ def joint_loss(pred: Tensor, target: Tensor, unit_m: float = 0.01, reduction: st
     centimetres, summed per sequence (``reduction="sum"``) and averaged over the batch, or averaged
     over elements ("mean"). Eq. 3 weighs each joint's 6D alike, whatever hangs below it; an error
     in the spine's rotation moves every joint above it, and the joint-position error of a
-    forecast is what ``lab.evaluation.one_step_errors`` scores.
+    forecast is what ``lab.eval.benchmark.one_step_errors`` scores.
     """
     return joint_losses([pred], target, unit_m, reduction)[0]
 
@@ -244,7 +243,7 @@ def joint_losses(preds: list[Tensor], target: Tensor, unit_m: float = 0.01, redu
     pass over the predictions stacked along the batch, and one over the target (apart, so that
     backward runs only where a gradient is wanted; the values are bit for bit those of separate
     calls: forward kinematics is frame by frame). ``compiled``: the forward kinematics of
-    ``lab.skeleton_compiled`` (training's fast path, where numba runs)."""
+    ``lab.geometry.skeleton_compiled`` (training's fast path, where numba runs)."""
     B = target.shape[0]
     joints = _feature_joints(torch.cat(preds) if len(preds) > 1 else preds[0], compiled)
     d = joints.unflatten(0, (len(preds), B)) - _feature_joints(target, compiled)

@@ -13,9 +13,16 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 
-from .gravity import GRAVITY, Gravity
-from .motion import Motion
-from .viz.colors import GENERATED_RED
+import ipywidgets as W
+import torch
+from IPython.display import display
+
+from ..data import list_samples, load_sample
+from ..generate import model_fps, rollout, rollout_features, sample_seed, seed_features, to_world
+from ..motion import Motion
+from ..motion.gravity import GRAVITY, Gravity
+from ..viz import MotionPlayer
+from ..viz.colors import GENERATED_RED
 
 __all__ = ["RolloutRequest", "make_rollouts", "rollout_each", "RolloutApp", "GROUND_TRUTH_COLOR"]
 
@@ -42,8 +49,6 @@ def make_rollouts(model, req: RolloutRequest, fps: float | None = None) -> tuple
     Raises ValueError (naming the clip) for a seed frame or prefix outside the clip, and for a
     random seed that is not an integer >= 0.
     """
-    from .data import load_sample
-    from .generate import model_fps, rollout
 
     fps = fps or model_fps(model, 30.0)
     clip = load_sample(req.clip)
@@ -68,12 +73,9 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
 
     Like ``lab.generate.rollout`` with one sample (and for a single seed motion exactly equal to
     it), but every seed has its own canonical frame; all seeds need the same number of frames.
-    ``gravity``: as ``rollout``'s (default ``lab.gravity.GRAVITY``; None: the model's raw output).
+    ``gravity``: as ``rollout``'s (default ``lab.motion.gravity.GRAVITY``; None: the model's raw output).
     Returns one Motion per seed (seed frames first), each in its seed's world frame.
     """
-    import torch
-
-    from .generate import model_fps, rollout_features, sample_seed, seed_features, to_world
 
     fps = model_fps(model, 30.0)
     seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
@@ -101,11 +103,6 @@ class RolloutApp:
     """
 
     def __init__(self, model, request: RolloutRequest | None = None, width: int = 720, height: int = 360):
-        import ipywidgets as W
-
-        from .data import list_samples
-        from .generate import model_fps
-
         self.model, self.width, self.height = model, width, height
         self.fps = model_fps(model, 30.0)
         r = request or RolloutRequest()
@@ -131,8 +128,6 @@ class RolloutApp:
         self.motions: list[Motion] = []
 
     def _last_frame(self, clip: str) -> int:
-        from .data import load_sample
-
         m = load_sample(clip)
         return max(0, int(round(m.duration * self.fps)))  # frames at the model's fps, minus one
 
@@ -159,9 +154,6 @@ class RolloutApp:
 
     def generate(self) -> list[Motion]:
         """Roll out the request the controls show and play it (the button's action)."""
-        from IPython.display import display
-
-        from .viz import MotionPlayer
 
         req = self.request()
         self.button.disabled = True

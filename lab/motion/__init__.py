@@ -14,8 +14,8 @@ from dataclasses import dataclass, field, replace
 import torch
 from torch import Tensor
 
-from .rotations import matrix_to_rot6d, rot6d_to_matrix, slerp
-from .skeleton import MIRROR_SMPL22, SMPL22, Skeleton, forward_kinematics
+from ..geometry.rotations import matrix_to_rot6d, rot6d_to_matrix, slerp
+from ..geometry.skeleton import MIRROR_SMPL22, SMPL22, Skeleton, forward_kinematics
 
 __all__ = ["Motion", "FEATURE_DIM", "TRANS_DIM", "POSE_DIM"]
 
@@ -34,7 +34,7 @@ class Motion:
 
     Attributes:
         trans:    (T, 3) pelvis (root joint) position in world metres (not AMASS ``trans``,
-                  see ``lab.skeleton``).
+                  see ``lab.geometry.skeleton``).
         rot:      (T, J, 3, 3) local joint rotations; ``rot[:, 0]`` is the root's global
                   orientation (rest frame -> world).
         fps:      frames per second.

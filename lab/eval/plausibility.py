@@ -36,7 +36,7 @@ the speed and stature distributions, which need several activities) and are cali
 length of real clips played back to back (``concatenate``). The thresholds live in
 ``THRESHOLDS`` (the real-data figures they come from in its comments; ``RULES`` says how each
 follows from the validation split's worst figure); ``calibrate()`` recomputes the figures and
-``lab/plausibility_calibration.json`` records them clip by clip (``python -m lab.plausibility
+``lab/eval/plausibility_calibration.json`` records them clip by clip (``python -m lab.eval.plausibility
 --write``, about two minutes).
 
 The reference data (``corpus_reference``: the training corpus's poses in a KD-tree, its foot
@@ -55,6 +55,7 @@ The distance between two poses is the RMS over joints, d(q, q') = sqrt(mean_j |q
 
 from __future__ import annotations
 
+import argparse
 import functools
 import json
 import math
@@ -66,11 +67,11 @@ import torch
 from scipy.spatial import cKDTree
 from scipy.stats import wasserstein_distance
 
-from .data import corpus_manifest, load_corpus
+from ..data import corpus_manifest, load_corpus
+from ..geometry.skeleton import FOOT_CONTACT, SMPL22, root_heading
+from ..motion import Motion
+from ..utils import atomic_write
 from .metrics import motion_energy
-from .motion import Motion
-from .skeleton import FOOT_CONTACT, SMPL22, root_heading
-from .utils import atomic_write
 
 __all__ = [
     "FPS", "LONG_S", "SPEED_LONG_S", "MIN_SECONDS", "Threshold", "THRESHOLDS", "RULES", "KNOWN_FAILURES", "Measure", "Verdict", "Reference",
@@ -255,7 +256,7 @@ def jitter(motion: Motion) -> float:
 # ------------------------------------------------------------------------------- poses
 def heading(motion: Motion) -> np.ndarray:
     """(T,) the root's heading psi_t (radians): the angle about Z of the body's facing direction,
-    ``lab.skeleton.root_heading`` of the root's global rotation (its docstring has the formula)."""
+    ``lab.geometry.skeleton.root_heading`` of the root's global rotation (its docstring has the formula)."""
     h = root_heading(motion.rot[:, 0].double()).numpy()
     return np.arctan2(h[:, 1], h[:, 0])
 
@@ -301,7 +302,7 @@ def nearest_pose_p95(motion: Motion, reference: Reference | None = None) -> floa
 def longest_frozen(motion: Motion, speed: float = FREEZE_SPEED, window_s: float = FREEZE_WINDOW_S) -> float:
     """Longest frozen stretch, seconds. With e_k the mean joint speed (world positions, m/s)
     averaged over the window of w = round(window_s · fps) frames starting at frame k
-    (``lab.metrics.motion_energy``), a run of n consecutive windows with e_k < ``speed`` spans
+    (``lab.eval.metrics.motion_energy``), a run of n consecutive windows with e_k < ``speed`` spans
     (n - 1) / fps + window_s seconds. 0 if no window is frozen."""
     w = max(1, int(round(window_s * motion.fps)))
     _check(motion, w + 1, f"longest_frozen (with {window_s:g}-s windows)")
@@ -468,7 +469,7 @@ RULES: dict[str, tuple[tuple[str, ...], str, float]] = {
     "spread_m": (("60s",), "times", 0.5),
     "loop": (("60s",), "times", 2.0),
 }
-# The calibrated thresholds (``calibrate()`` derives them; ``lab/plausibility_calibration.json``
+# The calibrated thresholds (``calibrate()`` derives them; ``lab/eval/plausibility_calibration.json``
 # records every figure). In the comments: the worst figure on the validation split (17 clips of
 # >= 10 s; 13 windows of 60 s; 9 windows of 300 s, 60 s apart), then the same on the test split
 # (37 clips, 17 and 13 windows).
@@ -743,10 +744,9 @@ def calibrate(reference: Reference | None = None, write: bool = False) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m lab.plausibility [--write]``: recompute the calibration and print it."""
-    import argparse
+    """``python -m lab.eval.plausibility [--write]``: recompute the calibration and print it."""
 
-    ap = argparse.ArgumentParser(prog="python -m lab.plausibility", description=calibrate.__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m lab.eval.plausibility", description=calibrate.__doc__.split("\n")[0])
     ap.add_argument("--write", action="store_true", help=f"write {CALIBRATION_JSON.name}")
     args = ap.parse_args(argv)
     res = calibrate(write=args.write)

@@ -20,7 +20,7 @@ would push them through the floor and stay sunk (seen: 0.7 m deep for 40 s) unle
 pushes back.
 
 with hold = round(hold_s * fps). Real jumps are never touched: in the clips of >= 10 s that
-``lab.plausibility`` calibrates its airborne threshold on, the longest stretch in the air is
+``lab.eval.plausibility`` calibrates its airborne threshold on, the longest stretch in the air is
 0.47 s (validation) and 0.33 s (test), and ``hold_s`` is 0.6 s (a test feeds every one of those
 clips through the rule). Shorter clips hold longer stretches -- flips of up to 0.73 s in the
 test split, and 2 s in CMU subject 83's steps onto a platform, which a flat floor cannot have.
@@ -47,8 +47,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .motion import TRANS_DIM
-from .skeleton import SMPL22
+from ..geometry.skeleton import SMPL22
+from . import TRANS_DIM
 
 __all__ = ["Gravity", "GRAVITY", "Fall", "fk_link_table", "lowest_joint_height"]
 
@@ -57,7 +57,7 @@ __all__ = ["Gravity", "GRAVITY", "Fall", "fk_link_table", "lowest_joint_height"]
 class Gravity:
     """The constraint's three numbers (see the module docstring)."""
 
-    air_m: float = 0.10  # the lowest joint this high above the floor is in the air (lab.plausibility.FLOOR_TOL)
+    air_m: float = 0.10  # the lowest joint this high above the floor is in the air (lab.eval.plausibility.FLOOR_TOL)
     hold_s: float = 0.6  # in the air this long before the fall starts (real clips of >= 10 s: <= 0.47 s)
     g: float = 9.81  # m/s^2
     sink_m: float = 0.07  # the floor holds: no joint goes deeper than this (real clips of >= 10 s: 0.067 m)

@@ -25,7 +25,7 @@ import torch
 from torch import Tensor, nn
 from tqdm.auto import tqdm
 
-from lab.kl import active_units, kl_loss, kl_per_dim
+from lab.losses.kl import active_units, kl_loss, kl_per_dim
 
 LOG2PI = math.log(2 * math.pi)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 from matplotlib.patches import Circle, FancyArrowPatch, FancyBboxPatch
 
-from .models.vrnn import VRNNConfig
+from ..models.vrnn import VRNNConfig
 
 __all__ = ["draw_vrnn", "STREAM_COLORS"]
 

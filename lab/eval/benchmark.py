@@ -9,7 +9,7 @@ real motion the model never trained on, or from the training corpus itself, and 
 frozen pose, identical samples, a trivial predictor) fails.
 
     target            figure                                                    pass if
-    plausibility      per ``lab.plausibility`` measure: the fraction of the     >= 95 % each
+    plausibility      per ``lab.eval.plausibility`` measure: the fraction of the     >= 95 % each
                       rollouts (where it applies) within its calibrated
                       threshold
     walking speed     from walking seeds (corpus category "walk"): the median   in the range
@@ -24,7 +24,7 @@ frozen pose, identical samples, a trivial predictor) fails.
                       samples exceeds half the median distance between two
                       random real poses (``divergence_time``)
     one-step          teacher-forced one-step prediction on test-subject        model < both
-                      windows: ``lab.metrics.e_rec`` and the joint-position     baselines, both
+                      windows: ``lab.eval.metrics.e_rec`` and the joint-position     baselines, both
                       error of the model (posterior mean) vs copy-the-last-     figures
                       frame and constant velocity (``one_step_errors``)
     speed             wall time of a rollout at batch 1, scaled: 10 minutes     median <= 5 s
@@ -44,7 +44,7 @@ that only walks can reach 2 through one misnamed minute (the mean per rollout is
 figure). Hence the target: >= 2 categories in at least half of the rollouts (real motion passes,
 a model that settles into one attractor does not).
 
-Divergence: with q the heading-free pose (``lab.plausibility.heading_free_pose``) and d(q, q') =
+Divergence: with q the heading-free pose (``lab.eval.plausibility.heading_free_pose``) and d(q, q') =
 sqrt(mean_j |q_j - q'_j|²) (m), samples that have diverged are as far apart as two unrelated
 real poses are. Two random training poses of different clips are a median 0.19 m apart; the
 threshold is half that (about 0.09 m; for scale, a walker 0.5 s apart from itself: a median
@@ -69,15 +69,21 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 import torch
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
 from scipy.spatial import cKDTree
 
+from ..data import corpus_manifest, list_samples, load_corpus, load_sample
+from ..data.corpus import categorize
+from ..data.splits import CLIPS
+from ..generate import seed_features
+from ..motion import Motion
+from ..utils import atomic_path
 from . import metrics as M
-from .data import corpus_manifest, list_samples, load_corpus, load_sample
-from .data.corpus import categorize
-from .data.splits import CLIPS
-from .motion import Motion
 from .plausibility import (
     FPS,
     THRESHOLDS,
@@ -88,7 +94,6 @@ from .plausibility import (
     heading_free_pose,
     pelvis_speed,
 )
-from .utils import atomic_path
 
 __all__ = [
     "PASS_RATE", "WALK_PERCENTILES", "WALK_MIN_S", "TURN_LAG_S", "MINUTE_S", "POSE_STEP", "WINDOW_POSES", "QUERY_STEP_S",
@@ -172,13 +177,13 @@ def benchmark_seeds(fps: float = FPS, max_clips: int | None = None) -> list[Seed
 
 # ------------------------------------------------------------------------------- walking
 def median_speed(motion: Motion) -> float:
-    """median_t of ``lab.plausibility.pelvis_speed`` (horizontal pelvis speed over 0.5 s), m/s."""
+    """median_t of ``lab.eval.plausibility.pelvis_speed`` (horizontal pelvis speed over 0.5 s), m/s."""
     return float(np.median(pelvis_speed(motion)))
 
 
 def turning_rate(motion: Motion, lag_s: float = TURN_LAG_S, min_speed: float = TURN_MIN_SPEED) -> float:
     """How much the body turns while it goes somewhere, degrees per minute: with ψ the root's
-    heading (``lab.plausibility.heading``) and xy the pelvis, both sampled every L = round(lag_s ·
+    heading (``lab.eval.plausibility.heading``) and xy the pelvis, both sampled every L = round(lag_s ·
     fps) frames (ψ_k, xy_k), and v_k = |xy_{k+1} - xy_k| / lag_s,
 
         turning = (180/π) · Σ_k |wrap(ψ_{k+1} - ψ_k)| · [v_k >= min_speed] / (K · lag_s) · 60,
@@ -398,7 +403,6 @@ def one_step_windows(model, clips: list[Motion], length: int | None = None, max_
     frame exactly as ``rollout`` takes a seed (``lab.generate.seed_features``: the canonical
     frame, plus the floor height where the model was trained with it). ``max_windows``: evenly
     spaced subset."""
-    from .generate import seed_features
 
     tc = (getattr(model, "checkpoint_info", None) or {}).get("train_config") or {}
     fps = float(tc.get("fps", FPS))
@@ -437,8 +441,8 @@ def one_step_errors(model, windows: torch.Tensor) -> dict[str, dict[str, float]]
         constant velocity  x^_{t+1} = 2 x_t - x_{t-1}     (features, 6D extrapolated linearly)
 
     each scored on the same targets x_{t+1}, t = 1..L-2 (the first step, which has no velocity,
-    is left out for all three), by ``lab.metrics.e_rec`` (the paper's Eq. 3 / Table 2 figure,
-    computed as ``lab.experiments.evaluate_representation`` computes it per window, except with eps = 0
+    is left out for all three), by ``lab.eval.metrics.e_rec`` (the paper's Eq. 3 / Table 2 figure,
+    computed as ``lab.runs.experiments.evaluate_representation`` computes it per window, except with eps = 0
     instead of 3 random draws) and ``joint_error`` (m). Returns {predictor: {"e_rec", "joint_m"}}.
     """
     model.eval()
@@ -470,7 +474,7 @@ def decoder_ceiling(model, windows: torch.Tensor) -> dict[str, float] | None:
 # ------------------------------------------------------------------------------- reference
 @dataclass(frozen=True, eq=False)
 class BenchmarkReference:
-    """Everything the benchmark compares with: ``plausibility`` (``lab.plausibility.Reference``),
+    """Everything the benchmark compares with: ``plausibility`` (``lab.eval.plausibility.Reference``),
     ``classifier`` (``CategoryClassifier`` of the training split), ``walking``
     (``WalkingReference`` of its walk clips), ``pose_median`` (m, ``random_pose_distance`` of
     its poses) and ``divergence_threshold`` = ``DIVERGENCE_FRACTION`` x pose_median (m)."""
@@ -497,7 +501,7 @@ def build_benchmark_reference(train: list[Motion], categories: list[str], plausi
 @functools.lru_cache(maxsize=2)
 def benchmark_reference(fps: float = FPS) -> BenchmarkReference:
     """The ``BenchmarkReference`` of the CMU corpus's training split (with
-    ``lab.plausibility.corpus_reference``). Built once per process (seconds) and cached."""
+    ``lab.eval.plausibility.corpus_reference``). Built once per process (seconds) and cached."""
     cat = {c["clip"]: c["category"] for c in corpus_manifest()["clips"]}
     train = load_corpus("train", fps=fps)
     return build_benchmark_reference(train, [cat[m.name] for m in train], corpus_reference(fps), fps)
@@ -539,7 +543,7 @@ def walking_figures(motion: Motion, category: str = "walk") -> RolloutResult:
 def evaluate_rollout(motion: Motion, category: str, reference: BenchmarkReference | None = None,
                      wall_s: float = float("nan")) -> RolloutResult:
     """All per-rollout figures of ``motion`` (any fps; resampled to the reference's): the
-    plausibility verdict (``lab.plausibility.assess``), ``median_speed``, ``turning_rate``,
+    plausibility verdict (``lab.eval.plausibility.assess``), ``median_speed``, ``turning_rate``,
     both per minute, and the ``minute_categories`` timeline. ``category``: the seed's."""
     ref = benchmark_reference() if reference is None else reference
     m = motion if motion.fps == ref.fps else motion.resample(ref.fps)
@@ -723,10 +727,6 @@ def plot_timeline(results: list[RolloutResult], path: str | Path, categories: tu
     """Write the rollouts x minutes timeline (one row per rollout, one cell per minute, coloured
     by ``minute_categories``) as an image at ``path`` (format from the extension), atomically."""
     # a bare Figure (no pyplot): the caller's backend and open figures stay as they were
-    import matplotlib
-    from matplotlib.colors import ListedColormap
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
 
     rows = [r for r in results if r.timeline]
     if not rows:

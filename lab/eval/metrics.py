@@ -53,9 +53,11 @@ import math
 import numpy as np
 import torch
 
-from .motion import TRANS_DIM
+from ..motion import TRANS_DIM
 
 __all__ = [
+    "PREFIXES",
+    "prefix_frames",
     "as_float64",
     "e_rec",
     "e_trec",
@@ -392,3 +394,22 @@ def freeze_score(joints, fps: float, window_s: float = 1.0, threshold: float = 0
     whole second; a converged RNN produces exactly 0.
     """
     return float((motion_energy(joints, fps, window_s) < threshold).mean())
+
+
+# ------------------------------------------------------------------ the given prefix
+# How much of a real clip a model is given before it continues on its own (Table 2's "1 frame",
+# "10 %" and "50 %" columns, and the naturalness study's grey part)
+PREFIXES = ("1-frame", "10%", "50%")
+_PERCENT = {"10%": 10, "50%": 50}
+
+
+def prefix_frames(n_frames: int, prefix: str) -> int:
+    """How many frames are *given* (grey) for a clip of ``n_frames``: 1, 10 % or 50 % (>= 1).
+
+    Integer arithmetic, so 10 % of 240 is exactly 24.
+    """
+    if prefix == "1-frame":
+        return 1
+    if prefix not in _PERCENT:
+        raise ValueError(f"unknown prefix {prefix!r}; expected one of {PREFIXES}")
+    return max(1, n_frames * _PERCENT[prefix] // 100)

@@ -32,7 +32,7 @@ __all__ = [
 
 KL_MODES = ("standard", "charbonnier_sequence", "charbonnier_mean", "standard_mean")
 # the standard KL and the paper's two Charbonnier forms (Eq. 7 and the later code's), which
-# notebooks 04 and 04b compare; "standard_mean" is the per-element form's control (lab.experiments)
+# notebooks 04 and 04b compare; "standard_mean" is the per-element form's control (lab.runs.experiments)
 PAPER_KL_MODES = KL_MODES[:3]
 
 

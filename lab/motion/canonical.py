@@ -14,7 +14,7 @@ facing which way, a clip was recorded.
 
 The transform is rigid: world point ``p`` -> ``p' = R (p − o)`` with ``R`` (3, 3) whose
 *rows* are the new X, Y, Z axes written in world coordinates, and ``o`` (3,) the origin.
-For a ``Motion`` (whose ``trans`` is the **pelvis** position, see ``lab.skeleton``) that means
+For a ``Motion`` (whose ``trans`` is the **pelvis** position, see ``lab.geometry.skeleton``) that means
 ``trans' = R (trans − o)`` and root orientation ``R0' = R @ R0``; the local joint rotations
 do not change.
 
@@ -33,8 +33,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from .motion import Motion
-from .skeleton import SMPL22, Skeleton
+from ..geometry.skeleton import SMPL22, Skeleton
+from . import Motion
 
 __all__ = ["CanonicalFrame", "canonicalize"]
 

@@ -7,7 +7,7 @@ another (torch's small-matrix kernel takes ~90 ns a product), and autograd recor
 reverses every one. Here one machine-code loop over frames and joints does the same
 arithmetic,
 
-    R_j = [b1 b2 b3] from r6_j (Gram-Schmidt, ``lab.rotations.rot6d_to_matrix``);
+    R_j = [b1 b2 b3] from r6_j (Gram-Schmidt, ``lab.geometry.rotations.rot6d_to_matrix``);
     G_0 = R_0, p_0 = t;   G_j = G_parent R_j,   p_j = p_parent + G_parent o_j,
 
 and the backward pass is written out by hand: reverse mode through the same recursion,
@@ -31,9 +31,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..utils import numba_unavailable
 from .rotations import ROT6D_EPS
 from .skeleton import Skeleton
-from .utils import numba_unavailable
 
 __all__ = ["available", "forward_kinematics_6d"]
 
@@ -80,7 +80,7 @@ class _CompiledFK(torch.autograd.Function):
 
 
 def forward_kinematics_6d(skeleton: Skeleton, r6: Tensor, trans: Tensor) -> Tensor:
-    """``lab.skeleton.forward_kinematics(skeleton, rot6d_to_matrix(r6), trans)`` compiled, with its
+    """``lab.geometry.skeleton.forward_kinematics(skeleton, rot6d_to_matrix(r6), trans)`` compiled, with its
     hand-written gradient: r6 (..., J, 6) local rotations in 6D, trans (..., 3) the root's
     position in metres -> (..., J, 3) joint positions in metres. float32 on the CPU only."""
     if r6.dtype != torch.float32 or r6.device.type != "cpu" or trans.dtype != torch.float32:

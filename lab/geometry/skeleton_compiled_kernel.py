@@ -1,4 +1,4 @@
-"""The numba kernels of ``lab.skeleton_compiled`` (imported on first use: numba is a large
+"""The numba kernels of ``lab.geometry.skeleton_compiled`` (imported on first use: numba is a large
 import, and optional). float32 throughout; cached beside this file (``cache=True``)."""
 
 import math
@@ -11,7 +11,7 @@ njit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 @njit
 def gram_schmidt(r6, eps, R):
-    """One joint's 6D (6,) -> R (3, 3), columns b1, b2, b3 (``lab.rotations.rot6d_to_matrix``);
+    """One joint's 6D (6,) -> R (3, 3), columns b1, b2, b3 (``lab.geometry.rotations.rot6d_to_matrix``);
     returns (|a1|, b1 . a2, |a2 - (b1 . a2) b1|), what the backward pass needs."""
     n1 = math.sqrt(r6[0] * r6[0] + r6[1] * r6[1] + r6[2] * r6[2])
     s1 = max(n1, eps)
@@ -51,7 +51,7 @@ def forward(r6, trans, parents, offsets, eps, rot, glob, pos):
 
 @njit
 def backward(r6, rot, glob, parents, offsets, eps, g_pos, g_r6, g_trans):
-    """g_pos (N, J, 3) = dL/dpos -> g_r6 (N, J, 6), g_trans (N, 3) (see lab.skeleton_compiled)."""
+    """g_pos (N, J, 3) = dL/dpos -> g_r6 (N, J, 6), g_trans (N, 3) (see lab.geometry.skeleton_compiled)."""
     J = r6.shape[1]
     gG = np.zeros((J, 3, 3), np.float32)
     gp = np.zeros((J, 3), np.float32)

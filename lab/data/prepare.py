@@ -67,11 +67,11 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .canonical import canonicalize
-from .data.corpus import SPLIT_SUBJECTS
-from .io import MotionFormatError, load_amass, load_bvh, load_fbx
-from .motion import Motion
-from .utils import atomic_path, atomic_write
+from ..io import MotionFormatError, load_amass, load_bvh, load_fbx
+from ..motion import Motion
+from ..motion.canonical import canonicalize
+from ..utils import atomic_path, atomic_write
+from .corpus import SPLIT_SUBJECTS
 
 __all__ = ["prepare_dataset", "find_motion_files", "subject_split", "clip_features", "PreparedClips",
            "read_index", "PrepareResult", "FEATURE_DIM", "INDEX_NAME"]

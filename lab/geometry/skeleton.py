@@ -170,7 +170,7 @@ SMPL22 = Skeleton(SMPL22_NAMES, SMPL22_PARENTS, torch.tensor(_SMPL22_OFFSETS, dt
 
 # SMPL22 foot joint -> the height (m, above the floor) below which it is on the floor: its planted
 # height in the CMU corpus (toes 0.00-0.02 m, ankles 0.06-0.08 m: the 5th-30th percentiles over
-# the training frames) + 2-3 cm. Used by ``lab.plausibility`` (skating, contact) and ``lab.losses``.
+# the training frames) + 2-3 cm. Used by ``lab.eval.plausibility`` (skating, contact) and ``lab.losses``.
 FOOT_CONTACT = {SMPL22.index("left_ankle"): 0.09, SMPL22.index("right_ankle"): 0.09,
                 SMPL22.index("left_foot"): 0.04, SMPL22.index("right_foot"): 0.04}
 

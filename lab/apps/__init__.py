@@ -1,0 +1,1 @@
+"""Apps: the notebooks' interactive widgets."""

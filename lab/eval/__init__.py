@@ -1,0 +1,1 @@
+"""Evaluation: the paper's metrics, plausibility measures, long-rollout statistics and the benchmark's targets."""

@@ -1,0 +1,1 @@
+"""Lessons: the small worlds the notebooks teach with (toy models, rotation regression, diagrams)."""
