@@ -111,8 +111,8 @@ print("frames per cached rollout:", [len(m) for m in A.load_rollout(again[0])])
 # %% [markdown]
 # The running table gives each configuration's figures as the mean over its seeds and, in
 # brackets, the lowest and the highest seed. The plot shows the figures against α (top) and λ_KL
-# (bottom): a point is a configuration's mean over its seeds, its bar spans the seeds, the dots
-# are the seeds (circles: Ψ(KL) per window, crosses: standard KL, triangles: Ψ per element; blue
+# (bottom): a point is a configuration's mean over its seeds, its bar spans the seeds, the hollow
+# dots just right of the bar are the seeds (circles: Ψ(KL) per window, crosses: standard KL, triangles: Ψ per element; blue
 # GRU, red LSTM). Each panel varies one knob: the α row shows the runs at the λ_KL you set (here 1),
 # the λ_KL row those at your α (here 0.9), so no panel mixes in another setting of the knob it does
 # not plot. Train a few more with the controls and watch the points appear:

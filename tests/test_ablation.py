@@ -217,13 +217,14 @@ def test_markdown_and_plot():
         dots = [c.get_offsets() for c in ax.collections if isinstance(c, PathCollection)]
         return sorted(tuple(float(v) for v in p) for p in np.round(np.concatenate(dots), 4)) if dots else []
 
-    assert points(axes[0, 0]) == [(0.0, 0.1), (0.0, 0.102)]
+    # each seed's dot sits just right of its bar (α + 0.02, λ_KL x 1.35), where the caps cannot hide it
+    assert points(axes[0, 0]) == [(0.02, 0.1), (0.02, 0.102)]
     (bar,) = axes[0, 0].containers  # the mean, with a bar from the lowest to the highest seed
     line = bar.lines[0]
     assert line.get_xdata().tolist() == [0.0] and np.allclose(line.get_ydata(), [0.101])
     (span,) = bar.lines[2]
     assert np.allclose(span.get_segments()[0][:, 1], [0.1, 0.102])
-    assert [x for x, _ in points(axes[1, 0])] == [0.1, 0.1]
+    assert [x for x, _ in points(axes[1, 0])] == [0.135, 0.135]
     assert "λ_KL = 1" in axes[0, 0].get_xlabel() and "α = 0.9" in axes[1, 0].get_xlabel()
     axes = A.plot_rows(rows, at=A.AblationConfig(alpha=0.5, lambda_kl=10.0))
     assert [points(axes[i, 0]) for i in (0, 1)] == [[], []]  # neither configuration differs in one knob only

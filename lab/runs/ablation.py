@@ -438,7 +438,7 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "acti
               at: AblationConfig | None = None):
     """Each figure against α (top row) and λ_KL (bottom row, log axis), one configuration per
     point: the mean over its seeds, a bar from the lowest to the highest seed, and each seed as a
-    small dot. Marker = KL term, colour = cell.
+    small hollow dot just right of the bar. Marker = KL term, colour = cell.
 
     A panel varies one knob only: the α row shows the configurations at ``at``'s λ_KL, the λ_KL
     row those at ``at``'s α (default ``AblationConfig()``, the paper's α = 0.9, λ_KL = 1), so a
@@ -467,8 +467,10 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "acti
                     err = np.array([[g[m]["mean"] - g[m]["min"] for g in sel], [g[m]["max"] - g[m]["mean"] for g in sel]])
                     ax.errorbar(xs, mean, yerr=err, fmt=marker[kl], color=color[cell], capsize=3,
                                 label=f"{KL_LABELS[kl]}, {cell.upper()}")
-                    dots = [(g[x], r[m]) for g in sel for r in g["rows"]]
-                    ax.scatter(*zip(*dots), s=9, color=color[cell], alpha=0.45, linewidths=0)
+                    # each seed a hollow dot just right of its bar, where the bar's caps cannot hide it
+                    shift = (lambda v: v * 1.35) if x == "lambda_kl" else (lambda v: v + 0.02)
+                    dots = [(shift(g[x]), r[m]) for g in sel for r in g["rows"]]
+                    ax.scatter(*zip(*dots), s=14, facecolors="none", edgecolors=color[cell], linewidths=0.8)
             if x == "lambda_kl":  # the slider ranges, so points land where the knobs are
                 ax.set_xscale("log")
                 ax.set_xlim(10 ** -3.3, 10 ** 3.3)
@@ -486,7 +488,7 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "acti
         fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=min(4, len(legend)), fontsize=7)
     n, s = len(groups), sum(len(g["rows"]) for g in groups)
     fig.suptitle(f"{n} configuration{'' if n == 1 else 's'} ({s} runs): mean over seeds, bar = lowest to highest "
-                 "seed, dots = seeds; each panel varies one knob, the other held at the value in its axis label", fontsize=9)
+                 "seed, hollow dots (beside it) = seeds; each panel varies one knob, the other held at the value in its axis label", fontsize=9)
     fig.tight_layout(rect=(0, 0.06 if legend else 0, 1, 1))
     return axes
 
