@@ -179,7 +179,7 @@ def execute(path: pathlib.Path, timeout: int = 900) -> float:
             poll_in_slices(kc.shell_channel)
             return kc
 
-    nb = nbformat.read(path, as_version=4)
+    nb = _read_notebook(path)
     start = time.perf_counter()
     Client(nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
     strip_run_metadata(nb)

@@ -107,16 +107,16 @@ class AblationConfig:
     kl: str = "charbonnier"
     cell: str = "gru"
     seed: int = 0
-    # training (a smaller ``ExperimentConfig.full``: same widths and loss, fewer steps)
+    # training: the stored experiments' widths, windows, optimiser and full loss, fewer steps
     steps: int = 400
-    batch_size: int = 16
-    seq_len: int = 32  # ~1 s windows
-    lr: float = 2e-3
-    lambda_vp: float = 1e-4  # the paper's full loss, as the stored experiments
-    fps: float = 30.0
-    embed: tuple[int, int] = (16, 64)  # translation, pose
-    hidden: tuple[int, int] = (32, 128)
-    latent: tuple[int, int] = (8, 16)
+    batch_size: int = E.ExperimentConfig.batch_size
+    seq_len: int = E.ExperimentConfig.seq_len
+    lr: float = E.ExperimentConfig.lr
+    lambda_vp: float = E.ExperimentConfig.lambda_vp
+    fps: float = E.ExperimentConfig.fps
+    embed: tuple[int, int] = E.ExperimentConfig.c_embed  # translation, pose
+    hidden: tuple[int, int] = E.ExperimentConfig.c_hidden
+    latent: tuple[int, int] = E.ExperimentConfig.c_latent
     # evaluation (``ablation_test_config``)
     n_samples: int = 3
     clips_per_category: int = 2
