@@ -39,9 +39,10 @@ from lab.data import load_sample
 from lab.generate import PATHS, generation_path, rollout, seed_features
 from lab.models import load_checkpoint, load_pretrained
 from lab.models.vrnn_numpy import NumpyRollout, supports
+from lab.utils import cpu_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from perpetual_rollout import cpu_name, matmul_peak_flops  # noqa: E402  (benchmarks/ is not a package)
+from perpetual_rollout import matmul_peak_flops  # noqa: E402  (benchmarks/ is not a package)
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 SAMPLE_FRAMES = 7200  # sample-frames per timed run (frames x batch), at least 30 frames

@@ -53,7 +53,7 @@ from lab.eval.plausibility import concatenate
 from lab.generate import generation_path, rollout
 from lab.models import load_checkpoint, load_pretrained
 from lab.motion.gravity import GRAVITY
-from lab.utils import atomic_write, check_writable
+from lab.utils import atomic_write, check_writable, cpu_name
 
 ROOT = Path(__file__).resolve().parents[1]
 ABBREV = {"walk": "W", "run": "R", "jump": "J", "dance": "D", "sport": "S", "everyday": "E", "acrobatics": "A",
@@ -79,17 +79,6 @@ def _runs(model, path: str) -> bool:
     except ValueError:
         return False
     return True
-
-
-def cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def pf(ok: bool | None) -> str:

@@ -10,7 +10,8 @@ layer and the layers below it (``tests/test_layers.py`` reads every import and c
     geometry   lab.geometry                          rotations (6D = first two columns), the SMPL
                                                      skeleton and its forward kinematics
     motion     lab.motion                            ``Motion`` and the 135-D features, the canonical
-                                                     frame (lab.motion.canonical), gravity
+                                                     frame (lab.motion.canonical), the representation
+                                                     choices (lab.motion.features), gravity
     viz        lab.viz                               colours, matplotlib figures, the 3D player
     data       lab.io, lab.data                      AMASS/BVH/FBX/DeepMimic readers, the corpus,
                                                      the shipped samples, prepared collections

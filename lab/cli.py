@@ -158,6 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="model widths: small (default; CPU minutes), paper (the paper's widths), tiny (tests), "
                         "shipped (the pretrained model's recipe: its widths and training settings)")
     m.add_argument("--rnn", choices=("gru", "lstm"), default=None, help="recurrent cell (default gru)")
+    m.add_argument("--floor-height", action=argparse.BooleanOptionalAction, default=None,
+                   help=f"feed the pelvis height above the floor instead of relative to the first frame "
+                        f"(default {'on' if VRNNConfig.floor_height else 'off'}; the shipped recipe: on)")
     m.add_argument("--alpha", type=number(float, 0, 1, hi_open=True), default=None, metavar="A",
                    help="alpha-residual x_i = a x_(i-1) + (1-a) f(.), fixed; 0 = none (default 0.9)")
     tr = t.add_argument_group("training")
@@ -170,10 +173,6 @@ def build_parser() -> argparse.ArgumentParser:
         tr.add_argument("--rec-units", choices=("step", "raw"), default=None,
                         help=f"units of the L1 of Eq. 3: step (each feature's mean one-step change; see lab.losses) "
                              f"or raw (metres, 6D) (default {d.rec_units})")
-    if hasattr(d, "floor_height"):
-        tr.add_argument("--floor-height", action=argparse.BooleanOptionalAction, default=None,
-                        help=f"feed the pelvis height above the floor instead of relative to the first frame "
-                             f"(default {'on' if d.floor_height else 'off'}; the shipped recipe: on)")
     tr.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=None,
                     help=f"add each clip's left/right mirror image (default {'on' if d.mirror else 'off'}; "
                          f"--no-mirror for a folder prepared with --no-mirror)")
@@ -266,13 +265,13 @@ def _model_and_train_configs(args):
     else:
         model_kw = dict(MODEL_PRESETS[args.config or "small"])
         tcfg = TrainConfig()
-    for name in ("rnn", "alpha"):
+    for name in ("rnn", "alpha", "floor_height"):
         if getattr(args, name) is not None:
             model_kw[name] = getattr(args, name)
     overrides = {"kl_mode": args.kl, "lambda_kl": args.lambda_kl, "lambda_vp": args.lambda_vp, "steps": args.steps,
                  "batch_size": args.batch_size, "seq_len": args.seq_len, "lr": args.lr, "seed": args.seed,
                  "fps": args.fps, "device": args.device, "precision": args.precision, "rec_units": getattr(args, "rec_units", None),
-                 "floor_height": getattr(args, "floor_height", None), "mirror": args.mirror}
+                 "mirror": args.mirror}
     tcfg = dataclasses.replace(tcfg, **{k: v for k, v in overrides.items() if v is not None})
     try:
         mcfg = VRNNConfig(**model_kw)
@@ -318,7 +317,7 @@ def _train(args, ctx) -> int:
         what = f"{len(clips)} training clips (+ mirrors)"
     else:
         try:
-            clips = PreparedClips(args.data, "train", mirror=tcfg.mirror, floor_height=tcfg.floor_height)
+            clips = PreparedClips(args.data, "train", mirror=tcfg.mirror, floor_height=mcfg.floor_height)
         except ValueError as e:
             raise CliError(str(e)) from None
         if clips.fps != tcfg.fps:

@@ -35,6 +35,7 @@ from .models.common import lowest_joint_drop
 from .models.vrnn_numpy import NumpyRollout, supports
 from .motion import Motion
 from .motion.canonical import canonicalize
+from .motion.features import floor_height_shift
 from .motion.gravity import GRAVITY, Fall, Gravity
 
 __all__ = ["generation_path", "model_fps", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world", "PATHS"]
@@ -47,12 +48,6 @@ NUMPY_MAX_BATCH = 32
 # The compiled loop runs the samples one after another, so its time grows with the batch where
 # BLAS's does not (the same benchmark: level with the numpy loop at batch 1-8, behind it by 32)
 COMPILED_MAX_BATCH = 8
-
-
-def _train_setting(model, name: str, default):
-    """A TrainConfig field recorded in the model's checkpoint (``default`` if absent)."""
-    info = getattr(model, "checkpoint_info", None) or {}
-    return (info.get("train_config") or {}).get(name, default)
 
 
 def model_fps(model, default: float) -> float:
@@ -237,14 +232,13 @@ def seed_features(model, seed_m: Motion):
     """A seed motion (at the model's fps) -> (its (P, 135) model-space features, the
     CanonicalFrame of its first frame, the height ``lift`` added to the pelvis z).
 
-    Model space is the canonical frame, except that a model trained with
-    ``TrainConfig.floor_height`` sees the pelvis height above the floor (lift = the first
-    frame's pelvis height; 0 otherwise). ``to_world`` undoes it.
+    Model space is the canonical frame, except that a model whose config has ``floor_height``
+    sees the pelvis height above the floor (lift = the first frame's pelvis height; 0
+    otherwise; ``lab.motion.features``). ``to_world`` undoes it.
     """
     canon, frame = canonicalize(seed_m)
     feats = canon.to_features()
-    lift = float(frame.origin[2]) if _train_setting(model, "floor_height", False) else 0.0
-    feats[:, 2] += lift
+    lift = floor_height_shift(feats, float(frame.origin[2]), model.config.floor_height)
     return feats, frame, lift
 
 

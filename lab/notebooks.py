@@ -111,30 +111,57 @@ def _write_script(notebook: pathlib.Path, nb) -> None:
 def strip_run_metadata(nb) -> None:
     """Drop what only says when and where a run happened, so that re-executing an unchanged
     notebook rewrites only the outputs that really change: each cell's ``metadata.execution``
-    (nbclient's timestamps) and the kernel's version details in ``metadata.language_info``."""
+    (nbclient's timestamps) and the kernel's version details in ``metadata.language_info``;
+    consecutive pieces of one stream merged; widget ids renumbered (``_renumber_widgets``)."""
     for cell in nb.cells:
         cell.metadata.pop("execution", None)
+        if cell.get("outputs"):
+            cell.outputs = _merged_streams(cell.outputs)
     if "language_info" in nb.metadata:
         nb.metadata["language_info"] = {"name": nb.metadata["language_info"].get("name", "python")}
     _renumber_widgets(nb)
 
 
+def _merged_streams(outputs: list) -> list:
+    """Consecutive stdout (or stderr) outputs as one: where a print's text is cut in two depends
+    on when the kernel flushed, not on what was printed (nbval compares them merged, too)."""
+    merged = []
+    for out in outputs:
+        last = merged[-1] if merged else None
+        if out.get("output_type") == "stream" and last is not None and last.get("output_type") == "stream" \
+                and last.get("name") == out.get("name"):
+            last["text"] = "".join(last["text"]) + "".join(out["text"])
+        else:
+            merged.append(out)
+    return merged
+
+
 def _renumber_widgets(nb) -> None:
     """Widget model ids are random uuids, new at every run: rename each saved widget model to a
-    stable id (by the order its first reference appears in the outputs, then in the saved state),
-    everywhere it is referenced, so that an unchanged widget rewrites nothing."""
+    stable id (numbered breadth first from the references in the outputs), everywhere it is
+    referenced, and save the state in that order, so that an unchanged widget rewrites nothing."""
 
     import nbformat
 
     state = nb.metadata.get("widgets", {}).get("application/vnd.jupyter.widget-state+json", {}).get("state")
     if not state:
         return
-    text = json.dumps([c.get("outputs", []) for c in nb.cells]) + json.dumps(state)
-    order = list(dict.fromkeys(i for i in re.findall(r"[0-9a-f]{32}", text) if i in state))
-    order += [i for i in state if i not in order]
+    uuid = re.compile(r"[0-9a-f]{32}")
+    # breadth first from the outputs' references, each widget's own in its sorted keys' order:
+    # an order that depends on the widgets, not on the random ids nor the order they were saved in
+    queue, order = uuid.findall(json.dumps([c.get("outputs", []) for c in nb.cells])), {}
+    while queue:
+        i = queue.pop(0)
+        if i in state and i not in order:
+            order[i] = None
+            queue += uuid.findall(json.dumps(state[i], sort_keys=True))
+    order = list(order) + sorted((i for i in state if i not in order),  # unreferenced: by content
+                                 key=lambda i: uuid.sub("", json.dumps(state[i], sort_keys=True)))
     new = {old: hashlib.md5(f"widget {n}".encode()).hexdigest() for n, old in enumerate(order)}
     pattern = re.compile("|".join(map(re.escape, new)))
     renamed = json.loads(pattern.sub(lambda m: new[m[0]], nbformat.writes(nb)))
+    saved = renamed["metadata"]["widgets"]["application/vnd.jupyter.widget-state+json"]
+    saved["state"] = {new[old]: saved["state"][new[old]] for old in order}  # in the stable order, too
     nb.cells = nbformat.from_dict(renamed["cells"])
     nb.metadata = nbformat.from_dict(renamed["metadata"])
 

@@ -8,7 +8,8 @@
 Data: each clip is taken into the paper's canonical frame (``lab.motion.canonical.canonicalize``),
 turned into (T, 135) features, and its mirror image is added (augmentation). A batch is
 ``batch_size`` random sub-sequences of ``seq_len`` frames (clips drawn in proportion to their
-length), optionally rotated about the vertical axis by a random angle (``rotate_z``; a
+length), optionally rotated about the vertical axis by a random angle (the model config's
+``rotate_z``, a ``lab.motion.features.FeatureConfig`` choice; a
 10-minute rollout turns to every heading, while 15 short clips cover only a few: without it
 the root orientation leaves the training distribution).
 
@@ -65,6 +66,7 @@ from .losses.kl import kl_normal
 from .models import CheckpointError, check_config, load_pose_prior, read_checkpoint, save_checkpoint
 from .models.common import ModelOutput, heading_repr, integrate_heading_repr, rotate_features_z
 from .motion import Motion
+from .motion.features import FeatureConfig, floor_height_shift
 
 __all__ = ["TrainConfig", "PRECISIONS", "TRAIN_PATHS", "TrainResult", "prepare_clips", "sample_batch", "refit_prior_process",
            "fit_statistics", "learning_rate", "Batch", "draw_batch", "step_losses", "train_step", "train", "TrainingDiverged",
@@ -93,16 +95,7 @@ class TrainConfig:
     grad_clip: float = 10.0
     seed: int = 0
     mirror: bool = True
-    rotate_z: bool = True
     fps: float = 30.0
-    # Keep the pelvis height above the floor (world z = 0) in the features instead of the height
-    # relative to the clip's first-frame pelvis (the paper's canonical origin). Why: in the
-    # samples, crawl/getup clips start lying (pelvis 0.1-0.2 m) and roll starts standing, so with
-    # the canonical origin z = 0 means "standing" in some clips and "lying" in others and the
-    # model cannot tie the pelvis height to the pose; its long rollouts then float or sink.
-    # Off by default (the paper's frame); the shipped model turns it on. ``rollout`` reads it
-    # from the checkpoint's train_config.
-    floor_height: bool = False
     # Training on the model's own rollouts (scheduled sampling, Bengio et al. 2015; the lab's
     # option, not the paper's). A fraction ``own_rollout`` of each batch's windows keeps its
     # first P real frames (P uniform in 1..seq_len // 2) and continues with the model's own
@@ -200,7 +193,7 @@ def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True,
     Each clip is resampled to ``fps``, canonicalised at its first frame, and (if ``mirror``)
     its left/right mirror image, canonicalised the same way, is appended. With ``floor_height``
     the pelvis z feature is the height above the world floor (z = 0) rather than relative to the
-    first-frame pelvis (see ``TrainConfig.floor_height``).
+    first-frame pelvis (``lab.motion.features``; ``train`` passes its model's ``config.floor_height``).
     """
     out = []
     for m in motions:
@@ -209,8 +202,7 @@ def prepare_clips(motions: list[Motion], fps: float = 30.0, mirror: bool = True,
         feats, origin_z = clip_features(m, fps, mirror)  # the one conversion, shared with ``lab.data.prepare``
         for f, z in zip(feats, origin_z):
             f = torch.from_numpy(f)
-            if floor_height:
-                f[:, 2] += float(z)
+            floor_height_shift(f, z, floor_height)
             out.append(f)
     return out
 
@@ -228,7 +220,7 @@ def refit_prior_process(model, clips: list[Tensor] | PreparedClips, cfg: TrainCo
     training clips, ``prepare_clips``), drawn as ``train`` draws them after its last step: a
     generator of its own (seed + 3), so the training one stays where a resumed run expects it.
     Returns the fitted parameters."""
-    windows = sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 3), cfg.rotate_z)
+    windows = sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 3), model.config.rotate_z)
     return model.fit_prior_process(windows.to(next(model.parameters()).device))
 
 
@@ -305,7 +297,7 @@ def fit_statistics(model, clips: list[Tensor] | PreparedClips, cfg: TrainConfig,
     generator of its own (seed + 1, seed + 2), so that the training generator stays untouched:
 
     - the model's normalisation (``model.fit_normalization``), on augmented windows: with
-      rotate_z the root orientation and the horizontal velocity spread over every heading,
+      the model's rotate_z the root orientation and the horizontal velocity spread over every heading,
       which the raw clips' statistics would not cover (skipped if not ``normalization``: a
       resumed run has its own);
     - returned: the per-feature scale of L_rec in "step" units (``lab.losses.step_scale``,
@@ -314,12 +306,19 @@ def fit_statistics(model, clips: list[Tensor] | PreparedClips, cfg: TrainConfig,
 
     Call it to score a model the way ``train`` will score it before training starts (notebook 05).
     """
+    rotate_z = _features(model).rotate_z
     if normalization:
-        windows = sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 1), cfg.rotate_z)
+        windows = sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 1), rotate_z)
         model.fit_normalization(list(windows))
     if cfg.rec_units != "step":
         return None
-    return step_scale(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 2), cfg.rotate_z))
+    return step_scale(sample_batch(clips, 512, cfg.seq_len, torch.Generator().manual_seed(cfg.seed + 2), rotate_z))
+
+
+def _features(model) -> FeatureConfig:
+    """``model``'s representation choices (its config is a ``FeatureConfig``); the defaults for
+    ``model=None``, the L1 scale of an evaluation fitted before any model (``lab.runs.experiments``)."""
+    return FeatureConfig() if model is None else model.config
 
 
 @dataclass
@@ -343,7 +342,7 @@ def draw_batch(model, clips: list[Tensor] | PreparedClips, cfg: TrainConfig, ste
     Under torchrun, this rank's rows of the global batch (``lab.distributed``)."""
     ctx = distributed.context()
     rows = slice(0, cfg.batch_size) if ctx is None else ctx.rows(cfg.batch_size)
-    x = sample_batch(clips, cfg.batch_size, cfg.seq_len, generator, cfg.rotate_z,
+    x = sample_batch(clips, cfg.batch_size, cfg.seq_len, generator, model.config.rotate_z,
                      rows=None if ctx is None else rows).to(device)
     real, target = x, x[:, 1:]
     n_own = int(round(_own_fraction(cfg, step) * x.shape[0]))
@@ -442,7 +441,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     Args:
         clips: list of ``Motion`` (world frame; canonicalised and mirrored here), of already
             prepared (T, 135) canonical feature tensors, or a ``lab.data.prepare.PreparedClips``
-            (opened with this config's fps, mirror and floor_height).
+            (opened with this config's fps and mirror, and the model config's floor_height).
         pose_prior: a ``PosePrior`` for L_vp; ``None`` with lambda_vp > 0 loads the shipped one.
         resume: a checkpoint written by ``save_checkpoint``/``TrainResult.save``; model weights,
             optimiser, generator state, step and history are restored and training continues
@@ -460,10 +459,10 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     ctx = distributed.context()  # None: one process, as always
     device = torch.device(cfg.device) if ctx is None else ctx.device(cfg.device)
     if isinstance(clips, PreparedClips):
-        _check_prepared(clips, cfg)
+        _check_prepared(clips, cfg, model.config)
     else:
         if clips and isinstance(clips[0], Motion):
-            clips = prepare_clips(clips, cfg.fps, cfg.mirror, cfg.floor_height)
+            clips = prepare_clips(clips, cfg.fps, cfg.mirror, model.config.floor_height)
         clips = [c.float() for c in clips]
     if not len(clips):
         raise ValueError("train: no clips")
@@ -527,17 +526,17 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     if getattr(model.config, "prior_process", "white") == "fitted":
         refit_prior_process(model, clips, cfg)
     # what load_checkpoint would attach, so rollout() of the in-memory model reads the same
-    # settings (fps, floor_height) as rollout() of its saved checkpoint
+    # fps as rollout() of its saved checkpoint
     model.checkpoint_info = {"train_config": dataclasses.asdict(cfg), "step": end, "history": history}
     return TrainResult(model, cfg, history, opt, g, end)
 
 
-def _check_prepared(clips: PreparedClips, cfg: TrainConfig) -> None:
+def _check_prepared(clips: PreparedClips, cfg: TrainConfig, features: FeatureConfig) -> None:
     """A prepared folder must have been opened with the settings the model trains with."""
-    for name, have, want in (("fps", clips.fps, cfg.fps), ("mirror", clips.mirror, cfg.mirror),
-                             ("floor_height", clips.floor_height, cfg.floor_height)):
+    for name, have, want, where in (("fps", clips.fps, cfg.fps, "TrainConfig"), ("mirror", clips.mirror, cfg.mirror, "TrainConfig"),
+                                    ("floor_height", clips.floor_height, features.floor_height, type(features).__name__)):
         if have != want:
-            raise ValueError(f"{clips.path}: opened with {name}={have!r}, but TrainConfig.{name} is {want!r}"
+            raise ValueError(f"{clips.path}: opened with {name}={have!r}, but {where}.{name} is {want!r}"
                              + ("; prepare the folder again with --fps" if name == "fps" else ""))
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import platform
 import random
 import stat
 import tempfile
@@ -16,6 +17,18 @@ import numpy as np
 import torch
 
 _NUMBA_ERROR: str | None = None
+
+
+def cpu_name() -> str:
+    """The processor's model name (Linux's /proc/cpuinfo; else what ``platform`` knows), for
+    the machine line of a benchmark or a model card."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
 
 
 def numba_unavailable() -> str | None:

@@ -98,9 +98,11 @@ ship_tc = train_config_from_dict(info["train_config"])
 # $\boldsymbol{\theta}_i \in \mathbb{R}^{132}$ (notebook 01). Every training clip is first moved
 # into the **canonical frame** of its first frame (notebook 02) and its mirror image is added.
 # Training batches are random windows of the clips, each turned by a random angle about the
-# vertical axis. The shipped model keeps the pelvis height as the height above the floor
+# vertical axis (`rotate_z`). The shipped model keeps the pelvis height as the height above the floor
 # (`floor_height`; in the paper's canonical frame it is relative to the first frame's pelvis,
-# and "z = 0" would mean standing in one clip and lying in another).
+# and "z = 0" would mean standing in one clip and lying in another). Both are representation
+# choices, so they live in the model's config (`lab.motion.features.FeatureConfig`), where
+# training and `rollout` both read them.
 #
 # The shipped model learned from the **CMU corpus's training subjects** (notebook 10), about
 # 100 minutes of motion. Section 4 trains a small model in a few minutes, so it uses a few walking
@@ -111,7 +113,7 @@ corpus = load_corpus("train", fps=30.0)
 print(f"CMU training subjects: {len(corpus)} clips, {sum(m.duration for m in corpus) / 60:.0f} min at 30 fps")
 WALKS = ["69_06", "69_07", "69_08", "69_09", "69_10"]  # subject 69, 'walk and turn (repeated)'
 train_clips = [m for m in corpus if m.name in WALKS]
-feats = prepare_clips(train_clips, floor_height=ship_tc.floor_height)  # canonical (T, 135) tensors, clips + mirrors
+feats = prepare_clips(train_clips, floor_height=pretrained.config.floor_height)  # canonical (T, 135) tensors, clips + mirrors
 frames = sum(len(f) for f in feats)
 print(f"section 4 trains on {len(train_clips)} of them ({', '.join(WALKS)}) -> {len(feats)} sequences with mirrors, "
       f"{frames} frames ({frames / 30 / 60:.1f} min)")
@@ -435,7 +437,7 @@ for i, stream in enumerate(("translation", "pose")):
 # `lab.train.train` does what Sec. 3.3 describes: random windows of the canonical training
 # clips, teacher forcing, Adam with a cosine learning-rate decay, gradient clipping, NaN
 # detection, seeded so a run repeats exactly. We train **the shipped architecture with the
-# shipped recipe** (`ship_tc`: $\lambda_{KL} = 0.1$, floor height, step units,
+# shipped recipe** (`ship_tc`: $\lambda_{KL} = 0.1$, step units,
 # `own_rollout = 0.5`: *scheduled sampling* — a growing fraction of the windows, up to half,
 # keeps a few real frames and continues with the model's own generation, so the model also
 # learns from its own errors, which are all a 10-minute rollout consists of — without the
@@ -458,7 +460,7 @@ print(f"recipe: lambda_KL {tcfg.lambda_kl}, own_rollout {tcfg.own_rollout} (ramp
       f"{tcfg.own_rollout_ramp:.0%} of the steps), lambda_contact {tcfg.lambda_contact:g}, "
       f"lambda_forecast {tcfg.lambda_forecast:g}, lambda_joint {tcfg.lambda_joint:g}, "
       f"KL {tcfg.kl_mode}, L1 in {tcfg.rec_units} units, "
-      f"floor_height {tcfg.floor_height}, lr {tcfg.lr:g} -> {tcfg.lr_final:g}")
+      f"lr {tcfg.lr:g} -> {tcfg.lr_final:g}; model config: floor_height {small.floor_height}")
 fixed = sample_batch(feats, 64, tcfg.seq_len, torch.Generator().manual_seed(1))
 fixed_eps = torch.randn(64, tcfg.seq_len - 1, small.trans_latent + small.pose_latent,
                         generator=torch.Generator().manual_seed(2))

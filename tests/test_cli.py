@@ -155,7 +155,9 @@ def test_shipped_preset_is_the_pretrained_recipe():
     assert mcfg == train_shipped.MODEL_CONFIG
     assert tcfg == dataclasses.replace(train_shipped.TRAIN_CONFIG, steps=7)  # explicit options still win
     args = build_parser().parse_args(["train", "--config", "shipped", "--no-floor-height", "--out", "x.pt"])
-    assert _model_and_train_configs(args)[1].floor_height is False
+    mcfg, tcfg = _model_and_train_configs(args)
+    assert mcfg == dataclasses.replace(train_shipped.MODEL_CONFIG, floor_height=False)  # a model setting now
+    assert tcfg == train_shipped.TRAIN_CONFIG
 
 
 @pytest.mark.parametrize("argv, message", [

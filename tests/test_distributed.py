@@ -101,7 +101,8 @@ RESUME_SCRIPT = textwrap.dedent("""
     ctx = distributed.init_from_env("cpu")
     mcfg = VRNNConfig(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=32, trans_latent=4, pose_latent=8,
                       posterior_sees_next=True, decoder_sees_frame=True)
-    cfg = TrainConfig(steps=6, batch_size=8, seq_len=16, lambda_vp=0.0, own_rollout=0.5, floor_height=True)
+    mcfg.floor_height = True
+    cfg = TrainConfig(steps=6, batch_size=8, seq_len=16, lambda_vp=0.0, own_rollout=0.5)
     clips = PreparedClips(data, "train", floor_height=True)
     torch.manual_seed(0)
     whole = train(TwoStreamVRNN(mcfg), clips, cfg, progress=False).history

@@ -19,6 +19,7 @@ from lab.geometry.rotations import axis_angle_to_matrix
 from lab.geometry.skeleton import SMPL22
 from lab.models import ModelOutput
 from lab.motion import Motion
+from lab.motion.features import FeatureConfig
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -247,7 +248,8 @@ class _Fixed(nn.Module):
         super().__init__()
         self.w = nn.Parameter(torch.zeros(1))
         self.fn, self.noise_dim = fn, noise_dim
-        self.checkpoint_info = {"train_config": {"fps": 30.0, "seq_len": 16, "floor_height": True}}
+        self.config = FeatureConfig(floor_height=True)  # every model's config is one
+        self.checkpoint_info = {"train_config": {"fps": 30.0, "seq_len": 16}}
         self.seen_eps = None
 
     def forward(self, x, eps=None):

@@ -92,13 +92,12 @@ def test_pretrained_loads_and_rolls_out(walk):
 
 @pytest.mark.parametrize("floor_height", [False, True])
 def test_rollout_floor_height_round_trips_the_height(walk, floor_height):
-    """With TrainConfig.floor_height the model works on the height above the floor; rollout must
+    """With its config's floor_height the model works on the height above the floor; rollout must
     add the seed's first-frame pelvis height going in and take it off coming out, or a
     near-identity model (alpha close to 1) would jump by ~0.9 m on its first generated frame."""
     torch.manual_seed(0)
-    m = TwoStreamVRNN(VRNNConfig(**{**TINY, "alpha": 0.99}))
+    m = TwoStreamVRNN(VRNNConfig(**{**TINY, "alpha": 0.99, "floor_height": floor_height}))
     m.fit_normalization(prepare_clips([walk], floor_height=floor_height))
-    m.checkpoint_info = {"train_config": {"fps": 30.0, "floor_height": floor_height}}
     out = rollout(m.eval(), walk[:1], 5, seed=0)[0]
     assert abs(float(out.trans[1, 2] - walk.trans[0, 2])) < 0.05
 

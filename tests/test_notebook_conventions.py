@@ -154,37 +154,50 @@ def test_nbval_cells_wait_longer_for_their_output():
 
 def test_run_metadata_is_stripped_and_widget_ids_are_stable():
     """Re-executing an unchanged notebook rewrites only what really changed: nbclient's
-    timestamps go, and widget model ids (random at every run) are renamed by their order."""
+    timestamps go, widget model ids (random at every run) are renamed by where they are
+    referenced and saved in that order whatever order the run saved them in, and a print cut
+    into pieces by the kernel's flushes is one output."""
     import uuid
 
     import nbformat
 
     from lab.notebooks import strip_run_metadata
 
-    def run():  # what one execution leaves: fresh random ids, timestamps
-        a, b = uuid.uuid4().hex, uuid.uuid4().hex
+    def run(saved_order, cut):  # what one execution leaves: fresh random ids, timestamps, flushes
+        a, b, c, d = (uuid.uuid4().hex for _ in range(4))
         nb = nbformat.v4.new_notebook()
         cell = nbformat.v4.new_code_cell("player", id="player")
         cell.metadata["execution"] = {"iopub.execute_input": str(uuid.uuid4())}
-        cell.outputs = [nbformat.v4.new_output("display_data", data={
-            "application/vnd.jupyter.widget-view+json": {"model_id": a, "version_major": 2, "version_minor": 0},
-            "text/plain": "Box()"})]
+        text = "trained in 3 s\nfixed-batch loss 9996\n"
+        cell.outputs = [nbformat.v4.new_output("stream", name="stdout", text=text[:cut]),
+                        nbformat.v4.new_output("stream", name="stdout", text=text[cut:]),
+                        nbformat.v4.new_output("display_data", data={
+                            "application/vnd.jupyter.widget-view+json": {"model_id": a, "version_major": 2, "version_minor": 0},
+                            "text/plain": "Box()"})]
         nb.cells = [cell]
         nb.metadata["language_info"] = {"name": "python", "version": "3.11.9"}
-        nb.metadata["widgets"] = {"application/vnd.jupyter.widget-state+json": {"state": {
-            b: {"model_name": "LayoutModel", "state": {}},
-            a: {"model_name": "BoxModel", "state": {"layout": f"IPY_MODEL_{b}"}}}, "version_major": 2, "version_minor": 0}}
+        models = {b: {"model_name": "LayoutModel", "state": {}},
+                  c: {"model_name": "HTMLModel", "state": {"value": "0.00 s"}},
+                  d: {"model_name": "ButtonModel", "state": {"description": "play"}},
+                  a: {"model_name": "BoxModel", "state": {"layout": f"IPY_MODEL_{b}",
+                                                          "children": [f"IPY_MODEL_{c}", f"IPY_MODEL_{d}"]}}}
+        keys = list(models)
+        nb.metadata["widgets"] = {"application/vnd.jupyter.widget-state+json": {
+            "state": {keys[i]: models[keys[i]] for i in saved_order}, "version_major": 2, "version_minor": 0}}
         strip_run_metadata(nb)
-        return nb, a, b
+        return nb, (a, b, c, d)
 
-    (one, a1, b1), (two, _, _) = run(), run()
+    (one, ids), (two, _) = run([0, 1, 2, 3], cut=5), run([3, 2, 0, 1], cut=20)
     assert nbformat.writes(one) == nbformat.writes(two)
     text = nbformat.writes(one)
-    assert a1 not in text and b1 not in text and "iopub" not in text and "3.11.9" not in text
+    assert not any(i in text for i in ids) and "iopub" not in text and "3.11.9" not in text
+    assert [o["output_type"] for o in one.cells[0].outputs] == ["stream", "display_data"]
+    assert "".join(one.cells[0].outputs[0]["text"]) == "trained in 3 s\nfixed-batch loss 9996\n"
     state = one.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
-    view = one.cells[0].outputs[0]["data"]["application/vnd.jupyter.widget-view+json"]["model_id"]
+    view = one.cells[0].outputs[1]["data"]["application/vnd.jupyter.widget-view+json"]["model_id"]
     assert state[view]["model_name"] == "BoxModel"  # the output still points at its model ...
     assert state[state[view]["state"]["layout"][len("IPY_MODEL_"):]]["model_name"] == "LayoutModel"  # ... and it at its child
+    assert [m["model_name"] for m in state.values()] == ["BoxModel", "HTMLModel", "ButtonModel", "LayoutModel"]
 
 
 def test_notebook_runner_polls_for_replies_in_slices():

@@ -14,6 +14,7 @@ from lab.eval.plausibility import THRESHOLDS, longest_frozen
 from lab.eval.rollout_stats import pelvis_height, reference_stats
 from lab.generate import rollout
 from lab.models import TwoStreamVRNN, load_pose_prior, load_pretrained
+from lab.motion.features import FEATURE_FIELDS
 from lab.pretrained import C_MODEL_PATH, POSE_PRIOR_PATH
 from lab.pretrained.train_shipped import MODEL_CONFIG, TRAIN_CONFIG
 from lab.train import train_config_from_dict
@@ -59,8 +60,11 @@ def test_config_as_documented(model):
     assert not torch.equal(model.z_gain, torch.ones_like(model.z_gain))
     tc = model.checkpoint_info["train_config"]
     # every stored field is the recipe's; fields added to TrainConfig since the checkpoint was
-    # written (contact_labels, contact_windows) are absent from it and mean their defaults
-    assert set(tc) <= set(dataclasses.asdict(TRAIN_CONFIG))
+    # written (contact_labels, contact_windows) are absent from it and mean their defaults; the
+    # representation choices it still records there are the model config's now (load_checkpoint
+    # moved them, and MODEL_CONFIG above has them)
+    assert set(tc) - set(FEATURE_FIELDS) <= set(dataclasses.asdict(TRAIN_CONFIG))
+    assert {k: tc[k] for k in FEATURE_FIELDS} == {k: getattr(MODEL_CONFIG, k) for k in FEATURE_FIELDS}
     assert train_config_from_dict(tc) == TRAIN_CONFIG
     assert tc["fps"] == 30.0 and tc["kl_mode"] == "charbonnier_sequence" and tc["lambda_vp"] == 1e-4
     assert tc["mirror"] and tc["seed"] == 0

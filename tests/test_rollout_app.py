@@ -79,12 +79,12 @@ def test_rollout_each_follows_a_floor_height_model(model):
     from lab.generate import rollout
 
     seed = load_sample("walk").resample(30.0)[:1]
-    model.checkpoint_info = {"train_config": {"fps": 30.0, "floor_height": True}}
+    model.config.floor_height = True
     try:
         a = rollout_each(model, [seed], 15, seed=2)[0]
         b = rollout(model, seed, 15, seed=2)[0]
     finally:
-        del model.checkpoint_info
+        model.config.floor_height = False
     c = rollout_each(model, [seed], 15, seed=2)[0]  # without: the height is fed relative to the seed
     assert torch.allclose(a.trans, b.trans, atol=1e-5) and torch.allclose(a.rot, b.rot, atol=1e-5)
     assert not torch.allclose(a.trans, c.trans, atol=1e-4)

@@ -57,8 +57,9 @@ def test_training_learns_beyond_collapse(clips):
         return float(reconstruction_loss(pred, windows[:, 1:], reduction="sum")["pose"])
 
     def fit(units):
-        m = _model(trans_embed=16, pose_embed=32, trans_hidden=32, pose_hidden=64, trans_latent=8, pose_latent=32)
-        cfg = _cfg(steps=200, batch_size=8, seq_len=L, lr=1e-2, lr_final=3e-3, rotate_z=False, rec_units=units)
+        m = _model(trans_embed=16, pose_embed=32, trans_hidden=32, pose_hidden=64, trans_latent=8, pose_latent=32,
+                   rotate_z=False)
+        cfg = _cfg(steps=200, batch_size=8, seq_len=L, lr=1e-2, lr_final=3e-3, rec_units=units)
         return m, train(m, list(windows), cfg, progress=False).history
 
     m, h = fit("step")
@@ -170,14 +171,39 @@ def test_prepare_clips_floor_height_keeps_the_pelvis_height_above_the_floor():
     assert prepare_clips([walk], mirror=False, floor_height=True)[0][0, 2] > 0.8
 
 
-def test_trained_model_carries_its_train_config_for_rollout(clips, tmp_path):
-    """rollout() reads fps and floor_height from model.checkpoint_info: a freshly trained model
-    must carry the same as its saved and reloaded checkpoint."""
+def test_trained_model_carries_its_settings_for_rollout(clips, tmp_path):
+    """rollout() reads fps from model.checkpoint_info and floor_height from model.config: a
+    freshly trained model must carry the same as its saved and reloaded checkpoint."""
     motions = load_split("train", fps=30.0)[:3]
-    r = train(_model(), motions, _cfg(steps=2, floor_height=True), progress=False)
-    assert r.model.checkpoint_info["train_config"]["floor_height"] is True
+    r = train(_model(floor_height=True), motions, _cfg(steps=2, fps=25.0), progress=False)
+    assert r.model.checkpoint_info["train_config"]["fps"] == 25.0 and "floor_height" not in r.model.checkpoint_info["train_config"]
     r.save(tmp_path / "m.pt")
-    assert load_checkpoint(tmp_path / "m.pt").checkpoint_info["train_config"] == r.model.checkpoint_info["train_config"]
+    back = load_checkpoint(tmp_path / "m.pt")
+    assert back.checkpoint_info["train_config"] == r.model.checkpoint_info["train_config"]
+    assert back.config == r.model.config and back.config.floor_height is True
+
+
+def test_older_checkpoints_keep_their_representation_choices(tmp_path):
+    """A checkpoint written while floor_height and rotate_z were TrainConfig fields (the shipped
+    one) loads with both in its model config; one that sets them in both places keeps the model's."""
+    from lab.models import save_checkpoint
+
+    m = _model()
+    save_checkpoint(tmp_path / "old.pt", m, train_config=_cfg())
+    ck = torch.load(tmp_path / "old.pt", weights_only=True)
+    for name in ("floor_height", "rotate_z"):
+        del ck["model_config"][name]
+    ck["train_config"].update(floor_height=True, rotate_z=False)
+    torch.save(ck, tmp_path / "old.pt")
+    back = load_checkpoint(tmp_path / "old.pt")
+    assert back.config.floor_height is True and back.config.rotate_z is False
+    ck["model_config"]["floor_height"] = False
+    torch.save(ck, tmp_path / "old.pt")
+    assert load_checkpoint(tmp_path / "old.pt").config.floor_height is False
+    ck["train_config"]["rotate_z"] = "yes"  # moved, then checked like every model field
+    torch.save(ck, tmp_path / "old.pt")
+    with pytest.raises(CheckpointError, match=r"old.pt: VRNNConfig.rotate_z = 'yes': must be true or false"):
+        load_checkpoint(tmp_path / "old.pt")
 
 
 def test_own_rollout_targets_are_the_real_frames_where_the_inputs_are_real(clips):
@@ -315,8 +341,8 @@ def test_joint_loss_is_the_mean_joint_distance_in_cm():
 
 
 def test_training_with_the_floor_forecast_and_joint_terms_runs(clips):
-    r = train(_model(trans_input="heading", posterior_sees_next=True, decoder_sees_frame=True), clips,
-              _cfg(lambda_floor=5.0, lambda_forecast=1.0, lambda_joint=1.0, floor_height=True, steps=4), progress=False)
+    r = train(_model(trans_input="heading", posterior_sees_next=True, decoder_sees_frame=True, floor_height=True), clips,
+              _cfg(lambda_floor=5.0, lambda_forecast=1.0, lambda_joint=1.0, steps=4), progress=False)
     assert len(r.history["floor"]) == 4 and all(v >= 0 for v in r.history["floor"])
     assert len(r.history["forecast"]) == 4 and all(v > 0 for v in r.history["forecast"])
     assert len(r.history["joint"]) == 4 and all(v > 0 for v in r.history["joint"])
@@ -363,9 +389,10 @@ def test_joint_losses_are_the_separate_joint_losses(clips, reduction):
 
 
 def test_fast_and_reference_paths_train_alike(clips):
-    cfg = dict(lambda_forecast=1.0, lambda_joint=30.0, own_rollout=0.5, own_rollout_ramp=0.0, floor_height=True,
+    cfg = dict(lambda_forecast=1.0, lambda_joint=30.0, own_rollout=0.5, own_rollout_ramp=0.0,
                steps=10, kl_mode="charbonnier_sequence", rec_units="step")
-    runs = {p: train(_model(**SHIPPED_LIKE), clips, _cfg(path=p, **cfg), progress=False) for p in ("reference", "fast")}
+    runs = {p: train(_model(**SHIPPED_LIKE, floor_height=True), clips, _cfg(path=p, **cfg), progress=False)
+            for p in ("reference", "fast")}
     ref, fast = (torch.tensor(runs[p].history["loss"]) for p in ("reference", "fast"))
     # the same seed draws the same windows and noise: the losses start equal and stay close
     torch.testing.assert_close(fast[0], ref[0], rtol=1e-6, atol=0)

@@ -70,6 +70,7 @@ from tqdm.auto import tqdm
 from ..io import MotionFormatError, load_amass, load_bvh, load_fbx
 from ..motion import Motion
 from ..motion.canonical import canonicalize
+from ..motion.features import floor_height_shift
 from ..utils import atomic_path, atomic_write
 from .corpus import SPLIT_SUBJECTS
 
@@ -333,7 +334,8 @@ class PreparedClips:
 
     split: "train", "val", "test" or None (every clip). mirror: include the mirror images (the
     folder must hold them). floor_height: feature 2 is the pelvis height above the floor
-    (``TrainConfig.floor_height``) instead of relative to the first frame.
+    instead of relative to the first frame (``lab.motion.features``; pass the config's
+    ``floor_height`` of the model that trains on it).
     """
 
     def __init__(self, path: str | os.PathLike, split: str | None = "train", mirror: bool = True,
@@ -384,8 +386,7 @@ class PreparedClips:
             raise IndexError(f"window {start}..{start + n - 1} outside clip {i} ({self.lengths[i]} frames)")
         a = self.starts[i] + start
         x = torch.from_numpy(np.array(self.features[a : a + n]))
-        if self.floor_height:
-            x[:, 2] += self.origin_z[i]
+        floor_height_shift(x, self.origin_z[i], self.floor_height)
         return x
 
     def __getitem__(self, i: int) -> torch.Tensor:

@@ -178,7 +178,7 @@ def foot_contact_loss(pred: Tensor, inputs: Tensor, real: Tensor, unit_m: float 
         labels="own":   the fed and the predicted foot are both on the floor, c_{t,j} =
                         [z^in_{t,j} < h_j and z^pred_{t+1,j} < h_j] (h_j: ``FOOT_CONTACT``, the
                         heights ``lab.eval.plausibility.foot_skating`` uses; features with the
-                        pelvis height above the floor, ``TrainConfig.floor_height``). Where the
+                        pelvis height above the floor, the model config's ``floor_height``). Where the
                         model walks out of step with the real window (its own rollouts), the
                         real labels plant the feet it is swinging; these follow its own gait.
 

@@ -11,7 +11,9 @@ Checkpoint format (a dict, loadable with ``torch.load(..., weights_only=True)``)
 
     format        "perpetual-motion-lab/1"
     model_class   registry name, e.g. "TwoStreamVRNN"
-    model_config  dataclasses.asdict(model.config)      (plain values)
+    model_config  dataclasses.asdict(model.config)      (plain values; floor_height and rotate_z,
+                  the representation choices, are train_config's in older checkpoints and are moved
+                  here on load)
     state_dict    model.state_dict()                    (includes feat_mean/feat_std buffers)
     state_sha256  lab.models.validate.state_sha256(state_dict)   (absent in older files)
     data_stats    {"feat_mean": [135 floats], "feat_std": [135 floats]}   (plain data copy)
@@ -26,6 +28,7 @@ from pathlib import Path
 
 import torch
 
+from ..motion.features import FEATURE_FIELDS
 from ..utils import atomic_path
 from . import baselines  # noqa: E402, F401  (the baselines Q, VQ, S register themselves on import)
 from .common import MODEL_REGISTRY, ModelOutput, SequenceModel, register_model
@@ -93,10 +96,20 @@ def read_checkpoint(path) -> tuple[dict, SequenceModel]:
     if cls is None:
         raise CheckpointError(path, f"unknown model class {ck['model_class']!r}; registered: {sorted(MODEL_REGISTRY)}")
     check_train_state(path, ck)
+    ck["model_config"] = _moved_feature_fields(ck)
     cfg = config_from_dict(path, cls.config_class, ck["model_config"])
     model = build_checked(path, cls, cfg, ck["state_dict"])
     check_sha(path, ck, ck["state_dict"])
     return ck, model
+
+
+def _moved_feature_fields(ck: dict) -> dict:
+    """The checkpoint's model config, with the representation choices (``FEATURE_FIELDS``) that
+    older checkpoints (the shipped one among them) recorded in their train_config moved in."""
+    raw, tc = dict(ck["model_config"]), ck.get("train_config")
+    if isinstance(tc, dict):
+        raw.update({k: tc[k] for k in FEATURE_FIELDS if k in tc and k not in raw})
+    return raw
 
 
 _read = read_checkpoint  # the name lab.cli used before

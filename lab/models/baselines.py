@@ -54,6 +54,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..motion import FEATURE_DIM, TRANS_DIM
+from ..motion.features import FeatureConfig
 from .common import (
     ModelOutput,
     SequenceModel,
@@ -108,7 +109,7 @@ class _ReprMixin:
 
 # ================================================================================== QuaterNet
 @dataclass
-class QuaterNetConfig:
+class QuaterNetConfig(FeatureConfig):
     """Q / VQ. ``stochastic=False`` is Q, ``True`` is VQ. Paper scale: hidden 1000, noise 32."""
 
     hidden: int = 256
@@ -190,7 +191,7 @@ class QuaterNetRNN(_ReprMixin, SequenceModel):
 
 # ======================================================================================= STCN
 @dataclass
-class STCNConfig:
+class STCNConfig(FeatureConfig):
     """S model. ``levels`` = 7 dilated layers gives the paper's 128-frame receptive field."""
 
     channels: int = 128

@@ -32,6 +32,7 @@ from torch import Tensor, nn
 from ..geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
 from ..geometry.skeleton import SMPL22, forward_kinematics, heading_direction
 from ..motion import FEATURE_DIM, TRANS_DIM
+from ..motion.features import FeatureConfig
 
 __all__ = [
     "ModelOutput",
@@ -192,7 +193,8 @@ class ModelOutput:
 class SequenceModel(nn.Module):
     """Base class of the lab's autoregressive motion models (see the module docstring).
 
-    Subclasses set ``config_class`` (a dataclass type), call ``super().__init__(config)``, and
+    Subclasses set ``config_class`` (a dataclass inheriting ``lab.motion.features.FeatureConfig``,
+    the representation choices the model trains and rolls out with), call ``super().__init__(config)``, and
     implement ``forward``, ``init_state`` and ``step``. The normalisation buffers
     ``feat_mean``/``feat_std`` (135,) are statistics of ``self.representation(x)``, which by
     default is ``x`` itself; a model that works on another representation (e.g. velocities,
@@ -332,5 +334,8 @@ def register_model(cls: type[SequenceModel]) -> type[SequenceModel]:
         raise TypeError(f"register_model expects a SequenceModel subclass, got {cls!r}")
     if not dataclasses.is_dataclass(cls.config_class):
         raise TypeError(f"{cls.__name__}.config_class must be a dataclass")
+    if not issubclass(cls.config_class, FeatureConfig):
+        raise TypeError(f"{cls.__name__}.config_class must inherit lab.motion.features.FeatureConfig "
+                        f"(floor_height, rotate_z: the model's representation choices)")
     MODEL_REGISTRY[cls.__name__] = cls
     return cls

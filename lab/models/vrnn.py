@@ -101,6 +101,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..motion import POSE_DIM, TRANS_DIM
+from ..motion.features import FeatureConfig
 from .common import (
     ModelOutput,
     SequenceModel,
@@ -123,8 +124,9 @@ __all__ = ["VRNNConfig", "TwoStreamVRNN", "fit_linear_forecast"]
 
 
 @dataclass
-class VRNNConfig:
+class VRNNConfig(FeatureConfig):
     """Hyper-parameters of ``TwoStreamVRNN``. The defaults are the lab's small CPU model.
+    The representation choices (``floor_height``, ``rotate_z``) are ``FeatureConfig``'s.
 
     ``VRNNConfig.paper_scale()`` gives widths at the paper's scale: the paper states widths only
     for its QuaterNet baselines (GRU hidden 1000, noise 32, A.1); we use those for both streams.

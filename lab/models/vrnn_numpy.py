@@ -116,11 +116,17 @@ def _heading(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     h = x[:, 4:6] * x[:, 8:5:-2]  # (a1 b2, a2 b0)
     h -= x[:, 5:2:-2] * x[:, 7:9]  # - (a2 b1, a0 b2)
     h += x[:, 4:2:-1] * _PLUS_MINUS  # + (a1, -a0)
-    norm = np.add.reduce(h * h, axis=1, keepdims=True)
+    _unit_(h, axis=1)
+    return h[:, :1], h[:, 1:]
+
+
+def _unit_(v: np.ndarray, axis: int) -> None:
+    """v / max(|v|, 1e-8) along ``axis``, in place (float32, as ``torch.nn.functional.normalize``
+    with eps 1e-8, which ``normalize_6d`` and ``heading_direction`` use)."""
+    norm = np.add.reduce(v * v, axis=axis, keepdims=True)
     np.sqrt(norm, out=norm)
     np.maximum(norm, 1e-8, out=norm)
-    h /= norm
-    return h[:, :1], h[:, 1:]
+    v /= norm
 
 
 _PLUS_MINUS = np.array([1.0, -1.0], dtype=np.float32)
@@ -151,15 +157,9 @@ def _turn_one(r9, cos, sin, x0, y0) -> tuple:
 def _normalize_6d_(r6: np.ndarray) -> None:
     """(B, J, 2, 3) 6D columns a, b -> orthonormal (``lab.models.common.normalize_6d``), in place."""
     a, b = r6[:, :, 0], r6[:, :, 1]
-    norm = np.add.reduce(a * a, axis=2, keepdims=True)
-    np.sqrt(norm, out=norm)
-    np.maximum(norm, 1e-8, out=norm)
-    a /= norm
+    _unit_(a, axis=2)
     b -= np.add.reduce(a * b, axis=2, keepdims=True) * a
-    norm = np.add.reduce(b * b, axis=2, keepdims=True)
-    np.sqrt(norm, out=norm)
-    np.maximum(norm, 1e-8, out=norm)
-    b /= norm
+    _unit_(b, axis=2)
 
 
 class NumpyRollout:

@@ -250,8 +250,8 @@ def measure_rows(rows: list[tuple[str, dict, dict]], paper: bool, args) -> dict[
     train_clips = load_corpus("train", fps=FPS)
     test = load_corpus("test", fps=FPS)
     seeds = [test[i] for i in np.linspace(0, len(test) - 1, args.seeds).round().astype(int)]
-    val = prepare_clips(load_corpus("val", fps=FPS), FPS, mirror=False, floor_height=TRAIN_CONFIG.floor_height)
-    windows = sample_batch(val, 256, TRAIN_CONFIG.seq_len, torch.Generator().manual_seed(SEED), rotate_z=True)
+    val = prepare_clips(load_corpus("val", fps=FPS), FPS, mirror=False, floor_height=MODEL_CONFIG.floor_height)
+    windows = sample_batch(val, 256, TRAIN_CONFIG.seq_len, torch.Generator().manual_seed(SEED), MODEL_CONFIG.rotate_z)
     scale = step_scale(windows)
     prior = load_pose_prior(args.pose_prior)
     ref = corpus_reference()

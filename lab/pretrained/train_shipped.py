@@ -59,6 +59,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import os
 import platform
 import sys
 import time
@@ -73,7 +74,7 @@ from ..geometry.rotations import matrix_to_axis_angle
 from ..models import TwoStreamVRNN, VRNNConfig, save_checkpoint
 from ..models.pose_prior import PosePriorConfig, save_pose_prior, train_pose_prior
 from ..train import TrainConfig, train
-from ..utils import atomic_write
+from ..utils import atomic_write, cpu_name
 from . import PRETRAINED_DIR
 
 SEED = 0
@@ -83,11 +84,11 @@ POSE_PRIOR_TRAIN = dict(steps=3000, batch_size=256, lr=1e-3, kl_weight=5e-3)
 MODEL_CONFIG = VRNNConfig(rnn="gru", alpha=0.97, trans_input="heading", trans_embed=16, pose_embed=64,
                           trans_hidden=32, pose_hidden=128, trans_latent=8, pose_latent=32,
                           decoder_sees_frame=True, posterior_sees_next=True, residual="linear_except_step",
-                          prior_process="fitted", prior_timescale=8.0)
+                          prior_process="fitted", prior_timescale=8.0, floor_height=True, rotate_z=True)
 TRAIN_CONFIG = TrainConfig(steps=2500, batch_size=32, seq_len=32, lr=3e-3, lr_final=1e-4, grad_clip=10.0, seed=SEED,
-                           mirror=True, rotate_z=True, fps=FPS, lambda_ts=5.0, lambda_kl=0.1, lambda_vp=1e-4,
+                           mirror=True, fps=FPS, lambda_ts=5.0, lambda_kl=0.1, lambda_vp=1e-4,
                            kl_mode="charbonnier_sequence", reduction="sum", rec_units="step",
-                           floor_height=True, own_rollout=0.5, own_rollout_ramp=0.5, lambda_contact=0.0,
+                           own_rollout=0.5, own_rollout_ramp=0.5, lambda_contact=0.0,
                            lambda_forecast=1.0, lambda_joint=30.0)
 
 
@@ -102,16 +103,6 @@ def training_poses(clips) -> torch.Tensor:
 
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _mean_last(history: dict[str, list[float]], key: str, n: int = 100) -> float:
@@ -214,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
 
     info = {
         "command": command, "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M"),
-        "machine": f"{_cpu()}, {__import__('os').cpu_count()} logical CPUs, {platform.system()} {platform.machine()}",
+        "machine": f"{cpu_name()}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.machine()}",
         "threads": torch.get_num_threads(), "n_clips": len(clips), "n_frames": sum(len(c) for c in clips),
         "n_poses": len(poses), "prior_seconds": prior_seconds, "prior_final_loss": float(np.mean(prior_losses[-100:])),
         "prior_bytes": prior_path.stat().st_size, "prior_sha256": _sha256(prior_path),
