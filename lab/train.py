@@ -82,7 +82,12 @@ class TrainingDiverged(FloatingPointError):
 
 
 @dataclass
-class TrainConfig:
+class TrainConfig(LossConfig):
+    """Everything ``train`` does with a model: the loss's weights and modes (``LossConfig``'s
+    fields, inherited: lambda_ts, lambda_kl, lambda_vp, kl_mode, reduction, rec_units), the
+    optimiser, the batches and the lab's extra terms. The model's own settings, its
+    representation choices included (``lab.motion.features.FeatureConfig``), are its config's."""
+
     steps: int = 2000
     batch_size: int = 32
     seq_len: int = 32  # frames per sub-sequence (~1 s at 30 fps; 8 of the 12 training clips are < 90 frames)
@@ -134,13 +139,6 @@ class TrainConfig:
     # Eq. 3 term (step units, summed over 135 features), so a weight that acts is tens, not 1.
     # Not shipped; see the README's known limitations.
     lambda_joint: float = 0.0
-    # loss (see lab.losses.LossConfig)
-    lambda_ts: float = 5.0
-    lambda_kl: float = 1.0
-    lambda_vp: float = 1e-4
-    kl_mode: str = "charbonnier_sequence"
-    reduction: str = "sum"
-    rec_units: str = "step"  # L1 in units of each feature's one-step change (see lab.losses)
     device: str = "cpu"
     # "float32", or "bfloat16": the forward pass and the loss under torch.autocast (matmuls and
     # RNN cells in bfloat16, weights, optimiser and the alpha-residual in float32). For GPUs
@@ -158,6 +156,7 @@ class TrainConfig:
     path: str = "fast"
 
     def __post_init__(self):
+        super().__post_init__()
         if self.contact_labels not in CONTACT_LABELS:
             raise ValueError(f"TrainConfig.contact_labels must be one of {CONTACT_LABELS}, got {self.contact_labels!r}")
         if self.contact_windows not in ("all", "teacher_forced"):
@@ -168,7 +167,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.path must be one of {TRAIN_PATHS}, got {self.path!r}")
 
     def loss_config(self) -> LossConfig:
-        return LossConfig(self.lambda_ts, self.lambda_kl, self.lambda_vp, self.kl_mode, self.reduction, self.rec_units)
+        return LossConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(LossConfig)})
 
 
 @dataclass

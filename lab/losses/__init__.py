@@ -73,11 +73,11 @@ class LossConfig:
 
     def __post_init__(self):
         if self.kl_mode not in KL_MODES:
-            raise ValueError(f"LossConfig.kl_mode must be one of {KL_MODES}, got {self.kl_mode!r}")
+            raise ValueError(f"{type(self).__name__}.kl_mode must be one of {KL_MODES}, got {self.kl_mode!r}")
         if self.reduction not in ("sum", "mean"):
-            raise ValueError(f"LossConfig.reduction must be 'sum' or 'mean', got {self.reduction!r}")
+            raise ValueError(f"{type(self).__name__}.reduction must be 'sum' or 'mean', got {self.reduction!r}")
         if self.rec_units not in ("raw", "step"):
-            raise ValueError(f"LossConfig.rec_units must be 'raw' or 'step', got {self.rec_units!r}")
+            raise ValueError(f"{type(self).__name__}.rec_units must be 'raw' or 'step', got {self.rec_units!r}")
 
 
 def _l1(a: Tensor, reduction: str) -> Tensor:
