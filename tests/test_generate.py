@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from lab.data import load_sample
-from lab.generate import rollout
+from lab.generate import rollout, rollout_features, seed_features
 from lab.geometry.rotations import geodesic_angle, rot6d_to_matrix, rotation_about_z
 from lab.geometry.skeleton import SMPL22
 from lab.models import TwoStreamVRNN, VRNNConfig, load_pretrained
@@ -277,6 +277,26 @@ def test_compiled_loop_stays_in_the_numpy_loops_distribution_for_minutes():
         assert va.ok and vb.ok, (category, str(va), str(vb))
         speed_a, speed_b = float(np.median(pelvis_speed(a))), float(np.median(pelvis_speed(b)))
         assert abs(speed_a - speed_b) < 0.15, (category, speed_a, speed_b)
+
+
+def test_compiled_loop_gives_each_sample_the_same_numbers_whatever_its_block(monkeypatch):
+    """The compiled loop steps ``CompiledRollout.block`` samples together (each weight row read
+    once per block); a sample's frames are the same bits with blocks of 1, 3 (the last block
+    short) and 8, gravity included."""
+    from lab.models import vrnn_compiled
+    from lab.motion.gravity import GRAVITY
+
+    shipped = load_pretrained()
+    f, _, _ = seed_features(shipped, load_sample("roll").resample(30.0)[:1])
+    prefix = f.float()[None].repeat(10, 1, 1)
+    runs = {}
+    for block in (1, 3, 8):
+        monkeypatch.setattr(vrnn_compiled.CompiledRollout, "block", block)
+        runs[block] = rollout_features(shipped, prefix, 200, torch.Generator().manual_seed(4), path="compiled",
+                                       gravity=GRAVITY)
+    assert torch.equal(runs[1], runs[3]) and torch.equal(runs[1], runs[8])
+    assert not torch.equal(runs[1][0], runs[1][1])  # ten different samples
+    assert (runs[1][:, 1:] - runs[1][:, :-1]).abs().max() > 0  # that move
 
 
 def test_compiled_forward_kinematics_is_gravitys_bit_for_bit():

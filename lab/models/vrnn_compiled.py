@@ -11,7 +11,8 @@ numpy loop written out element by element, in the same order of operations:
     head; the residual; the 6D normalisation; the turn by the heading; gravity (``lab.motion.gravity``:
     the lowest joint by forward kinematics in double precision, then ``Fall``'s rule)
 
-with the samples one after another (they never meet). The numbers are float32 like the numpy
+with the samples in blocks of ``BLOCK`` stepped together (they never meet: a block only shares
+each weight row's trip through the cache, and a sample's numbers do not depend on its block). The numbers are float32 like the numpy
 loop's, but not its bits: a matmul here sums each output in input order where OpenBLAS blocks
 it, and exp and tanh are the C library's, not numpy's vectorised ones (both ~1 ulp apart). The
 first frames agree with the numpy loop and the reference to float32 rounding, and over minutes
@@ -48,6 +49,8 @@ def available() -> str | None:
 BASE_R, BASE_FORECAST, VELOCITY = 0, 1, 2
 # where z comes from
 Z_EPS, Z_PROCESS, Z_ENCODER = 0, 1, 2
+# samples stepped together by the kernel: a block's activations stay in the L1 cache
+BLOCK = 8
 
 
 def _kernel():
@@ -65,7 +68,13 @@ def _kernel():
 
 class CompiledRollout(NumpyRollout):
     """``NumpyRollout``'s loop compiled (see the module docstring): the same constructor, state
-    and ``run(eps)``; the frames equal the numpy loop's to float32 rounding on the first steps."""
+    and ``run(eps)``; the frames equal the numpy loop's to float32 rounding on the first steps.
+
+    ``block``: samples stepped together. Each weight row then travels through the cache once per
+    block, not once per sample; a sample's numbers do not depend on the block.
+    """
+
+    block = BLOCK
 
     def __init__(self, model, x, state, fall=None, floor=None):
         super().__init__(model, x, state, fall, floor)
@@ -122,7 +131,7 @@ class CompiledRollout(NumpyRollout):
                      self.forecast_ab[1], self.skip_d, self.z_kind, bool(self.decoder_sees_frame), mean, phi,
                      fall is not None, np.asarray(self.floor, np.float64), self.lower, self.upper,
                      self.upper_root, self.upper_reach, float(air_m), int(hold), np.float32(dv), float(sink_m),
-                     frames_up, speed)
+                     frames_up, speed, self.block)
         if fall is not None:
             fall.frames_up, fall.speed = frames_up, speed
             fall.active = bool(frames_up.any() or speed.any())

@@ -21,29 +21,38 @@ njit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 @njit
 def linear(x, w, b, y):
-    """y = x @ w + b, w (in, out): each output summed over the inputs in order."""
-    y[:] = b
-    for i in range(x.shape[0]):
-        xi = x[i]
-        for k in range(y.shape[0]):
-            y[k] += xi * w[i, k]
+    """y = x @ w + b for a block of samples: x (S, in), w (in, out), y (S, out). Each output is
+    summed over the inputs in order, as one sample alone would sum it; a block only reuses each
+    row of w while it is in the cache."""
+    S, n_out = y.shape
+    for s in range(S):
+        for k in range(n_out):
+            y[s, k] = b[k]
+    for i in range(x.shape[1]):
+        for s in range(S):
+            xi = x[s, i]
+            for k in range(n_out):
+                y[s, k] += xi * w[i, k]
 
 
 @njit
 def silu_(v):
-    for k in range(v.shape[0]):
-        v[k] = v[k] / (math.exp(-v[k]) + one)
+    """v (S, n) <- silu(v)."""
+    for s in range(v.shape[0]):
+        for k in range(v.shape[1]):
+            v[s, k] = v[s, k] / (math.exp(-v[s, k]) + one)
 
 
 @njit
 def gru_gates(gi, gh, h):
-    """h <- the GRU's new state (``vrnn_numpy._gru_gates``); gi, gh (3H,), gates [r, z, n]."""
-    H = h.shape[0]
-    for k in range(H):
-        r = one / (math.exp(-(gi[k] + gh[k])) + one)
-        z = one / (math.exp(-(gi[H + k] + gh[H + k])) + one)
-        n = math.tanh(gh[2 * H + k] * r + gi[2 * H + k])
-        h[k] = (h[k] - n) * z + n
+    """h (S, H) <- the GRU's new state (``vrnn_numpy._gru_gates``); gi, gh (S, 3H), gates [r, z, n]."""
+    H = h.shape[1]
+    for s in range(h.shape[0]):
+        for k in range(H):
+            r = one / (math.exp(-(gi[s, k] + gh[s, k])) + one)
+            z = one / (math.exp(-(gi[s, H + k] + gh[s, H + k])) + one)
+            n = math.tanh(gh[s, 2 * H + k] * r + gi[s, 2 * H + k])
+            h[s, k] = (h[s, k] - n) * z + n
 
 
 @njit
@@ -99,104 +108,123 @@ def run(out, eps, innovation, x_all, r_all, r_last_all, r_last2_all, s_enc_all, 
         alpha, residual_kind, keep_alpha, forecast_a, forecast_b, skip, z_kind, decoder_sees_frame,
         process_mean, process_phi,
         gravity, floors, lower, upper, upper_root, upper_reach, air_m, hold, dv, sink_m,
-        frames_up, speed):
+        frames_up, speed, block):
+    """The loop, ``block`` samples at a time (they never meet: each sample's numbers are the same
+    whatever the block; a block shares each weight row's trip through the cache)."""
     n, B = out.shape[0], out.shape[1]
     D, nz, nh = x_all.shape[1], eps.shape[2], W_o.shape[0]
     one_m = one - alpha
-    e = np.empty(W_emb.shape[1], np.float32)
-    ge, ghe = np.empty(enc_ih.shape[1], np.float32), np.empty(enc_hh.shape[1], np.float32)
-    post = np.empty(W_post.shape[1], np.float32)
-    d = np.empty(W_din.shape[1], np.float32)
-    gi = np.empty(dec_ih.shape[1], np.float32)
-    hg = np.empty(W_h_hh.shape[1], np.float32)
-    f = np.empty(D, np.float32)
-    change, change_last, r_next = np.empty(D, np.float32), np.empty(D, np.float32), np.empty(D, np.float32)
+    S = max(1, min(block, B))
+    e = np.empty((S, W_emb.shape[1]), np.float32)
+    ge, ghe = np.empty((S, enc_ih.shape[1]), np.float32), np.empty((S, enc_hh.shape[1]), np.float32)
+    post = np.empty((S, W_post.shape[1]), np.float32)
+    d = np.empty((S, W_din.shape[1]), np.float32)
+    gi = np.empty((S, dec_ih.shape[1]), np.float32)
+    hg = np.empty((S, W_h_hh.shape[1]), np.float32)
+    f = np.empty((S, D), np.float32)
+    change, change_last, r_next = (np.empty((S, D), np.float32), np.empty((S, D), np.float32),
+                                   np.empty((S, D), np.float32))
     xd = np.empty(D, np.float64)
     rows, heights = np.zeros((22, 3), np.float64), np.zeros(22, np.float64)
     n_in = W_din.shape[0]
-    for b in range(B):
-        x, r, r_last, r_last2 = x_all[b], r_all[b], r_last_all[b], r_last2_all[b]
-        s_enc, s_dec, z = s_enc_all[b], s_dec_all[b], z_all[b]
-        for k in range(D):
-            change_last[k] = r_last[k] - r_last2[k]
-        linear(s_dec, dec_hh, dec_bhh, hg[nh:])  # the decoder GRU's state gates for the first step
+    for b0 in range(0, B, S):
+        b1 = min(b0 + S, B)
+        m_ = b1 - b0
+        x, r, r_last, r_last2 = x_all[b0:b1], r_all[b0:b1], r_last_all[b0:b1], r_last2_all[b0:b1]
+        s_enc, s_dec, z = s_enc_all[b0:b1], s_dec_all[b0:b1], z_all[b0:b1]
+        eb, geb, gheb, postb, db, gib, hgb, fb = e[:m_], ge[:m_], ghe[:m_], post[:m_], d[:m_], gi[:m_], hg[:m_], f[:m_]
+        for s in range(m_):
+            for k in range(D):
+                change_last[s, k] = r_last[s, k] - r_last2[s, k]
+        linear(s_dec, dec_hh, dec_bhh, hgb[:, nh:])  # the decoder GRU's state gates for the first step
         for i in range(n):
-            # the heading of x (vrnn_numpy._heading_one)
-            a0, a1, a2, c0, c1, c2 = x[3], x[4], x[5], x[6], x[7], x[8]
-            hx = (a1 * c2 - a2 * c1) + a1
-            hy = (a2 * c0 - a0 * c2) - a0
-            norm = max(f32(math.sqrt(hx * hx + hy * hy)), eps6)
-            cos, sin = hx / norm, hy / norm
-            linear(r, W_emb, b_emb, e)
-            silu_(e)
+            linear(r, W_emb, b_emb, eb)
+            silu_(eb)
             if z_kind == Z_ENCODER:
-                linear(e, enc_ih, enc_bih, ge)
-                linear(s_enc, enc_hh, enc_bhh, ghe)
-                gru_gates(ge, ghe, s_enc)
-                linear(s_enc, W_post, b_post, post)
-                for k in range(nz):
-                    z[k] = post[k] + math.exp(post[nz + k]) * eps[i, b, k]
+                linear(eb, enc_ih, enc_bih, geb)
+                linear(s_enc, enc_hh, enc_bhh, gheb)
+                gru_gates(geb, gheb, s_enc)
+                linear(s_enc, W_post, b_post, postb)
+                for s in range(m_):
+                    for k in range(nz):
+                        z[s, k] = postb[s, k] + math.exp(postb[s, nz + k]) * eps[i, b0 + s, k]
             elif z_kind == Z_PROCESS:
-                for k in range(nz):
-                    z[k] = (process_mean[k] + process_phi[k] * (z[k] - process_mean[k])) + innovation[i, b, k]
+                for s in range(m_):
+                    for k in range(nz):
+                        z[s, k] = (process_mean[k] + process_phi[k] * (z[s, k] - process_mean[k])) + innovation[i, b0 + s, k]
             else:
-                for k in range(nz):
-                    z[k] = eps[i, b, k]
+                for s in range(m_):
+                    for k in range(nz):
+                        z[s, k] = eps[i, b0 + s, k]
             # d = W_din [z, (e)] + b, summed over z's inputs, then e's
-            d[:] = b_din
-            for m in range(nz):
-                zm = z[m]
-                for k in range(d.shape[0]):
-                    d[k] += zm * W_din[m, k]
+            n_d = db.shape[1]
+            for s in range(m_):
+                for k in range(n_d):
+                    db[s, k] = b_din[k]
+            for mm in range(nz):
+                for s in range(m_):
+                    zm = z[s, mm]
+                    for k in range(n_d):
+                        db[s, k] += zm * W_din[mm, k]
             if decoder_sees_frame:
-                for m in range(n_in - nz):
-                    em = e[m]
-                    for k in range(d.shape[0]):
-                        d[k] += em * W_din[nz + m, k]
-            silu_(d)
-            linear(d, dec_ih, dec_bih, gi)
-            gru_gates(gi, hg[nh:], s_dec)
-            linear(s_dec, W_h_hh, b_h_hh, hg)  # the output head's hidden layer and the next step's gates
-            silu_(hg[:nh])
-            linear(hg[:nh], W_o, b_o, f)
-            for k in range(D):
-                if skip[k] != 0.0:
-                    f[k] = f[k] + skip[k] * r[k]
-                change[k] = r[k] - r_last[k]
-                if residual_kind == VELOCITY and not keep_alpha[k]:
-                    r_next[k] = r[k] + (change[k] - (change[k] - f[k]) * one_m)
-                else:
-                    base = r[k]
-                    if residual_kind == BASE_FORECAST:
-                        base = (change[k] * forecast_a[k] + r[k]) + change_last[k] * forecast_b[k]
-                    r_next[k] = base - (base - f[k]) * one_m
-            normalize_6d_(r_next, 3)
-            # the next frame: the pelvis step and the root's columns turned by the heading
-            xo = out[i, b]
-            for k in range(9, D):
-                xo[k] = r_next[k]
-            u0, v0 = r_next[0], r_next[1]
-            xo[0], xo[1], xo[2] = (cos * u0 - sin * v0) + x[0], (sin * u0 + cos * v0) + x[1], r_next[2]
-            for k in (3, 6):
-                u, v = r_next[k], r_next[k + 1]
-                xo[k], xo[k + 1], xo[k + 2] = cos * u - sin * v, sin * u + cos * v, r_next[k + 2]
-            if gravity:  # lab.motion.gravity.Fall, one sample
+                for mm in range(n_in - nz):
+                    for s in range(m_):
+                        em = eb[s, mm]
+                        for k in range(n_d):
+                            db[s, k] += em * W_din[nz + mm, k]
+            silu_(db)
+            linear(db, dec_ih, dec_bih, gib)
+            gru_gates(gib, hgb[:, nh:], s_dec)
+            linear(s_dec, W_h_hh, b_h_hh, hgb)  # the output head's hidden layer and the next step's gates
+            silu_(hgb[:, :nh])
+            linear(hgb[:, :nh], W_o, b_o, fb)
+            for s in range(m_):
+                b = b0 + s
+                xs, rs, rls, fs, rn, ch, chl = x[s], r[s], r_last[s], fb[s], r_next[s], change[s], change_last[s]
+                # the heading of x (vrnn_numpy._heading_one)
+                a0, a1, a2, c0, c1, c2 = xs[3], xs[4], xs[5], xs[6], xs[7], xs[8]
+                hx = (a1 * c2 - a2 * c1) + a1
+                hy = (a2 * c0 - a0 * c2) - a0
+                norm = max(f32(math.sqrt(hx * hx + hy * hy)), eps6)
+                cos, sin = hx / norm, hy / norm
                 for k in range(D):
-                    xd[k] = xo[k]
-                h = lowest_joint_height(xd, floors[b], lower, upper, upper_root, upper_reach, rows, heights)
-                if frames_up[b] != 0 or speed[b] != 0.0 or h > air_m or h < -sink_m:
-                    h32 = f32(h)
-                    frames_up[b] = frames_up[b] + 1 if h32 > f32(air_m) else 0
-                    falling = frames_up[b] > hold or (speed[b] > 0.0 and h32 > 0.0)
-                    speed[b] = speed[b] + dv if falling else f32(0.0)
-                    drop = min(speed[b], h32) if falling else f32(0.0)
-                    if h32 < f32(-sink_m):
-                        drop = h32 + f32(sink_m)
-                    xo[2] -= drop
-                    r_next[2] -= drop
-            for k in range(D):
-                x[k] = xo[k]
-                r_last2[k] = r_last[k]
-                r_last[k] = r[k]
-                r[k] = r_next[k]
-                change_last[k] = change[k]
+                    if skip[k] != 0.0:
+                        fs[k] = fs[k] + skip[k] * rs[k]
+                    ch[k] = rs[k] - rls[k]
+                    if residual_kind == VELOCITY and not keep_alpha[k]:
+                        rn[k] = rs[k] + (ch[k] - (ch[k] - fs[k]) * one_m)
+                    else:
+                        base = rs[k]
+                        if residual_kind == BASE_FORECAST:
+                            base = (ch[k] * forecast_a[k] + rs[k]) + chl[k] * forecast_b[k]
+                        rn[k] = base - (base - fs[k]) * one_m
+                normalize_6d_(rn, 3)
+                # the next frame: the pelvis step and the root's columns turned by the heading
+                xo = out[i, b]
+                for k in range(9, D):
+                    xo[k] = rn[k]
+                u0, v0 = rn[0], rn[1]
+                xo[0], xo[1], xo[2] = (cos * u0 - sin * v0) + xs[0], (sin * u0 + cos * v0) + xs[1], rn[2]
+                for k in (3, 6):
+                    u, v = rn[k], rn[k + 1]
+                    xo[k], xo[k + 1], xo[k + 2] = cos * u - sin * v, sin * u + cos * v, rn[k + 2]
+                if gravity:  # lab.motion.gravity.Fall, one sample
+                    for k in range(D):
+                        xd[k] = xo[k]
+                    h = lowest_joint_height(xd, floors[b], lower, upper, upper_root, upper_reach, rows, heights)
+                    if frames_up[b] != 0 or speed[b] != 0.0 or h > air_m or h < -sink_m:
+                        h32 = f32(h)
+                        frames_up[b] = frames_up[b] + 1 if h32 > f32(air_m) else 0
+                        falling = frames_up[b] > hold or (speed[b] > 0.0 and h32 > 0.0)
+                        speed[b] = speed[b] + dv if falling else f32(0.0)
+                        drop = min(speed[b], h32) if falling else f32(0.0)
+                        if h32 < f32(-sink_m):
+                            drop = h32 + f32(sink_m)
+                        xo[2] -= drop
+                        rn[2] -= drop
+                for k in range(D):
+                    xs[k] = xo[k]
+                    r_last2[s, k] = rls[k]
+                    rls[k] = rs[k]
+                    rs[k] = rn[k]
+                    chl[k] = ch[k]
