@@ -17,7 +17,10 @@ For the shipped model (or ``--checkpoint``), without gravity (the loops alone):
    loop's time.
 
 Each thread count runs in a process of its own, started with OMP/OpenBLAS/MKL/numba thread
-variables set (numpy's BLAS cannot change its thread count once loaded).
+variables set (numpy's BLAS cannot change its thread count once loaded). The numpy loop runs
+its BLAS on one thread whatever they say (``lab.models.vrnn_numpy.one_blas_thread``); the row
+``numpy, BLAS threads`` runs it as it ran before, on the process's BLAS threads (where no
+variable is set, numpy starts one per core), to measure what that cost.
 Nothing is asserted: the figures are printed with the machine (on a shared machine they move
 with the other jobs; compare ratios within one run).
 """
@@ -25,19 +28,21 @@ with the other jobs; compare ratios within one run).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
 import sys
 import time
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import torch
 
 from lab.data import load_sample
 from lab.generate import PATHS, generation_path, rollout, seed_features
-from lab.models import load_checkpoint, load_pretrained
+from lab.models import load_checkpoint, load_pretrained, vrnn_numpy
 from lab.models.vrnn_numpy import NumpyRollout, supports
 from lab.utils import cpu_name
 
@@ -68,6 +73,9 @@ def step_flops(model) -> tuple[int, int] | None:
     return 2 * sum(int(np.count_nonzero(m)) for m in mats), 2 * sum(m.size for m in mats)
 
 
+BLAS_THREADS = "numpy, BLAS threads"  # the numpy loop without one_blas_thread, as before
+
+
 def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
     """One thread count's figures (run in a process whose thread variables are set)."""
     torch.set_num_threads(threads)
@@ -80,8 +88,17 @@ def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
             loops.append(path)
         except ValueError:
             pass
+    if "numpy" in loops:
+        loops.insert(loops.index("numpy") + 1, BLAS_THREADS)
+
+    def run(path, n, batch, s):
+        if path != BLAS_THREADS:
+            return rollout(model, seed, n, n_samples=batch, seed=s, path=path, gravity=None)
+        with mock.patch.object(vrnn_numpy, "one_blas_thread", contextlib.nullcontext):
+            return rollout(model, seed, n, n_samples=batch, seed=s, path="numpy", gravity=None)
+
     for path in loops:  # warm up: the compiled loop compiles (or loads numba's cache) here
-        rollout(model, seed, 2, seed=0, path=path, gravity=None)
+        run(path, 2, 1, 0)
     out = {"threads": threads, "peak": matmul_peak_flops(), "runs": []}
     for batch in batches:
         n = max(30, SAMPLE_FRAMES // batch)
@@ -89,7 +106,7 @@ def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
         for _ in range(repeats):  # the loops alternated, so that the machine's load falls on each alike
             for path in loops:
                 t = time.perf_counter()
-                rollout(model, seed, n, n_samples=batch, seed=1, path=path, gravity=None)
+                run(path, n, batch, 1)
                 times[path].append(time.perf_counter() - t)
         for path in loops:
             out["runs"].append({"loop": path, "batch": batch, "frames": n, "seconds": times[path]})

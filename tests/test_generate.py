@@ -1,5 +1,7 @@
 """Rollouts: shapes, finite, seeded, different seeds differ, back in the seed's world frame."""
 
+import contextlib
+
 import numpy as np
 import pytest
 import torch
@@ -297,6 +299,35 @@ def test_compiled_loop_gives_each_sample_the_same_numbers_whatever_its_block(mon
     assert torch.equal(runs[1], runs[3]) and torch.equal(runs[1], runs[8])
     assert not torch.equal(runs[1][0], runs[1][1])  # ten different samples
     assert (runs[1][:, 1:] - runs[1][:, :-1]).abs().max() > 0  # that move
+
+
+def test_numpy_loop_runs_its_blas_on_one_thread(monkeypatch):
+    """The numpy loop's small matmuls run on one BLAS thread (``vrnn_numpy.one_blas_thread``),
+    whatever numpy's BLAS started with, so its numbers do not depend on the machine's cores. On
+    two threads OpenBLAS splits some products differently: the first frames agree to float32
+    rounding, not to the bit."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from lab.models import vrnn_numpy
+
+    shipped = load_pretrained()
+    f, _, _ = seed_features(shipped, load_sample("walk").resample(30.0)[:1])
+    prefix = f.float()[None].repeat(12, 1, 1)
+    seen, linear = [], vrnn_numpy._linear
+
+    def spy(*a):
+        seen.append({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
+        return linear(*a)
+
+    monkeypatch.setattr(vrnn_numpy, "_linear", spy)
+    with threadpool_limits(limits=2, user_api="blas"):  # as numpy starts on a 2-core machine
+        a = rollout_features(shipped, prefix, 60, torch.Generator().manual_seed(1), path="numpy")
+        assert seen and all(t == {1} for t in seen)
+        monkeypatch.setattr(vrnn_numpy, "one_blas_thread", contextlib.nullcontext)
+        seen.clear()
+        b = rollout_features(shipped, prefix, 60, torch.Generator().manual_seed(1), path="numpy")
+        assert {2} in seen  # the spy sees the threads it would have run on
+    torch.testing.assert_close(a[:, :5], b[:, :5], rtol=0, atol=1e-5)
 
 
 def test_compiled_forward_kinematics_is_gravitys_bit_for_bit():

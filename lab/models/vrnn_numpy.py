@@ -43,6 +43,7 @@ import math
 
 import numpy as np
 import torch
+from threadpoolctl import ThreadpoolController
 
 from ..motion import TRANS_DIM
 from ..motion.gravity import Fall, lowest_joint_height
@@ -162,6 +163,20 @@ def _normalize_6d_(r6: np.ndarray) -> None:
     _unit_(b, axis=2)
 
 
+_BLAS: ThreadpoolController | None = None
+
+
+def one_blas_thread():
+    """A context in which numpy's BLAS runs on one thread. The loop's matmuls are a few hundred
+    multiply-adds per row: a second BLAS thread only adds its hand-offs, and where the machine's
+    other cores are busy the threads wait on each other for a time slice at every call
+    (``benchmarks/generation_speed.py`` measures the numpy loop both ways)."""
+    global _BLAS
+    if _BLAS is None:  # finds the BLAS libraries loaded (numpy's); done once
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
 class NumpyRollout:
     """Continue a ``TwoStreamVRNN`` rollout in numpy (float32) from a state ``step`` returned.
 
@@ -222,6 +237,10 @@ class NumpyRollout:
 
     def run(self, eps: np.ndarray) -> np.ndarray:
         """eps (n, B, noise_dim) standard-normal noise -> the next n frames (n, B, 135)."""
+        with one_blas_thread():
+            return self._run(eps)
+
+    def _run(self, eps: np.ndarray) -> np.ndarray:
         n, B = eps.shape[:2]
         out = np.empty((n, B, TRANS_DIM + 132), dtype=np.float32)
         x, r, r_last, r_last2, s_enc, s_dec = self.x, self.r, self.r_last, self.r_last2, self.s_enc, self.s_dec
