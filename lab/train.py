@@ -439,8 +439,10 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
 
     Args:
         clips: list of ``Motion`` (world frame; canonicalised and mirrored here), of already
-            prepared (T, 135) canonical feature tensors, or a ``lab.data.prepare.PreparedClips``
-            (opened with this config's fps and mirror, and the model config's floor_height).
+            prepared (T, 135) canonical feature tensors (``prepare_clips`` with the model config's
+            floor_height: tensors cannot say which they were made with), or a
+            ``lab.data.prepare.PreparedClips`` (opened with this config's fps and mirror, and the
+            model config's floor_height; checked).
         pose_prior: a ``PosePrior`` for L_vp; ``None`` with lambda_vp > 0 loads the shipped one.
         resume: a checkpoint written by ``save_checkpoint``/``TrainResult.save``; model weights,
             optimiser, generator state, step and history are restored and training continues
