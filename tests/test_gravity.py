@@ -14,6 +14,7 @@ from lab.generate import rollout
 from lab.models import load_pretrained
 from lab.models.common import SequenceModel, lowest_joint_drop
 from lab.motion import Motion
+from lab.motion.features import FeatureConfig
 from lab.motion.gravity import GRAVITY, Fall, Gravity, lowest_joint_height
 
 
@@ -100,7 +101,7 @@ def test_a_body_held_in_the_air_falls_like_a_stone_and_lands_on_the_floor():
 
 
 @dataclass
-class _NoConfig:
+class _HoverConfig(FeatureConfig):  # every model's config carries the representation choices
     pass
 
 
@@ -116,7 +117,7 @@ class _Hover(SequenceModel):
     noise_dim = 0
 
     def __init__(self):
-        super().__init__(_NoConfig())
+        super().__init__(_HoverConfig())
         self.w = nn.Parameter(torch.zeros(1))
 
     def init_state(self, batch, device=None):

@@ -54,6 +54,29 @@ def test_registry_and_interface():
     assert isinstance(m, SequenceModel) and m.noise_dim == 10
 
 
+def test_every_model_config_carries_the_representation_choices():
+    """A model's config inherits FeatureConfig (training and rollout read floor_height and
+    rotate_z from it): the registered ones do, and a model or a registration without is refused
+    by name, not left to fail deep inside a rollout."""
+    from lab.models import register_model
+    from lab.motion.features import FeatureConfig
+
+    assert all(issubclass(cls.config_class, FeatureConfig) for cls in MODEL_REGISTRY.values())
+
+    @dataclasses.dataclass
+    class PlainConfig:
+        width: int = 4
+
+    class Plain(SequenceModel):
+        config_class = PlainConfig
+
+    with pytest.raises(TypeError, match="Plain's config PlainConfig must inherit lab.motion.features.FeatureConfig"):
+        Plain(PlainConfig())
+    with pytest.raises(TypeError, match="Plain.config_class must inherit lab.motion.features.FeatureConfig"):
+        register_model(Plain)
+    assert "Plain" not in MODEL_REGISTRY
+
+
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
 def test_forward_shapes(rnn):
     m = _model(rnn=rnn)

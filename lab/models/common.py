@@ -209,6 +209,9 @@ class SequenceModel(nn.Module):
         super().__init__()
         if not dataclasses.is_dataclass(config):
             raise TypeError(f"{type(self).__name__} needs a dataclass config, got {type(config).__name__}")
+        if not isinstance(config, FeatureConfig):  # training and rollout read its representation choices
+            raise TypeError(f"{type(self).__name__}'s config {type(config).__name__} must inherit "
+                            f"lab.motion.features.FeatureConfig (floor_height, rotate_z)")
         self.config = config
         self.register_buffer("feat_mean", torch.zeros(FEATURE_DIM))
         self.register_buffer("feat_std", torch.ones(FEATURE_DIM))
