@@ -20,7 +20,7 @@ and lives in each model's own config.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from torch import Tensor
 
@@ -43,7 +43,7 @@ class FeatureConfig:
     rotate_z: bool = True
 
 
-FEATURE_FIELDS = ("floor_height", "rotate_z")  # FeatureConfig's fields, for checkpoints written before it
+FEATURE_FIELDS = tuple(f.name for f in fields(FeatureConfig))  # for checkpoints written before it
 
 
 def floor_height_shift(feats: Tensor, origin_z: float, floor_height: bool) -> float:
