@@ -44,6 +44,44 @@ def test_quaternions_are_wxyz_and_match_scipy():
     np.testing.assert_allclose(q90, [math.sqrt(0.5), math.sqrt(0.5), 0, 0], atol=1e-12)
 
 
+def _quat_by_candidates(R):
+    """Shepperd's method written entry by entry: each of the four candidates built from R's
+    entries, the one with the largest 4 q_i^2 normalised (what matrix_to_quat computes with one
+    matmul)."""
+    m = R
+    d = [1 + m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2], 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
+         1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]]
+    a, b, c = m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]
+    e, f, g = m[..., 1, 0] + m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 2, 1] + m[..., 1, 2]
+    cands = torch.stack([torch.stack(v, -1) for v in ([d[0], a, b, c], [a, d[1], e, f], [b, e, d[2], g], [c, f, g, d[3]])], -2)
+    best = torch.stack(d, -1).argmax(-1)
+    q = cands.gather(-2, best[..., None, None].expand(best.shape + (1, 4))).squeeze(-2)
+    q = q / q.norm(dim=-1, keepdim=True)
+    return torch.where(q[..., :1] < 0, -q, q)
+
+
+def test_matrix_to_quat_picks_the_best_candidate_near_180_degrees():
+    # half turns (w = 0: two of 4 q_i^2 can tie), near-half turns, the identity, random: float64
+    axes = torch.tensor([[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 1, 1]], dtype=torch.float64)
+    axes = torch.cat([axes, torch.randn(50, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))])
+    axes = axes / axes.norm(dim=-1, keepdim=True)
+    angles = torch.tensor([math.pi, math.pi - 1e-6, 1e-9, 0.0, 2.0], dtype=torch.float64)
+    R = rt.axis_angle_to_matrix((axes[:, None] * angles[None, :, None]).reshape(-1, 3))
+    R = torch.cat([R, _random(500, seed=20)[1]])
+    q = rt.matrix_to_quat(R)
+    np.testing.assert_allclose(q, _quat_by_candidates(R), atol=1e-12)
+    np.testing.assert_allclose(rt.quat_to_matrix(q), R, atol=1e-12)
+    # float32, any leading shape (including none and an empty batch), and the gradient
+    R32 = R.float().reshape(-1, 5, 3, 3)
+    np.testing.assert_allclose(rt.matrix_to_quat(R32), _quat_by_candidates(R32), atol=2e-7)
+    assert rt.matrix_to_quat(R[0]).shape == (4,) and rt.matrix_to_quat(R[:0]).shape == (0, 4)
+    Rg = _random(40, seed=21)[1].requires_grad_(True)
+    w = torch.randn(40, 4, dtype=torch.float64)
+    (g_new,) = torch.autograd.grad((rt.matrix_to_quat(Rg) * w).sum(), Rg)
+    (g_ref,) = torch.autograd.grad((_quat_by_candidates(Rg) * w).sum(), Rg)
+    np.testing.assert_allclose(g_new, g_ref, atol=1e-12)
+
+
 def test_axis_angle_quat_round_trip():
     r, _ = _random(seed=3)
     aa = torch.tensor(r.as_rotvec())

@@ -78,32 +78,42 @@ def quat_to_matrix(q: Tensor) -> Tensor:
     return R.reshape(q.shape[:-1] + (3, 3))
 
 
+def _quat_outer_table() -> tuple[Tensor, Tensor]:
+    """(9, 16) and (16,) such that vec(4 q q^T) = vec(R) @ A + c for the unit quaternion q of R
+    (w, x, y, z; vec row-major): each entry of 4 q q^T is 1 or 0 plus a signed sum of R's entries."""
+    m = {f"m{i}{j}": 3 * i + j for i in range(3) for j in range(3)}
+    entries = {  # (row, column) of 4 q q^T: (constant, [(sign, R entry), ...])
+        (0, 0): (1, "+m00 +m11 +m22"), (1, 1): (1, "+m00 -m11 -m22"), (2, 2): (1, "-m00 +m11 -m22"),
+        (3, 3): (1, "-m00 -m11 +m22"), (0, 1): (0, "+m21 -m12"), (0, 2): (0, "+m02 -m20"),
+        (0, 3): (0, "+m10 -m01"), (1, 2): (0, "+m10 +m01"), (1, 3): (0, "+m02 +m20"), (2, 3): (0, "+m21 +m12"),
+    }
+    A, c = torch.zeros(9, 16, dtype=torch.float64), torch.zeros(16, dtype=torch.float64)
+    for (a, b), (const, terms) in entries.items():
+        for k in {4 * a + b, 4 * b + a}:  # the matrix is symmetric
+            c[k] = const
+            for t in terms.split():
+                A[m[t[1:]], k] = 1.0 if t[0] == "+" else -1.0
+    return A, c
+
+
+_QUAT_OUTER_A, _QUAT_OUTER_C = _quat_outer_table()
+
+
 def matrix_to_quat(R: Tensor) -> Tensor:
     """R (..., 3, 3) -> unit quaternion (..., 4) w,x,y,z with w >= 0.
 
-    Shepperd's method: of the four candidate formulas, use the one with the largest
-    denominator, which keeps it accurate near 180° where the trace formula fails.
+    Shepperd's method: each row i of 4 q q^T is 4 q_i q, a candidate for q; use the one with
+    the largest diagonal entry 4 q_i^2 (at least 1, as the four sum to 4), which keeps it
+    accurate near 180° where the trace formula (row 0) fails. Every entry of 4 q q^T is linear
+    in R, so the four candidates are one small matmul (``_quat_outer_table``) and one row is
+    gathered and normalised -- the same values as building each candidate from R's entries,
+    in a few batched operations (the pose prior's term of training converts ~20 000 matrices
+    a step).
     """
-    m = R
-    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
-    # 4*q_i^2 for i = w, x, y, z
-    sq = torch.stack(
-        [1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22],
-        dim=-1,
-    )
-    r = sq.clamp_min(1e-12).sqrt()  # 2*|q_i|
-    cands = torch.stack(
-        [
-            torch.stack([r[..., 0] ** 2, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
-            torch.stack([m[..., 2, 1] - m[..., 1, 2], r[..., 1] ** 2, m[..., 1, 0] + m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0]], -1),
-            torch.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] + m[..., 0, 1], r[..., 2] ** 2, m[..., 2, 1] + m[..., 1, 2]], -1),
-            torch.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 2, 1] + m[..., 1, 2], r[..., 3] ** 2], -1),
-        ],
-        dim=-2,
-    )  # (..., 4 candidates, 4)
-    cands = cands / (2 * r[..., None])
-    best = sq.argmax(-1)
-    q = torch.gather(cands, -2, best[..., None, None].expand(best.shape + (1, 4))).squeeze(-2)
+    flat = R.reshape(-1, 9)
+    K = torch.addmm(_QUAT_OUTER_C.to(R), flat, _QUAT_OUTER_A.to(R)).reshape(R.shape[:-2] + (4, 4))
+    best = K.diagonal(dim1=-2, dim2=-1).max(-1).indices  # the first of equal ones, as argmax (and faster on a strided view)
+    q = torch.gather(K, -2, best[..., None, None].expand(best.shape + (1, 4))).squeeze(-2)
     q = q / q.norm(dim=-1, keepdim=True)
     return torch.where(q[..., :1] < 0, -q, q)
 
