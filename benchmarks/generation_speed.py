@@ -14,7 +14,11 @@ For the shipped model (or ``--checkpoint``), without gravity (the loops alone):
    ``--threads``: the median and the min-max of ``--repeats`` runs, and the fraction of the
    peak that the median reaches in executed FLOPs;
 4. the time floor of 10 minutes at batch 1: executed FLOPs x frames / peak, beside the fastest
-   loop's time.
+   loop's time;
+5. the row ``matmuls alone (torch)``: a step's matrix products and nothing else, timed like the
+   loops. It is the ceiling of every loop that multiplies these matrices with torch's BLAS, and
+   its ratio to the reference bounds what such a loop can gain: at batch 512 the reference is
+   mostly its matmuls already.
 
 Each thread count runs in a process of its own, started with OMP/OpenBLAS/MKL/numba thread
 variables set (numpy's BLAS cannot change its thread count once loaded). The numpy loop runs
@@ -57,9 +61,9 @@ def _model(checkpoint):
     return load_checkpoint(checkpoint) if checkpoint else load_pretrained()
 
 
-def step_flops(model) -> tuple[int, int] | None:
-    """(useful, executed) FLOPs of one generation step of one sample, from the matrices the numpy
-    loop multiplies (None where the numpy loop does not run the model)."""
+def step_matrices(model) -> list[np.ndarray] | None:
+    """The (in, out) float32 matrices one generation step of the numpy loop multiplies (the fused
+    ones; None where the numpy loop does not run the model)."""
     if supports(model) is not None:
         return None
     prefix = seed_features(model, load_sample("walk").resample(30.0)[:1])[0][None].float()
@@ -70,7 +74,30 @@ def step_flops(model) -> tuple[int, int] | None:
     mats = [loop.W_emb, loop.W_din, loop.dec[0], loop.W_h_hh, loop.W_o]
     if loop.from_encoder:
         mats += [loop.enc[0], loop.enc[1], loop.W_post]
+    return mats
+
+
+def step_flops(model) -> tuple[int, int] | None:
+    """(useful, executed) FLOPs of one generation step of one sample, from the matrices the numpy
+    loop multiplies (None where the numpy loop does not run the model)."""
+    mats = step_matrices(model)
+    if mats is None:
+        return None
     return 2 * sum(int(np.count_nonzero(m)) for m in mats), 2 * sum(m.size for m in mats)
+
+
+MATMULS = "matmuls alone (torch)"  # a step's matrix products and nothing else: the ceiling row
+
+
+def matmuls_alone(mats: list[np.ndarray], batch: int, n: int) -> None:
+    """n steps of nothing but one step's matrix products at ``batch`` (torch, as the reference
+    multiplies): what every loop that multiplies these matrices spends at least."""
+    ws = [torch.from_numpy(m) for m in mats]
+    xs = [torch.rand(batch, m.shape[0]) for m in mats]
+    outs = [torch.empty(batch, m.shape[1]) for m in mats]
+    for _ in range(n):
+        for x, w, o in zip(xs, ws, outs):
+            torch.mm(x, w, out=o)
 
 
 BLAS_THREADS = "numpy, BLAS threads"  # the numpy loop without one_blas_thread, as before
@@ -92,11 +119,16 @@ def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
         loops.insert(loops.index("numpy") + 1, BLAS_THREADS)
 
     def run(path, n, batch, s):
+        if path == MATMULS:
+            return matmuls_alone(mats, batch, n)
         if path != BLAS_THREADS:
             return rollout(model, seed, n, n_samples=batch, seed=s, path=path, gravity=None)
         with mock.patch.object(vrnn_numpy, "one_blas_thread", contextlib.nullcontext):
             return rollout(model, seed, n, n_samples=batch, seed=s, path="numpy", gravity=None)
 
+    mats = step_matrices(model)
+    if mats is not None:
+        loops.append(MATMULS)
     for path in loops:  # warm up: the compiled loop compiles (or loads numba's cache) here
         run(path, 2, 1, 0)
     out = {"threads": threads, "peak": matmul_peak_flops(), "runs": []}
@@ -165,8 +197,20 @@ def main(argv: list[str] | None = None) -> int:
             frac = "-" if flops is None else f"{100 * med * flops[1] / r['peak']:.2f}%"
             print(f"| {r['threads']} | {r['peak'] / 1e9:.1f} | {run['loop']} | {run['batch']} | {med:.0f} | "
                   f"{min(fps):.0f}-{max(fps):.0f} | {frac} |")
-            if run["batch"] == 1 and (best_1 is None or med > best_1[0]):
+            if run["loop"] != MATMULS and run["batch"] == 1 and (best_1 is None or med > best_1[0]):
                 best_1 = (med, run["loop"], r["threads"])
+    print(f"\n'{MATMULS}': one step's matrix products and nothing else, at the same batch: no loop that "
+          "multiplies these matrices with this BLAS runs faster. Its ratio to the reference is the most any "
+          "such loop can gain over the reference:")
+    for r in results:
+        med = {}
+        for run in r["runs"]:
+            med[run["loop"], run["batch"]] = float(np.median([run["batch"] * run["frames"] / s for s in run["seconds"]]))
+        for b in sorted({b for _, b in med}):
+            if (MATMULS, b) in med and ("reference", b) in med:
+                fastest = max((v, k[0]) for k, v in med.items() if k[1] == b and k[0] != MATMULS)
+                print(f"  {r['threads']} thread(s), batch {b}: matmuls alone {med[MATMULS, b] / med['reference', b]:.2f}x "
+                      f"the reference; the fastest loop ({fastest[1]}) {fastest[0] / med['reference', b]:.2f}x")
     if flops is not None and best_1 is not None:
         frames = 10 * 60 * 30
         peak = max(r["peak"] for r in results if r["threads"] == 1) if 1 in thread_counts else results[0]["peak"]
