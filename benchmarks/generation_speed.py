@@ -16,9 +16,9 @@ For the shipped model (or ``--checkpoint``), without gravity (the loops alone):
 4. the time floor of 10 minutes at batch 1: executed FLOPs x frames / peak, beside the fastest
    loop's time;
 5. the row ``matmuls alone (torch)``: a step's matrix products and nothing else, timed like the
-   loops. It is the ceiling of every loop that multiplies these matrices with torch's BLAS, and
-   its ratio to the reference bounds what such a loop can gain: at batch 512 the reference is
-   mostly its matmuls already.
+   loops. It is the ceiling of every loop that calls torch's matmul on these matrices, and its
+   ratio to the reference bounds what such a loop can gain (at batch 1 it is mostly torch's cost
+   per call, which the compiled loop does not pay: it multiplies in its own code).
 
 Each thread count runs in a process of its own, started with OMP/OpenBLAS/MKL/numba thread
 variables set (numpy's BLAS cannot change its thread count once loaded). The numpy loop runs
@@ -54,7 +54,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from perpetual_rollout import matmul_peak_flops  # noqa: E402  (benchmarks/ is not a package)
 
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
-SAMPLE_FRAMES = 7200  # sample-frames per timed run (frames x batch), at least 30 frames
+SAMPLE_FRAMES = 7200  # sample-frames per timed run (frames x batch), and at least MIN_FRAMES frames:
+MIN_FRAMES = 300  # a rollout call's fixed costs (seed, warm-up, world frame) are spread over 10 s of motion
 
 
 def _model(checkpoint):
@@ -133,7 +134,7 @@ def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
         run(path, 2, 1, 0)
     out = {"threads": threads, "peak": matmul_peak_flops(), "runs": []}
     for batch in batches:
-        n = max(30, SAMPLE_FRAMES // batch)
+        n = max(MIN_FRAMES, SAMPLE_FRAMES // batch)
         times = {p: [] for p in loops}
         for _ in range(repeats):  # the loops alternated, so that the machine's load falls on each alike
             for path in loops:
@@ -199,9 +200,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"{min(fps):.0f}-{max(fps):.0f} | {frac} |")
             if run["loop"] != MATMULS and run["batch"] == 1 and (best_1 is None or med > best_1[0]):
                 best_1 = (med, run["loop"], r["threads"])
-    print(f"\n'{MATMULS}': one step's matrix products and nothing else, at the same batch: no loop that "
-          "multiplies these matrices with this BLAS runs faster. Its ratio to the reference is the most any "
-          "such loop can gain over the reference:")
+    print(f"\n'{MATMULS}': one step's matrix products and nothing else, at the same batch. No loop that calls "
+          "torch's matmul on these matrices runs faster, so its ratio to the reference is the most such a loop can "
+          "gain (at small batches the row is mostly torch's cost per call, which the compiled loop, multiplying "
+          "in its own code, does not pay):")
     for r in results:
         med = {}
         for run in r["runs"]:
