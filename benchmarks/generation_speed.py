@@ -92,7 +92,7 @@ MATMULS = "matmuls alone (torch)"  # a step's matrix products and nothing else: 
 
 def matmuls_alone(mats: list[np.ndarray], batch: int, n: int) -> None:
     """n steps of nothing but one step's matrix products at ``batch`` (torch, as the reference
-    multiplies): what every loop that multiplies these matrices spends at least."""
+    multiplies): what every loop that calls torch's matmul on these matrices spends at least."""
     ws = [torch.from_numpy(m) for m in mats]
     xs = [torch.rand(batch, m.shape[0]) for m in mats]
     outs = [torch.empty(batch, m.shape[1]) for m in mats]

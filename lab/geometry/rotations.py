@@ -82,7 +82,7 @@ def _quat_outer_table() -> tuple[Tensor, Tensor]:
     """(9, 16) and (16,) such that vec(4 q q^T) = vec(R) @ A + c for the unit quaternion q of R
     (w, x, y, z; vec row-major): each entry of 4 q q^T is 1 or 0 plus a signed sum of R's entries."""
     m = {f"m{i}{j}": 3 * i + j for i in range(3) for j in range(3)}
-    entries = {  # (row, column) of 4 q q^T: (constant, [(sign, R entry), ...])
+    entries = {  # (row, column) of 4 q q^T: (its constant, its signed entries of R)
         (0, 0): (1, "+m00 +m11 +m22"), (1, 1): (1, "+m00 -m11 -m22"), (2, 2): (1, "-m00 +m11 -m22"),
         (3, 3): (1, "-m00 -m11 +m22"), (0, 1): (0, "+m21 -m12"), (0, 2): (0, "+m02 -m20"),
         (0, 3): (0, "+m10 -m01"), (1, 2): (0, "+m10 +m01"), (1, 3): (0, "+m02 +m20"), (2, 3): (0, "+m21 +m12"),
