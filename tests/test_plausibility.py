@@ -2,6 +2,7 @@
 subjects, DeepMimic samples) and fails, each for its own reason, on bad motion built from a real
 clip; the thresholds are the ones the calibration rule derives from the recorded real figures."""
 
+import contextlib
 import json
 import math
 
@@ -388,3 +389,31 @@ def test_cli_generate_prints_the_verdict(tmp_path, capsys, ref):
     assert table[-1].startswith("plausibility of walk sample 1: ")
     assert main([*args, "--frames", "60", "--out", str(tmp_path / "s.npz")]) == 0  # 2 s: not assessed
     assert "plausibility: not assessed (the motion lasts 2.0 s" in capsys.readouterr().out
+
+
+def test_joints_once_runs_the_kinematics_once_for_its_motion_only(walk, monkeypatch):
+    """Inside ``joints_once(m)`` every measure gets m's joints from one forward-kinematics pass
+    (read-only, so no measure can change them for the next); another motion still gets its own;
+    outside, every call computes afresh. ``assess`` gives the same figures either way."""
+    calls = []
+    fk = Motion.joint_positions
+    monkeypatch.setattr(Motion, "joint_positions", lambda self: calls.append(self.name) or fk(self))
+    other = Motion(walk.trans + torch.tensor([0.0, 0.0, 0.5]), walk.rot, walk.fps, name="lifted")
+    with P.joints_once(walk):
+        a, b = P.joints(walk), P.joints(walk)
+        lifted = P.joints(other)
+    assert a is b and not a.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        a[0, 0, 0] = 1.0
+    np.testing.assert_allclose(lifted[..., 2] - a[..., 2], 0.5, atol=1e-6)  # the other motion's own joints
+    assert calls == [walk.name, "lifted"]
+    assert np.array_equal(P.joints(walk), a) and P.joints(walk) is not a  # outside: computed again
+    assert len(calls) == 4
+
+    monkeypatch.setattr(P, "joints_once", lambda m: contextlib.nullcontext())  # assess without it
+    long_walk = P.concatenate([walk] * 3)
+    before = len(calls)
+    plain = _values(P.assess(long_walk))
+    assert len(calls) - before > 5  # each measure its own pass
+    monkeypatch.undo()
+    assert _values(P.assess(long_walk)) == plain and "loop" in plain

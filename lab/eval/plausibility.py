@@ -56,6 +56,8 @@ The distance between two poses is the RMS over joints, d(q, q') = sqrt(mean_j |q
 from __future__ import annotations
 
 import argparse
+import contextlib
+import contextvars
 import functools
 import json
 import math
@@ -121,9 +123,34 @@ def _check_long(motion: Motion, seconds: float, what: str) -> None:
 
 
 def joints(motion: Motion) -> np.ndarray:
-    """(T, 22, 3) SMPL22 joint positions in world metres (float64), by forward kinematics."""
+    """(T, 22, 3) SMPL22 joint positions in world metres (float64), by forward kinematics.
+
+    Inside ``joints_once(motion)`` the positions of that motion are computed once and returned,
+    read-only, to every measure that asks (``assess`` runs a dozen measures on one motion)."""
     _check(motion, 1)
+    held = _JOINTS_ONCE.get()
+    if held is not None and held[0] is motion:
+        if held[1] is None:
+            p = motion.joint_positions().double().numpy()
+            p.setflags(write=False)
+            held[1] = p
+        return held[1]
     return motion.joint_positions().double().numpy()
+
+
+_JOINTS_ONCE: contextvars.ContextVar[list | None] = contextvars.ContextVar("joints_once", default=None)
+
+
+@contextlib.contextmanager
+def joints_once(motion: Motion):
+    """A context in which ``joints(motion)`` runs the forward kinematics once: later calls return
+    the same read-only array (the motion must not change inside it). Bit for bit what each call
+    would compute."""
+    token = _JOINTS_ONCE.set([motion, None])
+    try:
+        yield
+    finally:
+        _JOINTS_ONCE.reset(token)
 
 
 def _runs(mask: np.ndarray) -> int:
@@ -569,6 +596,25 @@ def _motion_measures(ref: Reference) -> dict:
             "stature_w1": lambda m: stature_distance(m, ref), "spread_m": pose_spread, "loop": loop_fraction}
 
 
+def _assess_values(m: Motion, ref: Reference) -> dict[str, float]:
+    """``assess``'s measures of ``m`` (at the reference's rate) that apply to its length."""
+    values = {
+        "ground_contact": ground_contact(m),
+        "airborne_s": longest_airborne(m),
+        "penetration_m": floor_penetration(m),
+        "upright": upright_fraction(m),
+        "skating": foot_skating(m) / ref.skate,
+        "jitter": jitter(m),
+        "nearest_pose": nearest_pose_p95(m, ref) / ref.nn_heldout_p95,
+        "frozen_s": longest_frozen(m),
+    }
+    long = _motion_measures(ref)
+    for n, needs_s in LONG_MEASURES.items():
+        if m.duration >= needs_s - 1e-9:
+            values[n] = long[n](m)
+    return values
+
+
 def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[str, Threshold] | None = None) -> Verdict:
     """Every plausibility measure of ``motion`` against ``THRESHOLDS`` (or ``thresholds``).
 
@@ -595,20 +641,8 @@ def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[
                 rows[n] = Measure(n, float("nan"), th[n], applies=False, passed=False, note="not computed: NaN/inf")
         return Verdict(motion.name, seconds, fps, rows)
     m = motion if motion.fps == ref.fps else motion.resample(ref.fps)
-    values = {
-        "ground_contact": ground_contact(m),
-        "airborne_s": longest_airborne(m),
-        "penetration_m": floor_penetration(m),
-        "upright": upright_fraction(m),
-        "skating": foot_skating(m) / ref.skate,
-        "jitter": jitter(m),
-        "nearest_pose": nearest_pose_p95(m, ref) / ref.nn_heldout_p95,
-        "frozen_s": longest_frozen(m),
-    }
-    long = _motion_measures(ref)
-    for n, needs_s in LONG_MEASURES.items():
-        if m.duration >= needs_s - 1e-9:
-            values[n] = long[n](m)
+    with joints_once(m):  # a dozen measures of one motion: its forward kinematics once
+        values = _assess_values(m, ref)
     for n in THRESHOLDS:
         if n == "finite":
             continue
