@@ -289,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
           f"i.e. 10 min in <= {E.SPEED_LIMIT_S:g} s)\n")
     print(f"batch 1 speed:        median {ss['median']:.2f} s, max {ss['max']:.2f} s per {args.minutes:g} min "
           f"({single_fps:.0f} frames/s); within the limit: {100 * ss['fraction']:.0f}%  {pf(ss['target'])}")
-    print(f"generation loop:      {generation_path(model, 1)} at batch 1, {generation_path(model, B)} at batch {B} "
+    print(f"generation loop:      {generation_path(model, 1)} at batch 1, {generation_path(model, B, gravity=gravity is not None)} at batch {B} "
           f"(lab.generate.generation_path); CPU time / wall time of the batch-1 rollouts: "
           f"{sum(cpu_s) / sum(walls):.2f} (1.00 = one core)")
     if loops:

@@ -460,7 +460,7 @@ def cmd_generate(args) -> int:
     motions = rollout(model, seed_motion, n_frames, n_samples=args.samples, seed=args.seed, device=device,
                       progress=not args.no_progress, gravity=gravity)
     seconds = time.perf_counter() - start
-    loop = generation_path(model, args.samples, device)
+    loop = generation_path(model, args.samples, device, gravity=gravity is not None)
     print(f"generated {args.samples * n_frames} frames in {seconds:.1f} s "
           f"({args.samples * n_frames / max(seconds, 1e-9):.0f} frames/s; {loop} loop, "
           f"{'no gravity' if gravity is None else 'with gravity'})")

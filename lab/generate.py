@@ -42,12 +42,19 @@ __all__ = ["generation_path", "model_fps", "rollout", "rollout_features", "sampl
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 PATHS = ("auto", "reference", "numpy", "compiled")
-# Above this batch torch's batched matmuls beat numpy's per-op savings (where the two cross on
-# the lab's 2-core machine, benchmarks/generation_speed.py)
+# Where "auto" changes loops: where they cross on the lab's 2-core machine, torch on its default
+# two threads (rollouts of 300+ frames, 2026-12-24). Without gravity: the compiled loop, which
+# runs the samples in blocks of 8 where torch's matmuls batch them all, is level with the numpy
+# loop at batch 16 and behind it by 32 (40 600 against 39 100 frames/s, then 39 500 against
+# 47 000); above 32 torch's batched matmuls beat numpy's per-op savings (at 64 the reference
+# 57 500, numpy 54 800).
+COMPILED_MAX_BATCH = 16
 NUMPY_MAX_BATCH = 32
-# The compiled loop runs the samples one after another, so its time grows with the batch where
-# BLAS's does not (the same benchmark: level with the numpy loop at batch 1-8, behind it by 32)
-COMPILED_MAX_BATCH = 8
+# With gravity (rollout's default) the reference pays torch's forward kinematics at every frame
+# and the numpy loop one Python call per sample, where the compiled loop's gravity is part of
+# its step: at 64 it ran 41 000 frames/s, numpy 36 100, the reference 34 900; at 128 the
+# reference led (46 700 against 41 300 and 38 600).
+GRAVITY_MAX_BATCH = 64
 
 
 def model_fps(model, default: float) -> float:
@@ -59,14 +66,15 @@ def model_fps(model, default: float) -> float:
 
 
 def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
-                    path: str = "auto") -> str:
+                    path: str = "auto", gravity: bool = False) -> str:
     """Which loop ``rollout_features(..., path=path)`` runs: "compiled", "numpy" or "reference".
 
     "auto" is "compiled" where ``lab.models.vrnn_numpy`` runs the model (``supports``), on the
     CPU in float32, numba is installed (``lab.models.vrnn_compiled.available``) and the batch is
     at most ``COMPILED_MAX_BATCH``; else "numpy" under the same conditions (numba aside) with at
-    most ``NUMPY_MAX_BATCH`` samples; "reference" otherwise. Asking for "numpy" or "compiled"
-    where it cannot run is a ValueError that says why.
+    most ``NUMPY_MAX_BATCH`` samples; "reference" otherwise. ``gravity``: whether the rollout
+    applies gravity; with it both limits are ``GRAVITY_MAX_BATCH``. Asking for "numpy" or
+    "compiled" where it cannot run is a ValueError that says why.
     """
     if path not in PATHS:
         raise ValueError(f"rollout: path must be one of {PATHS}, got {path!r}")
@@ -83,9 +91,10 @@ def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype
         if why is not None:
             raise ValueError(f"rollout: {why}")
         return path
-    if compiled_reason is None and batch <= COMPILED_MAX_BATCH:
+    compiled_max, numpy_max = (GRAVITY_MAX_BATCH, GRAVITY_MAX_BATCH) if gravity else (COMPILED_MAX_BATCH, NUMPY_MAX_BATCH)
+    if compiled_reason is None and batch <= compiled_max:
         return "compiled"
-    return "numpy" if reason is None and batch <= NUMPY_MAX_BATCH else "reference"
+    return "numpy" if reason is None and batch <= numpy_max else "reference"
 
 
 @torch.inference_mode()
@@ -112,7 +121,7 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     nd = model.noise_dim
     if isinstance(generator, (list, tuple)) and len(generator) != B:
         raise ValueError(f"rollout_features: {len(generator)} generators for a batch of {B}")
-    loop = generation_path(model, B, dev, prefix.dtype, path)
+    loop = generation_path(model, B, dev, prefix.dtype, path, gravity=gravity is not None)
     fast_loop = loop != "reference"
 
     def noise(n):
@@ -178,8 +187,8 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
         device: where to run (default: the model's device).
         path: "auto" (the fastest loop that runs: compiled, numpy, reference), "reference",
             "numpy" or "compiled";
-            ``generation_path(model, n_samples, device)`` says which "auto" takes, and the
-            progress bar names it.
+            ``generation_path(model, n_samples, device, gravity=gravity is not None)`` says which
+            "auto" takes, and the progress bar names it.
         gravity: ``lab.motion.gravity.GRAVITY`` (default): a body that stays in the air longer than a
             real jump falls (``lab.motion.gravity``; the lab's constraint, not the paper's); None: the
             model's raw output.

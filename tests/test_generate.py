@@ -148,6 +148,21 @@ def _heading_model(walk, **kw):
     return m.eval()
 
 
+def test_rollout_with_gravity_takes_the_compiled_loop_at_larger_batches(walk, monkeypatch):
+    """rollout's default gravity goes into the loop choice: at a batch where the compiled loop
+    leads only with gravity, it runs there with gravity and the numpy loop runs without."""
+    import lab.generate as generate
+
+    shipped = load_pretrained()
+    taken = []
+    choose = generate.generation_path
+    monkeypatch.setattr(generate, "generation_path", lambda *a, **k: taken.append(choose(*a, **k)) or taken[-1])
+    batch = generate.COMPILED_MAX_BATCH + 1
+    rollout(shipped, walk[:1], 2, n_samples=batch, seed=0)
+    rollout(shipped, walk[:1], 2, n_samples=batch, seed=0, gravity=None)
+    assert taken == ["compiled", "numpy"]
+
+
 @pytest.mark.parametrize("path", ["numpy", "compiled"])
 @pytest.mark.parametrize("batch", [1, 2])  # batch 1 has its own scalar heading (vrnn_numpy._heading_one)
 @pytest.mark.parametrize("name", list(NUMPY_CONFIGS))
@@ -203,14 +218,18 @@ def test_batch_1_heading_and_turn_are_the_batched_code_bit_for_bit(walk):
 
 
 def test_generation_path_choice_and_errors(walk, model, monkeypatch):
-    from lab.generate import COMPILED_MAX_BATCH, NUMPY_MAX_BATCH, generation_path
+    from lab.generate import COMPILED_MAX_BATCH, GRAVITY_MAX_BATCH, NUMPY_MAX_BATCH, generation_path
     from lab.models import vrnn_compiled
 
     shipped = load_pretrained()
     assert generation_path(shipped, 1) == "compiled" and generation_path(shipped, COMPILED_MAX_BATCH) == "compiled"
-    assert generation_path(shipped, COMPILED_MAX_BATCH + 1) == "numpy"  # the compiled loop runs samples one by one
+    assert generation_path(shipped, COMPILED_MAX_BATCH + 1) == "numpy"  # the compiled loop runs samples in blocks
     assert generation_path(shipped, NUMPY_MAX_BATCH) == "numpy"
     assert generation_path(shipped, NUMPY_MAX_BATCH + 1) == "reference"  # batched torch matmuls win there
+    # with gravity the compiled loop, whose gravity is part of its step, leads further
+    assert NUMPY_MAX_BATCH < GRAVITY_MAX_BATCH
+    assert generation_path(shipped, GRAVITY_MAX_BATCH, gravity=True) == "compiled"
+    assert generation_path(shipped, GRAVITY_MAX_BATCH + 1, gravity=True) == "reference"
     assert generation_path(shipped, 1, path="reference") == "reference"
     assert generation_path(shipped, 1, path="numpy") == "numpy"
     assert generation_path(shipped, 1, dtype=torch.float64) == "reference"
@@ -225,6 +244,8 @@ def test_generation_path_choice_and_errors(walk, model, monkeypatch):
     # without numba, "auto" falls back to the numpy loop and "compiled" says why it cannot run
     monkeypatch.setattr(vrnn_compiled, "available", lambda: "numba cannot be imported (test)")
     assert generation_path(shipped, 1) == "numpy"
+    assert generation_path(shipped, GRAVITY_MAX_BATCH, gravity=True) == "numpy"
+    assert generation_path(shipped, GRAVITY_MAX_BATCH + 1, gravity=True) == "reference"
     with pytest.raises(ValueError, match="numba cannot be imported"):
         rollout(shipped, walk[:1], 3, path="compiled")
 
