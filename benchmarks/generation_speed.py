@@ -18,7 +18,11 @@ For the shipped model (or ``--checkpoint``), without gravity (the loops alone):
 5. the row ``matmuls alone (torch)``: a step's matrix products and nothing else, timed like the
    loops. It is the ceiling of every loop that calls torch's matmul on these matrices, and its
    ratio to the reference bounds what such a loop can gain (at batch 1 it is mostly torch's cost
-   per call, which the compiled loop does not pay: it multiplies in its own code).
+   per call, which the compiled loop does not pay: it multiplies in its own code);
+6. each rollout's time *outside the loop* (``rollout`` less its ``rollout_features`` call: the
+   seed's canonical frame and, mostly, every generated frame's way back to the world as a
+   ``Motion``), which every loop pays alike, and with it the most a rollout can gain from any
+   loop that runs at the matmuls-alone speed.
 
 Each thread count runs in a process of its own, started with OMP/OpenBLAS/MKL/numba thread
 variables set (numpy's BLAS cannot change its thread count once loaded). The numpy loop runs
@@ -44,6 +48,7 @@ from unittest import mock
 import numpy as np
 import torch
 
+import lab.generate
 from lab.data import load_sample
 from lab.generate import PATHS, generation_path, rollout, seed_features
 from lab.models import load_checkpoint, load_pretrained, vrnn_numpy
@@ -127,22 +132,37 @@ def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
         with mock.patch.object(vrnn_numpy, "one_blas_thread", contextlib.nullcontext):
             return rollout(model, seed, n, n_samples=batch, seed=s, path="numpy", gravity=None)
 
+    in_loop = [0.0]  # seconds spent in rollout_features (the loop) since the last reset
+    rollout_features = lab.generate.rollout_features
+
+    def timed_rollout_features(*args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return rollout_features(*args, **kwargs)
+        finally:
+            in_loop[0] += time.perf_counter() - t
+
     mats = step_matrices(model)
     if mats is not None:
         loops.append(MATMULS)
     for path in loops:  # warm up: the compiled loop compiles (or loads numba's cache) here
         run(path, 2, 1, 0)
     out = {"threads": threads, "peak": matmul_peak_flops(), "runs": []}
-    for batch in batches:
-        n = max(MIN_FRAMES, SAMPLE_FRAMES // batch)
-        times = {p: [] for p in loops}
-        for _ in range(repeats):  # the loops alternated, so that the machine's load falls on each alike
+    with mock.patch.object(lab.generate, "rollout_features", timed_rollout_features):
+        for batch in batches:
+            n = max(MIN_FRAMES, SAMPLE_FRAMES // batch)
+            times = {p: [] for p in loops}
+            loop_times = {p: [] for p in loops}
+            for _ in range(repeats):  # the loops alternated, so that the machine's load falls on each alike
+                for path in loops:
+                    in_loop[0] = 0.0
+                    t = time.perf_counter()
+                    run(path, n, batch, 1)
+                    times[path].append(time.perf_counter() - t)
+                    loop_times[path].append(in_loop[0] if path != MATMULS else times[path][-1])
             for path in loops:
-                t = time.perf_counter()
-                run(path, n, batch, 1)
-                times[path].append(time.perf_counter() - t)
-        for path in loops:
-            out["runs"].append({"loop": path, "batch": batch, "frames": n, "seconds": times[path]})
+                out["runs"].append({"loop": path, "batch": batch, "frames": n, "seconds": times[path],
+                                    "loop_seconds": loop_times[path]})
     return out
 
 
@@ -188,31 +208,41 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"generation_speed: the {t}-thread worker failed (exit {proc.returncode})")
         results.append(json.loads(proc.stdout.strip().splitlines()[-1]))
 
-    print("\n| threads | matmul peak GFLOP/s | loop | batch | frames/s (median) | min-max | fraction of peak |")
-    print("|---|---|---|---|---|---|---|")
+    print("\n| threads | matmul peak GFLOP/s | loop | batch | frames/s (median) | min-max | fraction of peak "
+          "| the loop alone, frames/s |")
+    print("|---|---|---|---|---|---|---|---|")
     best_1 = None
     for r in results:
         for run in r["runs"]:
             fps = [run["batch"] * run["frames"] / s for s in run["seconds"]]
             med = float(np.median(fps))
             frac = "-" if flops is None else f"{100 * med * flops[1] / r['peak']:.2f}%"
+            alone = np.median([run["batch"] * run["frames"] / s for s in run["loop_seconds"]])
             print(f"| {r['threads']} | {r['peak'] / 1e9:.1f} | {run['loop']} | {run['batch']} | {med:.0f} | "
-                  f"{min(fps):.0f}-{max(fps):.0f} | {frac} |")
+                  f"{min(fps):.0f}-{max(fps):.0f} | {frac} | {alone:.0f} |")
             if run["loop"] != MATMULS and run["batch"] == 1 and (best_1 is None or med > best_1[0]):
                 best_1 = (med, run["loop"], r["threads"])
     print(f"\n'{MATMULS}': one step's matrix products and nothing else, at the same batch. No loop that calls "
           "torch's matmul on these matrices runs faster, so its ratio to the reference is the most such a loop can "
           "gain (at small batches the row is mostly torch's cost per call, which the compiled loop, multiplying "
-          "in its own code, does not pay):")
+          "in its own code, does not pay). 'Outside the loop': a rollout's time less its loop's (rollout_features), "
+          "per sample-frame of the reference's runs, mostly the frames' way back to the world; every loop pays it:")
     for r in results:
-        med = {}
+        med, outside = {}, {}
         for run in r["runs"]:
-            med[run["loop"], run["batch"]] = float(np.median([run["batch"] * run["frames"] / s for s in run["seconds"]]))
+            sample_frames = run["batch"] * run["frames"]
+            med[run["loop"], run["batch"]] = float(np.median([sample_frames / s for s in run["seconds"]]))
+            if run["loop"] == "reference":
+                outside[run["batch"]] = float(np.median([(s - s_loop) / sample_frames for s, s_loop in
+                                                         zip(run["seconds"], run["loop_seconds"])]))
         for b in sorted({b for _, b in med}):
             if (MATMULS, b) in med and ("reference", b) in med:
                 fastest = max((v, k[0]) for k, v in med.items() if k[1] == b and k[0] != MATMULS)
+                bound = 1 / (outside[b] + 1 / med[MATMULS, b])  # a rollout whose loop is its matmuls alone
                 print(f"  {r['threads']} thread(s), batch {b}: matmuls alone {med[MATMULS, b] / med['reference', b]:.2f}x "
-                      f"the reference; the fastest loop ({fastest[1]}) {fastest[0] / med['reference', b]:.2f}x")
+                      f"the reference; the fastest loop ({fastest[1]}) {fastest[0] / med['reference', b]:.2f}x; "
+                      f"outside the loop {1e6 * outside[b]:.2f} us a frame, so a rollout whose loop ran as fast as "
+                      f"the matmuls alone would run {bound / med['reference', b]:.2f}x the reference")
     if flops is not None and best_1 is not None:
         frames = 10 * 60 * 30
         peak = max(r["peak"] for r in results if r["threads"] == 1) if 1 in thread_counts else results[0]["peak"]
