@@ -129,13 +129,14 @@ def joints(motion: Motion) -> np.ndarray:
     read-only, to every measure that asks (``assess`` runs a dozen measures on one motion)."""
     _check(motion, 1)
     held = _JOINTS_ONCE.get()
-    if held is not None and held[0] is motion:
-        if held[1] is None:
-            p = motion.joint_positions().double().numpy()
-            p.setflags(write=False)
-            held[1] = p
+    mine = held is not None and held[0] is motion
+    if mine and held[1] is not None:
         return held[1]
-    return motion.joint_positions().double().numpy()
+    p = motion.joint_positions().double().numpy()
+    if mine:
+        p.setflags(write=False)
+        held[1] = p
+    return p
 
 
 _JOINTS_ONCE: contextvars.ContextVar[list | None] = contextvars.ContextVar("joints_once", default=None)
