@@ -1,6 +1,7 @@
 """SMPL22 tree, forward kinematics conventions and the Motion container."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -124,12 +125,23 @@ def test_motion_validates_shapes_and_slices():
 
 
 @pytest.mark.parametrize("what", ["trans", "rot"])
-@pytest.mark.parametrize("value", [float("nan"), float("inf")])
-def test_motion_refuses_non_finite_values(what, value):
-    trans, rot = torch.zeros(4, 3), torch.eye(3).expand(4, 22, 3, 3).clone()
-    (trans if what == "trans" else rot)[2].view(-1)[0] = value
-    with pytest.raises(ValueError, match=f"{what} holds NaN or inf"):
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+@pytest.mark.parametrize("where", [0, -1])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_motion_refuses_non_finite_values(what, value, where, dtype):
+    trans, rot = torch.zeros(4, 3, dtype=dtype), torch.eye(3, dtype=dtype).expand(4, 22, 3, 3).clone()
+    t = trans if what == "trans" else rot
+    t.view(-1)[where] = value
+    index = [int(i) for i in np.unravel_index(t.numel() - 1 if where == -1 else 0, t.shape)]
+    with pytest.raises(ValueError, match=rf"{what} holds NaN or inf \(first at index {re.escape(str(index))}\)"):
         Motion(trans, rot, 30.0, name="bad")
+
+
+def test_motion_accepts_finite_extremes_and_no_frames():
+    big = torch.finfo(torch.float32).max
+    Motion(torch.tensor([[big, -big, 0.0]]), torch.eye(3).expand(1, 22, 3, 3), 30.0)
+    empty = Motion(torch.zeros(0, 3), torch.zeros(0, 22, 3, 3), 30.0)
+    assert len(empty) == 0 and len(_random_motion()[5:5]) == 0
 
 
 @pytest.mark.parametrize("fps", [0, -30, float("nan"), float("inf"), "30", None, True])

@@ -28,6 +28,17 @@ FEATURE_DIM = TRANS_DIM + POSE_DIM  # 135
 _MIRROR = torch.diag(torch.tensor([-1.0, 1.0, 1.0]))
 
 
+def _all_finite(t: Tensor) -> bool:
+    """Whether a tensor holds no NaN and no inf (integer tensors always do). Every Motion, slice and
+    resampled copy is checked, so it is one pass: ``aminmax`` propagates NaN, and a NaN, +inf or
+    -inf anywhere shows in the smallest or the largest entry; ``isfinite(t).all()`` costs ~8x more
+    (a 10-s clip's rotations, 61 000 numbers: 21 against 180 us)."""
+    if not t.is_floating_point() or t.numel() == 0:
+        return True
+    lo, hi = torch.aminmax(t)
+    return bool(lo > -math.inf) and bool(hi < math.inf)
+
+
 @dataclass
 class Motion:
     """A motion clip.
@@ -61,7 +72,7 @@ class Motion:
         if not (fps_ok and math.isfinite(float(self.fps)) and float(self.fps) > 0):
             raise ValueError(f"Motion {self.name!r}: fps must be a positive finite number, got {self.fps!r}")
         for what, t in (("trans", self.trans), ("rot", self.rot)):
-            if t.is_floating_point() and not torch.isfinite(t).all():
+            if not _all_finite(t):
                 bad = torch.nonzero(~torch.isfinite(t))[0].tolist()
                 raise ValueError(f"Motion {self.name!r}: {what} holds NaN or inf (first at index {bad})")
 
