@@ -148,8 +148,29 @@ def test_reference_is_cached_and_its_figures_are_real(ref):
     assert 0.02 < ref.skate < 0.2  # m/s
     assert 0.3 < ref.speeds.mean() < 1.0 and np.all(np.diff(ref.speeds) >= 0)
     assert 0.8 < np.median(ref.statures) < 1.0 and np.all(np.diff(ref.statures) >= 0)  # m: mostly on straight legs
-    assert len(ref.statures) == ref.tree.n  # every 3rd training frame, as the KD-tree
-    assert ref.tree.n == sum(math.ceil(c["frames"] / 3) for c in MANIFEST.values() if c["split"] == "train")
+    assert len(ref.statures) == ref.poses.n  # every 3rd training frame, as the reference poses
+    assert ref.poses.n == sum(math.ceil(c["frames"] / 3) for c in MANIFEST.values() if c["split"] == "train")
+
+
+def test_nearest_poses_are_a_kd_trees_exact_distances(ref, walk, monkeypatch):
+    """The matrix-product search gives the exact nearest distance (the KD-tree's, to float64
+    rounding), across blocks of queries, for real poses, poses of the set itself and far ones."""
+    from scipy.spatial import cKDTree
+
+    monkeypatch.setattr(P, "NN_BLOCK", 7)  # several blocks and a partial last one
+    rng = np.random.default_rng(0)
+    real = P.heading_free_pose(walk)[::40].reshape(-1, 63)
+    own = ref.poses.data[rng.choice(ref.poses.n, 5, replace=False)]
+    far = own + rng.normal(0.0, 0.3, own.shape)
+    q = np.concatenate([real, own, far])
+    want, _ = cKDTree(ref.poses.data).query(q, k=1)
+    got = ref.poses.distances(q)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert np.all(got[len(real):len(real) + 5] == 0.0)  # a pose of the set is at distance 0, exactly
+    assert np.all(got[:len(real)] > 0.005) and np.all(got[-5:] > 0.2)
+    np.testing.assert_allclose(ref.nearest(q), np.minimum(want / math.sqrt(21), P.NN_CAP), rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match=r"NearestPoses needs \(N, D\) poses with N >= 1, got shape \(0, 63\)"):
+        P.NearestPoses(np.zeros((0, 63)))
 
 
 # --------------------------------------------------------------------------- bad motion fails

@@ -39,7 +39,7 @@ follows from the validation split's worst figure); ``calibrate()`` recomputes th
 ``lab/eval/plausibility_calibration.json`` records them clip by clip (``python -m lab.eval.plausibility
 --write``, about two minutes).
 
-The reference data (``corpus_reference``: the training corpus's poses in a KD-tree, its foot
+The reference data (``corpus_reference``: the training corpus's poses (``NearestPoses``), its foot
 skating, its pelvis speeds and statures; the validation split's own nearest-pose distance) are built once per
 process from ``lab.data.load_corpus`` in a few seconds and kept in memory.
 
@@ -66,7 +66,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 from scipy.stats import wasserstein_distance
 
 from ..data import corpus_manifest, load_corpus
@@ -98,10 +97,11 @@ SPEED_LAG_S = 0.5  # pelvis speed = horizontal displacement over 0.5 s / 0.5 s
 SPREAD_WINDOW_S = 60.0
 LOOP_LAGS_S = (0.5, 5.0)  # the "short cycles" looked for
 LOOP_TOL = 0.02  # m: a pose "recurs" if it comes back within this RMS distance
-NN_CORPUS_STRIDE = 3  # the KD-tree holds every 3rd training frame
+NN_CORPUS_STRIDE = 3  # the reference poses are every 3rd training frame
 NN_MAX_QUERIES = 600  # nearest_pose queries at most this many evenly spaced frames (and every 3rd at most)
 NN_HELDOUT_STRIDE = 15  # the held-out reference distance: every 15th validation frame
-NN_CAP = 0.5  # m: distances are searched up to this; farther poses count as NN_CAP
+NN_CAP = 0.5  # m: farther poses count as NN_CAP
+NN_BLOCK = 128  # queries per matrix product in NearestPoses (128 x 60 703 float64, 62 MB)
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -310,7 +310,7 @@ def nearest_pose_distances(motion: Motion, reference: Reference | None = None,
                            max_queries: int = NN_MAX_QUERIES) -> np.ndarray:
     """(Q,) distance (m, RMS over the 21 joints) from the heading-free pose of Q evenly spaced
     frames (every 3rd frame, at most ``max_queries``) to the nearest training pose of
-    ``reference`` (a KD-tree of every 3rd frame of the training corpus). Capped at ``NN_CAP``."""
+    ``reference`` (every 3rd frame of the training corpus). Capped at ``NN_CAP``."""
     _check(motion, 1, "nearest_pose_distances")
     ref = corpus_reference() if reference is None else reference
     q = heading_free_pose(motion)
@@ -401,7 +401,7 @@ def loop_fraction(motion: Motion, lags_s: tuple[float, float] = LOOP_LAGS_S, tol
 class Reference:
     """What real motion looks like, for the measures that compare with it.
 
-    tree:            KD-tree of heading-free training poses, (N, 63) metres (every 3rd frame)
+    poses:           ``NearestPoses`` of the heading-free training poses, (N, 63) metres (every 3rd frame)
     nn_heldout_p95:  m, 95th percentile of held-out (validation) frames' nearest-pose distance
     skate:           m/s, ``foot_skating`` of all training clips pooled (the median of all their s_t)
     speeds:          (M,) m/s, ``pelvis_speed`` of all training frames (every 3rd)
@@ -409,7 +409,7 @@ class Reference:
     fps, clips, frames, heldout_clips: what it was built from
     """
 
-    tree: cKDTree = field(repr=False)
+    poses: NearestPoses = field(repr=False)
     nn_heldout_p95: float
     skate: float
     speeds: np.ndarray = field(repr=False)
@@ -420,33 +420,64 @@ class Reference:
     heldout_clips: int
 
     def nearest(self, q: np.ndarray) -> np.ndarray:
-        """(Q,) RMS-over-joints distance (m) of heading-free poses q (Q, 63) to the nearest tree pose."""
-        return _nearest(self.tree, q)
+        """(Q,) RMS-over-joints distance (m) of heading-free poses q (Q, 63) to the nearest reference pose."""
+        return _rms_nearest(self.poses, q)
 
 
-def _nearest(tree: cKDTree, q: np.ndarray) -> np.ndarray:
-    """(Q,) min over tree poses of sqrt(mean_j |q_j - x_j|²), m, capped at ``NN_CAP`` (the search
-    stops there, which keeps far-off poses as fast as near ones)."""
-    d, _ = tree.query(q, k=1, distance_upper_bound=NN_CAP * math.sqrt(21))
-    return np.minimum(d / math.sqrt(21), NN_CAP)
+def _rms_nearest(poses: NearestPoses, q: np.ndarray) -> np.ndarray:
+    """(Q,) min over the poses of sqrt(mean_j |q_j - x_j|²), m, capped at ``NN_CAP``."""
+    return np.minimum(poses.distances(q) / math.sqrt(21), NN_CAP)
+
+
+class NearestPoses:
+    """A fixed set of poses, (N, D) float64, and the exact Euclidean distance from any pose to the
+    nearest of them.
+
+    In 63 dimensions a KD-tree visits nearly every node: scipy's ``cKDTree`` took ~2 ms a query
+    against the corpus's 60 703 poses, one pose at a time. Here a block of queries is one matrix
+    product, argmin_x |q - x|² = argmin_x (|x|² - 2 q . x), and the winner's distance is then
+    computed from its difference, |q - x|, so the product's cancellation never reaches the
+    distance (the same figures as the KD-tree to ~1e-17 m, 5x faster on the lab's machine).
+    """
+
+    def __init__(self, poses: np.ndarray):
+        self.data = np.ascontiguousarray(poses, dtype=np.float64)
+        if self.data.ndim != 2 or not len(self.data):
+            raise ValueError(f"NearestPoses needs (N, D) poses with N >= 1, got shape {self.data.shape}")
+        self.squared = np.einsum("nd,nd->n", self.data, self.data)
+
+    @property
+    def n(self) -> int:
+        return len(self.data)
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """(Q,) distance from each pose of q (Q, D) to its nearest pose of the set (same units)."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, self.data.shape[1])
+        out = np.empty(len(q))
+        for start in range(0, len(q), NN_BLOCK):
+            block = q[start:start + NN_BLOCK]
+            nearest = np.argmin(self.squared - 2.0 * (block @ self.data.T), axis=1)
+            diff = block - self.data[nearest]
+            out[start:start + NN_BLOCK] = np.sqrt(np.einsum("qd,qd->q", diff, diff))
+        return out
 
 
 def build_reference(train: list[Motion], heldout: list[Motion], fps: float = FPS) -> Reference:
-    """The ``Reference`` of real clips: ``train`` (the KD-tree, skating, speeds, statures) and ``heldout``
+    """The ``Reference`` of real clips: ``train`` (the poses, skating, speeds, statures) and ``heldout``
     clips of other people (the nearest-pose distance that real unseen motion has)."""
     if not train or not heldout:
         raise ValueError("build_reference needs training clips and held-out clips")
     train = [m if m.fps == fps else m.resample(fps) for m in train]
     heldout = [m if m.fps == fps else m.resample(fps) for m in heldout]
     poses = np.concatenate([heading_free_pose(m)[::NN_CORPUS_STRIDE] for m in train]).reshape(-1, 63)
-    tree = cKDTree(poses)
+    poses = NearestPoses(poses)
     skate = float(np.median(np.concatenate([_support_speeds(joints(m), fps) for m in train if len(m) > 1])))
     k = max(1, int(round(SPEED_LAG_S * fps)))
     speeds = np.concatenate([pelvis_speed(m)[::NN_CORPUS_STRIDE] for m in train if len(m) > k])
     statures = np.concatenate([stature(m)[::NN_CORPUS_STRIDE] for m in train])
     q = np.concatenate([heading_free_pose(m)[::NN_HELDOUT_STRIDE] for m in heldout]).reshape(-1, 63)
-    p95 = float(np.percentile(_nearest(tree, q), 95))
-    return Reference(tree, p95, skate, np.sort(speeds), np.sort(statures), float(fps), len(train),
+    p95 = float(np.percentile(_rms_nearest(poses, q), 95))
+    return Reference(poses, p95, skate, np.sort(speeds), np.sort(statures), float(fps), len(train),
                      sum(len(m) for m in train), len(heldout))
 
 
