@@ -4,6 +4,7 @@ real clips of the source (``../shared/mocap/cmu_fbx``; skipped where it is absen
 import csv
 import os
 import re
+import shutil
 import tarfile
 
 import numpy as np
@@ -64,6 +65,33 @@ def test_load_corpus_by_split_category_and_rate(manifest):
     assert all(m.fps == 60.0 for m in at60)
     with pytest.raises(ValueError, match="split"):
         load_corpus("training")
+
+
+def test_a_split_decodes_to_the_bits_of_the_whole_corpus_and_each_load_is_its_own(corpus, manifest, tmp_path):
+    """load_corpus decodes only the chosen clips, from frames undone once per process: the same
+    bits as decoding every clip, fresh tensors on every call, and a rewritten file read again."""
+    by_name = {m.name: m for m in corpus}
+    for split, cats in (("val", None), ("test", ["walk", "acrobatics"]), ("train", ["dance"])):
+        got = load_corpus(split, categories=cats)
+        want = [c["clip"] for c in manifest["clips"] if c["split"] == split and (cats is None or c["category"] in cats)]
+        assert [m.name for m in got] == want and want
+        for m in got:
+            assert torch.equal(m.rot, by_name[m.name].rot) and torch.equal(m.trans, by_name[m.name].trans)
+    assert load_corpus("val", categories=["no such category"]) == []
+    first = load_corpus("val")[0]
+    first.trans += 1.0  # a caller changing its clip changes no later load
+    assert torch.equal(load_corpus("val")[0].trans, by_name[first.name].trans)
+    # a rebuilt corpus file (new size and time) is read again, not served from memory
+    (tmp_path / "manifest.json").write_text((C.CORPUS_DIR / "manifest.json").read_text())
+    shutil.copy(C.CORPUS_DIR / "motion.npz", tmp_path / "motion.npz")
+    assert torch.equal(load_corpus("val", path=tmp_path)[0].rot, by_name[first.name].rot)
+    with np.load(C.CORPUS_DIR / "motion.npz", allow_pickle=False) as z:
+        arrays = {k: z[k].copy() for k in z.files}
+    arrays["trans"][0, 0] += 1000  # second differences: +1000, -1000 shift every frame of the first clip by 1000 units in x
+    arrays["trans"][1, 0] -= 1000
+    np.savez(tmp_path / "motion.npz", **arrays)
+    moved = load_corpus(None, path=tmp_path)[0]
+    np.testing.assert_allclose((moved.trans - corpus[0].trans).numpy(), np.tile([1000 * C.TRANS_UNIT, 0, 0], (len(moved), 1)), atol=1e-6)
 
 
 PLAIN_WALK = re.compile(r"^(slow |normal |quick )?walk( forward| straight)?$")

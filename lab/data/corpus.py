@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import hashlib
 import io
 import json
@@ -239,11 +240,41 @@ def _undiff(d: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 def decode_motions(arrays: dict[str, np.ndarray], names: list[str], fps: float) -> list[Motion]:
     """The inverse of ``encode_motions`` (float32 motions named ``names``)."""
+    quat, trans = _integers(arrays)
+    return _motions(quat, trans, arrays["offsets"], names, fps)
+
+
+def _integers(arrays: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """``motion.npz``'s second differences -> the quantised frames: quaternions (N, 22, 4) int16
+    and pelvis positions (N, 3) int32."""
     off = arrays["offsets"]
-    q = torch.from_numpy(_undiff(_undiff(arrays["quat"], off), off).astype(np.float32))
-    rot = quat_to_matrix(q)  # normalises
-    trans = torch.from_numpy(_undiff(_undiff(arrays["trans"], off), off).astype(np.float64) * TRANS_UNIT).float()
-    return [Motion(trans[a:b], rot[a:b], fps, SMPL22, n) for n, a, b in zip(names, off[:-1], off[1:])]
+    return _undiff(_undiff(arrays["quat"], off), off), _undiff(_undiff(arrays["trans"], off), off)
+
+
+def _motions(quat: np.ndarray, trans: np.ndarray, offsets: np.ndarray, names: list[str], fps: float) -> list[Motion]:
+    """Quantised frames (``_integers``) -> float32 Motions, one per clip between consecutive
+    ``offsets``. Each frame's numbers depend on that frame alone, so decoding some clips gives
+    the bits of decoding all of them."""
+    rot = quat_to_matrix(torch.from_numpy(quat.astype(np.float32)))  # normalises
+    trans = torch.from_numpy(trans.astype(np.float64) * TRANS_UNIT).float()
+    return [Motion(trans[a:b], rot[a:b], fps, SMPL22, n) for n, a, b in zip(names, offsets[:-1], offsets[1:])]
+
+
+@functools.lru_cache(maxsize=2)
+def _stored_integers(f: Path, mtime_ns: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The quantised frames of the corpus file ``f`` (``_integers``) and its offsets, read-only.
+    Kept per process, keyed on the file's modification time and size (a rebuilt corpus is read
+    again): undoing the differences takes longer than the rest of ``load_corpus``, which the
+    lab calls several times a notebook."""
+    try:
+        with np.load(f, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in ("quat", "trans", "offsets")}
+        quat, trans = _integers(arrays)
+    except (OSError, ValueError, KeyError) as e:
+        raise MotionFormatError(f, f"not a readable corpus file ({e})") from None
+    for a in (quat, trans, arrays["offsets"]):
+        a.setflags(write=False)
+    return quat, trans, arrays["offsets"]
 
 
 # --- build -------------------------------------------------------------------------------
@@ -356,16 +387,19 @@ def load_corpus(split: str | None = "train", fps: float | None = CORPUS_FPS, *,
     man = corpus_manifest(path)
     f = Path(path) / "motion.npz"
     try:
-        with np.load(f, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in ("quat", "trans", "offsets")}
-    except (OSError, ValueError, KeyError) as e:
+        st = f.stat()
+    except OSError as e:
         raise MotionFormatError(f, f"not a readable corpus file ({e})") from None
+    quat, trans, off = _stored_integers(f.resolve(), st.st_mtime_ns, st.st_size)
     clips = man["clips"]
-    if len(arrays["offsets"]) != len(clips) + 1 or arrays["offsets"][-1] != len(arrays["quat"]):
-        raise MotionFormatError(f, f"holds {len(arrays['offsets']) - 1} clips; manifest.json lists {len(clips)}")
-    motions = decode_motions(arrays, [c["clip"] for c in clips], float(man["fps"]))
-    keep = [m for m, c in zip(motions, clips) if (split is None or c["split"] == split)
-            and (categories is None or c["category"] in categories)]
+    if len(off) != len(clips) + 1 or off[-1] != len(quat):
+        raise MotionFormatError(f, f"holds {len(off) - 1} clips; manifest.json lists {len(clips)}")
+    chosen = [i for i, c in enumerate(clips) if (split is None or c["split"] == split)
+              and (categories is None or c["category"] in categories)]
+    rows = np.concatenate([np.arange(off[i], off[i + 1]) for i in chosen]) if chosen else np.zeros(0, np.int64)
+    lengths = np.array([off[i + 1] - off[i] for i in chosen], np.int64)
+    keep = _motions(quat[rows], trans[rows], np.concatenate([[0], np.cumsum(lengths)]),
+                    [clips[i]["clip"] for i in chosen], float(man["fps"]))
     if fps is not None and fps != float(man["fps"]):
         keep = [m.resample(fps) for m in keep]
     return keep
