@@ -378,3 +378,10 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
     assert noise[:2] == [0, 1] and "noise seed 0 + k for the k-th" in out
     verdict = out[out.index("| target | figure | threshold | verdict |"):].splitlines()
     assert len([line for line in verdict if line.startswith("| ")]) == 1 + len(THRESHOLDS) + 7
+
+
+def test_benchmark_reference_is_one_object_for_every_spelling_of_its_fps(ref):
+    from lab.eval.plausibility import FPS, corpus_reference
+
+    assert E.benchmark_reference(30) is ref and E.benchmark_reference(fps=FPS) is ref and E.benchmark_reference(FPS) is ref
+    assert ref.plausibility is corpus_reference()  # the plausibility reference inside it is the one assess uses

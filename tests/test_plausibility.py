@@ -143,6 +143,7 @@ def test_threshold_rounding_and_rule():
 
 def test_reference_is_cached_and_its_figures_are_real(ref):
     assert P.corpus_reference() is ref
+    assert P.corpus_reference(30) is ref and P.corpus_reference(fps=P.FPS) is ref and P.corpus_reference(P.FPS) is ref
     assert ref.clips == sum(c["split"] == "train" for c in MANIFEST.values())
     assert 0.05 < ref.nn_heldout_p95 < 0.2  # m: held-out people are a few cm from a training pose
     assert 0.02 < ref.skate < 0.2  # m/s

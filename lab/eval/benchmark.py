@@ -498,10 +498,15 @@ def build_benchmark_reference(train: list[Motion], categories: list[str], plausi
                               DIVERGENCE_FRACTION * med, float(fps))
 
 
-@functools.lru_cache(maxsize=2)
 def benchmark_reference(fps: float = FPS) -> BenchmarkReference:
     """The ``BenchmarkReference`` of the CMU corpus's training split (with
-    ``lab.eval.plausibility.corpus_reference``). Built once per process (seconds) and cached."""
+    ``lab.eval.plausibility.corpus_reference``). Built once per process (seconds) and cached, one
+    object for every spelling of the same fps."""
+    return _benchmark_reference(float(fps))
+
+
+@functools.lru_cache(maxsize=2)
+def _benchmark_reference(fps: float) -> BenchmarkReference:
     cat = {c["clip"]: c["category"] for c in corpus_manifest()["clips"]}
     train = load_corpus("train", fps=fps)
     return build_benchmark_reference(train, [cat[m.name] for m in train], corpus_reference(fps), fps)

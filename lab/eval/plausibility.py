@@ -469,22 +469,34 @@ def build_reference(train: list[Motion], heldout: list[Motion], fps: float = FPS
         raise ValueError("build_reference needs training clips and held-out clips")
     train = [m if m.fps == fps else m.resample(fps) for m in train]
     heldout = [m if m.fps == fps else m.resample(fps) for m in heldout]
-    poses = np.concatenate([heading_free_pose(m)[::NN_CORPUS_STRIDE] for m in train]).reshape(-1, 63)
-    poses = NearestPoses(poses)
-    skate = float(np.median(np.concatenate([_support_speeds(joints(m), fps) for m in train if len(m) > 1])))
     k = max(1, int(round(SPEED_LAG_S * fps)))
-    speeds = np.concatenate([pelvis_speed(m)[::NN_CORPUS_STRIDE] for m in train if len(m) > k])
-    statures = np.concatenate([stature(m)[::NN_CORPUS_STRIDE] for m in train])
+    poses, support, speeds, statures = [], [], [], []
+    for m in train:
+        with joints_once(m):  # one forward-kinematics pass a clip for its four figures
+            poses.append(heading_free_pose(m)[::NN_CORPUS_STRIDE])
+            if len(m) > 1:
+                support.append(_support_speeds(joints(m), fps))
+            if len(m) > k:
+                speeds.append(pelvis_speed(m)[::NN_CORPUS_STRIDE])
+            statures.append(stature(m)[::NN_CORPUS_STRIDE])
+    poses = NearestPoses(np.concatenate(poses).reshape(-1, 63))
+    skate = float(np.median(np.concatenate(support)))
+    speeds, statures = np.concatenate(speeds), np.concatenate(statures)
     q = np.concatenate([heading_free_pose(m)[::NN_HELDOUT_STRIDE] for m in heldout]).reshape(-1, 63)
     p95 = float(np.percentile(_rms_nearest(poses, q), 95))
     return Reference(poses, p95, skate, np.sort(speeds), np.sort(statures), float(fps), len(train),
                      sum(len(m) for m in train), len(heldout))
 
 
-@functools.lru_cache(maxsize=2)
 def corpus_reference(fps: float = FPS) -> Reference:
     """The ``Reference`` of the CMU corpus (``lab.data.load_corpus``): training split against the
-    validation split. Built once per process (a few seconds) and cached."""
+    validation split. Built once per process (a few seconds) and cached: ``corpus_reference()``,
+    ``corpus_reference(30)`` and ``corpus_reference(fps=30.0)`` are one object."""
+    return _corpus_reference(float(fps))
+
+
+@functools.lru_cache(maxsize=2)  # keyed on the float alone (lru_cache tells f() from f(30.0) and f(fps=30.0))
+def _corpus_reference(fps: float) -> Reference:
     clips = load_corpus(None, fps=fps)
     split = {c["clip"]: c["split"] for c in corpus_manifest()["clips"]}
     return build_reference([m for m in clips if split[m.name] == "train"],
