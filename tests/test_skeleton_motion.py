@@ -178,7 +178,7 @@ def test_compiled_forward_kinematics_matches_torch_values_and_gradients():
     for a, b, name in zip((exact[0], g_exact, exact[2]), (compiled[0], g_compiled, compiled[2]),
                           ("positions", "6D gradient", "root gradient")):
         assert b.dtype == torch.float32 and b.shape == a.shape, name
-        torch.testing.assert_close(b.detach().double(), a.detach(), rtol=0, atol=1e-5 * float(a.abs().max()), msg=name)
+        torch.testing.assert_close(b.detach().double(), a.detach(), rtol=0, atol=1e-5 * float(a.detach().abs().max()), msg=name)
 
 
 def test_compiled_forward_kinematics_rejects_what_it_cannot_run():
