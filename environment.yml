@@ -22,7 +22,6 @@ dependencies:
   - nbclient=0.11.0
   - scipy=1.17.1
   - numba=0.68.1
-  - threadpoolctl=3.8.0
   - playwright=1.66.0
   - ruff=0.17.7
   - pip:

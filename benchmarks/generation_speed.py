@@ -1,4 +1,4 @@
-"""How fast does generation run here, against what the machine can do? (issue 16, item 3)
+"""How fast does generation run here, against what the machine can do?
 
     .venv/bin/python benchmarks/generation_speed.py [--checkpoint PATH] [--batches 1,32,512]
                                                     [--threads 1,2] [--repeats 3]
@@ -6,11 +6,11 @@
 For the shipped model (or ``--checkpoint``), without gravity (the loops alone):
 
 1. FLOPs per frame and sample: *useful*, 2 x the nonzero weights one generation step multiplies;
-   *executed*, 2 x every weight of the fused matrices the numpy and compiled loops multiply
-   (``lab.models.vrnn_numpy``; their block-diagonal zeros included);
+   *executed*, 2 x every weight of the fused matrices the compiled loop multiplies
+   (``lab.models.vrnn_compiled``; their block-diagonal zeros included);
 2. the float32 matmul peak, measured (torch, 2048^3, best of 5) at each thread count;
 3. frames/s of every generation loop that runs the model (``lab.generate.generation_path``:
-   reference, numpy, compiled; each forced at every batch) at each ``--batches`` and
+   reference and compiled; each forced at every batch) at each ``--batches`` and
    ``--threads``: the median and the min-max of ``--repeats`` runs, and the fraction of the
    peak that the median reaches in executed FLOPs;
 4. the time floor of 10 minutes at batch 1: executed FLOPs x frames / peak, beside the fastest
@@ -25,10 +25,7 @@ For the shipped model (or ``--checkpoint``), without gravity (the loops alone):
    loop that runs at the matmuls-alone speed.
 
 Each thread count runs in a process of its own, started with OMP/OpenBLAS/MKL/numba thread
-variables set (numpy's BLAS cannot change its thread count once loaded). The numpy loop runs
-its BLAS on one thread whatever they say (``lab.models.vrnn_numpy.one_blas_thread``); the row
-``numpy, BLAS threads`` runs it as it ran before, on the process's BLAS threads (where no
-variable is set, numpy starts one per core), to measure what that cost.
+variables set (numpy's BLAS cannot change its thread count once loaded).
 Nothing is asserted: the figures are printed with the machine (on a shared machine they move
 with the other jobs; compare ratios within one run).
 """
@@ -36,7 +33,6 @@ with the other jobs; compare ratios within one run).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import subprocess
@@ -51,8 +47,8 @@ import torch
 import lab.generate
 from lab.data import load_sample
 from lab.generate import PATHS, generation_path, rollout, seed_features
-from lab.models import load_checkpoint, load_pretrained, vrnn_numpy
-from lab.models.vrnn_numpy import NumpyRollout, supports
+from lab.models import load_checkpoint, load_pretrained
+from lab.models.vrnn_compiled import CompiledRollout, supports
 from lab.utils import cpu_name
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -68,24 +64,24 @@ def _model(checkpoint):
 
 
 def step_matrices(model) -> list[np.ndarray] | None:
-    """The (in, out) float32 matrices one generation step of the numpy loop multiplies (the fused
-    ones; None where the numpy loop does not run the model)."""
+    """The (in, out) float32 matrices one generation step of the compiled loop multiplies (the fused
+    ones; None where the compiled loop does not run the model)."""
     if supports(model) is not None:
         return None
     prefix = seed_features(model, load_sample("walk").resample(30.0)[:1])[0][None].float()
     with torch.inference_mode():
         state = model.warm_up(model.conform_seed(prefix), None)
         x, state = model.step(prefix[:, -1], state, torch.zeros(1, model.noise_dim))
-        loop = NumpyRollout(model, x, state)
+        loop = CompiledRollout(model, x, state)
     mats = [loop.W_emb, loop.W_din, loop.dec[0], loop.W_h_hh, loop.W_o]
-    if loop.from_encoder:
+    if not model.config.posterior_sees_next:  # z from the encoder's posterior
         mats += [loop.enc[0], loop.enc[1], loop.W_post]
     return mats
 
 
 def step_flops(model) -> tuple[int, int] | None:
-    """(useful, executed) FLOPs of one generation step of one sample, from the matrices the numpy
-    loop multiplies (None where the numpy loop does not run the model)."""
+    """(useful, executed) FLOPs of one generation step of one sample, from the matrices the compiled
+    loop multiplies (None where the compiled loop does not run the model)."""
     mats = step_matrices(model)
     if mats is None:
         return None
@@ -106,9 +102,6 @@ def matmuls_alone(mats: list[np.ndarray], batch: int, n: int) -> None:
             torch.mm(x, w, out=o)
 
 
-BLAS_THREADS = "numpy, BLAS threads"  # the numpy loop without one_blas_thread, as before
-
-
 def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
     """One thread count's figures (run in a process whose thread variables are set)."""
     torch.set_num_threads(threads)
@@ -121,16 +114,11 @@ def worker(threads: int, batches: list[int], repeats: int, checkpoint) -> dict:
             loops.append(path)
         except ValueError:
             pass
-    if "numpy" in loops:
-        loops.insert(loops.index("numpy") + 1, BLAS_THREADS)
 
     def run(path, n, batch, s):
         if path == MATMULS:
             return matmuls_alone(mats, batch, n)
-        if path != BLAS_THREADS:
-            return rollout(model, seed, n, n_samples=batch, seed=s, path=path, gravity=None)
-        with mock.patch.object(vrnn_numpy, "one_blas_thread", contextlib.nullcontext):
-            return rollout(model, seed, n, n_samples=batch, seed=s, path="numpy", gravity=None)
+        return rollout(model, seed, n, n_samples=batch, seed=s, path=path, gravity=None)
 
     in_loop = [0.0]  # seconds spent in rollout_features (the loop) since the last reset
     rollout_features = lab.generate.rollout_features
@@ -192,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"model: {args.checkpoint or 'shipped (load_pretrained)'}, {model.num_parameters()} parameters; "
           "rollouts without gravity, from the first frame of the walk sample")
     if flops is None:
-        print("FLOPs per frame: n/a (the numpy loop does not run this model)")
+        print("FLOPs per frame: n/a (the compiled loop does not run this model)")
     else:
         print(f"FLOPs per frame and sample: useful {flops[0] / 1e6:.3f} M (nonzero weights), executed "
               f"{flops[1] / 1e6:.3f} M (the fused matrices, {100 * (1 - flops[0] / flops[1]):.0f}% of them zeros)")

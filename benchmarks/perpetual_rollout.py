@@ -195,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     rollout(model, seeds[0].motion[:1], n_b, n_samples=B, seed=args.seed, gravity=gravity)
     batched_fps = B * n_b / (time.perf_counter() - t)
     # the generation loops side by side, 1 minute at batch 1, alternated (the machine is shared)
-    fast = [p for p in ("numpy", "compiled") if _runs(model, p)]
+    fast = [p for p in ("compiled",) if _runs(model, p)]
     loops = {name: [] for name in ["reference", *fast]} if fast else {}
     for _ in range(3 if loops else 0):
         for name, ts in loops.items():
@@ -296,8 +296,7 @@ def main(argv: list[str] | None = None) -> int:
         med = {name: float(np.median(ts)) for name, ts in loops.items()}
         print("the loops:            1 min at batch 1 without gravity, median of 3 alternated: "
               + ", ".join(f"{name} {t:.2f} s" for name, t in med.items()) + "; "
-              + ", ".join(f"{name} {med['reference'] / med[name]:.1f}x faster than the reference" for name in fast)
-              + (f", compiled {med['numpy'] / med['compiled']:.1f}x the numpy loop" if len(fast) == 2 else ""))
+              + ", ".join(f"{name} {med['reference'] / med[name]:.1f}x faster than the reference" for name in fast))
     print(f"batched throughput:   {batched_fps:.0f} frames/s ({B} samples x {n_b} frames)")
     print(f"FLOPs per frame:      {flops / 1e6:.3f} MFLOP (Linear + RNN matmuls, batch 1)")
     print(f"matmul peak:          {peak / 1e9:.1f} GFLOP/s (2048^3 float32, {torch.get_num_threads()} thread(s))")

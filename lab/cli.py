@@ -258,7 +258,7 @@ def _model_and_train_configs(args):
         model_kw = dict(ck["model_config"])
         if args.config is not None and args.config != "shipped":
             model_kw.update(MODEL_PRESETS[args.config])
-        tcfg = train_config_from_dict(ck.get("train_config") or {})
+        tcfg = train_config_from_dict(ck.get("train_config") or {}, args.resume)
     elif args.config == "shipped":
         model_kw = dataclasses.asdict(train_shipped.MODEL_CONFIG)
         tcfg = train_shipped.TRAIN_CONFIG

@@ -2,20 +2,17 @@
 
 ``rollout`` takes a seed (one frame or a prefix) in any world frame, takes it into the
 canonical frame of its first frame, warms the model up on the prefix, then feeds each output
-back as the next input. For the VRNN, z is drawn from the *inference posterior* computed on
-the model's own previous outputs (there is no separate prior). All samples run as one batch,
+back as the next input. For the paper's VRNN, z is drawn from the *inference posterior* computed
+on the model's own previous outputs (there is no separate prior). All samples run as one batch,
 under ``torch.inference_mode``; the result goes back to the seed's original world frame.
 
-Three loops run a rollout (``generation_path`` says which one a call gets): the *reference*, the
-model's own ``step`` in torch; for the shipped model's family, the *numpy* loop of
-``lab.models.vrnn_numpy`` -- the same computation in fewer, fused operations, faster at small
-batches -- and the *compiled* loop of ``lab.models.vrnn_compiled``, the numpy loop compiled with
-numba, the fastest at batch 1 (``benchmarks/generation_speed.py`` measures all three; the README
-quotes its figures). Each equals the reference to float32
-rounding on the first frames (``tests/test_generate.py``). ``rollout`` takes the fastest loop
-that runs (``path="auto"``: compiled where numba is installed, else numpy, at small batches);
-``rollout_features``, which training's own-rollout windows call, keeps the reference unless
-asked, so training is unchanged by them.
+Two loops run a rollout (``generation_path`` says which one a call gets): the *reference*, the
+model's own ``step`` in torch, and, for the shipped model's family, the *compiled* loop of
+``lab.models.vrnn_compiled`` -- the same computation in machine code, the fastest at small
+batches (``benchmarks/generation_speed.py`` measures both). They agree to float32 rounding on the
+first frames (``tests/test_generate.py``). ``rollout`` takes the compiled loop where it runs and
+the batch is small (``path="auto"``); ``rollout_features``, which training's own-rollout windows
+call, keeps the reference unless asked, so training does not depend on it.
 
 ``rollout`` also applies ``lab.motion.gravity.GRAVITY`` to every generated frame before it is fed back
 (a body cannot hover for longer than a real jump, nor sink into the floor); ``gravity=None``
@@ -30,9 +27,8 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .models import vrnn_compiled
 from .models.common import lowest_joint_drop
-from .models.vrnn_numpy import NumpyRollout, supports
+from .models.vrnn_compiled import CompiledRollout, supports
 from .motion import Motion
 from .motion.canonical import canonicalize
 from .motion.features import floor_height_shift
@@ -41,19 +37,12 @@ from .motion.gravity import GRAVITY, Fall, Gravity
 __all__ = ["generation_path", "model_fps", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world", "PATHS"]
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
-PATHS = ("auto", "reference", "numpy", "compiled")
-# Where "auto" changes loops: where they cross on the lab's 2-core machine, torch on its default
-# two threads (rollouts of 300+ frames, 2026-12-24). Without gravity: the compiled loop, which
-# runs the samples in blocks of 8 where torch's matmuls batch them all, is level with the numpy
-# loop at batch 16 and behind it by 32 (40 600 against 39 100 frames/s, then 39 500 against
-# 47 000); above 32 torch's batched matmuls beat numpy's per-op savings (at 64 the reference
-# 57 500, numpy 54 800).
+PATHS = ("auto", "reference", "compiled")
+# The largest batch "auto" runs on the compiled loop, which steps its samples in blocks of 8
+# where torch batches its matmuls over them all: above it the reference is faster
+# (``benchmarks/generation_speed.py`` prints where they cross). With gravity the reference pays
+# torch's forward kinematics at every frame, the compiled loop's gravity is part of its step.
 COMPILED_MAX_BATCH = 16
-NUMPY_MAX_BATCH = 32
-# With gravity (rollout's default) the reference pays torch's forward kinematics at every frame
-# and the numpy loop one Python call per sample, where the compiled loop's gravity is part of
-# its step: at 64 it ran 41 000 frames/s, numpy 36 100, the reference 34 900; at 128 the
-# reference led (46 700 against 41 300 and 38 600).
 GRAVITY_MAX_BATCH = 64
 
 
@@ -67,14 +56,12 @@ def model_fps(model, default: float) -> float:
 
 def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
                     path: str = "auto", gravity: bool = False) -> str:
-    """Which loop ``rollout_features(..., path=path)`` runs: "compiled", "numpy" or "reference".
+    """Which loop ``rollout_features(..., path=path)`` runs: "compiled" or "reference".
 
-    "auto" is "compiled" where ``lab.models.vrnn_numpy`` runs the model (``supports``), on the
-    CPU in float32, numba is installed (``lab.models.vrnn_compiled.available``) and the batch is
-    at most ``COMPILED_MAX_BATCH``; else "numpy" under the same conditions (numba aside) with at
-    most ``NUMPY_MAX_BATCH`` samples; "reference" otherwise. ``gravity``: whether the rollout
-    applies gravity; with it both limits are ``GRAVITY_MAX_BATCH``. Asking for "numpy" or
-    "compiled" where it cannot run is a ValueError that says why.
+    "auto" is "compiled" where ``lab.models.vrnn_compiled`` runs the model (``supports``), on the
+    CPU in float32, with at most ``COMPILED_MAX_BATCH`` samples (``GRAVITY_MAX_BATCH`` where the
+    rollout applies ``gravity``); "reference" otherwise. Asking for "compiled" where it cannot
+    run is a ValueError that says why.
     """
     if path not in PATHS:
         raise ValueError(f"rollout: path must be one of {PATHS}, got {path!r}")
@@ -82,19 +69,14 @@ def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype
         return path
     reason = supports(model)
     if reason is None and torch.device(device).type != "cpu":
-        reason = f"the numpy and compiled paths run on the CPU, not {device}"
+        reason = f"the compiled loop runs on the CPU, not {device}"
     if reason is None and dtype != torch.float32:
-        reason = f"the numpy and compiled paths run in float32, not {dtype}"
-    compiled_reason = reason or vrnn_compiled.available()
-    if path in ("numpy", "compiled"):
-        why = reason if path == "numpy" else compiled_reason
-        if why is not None:
-            raise ValueError(f"rollout: {why}")
+        reason = f"the compiled loop runs in float32, not {dtype}"
+    if path == "compiled":
+        if reason is not None:
+            raise ValueError(f"rollout: {reason}")
         return path
-    compiled_max, numpy_max = (GRAVITY_MAX_BATCH, GRAVITY_MAX_BATCH) if gravity else (COMPILED_MAX_BATCH, NUMPY_MAX_BATCH)
-    if compiled_reason is None and batch <= compiled_max:
-        return "compiled"
-    return "numpy" if reason is None and batch <= numpy_max else "reference"
+    return "compiled" if reason is None and batch <= (GRAVITY_MAX_BATCH if gravity else COMPILED_MAX_BATCH) else "reference"
 
 
 @torch.inference_mode()
@@ -108,9 +90,8 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
     then ``n_frames`` steps.
     ``generator``: one ``torch.Generator`` for the whole batch, or a list of B generators, one
     per sample (then sample k's noise does not depend on how many samples run beside it).
-    ``path``: "reference" (``model.step``), "numpy", "compiled" or "auto" (``generation_path``).
-    The loops draw the same noise; the numpy and compiled ones take over after the first
-    generated frame.
+    ``path``: "reference" (``model.step``), "compiled" or "auto" (``generation_path``).
+    The loops draw the same noise; the compiled one takes over after the first generated frame.
     ``gravity``: a ``lab.motion.gravity.Gravity`` applied to every generated frame before it is fed
     back (None: the model's raw output), with ``floor`` (B,) the floor's height in the model's
     feature space (default 0: a model that sees the pelvis height above the floor).
@@ -166,7 +147,7 @@ def rollout_features(model, prefix: torch.Tensor, n_frames: int, generator: torc
                 if fall is not None:
                     x = falls(x)
                 out[start], done = x, 1
-                fast = (vrnn_compiled.CompiledRollout if loop == "compiled" else NumpyRollout)(model, x, state, fall, floor)
+                fast = CompiledRollout(model, x, state, fall, floor)
             out[start + done:start + n] = torch.from_numpy(fast.run(eps[done:].numpy()))
         bar.update(n)
     bar.close()
@@ -185,8 +166,8 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
         n_frames: frames to generate after the seed.
         seed: integer for reproducible noise (same seed -> same motion); None -> random.
         device: where to run (default: the model's device).
-        path: "auto" (the fastest loop that runs: compiled, numpy, reference), "reference",
-            "numpy" or "compiled";
+        path: "auto" (the compiled loop where it runs and is faster, else the reference),
+            "reference" or "compiled";
             ``generation_path(model, n_samples, device, gravity=gravity is not None)`` says which
             "auto" takes, and the progress bar names it.
         gravity: ``lab.motion.gravity.GRAVITY`` (default): a body that stays in the air longer than a

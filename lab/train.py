@@ -42,6 +42,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 from torch import Tensor
@@ -50,11 +51,8 @@ from tqdm.auto import tqdm
 from . import distributed
 from .data.prepare import PreparedClips, clip_features
 from .generate import rollout_features
-from .geometry import skeleton_compiled
 from .losses import (
-    CONTACT_LABELS,
     LossConfig,
-    floor_loss,
     foot_contact_loss,
     joint_loss,
     joint_losses,
@@ -65,6 +63,7 @@ from .losses import (
 from .losses.kl import kl_normal
 from .models import CheckpointError, check_config, load_pose_prior, read_checkpoint, save_checkpoint
 from .models.common import ModelOutput, heading_repr, integrate_heading_repr, rotate_features_z
+from .models.validate import drop_removed_fields
 from .motion import Motion
 from .motion.features import FeatureConfig, floor_height_shift
 
@@ -75,6 +74,10 @@ __all__ = ["TrainConfig", "PRECISIONS", "TRAIN_PATHS", "TrainResult", "prepare_c
 
 PRECISIONS = ("float32", "bfloat16")
 TRAIN_PATHS = ("fast", "reference")
+# Options the lab once had, each with the one value training now runs as: a checkpoint whose
+# train_config recorded that value resumes (the field is dropped), any other is refused. Their
+# last versions and what they measured: docs/history/OPTIONS.md.
+REMOVED_OPTIONS = {"weight_decay": 0.0, "contact_labels": "real", "contact_windows": "all", "lambda_floor": 0.0}
 
 
 class TrainingDiverged(FloatingPointError):
@@ -85,82 +88,32 @@ class TrainingDiverged(FloatingPointError):
 class TrainConfig(LossConfig):
     """Everything ``train`` does with a model: the loss's weights and modes (``LossConfig``'s
     fields, inherited: lambda_ts, lambda_kl, lambda_vp, kl_mode, reduction, rec_units), the
-    optimiser, the batches and the lab's extra terms. The model's own settings, its
-    representation choices included (``lab.motion.features.FeatureConfig``), are its config's."""
+    optimiser, the batches and the lab's extra terms (the paper has none of them; why each
+    exists: ``docs/PAPER_MAP.md``, Sec. 3.3). The model's own settings, its representation
+    choices included (``lab.motion.features.FeatureConfig``), are its config's."""
+
+    removed: ClassVar[dict] = REMOVED_OPTIONS  # read by train_config_from_dict
 
     steps: int = 2000
     batch_size: int = 32
-    seq_len: int = 32  # frames per sub-sequence (~1 s at 30 fps; 8 of the 12 training clips are < 90 frames)
+    seq_len: int = 32  # frames per window (~1 s at 30 fps)
     lr: float = 1e-3
     lr_final: float = 1e-4  # cosine decay from lr to lr_final over ``steps``
-    weight_decay: float = 0.0
-    # max global gradient norm. The summed loss is ~10^4 per sequence in "step" units, so this
-    # is active on most steps (Adam hardly cares about a gradient's overall scale) and mainly
-    # keeps a rare RNN gradient spike from throwing the weights far.
-    grad_clip: float = 10.0
-    seed: int = 0
-    mirror: bool = True
+    grad_clip: float = 10.0  # max global gradient norm: keeps a rare RNN gradient spike from throwing the weights
+    seed: int = 0  # of the generator that draws batches, rotations and the model's noise
+    mirror: bool = True  # add each clip's left/right mirror image
     fps: float = 30.0
-    # Training on the model's own rollouts (scheduled sampling, Bengio et al. 2015; the lab's
-    # option, not the paper's). A fraction ``own_rollout`` of each batch's windows keeps its
-    # first P real frames (P uniform in 1..seq_len // 2) and continues with the model's own
-    # free-running generation; the targets of those frames are the real next frames placed at the
-    # generated body's position and heading (``own_rollout_targets``). Teacher forcing alone never
-    # shows the model its own errors, and a 10-minute rollout is nothing but its own errors.
-    # The fraction ramps up linearly from 0 over the first ``own_rollout_ramp`` of the steps.
-    own_rollout: float = 0.0
-    own_rollout_ramp: float = 0.5
-    # weight of the lab's foot-contact term (``lab.losses.foot_contact_loss``: a foot the real
-    # motion keeps planted must not slide in the prediction; the paper has no contact term)
-    lambda_contact: float = 0.0
-    # which feet count as planted: "real" (where the real window's foot is still) or "own" (where
-    # the fed and the predicted foot are both on the floor; see ``foot_contact_loss``)
-    contact_labels: str = "real"
-    # which windows the contact term sees: "all", or "teacher_forced" only (the real-input windows,
-    # where the real labels describe the motion fed; an own rollout walks out of step with them)
-    contact_windows: str = "all"
-    # weight of the lab's forecast term: L_rec (Eq. 3, same units) of the prediction from the past
-    # only, ``model.predict`` at eps = 0 (z at the prior's mean), added to the loss. Where the
-    # posterior sees the next frame (``VRNNConfig.posterior_sees_next``) nothing else trains that
-    # prediction: z = 0 decodes to some frame the posterior never chose, and the one-step forecast
-    # is then worse than copying the last frame. The term asks the prior's mean to decode to the
-    # likeliest next frame (the paper has no such term; its posterior sees the past only). Not
-    # shipped: what it buys and breaks is a row of ``lab/pretrained/OPTIONS.md``.
-    lambda_forecast: float = 0.0
-    # weight of the lab's floor term (``lab.losses.floor_loss``: the predicted body's lowest
-    # joint at the real one's height, in cm; the paper has no floor term). Not shipped; see
-    # ``lab/pretrained/OPTIONS.md``.
-    lambda_floor: float = 0.0
-    # weight of the lab's joint-position term (``lab.losses.joint_loss``: the predicted joints'
-    # distance from the real ones, cm, mean over the 22 joints, summed per sequence), on the
-    # prediction and, with ``lambda_forecast``, on the forecast as part of that term. The paper
-    # has no such term. Eq. 3 weighs each joint's 6D alike; a spine rotated a little moves every
-    # joint above it. A sequence's joint term (cm, mean over joints) is far smaller than its
-    # Eq. 3 term (step units, summed over 135 features), so a weight that acts is tens, not 1.
-    # Not shipped; see the README's known limitations.
-    lambda_joint: float = 0.0
+    own_rollout: float = 0.0  # fraction of windows continued by the model's own rollout (``draw_batch``)
+    own_rollout_ramp: float = 0.5  # that fraction ramps up from 0 over this fraction of the steps
+    lambda_contact: float = 0.0  # weight of the foot-contact term (``lab.losses.foot_contact_loss``)
+    lambda_forecast: float = 0.0  # weight of L_rec of the forecast from the past only (``model.predict``, eps = 0)
+    lambda_joint: float = 0.0  # weight of the joint-position term (``lab.losses.joint_loss``)
     device: str = "cpu"
-    # "float32", or "bfloat16": the forward pass and the loss under torch.autocast (matmuls and
-    # RNN cells in bfloat16, weights, optimiser and the alpha-residual in float32). For GPUs
-    # with bfloat16 (Ampere and later); it runs on a CPU too. bfloat16 keeps float32's
-    # exponent range, so no loss scaling is needed (float16 would need a GradScaler).
-    precision: str = "float32"
-    # How a step is computed, not what it computes: "fast" (the default) decodes the forecast
-    # of ``lambda_forecast`` in the main forward pass (``TwoStreamVRNN.forward(forecast=True)``:
-    # the encoder once, both codes through the decoder as one batch), and scores the prediction
-    # and the forecast with one forward-kinematics pass (``lab.losses.joint_losses``), compiled
-    # with its hand-written gradient where numba runs (``lab.geometry.skeleton_compiled``; float32 on the
-    # CPU); "reference" computes each term on its own, as the lab did until 2026-12-23. Their
-    # losses agree to float32 rounding on the same weights and their curves drift apart as
-    # rounding does (``benchmarks/training_speed.py`` prints both, and the speed of each).
-    path: str = "fast"
+    precision: str = "float32"  # or "bfloat16": the forward pass and the loss under torch.autocast
+    path: str = "fast"  # how a step is computed, not what: "fast" or "reference" (``step_losses``)
 
     def __post_init__(self):
         super().__post_init__()
-        if self.contact_labels not in CONTACT_LABELS:
-            raise ValueError(f"TrainConfig.contact_labels must be one of {CONTACT_LABELS}, got {self.contact_labels!r}")
-        if self.contact_windows not in ("all", "teacher_forced"):
-            raise ValueError(f"TrainConfig.contact_windows must be 'all' or 'teacher_forced', got {self.contact_windows!r}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"TrainConfig.precision must be one of {PRECISIONS}, got {self.precision!r}")
         if self.path not in TRAIN_PATHS:
@@ -365,20 +318,15 @@ def step_losses(model, batch: Batch, cfg: TrainConfig, pose_prior=None, rec_scal
     cpu = next(model.parameters()).device.type == "cpu"
     fast = cfg.path == "fast"
     joint_forecast = fast and cfg.lambda_forecast > 0 and getattr(model, "decodes_forecast", False)
-    compiled_fk = fast and cpu and cfg.precision == "float32" and skeleton_compiled.available() is None
+    compiled_fk = fast and cpu and cfg.precision == "float32"
     autocast = (torch.autocast("cpu" if cpu else "cuda", dtype=torch.bfloat16) if cfg.precision == "bfloat16"
                 else contextlib.nullcontext())
     with autocast:
         out = net(x, eps=eps, forecast=True) if joint_forecast else net(x, eps=eps)
         parts = total_loss(out, target, cfg.loss_config(), pose_prior, scale=rec_scale)
         if cfg.lambda_contact > 0:
-            k = batch.n_own if cfg.contact_windows == "teacher_forced" else 0  # rows k: of the batch
-            parts["contact"] = foot_contact_loss(out.pred[k:], x[k:], batch.real[k:], reduction=cfg.reduction,
-                                                 labels=cfg.contact_labels) if k < x.shape[0] else x.new_zeros(())
+            parts["contact"] = foot_contact_loss(out.pred, x, batch.real, reduction=cfg.reduction)
             parts["loss"] = parts["loss"] + cfg.lambda_contact * parts["contact"]
-        if cfg.lambda_floor > 0:
-            parts["floor"] = floor_loss(out.pred, target, reduction=cfg.reduction)
-            parts["loss"] = parts["loss"] + cfg.lambda_floor * parts["floor"]
         if cfg.lambda_forecast > 0:  # the one-step forecast at the prior's mean (eps = 0)
             forecast = out.extras["forecast"] if joint_forecast else \
                 model.predict(x, eps=torch.zeros_like(eps) if eps is not None else None)
@@ -477,7 +425,7 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
         pose_prior.to(device).eval()
 
     g = torch.Generator().manual_seed(cfg.seed)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     history: dict[str, list[float]] = {}
     step = 0
     if resume is not None:
@@ -541,7 +489,12 @@ def _check_prepared(clips: PreparedClips, cfg: TrainConfig, features: FeatureCon
                              + ("; prepare the folder again with --fps" if name == "fps" else ""))
 
 
-def train_config_from_dict(d: dict) -> TrainConfig:
+def train_config_from_dict(d: dict, path="train_config") -> TrainConfig:
+    """A checkpoint's train_config as a ``TrainConfig``: fields the lab removed are dropped if
+    they hold the value it runs as (``REMOVED_OPTIONS``; CheckpointError naming ``path``
+    otherwise), the representation choices that older checkpoints recorded here (now the model
+    config's) are ignored."""
+    d = drop_removed_fields(path, TrainConfig, d)
     names = {f.name for f in dataclasses.fields(TrainConfig)}
     return TrainConfig(**{k: v for k, v in d.items() if k in names})
 

@@ -16,8 +16,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-_NUMBA_ERROR: str | None = None
-
 
 def cpu_name() -> str:
     """The processor's model name (Linux's /proc/cpuinfo; else what ``platform`` knows), for
@@ -29,19 +27,6 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown CPU"
-
-
-def numba_unavailable() -> str | None:
-    """None if numba can be imported (the lab's compiled kernels can run: ``lab.models.vrnn_compiled``,
-    ``lab.geometry.skeleton_compiled``); otherwise why not. numba is optional and a large import: it is
-    imported here only when a compiled kernel is first wanted."""
-    global _NUMBA_ERROR
-    if _NUMBA_ERROR is None:
-        try:
-            import numba  # noqa: F401
-        except Exception as e:  # an ImportError, or a numba that does not load with this numpy
-            _NUMBA_ERROR = f"numba cannot be imported ({type(e).__name__}: {e})"
-    return _NUMBA_ERROR
 
 
 def seed_everything(seed: int = 0) -> torch.Generator:

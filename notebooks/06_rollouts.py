@@ -266,11 +266,9 @@ print(f"diverged after {t_div:.2f} s; pose distance at 1 / 5 / 30 s: "
 # the walk clip. Generation runs one frame at a time without autograd, so this takes about a
 # second, not minutes: for this model `rollout` runs the same step compiled to machine code
 # (`lab.models.vrnn_compiled`, with numba). The model's own `step` in torch spends most of a
-# step dispatching ~60 tiny tensor ops; the same step in numpy (`lab.models.vrnn_numpy`, what
-# `rollout` runs where numba is missing) is ~70 small calls around five matmuls, ~3x faster;
-# compiled, a step costs its arithmetic, ~5x faster again. All three agree to float rounding
-# on the first frames; over minutes rounding sends any two apart, as it does in any chaotic
-# system, while the motion stays of one kind (`tests/test_generate.py`).
+# step dispatching a few dozen tiny tensor ops; compiled, a step costs its arithmetic. The two
+# agree to float rounding on the first frames; over minutes rounding sends them apart, as it does
+# in any chaotic system, while the motion stays of one kind (`tests/test_generate.py`).
 #
 # `rollout` also applies **gravity** (`lab.motion.gravity`, the lab's constraint, not the paper's): a
 # body whose every joint stays more than 10 cm above the floor for 0.6 s falls from rest at

@@ -6,6 +6,7 @@ import torch
 from lab.losses.kl import kl_normal
 from lab.models import MODEL_REGISTRY, load_checkpoint
 from lab.models.baselines import STCN, QuaterNetConfig, QuaterNetRNN, STCNConfig
+from lab.models.vrnn_step import project_6d
 
 
 def tiny(kind, **kw):
@@ -48,10 +49,10 @@ def test_registered_and_shapes(kind):
 
 
 @pytest.mark.parametrize("kind", ["Q", "VQ", "S"])
-@pytest.mark.parametrize("trans_input", ["velocity", "absolute"])
-def test_step_matches_teacher_forcing(kind, trans_input):
-    """Stepping through a clip with the same noise gives forward()'s predictions."""
-    kw = dict(trans_input=trans_input, project_6d=False)
+def test_step_matches_teacher_forcing(kind):
+    """Stepping through a clip with the same noise gives forward()'s predictions (their 6D made
+    orthonormal, as step feeds its own output back)."""
+    kw = {}
     if kind == "S":
         kw["sample_from"] = "posterior"  # forward samples the posterior
     torch.manual_seed(0)
@@ -65,7 +66,8 @@ def test_step_matches_teacher_forcing(kind, trans_input):
         for t in range(19):
             y, state = m.step(x[:, t], state, eps[:, t] if m.noise_dim else None)
             steps.append(y)
-    torch.testing.assert_close(torch.stack(steps, 1), pred, atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(torch.stack(steps, 1), project_6d(pred.flatten(0, 1)).unflatten(0, pred.shape[:2]),
+                               atol=1e-5, rtol=1e-4)
 
 
 def test_stcn_is_causal_with_receptive_field_2_to_the_levels():

@@ -70,6 +70,30 @@ def test_resume_continues_and_refuses_a_mismatch(ckpt, tmp_path, capsys):
     assert rc == 2 and "does not match" in capsys.readouterr().err
 
 
+def test_resume_a_checkpoint_written_before_options_were_removed(ckpt, tmp_path, capsys):
+    """The shipped checkpoint and older runs record options the lab has since removed: at the
+    value the lab kept, `train --resume` continues; at any other, it stops with one line naming
+    the file and the option."""
+    from lab.models.validate import state_sha256
+    from lab.models.vrnn import REMOVED_OPTIONS as MODEL_REMOVED
+    from lab.train import REMOVED_OPTIONS as TRAIN_REMOVED
+
+    ck = torch.load(ckpt, weights_only=True)
+    ck["model_config"].update(MODEL_REMOVED)
+    ck["train_config"].update(TRAIN_REMOVED)
+    old = tmp_path / "old.pt"
+    torch.save(ck, old)
+    assert main(["train", "--resume", str(old), "--steps", "4", "--no-progress", "--out", str(tmp_path / "o.pt")]) == 0
+    assert load_checkpoint(tmp_path / "o.pt").checkpoint_info["step"] == 4
+    capsys.readouterr()
+    ck["train_config"]["lambda_floor"] = 5.0
+    ck["state_sha256"] = state_sha256(ck["state_dict"])
+    torch.save(ck, old)
+    assert main(["train", "--resume", str(old), "--steps", "4", "--out", str(tmp_path / "x.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "old.pt" in err and "lambda_floor" in err and "removed" in err and "Traceback" not in err
+
+
 def test_generate_writes_npz_bvh_gif_that_load_back(ckpt, tmp_path, capsys):
     out, bvh, gif = tmp_path / "g.npz", tmp_path / "g.bvh", tmp_path / "g.gif"
     args = ["generate", "--checkpoint", str(ckpt), "--seed-clip", "walk", "--seed-frame", "5", "--prefix-frames", "2",

@@ -370,7 +370,7 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
     for s in ("1. plausibility", "2. walking", "3. activities", "4. divergence", "5. one-step", "6. speed",
               "batched throughput", "FLOPs per frame", "| target | figure | threshold | verdict |", "OVERALL: FAIL",
               "generation loop:      compiled at batch 1, compiled at batch 2", "the loops:",
-              "compiled", "x faster than the reference", "x the numpy loop"):
+              "compiled", "x faster than the reference"):
         assert s in out
     assert "not the full protocol" in out and (tmp_path / "timeline.png").is_file()
     # each seed's rollout draws its own noise: with one noise sequence, a model that forgets its

@@ -1,7 +1,5 @@
 """Rollouts: shapes, finite, seeded, different seeds differ, back in the seed's world frame."""
 
-import contextlib
-
 import numpy as np
 import pytest
 import torch
@@ -104,32 +102,15 @@ def test_rollout_floor_height_round_trips_the_height(walk, floor_height):
     assert abs(float(out.trans[1, 2] - walk.trans[0, 2])) < 0.05
 
 
-# --- the numpy loop (lab.models.vrnn_numpy) against the reference (TwoStreamVRNN.step) ---------
-NUMPY_CONFIGS = {  # the shipped model's family, and each branch of the numpy step
+# --- the compiled loop (lab.models.vrnn_compiled) against the reference (TwoStreamVRNN.step) ------
+FAST_CONFIGS = {  # the shipped model's family, and each way the compiled loop draws z
     "shipped-like": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
-    "learned prior, velocity residual": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
-                                             learned_prior=True, residual="velocity"),
-    "paper posterior, grounded residual": dict(trans_input="heading", residual="velocity_grounded"),
+    "paper posterior": dict(trans_input="heading"),
     "fitted prior process": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
                                  prior_process="fitted"),
-    "fitted prior process, pose-velocity residual": dict(trans_input="heading", decoder_sees_frame=True,
-                                                         posterior_sees_next=True, prior_process="fitted",
-                                                         residual="pose_velocity"),
-    "fitted prior process, extrapolated residual": dict(trans_input="heading", decoder_sees_frame=True,
-                                                        posterior_sees_next=True, prior_process="fitted",
-                                                        residual="extrapolated"),
-    "pose-extrapolated residual": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
-                                       residual="pose_extrapolated"),
-    "fitted prior process, linear residual": dict(trans_input="heading", decoder_sees_frame=True,
-                                                  posterior_sees_next=True, prior_process="fitted", residual="linear"),
-    "pose-linear residual": dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True,
-                                 residual="pose_linear"),
     "fitted prior process, linear residual but the step": dict(trans_input="heading", decoder_sees_frame=True,
                                                                posterior_sees_next=True, prior_process="fitted",
                                                                residual="linear_except_step"),
-    "fitted prior process, pose-linear residual with a skip": dict(trans_input="heading", decoder_sees_frame=True,
-                                                                   posterior_sees_next=True, prior_process="fitted",
-                                                                   residual="pose_linear", skip=0.9),
 }
 
 
@@ -150,7 +131,7 @@ def _heading_model(walk, **kw):
 
 def test_rollout_with_gravity_takes_the_compiled_loop_at_larger_batches(walk, monkeypatch):
     """rollout's default gravity goes into the loop choice: at a batch where the compiled loop
-    leads only with gravity, it runs there with gravity and the numpy loop runs without."""
+    leads only with gravity, it runs there with gravity and the reference runs without."""
     import lab.generate as generate
 
     shipped = load_pretrained()
@@ -160,16 +141,17 @@ def test_rollout_with_gravity_takes_the_compiled_loop_at_larger_batches(walk, mo
     batch = generate.COMPILED_MAX_BATCH + 1
     rollout(shipped, walk[:1], 2, n_samples=batch, seed=0)
     rollout(shipped, walk[:1], 2, n_samples=batch, seed=0, gravity=None)
-    assert taken == ["compiled", "numpy"]
+    assert taken == ["compiled", "reference"]
 
 
-@pytest.mark.parametrize("path", ["numpy", "compiled"])
-@pytest.mark.parametrize("batch", [1, 2])  # batch 1 has its own scalar heading (vrnn_numpy._heading_one)
-@pytest.mark.parametrize("name", list(NUMPY_CONFIGS))
-def test_fast_loops_equal_the_reference_to_float_rounding(walk, name, batch, path):
-    m = _heading_model(walk, **NUMPY_CONFIGS[name])
+@pytest.mark.parametrize("batch", [1, 2])
+@pytest.mark.parametrize("name", list(FAST_CONFIGS))
+def test_compiled_loop_equals_the_reference_to_float_rounding(walk, name, batch):
+    m = _heading_model(walk, **FAST_CONFIGS[name])
+    if m.forecast_coef is not None:  # a forecast whose both coefficients matter
+        m.forecast_coef.copy_(torch.stack([torch.full((135,), 0.6), torch.full((135,), -0.3)]) * m._forecast_mask())
     a = rollout(m, walk[:3], 30, n_samples=batch, seed=5, path="reference")
-    b = rollout(m, walk[:3], 30, n_samples=batch, seed=5, path=path)
+    b = rollout(m, walk[:3], 30, n_samples=batch, seed=5, path="compiled")
     for x, y in zip(a, b):
         assert torch.equal(x.trans[:4], y.trans[:4]) and torch.equal(x.rot[:4], y.rot[:4])  # prefix + first step: torch
         # float32 rounding, grown by a recurrence whose weights were scaled up: ~1e-6 after 10 steps
@@ -177,115 +159,57 @@ def test_fast_loops_equal_the_reference_to_float_rounding(walk, name, batch, pat
         assert torch.allclose(x.trans, y.trans, atol=1e-3) and torch.allclose(x.rot, y.rot, atol=1e-3)
 
 
-@pytest.mark.parametrize("batch, heading", [(1, "_heading_one"), (2, "_heading")])
-def test_numpy_loop_breaks_when_its_geometry_is_wrong(walk, monkeypatch, batch, heading):
-    """The comparison above can fail: a heading turned the wrong way round is caught at once
-    (at batch 1 and batch 2, each of which has its own heading code)."""
-    from lab.models import vrnn_numpy
+def test_generation_path_choice_and_errors(walk, model):
+    from lab.generate import COMPILED_MAX_BATCH, GRAVITY_MAX_BATCH, PATHS, generation_path
 
-    m = _heading_model(walk, **NUMPY_CONFIGS["shipped-like"])
-    a = rollout(m, walk[:1], 10, n_samples=batch, seed=5, path="reference")
-    real_heading = getattr(vrnn_numpy, heading)
-    monkeypatch.setattr(vrnn_numpy, heading, lambda *x: (lambda c, s: (c, -s))(*real_heading(*x)))
-    b = rollout(m, walk[:1], 10, n_samples=batch, seed=5, path="numpy")
-    assert all(not torch.allclose(p.rot, q.rot, atol=1e-3) for p, q in zip(a, b))
-
-
-def test_batch_1_heading_and_turn_are_the_batched_code_bit_for_bit(walk):
-    """``_heading_one`` / ``_turn_one`` (float32 scalars) do the array code's IEEE operations:
-    on real frames and on random ones, the same bits."""
-    from lab.models import vrnn_numpy
-    from lab.models.common import normalize_6d
-
-    g = torch.Generator().manual_seed(0)
-    rand = torch.randn(200, 135, generator=g)
-    rand[:, 3:] = normalize_6d(rand[:, 3:].reshape(200, 22, 6)).reshape(200, -1)
-    frames = np.concatenate([walk.to_features().float().numpy(), rand.numpy()]).astype(np.float32)
-    cos, sin = vrnn_numpy._heading(frames)
-    for k in range(len(frames)):
-        c, s = vrnn_numpy._heading_one(*frames[k, 3:9])
-        assert (c, s) == (cos[k, 0], sin[k, 0]) and type(c) is np.float32
-    prev = np.roll(frames, 1, axis=0)
-    turned = frames[:, :9].reshape(-1, 3, 3)
-    u, v = turned[:, :, 0], turned[:, :, 1]
-    want_u, want_v = cos * u - sin * v, sin * u + cos * v
-    want_u[:, 0] += prev[:, 0]
-    want_v[:, 0] += prev[:, 1]
-    for k in range(len(frames)):
-        got = vrnn_numpy._turn_one(tuple(frames[k, :9]), cos[k, 0], sin[k, 0], prev[k, 0], prev[k, 1])
-        want = np.stack([want_u[k], want_v[k], turned[k, :, 2]], 1).reshape(9)
-        assert np.array_equal(np.array(got, dtype=np.float32), want)
-
-
-def test_generation_path_choice_and_errors(walk, model, monkeypatch):
-    from lab.generate import COMPILED_MAX_BATCH, GRAVITY_MAX_BATCH, NUMPY_MAX_BATCH, generation_path
-    from lab.models import vrnn_compiled
-
+    assert PATHS == ("auto", "reference", "compiled")
     shipped = load_pretrained()
     assert generation_path(shipped, 1) == "compiled" and generation_path(shipped, COMPILED_MAX_BATCH) == "compiled"
-    assert generation_path(shipped, COMPILED_MAX_BATCH + 1) == "numpy"  # the compiled loop runs samples in blocks
-    assert generation_path(shipped, NUMPY_MAX_BATCH) == "numpy"
-    assert generation_path(shipped, NUMPY_MAX_BATCH + 1) == "reference"  # batched torch matmuls win there
+    assert generation_path(shipped, COMPILED_MAX_BATCH + 1) == "reference"  # batched torch matmuls win there
     # with gravity the compiled loop, whose gravity is part of its step, leads further
-    assert NUMPY_MAX_BATCH < GRAVITY_MAX_BATCH
+    assert COMPILED_MAX_BATCH < GRAVITY_MAX_BATCH
     assert generation_path(shipped, GRAVITY_MAX_BATCH, gravity=True) == "compiled"
     assert generation_path(shipped, GRAVITY_MAX_BATCH + 1, gravity=True) == "reference"
     assert generation_path(shipped, 1, path="reference") == "reference"
-    assert generation_path(shipped, 1, path="numpy") == "numpy"
     assert generation_path(shipped, 1, dtype=torch.float64) == "reference"
-    assert generation_path(model, 1) == "reference"  # velocity input: no numpy loop
-    for path in ("numpy", "compiled"):
-        with pytest.raises(ValueError, match="trans_input='heading'"):
-            generation_path(model, 1, path=path)
-        with pytest.raises(ValueError, match="float32"):
-            generation_path(shipped, 1, dtype=torch.float64, path=path)
+    assert generation_path(model, 1) == "reference"  # velocity input: no compiled loop
+    with pytest.raises(ValueError, match="trans_input='heading'"):
+        generation_path(model, 1, path="compiled")
+    with pytest.raises(ValueError, match="float32"):
+        generation_path(shipped, 1, dtype=torch.float64, path="compiled")
     with pytest.raises(ValueError, match="path must be one of"):
-        rollout(shipped, walk[:1], 3, path="fast")
-    # without numba, "auto" falls back to the numpy loop and "compiled" says why it cannot run
-    monkeypatch.setattr(vrnn_compiled, "available", lambda: "numba cannot be imported (test)")
-    assert generation_path(shipped, 1) == "numpy"
-    assert generation_path(shipped, GRAVITY_MAX_BATCH, gravity=True) == "numpy"
-    assert generation_path(shipped, GRAVITY_MAX_BATCH + 1, gravity=True) == "reference"
-    with pytest.raises(ValueError, match="numba cannot be imported"):
-        rollout(shipped, walk[:1], 3, path="compiled")
+        rollout(shipped, walk[:1], 3, path="numpy")
 
 
-@pytest.mark.parametrize("path", ["numpy", "compiled"])
-def test_fast_loops_on_the_shipped_model_stay_with_the_reference_for_a_minute(monkeypatch, path):
-    """The shipped model is not chaotic at this precision: from a real walking seed each fast
-    loop's pelvis path stays within a centimetre of the reference's for a minute (measured: the
-    numpy loop under 5 mm after 10 minutes from 8 benchmark seeds, with the same plausibility
-    verdicts; the compiled loop 1 mm after the minute). A loop that is subtly wrong -- here the
-    6D fed back without re-orthonormalising it, or the forecast of the residual left out --
-    walks off within the minute."""
+def test_compiled_loop_on_the_shipped_model_stays_with_the_reference_for_a_minute(monkeypatch):
+    """The shipped model is not chaotic at this precision: from a real walking seed the compiled
+    loop's pelvis path stays within a centimetre of the reference's for a minute. A loop that is
+    subtly wrong -- here the residual without its fitted forecast -- walks off within the minute."""
     from lab.eval.benchmark import benchmark_seeds
-    from lab.models import vrnn_compiled, vrnn_numpy
+    from lab.models import vrnn_compiled
 
     shipped = load_pretrained()
     walk = next(s.motion for s in benchmark_seeds(30.0) if s.category == "walk")
     ref = rollout(shipped, walk[:1], 1800, seed=100, path="reference")[0]
-    fast = rollout(shipped, walk[:1], 1800, seed=100, path=path)[0]
+    fast = rollout(shipped, walk[:1], 1800, seed=100, path="compiled")[0]
     assert (ref.trans - fast.trans).norm(dim=-1).max() < 0.01
     assert (ref.rot - fast.rot).abs().max() < 0.01
-    if path == "numpy":
-        monkeypatch.setattr(vrnn_numpy, "_normalize_6d_", lambda r6: None)
-    else:  # the compiled code cannot be patched; its inputs can: the residual without its forecast
-        init = vrnn_compiled.CompiledRollout.__init__
+    init = vrnn_compiled.CompiledRollout.__init__
 
-        def no_forecast(self, *a, **k):
-            init(self, *a, **k)
-            self.residual_kind = vrnn_compiled.BASE_R
+    def no_forecast(self, *a, **k):  # the compiled code cannot be patched; its inputs can
+        init(self, *a, **k)
+        self.forecast[:] = 0.0
 
-        monkeypatch.setattr(vrnn_compiled.CompiledRollout, "__init__", no_forecast)
-    bad = rollout(shipped, walk[:1], 1800, seed=100, path=path)[0]
+    monkeypatch.setattr(vrnn_compiled.CompiledRollout, "__init__", no_forecast)
+    bad = rollout(shipped, walk[:1], 1800, seed=100, path="compiled")[0]
     assert (ref.trans - bad.trans).norm(dim=-1).max() > 0.1
 
 
-def test_compiled_loop_stays_in_the_numpy_loops_distribution_for_minutes():
-    """Over minutes float rounding sends any two loops apart (the compiled loop sums its matmuls
-    in another order than OpenBLAS); what must agree is the motion's kind. From one seed of
-    each benchmark category, 2-minute rollouts of both loops pass the same plausibility
-    measures and walk at speeds within 0.15 m/s of each other (their median pelvis speeds)."""
+def test_compiled_loop_stays_in_the_references_distribution_for_minutes():
+    """Over minutes float rounding sends the two loops apart (the compiled loop sums its matmuls
+    in another order than torch); what must agree is the motion's kind. From one seed of each
+    benchmark category, 2-minute rollouts of both loops pass the same plausibility measures and
+    walk at speeds within 0.15 m/s of each other (their median pelvis speeds)."""
     from lab.eval.benchmark import benchmark_seeds
     from lab.eval.plausibility import assess, pelvis_speed
 
@@ -294,7 +218,7 @@ def test_compiled_loop_stays_in_the_numpy_loops_distribution_for_minutes():
     for s in benchmark_seeds(30.0):
         seeds.setdefault(s.category, s.motion)
     for category, seed in seeds.items():
-        a = rollout(shipped, seed[:1], 3600, seed=7, path="numpy")[0]
+        a = rollout(shipped, seed[:1], 3600, seed=7, path="reference")[0]
         b = rollout(shipped, seed[:1], 3600, seed=7, path="compiled")[0]
         va, vb = assess(a), assess(b)
         assert va.ok and vb.ok, (category, str(va), str(vb))
@@ -320,35 +244,6 @@ def test_compiled_loop_gives_each_sample_the_same_numbers_whatever_its_block(mon
     assert torch.equal(runs[1], runs[3]) and torch.equal(runs[1], runs[8])
     assert not torch.equal(runs[1][0], runs[1][1])  # ten different samples
     assert (runs[1][:, 1:] - runs[1][:, :-1]).abs().max() > 0  # that move
-
-
-def test_numpy_loop_runs_its_blas_on_one_thread(monkeypatch):
-    """The numpy loop's small matmuls run on one BLAS thread (``vrnn_numpy.one_blas_thread``),
-    whatever numpy's BLAS started with, so its numbers do not depend on the machine's cores. On
-    two threads OpenBLAS splits some products differently: the first frames agree to float32
-    rounding, not to the bit."""
-    from threadpoolctl import threadpool_info, threadpool_limits
-
-    from lab.models import vrnn_numpy
-
-    shipped = load_pretrained()
-    f, _, _ = seed_features(shipped, load_sample("walk").resample(30.0)[:1])
-    prefix = f.float()[None].repeat(12, 1, 1)
-    seen, linear = [], vrnn_numpy._linear
-
-    def spy(*a):
-        seen.append({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
-        return linear(*a)
-
-    monkeypatch.setattr(vrnn_numpy, "_linear", spy)
-    with threadpool_limits(limits=2, user_api="blas"):  # as numpy starts on a 2-core machine
-        a = rollout_features(shipped, prefix, 60, torch.Generator().manual_seed(1), path="numpy")
-        assert seen and all(t == {1} for t in seen)
-        monkeypatch.setattr(vrnn_numpy, "one_blas_thread", contextlib.nullcontext)
-        seen.clear()
-        b = rollout_features(shipped, prefix, 60, torch.Generator().manual_seed(1), path="numpy")
-        assert {2} in seen  # the spy sees the threads it would have run on
-    torch.testing.assert_close(a[:, :5], b[:, :5], rtol=0, atol=1e-5)
 
 
 def test_compiled_forward_kinematics_is_gravitys_bit_for_bit():

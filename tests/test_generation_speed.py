@@ -1,4 +1,4 @@
-"""benchmarks/generation_speed.py runs end to end (issue 16, item 3): every generation loop, the
+"""benchmarks/generation_speed.py runs end to end: every generation loop, the
 matmuls-alone ceiling row, the loops alone, each batch's ratios to the reference, the time outside
 the loop with the bound it sets, and the 10-minute floor. The
 speed figures themselves are not asserted (a shared machine moves them); the rows' arithmetic is."""
@@ -24,10 +24,8 @@ def test_generation_speed_benchmark_prints_every_loop_the_ceiling_and_the_floor(
     useful, executed = map(float, re.search(r"useful ([\d.]+) M .* executed ([\d.]+) M", text).groups())
     assert 0 < useful < executed
     rows = {}
-    for loop in ("reference", "numpy", "numpy, BLAS threads", "compiled", "matmuls alone (torch)"):
+    for loop in ("reference", "compiled", "matmuls alone (torch)"):
         row = re.search(rf"^\| 1 \| ([\d.]+) \| {re.escape(loop)} \| 32 \| (\d+) \| (\d+)-(\d+) \| ([\d.]+)% \| (\d+) \|$", text, re.M)
-        if row is None and loop == "compiled":
-            continue  # no numba here: the compiled loop does not run
         assert row, f"no {loop!r} row in:\n{text}"
         peak, med, lo, hi, frac, alone = (float(v) for v in row.groups())
         assert lo <= med <= hi

@@ -143,10 +143,10 @@ def test_rollout_with_gravity_brings_a_hovering_model_down():
     assert h[1:] == pytest.approx(-GRAVITY.sink_m, abs=1e-4)  # lifted at once, and held there
 
 
-@pytest.mark.parametrize("path", ["numpy", "compiled"])
+@pytest.mark.parametrize("path", ["compiled"])
 def test_every_loop_applies_gravity_alike_on_the_shipped_model(val_clips, path):
-    """With gravity on (the default), the numpy and the compiled loop stay within a centimetre
-    of the reference loop (torch FK for the heights) over 10 s of the shipped model."""
+    """With gravity on (the default), the compiled loop stays within a centimetre of the
+    reference loop (torch FK for the heights) over 10 s of the shipped model."""
     shipped = load_pretrained()
     walk = next(c for c in val_clips if len(c) > 30)[:1]
     a = rollout(shipped, walk, 300, seed=3, path="reference")[0]
@@ -154,11 +154,11 @@ def test_every_loop_applies_gravity_alike_on_the_shipped_model(val_clips, path):
     assert (a.trans - b.trans).norm(dim=-1).max() < 0.01 and (a.rot - b.rot).abs().max() < 0.01
 
 
-@pytest.mark.parametrize("path", ["numpy", "compiled"])
+@pytest.mark.parametrize("path", ["compiled"])
 def test_every_loop_applies_the_floor_and_the_fall_alike(val_clips, path):
     """From a seed sunk 0.4 m into the floor, gravity acts at once: the floor pushes the body up
     (the model's pelvis, which follows its own past, then overshoots into the air) and it falls
-    back. The fast loops do all of it as the reference loop does, to a centimetre."""
+    back. The compiled loop does all of it as the reference loop does, to a centimetre."""
     shipped = load_pretrained()
     walk = next(c for c in val_clips if len(c) > 30)[:1]
     sunk = Motion(walk.trans - torch.tensor([0.0, 0.0, 0.4]), walk.rot, walk.fps, walk.skeleton, "sunk")

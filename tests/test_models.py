@@ -8,7 +8,7 @@ import torch
 
 from lab.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
 from lab.losses import LossConfig, kl_term, reconstruction_loss, total_loss
-from lab.losses.kl import kl_loss, kl_normal
+from lab.losses.kl import kl_loss
 from lab.models import (
     MODEL_REGISTRY,
     ModelOutput,
@@ -25,11 +25,13 @@ from lab.models.common import (
     heading_repr,
     integrate_heading_repr,
     normalize_6d,
+    residual_base,
     rotate_features_z,
     velocity_repr,
 )
 from lab.models.pose_prior import pose_prior_loss
-from lab.models.vrnn import fit_linear_forecast
+from lab.models.vrnn import OPTIONS, REMOVED_OPTIONS, fit_linear_forecast
+from lab.models.vrnn_step import project_6d
 
 TINY = dict(trans_embed=8, pose_embed=16, trans_hidden=16, pose_hidden=24, trans_latent=4, pose_latent=6)
 
@@ -102,27 +104,29 @@ def test_alpha_residual_math():
     x, f = torch.randn(5), torch.randn(5)
     assert torch.allclose(alpha_residual(x, f, 0.9), 0.9 * x + 0.1 * f)
     assert torch.equal(alpha_residual(x, f, 0.0), f)
-    # In the model: same weights, alpha = 0.9 vs alpha = 0 -> pred_0.9 = 0.9 x_prev + 0.1 pred_0
-    # (absolute translation: the residual acts on the raw features; the normalisation is affine)
+    # In the model: same weights, alpha = 0.9 vs alpha = 0 -> the pose part obeys
+    # pred_0.9 = 0.9 x_prev + 0.1 pred_0 (the normalisation is affine), the translation does it on (dx, dy, z)
     x = _x()
     eps = torch.randn(3, 6, 10)
-    m9 = _model(alpha=0.9, trans_input="absolute")
-    m0 = _model(alpha=0.0, trans_input="absolute")
-    m0.load_state_dict(m9.state_dict())
-    p9, p0 = m9(x, eps).pred, m0(x, eps).pred
-    assert torch.allclose(p9, 0.9 * x[:, :-1] + 0.1 * p0, atol=1e-5)
-    assert not torch.allclose(p9, p0)
-    # velocity input: the pose part obeys the same identity, the translation does it on (dx, dy, z)
     v9 = _model(alpha=0.9)
     v0 = _model(alpha=0.0)
     v0.load_state_dict(v9.state_dict())
     q9, q0 = v9(x, eps).pred, v0(x, eps).pred
     assert torch.allclose(q9[..., 3:], 0.9 * x[:, :-1, 3:] + 0.1 * q0[..., 3:], atol=1e-5)
+    assert not torch.allclose(q9, q0)
     r = velocity_repr(x)[:, :-1, :3]
     d9 = q9[..., :2] - x[:, :-1, :2]
     d0 = q0[..., :2] - x[:, :-1, :2]
     assert torch.allclose(d9, 0.9 * r[..., :2] + 0.1 * d0, atol=1e-5)
     assert torch.allclose(q9[..., 2], 0.9 * x[:, :-1, 2] + 0.1 * q0[..., 2], atol=1e-5)
+
+
+def test_residual_base_is_the_last_frame_without_coefficients():
+    r, r1, r2 = torch.randn(3, 4, 135).unbind(0)
+    assert residual_base(r, r1, r2, None) is r
+    coef = torch.randn(2, 135)
+    assert torch.allclose(residual_base(r, r1, r2, coef), r + coef[0] * (r - r1) + coef[1] * (r1 - r2))
+    assert torch.equal(residual_base(r, r1, r2, torch.zeros(2, 135)), r)
 
 
 def test_cross_conditioning_is_wired():
@@ -151,15 +155,23 @@ def _teacher_forced_steps(m, x, eps):
     return torch.stack(steps, 1)
 
 
+def _projected(pred):
+    """forward's predictions (B, T, 135) with their 6D made orthonormal, as step feeds its own back."""
+    return project_6d(pred.flatten(0, 1)).unflatten(0, pred.shape[:2])
+
+
 @pytest.mark.parametrize("rnn", ["gru", "lstm"])
-@pytest.mark.parametrize("trans_input", ["velocity", "heading", "absolute"])
+@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
 @pytest.mark.parametrize("decoder_sees_frame", [False, True])
-def test_step_matches_forward(rnn, trans_input, decoder_sees_frame):
-    m = _model(rnn=rnn, trans_input=trans_input, project_6d=False, decoder_sees_frame=decoder_sees_frame)
+@pytest.mark.parametrize("residual", ["alpha", "linear_except_step"])
+def test_step_matches_forward(rnn, trans_input, decoder_sees_frame, residual):
+    m = _model(rnn=rnn, trans_input=trans_input, decoder_sees_frame=decoder_sees_frame, residual=residual)
+    if residual != "alpha":  # a forecast whose both coefficients matter
+        m.forecast_coef.copy_(torch.stack([torch.full((135,), 0.6), torch.full((135,), -0.3)]) * m._forecast_mask())
     x = _x()
     eps = torch.randn(3, 6, 10)
     ref = m(x, eps).pred
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), _projected(ref), atol=1e-5)
 
 
 def _real_features(T=40):
@@ -195,11 +207,11 @@ def test_heading_of_real_walk_follows_the_path():
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
 def test_step_with_posterior_sees_next_decodes_prior_samples(trans_input):
     """With posterior_sees_next, generation draws z from N(0, I): step(eps) == forward(eps, from_prior)."""
-    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True)
+    m = _model(trans_input=trans_input, decoder_sees_frame=True, posterior_sees_next=True)
     x = _x()
     eps = torch.randn(3, 6, 10)
     ref = m(x, eps=eps, from_prior=True).pred
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), _projected(ref), atol=1e-5)
     # the posterior does see the next frame: changing only the last frame moves the last posterior
     x2 = x.clone()
     x2[:, -1, 10:] += 0.5
@@ -325,86 +337,36 @@ def test_step_with_the_fitted_prior_process_decodes_its_samples(trans_input):
     """prior_process="fitted": step(eps) == forward(eps, from_prior), both running the process
     from its start, after fit_prior_process has moved it far from N(0, I); a model that cannot
     have the process says why."""
-    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
-               prior_process="fitted")
+    m = _model(trans_input=trans_input, decoder_sees_frame=True, posterior_sees_next=True, prior_process="fitted")
     x = _x(T=12)
     white = m(x, eps=torch.randn(3, 11, 10), from_prior=True).pred
     p = m.fit_prior_process(_x(B=16, T=30) * 3)
     assert set(p) == {"mean", "phi", "gain", "theta"} and (m.z_phi > 0).any() and not torch.equal(m.z_gain, torch.ones(10))
     eps = torch.randn(3, 11, 10)
     ref = m(x, eps=eps, from_prior=True).pred
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
+    assert torch.allclose(_teacher_forced_steps(m, x, eps), _projected(ref), atol=1e-5)
     assert not torch.allclose(ref, white, atol=1e-3)
     with pytest.raises(ValueError, match="prior_process"):
         VRNNConfig(**TINY, prior_process="fitted")  # the paper's posterior has no N(0, I) prior to replace
-    with pytest.raises(ValueError, match="prior_process"):
-        VRNNConfig(**TINY, posterior_sees_next=True, learned_prior=True, prior_process="fitted")
     with pytest.raises(ValueError, match="prior_process"):
         VRNNConfig(**TINY, posterior_sees_next=True, prior_process="ar")
     with pytest.raises(ValueError, match="prior_process"):
         _model(posterior_sees_next=True).fit_prior_process(x)
 
 
-@pytest.mark.parametrize("rnn", ["gru", "lstm"])
-@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual", ["alpha", "velocity", "velocity_grounded", "pose_velocity", "extrapolated",
-                                      "pose_extrapolated", "linear", "pose_linear", "linear_except_step"])
-def test_step_with_learned_prior_samples_the_prior(rnn, trans_input, residual):
-    """With learned_prior, generation draws z from p(z | past): step(eps) == forward(from_prior, eps),
-    and the KL the loss sees (of the relative posterior, to N(0, I)) is KL(q || p)."""
-    m = _model(rnn=rnn, trans_input=trans_input, project_6d=False, decoder_sees_frame=True,
-               posterior_sees_next=True, learned_prior=True, residual=residual)
-    x = _x()
-    eps = torch.randn(3, 6, 10)
-    ref = m(x, eps=eps, from_prior=True).pred
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
-    assert torch.equal(m.predict(x, eps), ref)
-    out = m(x)
-    for (mu, lv), (qm, qv), (pm, pv) in zip(out.posteriors, out.extras["q"], out.extras["p"]):
-        q = torch.distributions.Normal(qm, torch.exp(0.5 * qv))
-        p = torch.distributions.Normal(pm, torch.exp(0.5 * pv))
-        torch.testing.assert_close(kl_normal(mu, lv), torch.distributions.kl_divergence(q, p), atol=1e-5, rtol=1e-4)
-    # the prior sees only the past: changing the last frame leaves every prior unchanged
-    x2 = x.clone()
-    x2[:, -1, 10:] += 0.5
-    torch.testing.assert_close(m(x2).extras["p"][1][0], out.extras["p"][1][0])
-    assert (m(x2).extras["q"][1][0][:, -1] - out.extras["q"][1][0][:, -1]).abs().max() > 1e-4
-
-
-@pytest.mark.parametrize("trans_input", ["velocity", "heading", "absolute"])
-@pytest.mark.parametrize("posterior_sees_next", [False, True])
-def test_velocity_residual_step_matches_forward_and_continues_the_motion(trans_input, posterior_sees_next):
-    m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True,
-               posterior_sees_next=posterior_sees_next, residual="velocity")
-    x = _x()
-    eps = torch.randn(3, 6, 10)
-    ref = m.predict(x, eps)
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
-    with torch.no_grad():  # a network output of 0 continues the current change: n_i + alpha (n_i - n_{i-1})
-        for head in (m.out_t[2], m.out_p[2]):
-            head.weight.zero_(), head.bias.zero_()
-    n = m.normalize(m.representation(x))
-    pairs = torch.stack([x[:, :-1], m.predict(x, eps)], 2).flatten(0, 1)  # (input frame, its prediction)
-    r_pred = m.normalize(m.representation(pairs))[:, 1].reshape(3, 6, 135)
-    change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
-    want = n[:, :-1] + 0.9 * change
-    sl = slice(None) if trans_input == "absolute" else slice(2, None)  # x, y are integrated, not represented
-    assert torch.allclose(r_pred[:, 1:, sl], want[:, 1:, sl], atol=1e-4)
-
-
-def _zero_output_predictions(trans_input, residual, forecast_coef=None, **kw):
+def _zero_output_predictions(trans_input, residual, forecast_coef=None):
     """For a model with this residual: check step == forward (white and fitted prior process),
     then zero the output heads (f = every feature's mean) and return (n, r_pred), the normalised
     representation of the inputs (3, 7, 135) and of each one-step prediction (3, 6, 135).
-    ``forecast_coef``: (2, 135) set into the "linear" residual's buffer."""
+    ``forecast_coef``: (2, 135) set into the fitted forecast's buffer."""
     for prior_process in ("white", "fitted"):
-        m = _model(trans_input=trans_input, project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
-                   residual=residual, prior_process=prior_process, **kw)
+        m = _model(trans_input=trans_input, decoder_sees_frame=True, posterior_sees_next=True,
+                   residual=residual, prior_process=prior_process)
         if forecast_coef is not None:
             m.forecast_coef.copy_(forecast_coef)
         x = _x()
         eps = torch.randn(3, 6, 10)
-        assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
+        assert torch.allclose(_teacher_forced_steps(m, x, eps), _projected(m.predict(x, eps)), atol=1e-5)
     with torch.no_grad():
         for head in (m.out_t[2], m.out_p[2]):
             head.weight.zero_(), head.bias.zero_()
@@ -414,46 +376,24 @@ def _zero_output_predictions(trans_input, residual, forecast_coef=None, **kw):
 
 
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual, kept", [("velocity_grounded", [2]), ("pose_velocity", [0, 1, 2])])
-def test_partial_velocity_residuals_pull_only_their_alpha_features(trans_input, residual, kept):
-    """residual="velocity_grounded" (the height) and "pose_velocity" (the root's three: pelvis step
-    and height): step == forward (with the fitted prior process too); with a network output of 0
-    every other feature continues its change, and the kept ones move 10 % of the way to f = 0
-    (their mean), as in "alpha"."""
-    n, r_pred = _zero_output_predictions(trans_input, residual)
-    change = n[:, :-1] - torch.cat([n[:, :1], n[:, :-2]], 1)
-    assert torch.allclose(r_pred[:, 1:, 3:], (n[:, :-1] + 0.9 * change)[:, 1:, 3:], atol=1e-4)
-    assert torch.allclose(r_pred[..., kept], 0.9 * n[:, :-1, kept], atol=1e-4)
-
-
-@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual, extrapolated", [("extrapolated", slice(0, None)), ("pose_extrapolated", slice(3, None))])
-def test_extrapolated_residuals_pull_the_linear_extrapolation(trans_input, residual, extrapolated):
-    """residual="extrapolated": x_i = alpha (2 x_{i-1} - x_{i-2}) + (1 - alpha) f for every feature,
-    "pose_extrapolated" for the joint rotations only (the root's three as in "alpha"). step ==
-    forward (white and fitted prior process); with a network output of 0 (every feature's mean)
-    the prediction is 0.9 of the extrapolation, in normalised units."""
-    n, r_pred = _zero_output_predictions(trans_input, residual)
-    last, prev = n[:, :-1], torch.cat([n[:, :1], n[:, :-2]], 1)
-    want = 0.9 * last
-    want[..., extrapolated] = 0.9 * (2 * last - prev)[..., extrapolated]
+def test_alpha_residual_pulls_the_last_frame(trans_input):
+    """residual="alpha" (the paper): with a network output of 0 (every feature's mean) the
+    prediction is 0.9 of the last frame, in normalised units."""
+    n, r_pred = _zero_output_predictions(trans_input, "alpha")
     sl = slice(2, None)  # x, y are integrated, not represented
-    assert torch.allclose(r_pred[..., sl], want[..., sl], atol=1e-4)
-    assert not torch.allclose(r_pred[:, 1:, 3:], 0.9 * last[:, 1:, 3:], atol=1e-2)  # not the plain "alpha"
+    assert torch.allclose(r_pred[..., sl], 0.9 * n[:, :-1, sl], atol=1e-4)
 
 
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual, still", [("linear", []), ("pose_linear", [0, 1, 2]), ("linear_except_step", [0, 1])])
-def test_linear_residuals_pull_their_fitted_forecast(trans_input, residual, still):
-    """residual="linear": x_i = alpha (x_{i-1} + a (x_{i-1} - x_{i-2}) + b (x_{i-2} - x_{i-3})) +
-    (1 - alpha) f per feature, with the frames before a window's first equal to it (a = b = 0,
-    i.e. "alpha", for the root's three with "pose_linear" and the horizontal step with
-    "linear_except_step", as their fits leave them). step == forward (white and fitted prior
-    process); with f = 0 the prediction is 0.9 of that forecast."""
+def test_linear_except_step_residual_pulls_its_fitted_forecast(trans_input):
+    """residual="linear_except_step": x_i = alpha (x_{i-1} + a (x_{i-1} - x_{i-2}) + b (x_{i-2} -
+    x_{i-3})) + (1 - alpha) f per feature, with the frames before a window's first equal to it
+    (a = b = 0, the paper's pull, for the horizontal step, as the fit leaves it). step ==
+    forward (white and fitted prior process); with f = 0 the prediction is 0.9 of that forecast."""
     g = torch.Generator().manual_seed(4)
     coef = torch.stack([torch.rand(135, generator=g) + 0.5, -0.6 * torch.rand(135, generator=g)])
-    coef[:, still] = 0
-    n, r_pred = _zero_output_predictions(trans_input, residual, coef)
+    coef[:, [0, 1]] = 0
+    n, r_pred = _zero_output_predictions(trans_input, "linear_except_step", coef)
     last = n[:, :-1]
     prev = torch.cat([n[:, :1], n[:, :-2]], 1)
     prev2 = torch.cat([n[:, :1], n[:, :1], n[:, :-3]], 1)
@@ -462,49 +402,6 @@ def test_linear_residuals_pull_their_fitted_forecast(trans_input, residual, stil
     assert torch.allclose(r_pred[..., sl], want[..., sl], atol=1e-4)
     extrapolated = 0.9 * (2 * last - prev)
     assert not torch.allclose(r_pred[:, 2:, 3:], extrapolated[:, 2:, 3:], atol=1e-2)  # b matters from the third frame
-
-
-@pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual", ["alpha", "pose_linear"])
-def test_skip_adds_beta_times_the_frame_to_the_pull_target(trans_input, residual):
-    """skip = beta: the pull's target is beta n_{i-1} + f. step == forward (white and fitted prior
-    process); with f = 0 the prediction is 0.9 base + 0.1 beta n_{i-1}, in normalised units (base:
-    n_{i-1} for "alpha", the fitted forecast for the linear family, here with a = b = 0)."""
-    coef = torch.zeros(2, 135) if residual == "pose_linear" else None
-    n, r_pred = _zero_output_predictions(trans_input, residual, coef, skip=0.8)
-    want = (0.9 + 0.1 * 0.8) * n[:, :-1]
-    sl = slice(2, None)  # x, y are integrated, not represented
-    assert torch.allclose(r_pred[..., sl], want[..., sl], atol=1e-4)
-    assert not torch.allclose(r_pred[..., sl], 0.9 * n[:, :-1, sl], atol=1e-2)  # not without the skip
-    with pytest.raises(ValueError, match="skip"):
-        VRNNConfig(residual="velocity", skip=0.5)
-    with pytest.raises(ValueError, match="skip"):
-        VRNNConfig(skip=1.5)
-
-
-def test_posterior_sees_change_codes_the_next_frames_change_and_generation_is_unchanged(tmp_path):
-    """posterior_sees_change: the posterior's code depends on the next frame's change in units of
-    ``change_scale`` (fit_normalization: each feature's mean |n_{i+1} - n_i|, kept by a
-    checkpoint); generation, which draws z from the prior, is step == forward(from_prior) as before;
-    refused without posterior_sees_next."""
-    m = _model(trans_input="heading", project_6d=False, decoder_sees_frame=True, posterior_sees_next=True,
-               posterior_sees_change=True, prior_process="fitted")
-    x = _x()
-    eps = torch.randn(3, 6, 10)
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), m.predict(x, eps), atol=1e-5)
-    mu = m.posterior_codes(x)[0]
-    with torch.no_grad():  # the change's embedding switched off: a different code of the same frames
-        m.embed_change[0].weight.zero_()
-    assert (m.posterior_codes(x)[0] - mu).abs().max() > 1e-3
-    clips = [torch.cumsum(torch.randn(40, 135) * 0.01, 0) + torch.linspace(0, 1, 135) for _ in range(3)]
-    m.fit_normalization(clips)
-    n = [m.normalize(m.representation(c)) for c in clips]
-    want = torch.cat([v[1:] - v[:-1] for v in n]).abs().mean(0).clamp_min(1e-3)
-    torch.testing.assert_close(m.change_scale, want)
-    save_checkpoint(tmp_path / "c.pt", m)
-    torch.testing.assert_close(load_checkpoint(tmp_path / "c.pt").change_scale, want)
-    with pytest.raises(ValueError, match="posterior_sees_change"):
-        VRNNConfig(posterior_sees_change=True)
 
 
 def test_fit_linear_forecast_recovers_an_ar2_process_and_leaves_still_features_alone(tmp_path):
@@ -532,29 +429,64 @@ def test_fit_linear_forecast_recovers_an_ar2_process_and_leaves_still_features_a
     assert coef[:, 7].abs().max() == 0
     with pytest.raises(ValueError, match="fit_linear_forecast"):
         fit_linear_forecast([torch.zeros(4, 135)])
-    m = TwoStreamVRNN(VRNNConfig(**TINY, trans_input="heading", residual="linear"))
-    assert torch.equal(m.forecast_coef, torch.stack([torch.ones(135), torch.zeros(135)]))  # "extrapolated" until fitted
+    m = TwoStreamVRNN(VRNNConfig(**TINY, trans_input="heading", residual="linear_except_step"))
+    extrapolation = torch.stack([torch.ones(135), torch.zeros(135)])
+    extrapolation[0, :2] = 0
+    assert torch.equal(m.forecast_coef, extrapolation)  # the linear extrapolation (but the step) until fitted
     clips = [c.float() for c in _real_features(T=40)[None]]
     m.fit_normalization(clips)
-    assert torch.equal(m.forecast_coef, fit_linear_forecast([m.representation(c) for c in clips]))
-    assert not torch.equal(m.forecast_coef[1], torch.zeros(135))
+    fit = fit_linear_forecast([m.representation(c) for c in clips])
+    assert m.forecast_coef[:, :2].abs().max() == 0  # the horizontal step keeps the pull on the last frame
+    assert torch.equal(m.forecast_coef[:, 2:], fit[:, 2:]) and not torch.equal(m.forecast_coef[1], torch.zeros(135))
     save_checkpoint(tmp_path / "linear.pt", m)
     assert torch.equal(load_checkpoint(tmp_path / "linear.pt").forecast_coef, m.forecast_coef)
-    pose_only = TwoStreamVRNN(VRNNConfig(**TINY, trans_input="heading", residual="pose_linear"))
-    pose_only.fit_normalization(clips)
-    assert pose_only.forecast_coef[:, :3].abs().max() == 0  # the root's three keep "alpha"
-    assert torch.equal(pose_only.forecast_coef[:, 3:], m.forecast_coef[:, 3:])
-    no_step = TwoStreamVRNN(VRNNConfig(**TINY, trans_input="heading", residual="linear_except_step"))
-    no_step.fit_normalization(clips)
-    assert no_step.forecast_coef[:, :2].abs().max() == 0  # the horizontal step keeps "alpha"
-    assert torch.equal(no_step.forecast_coef[:, 2:], m.forecast_coef[:, 2:])
+    alpha = TwoStreamVRNN(VRNNConfig(**TINY))
+    assert alpha.forecast_coef is None and "forecast_coef" not in alpha.state_dict()  # a = b = 0: nothing to fit
 
 
-def test_learned_prior_needs_posterior_sees_next():
-    with pytest.raises(ValueError, match="learned_prior"):
-        VRNNConfig(learned_prior=True)
-    with pytest.raises(ValueError, match="residual"):
-        VRNNConfig(residual="acceleration")
+def test_each_option_accepts_exactly_its_listed_values():
+    """The values each option of VRNNConfig accepts, written out: adding one is a decision this
+    test makes visible (every value is used by the shipped model or a stored result)."""
+    assert OPTIONS == {"rnn": ("gru", "lstm"), "trans_input": ("velocity", "heading"),
+                       "residual": ("alpha", "linear_except_step"), "prior_process": ("white", "fitted")}
+    assert {f.name for f in dataclasses.fields(VRNNConfig)} == {
+        "floor_height", "rotate_z", "rnn", "alpha", "trans_input", "trans_embed", "pose_embed", "trans_hidden",
+        "pose_hidden", "trans_latent", "pose_latent", "decoder_sees_frame", "posterior_sees_next", "residual",
+        "prior_process", "prior_timescale"}
+    for name, allowed in OPTIONS.items():
+        for value in allowed:
+            if not (name == "prior_process" and value == "fitted"):
+                VRNNConfig(**{name: value})
+        with pytest.raises(ValueError, match=name):
+            VRNNConfig(**{name: "acceleration"})
+    for gone in ("absolute",):
+        with pytest.raises(ValueError, match="trans_input"):
+            VRNNConfig(trans_input=gone)
+    with pytest.raises(ValueError, match="prior_timescale"):
+        VRNNConfig(prior_timescale=0.5)
+
+
+def test_a_checkpoint_that_recorded_a_removed_option_loads_only_at_its_kept_value(tmp_path):
+    """Checkpoints written before an option was removed record it: at the one value the lab kept
+    (REMOVED_OPTIONS) the file loads, and the same weights give the same predictions; any other
+    value is a CheckpointError naming the file and the option."""
+    from lab.models import CheckpointError
+    from lab.models.validate import state_sha256
+
+    m = _model()
+    save_checkpoint(tmp_path / "m.pt", m)
+    ck = torch.load(tmp_path / "m.pt", weights_only=True)
+    ck["model_config"].update(REMOVED_OPTIONS)
+    torch.save(ck, tmp_path / "old.pt")
+    x, eps = _x(), torch.randn(3, 6, 10)
+    assert torch.equal(load_checkpoint(tmp_path / "old.pt")(x, eps).pred, m(x, eps).pred)
+    for name, other in (("learned_prior", True), ("skip", 0.5), ("height", "lowest_joint"), ("project_6d", False),
+                        ("posterior_sees_change", True)):
+        bad = dict(ck, model_config={**ck["model_config"], name: other})
+        bad["state_sha256"] = state_sha256(bad["state_dict"])
+        torch.save(bad, tmp_path / "bad.pt")
+        with pytest.raises(CheckpointError, match=rf"bad.pt.*VRNNConfig.{name} = .*removed"):
+            load_checkpoint(tmp_path / "bad.pt")
 
 
 @pytest.mark.parametrize("posterior_sees_next", [False, True])
@@ -655,31 +587,3 @@ def test_pose_prior_shapes_and_loss():
     assert pose_prior_loss(prior, pose6d).shape == (2, 4)
     small = sum(p.numel() for p in prior.parameters())
     assert small < 100_000
-
-
-@pytest.mark.parametrize("trans_input", ["velocity", "heading", "absolute"])
-def test_lowest_joint_height_step_matches_forward_and_inverts(trans_input):
-    from lab.models.common import lowest_joint_drop
-
-    x = _real_features()[None].float()
-    # the drop is what the body's joint positions give: pelvis z minus the lowest joint's z
-    from lab.motion import Motion
-
-    j = Motion.from_features(x[0], 30.0).joint_positions().float()
-    assert torch.allclose(lowest_joint_drop(x[0]), j[:, 0, 2] - j[..., 2].amin(-1), atol=1e-5)
-    m = _model(trans_input=trans_input, project_6d=False, height="lowest_joint", posterior_sees_next=True,
-               learned_prior=True)
-    m.fit_normalization([x[0]])
-    r = m.representation(x)
-    # the vertical feature is the lowest joint's height (standing on the floor: a few cm), and
-    # _from_repr of the real next representation gives the real next frame back
-    assert torch.allclose(r[..., 2], j[..., 2].amin(-1)[None], atol=1e-5)
-    assert torch.allclose(m._from_repr(r[:, 1:], x[:, :-1]), x[:, 1:], atol=1e-5)
-    eps = torch.randn(1, x.shape[1] - 1, m.noise_dim)
-    ref = m(x, eps, from_prior=True).pred
-    assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-4)
-
-
-def test_unknown_height_is_refused():
-    with pytest.raises(ValueError, match="height"):
-        VRNNConfig(height="head")

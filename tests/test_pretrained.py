@@ -17,7 +17,7 @@ from lab.models import TwoStreamVRNN, load_pose_prior, load_pretrained
 from lab.motion.features import FEATURE_FIELDS
 from lab.pretrained import C_MODEL_PATH, POSE_PRIOR_PATH
 from lab.pretrained.train_shipped import MODEL_CONFIG, TRAIN_CONFIG
-from lab.train import train_config_from_dict
+from lab.train import REMOVED_OPTIONS, train_config_from_dict
 
 N = 300  # 10 s at 30 fps
 
@@ -59,11 +59,11 @@ def test_config_as_documented(model):
     assert c.prior_process == "fitted" and c.prior_timescale == 8.0 and float(model.z_phi.median()) > 0.9
     assert not torch.equal(model.z_gain, torch.ones_like(model.z_gain))
     tc = model.checkpoint_info["train_config"]
-    # every stored field is the recipe's; fields added to TrainConfig since the checkpoint was
-    # written (contact_labels, contact_windows) are absent from it and mean their defaults; the
-    # representation choices it still records there are the model config's now (load_checkpoint
-    # moved them, and MODEL_CONFIG above has them)
-    assert set(tc) - set(FEATURE_FIELDS) <= set(dataclasses.asdict(TRAIN_CONFIG))
+    # every stored field is the recipe's, or an option the lab removed since, at the value it kept
+    # (REMOVED_OPTIONS); the representation choices it still records there are the model
+    # config's now (load_checkpoint moved them, and MODEL_CONFIG above has them)
+    assert set(tc) - set(FEATURE_FIELDS) - set(REMOVED_OPTIONS) <= set(dataclasses.asdict(TRAIN_CONFIG))
+    assert {k: tc[k] for k in REMOVED_OPTIONS if k in tc} == {k: REMOVED_OPTIONS[k] for k in REMOVED_OPTIONS if k in tc}
     assert {k: tc[k] for k in FEATURE_FIELDS} == {k: getattr(MODEL_CONFIG, k) for k in FEATURE_FIELDS}
     assert train_config_from_dict(tc) == TRAIN_CONFIG
     assert tc["fps"] == 30.0 and tc["kl_mode"] == "charbonnier_sequence" and tc["lambda_vp"] == 1e-4

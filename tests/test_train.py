@@ -67,7 +67,7 @@ def test_training_learns_beyond_collapse(clips):
     assert sum(h["loss"][-20:]) < 0.85 * sum(h["loss"][:20])
     with torch.no_grad():
         n = m.normalize(m.representation(windows))[:, :-1]
-        collapsed = pose_l1(m._from_repr(m.denormalize(0.9 * n), windows[:, :-1]))
+        collapsed = pose_l1(m.from_representation(m.denormalize(0.9 * n), windows[:, :-1]))
         trained = pose_l1(m(windows, eps).pred)
     zero_velocity = pose_l1(windows[:, :-1])
     assert trained < 0.95 * zero_velocity < collapsed, (trained, zero_velocity, collapsed)
@@ -253,67 +253,6 @@ def test_training_with_the_contact_term_runs(clips):
     assert len(r.history["contact"]) == 4 and all(v >= 0 for v in r.history["contact"])
 
 
-def test_foot_contact_loss_with_own_labels_follows_the_predicted_feet():
-    from lab.data import load_sample
-    from lab.losses import foot_contact_loss
-
-    x = prepare_clips([load_sample("walk")], mirror=False, floor_height=True)[0][None].double()
-    glide = x[:, 1:].clone()
-    glide[..., 0] += 0.03  # planted feet slide 3 cm a frame
-    exact, slid = (float(foot_contact_loss(p, x, x, labels="own")) for p in (x[:, 1:], glide))
-    assert exact < 0.3 * slid
-    # a body in the air has no foot on the floor: nothing is planted by its own labels, while
-    # the real window's labels still plant (and so penalise) its sliding feet
-    up = glide.clone()
-    up[..., 2] += 0.5
-    x_up = x.clone()
-    x_up[..., 2] += 0.5
-    assert float(foot_contact_loss(up, x_up, x, labels="own")) == 0.0
-    assert float(foot_contact_loss(up, x_up, x, labels="real")) > 0.5 * slid
-    with pytest.raises(ValueError, match="labels"):
-        foot_contact_loss(glide, x, x, labels="pred")
-    with pytest.raises(ValueError, match="contact_labels"):
-        TrainConfig(contact_labels="pred")
-
-
-def test_contact_term_on_teacher_forced_windows_only(clips):
-    """contact_windows="teacher_forced": the contact term skips the own-rollout rows of the batch."""
-    kw = dict(lambda_contact=5.0, own_rollout=0.5, own_rollout_ramp=0.0, steps=3)
-    both = train(_model(trans_input="heading"), clips, _cfg(**kw), progress=False).history["contact"]
-    real = train(_model(trans_input="heading"), clips, _cfg(contact_windows="teacher_forced", **kw),
-                 progress=False).history["contact"]
-    assert all(v >= 0 for v in real) and real[0] != both[0]
-    with pytest.raises(ValueError, match="contact_windows"):
-        TrainConfig(contact_windows="own")
-
-
-def test_floor_loss_sees_a_body_off_its_real_height_only():
-    from lab.data import load_sample
-    from lab.losses import floor_loss
-
-    x = prepare_clips([load_sample("walk")], mirror=False, floor_height=True)[0][None].double()
-    target = x[:, 1:]
-    assert float(floor_loss(target, target)) == 0.0
-    # the pelvis 4 cm higher than the legs allow: 4 cm in every frame, per sequence
-    up = target.clone()
-    up[..., 2] += 0.04
-    torch.testing.assert_close(float(floor_loss(up, target, reduction="mean")), 4.0, rtol=1e-6, atol=1e-6)
-    assert float(floor_loss(up, target)) == pytest.approx(4.0 * target.shape[1])
-    # walking 3 cm further a frame keeps the body's lowest point where it was: not the floor term's business
-    glide = target.clone()
-    glide[..., 0] += 0.03
-    assert float(floor_loss(glide, target)) < 1e-6
-    # both knees bent 90 degrees more at the real pelvis height: the feet leave the floor
-    from lab.geometry.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
-
-    bent = target.clone()
-    bend = axis_angle_to_matrix(torch.tensor([torch.pi / 2, 0.0, 0.0], dtype=x.dtype))
-    for knee in (4, 5):  # SMPL22 left and right knee
-        sl = slice(3 + 6 * knee, 3 + 6 * (knee + 1))
-        bent[..., sl] = matrix_to_rot6d(rot6d_to_matrix(target[..., sl]) @ bend)
-    assert float(floor_loss(bent, target, reduction="mean")) > 5.0
-
-
 def test_joint_loss_is_the_mean_joint_distance_in_cm():
     from lab.data import load_sample
     from lab.geometry.rotations import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
@@ -340,12 +279,29 @@ def test_joint_loss_is_the_mean_joint_distance_in_cm():
     assert turned(names.index("spine1")) > 3 * turned(names.index("left_wrist")) > 0
 
 
-def test_training_with_the_floor_forecast_and_joint_terms_runs(clips):
+def test_training_with_the_forecast_and_joint_terms_runs(clips):
     r = train(_model(trans_input="heading", posterior_sees_next=True, decoder_sees_frame=True, floor_height=True), clips,
-              _cfg(lambda_floor=5.0, lambda_forecast=1.0, lambda_joint=1.0, steps=4), progress=False)
-    assert len(r.history["floor"]) == 4 and all(v >= 0 for v in r.history["floor"])
+              _cfg(lambda_forecast=1.0, lambda_joint=1.0, steps=4), progress=False)
     assert len(r.history["forecast"]) == 4 and all(v > 0 for v in r.history["forecast"])
     assert len(r.history["joint"]) == 4 and all(v > 0 for v in r.history["joint"])
+
+
+def test_a_train_config_that_recorded_a_removed_option_reads_only_at_its_kept_value():
+    """A checkpoint's train_config written before an option was removed records it: at the one
+    value training now runs as it reads as today's TrainConfig; any other value is refused by
+    name (a resumed run must not silently drop a term it was trained with)."""
+    from lab.models import CheckpointError
+    from lab.train import REMOVED_OPTIONS, train_config_from_dict
+
+    assert REMOVED_OPTIONS == {"weight_decay": 0.0, "contact_labels": "real", "contact_windows": "all", "lambda_floor": 0.0}
+    tc = dataclasses.asdict(_cfg(steps=7))
+    assert train_config_from_dict({**tc, **REMOVED_OPTIONS}) == _cfg(steps=7)
+    for name, other in (("weight_decay", 0.01), ("contact_labels", "own"), ("contact_windows", "teacher_forced"),
+                        ("lambda_floor", 5.0)):
+        with pytest.raises(CheckpointError, match=rf"x.pt: TrainConfig.{name} = .*removed"):
+            train_config_from_dict({**tc, name: other}, "x.pt")
+        with pytest.raises(TypeError):
+            TrainConfig(**{name: other})
 
 
 # --- training's fast path (TrainConfig.path, issue 16) -----------------------------------------
@@ -353,7 +309,7 @@ SHIPPED_LIKE = dict(trans_input="heading", decoder_sees_frame=True, posterior_se
                     residual="linear_except_step", alpha=0.97)
 
 
-@pytest.mark.parametrize("extra", [{}, {"learned_prior": True}, {"posterior_sees_next": False}])
+@pytest.mark.parametrize("extra", [{}, {"posterior_sees_next": False}])
 def test_forward_with_forecast_decodes_predict_in_the_same_pass(clips, extra):
     model = _model(**{**SHIPPED_LIKE, **extra}).train()
     x = sample_batch(clips, 6, 20, torch.Generator().manual_seed(1))
@@ -427,3 +383,23 @@ def test_a_step_by_hand_is_the_first_step_of_train(clips):
     result = train(model, clips, cfg, progress=False)
     assert {k: result.history[k][0] for k in parts} == parts
     assert set(parts) >= {"loss", "rec", "kl", "joint", "forecast", "grad_norm", "kl_raw_0", "kl_raw_1"}
+
+
+def test_each_training_option_accepts_exactly_its_listed_values():
+    """The values each option of TrainConfig accepts, written out: adding one is a decision this
+    test makes visible (every value is used by the shipped model or a stored result)."""
+    from lab.losses.kl import KL_MODES
+    from lab.train import PRECISIONS, TRAIN_PATHS
+
+    assert PRECISIONS == ("float32", "bfloat16") and TRAIN_PATHS == ("fast", "reference")
+    assert KL_MODES == ("standard", "charbonnier_sequence", "charbonnier_mean", "standard_mean")
+    assert {f.name for f in dataclasses.fields(TrainConfig)} == {
+        "lambda_ts", "lambda_kl", "lambda_vp", "kl_mode", "reduction", "rec_units", "steps", "batch_size", "seq_len",
+        "lr", "lr_final", "grad_clip", "seed", "mirror", "fps", "own_rollout", "own_rollout_ramp", "lambda_contact",
+        "lambda_forecast", "lambda_joint", "device", "precision", "path"}
+    for name, allowed in (("precision", PRECISIONS), ("path", TRAIN_PATHS), ("kl_mode", KL_MODES),
+                          ("reduction", ("sum", "mean")), ("rec_units", ("step", "raw"))):
+        for value in allowed:
+            TrainConfig(**{name: value})
+        with pytest.raises(ValueError, match=name):
+            TrainConfig(**{name: "other"})

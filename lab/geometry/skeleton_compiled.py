@@ -3,7 +3,7 @@ joint term (``lab.losses.joint_losses(..., compiled=True)``).
 
 In torch, ``forward_kinematics(skeleton, rot6d_to_matrix(r6), trans)`` is ~20 elementwise ops
 over the whole batch for Gram-Schmidt, then 2 x 21 batched 3 x 3 products one joint after
-another (torch's small-matrix kernel takes ~90 ns a product), and autograd records and
+another (each a small-matrix kernel call), and autograd records and
 reverses every one. Here one machine-code loop over frames and joints does the same
 arithmetic,
 
@@ -20,9 +20,8 @@ children before their parents,
 then through Gram-Schmidt for each joint (``skeleton_compiled_kernel.backward``). The numbers
 are float32 like torch's, summed in another order: they agree with the torch version to float32
 rounding, not bit for bit (``tests/test_skeleton_motion.py`` checks values and gradients). numba is
-imported on first use; where it is missing, ``available()`` says why and the callers keep the
-torch version. The kernels are cached in ``lab/__pycache__`` (numba's ``cache=True``): the
-first run on a machine compiles them (a few seconds).
+imported on first use (it is a large import). The kernels are cached in ``lab/__pycache__``
+(numba's ``cache=True``): the first run on a machine compiles them.
 """
 
 from __future__ import annotations
@@ -31,27 +30,18 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ..utils import numba_unavailable
 from .rotations import ROT6D_EPS
 from .skeleton import Skeleton
 
-__all__ = ["available", "forward_kinematics_6d"]
+__all__ = ["forward_kinematics_6d"]
 
 
 _KERNELS = None
 
 
-def available() -> str | None:
-    """None if numba can be imported (the compiled kernels can run); otherwise why not."""
-    return numba_unavailable()
-
-
 def _kernels():
     global _KERNELS
     if _KERNELS is None:
-        reason = available()
-        if reason is not None:
-            raise RuntimeError(f"forward_kinematics_6d: {reason}")
         from .skeleton_compiled_kernel import backward, forward
 
         _KERNELS = forward, backward

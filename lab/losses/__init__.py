@@ -24,16 +24,15 @@ is set by the units the error is measured in. The paper does not state them.
 - ``"raw"``: metres and 6D entries, i.e. a Laplace of scale 1 m / 1 unit of 6D per feature.
   The one-step errors are ~0.01 in those units, so this likelihood is ~100x too broad, and the
   ELBO's optimum is a *collapsed* posterior: passing the current pose to the decoder through
-  z costs more nats of KL than it can ever save in L1. Measured on the samples (default
-  model, 800 steps): KL ~13 nats per sequence and the model no better than extrapolating the
-  velocity (rec 561 vs 552 for constant velocity, 591 for zero velocity); Psi does not help,
-  because Psi(s) ~ s - 1 for any KL worth having (its small gradient only acts once the KL
-  per sequence is < ~1 nat, i.e. after collapse).
+  z costs more nats of KL than it can ever save in L1, and the model does no better than
+  extrapolating the velocity (notebook 05, section 3, trains both). Psi does not help, because
+  Psi(s) ~ s - 1 for any KL worth having (its small gradient only acts once the KL per sequence
+  is below about a nat, i.e. after collapse).
 - ``"step"`` (the lab's default for training): each feature's error is divided by that
   feature's mean one-step change in the training windows (``step_scale``), i.e. a Laplace whose
   scale is the zero-velocity predictor's error. That trivial model then scores exactly 1 per
-  element, the KL stays Eq. 7 with lambda_KL = 1, and the posterior carries information
-  (hundreds of nats per sequence instead of ~10): the model learns. ``lab.train.train``
+  element, the KL stays Eq. 7 with lambda_KL = 1, and the posterior carries information:
+  the model learns. ``lab.train.train``
   computes the scale once from the training windows and passes it; ``total_loss`` called
   without one estimates it from the target windows themselves.
 
@@ -54,12 +53,11 @@ from ..models.pose_prior import pose_prior_loss
 from ..motion import TRANS_DIM
 from .kl import KL_MODES, kl_loss
 
-__all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss", "floor_loss",
-           "joint_loss", "joint_losses", "FOOT_JOINTS", "CONTACT_STEP_M", "CONTACT_LABELS"]
+__all__ = ["LossConfig", "reconstruction_loss", "kl_term", "total_loss", "step_scale", "foot_contact_loss",
+           "joint_loss", "joint_losses", "FOOT_JOINTS", "CONTACT_STEP_M"]
 
 FOOT_JOINTS = tuple(FOOT_CONTACT)  # SMPL22 left/right ankle, left/right foot (ball)
 CONTACT_STEP_M = 0.005  # a real foot that moves less than this per frame (horizontally) is planted
-CONTACT_LABELS = ("real", "own")
 
 
 @dataclass
@@ -166,59 +164,27 @@ def _feature_joints(x: Tensor, compiled: bool = False) -> Tensor:
 
 
 def foot_contact_loss(pred: Tensor, inputs: Tensor, real: Tensor, unit_m: float = 0.01,
-                      reduction: str = "sum", labels: str = "real") -> Tensor:
+                      reduction: str = "sum") -> Tensor:
     """Planted feet stay planted (the lab's contact term, ``TrainConfig.lambda_contact``).
 
     pred (B, T-1, 135) predictions of frames 2..T from ``inputs`` (B, T, 135) (what the model
-    was fed: real frames, or its own rollout); real (B, T, 135) the real window. For each foot
-    joint j (``FOOT_JOINTS``) and step t the foot is *planted*, c_{t,j} = 1, when
-
-        labels="real":  the real foot moves less than ``CONTACT_STEP_M`` horizontally,
-                        c_{t,j} = [|p^real_{t+1,j} - p^real_{t,j}|_xy < 5 mm];
-        labels="own":   the fed and the predicted foot are both on the floor, c_{t,j} =
-                        [z^in_{t,j} < h_j and z^pred_{t+1,j} < h_j] (h_j: ``FOOT_CONTACT``, the
-                        heights ``lab.eval.plausibility.foot_skating`` uses; features with the
-                        pelvis height above the floor, the model config's ``floor_height``). Where the
-                        model walks out of step with the real window (its own rollouts), the
-                        real labels plant the feet it is swinging; these follow its own gait.
-
-    The loss is sum_{t,j} c_{t,j} |p^pred_{t+1,j} - p^in_{t,j}|_xy / ``unit_m``: how far the
+    was fed: real frames, or its own rollout); real (B, T, 135) the real window. A foot joint j
+    (``FOOT_JOINTS``) is *planted* at step t, c_{t,j} = 1, when the real foot moves less than
+    ``CONTACT_STEP_M`` horizontally, c_{t,j} = [|p^real_{t+1,j} - p^real_{t,j}|_xy < 5 mm]. The
+    loss is sum_{t,j} c_{t,j} |p^pred_{t+1,j} - p^in_{t,j}|_xy / ``unit_m``: how far the
     predicted foot slides from where the fed frame had it, in centimetres, summed per sequence
     (``reduction="sum"``) and averaged over the batch, or averaged over elements ("mean"). The
     labels carry no gradient.
     """
-    if labels not in CONTACT_LABELS:
-        raise ValueError(f"foot_contact_loss: labels must be one of {CONTACT_LABELS}, got {labels!r}")
     f = list(FOOT_JOINTS)
     j_pred = _feature_joints(pred)[..., f, :]
     with torch.no_grad():
         j_in = _feature_joints(inputs[:, :-1])[..., f, :]
-        if labels == "real":
-            pr = _feature_joints(real)[..., f, :2]
-            planted = (pr[:, 1:] - pr[:, :-1]).norm(dim=-1) < CONTACT_STEP_M  # (B, T-1, 4)
-        else:
-            h = torch.tensor([FOOT_CONTACT[j] for j in f], dtype=pred.dtype, device=pred.device)
-            planted = (j_in[..., 2] < h) & (j_pred[..., 2] < h)
-        planted = planted.to(pred.dtype)
+        pr = _feature_joints(real)[..., f, :2]
+        planted = ((pr[:, 1:] - pr[:, :-1]).norm(dim=-1) < CONTACT_STEP_M).to(pred.dtype)  # (B, T-1, 4)
     slide = (j_pred[..., :2] - j_in[..., :2]).norm(dim=-1) / unit_m
     a = planted * slide
     return a.sum(dim=(1, 2)).mean() if reduction == "sum" else a.mean()
-
-
-def floor_loss(pred: Tensor, target: Tensor, unit_m: float = 0.01, reduction: str = "sum") -> Tensor:
-    """The body's lowest point is where the real one's is (the lab's floor term,
-    ``TrainConfig.lambda_floor``): pred, target (B, T-1, 135) predictions and their targets,
-
-        L_floor = sum_t |min_j z^pred_{t,j} - min_j z^target_{t,j}| / ``unit_m``
-
-    over the 22 joints j (forward kinematics), in centimetres, summed per sequence
-    (``reduction="sum"``) and averaged over the batch, or averaged over elements ("mean").
-    Eq. 3 scores the pelvis height and each joint's rotation apart; a body whose height and
-    legs disagree by a few centimetres each is cheap there, and in a long rollout it floats or
-    sinks. Pred and target share one frame, so this holds with or without ``floor_height``.
-    """
-    low = (_feature_joints(pred)[..., 2].amin(-1) - _feature_joints(target)[..., 2].amin(-1)).abs() / unit_m
-    return low.sum(dim=1).mean() if reduction == "sum" else low.mean()
 
 
 def joint_loss(pred: Tensor, target: Tensor, unit_m: float = 0.01, reduction: str = "sum") -> Tensor:
@@ -243,7 +209,7 @@ def joint_losses(preds: list[Tensor], target: Tensor, unit_m: float = 0.01, redu
     pass over the predictions stacked along the batch, and one over the target (apart, so that
     backward runs only where a gradient is wanted; the values are bit for bit those of separate
     calls: forward kinematics is frame by frame). ``compiled``: the forward kinematics of
-    ``lab.geometry.skeleton_compiled`` (training's fast path, where numba runs)."""
+    ``lab.geometry.skeleton_compiled`` (training's fast path)."""
     B = target.shape[0]
     joints = _feature_joints(torch.cat(preds) if len(preds) > 1 else preds[0], compiled)
     d = joints.unflatten(0, (len(preds), B)) - _feature_joints(target, compiled)

@@ -98,6 +98,7 @@ def read_checkpoint(path) -> tuple[dict, SequenceModel]:
     check_train_state(path, ck)
     ck["model_config"] = _moved_feature_fields(ck)
     cfg = config_from_dict(path, cls.config_class, ck["model_config"])
+    ck["model_config"] = dataclasses.asdict(cfg)  # as this lab reads it: removed options dropped, defaults filled
     model = build_checked(path, cls, cfg, ck["state_dict"])
     check_sha(path, ck, ck["state_dict"])
     return ck, model
@@ -110,9 +111,6 @@ def _moved_feature_fields(ck: dict) -> dict:
     if isinstance(tc, dict):
         raw.update({k: tc[k] for k in FEATURE_FIELDS if k in tc and k not in raw})
     return raw
-
-
-_read = read_checkpoint  # the name lab.cli used before
 
 
 def check_config(ck: dict, model: SequenceModel, path=None) -> None:

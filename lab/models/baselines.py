@@ -2,7 +2,7 @@
 
 Both implement ``SequenceModel`` (``lab.models.common``), so ``lab.train.train``,
 ``lab.generate.rollout`` and ``lab.losses.total_loss`` treat them like the C-model. Like the
-C-model they work on the velocity representation of the pelvis by default (dx, dy, z | 22 x 6D,
+C-model they work on the velocity representation of the pelvis (dx, dy, z | 22 x 6D,
 ``common.velocity_repr``), and their alpha-residual acts on the normalised representation.
 
 QuaterNet (Pavllo et al. 2018/2019), modified as in A.1, Fig. A.1 (``QuaterNetRNN``)::
@@ -48,6 +48,7 @@ same result as recomputing the window (the pad is zeros in hidden units, as in `
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -69,35 +70,32 @@ from .common import (
 __all__ = ["QuaterNetConfig", "QuaterNetRNN", "STCNConfig", "STCN"]
 
 
-def _check_common(name: str, alpha: float, trans_input: str) -> None:
+# Options the baselines once had, each with the one value they now run as (a checkpoint that
+# recorded it loads; any other value is refused: lab.models.validate.config_from_dict).
+REMOVED_OPTIONS = {"trans_input": "velocity", "project_6d": True}
+
+
+def _check_alpha(name: str, alpha: float) -> None:
     if not 0.0 <= alpha < 1.0:
         raise ValueError(f"{name}.alpha must be in [0, 1), got {alpha}")
-    if trans_input not in ("velocity", "absolute"):
-        raise ValueError(f"{name}.trans_input must be 'velocity' or 'absolute', got {trans_input!r}")
 
 
 class _ReprMixin:
-    """Velocity/absolute representation and 6D clean-up, shared by both baselines."""
+    """The velocity representation and the 6D clean-up, shared by both baselines."""
 
     def representation(self, x: Tensor) -> Tensor:
-        return velocity_repr(x) if self.config.trans_input == "velocity" else x
+        return velocity_repr(x)
 
     def _frame_repr(self, x_prev: Tensor, prev_xy: Tensor | None) -> Tensor:
         """One frame (B, 135) -> its representation, given the previous frame's pelvis x, y."""
-        if self.config.trans_input != "velocity":
-            return x_prev
         d = torch.zeros_like(x_prev[:, :2]) if prev_xy is None else x_prev[:, :2] - prev_xy
         return torch.cat([d, x_prev[:, 2:]], -1)
 
-    def _from_repr(self, r_next: Tensor, x_prev: Tensor) -> Tensor:
-        if self.config.trans_input == "velocity":
-            return torch.cat([x_prev[..., :2] + r_next[..., :2], r_next[..., 2:]], dim=-1)
-        return r_next
+    def from_representation(self, r_next: Tensor, x_prev: Tensor) -> Tensor:
+        return torch.cat([x_prev[..., :2] + r_next[..., :2], r_next[..., 2:]], dim=-1)
 
     def _clean(self, x_next: Tensor) -> Tensor:
-        """Orthonormalise the fed-back 6D (as the C-model's ``project_6d``)."""
-        if not self.config.project_6d:
-            return x_next
+        """Orthonormalise the fed-back 6D (as the C-model's step does)."""
         B = x_next.shape[0]
         pose = normalize_6d(x_next[:, TRANS_DIM:].reshape(B, -1, 6)).reshape(B, -1)
         return torch.cat([x_next[:, :TRANS_DIM], pose], -1)
@@ -117,11 +115,11 @@ class QuaterNetConfig(FeatureConfig):
     stochastic: bool = True
     noise: int = 32  # VQ noise dimension (A.1)
     alpha: float = 0.9  # alpha-residual; 0 = none
-    trans_input: str = "velocity"
-    project_6d: bool = True
+
+    removed: ClassVar[dict] = REMOVED_OPTIONS
 
     def __post_init__(self):
-        _check_common("QuaterNetConfig", self.alpha, self.trans_input)
+        _check_alpha("QuaterNetConfig", self.alpha)
         if self.layers < 1 or self.hidden < 1 or (self.stochastic and self.noise < 1):
             raise ValueError(f"QuaterNetConfig: layers, hidden (and noise for VQ) must be >= 1, got {self}")
 
@@ -167,7 +165,7 @@ class QuaterNetRNN(_ReprMixin, SequenceModel):
         n = self.normalize(self.representation(x))[:, :-1]
         h, _ = self.rnn(n)
         f, post = self._head(h, eps)
-        pred = self._from_repr(self.denormalize(alpha_residual(n, f, self.config.alpha)), x[:, :-1])
+        pred = self.from_representation(self.denormalize(alpha_residual(n, f, self.config.alpha)), x[:, :-1])
         return ModelOutput(pred, [post] if post is not None else [])
 
     def init_state(self, batch: int, device=None):
@@ -185,7 +183,7 @@ class QuaterNetRNN(_ReprMixin, SequenceModel):
             inp = torch.gru_cell(inp, h[layer], *w)
             hs.append(inp)
         f, _ = self._head(inp, eps)
-        x_next = self._from_repr(self.denormalize(alpha_residual(n, f, self.config.alpha)), x_prev)
+        x_next = self.from_representation(self.denormalize(alpha_residual(n, f, self.config.alpha)), x_prev)
         return self._clean(x_next), [torch.stack(hs), x_prev[:, :2]]
 
 
@@ -201,12 +199,12 @@ class STCNConfig(FeatureConfig):
     latent_hidden: int = 128
     dec_hidden: int = 256
     alpha: float = 0.9
-    trans_input: str = "velocity"
-    sample_from: str = "prior"  # at generation: "prior" (STCN) or "posterior"
-    project_6d: bool = True
+    sample_from: str = "prior"  # at generation: "prior" (STCN) or "posterior" (to check step against forward)
+
+    removed: ClassVar[dict] = REMOVED_OPTIONS
 
     def __post_init__(self):
-        _check_common("STCNConfig", self.alpha, self.trans_input)
+        _check_alpha("STCNConfig", self.alpha)
         if not 1 <= self.latent_layers <= self.levels:
             raise ValueError(f"STCNConfig.latent_layers must be in 1..levels={self.levels}, got {self.latent_layers}")
         if self.sample_from not in ("prior", "posterior"):
@@ -276,7 +274,7 @@ class STCN(_ReprMixin, SequenceModel):
             eps = torch.randn(*n.shape[:2], self.noise_dim, device=x.device, dtype=n.dtype)
         z, (qm, qv), (pm, pv) = self._latents(self._hidden(n), eps, "posterior")
         f = self.dec(z)
-        pred = self._from_repr(self.denormalize(alpha_residual(n, f, self.config.alpha)), x[:, :-1])
+        pred = self.from_representation(self.denormalize(alpha_residual(n, f, self.config.alpha)), x[:, :-1])
         return ModelOutput(pred, [relative_posterior((qm, qv), (pm, pv))], {"q": (qm, qv), "p": (pm, pv)})
 
     # --- generation ----------------------------------------------------------------------
@@ -304,5 +302,5 @@ class STCN(_ReprMixin, SequenceModel):
         if eps is None:
             eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=n.dtype)
         z, _, _ = self._latents(hs, eps, self.config.sample_from)
-        x_next = self._from_repr(self.denormalize(alpha_residual(n, self.dec(z), self.config.alpha)), x_prev)
+        x_next = self.from_representation(self.denormalize(alpha_residual(n, self.dec(z), self.config.alpha)), x_prev)
         return self._clean(x_next), [new_q, x_prev[:, :2]]

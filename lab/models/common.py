@@ -40,6 +40,7 @@ __all__ = [
     "Swish",
     "mlp",
     "alpha_residual",
+    "residual_base",
     "relative_posterior",
     "velocity_repr",
     "heading_repr",
@@ -82,6 +83,18 @@ def alpha_residual(x_prev: Tensor, f: Tensor, alpha: float) -> Tensor:
         return f
     # under mixed precision f comes out of a bfloat16 matmul: the residual is kept in x_prev's dtype
     return torch.lerp(f.to(x_prev.dtype), x_prev, alpha)  # f + alpha (x_prev - f), one fused op
+
+
+def residual_base(r: Tensor, r_last: Tensor, r_last2: Tensor, coef: Tensor | None) -> Tensor:
+    """The alpha-residual's base b = r + a (r - r_last) + b (r_last - r_last2), per feature: the
+    point the residual pulls towards the network output from (Sec. 3.2, the base generalised).
+    r, r_last, r_last2 (..., 135): the frame and the two before it, in one representation's
+    units; ``coef`` (2, 135) holds (a, b). None is a = b = 0, the paper's pull towards the last
+    frame: b = r (returned as it is)."""
+    if coef is None:
+        return r
+    a, b = coef
+    return r + (r - r_last) * a + (r_last - r_last2) * b
 
 
 def relative_posterior(q: tuple[Tensor, Tensor], p: tuple[Tensor, Tensor]) -> tuple[Tensor, Tensor]:

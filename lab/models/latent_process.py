@@ -2,10 +2,9 @@
 
 A conditional VAE whose posterior sees the next frame (``VRNNConfig.posterior_sees_next``) is
 trained with an N(0, I) prior for each frame's z on its own, but the codes its posterior gives
-real motion are not independent from frame to frame: on the corpus, the posterior means of the
-model shipped until 2026-12-18 keep a lag-1 autocorrelation of 0.94-0.99 (the codes of a walk
-change slowly through the walk; the shipped model's, 0.5-0.9, which ``timescale`` stretches),
-and a few dimensions (the step) are nearly deterministic. Drawing a fresh
+real motion are not independent from frame to frame: the codes of a walk change slowly through
+the walk (notebook 06 measures their autocorrelation), and a few dimensions (the step) are nearly
+deterministic. Drawing a fresh
 z ~ N(0, I) every frame hands the decoder a different walk's code each frame: rollouts then
 jitter, and the feet slide unless a contact term slows the body down. ``prior_process="fitted"``
 instead draws z from a stationary Gaussian process fitted to those codes after training, per
@@ -24,7 +23,7 @@ with theta in [0, 1) and g > 0 matching the moving-average part: the process (1 
 lag-0 autocovariance c^2 + n^2 (1 + phi^2) and lag-1 -phi n^2 (c^2 = (1 - phi^2) a^2), which
 g^2 (1 + theta^2) and -g^2 theta must equal. ``fit_latent_process`` computes (m, phi, g, theta);
 ``latent_process_step`` is the recursion, written with arithmetic that works on torch tensors and
-numpy arrays alike (both generation loops call it). A process at its start has z_0 - m = 0 and
+numpy arrays alike (the compiled loop takes its noise terms, ``latent_process_innovation``). A process at its start has z_0 - m = 0 and
 eps_0 = 0. With m = 0, phi = 0, g = 1, theta = 0 it is the N(0, I) prior.
 """
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["CheckpointError", "MAX_PARAMETERS", "load_file", "config_from_dict", "build_checked",
+__all__ = ["CheckpointError", "MAX_PARAMETERS", "load_file", "config_from_dict", "drop_removed_fields", "build_checked",
            "state_sha256", "check_train_state", "check_shipped"]
 
 # 50 M float32 parameters = 200 MB; the paper-scale C-model has 21 M.
@@ -76,9 +76,12 @@ def require(path: Path, ck: dict, keys: dict[str, type | tuple[type, ...]]) -> N
 
 def config_from_dict(path: Path, config_class: type, raw) -> object:
     """``config_class(**raw)`` after checking every field's type and size (missing fields take
-    their defaults, so older checkpoints still load; unknown ones are refused)."""
+    their defaults, so older checkpoints still load; unknown ones are refused). A field the lab
+    removed (``config_class.removed``: name -> the value its models now run as) is dropped if it
+    holds that value and refused otherwise."""
     if not isinstance(raw, dict):
         raise CheckpointError(path, f"the model config is a {type(raw).__name__}, not a dict")
+    raw = drop_removed_fields(path, config_class, raw)
     fields = {f.name: f for f in dataclasses.fields(config_class)}
     unknown = sorted(set(raw) - set(fields))
     if unknown:
@@ -92,6 +95,17 @@ def config_from_dict(path: Path, config_class: type, raw) -> object:
         return config_class(**raw)
     except (TypeError, ValueError) as e:
         raise CheckpointError(path, f"invalid {config_class.__name__}: {e}") from None
+
+
+def drop_removed_fields(path, config_class: type, raw: dict) -> dict:
+    """``raw`` without the fields ``config_class.removed`` lists (name -> the one value the lab
+    kept), each of which must hold that value: CheckpointError naming the file otherwise."""
+    removed = getattr(config_class, "removed", {})
+    for name in sorted(set(raw) & set(removed)):
+        if raw[name] != removed[name] or type(raw[name]) is not type(removed[name]):
+            raise CheckpointError(path, f"{config_class.__name__}.{name} = {raw[name]!r}: the lab removed this option "
+                                  f"and runs only {name}={removed[name]!r} (docs/history/OPTIONS.md)")
+    return {k: v for k, v in raw.items() if k not in removed}
 
 
 def _field_problem(value, default) -> str | None:

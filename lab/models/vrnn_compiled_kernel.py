@@ -1,9 +1,9 @@
 """The machine code of ``lab.models.vrnn_compiled``: its loop as numba functions.
 
-Imported only by ``vrnn_compiled._kernel`` (numba is a large import, and optional). Each
-function is the numpy loop's (``lab.models.vrnn_numpy``) or ``lab.motion.gravity``'s, element by
-element in the same order of operations, in float32 (the constants are float32 so that numba
-keeps them so) and the forward kinematics in double. Cached beside this file (``cache=True``).
+Imported only by ``vrnn_compiled._kernel`` (numba is a large import). Each function is
+``lab.models.vrnn_step.step``'s computation or ``lab.motion.gravity``'s, element by element, in
+float32 (the constants are float32 so that numba keeps them so) and the forward kinematics in
+double. Cached beside this file (``cache=True``).
 """
 
 import math
@@ -11,7 +11,7 @@ import math
 import numba
 import numpy as np
 
-from .vrnn_compiled import BASE_FORECAST, VELOCITY, Z_ENCODER, Z_PROCESS
+from .vrnn_compiled import Z_ENCODER, Z_PROCESS
 
 f32 = np.float32
 one, eps6 = f32(1.0), f32(1e-8)
@@ -45,7 +45,7 @@ def silu_(v):
 
 @njit
 def gru_gates(gi, gh, h):
-    """h (S, H) <- the GRU's new state (``vrnn_numpy._gru_gates``); gi, gh (S, 3H), gates [r, z, n]."""
+    """h (S, H) <- the GRU's new state (``torch.gru_cell``); gi, gh (S, 3H), gates [r, z, n]."""
     H = h.shape[1]
     for s in range(h.shape[0]):
         for k in range(H):
@@ -57,7 +57,7 @@ def gru_gates(gi, gh, h):
 
 @njit
 def normalize_6d_(r, start):
-    """The 6D columns a, b of r[start:] (J x 6) -> orthonormal (``vrnn_numpy._normalize_6d_``)."""
+    """The 6D columns a, b of r[start:] (J x 6) -> orthonormal (``lab.models.common.normalize_6d``)."""
     for k in range(start, r.shape[0], 6):
         a0, a1, a2 = r[k], r[k + 1], r[k + 2]
         na = max(f32(math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)), eps6)
@@ -105,7 +105,7 @@ def lowest_joint_height(xd, floor, lower, upper, upper_root, upper_reach, rows, 
 def run(out, eps, innovation, x_all, r_all, r_last_all, r_last2_all, s_enc_all, s_dec_all, z_all,
         W_emb, b_emb, enc_ih, enc_hh, enc_bih, enc_bhh, W_post, b_post, W_din, b_din,
         dec_ih, dec_hh, dec_bih, dec_bhh, W_h_hh, b_h_hh, W_o, b_o,
-        alpha, residual_kind, keep_alpha, forecast_a, forecast_b, skip, z_kind, decoder_sees_frame,
+        alpha, forecast_a, forecast_b, z_kind, decoder_sees_frame,
         process_mean, process_phi,
         gravity, floors, lower, upper, upper_root, upper_reach, air_m, hold, dv, sink_m,
         frames_up, speed, block):
@@ -181,23 +181,16 @@ def run(out, eps, innovation, x_all, r_all, r_last_all, r_last2_all, s_enc_all, 
             for s in range(m_):
                 b = b0 + s
                 xs, rs, rls, fs, rn, ch, chl = x[s], r[s], r_last[s], fb[s], r_next[s], change[s], change_last[s]
-                # the heading of x (vrnn_numpy._heading_one)
+                # the heading of x (lab.models.common.features_heading)
                 a0, a1, a2, c0, c1, c2 = xs[3], xs[4], xs[5], xs[6], xs[7], xs[8]
                 hx = (a1 * c2 - a2 * c1) + a1
                 hy = (a2 * c0 - a0 * c2) - a0
                 norm = max(f32(math.sqrt(hx * hx + hy * hy)), eps6)
                 cos, sin = hx / norm, hy / norm
-                for k in range(D):
-                    if skip[k] != 0.0:
-                        fs[k] = fs[k] + skip[k] * rs[k]
+                for k in range(D):  # the residual (lab.models.common.residual_base, then alpha_residual)
                     ch[k] = rs[k] - rls[k]
-                    if residual_kind == VELOCITY and not keep_alpha[k]:
-                        rn[k] = rs[k] + (ch[k] - (ch[k] - fs[k]) * one_m)
-                    else:
-                        base = rs[k]
-                        if residual_kind == BASE_FORECAST:
-                            base = (ch[k] * forecast_a[k] + rs[k]) + chl[k] * forecast_b[k]
-                        rn[k] = base - (base - fs[k]) * one_m
+                    base = (ch[k] * forecast_a[k] + rs[k]) + chl[k] * forecast_b[k]
+                    rn[k] = base - (base - fs[k]) * one_m
                 normalize_6d_(rn, 3)
                 # the next frame: the pelvis step and the root's columns turned by the heading
                 xo = out[i, b]

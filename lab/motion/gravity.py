@@ -30,15 +30,13 @@ deepest joint of those clips: 0.067 m below), and a fall that starts after 0.6 s
 applies ``GRAVITY`` unless called with ``gravity=None``, and ``lab/pretrained/README.md`` records
 the benchmark with and without it.
 
-The reference and numpy loops (``lab.generate``, ``lab.models.vrnn_numpy``) count and fall with
-this one ``Fall``; the compiled loop (``lab.models.vrnn_compiled``) writes its rule out per sample,
-and a test keeps the three alike. The reference loop measures l_t with
-``lab.models.common.lowest_joint_drop`` (torch, batched); the numpy loop with
-``lowest_joint_height`` here, the same forward kinematics for the z coordinate only, in plain
-Python floats (a few hundred float operations, ~5 us, which no array library can dispatch as
-fast; the arms and head are skipped when they cannot be lowest; tests keep the two equal, on
-real frames and on random poses); the compiled loop with the same arithmetic on this module's
-link tables (``fk_link_table``), bit for bit.
+The reference loop (``lab.generate``) counts and falls with this one ``Fall``, measuring l_t with
+``lab.models.common.lowest_joint_drop`` (torch, batched); the compiled loop
+(``lab.models.vrnn_compiled``) writes the rule out per sample, and its l_t with the arithmetic of
+``lowest_joint_height`` here -- forward kinematics for the z coordinate only, the arms and head
+skipped when they cannot be lowest -- on this module's link tables (``fk_link_table``). Tests keep
+the two loops alike, and ``lowest_joint_height`` equal to the torch forward kinematics and to the
+compiled one, bit for bit.
 """
 
 from __future__ import annotations
@@ -157,7 +155,7 @@ class Fall:
         self.active = False  # any body counting frames in the air or falling
 
     def __call__(self, height: np.ndarray) -> np.ndarray | None:
-        if not self.active:  # every body on the floor so far: the usual case, in plain Python (batch 1: ~1 us)
+        if not self.active:  # every body on the floor so far: the usual case, in plain Python
             h = height.tolist() if isinstance(height, np.ndarray) else list(height)
             if max(h) <= self.air_m and min(h) >= -self.sink_m:
                 return None
