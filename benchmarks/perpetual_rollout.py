@@ -49,7 +49,7 @@ from tqdm.auto import tqdm
 
 from lab.data import load_corpus
 from lab.eval import benchmark as E
-from lab.eval.plausibility import concatenate
+from lab.eval.calibration import concatenate
 from lab.generate import generation_path, rollout
 from lab.models import load_checkpoint, load_pretrained
 from lab.motion.gravity import GRAVITY

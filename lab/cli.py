@@ -23,7 +23,8 @@ import torch
 from . import distributed
 from .data import list_samples, load_sample, load_split
 from .data.prepare import PreparedClips, prepare_dataset
-from .eval.plausibility import CALIBRATION_MIN_S, assess, corpus_reference
+from .eval.calibration import CALIBRATION_MIN_S
+from .eval.plausibility import assess, corpus_reference
 from .generate import generation_path, model_fps, rollout
 from .io import MotionFormatError, load_amass, load_bvh, save_amass, save_bvh
 from .models import (

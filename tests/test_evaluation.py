@@ -14,7 +14,8 @@ from torch import nn
 from lab.data import corpus_manifest, load_corpus
 from lab.eval import benchmark as E
 from lab.eval import metrics as M
-from lab.eval.plausibility import THRESHOLDS, concatenate, windows
+from lab.eval.calibration import concatenate, windows
+from lab.eval.plausibility import THRESHOLDS
 from lab.geometry.rotations import axis_angle_to_matrix
 from lab.geometry.skeleton import SMPL22
 from lab.models import ModelOutput

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+import lab.eval.calibration as C
 import lab.eval.plausibility as P
 from lab.data import corpus_manifest, list_samples, load_corpus, load_sample
 from lab.geometry.rotations import axis_angle_to_matrix, rotation_about_z
@@ -19,7 +20,7 @@ from lab.motion import Motion
 torch.set_num_threads(1)
 
 MANIFEST = {c["clip"]: c for c in corpus_manifest()["clips"]}
-LONG_CLIPS = {s: [n for n, c in MANIFEST.items() if c["split"] == s and c["seconds"] >= P.CALIBRATION_MIN_S]
+LONG_CLIPS = {s: [n for n, c in MANIFEST.items() if c["split"] == s and c["seconds"] >= C.CALIBRATION_MIN_S]
               for s in ("val", "test")}
 # DeepMimic samples every per-clip measure applies to; the others (``DEEPMIMIC_FAIL``) are seconds
 # of acrobatics, of mostly flight, of lying on the floor, or (dance_b) a retargeting whose feet
@@ -49,7 +50,7 @@ def walk(clips):
 
 @pytest.fixture(scope="module")
 def calibration():
-    return json.loads(P.CALIBRATION_JSON.read_text())
+    return json.loads(C.CALIBRATION_JSON.read_text())
 
 
 def _held(m: Motion, frame: int, n: int) -> Motion:
@@ -86,13 +87,13 @@ def test_real_test_clip_passes_every_measure(name, clips, ref):
 
 @pytest.mark.parametrize("split", ["val", "test"])
 def test_real_long_windows_pass_the_long_measures(split, ref):
-    whole = P.concatenate(load_corpus(split), split)
+    whole = C.concatenate(load_corpus(split), split)
     assert whole.duration > 600
-    for w in P.windows(whole, P.LONG_S, P.LONG_S):
+    for w in C.windows(whole, P.LONG_S, P.LONG_S):
         assert P.pose_spread(w) >= P.THRESHOLDS["spread_m"].value, w.name
         assert P.loop_fraction(w) <= P.THRESHOLDS["loop"].value, w.name
         assert P.longest_frozen(w) <= P.THRESHOLDS["frozen_s"].value, w.name
-    for w in P.windows(whole, P.SPEED_LONG_S, 60.0):
+    for w in C.windows(whole, P.SPEED_LONG_S, 60.0):
         assert P.speed_distance(w, ref) <= P.THRESHOLDS["speed_w1"].value, w.name
         assert P.stature_distance(w, ref) <= P.THRESHOLDS["stature_w1"].value, w.name
 
@@ -120,8 +121,8 @@ def test_thresholds_are_the_ones_the_rule_derives_from_the_validation_figures(ca
     for name, th in P.THRESHOLDS.items():
         if name == "finite":
             continue
-        worst, _ = P.worst_figure(name, val)
-        assert th.value == P.rule_threshold(name, worst), name
+        worst, _ = C.worst_figure(name, val)
+        assert th.value == C.rule_threshold(name, worst), name
         assert calibration["thresholds"][name]["threshold"] == th.value, name
         # every real validation figure passes its threshold, with the margin the rule adds
         for kind in P.RULES[name][0]:
@@ -133,10 +134,10 @@ def test_thresholds_are_the_ones_the_rule_derives_from_the_validation_figures(ca
 
 
 def test_threshold_rounding_and_rule():
-    assert P._round_out(0.7957, ">=") == 0.79 and P._round_out(0.933, "<=") == 0.94
-    assert P._round_out(-0.1033, ">=") == -0.11 and P._round_out(4.755, "<=") == 4.8
-    assert P._round_out(0.56, "<=") == 0.56 and P._round_out(10.03, "<=") == 11
-    assert P.rule_threshold("upright", 1.0) == 0.8 and P.rule_threshold("loop", 0.1752) == 0.36
+    assert C._round_out(0.7957, ">=") == 0.79 and C._round_out(0.933, "<=") == 0.94
+    assert C._round_out(-0.1033, ">=") == -0.11 and C._round_out(4.755, "<=") == 4.8
+    assert C._round_out(0.56, "<=") == 0.56 and C._round_out(10.03, "<=") == 11
+    assert C.rule_threshold("upright", 1.0) == 0.8 and C.rule_threshold("loop", 0.1752) == 0.36
     with pytest.raises(ValueError, match="op must be"):
         P.Threshold("x", "<", 1.0, "", "").passes(0.5)
 
@@ -279,7 +280,7 @@ def _crouched(m: Motion) -> Motion:
 def test_crouched_walk_fails_stature_and_nothing_else_of_the_floor(walk, ref):
     """Five minutes of walking in a deep crouch: feet on the floor, head up, poses near real ones;
     only the distribution of the pelvis height above the feet gives it away."""
-    tiled = P.concatenate([walk] * 13, "tiled walk")  # 321 s
+    tiled = C.concatenate([walk] * 13, "tiled walk")  # 321 s
     assert tiled.duration >= P.SPEED_LONG_S
     real = P.assess(tiled, ref)
     assert real["stature_w1"].applies and real["stature_w1"].passed, real.table()
@@ -360,12 +361,12 @@ def test_measure_formulas_on_known_signals(walk):
 
 def test_concatenate_joins_clips_without_a_jump(clips):
     a, b = clips[WALK], clips["139_30"]
-    c = P.concatenate([a, b], "ab")
+    c = C.concatenate([a, b], "ab")
     assert len(c) == len(a) + len(b) and c.name == "ab"
     seam = (c.trans[len(a), :2] - c.trans[len(a) - 1, :2]).norm()
     assert seam < 1e-5
     assert torch.allclose(c.trans[len(a):, 2], b.trans[:, 2])
-    ws = P.windows(c, 10.0, 5.0)
+    ws = C.windows(c, 10.0, 5.0)
     assert all(w.duration == pytest.approx(10.0) for w in ws) and ws[1].name == "ab 5-15 s"
 
 
@@ -384,7 +385,7 @@ def test_bad_input_is_refused_with_the_reason(walk, ref):
     with pytest.raises(ValueError, match="thresholds missing for \\['loop'\\]"):
         P.assess(walk, ref, {k: v for k, v in P.THRESHOLDS.items() if k != "loop"})
     with pytest.raises(ValueError, match="split must be 'val' or 'test'"):
-        P.calibration_figures("train", ref)
+        C.calibration_figures("train", ref)
 
 
 def test_verdict_table_and_dict(walk, ref):
@@ -433,7 +434,7 @@ def test_joints_once_runs_the_kinematics_once_for_its_motion_only(walk, monkeypa
     assert len(calls) == 4
 
     monkeypatch.setattr(P, "joints_once", lambda m: contextlib.nullcontext())  # assess without it
-    long_walk = P.concatenate([walk] * 3)
+    long_walk = C.concatenate([walk] * 3)
     before = len(calls)
     plain = _values(P.assess(long_walk))
     assert len(calls) - before > 5  # each measure its own pass

@@ -33,11 +33,11 @@ Per-clip measures are calibrated on real clips of at least 10 s. The last three 
 too) ask about a long rollout: a real 10-s clip of one person walking has neither the corpus's
 mix of speeds nor the variety of a minute, so they apply to motions of at least 60 s (300 s for
 the speed and stature distributions, which need several activities) and are calibrated on windows of that
-length of real clips played back to back (``concatenate``). The thresholds live in
-``THRESHOLDS`` (the real-data figures they come from in its comments; ``RULES`` says how each
-follows from the validation split's worst figure); ``calibrate()`` recomputes the figures and
-``lab/eval/plausibility_calibration.json`` records them clip by clip (``python -m lab.eval.plausibility
---write``, about two minutes).
+length of real clips played back to back (``lab.eval.calibration.concatenate``). The thresholds
+live in ``THRESHOLDS`` (the real-data figures they come from in its comments; ``RULES`` says how
+each follows from the validation split's worst figure); ``lab.eval.calibration`` recomputes the
+figures and ``lab/eval/plausibility_calibration.json`` records them clip by clip
+(``python -m lab.eval.calibration --write``).
 
 The reference data (``corpus_reference``: the training corpus's poses (``NearestPoses``), its foot
 skating, its pelvis speeds and statures; the validation split's own nearest-pose distance) are built once per
@@ -55,14 +55,11 @@ The distance between two poses is the RMS over joints, d(q, q') = sqrt(mean_j |q
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import contextvars
 import functools
-import json
 import math
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -71,7 +68,6 @@ from scipy.stats import wasserstein_distance
 from ..data import corpus_manifest, load_corpus
 from ..geometry.skeleton import FOOT_CONTACT, SMPL22, root_heading
 from ..motion import Motion
-from ..utils import atomic_write
 from .metrics import motion_energy
 
 __all__ = [
@@ -79,8 +75,7 @@ __all__ = [
     "joints", "lowest_joint_height", "heading", "heading_free_pose", "ground_contact", "longest_airborne",
     "floor_penetration", "stature", "stature_distance", "upright_fraction", "foot_skating", "jitter", "nearest_pose_distances",
     "nearest_pose_p95", "longest_frozen", "pelvis_speed", "speed_distance", "pose_spread", "loop_fraction",
-    "build_reference", "corpus_reference", "assess", "concatenate", "windows", "calibration_figures",
-    "worst_figure", "rule_threshold", "calibrate",
+    "build_reference", "corpus_reference", "check_motion", "long_measure_functions", "assess",
 ]
 
 FPS = 30.0  # the corpus's rate; assess() resamples other rates to it
@@ -105,7 +100,9 @@ NN_BLOCK = 128  # queries per matrix product in NearestPoses (128 x 60 703 float
 
 
 # ------------------------------------------------------------------------------- helpers
-def _check(motion: Motion, min_frames: int = 2, what: str = "this measure") -> None:
+def check_motion(motion: Motion, min_frames: int = 2, what: str = "this measure") -> None:
+    """Raise (TypeError, ValueError, naming ``what``) unless ``motion`` is an SMPL22 ``Motion`` of at least
+    ``min_frames`` frames."""
     if not isinstance(motion, Motion):
         raise TypeError(f"expected a lab.motion.Motion, got {type(motion).__name__}")
     if motion.skeleton.names != SMPL22.names:
@@ -117,7 +114,7 @@ def _check(motion: Motion, min_frames: int = 2, what: str = "this measure") -> N
 
 
 def _check_long(motion: Motion, seconds: float, what: str) -> None:
-    _check(motion, 2, what)
+    check_motion(motion, 2, what)
     if motion.duration < seconds - 1e-9:
         raise ValueError(f"motion {motion.name!r} lasts {motion.duration:.1f} s; {what} needs at least {seconds:g} s")
 
@@ -127,7 +124,7 @@ def joints(motion: Motion) -> np.ndarray:
 
     Inside ``joints_once(motion)`` the positions of that motion are computed once and returned,
     read-only, to every measure that asks (``assess`` runs a dozen measures on one motion)."""
-    _check(motion, 1)
+    check_motion(motion, 1)
     held = _JOINTS_ONCE.get()
     mine = held is not None and held[0] is motion
     if mine and held[1] is not None:
@@ -250,7 +247,7 @@ def foot_skating(motion: Motion) -> float:
     training corpus's own value (``Reference.skate``). 0 if no foot joint is ever on the floor
     (that body fails ``ground_contact``).
     """
-    _check(motion, 2, "foot_skating")
+    check_motion(motion, 2, "foot_skating")
     s = _support_speeds(joints(motion), motion.fps)
     return float(np.median(s)) if len(s) else 0.0
 
@@ -276,7 +273,7 @@ def jitter(motion: Motion) -> float:
     and a quarter of that to a_2, so noise drives jitter towards 4. The 0.1 m/s² keeps a still
     body at 1.
     """
-    _check(motion, 5, "jitter")
+    check_motion(motion, 5, "jitter")
     p = joints(motion)
     return (_acceleration(p, motion.fps, 1) + JITTER_FLOOR) / (_acceleration(p, motion.fps, 2) + JITTER_FLOOR)
 
@@ -311,7 +308,7 @@ def nearest_pose_distances(motion: Motion, reference: Reference | None = None,
     """(Q,) distance (m, RMS over the 21 joints) from the heading-free pose of Q evenly spaced
     frames (every 3rd frame, at most ``max_queries``) to the nearest training pose of
     ``reference`` (every 3rd frame of the training corpus). Capped at ``NN_CAP``."""
-    _check(motion, 1, "nearest_pose_distances")
+    check_motion(motion, 1, "nearest_pose_distances")
     ref = corpus_reference() if reference is None else reference
     q = heading_free_pose(motion)
     q = q[_query_frames(len(q), NN_CORPUS_STRIDE, max_queries)].reshape(-1, 63)
@@ -333,7 +330,7 @@ def longest_frozen(motion: Motion, speed: float = FREEZE_SPEED, window_s: float 
     (``lab.eval.metrics.motion_energy``), a run of n consecutive windows with e_k < ``speed`` spans
     (n - 1) / fps + window_s seconds. 0 if no window is frozen."""
     w = max(1, int(round(window_s * motion.fps)))
-    _check(motion, w + 1, f"longest_frozen (with {window_s:g}-s windows)")
+    check_motion(motion, w + 1, f"longest_frozen (with {window_s:g}-s windows)")
     n = _runs(motion_energy(joints(motion), motion.fps, window_s) < speed)
     return (n - 1) / motion.fps + window_s if n else 0.0
 
@@ -343,7 +340,7 @@ def pelvis_speed(motion: Motion, lag_s: float = SPEED_LAG_S) -> np.ndarray:
     |xy_{t+k} - xy_t| / (k / fps). Averaging over half a second keeps mocap and sampling noise
     out of the figure."""
     k = max(1, int(round(lag_s * motion.fps)))
-    _check(motion, k + 1, "pelvis_speed")
+    check_motion(motion, k + 1, "pelvis_speed")
     xy = motion.trans[:, :2].double().numpy()
     return np.linalg.norm(xy[k:] - xy[:-k], axis=1) * motion.fps / k
 
@@ -523,8 +520,8 @@ class Threshold:
 
 
 # What each measure is calibrated on and how its threshold follows from the worst validation
-# figure w (``calibrate``): "clips" = validation clips of >= 10 s, "60s" / "300s" = windows of
-# that length of all validation clips played back to back (``concatenate``); the margin is
+# figure w (``lab.eval.calibration``): "clips" = validation clips of >= 10 s, "60s" / "300s" =
+# windows of that length of all validation clips played back to back (``concatenate``); the margin is
 # w + a ("plus"), w * a ("times"); the result is rounded outwards to 2 significant digits.
 RULES: dict[str, tuple[tuple[str, ...], str, float]] = {
     "ground_contact": (("clips",), "plus", -0.15),
@@ -540,7 +537,7 @@ RULES: dict[str, tuple[tuple[str, ...], str, float]] = {
     "spread_m": (("60s",), "times", 0.5),
     "loop": (("60s",), "times", 2.0),
 }
-# The calibrated thresholds (``calibrate()`` derives them; ``lab/eval/plausibility_calibration.json``
+# The calibrated thresholds (``lab.eval.calibration.calibrate`` derives them; ``plausibility_calibration.json``
 # records every figure). In the comments: the worst figure on the validation split (17 clips of
 # >= 10 s; 13 windows of 60 s; 9 windows of 300 s, 60 s apart), then the same on the test split
 # (37 clips, 17 and 13 windows).
@@ -633,7 +630,7 @@ class Verdict:
         return "\n".join(lines)
 
 
-def _motion_measures(ref: Reference) -> dict:
+def long_measure_functions(ref: Reference) -> dict:
     """The measures computed on long motions and windows (``LONG_MEASURES``, and ``frozen_s``),
     each as a function of the motion alone, ``ref`` bound where the measure needs it."""
     return {"frozen_s": longest_frozen, "speed_w1": lambda m: speed_distance(m, ref),
@@ -652,7 +649,7 @@ def _assess_values(m: Motion, ref: Reference) -> dict[str, float]:
         "nearest_pose": nearest_pose_p95(m, ref) / ref.nn_heldout_p95,
         "frozen_s": longest_frozen(m),
     }
-    long = _motion_measures(ref)
+    long = long_measure_functions(ref)
     for n, needs_s in LONG_MEASURES.items():
         if m.duration >= needs_s - 1e-9:
             values[n] = long[n](m)
@@ -668,7 +665,7 @@ def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[
     long as it says (60 s, 300 s for ``speed_w1``; marked n/a otherwise). A motion with NaN/inf fails ``finite`` and the
     others are not computed.
     """
-    _check(motion, 2, "assess")
+    check_motion(motion, 2, "assess")
     if motion.duration < MIN_SECONDS:
         raise ValueError(f"assess: motion {motion.name!r} lasts {motion.duration:.2f} s; needs at least {MIN_SECONDS:g} s")
     th = THRESHOLDS if thresholds is None else thresholds
@@ -696,146 +693,3 @@ def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[
             rows[n] = Measure(n, float("nan"), th[n], applies=False, passed=True,
                               note=f"needs >= {LONG_MEASURES[n]:g} s")
     return Verdict(motion.name, seconds, fps, rows)
-
-
-# ------------------------------------------------------------------------------- calibration
-CALIBRATION_JSON = Path(__file__).with_name("plausibility_calibration.json")
-CALIBRATION_MIN_S = 10.0  # clips of at least this long calibrate the per-clip measures
-WINDOWS = {"60s": (LONG_S, LONG_S), "300s": (SPEED_LONG_S, 60.0)}  # kind -> (length, stride) in s
-WINDOW_MEASURES = {"60s": ("frozen_s", "spread_m", "loop"), "300s": ("speed_w1", "stature_w1")}
-
-
-def concatenate(motions: list[Motion], name: str = "") -> Motion:
-    """Clips played back to back (same fps, SMPL22): each clip is moved horizontally so that it
-    starts where the previous one ended (no jump of the pelvis); its height and heading are kept.
-    The pose still changes abruptly at each seam (one frame)."""
-    if not motions:
-        raise ValueError("concatenate needs at least one motion")
-    fps = motions[0].fps
-    if any(m.fps != fps for m in motions):
-        raise ValueError(f"concatenate: clips at different rates {sorted({m.fps for m in motions})}")
-    trans, rot, end = [], [], None
-    for m in motions:
-        _check(m, 1, "concatenate")
-        t = m.trans.double().clone()
-        if end is not None:
-            t[:, :2] += end - t[0, :2]
-        end = t[-1, :2]
-        trans.append(t)
-        rot.append(m.rot.double())
-    return Motion(torch.cat(trans).to(motions[0].trans.dtype), torch.cat(rot).to(motions[0].rot.dtype), fps,
-                  SMPL22, name)
-
-
-def windows(motion: Motion, seconds: float, stride_s: float) -> list[Motion]:
-    """Windows of ``motion`` lasting ``seconds`` (round(seconds · fps) + 1 frames), starting every
-    ``stride_s`` seconds; named "<name> <start>-<end> s"."""
-    w, step = int(round(seconds * motion.fps)), int(round(stride_s * motion.fps))
-    out = []
-    for a in range(0, len(motion) - w, step):
-        seg = motion[a : a + w + 1]
-        seg.name = f"{motion.name} {a / motion.fps:.0f}-{(a + w) / motion.fps:.0f} s"
-        out.append(seg)
-    return out
-
-
-def calibration_figures(split: str, reference: Reference | None = None) -> dict[str, dict[str, dict[str, float]]]:
-    """The real-data figures of ``split`` ("val" or "test" of the CMU corpus):
-
-        {"clips": {clip: {measure: value}}      every measure that applies, clips >= 10 s
-         "60s":   {window: {measure: value}}    frozen_s, spread_m, loop on 60-s windows
-         "300s":  {window: {measure: value}}}   speed_w1, stature_w1 on 300-s windows, 60 s apart
-
-    of all the split's clips played back to back (``concatenate``, in the corpus's order).
-    """
-    if split not in ("val", "test"):
-        raise ValueError(f"calibration_figures: split must be 'val' or 'test', got {split!r}")
-    ref = corpus_reference() if reference is None else reference
-    clips = load_corpus(split, fps=ref.fps)
-    out: dict[str, dict[str, dict[str, float]]] = {"clips": {}}
-    for m in clips:
-        if m.duration >= CALIBRATION_MIN_S:
-            v = assess(m, ref)
-            out["clips"][m.name] = {n: r.value for n, r in v.measures.items() if r.applies and n != "finite"}
-    whole = concatenate(clips, split)
-    funcs = _motion_measures(ref)
-    for kind, (seconds, stride) in WINDOWS.items():
-        out[kind] = {w.name: {n: float(funcs[n](w)) for n in WINDOW_MEASURES[kind]}
-                     for w in windows(whole, seconds, stride)}
-    return out
-
-
-def _round_out(x: float, op: str) -> float:
-    """``x`` rounded to 2 significant digits, away from the passing side's boundary (looser)."""
-    if x == 0:
-        return 0.0
-    e = 10.0 ** (math.floor(math.log10(abs(x))) - 1)
-    return float(round((math.ceil(x / e - 1e-9) if op == "<=" else math.floor(x / e + 1e-9)) * e, 12))
-
-
-def worst_figure(name: str, figures: dict[str, dict[str, dict[str, float]]]) -> tuple[float, str]:
-    """(value, label) of the least plausible figure of measure ``name`` in ``figures``
-    (``calibration_figures``) over the sources its rule names."""
-    op = THRESHOLDS[name].op
-    vals = [(v[name], label) for kind in RULES[name][0] for label, v in figures[kind].items() if name in v]
-    if not vals:
-        raise ValueError(f"no figure of {name} to calibrate on")
-    return min(vals) if op == ">=" else max(vals)
-
-
-def rule_threshold(name: str, worst: float) -> float:
-    """The threshold ``RULES`` gives measure ``name`` from the worst validation figure."""
-    _, how, a = RULES[name]
-    x = worst + a if how == "plus" else worst * a
-    return _round_out(x, THRESHOLDS[name].op)
-
-
-def calibrate(reference: Reference | None = None, write: bool = False) -> dict:
-    """Recompute the real-data figures of the validation and test splits, the thresholds
-    ``RULES`` derives from the validation figures, and whether the test figures pass them.
-
-    Returns {"figures": {"val": ..., "test": ...} (``calibration_figures``), "thresholds":
-    {measure: {"worst_val", "worst_val_at", "threshold", "stored", "worst_test", "worst_test_at",
-    "test_failures": [labels]}}}. ``write=True`` also writes it to ``CALIBRATION_JSON``.
-    """
-    ref = corpus_reference() if reference is None else reference
-    figures = {s: calibration_figures(s, ref) for s in ("val", "test")}
-    rows = {}
-    for name, th in THRESHOLDS.items():
-        if name == "finite":
-            continue
-        w, at = worst_figure(name, figures["val"])
-        tw, tat = worst_figure(name, figures["test"])
-        value = rule_threshold(name, w)
-        fails = [label for kind in RULES[name][0] for label, v in figures["test"][kind].items()
-                 if name in v and not Threshold(name, th.op, value, th.unit, th.why).passes(v[name])]
-        rows[name] = {"op": th.op, "worst_val": w, "worst_val_at": at, "threshold": value, "stored": th.value,
-                      "worst_test": tw, "worst_test_at": tat, "test_failures": fails}
-    result = {"reference": {"nn_heldout_p95_m": ref.nn_heldout_p95, "skate_m_s": ref.skate,
-                            "mean_speed_m_s": float(ref.speeds.mean()), "median_stature_m": float(np.median(ref.statures)),
-                            "train_clips": ref.clips,
-                            "heldout_clips": ref.heldout_clips},
-              "thresholds": rows, "figures": figures}
-    if write:
-        atomic_write(CALIBRATION_JSON, json.dumps(result, indent=1, sort_keys=False) + "\n")
-    return result
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m lab.eval.plausibility [--write]``: recompute the calibration and print it."""
-
-    ap = argparse.ArgumentParser(prog="python -m lab.eval.plausibility", description=calibrate.__doc__.split("\n")[0])
-    ap.add_argument("--write", action="store_true", help=f"write {CALIBRATION_JSON.name}")
-    args = ap.parse_args(argv)
-    res = calibrate(write=args.write)
-    print(f"reference: {res['reference']}")
-    for name, r in res["thresholds"].items():
-        flag = "" if r["threshold"] == r["stored"] else f"  (stored {r['stored']:g})"
-        print(f"{name:<15} {r['op']} {r['threshold']:<8g}{flag} val worst {r['worst_val']:.4g} ({r['worst_val_at']}), "
-              f"test worst {r['worst_test']:.4g} ({r['worst_test_at']})"
-              + (f", test fails: {', '.join(r['test_failures'])}" if r["test_failures"] else ""))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
