@@ -20,11 +20,11 @@ layer and the layers below it (``tests/test_layers.py`` reads every import and c
     losses     lab.losses                            the training terms; lab.losses.kl: KL and Ψ
     generate   lab.generate                          rollouts from a seed clip (perpetual motion)
     train      lab.train, lab.distributed            the training loop (one process or DDP)
-    eval       lab.eval                              metrics, plausibility, long-rollout statistics,
-                                                     the benchmark's targets
+    eval       lab.eval                              metrics, plausibility and its calibration,
+                                                     long-rollout statistics, the benchmark's
+                                                     targets, the blinded naturalness study
     runs       lab.runs, lab.pretrained              the paper's experiments, the ablations, the
                                                      shipped model's recipe
-    study      lab.study                             the blinded naturalness study
     lessons    lab.lessons                           toy models, rotation regression, diagrams
     apps       lab.apps                              the notebooks' widgets
     course     lab.exercises, lab.notebooks,         exercise checks, notebook sync and execution,
@@ -47,7 +47,6 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("train", ("train", "distributed")),
     ("eval", ("eval",)),
     ("runs", ("runs", "pretrained")),
-    ("study", ("study",)),
     ("lessons", ("lessons",)),
     ("apps", ("apps",)),
     ("course", ("exercises", "notebooks", "student", "pytest_plugin")),

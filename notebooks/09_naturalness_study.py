@@ -26,7 +26,7 @@
 # - 3 raters score each clip from **1 (unnatural)** to **5 (very natural)**, or **0** if the video
 #   would not play (those 6.9 % are excluded); Table 5 reports **mean ± std** per model and prefix.
 #
-# `lab.study` turns this into something a class can run: a **blinded**, shuffled set of clips, a
+# `lab.eval.study` turns this into something a class can run: a **blinded**, shuffled set of clips, a
 # rating widget that appends to a CSV per student, a merge of everybody's CSVs, and the
 # Table-5-style analysis with a significance test.
 #
@@ -58,8 +58,8 @@ from IPython.display import Markdown, display
 
 import lab.data
 import lab.models
-from lab import study as S
 from lab.apps.study_app import RatingWidget
+from lab.eval import study as S
 from lab.utils import seed_everything
 from lab.viz import MotionPlayer, plot_frames
 

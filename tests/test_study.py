@@ -1,4 +1,4 @@
-"""lab.study: blinding, seeded shuffle, prefix splits, the ratings CSV, analysis and tests."""
+"""lab.eval.study: blinding, seeded shuffle, prefix splits, the ratings CSV, analysis and tests."""
 
 import json
 import math
@@ -9,9 +9,9 @@ import pytest
 import torch
 
 import lab.data
-from lab import study as S
 from lab.apps.study_app import RatingWidget
-from lab.study import GROUND_TRUTH, Rating, StudyFormatError
+from lab.eval import study as S
+from lab.eval.study import GROUND_TRUTH, Rating, StudyFormatError
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,5 @@
 """The rating widget of the naturalness study (notebook 09): the 3D player for one clip, 0-5
-buttons and "next"; every rating is appended at once to the rater's CSV (``lab.study``)."""
+buttons and "next"; every rating is appended at once to the rater's CSV (``lab.eval.study``)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import ipywidgets as widgets
 from IPython.display import display
 
-from ..study import RATER_ID_RE, Rating, Study, append_ratings, rated_by
+from ..eval.study import RATER_ID_RE, Rating, Study, append_ratings, rated_by
 from ..viz import MotionPlayer
 
 __all__ = ["RatingWidget"]

@@ -1,1 +1,2 @@
-"""Evaluation: the paper's metrics, plausibility measures, long-rollout statistics and the benchmark's targets."""
+"""Evaluation: the paper's metrics, plausibility measures and their calibration, long-rollout statistics, the
+benchmark's targets and the blinded naturalness study."""

@@ -49,11 +49,11 @@ import torch
 from scipy.stats import mannwhitneyu
 from tqdm.auto import tqdm
 
-from .eval.metrics import PREFIXES, foot_skating, prefix_frames
-from .generate import rollout
-from .io import load_amass, save_amass
-from .motion import Motion
-from .utils import atomic_write
+from ..generate import rollout
+from ..io import load_amass, save_amass
+from ..motion import Motion
+from ..utils import atomic_write
+from .metrics import PREFIXES, foot_skating, prefix_frames
 
 __all__ = [
     "PREFIXES", "GROUND_TRUTH", "StudyFormatError", "StudyClip", "KeyEntry", "Study",
