@@ -1,5 +1,5 @@
 # Conda environment for Perpetual Motion Lab, consistent with constraints.txt
-# (tests/test_environment.py checks every version here against the pins).
+# (tests/meta/test_environment.py checks every version here against the pins).
 # conda env create -f environment.yml && conda activate perpetual-motion-lab
 name: perpetual-motion-lab
 channels:

@@ -4,7 +4,7 @@ Implements and explains *Perpetual Motion: Generating Unbounded Human Motion*
 (Zhang, Black, Tang, 2020). Submodules are imported on demand, so ``import lab`` is cheap.
 
 The library is built in layers, bottom first (``LAYERS``). A module imports only from its own
-layer and the layers below it (``tests/test_layers.py`` reads every import and checks it):
+layer and the layers below it (``tests/meta/test_layers.py`` reads every import and checks it):
 
     base       lab.utils, lab.intervals              atomic writes, seeding, argparse values, intervals
     geometry   lab.geometry                          rotations (6D = first two columns), the SMPL

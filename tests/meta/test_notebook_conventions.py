@@ -8,11 +8,12 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import nbformat
 import pytest
-from conftest import ROOT
 
+ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 PENDING: set[str] = set()  # notebooks whose header and checklist are still to come (strict xfail)
 TIME = re.compile(r"\*\*Time\.\*\* about \d+ min on a 2-core laptop \(executing the notebook: \d+ s, measured\)\.")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MAP = ROOT / "docs" / "PAPER_MAP.md"
 
 # Every numbered item of the paper (main text and appendix). Equations: the labels (1)-(9);

@@ -1,8 +1,10 @@
 """environment.yml (for conda users) must agree with the tested pins in constraints.txt."""
 
 import re
+from pathlib import Path
 
-from conftest import ROOT
+ROOT = Path(__file__).resolve().parents[2]
+
 
 
 def _pins():

@@ -2,10 +2,11 @@
 
 import re
 import tomllib
-
-from conftest import ROOT
+from pathlib import Path
 
 import lab
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_version_is_the_same_everywhere():

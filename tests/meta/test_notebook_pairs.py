@@ -17,7 +17,7 @@ import pytest
 
 from lab import notebooks as N
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 CHEAP = "03_elbo"  # the quickest notebook to execute (about 10 s)
 
