@@ -476,7 +476,7 @@ def cmd_generate(args) -> int:
         for m, p in zip(motions, output_paths(args.bvh, args.samples)):
             written.append(save_bvh(m, p))
     if args.gif is not None:
-        # drawing a 3D frame takes ~0.1-0.3 s: a GIF of the first seconds, every k-th frame
+        # matplotlib draws a 3D frame slowly (docs/PERFORMANCE.md): a GIF of the first seconds, every k-th frame
         n_gif = min(len(motions[0]), P + int(round(args.gif_seconds * fps)))
         stride = max(1, int(round(fps / args.gif_fps)))
         for m, p in zip(motions, output_paths(args.gif, args.samples)):

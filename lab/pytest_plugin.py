@@ -6,9 +6,9 @@ generators count), its nearest heading, and the command that refreshes the noteb
 (``lab.notebooks.describe_cell``).
 
 It also gives each notebook cell a longer wait for its output messages once the kernel has replied
-(``NBVAL_OUTPUT_WAIT_S``): nbval waits 5 s, and on a shared, loaded 2-core machine a cell that had
-finished failed a clean-clone run that way ("Timeout of 5 seconds exceeded waiting for output",
-notebook 04, 2026-12-18). The cell's own time limit stays ``--nbval-cell-timeout``.
+(``NBVAL_OUTPUT_WAIT_S``): nbval waits 5 s, and on a shared, loaded machine a cell that has
+finished can miss that ("Timeout of 5 seconds exceeded waiting for output"). The cell's own time
+limit stays ``--nbval-cell-timeout``.
 """
 
 import pytest

@@ -430,11 +430,10 @@ class NearestPoses:
     """A fixed set of poses, (N, D) float64, and the exact Euclidean distance from any pose to the
     nearest of them.
 
-    In 63 dimensions a KD-tree visits nearly every node: scipy's ``cKDTree`` took ~2 ms a query
-    against the corpus's 60 703 poses, one pose at a time. Here a block of queries is one matrix
-    product, argmin_x |q - x|² = argmin_x (|x|² - 2 q . x), and the winner's distance is then
-    computed from its difference, |q - x|, so the product's cancellation never reaches the
-    distance (the same figures as the KD-tree to ~1e-17 m, 5x faster on the lab's machine).
+    In 63 dimensions a KD-tree visits nearly every node, one query at a time. Here a block of
+    queries is one matrix product, argmin_x |q - x|² = argmin_x (|x|² - 2 q . x), and the winner's
+    distance is then computed from its difference, |q - x|, so the product's cancellation never
+    reaches the distance (the same figures as a KD-tree's to ~1e-17 m; docs/PERFORMANCE.md).
     """
 
     def __init__(self, poses: np.ndarray):

@@ -69,7 +69,7 @@ RATINGS_MARKER = "# perpetual-motion-lab ratings"
 RATINGS_VERSION = 1
 COLUMNS = ("rater_id", "clip_id", "score", "timestamp")
 # ids go into file names, CSV fields and the header line: ASCII only, matched in full (with
-# re.match, "$" also matches before a final newline, so "eve\n" used to pass)
+# re.match, "$" also matches before a final newline, so "eve\n" would pass)
 RATER_ID_RE = re.compile(r"[A-Za-z0-9_.@+-]{1,64}")
 _CLIP_RE = re.compile(r"[A-Za-z0-9_-]{1,64}")  # a clip id names clips/<id>.npz: no separators, no ".."
 _HEADER_RE = re.compile(r"^# perpetual-motion-lab ratings v(\d+); study=(\S+)$")

@@ -31,8 +31,8 @@ _MIRROR = torch.diag(torch.tensor([-1.0, 1.0, 1.0]))
 def _all_finite(t: Tensor) -> bool:
     """Whether a tensor holds no NaN and no inf (integer tensors always do). Every Motion, slice and
     resampled copy is checked, so it is one pass: ``aminmax`` propagates NaN, and a NaN, +inf or
-    -inf anywhere shows in the smallest or the largest entry; ``isfinite(t).all()`` costs ~8x more
-    (a 10-s clip's rotations, 61 000 numbers: 21 against 180 us)."""
+    -inf anywhere shows in the smallest or the largest entry, without the boolean tensor of
+    ``isfinite(t).all()`` (docs/PERFORMANCE.md)."""
     if not t.is_floating_point() or t.numel() == 0:
         return True
     lo, hi = torch.aminmax(t)

@@ -1,10 +1,10 @@
 """Gravity for generated motion: a body cannot hover (the lab's generation-time constraint).
 
 The shipped model now and then lifts both feet and holds them up for a second or more while
-its pelvis stays at standing height: the body hangs in the air with its legs tucked (in 14 of
-169 ten-minute benchmark rollouts, under 1 % of their frames, longer than twice the longest
-airborne stretch of a real validation clip). A real body in the air falls. ``Fall`` applies
-that to a rollout, frame by frame, after the model's step and before the frame is fed back:
+its pelvis stays at standing height: the body hangs in the air with its legs tucked, longer than
+twice the longest airborne stretch of a real validation clip. A real body in the air falls.
+``Fall`` applies that to a rollout, frame by frame, after the model's step and before the frame
+is fed back:
 
     l_t = z_t - floor - d(pose_t)        the lowest joint's height above the floor (m);
                                          d = pelvis height above the lowest joint, by FK
@@ -16,8 +16,7 @@ that to a rollout, frame by frame, after the model's step and before the frame i
 
 The floor's half matters as much as gravity's: the model's pelvis height follows its own past
 more than its legs, so a body lowered onto its tucked feet, which then straightens its legs,
-would push them through the floor and stay sunk (seen: 0.7 m deep for 40 s) unless the floor
-pushes back.
+would push them through the floor and stay sunk unless the floor pushes back.
 
 with hold = round(hold_s * fps). Real jumps are never touched: in the clips of >= 10 s that
 ``lab.eval.plausibility`` calibrates its airborne threshold on, the longest stretch in the air is
@@ -35,10 +34,10 @@ this one ``Fall``; the compiled loop (``lab.models.vrnn_compiled``) writes its r
 and a test keeps the three alike. The reference loop measures l_t with
 ``lab.models.common.lowest_joint_drop`` (torch, batched); the numpy loop with
 ``lowest_joint_height`` here, the same forward kinematics for the z coordinate only, in plain
-Python floats (a few hundred float operations, ~5 us, which no array library can dispatch as
-fast; the arms and head are skipped when they cannot be lowest; tests keep the two equal, on
-real frames and on random poses); the compiled loop with the same arithmetic on this module's
-link tables (``fk_link_table``), bit for bit.
+Python floats (a few hundred float operations, which no array library can dispatch as fast:
+docs/PERFORMANCE.md; the arms and head are skipped when they cannot be lowest; tests keep the
+two equal, on real frames and on random poses); the compiled loop with the same arithmetic on
+this module's link tables (``fk_link_table``), bit for bit.
 """
 
 from __future__ import annotations
@@ -157,7 +156,7 @@ class Fall:
         self.active = False  # any body counting frames in the air or falling
 
     def __call__(self, height: np.ndarray) -> np.ndarray | None:
-        if not self.active:  # every body on the floor so far: the usual case, in plain Python (batch 1: ~1 us)
+        if not self.active:  # every body on the floor so far: the usual case, in plain Python
             h = height.tolist() if isinstance(height, np.ndarray) else list(height)
             if max(h) <= self.air_m and min(h) >= -self.sink_m:
                 return None
