@@ -89,7 +89,8 @@ def worker(args) -> None:
             n = len(times) - 1 - WARMUP
             s = times[-1] - times[WARMUP]
             world = 1 if ctx is None else ctx.world_size
-            print(json.dumps({"procs": world, "steps_per_s": n / s, "frames_per_s": n * cfg.batch_size * cfg.seq_len / s,
+            print(json.dumps({"procs": world, "steps_per_s": n / s,
+                              "frames_per_s": n * cfg.batch_size * cfg.seq_len / s,
                               "params": sum(p.numel() for p in model.parameters())}), flush=True)
     finally:
         distributed.close()
@@ -104,7 +105,8 @@ def main(argv=None) -> int:
     p.add_argument("--config", default="small", choices=[k for k in MODEL_PRESETS if k != "shipped"])
     p.add_argument("--device", default="cpu")
     p.add_argument("--prepare-workers", type=int, default=2)
-    p.add_argument("--work-dir", default=None, help="where the AMASS tree and the prepared folder go (default: a temp dir)")
+    p.add_argument("--work-dir", default=None, help="where the AMASS tree and the prepared "
+                                                    "folder go (default: a temp dir)")
     p.add_argument("--write-tree", metavar="DIR", default=None,
                    help="only write the corpus's training clips as an AMASS tree into DIR, and stop")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -127,8 +129,9 @@ def main(argv=None) -> int:
         data = bench_prepare(work, args.prepare_workers)
         exe = shutil.which("torchrun", path=os.path.dirname(sys.executable))
         torchrun = [exe] if exe else [sys.executable, "-m", "torch.distributed.run"]
-        common = [__file__, "--worker", "--data", str(data), "--steps", str(args.steps), "--batch-size",
-                  str(args.batch_size), "--seq-len", str(args.seq_len), "--config", args.config, "--device", args.device]
+        common = [__file__, "--worker", "--data", str(data), "--steps", str(args.steps),
+                  "--batch-size", str(args.batch_size), "--seq-len", str(args.seq_len),
+                  "--config", args.config, "--device", args.device]
         env = {**os.environ, "OMP_NUM_THREADS": "1"}
         env.pop("WORLD_SIZE", None)
         for n in (int(x) for x in args.procs.split(",")):

@@ -117,10 +117,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="where the timeline figure goes (default artifacts/benchmark/)")
     ap.add_argument("--batch", type=int, default=32, help="samples for the batched-throughput figure")
     ap.add_argument("--no-gravity", action="store_true",
-                    help="the model's raw output: rollouts without lab.motion.gravity's constraint (default: with it, as rollout())")
+                    help="the model's raw output: rollouts without lab.motion.gravity's constraint "
+                         "(default: with it, as rollout())")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     ap.add_argument("--record", action="store_true",
-                    help="write the target table into lab/pretrained/README.md (its 'Measured by make benchmark' section)")
+                    help="write the target table into lab/pretrained/README.md "
+                         "(its 'Measured by make benchmark' section)")
     args = ap.parse_args(argv)
     if args.minutes <= 0 or (args.max_clips is not None and args.max_clips < 1):
         ap.error("--minutes must be > 0 and --max-clips >= 1")
@@ -148,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     seeds = E.benchmark_seeds(fps, args.max_clips)
     print(f"rollouts: {args.minutes:g} min = {n_frames} frames at batch 1 from the first frame of {len(seeds)} seeds "
           f"({sum(s.source == 'cmu test' for s in seeds)} CMU test-subject clips, "
-          f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), noise seed {args.seed} + k for the k-th; "
+          f"{sum(s.source == 'deepmimic' for s in seeds)} DeepMimic sample(s)), "
+          f"noise seed {args.seed} + k for the k-th; "
           f"{'no gravity (the raw model)' if gravity is None else f'with gravity (lab.motion.gravity: {gravity})'}\n")
 
     # ---- the rollouts, evaluated one by one (a 10-minute motion is not kept)
@@ -208,12 +211,14 @@ def main(argv: list[str] | None = None) -> int:
     single_fps = n_frames / float(np.median(walls))
 
     # ---- per rollout
-    print("| seed | category | s (batch 1) | plausibility fails | median speed m/s | turning deg/min | categories | timeline |")
+    print("| seed | category | s (batch 1) | plausibility fails | median speed m/s | turning deg/min "
+          "| categories | timeline |")
     print("|---|---|---|---|---|---|---|---|")
     for r in results:
         fails = [n for n, (_, a, ok) in r.measures.items() if a and not ok]
         print(f"| {r.name} | {r.category} | {r.wall_s:.2f} | {', '.join(fails) or '-'} | {fmt(r.median_speed)} | "
-              f"{fmt(r.turning)} | {E.distinct_categories(r.timeline)} | {''.join(ABBREV.get(c, '?') for c in r.timeline)} |")
+              f"{fmt(r.turning)} | {E.distinct_categories(r.timeline)} | "
+              f"{''.join(ABBREV.get(c, '?') for c in r.timeline)} |")
     print("(timeline letters: " + ", ".join(f"{v} {k}" for k, v in ABBREV.items() if k) + ")\n")
 
     # 1. plausibility
@@ -245,9 +250,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{fmt(100 * ws['turning_in'], 3)}% | {pf(ws['turning_target'])} |")
     print(f"keeps walking: {fmt(100 * ws['minutes_in'], 3)}% of the walking rollouts' minutes have their median speed "
           f"in range")
-    print(f"calibration, real walking (the test split's {len(walk_clips)} walk clips back to back, {walk_real.duration / 60:.3g} "
-          f"min): median speed {fmt(rw['speed'])} m/s {pf(rw['speed_target'])}, turning {fmt(rw['turning'], 4)} "
-          f"deg/min {pf(rw['turning_target'])}, minutes in range {fmt(100 * rw['minutes_in'], 3)}%")
+    print(f"calibration, real walking (the test split's {len(walk_clips)} walk clips back to back, "
+          f"{walk_real.duration / 60:.3g} min): median speed {fmt(rw['speed'])} m/s {pf(rw['speed_target'])}, "
+          f"turning {fmt(rw['turning'], 4)} deg/min {pf(rw['turning_target'])}, "
+          f"minutes in range {fmt(100 * rw['minutes_in'], 3)}%")
 
     # 3. activities
     ts = E.timeline_summary(results)
@@ -266,17 +272,18 @@ def main(argv: list[str] | None = None) -> int:
 
     # 4. divergence
     ds = E.divergence_summary([d for _, d in div])
-    print(f"\n4. divergence: {E.DIVERGENCE_SAMPLES} samples from each of {len(div)} seeds, {n_div / fps:g} s; first time "
-          f"the mean pairwise pose distance > {ref.divergence_threshold:.3f} m (target: median <= "
-          f"{E.DIVERGENCE_LIMIT_S:g} s)\n")
+    print(f"\n4. divergence: {E.DIVERGENCE_SAMPLES} samples from each of {len(div)} seeds, "
+          f"{n_div / fps:g} s; first time the mean pairwise pose distance > {ref.divergence_threshold:.3f} m "
+          f"(target: median <= {E.DIVERGENCE_LIMIT_S:g} s)\n")
     print("  " + ", ".join(f"{n} {'never' if not math.isfinite(d) else f'{d:.2f} s'}" for n, d in div))
     print(f"median {fmt(ds['median'])} s; diverged within {E.DIVERGENCE_LIMIT_S:g} s: "
           f"{fmt(100 * ds['fraction'], 3)}%  {pf(ds['target'])}")
 
     # 5. one step
     os_ = E.one_step_summary(errors)
-    print(f"\n5. one-step prediction, teacher-forced, on {windows.shape[0]} windows of {windows.shape[1]} frames of the "
-          f"{len(test_clips)} test-subject clips (targets: frames 2..{windows.shape[1] - 1} of each window)\n")
+    print(f"\n5. one-step prediction, teacher-forced, on {windows.shape[0]} windows of {windows.shape[1]} "
+          f"frames of the {len(test_clips)} test-subject clips "
+          f"(targets: frames 2..{windows.shape[1] - 1} of each window)\n")
     print("| predictor | e_rec (lab.eval.metrics.e_rec) | joint error (m) |")
     print("|---|---|---|")
     for k, v in errors.items():
@@ -289,7 +296,8 @@ def main(argv: list[str] | None = None) -> int:
           f"i.e. 10 min in <= {E.SPEED_LIMIT_S:g} s)\n")
     print(f"batch 1 speed:        median {ss['median']:.2f} s, max {ss['max']:.2f} s per {args.minutes:g} min "
           f"({single_fps:.0f} frames/s); within the limit: {100 * ss['fraction']:.0f}%  {pf(ss['target'])}")
-    print(f"generation loop:      {generation_path(model, 1)} at batch 1, {generation_path(model, B, gravity=gravity is not None)} at batch {B} "
+    print(f"generation loop:      {generation_path(model, 1)} at batch 1, "
+          f"{generation_path(model, B, gravity=gravity is not None)} at batch {B} "
           f"(lab.generate.generation_path); CPU time / wall time of the batch-1 rollouts: "
           f"{sum(cpu_s) / sum(walls):.2f} (1.00 = one core)")
     if loops:
@@ -311,14 +319,18 @@ def main(argv: list[str] | None = None) -> int:
     print("\n" + "\n".join(table))
     ok = E.overall(targets)
     na = [tg.name for tg in targets if tg.passed is None]
-    quick = [] if args.max_clips is None and args.minutes >= 10 else ["a quick run (--minutes/--max-clips), not the full protocol"]
+    full = args.max_clips is None and args.minutes >= 10
+    quick = [] if full else ["a quick run (--minutes/--max-clips), not the full protocol"]
     notes = ([f"not measured: {', '.join(na)}"] if na else []) + quick
     verdict = f"OVERALL: {'PASS' if ok else 'FAIL'}" + (f" ({'; '.join(notes)})" if notes else "")
     print("\n" + verdict)
     if args.record:
-        header = (f"Measured {time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC by `{' '.join(['benchmarks/perpetual_rollout.py', *(argv if argv is not None else sys.argv[1:])])}` "
-                  f"on {cpu_name()}, {torch.get_num_threads()} torch thread(s): {len(results)} rollouts of {args.minutes:g} min, "
-                  f"{'without gravity (the raw model)' if gravity is None else 'with gravity (lab.motion.gravity, as rollout() generates)'}.")
+        command = " ".join(["benchmarks/perpetual_rollout.py", *(argv if argv is not None else sys.argv[1:])])
+        how = ("without gravity (the raw model)" if gravity is None
+               else "with gravity (lab.motion.gravity, as rollout() generates)")
+        header = (f"Measured {time.strftime('%Y-%m-%d %H:%M', time.gmtime())} UTC by `{command}` "
+                  f"on {cpu_name()}, {torch.get_num_threads()} torch thread(s): "
+                  f"{len(results)} rollouts of {args.minutes:g} min, {how}.")
         path = record_benchmark(PRETRAINED_README, [header, "", *table, "", verdict])
         print(f"recorded in {path}")
     return 0 if ok else 1

@@ -167,7 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr = t.add_argument_group("training")
     tr.add_argument("--kl", choices=("charbonnier_sequence", "charbonnier_mean", "standard"), default=None,
                     help="KL term: Psi of each sequence's KL (Eq. 7, default), Psi of the averaged KL, or plain KL")
-    tr.add_argument("--lambda-kl", type=NONNEG, default=None, metavar="X", help=f"weight of L_KL (default {d.lambda_kl:g})")
+    tr.add_argument("--lambda-kl", type=NONNEG, default=None, metavar="X",
+                    help=f"weight of L_KL (default {d.lambda_kl:g})")
     tr.add_argument("--lambda-vp", type=NONNEG, default=None, metavar="X",
                     help=f"weight of the pose-prior loss L_vp (default {d.lambda_vp:g}; 0 skips the pose prior)")
     if hasattr(d, "rec_units"):
@@ -177,12 +178,18 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=None,
                     help=f"add each clip's left/right mirror image (default {'on' if d.mirror else 'off'}; "
                          f"--no-mirror for a folder prepared with --no-mirror)")
-    tr.add_argument("--steps", type=COUNT, default=None, metavar="N", help=f"optimisation steps in total (default {d.steps})")
-    tr.add_argument("--batch-size", type=COUNT, default=None, metavar="N", help=f"sub-sequences per step (default {d.batch_size})")
-    tr.add_argument("--seq-len", type=number(int, 2), default=None, metavar="N", help=f"frames per sub-sequence (default {d.seq_len})")
-    tr.add_argument("--lr", type=POSITIVE, default=None, metavar="LR", help=f"Adam learning rate, cosine-decayed to {d.lr_final:g} (default {d.lr:g})")
-    tr.add_argument("--seed", type=number(int, 0), default=None, metavar="N", help=f"seed of weights, batches and noise (default {d.seed})")
-    tr.add_argument("--fps", type=FPS, default=None, metavar="FPS", help=f"frame rate the clips are resampled to (default {d.fps:g})")
+    tr.add_argument("--steps", type=COUNT, default=None, metavar="N",
+                    help=f"optimisation steps in total (default {d.steps})")
+    tr.add_argument("--batch-size", type=COUNT, default=None, metavar="N",
+                    help=f"sub-sequences per step (default {d.batch_size})")
+    tr.add_argument("--seq-len", type=number(int, 2), default=None, metavar="N",
+                    help=f"frames per sub-sequence (default {d.seq_len})")
+    tr.add_argument("--lr", type=POSITIVE, default=None, metavar="LR",
+                    help=f"Adam learning rate, cosine-decayed to {d.lr_final:g} (default {d.lr:g})")
+    tr.add_argument("--seed", type=number(int, 0), default=None, metavar="N",
+                    help=f"seed of weights, batches and noise (default {d.seed})")
+    tr.add_argument("--fps", type=FPS, default=None, metavar="FPS",
+                    help=f"frame rate the clips are resampled to (default {d.fps:g})")
     tr.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
     tr.add_argument("--precision", choices=PRECISIONS, default=None,
                     help="float32 (default), or bfloat16: mixed precision under torch.autocast "
@@ -221,23 +228,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a checkpoint from `python -m lab train` (default: the shipped pretrained model)")
     g.add_argument("--seed-clip", default="walk", metavar="NAME",
                    help="a shipped sample name or an AMASS .npz / .bvh path (default walk)")
-    g.add_argument("--seed-frame", type=number(int, 0), default=0, metavar="N", help="first seed frame, at the model's fps (default 0)")
-    g.add_argument("--prefix-frames", type=COUNT, default=1, metavar="N", help="how many seed frames the model sees (default 1)")
+    g.add_argument("--seed-frame", type=number(int, 0), default=0, metavar="N",
+                   help="first seed frame, at the model's fps (default 0)")
+    g.add_argument("--prefix-frames", type=COUNT, default=1, metavar="N",
+                   help="how many seed frames the model sees (default 1)")
     n = g.add_mutually_exclusive_group(required=True)
     n.add_argument("--minutes", type=POSITIVE, metavar="M", help="length of the generated motion in minutes")
-    n.add_argument("--frames", type=number(int, 1, MAX_FRAMES), metavar="N", help="length of the generated motion in frames")
-    g.add_argument("--samples", type=number(int, 1, 1000), default=1, metavar="K", help="independent samples from the same seed (default 1)")
+    n.add_argument("--frames", type=number(int, 1, MAX_FRAMES), metavar="N",
+                   help="length of the generated motion in frames")
+    g.add_argument("--samples", type=number(int, 1, 1000), default=1, metavar="K",
+                   help="independent samples from the same seed (default 1)")
     g.add_argument("--seed", type=number(int, 0), default=0, help="random seed; same seed -> same motion (default 0)")
     g.add_argument("--out", required=True, metavar="PATH", help="AMASS-format .npz to write")
     g.add_argument("--bvh", metavar="PATH", default=None, help="also write a BVH file")
     g.add_argument("--gif", metavar="PATH", default=None, help="also write a GIF of the first --gif-seconds")
-    g.add_argument("--gif-seconds", type=POSITIVE, default=10.0, metavar="S", help="seconds shown in the GIF (default 10)")
+    g.add_argument("--gif-seconds", type=POSITIVE, default=10.0, metavar="S",
+                   help="seconds shown in the GIF (default 10)")
     g.add_argument("--gif-fps", type=FPS, default=15.0, metavar="F",
                    help="GIF frame rate; every k-th frame is drawn, k = model fps / F (default 15)")
     g.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
     g.add_argument("--no-gravity", action="store_true",
-                   help="the model's raw output, without lab.motion.gravity (a body in the air for 0.6 s falls; the floor holds)")
-    g.add_argument("--threads", type=COUNT, default=None, metavar="N", help="torch CPU threads (default: torch's choice)")
+                   help="the model's raw output, without lab.motion.gravity "
+                        "(a body in the air for 0.6 s falls; the floor holds)")
+    g.add_argument("--threads", type=COUNT, default=None, metavar="N",
+                   help="torch CPU threads (default: torch's choice)")
     g.add_argument("--force", action="store_true", help="replace output files that exist (always atomically)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -271,8 +285,8 @@ def _model_and_train_configs(args):
             model_kw[name] = getattr(args, name)
     overrides = {"kl_mode": args.kl, "lambda_kl": args.lambda_kl, "lambda_vp": args.lambda_vp, "steps": args.steps,
                  "batch_size": args.batch_size, "seq_len": args.seq_len, "lr": args.lr, "seed": args.seed,
-                 "fps": args.fps, "device": args.device, "precision": args.precision, "rec_units": getattr(args, "rec_units", None),
-                 "mirror": args.mirror}
+                 "fps": args.fps, "device": args.device, "precision": args.precision,
+                 "rec_units": getattr(args, "rec_units", None), "mirror": args.mirror}
     tcfg = dataclasses.replace(tcfg, **{k: v for k, v in overrides.items() if v is not None})
     try:
         mcfg = VRNNConfig(**model_kw)
@@ -353,10 +367,12 @@ def cmd_prepare(args) -> int:
     idx = r.index
     per = {s: sum(c["frames"] for c in idx["clips"] if c["split"] == s and c["variant"] == 0) / idx["fps"] / 3600
            for s in ("train", "val", "test")}  # hours of motion, mirror images not counted
-    print(f"{idx['files'] - len(r.failed)} of {idx['files']} files kept ({r.converted} read now, {r.reused} done before), "
+    print(f"{idx['files'] - len(r.failed)} of {idx['files']} files kept "
+          f"({r.converted} read now, {r.reused} done before), "
           f"{len(r.failed)} skipped; {idx['frames']} frames" + (" with mirrors" if idx["mirror"] else "")
           + "; hours of motion: " + ", ".join(f"{s} {h:.2f}" for s, h in per.items())
-          + f" ({', '.join(f'{len(v)} {s} subjects' for s, v in idx['splits'].items())}); {time.perf_counter() - start:.1f} s")
+          + f" ({', '.join(f'{len(v)} {s} subjects' for s, v in idx['splits'].items())}); "
+            f"{time.perf_counter() - start:.1f} s")
     print(f"wrote {Path(args.out) / 'index.json'}")
     return 0
 

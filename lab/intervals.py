@@ -73,7 +73,8 @@ def difference(a, b, n_boot: int = N_BOOT, seed: int = 0, level: float = LEVEL) 
     a (Sa, C), b (Sb, C) scored on the same C clips."""
     va, vb = _matrix(a, "a"), _matrix(b, "b")
     if va.shape[1] != vb.shape[1]:
-        raise ValueError(f"difference: a has {va.shape[1]} clips, b {vb.shape[1]}; they must be scored on the same clips")
+        raise ValueError(f"difference: a has {va.shape[1]} clips, b {vb.shape[1]}; "
+                         "they must be scored on the same clips")
     rng = np.random.default_rng(seed)
     sa, c = _draws(rng, va.shape[0], va.shape[1], n_boot)
     sb = rng.integers(0, vb.shape[0], (n_boot, vb.shape[0]))

@@ -1,7 +1,8 @@
 """Contact sheet of the shipped samples: stick figures, a few frames per clip, Z up.
 
     python scripts/contact_sheet.py --out artifacts/contact_sheet.png [--frames 6] [--source] [--clips walk,run]
-    python scripts/contact_sheet.py --corpus 2 --out data_samples/cmu/contact_sheet.png   # CMU corpus, 2 clips per category
+    # the CMU corpus, 2 clips per category
+    python scripts/contact_sheet.py --corpus 2 --out data_samples/cmu/contact_sheet.png
 
 One row per clip (train clips first, then the held-out test clips), ``--frames`` evenly spaced
 frames as side views (world x horizontal, z up, seen from -y, so a body facing +x shows its

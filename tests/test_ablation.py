@@ -50,7 +50,8 @@ def test_config_validation_and_rounding():
     assert A.config_key(A.AblationConfig(seed=1)) != A.config_key(A.AblationConfig())  # a run is one seed ...
     one, two = (asdict(A.AblationConfig(seed=s)) for s in (0, 1))
     assert A._configuration(one) == A._configuration(two)  # ... of one configuration
-    for bad, msg in ((dict(seed=-1), "seed"), (dict(seed=1.5), "seed"), (dict(alpha=1.0), "alpha"), (dict(alpha=-0.1), "alpha"), (dict(lambda_kl=0.0), "lambda_kl"),
+    for bad, msg in ((dict(seed=-1), "seed"), (dict(seed=1.5), "seed"), (dict(alpha=1.0), "alpha"),
+                     (dict(alpha=-0.1), "alpha"), (dict(lambda_kl=0.0), "lambda_kl"),
                      (dict(kl="psi"), "kl must be one of"), (dict(cell="rnn"), "cell must be one of")):
         with pytest.raises(ValueError, match=msg):
             A.AblationConfig(**bad)
@@ -102,7 +103,8 @@ def test_grid_is_the_product():
 def test_run_cache_and_rollout(tmp_path, monkeypatch):
     cfg = tiny(alpha=0.5, kl="standard", cell="lstm")
     row = A.run_config(cfg, tmp_path, progress=False)
-    assert row["cached"] is False and (row["alpha"], row["kl"], row["cell"], row["seed"]) == (0.5, "standard", "lstm", 0)
+    assert row["cached"] is False
+    assert (row["alpha"], row["kl"], row["cell"], row["seed"]) == (0.5, "standard", "lstm", 0)
     for k in A.ROW_FIGURES:
         assert row[k] is not None and np.isfinite(row[k]), k
     assert row["e_rec"] > 0 and row["diversity"] > 0 and row["pskld"] >= 0  # stochastic model samples differ
@@ -121,7 +123,8 @@ def test_run_cache_and_rollout(tmp_path, monkeypatch):
     # the figures are lab.runs.experiments' on its test clips: the same evaluator, the same numbers
     e = A.ablation_test_config(cfg)
     test = E.prepared_data(e)["test"]
-    assert len(test.clips) == 15 and len(set(test.categories)) == 8 and all(s in (16, 90, 103, 120, 133, 139) for s in test.subjects)
+    assert len(test.clips) == 15 and len(set(test.categories)) == 8
+    assert all(s in (16, 90, 103, 120, 133, 139) for s in test.subjects)
     assert row["long_clips"] == [test.clips[i] for i in test.long]
 
     # second call: from the cache, without training (train would raise)
@@ -191,8 +194,8 @@ def _fake_rows():
     for a, lk, kl in ((0.0, 1.0, "charbonnier"), (0.9, 0.1, "standard")):
         for seed, bump in ((0, 0.0), (1, 0.002)):
             cfg = A.AblationConfig(alpha=a, lambda_kl=lk, kl=kl, seed=seed)
-            rows.append({"key": A.config_key(cfg), "label": cfg.label, "alpha": a, "lambda_kl": lk, "kl": kl, "cell": "gru",
-                         "seed": seed, "configuration": A._configuration(asdict(cfg)),
+            rows.append({"key": A.config_key(cfg), "label": cfg.label, "alpha": a, "lambda_kl": lk, "kl": kl,
+                         "cell": "gru", "seed": seed, "configuration": A._configuration(asdict(cfg)),
                          **{k: 0.1 * (1 - a) + bump for k in A.ROW_FIGURES}})
     return rows
 
@@ -264,7 +267,8 @@ def test_app_trains_the_widget_configuration(tmp_path, capsys):
     assert app.seeds.value == (8, 9)
     app.seeds.value = (0, 1)
     rows = app.train()
-    assert [(r["alpha"], r["lambda_kl"], r["kl"], r["seed"]) for r in rows] == [(0.3, 0.1, "standard", s) for s in (0, 1)]
+    expected = [(0.3, 0.1, "standard", s) for s in (0, 1)]
+    assert [(r["alpha"], r["lambda_kl"], r["kl"], r["seed"]) for r in rows] == expected
     assert len(app.rows) == 2
     # the log ends with how each run ended (outside a kernel the Output widgets print to stdout), the plot
     # is an image drawn without pyplot, and fresh rollouts are labelled by clip, as cached ones are

@@ -307,7 +307,8 @@ def test_notebook_08_train_button_twice_shows_no_traceback(tmp_path, artifacts_d
 
     def small_runs(cells):  # the widgets, the button and the drawing as in class, on a 20-step model
         cell = next(c for c in cells if "app = AblationApp()" in c.source)
-        cell.source = cell.source.replace("AblationApp()", "AblationApp(A.AblationConfig(steps=20, long_s=7.0, keep_s=2.0))")
+        small = "AblationApp(A.AblationConfig(steps=20, long_s=7.0, keep_s=2.0))"
+        cell.source = cell.source.replace("AblationApp()", small)
 
     with notebook_page("08_ablations.ipynb", tmp_path, artifacts_dir, edit=small_runs) as (page, _):
         app = page.locator(".widget-vbox").filter(has=page.locator("button", has_text="Train")).first
@@ -373,7 +374,8 @@ def test_notebook_09_rate_and_next_then_resume(tmp_path, artifacts_dir):
         assert changed > 0.0005, f"the next clip looks like the last one ({changed:.4%} of pixels changed)"
         saved = root / "my_ratings" / "browser-test.csv"
         assert saved.is_file() and saved.read_text().count("browser-test,") == 1
-        assert str(saved) in page.locator(".jp-OutputArea-output", has_text="your ratings are saved to").first.inner_text()
+        output = page.locator(".jp-OutputArea-output", has_text="your ratings are saved to").first
+        assert str(saved) in output.inner_text()
         problems = page.evaluate(_TRACEBACKS)
         assert not problems, problems
         # run everything again: the rating cell resumes (clip 2), nothing raises FileExistsError

@@ -212,7 +212,8 @@ def test_real_clip_under_mixamo_names_retargets_back_to_itself(tmp_path, clip):
     # is the identity and the original motion must come back.
     m = load_amass(SAMPLES_DIR / f"{clip}.npz")
     text = save_bvh(m, tmp_path / "smpl.bvh").read_text()
-    names = {"pelvis": "Hips", "spine1": "Spine", "spine2": "Spine1", "spine3": "Spine2", "neck": "Neck", "head": "Head"}
+    names = {"pelvis": "Hips", "spine1": "Spine", "spine2": "Spine1", "spine3": "Spine2", "neck": "Neck",
+             "head": "Head"}
     for side in ("Left", "Right"):
         for smpl, src in [("hip", "UpLeg"), ("knee", "Leg"), ("ankle", "Foot"), ("foot", "ToeBase"),
                           ("collar", "Shoulder"), ("shoulder", "Arm"), ("elbow", "ForeArm"), ("wrist", "Hand")]:
@@ -413,8 +414,10 @@ BAD = {  # name: (old, new, expected problem as a regex)
     "offset_text": ("    OFFSET 0 10 0", "    OFFSET 0 ten 0", r"line 8: OFFSET: 'ten' is not a number"),
     "offset_nan": ("    OFFSET 0 10 0", "    OFFSET 0 nan 0", r"line 8: OFFSET: 'nan' is not finite"),
     "no_offset": ("    OFFSET 0 10 0\n", "", r"joint 'Spine' has no OFFSET"),
-    "bad_channel": ("3 Zrotation Xrotation Yrotation", "3 Zrotation Xrotation Wrotation", r"line 9: CHANNELS of 'Spine'.*'Wrotation'"),
-    "channel_count": ("3 Zrotation Xrotation Yrotation", "3 Zrotation Xrotation", r"line 9: CHANNELS of 'Spine': expected 3 channel names.*'End'"),
+    "bad_channel": ("3 Zrotation Xrotation Yrotation", "3 Zrotation Xrotation Wrotation",
+                    r"line 9: CHANNELS of 'Spine'.*'Wrotation'"),
+    "channel_count": ("3 Zrotation Xrotation Yrotation", "3 Zrotation Xrotation",
+                      r"line 9: CHANNELS of 'Spine': expected 3 channel names.*'End'"),
     "channel_twice": ("3 Zrotation Xrotation Yrotation", "3 Zrotation Xrotation Zrotation", r"line 9: .*channel twice"),
     "duplicate_name": ("JOINT Spine", "JOINT Hips", r"line 6: duplicate joint name 'Hips'"),
     "second_root": ("}\nMOTION", "}\nROOT B\n{\n OFFSET 0 0 0\n}\nMOTION", r"line 16: a second ROOT"),
@@ -470,7 +473,8 @@ def test_missing_binary_and_unmappable_files(tmp_path, mini):
     with pytest.raises(MotionFormatError, match=r"binary\.bvh: not a text BVH file"):
         load_bvh(tmp_path / "binary.bvh")
     # MINI parses, but has no legs to retarget from
-    with pytest.raises(MotionFormatError, match=r"mini\.bvh: cannot retarget onto SMPL22: no source joint for left_hip, right_hip"):
+    with pytest.raises(MotionFormatError, match=r"mini\.bvh: cannot retarget onto SMPL22: "
+                                                r"no source joint for left_hip, right_hip"):
         load_bvh(mini)
     assert load_bvh(mini, retarget=False).skeleton.names == ("Hips", "Spine")
     (tmp_path / "one.bvh").write_text(MINI.replace("Frames: 2", "Frames: 1").replace("0 90 0 0 0 0 1 2 3\n", ""))

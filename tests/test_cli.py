@@ -181,7 +181,8 @@ def test_shipped_preset_is_the_pretrained_recipe():
     (["experiments", "--long-s", "0"], "argument --long-s: '0' must be > 0"),
 ])
 def test_numeric_options_are_checked_by_argparse(argv, message, tmp_path, capsys):
-    out = ["--out", str(tmp_path / ("m.pt" if argv[0] == "train" else "m.npz"))] if argv[0] in ("train", "generate") else []
+    needs_out = argv[0] in ("train", "generate")
+    out = ["--out", str(tmp_path / ("m.pt" if argv[0] == "train" else "m.npz"))] if needs_out else []
     assert main(argv + out) == 2
     err = capsys.readouterr().err
     assert message in err

@@ -87,11 +87,13 @@ def test_a_split_decodes_to_the_bits_of_the_whole_corpus_and_each_load_is_its_ow
     assert torch.equal(load_corpus("val", path=tmp_path)[0].rot, by_name[first.name].rot)
     with np.load(C.CORPUS_DIR / "motion.npz", allow_pickle=False) as z:
         arrays = {k: z[k].copy() for k in z.files}
-    arrays["trans"][0, 0] += 1000  # second differences: +1000, -1000 shift every frame of the first clip by 1000 units in x
+    # second differences: +1000, -1000 shift every frame of the first clip by 1000 units in x
+    arrays["trans"][0, 0] += 1000
     arrays["trans"][1, 0] -= 1000
     np.savez(tmp_path / "motion.npz", **arrays)
     moved = load_corpus(None, path=tmp_path)[0]
-    np.testing.assert_allclose((moved.trans - corpus[0].trans).numpy(), np.tile([1000 * C.TRANS_UNIT, 0, 0], (len(moved), 1)), atol=1e-6)
+    np.testing.assert_allclose((moved.trans - corpus[0].trans).numpy(),
+                               np.tile([1000 * C.TRANS_UNIT, 0, 0], (len(moved), 1)), atol=1e-6)
 
 
 PLAIN_WALK = re.compile(r"^(slow |normal |quick )?walk( forward| straight)?$")

@@ -135,7 +135,8 @@ def test_per_frame_durations_are_resampled_by_time(tmp_path):
     assert load_deepmimic_source(_write(tmp_path, frames)).fps == 10.0
 
 
-@pytest.mark.parametrize("clip,fps,frames", [("walk", 30, 39), ("backflip", 16, 29), ("spin", 24, 107), ("roll", 60, 121)])
+@pytest.mark.parametrize("clip,fps,frames",
+                         [("walk", 30, 39), ("backflip", 16, 29), ("spin", 24, 107), ("roll", 60, 121)])
 def test_native_rates_of_real_clips(clip, fps, frames):
     m = load_deepmimic(RAW / f"humanoid3d_{clip}.txt")
     assert m.fps == fps and len(m) == frames and m.name == clip and m.rot.dtype == torch.float32

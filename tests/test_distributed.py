@@ -124,8 +124,8 @@ def test_a_resumed_two_process_run_continues_exactly(data, tmp_path):
     script = tmp_path / "resume.py"
     script.write_text(RESUME_SCRIPT)
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    r = subprocess.run([*_torchrun(), "--standalone", "--nproc_per_node=2", str(script), str(data), str(tmp_path / "r")],
-                       capture_output=True, text=True, timeout=300, env=env)
+    r = subprocess.run([*_torchrun(), "--standalone", "--nproc_per_node=2", str(script), str(data),
+                        str(tmp_path / "r")], capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads((tmp_path / "r.json").read_text())
     assert out["world"] == 2 and len(out["whole"]["loss"]) == 6

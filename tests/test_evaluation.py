@@ -310,7 +310,8 @@ def test_decoder_ceiling_decodes_the_posterior_code_of_the_true_next_frame(one_s
         forecast = m.predict(x, eps=torch.zeros(6, x.shape[1] - 1, m.noise_dim))[:, 1:]
     assert got == {"e_rec": M.e_rec(pred, x[:, 2:]), "joint_m": E.joint_error(pred, x[:, 2:])}
     assert got["e_rec"] != pytest.approx(M.e_rec(forecast, x[:, 2:]))  # the code of x_{t+1}, not the prior's mean
-    assert E.decoder_ceiling(_Fixed(lambda x: x[:, 1:], noise_dim=4), x) is None  # no posterior that sees the next frame
+    # no posterior that sees the next frame
+    assert E.decoder_ceiling(_Fixed(lambda x: x[:, 1:], noise_dim=4), x) is None
 
 
 def test_joint_error_is_in_metres(one_step_windows):
@@ -384,5 +385,6 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
 def test_benchmark_reference_is_one_object_for_every_spelling_of_its_fps(ref):
     from lab.eval.plausibility import FPS, corpus_reference
 
-    assert E.benchmark_reference(30) is ref and E.benchmark_reference(fps=FPS) is ref and E.benchmark_reference(FPS) is ref
+    assert E.benchmark_reference(30) is ref and E.benchmark_reference(fps=FPS) is ref
+    assert E.benchmark_reference(FPS) is ref
     assert ref.plausibility is corpus_reference()  # the plausibility reference inside it is the one assess uses

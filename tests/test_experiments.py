@@ -112,7 +112,8 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     for name, m in j["models"].items():
         v, s = m["values"], m["summary"]
         seeds = 1 if m["kind"] == "trivial" else len(cfg.seeds)
-        for key in ("e_rec", "e_trec", "neg_log_p", "abs_pser", "pskld", "diversity") + tuple(f"pser@{p}" for p in E.PREFIXES):
+        pser = tuple(f"pser@{p}" for p in E.PREFIXES)
+        for key in ("e_rec", "e_trec", "neg_log_p", "abs_pser", "pskld", "diversity") + pser:
             assert np.asarray(v[key]).shape == (seeds, C), (name, key)
             e = s[key]
             assert e["lo"] <= e["mean"] <= e["hi"] and e["seeds"] == seeds and e["clips"] == C, (name, key)
@@ -168,7 +169,8 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     assert v["study"] == "vq" and v["model"] == "VQ-aRes" and list(v["models"]) == list(E.VQ_REGIMES)
     assert list(v["models"])[0] == "psi-seq-1"
     for r, row in v["models"].items():
-        assert row["class"] == "QuaterNetRNN" and [t["lambda_kl"] for t in row["train"]] == [E.REGIMES[r][1]] * len(cfg.seeds)
+        assert row["class"] == "QuaterNetRNN"
+        assert [t["lambda_kl"] for t in row["train"]] == [E.REGIMES[r][1]] * len(cfg.seeds)
         assert np.asarray(row["values"]["active_fraction"]).shape == (len(cfg.seeds), 1)
     assert [c["key"] for c in v["claims"]] == [c[0] for c in E.VQ_CLAIMS]
     assert all(p["b"] == "psi-seq-1" for c in v["claims"] for p in c["pairs"])

@@ -78,13 +78,16 @@ def bvh_to_fbx(bvh_path, orders=None, pre_rotations=None, fps=24.0, drop=()) -> 
             for k, a in enumerate("XYZ"):
                 keys = ",".join(f"{f * dt},{vals[f, k]:.12f},L" for f in range(T))
                 axes.append(f'\t\t\t\t\tChannel: "{a}" {{\n\t\t\t\t\t\tDefault: {vals[0, k]:.6f}\n'
-                            f'\t\t\t\t\t\tKeyVer: 4005\n\t\t\t\t\t\tKeyCount: {T}\n\t\t\t\t\t\tKey: {keys}\n\t\t\t\t\t}}')
+                            f'\t\t\t\t\t\tKeyVer: 4005\n\t\t\t\t\t\tKeyCount: {T}\n'
+                            f'\t\t\t\t\t\tKey: {keys}\n\t\t\t\t\t}}')
             chan.append(f'\t\t\t\tChannel: "{kind}" {{\n' + "\n".join(axes) + "\n\t\t\t\t}")
         takes.append(f'\t\tModel: "Model::{name}" {{\n\t\t\tVersion: 1.1\n\t\t\tChannel: "Transform" {{\n'
                      + "\n".join(chan) + "\n\t\t\t}\n\t\t}")
-    return ("; FBX 6.1.0 project file\n; written by the lab's tests\n\nFBXHeaderExtension:  {\n\tFBXHeaderVersion: 1003\n"
+    return ("; FBX 6.1.0 project file\n; written by the lab's tests\n\n"
+            "FBXHeaderExtension:  {\n\tFBXHeaderVersion: 1003\n"
             "\tFBXVersion: 6100\n}\n\nObjects:  {\n" + "\n".join(models) + "\n\tGlobalSettings:  {\n\t\tVersion: 1000\n"
-            '\t\tProperties60:  {\n\t\t\tProperty: "UpAxis", "int", "",1\n\t\t\tProperty: "UnitScaleFactor", "double", "",1\n'
+            '\t\tProperties60:  {\n\t\t\tProperty: "UpAxis", "int", "",1\n'
+            '\t\t\tProperty: "UnitScaleFactor", "double", "",1\n'
             "\t\t}\n\t}\n}\n\nConnections:  {\n" + "\n".join(conns) + "\n}\n\nTakes:  {\n\tCurrent: \"clip\"\n"
             f'\tTake: "clip" {{\n\t\tFileName: "clip.tak"\n\t\tLocalTime: 0,{(T - 1) * dt}\n' + "\n".join(takes)
             + "\n\t}\n}\n")
@@ -122,7 +125,8 @@ def test_unanimated_joints_keep_their_rest_pose(tmp_path):
     path = tmp_path / "clip.fbx"
     path.write_text(bvh_to_fbx(CMU, drop=(hand,)))
     skel = read_fbx(path)
-    np.testing.assert_allclose(skel.local[:, hand], np.broadcast_to(skel.rest[hand], skel.local[:, hand].shape), atol=1e-12)
+    np.testing.assert_allclose(skel.local[:, hand], np.broadcast_to(skel.rest[hand], skel.local[:, hand].shape),
+                               atol=1e-12)
 
 
 @pytest.mark.parametrize("case,match", [

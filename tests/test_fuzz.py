@@ -26,7 +26,8 @@ def bvh_text(tmp_path_factory):
 def _nested(depth: int) -> str:
     """A chain of ``depth`` joints, one inside the other, and a frame for it."""
     opening = "".join(f"JOINT j{k}\n{{\nOFFSET 0 1 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n" for k in range(depth))
-    head = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+    head = ("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\n"
+            "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n")
     values = " ".join(["0"] * (6 + 3 * depth))
     return head + opening + "}\n" * (depth + 1) + f"MOTION\nFrames: 1\nFrame Time: 0.033333\n{values}\n"
 
@@ -40,7 +41,8 @@ BVH_CASES = {
     "absurd frame count": (lambda t: t.replace("Frames: 3", "Frames: 999999999"), "more than 2000000 frames"),
     "frame count of 5000 digits": (lambda t: t.replace("Frames: 3", "Frames: " + "9" * 5000), "at most 9 digits"),
     "superscript channel count": (lambda t: t.replace("CHANNELS 3", "CHANNELS ³", 1), "is not an integer 0..6"),
-    "value beyond float32": (lambda t: t.rstrip("\n").rsplit(" ", 1)[0] + " 1e39\n", "'1e39' (column 69) is NaN or inf"),
+    "value beyond float32": (lambda t: t.rstrip("\n").rsplit(" ", 1)[0] + " 1e39\n",
+                             "'1e39' (column 69) is NaN or inf"),
     "offset beyond float32": (lambda t: t.replace("OFFSET 0.000000 0.000000 0.000000", "OFFSET 0 4e38 0", 1),
                               "OFFSET: '4e38' is not finite in float32"),
     "deep nesting": (lambda t: _nested(300), "nested 201 levels deep"),

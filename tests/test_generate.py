@@ -173,7 +173,8 @@ def test_fast_loops_equal_the_reference_to_float_rounding(walk, name, batch, pat
     for x, y in zip(a, b):
         assert torch.equal(x.trans[:4], y.trans[:4]) and torch.equal(x.rot[:4], y.rot[:4])  # prefix + first step: torch
         # float32 rounding, grown by a recurrence whose weights were scaled up: ~1e-6 after 10 steps
-        assert torch.allclose(x.trans[:13], y.trans[:13], atol=1e-5) and torch.allclose(x.rot[:13], y.rot[:13], atol=1e-5)
+        assert torch.allclose(x.trans[:13], y.trans[:13], atol=1e-5)
+        assert torch.allclose(x.rot[:13], y.rot[:13], atol=1e-5)
         assert torch.allclose(x.trans, y.trans, atol=1e-3) and torch.allclose(x.rot, y.rot, atol=1e-3)
 
 

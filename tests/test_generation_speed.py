@@ -25,7 +25,8 @@ def test_generation_speed_benchmark_prints_every_loop_the_ceiling_and_the_floor(
     assert 0 < useful < executed
     rows = {}
     for loop in ("reference", "numpy", "numpy, BLAS threads", "compiled", "matmuls alone (torch)"):
-        row = re.search(rf"^\| 1 \| ([\d.]+) \| {re.escape(loop)} \| 32 \| (\d+) \| (\d+)-(\d+) \| ([\d.]+)% \| (\d+) \|$", text, re.M)
+        row = re.search(rf"^\| 1 \| ([\d.]+) \| {re.escape(loop)} \| 32 \| (\d+) \| "
+                        r"(\d+)-(\d+) \| ([\d.]+)% \| (\d+) \|$", text, re.M)
         if row is None and loop == "compiled":
             continue  # no numba here: the compiled loop does not run
         assert row, f"no {loop!r} row in:\n{text}"
@@ -37,7 +38,8 @@ def test_generation_speed_benchmark_prints_every_loop_the_ceiling_and_the_floor(
             assert alone > med  # the loop alone is part of the rollout
         assert frac == pytest.approx(100 * med * executed * 1e6 / (peak * 1e9), rel=0.02, abs=0.01)
         rows[loop] = med
-    ratio = re.search(r"1 thread\(s\), batch 32: matmuls alone ([\d.]+)x the reference; the fastest loop \((.+)\) ([\d.]+)x; "
+    ratio = re.search(r"1 thread\(s\), batch 32: matmuls alone ([\d.]+)x the reference; "
+                      r"the fastest loop \((.+)\) ([\d.]+)x; "
                       r"outside the loop ([\d.]+) us a frame, .* would run ([\d.]+)x the reference", text)
     assert ratio, text
     assert float(ratio[1]) == pytest.approx(rows["matmuls alone (torch)"] / rows["reference"], rel=0.02)
@@ -48,7 +50,8 @@ def test_generation_speed_benchmark_prints_every_loop_the_ceiling_and_the_floor(
     bound = 1 / (outside + 1 / rows["matmuls alone (torch)"])
     assert float(ratio[5]) == pytest.approx(bound / rows["reference"], rel=0.03)
     assert float(ratio[5]) < float(ratio[1])  # the time outside the loop only lowers the ceiling
-    floor = re.search(r"^10 min at batch 1 \(18000 frames\): time floor ([\d.]+) s .* fastest measured: the (.+) loop", text, re.M)
+    floor = re.search(r"^10 min at batch 1 \(18000 frames\): time floor ([\d.]+) s .* fastest measured: the (.+) loop",
+                      text, re.M)
     assert floor, text
     assert float(floor[1]) == pytest.approx(18000 * executed * 1e6 / (peak * 1e9), rel=0.02, abs=1e-3)
     assert floor[2] != "matmuls alone (torch)"  # the fastest *loop*: the ceiling row is not one

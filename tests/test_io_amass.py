@@ -12,7 +12,8 @@ from lab.motion import Motion
 
 def _motion():
     g = torch.Generator().manual_seed(0)
-    return Motion(torch.randn(12, 3, generator=g), axis_angle_to_matrix(0.5 * torch.randn(12, 22, 3, generator=g)), 60.0, name="m")
+    trans = torch.randn(12, 3, generator=g)
+    return Motion(trans, axis_angle_to_matrix(0.5 * torch.randn(12, 22, 3, generator=g)), 60.0, name="m")
 
 
 def _write(path, **arrays):

@@ -330,7 +330,8 @@ def test_step_with_the_fitted_prior_process_decodes_its_samples(trans_input):
     x = _x(T=12)
     white = m(x, eps=torch.randn(3, 11, 10), from_prior=True).pred
     p = m.fit_prior_process(_x(B=16, T=30) * 3)
-    assert set(p) == {"mean", "phi", "gain", "theta"} and (m.z_phi > 0).any() and not torch.equal(m.z_gain, torch.ones(10))
+    assert set(p) == {"mean", "phi", "gain", "theta"}
+    assert (m.z_phi > 0).any() and not torch.equal(m.z_gain, torch.ones(10))
     eps = torch.randn(3, 11, 10)
     ref = m(x, eps=eps, from_prior=True).pred
     assert torch.allclose(_teacher_forced_steps(m, x, eps), ref, atol=1e-5)
@@ -427,7 +428,8 @@ def test_partial_velocity_residuals_pull_only_their_alpha_features(trans_input, 
 
 
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual, extrapolated", [("extrapolated", slice(0, None)), ("pose_extrapolated", slice(3, None))])
+@pytest.mark.parametrize("residual, extrapolated",
+                         [("extrapolated", slice(0, None)), ("pose_extrapolated", slice(3, None))])
 def test_extrapolated_residuals_pull_the_linear_extrapolation(trans_input, residual, extrapolated):
     """residual="extrapolated": x_i = alpha (2 x_{i-1} - x_{i-2}) + (1 - alpha) f for every feature,
     "pose_extrapolated" for the joint rotations only (the root's three as in "alpha"). step ==
@@ -443,7 +445,8 @@ def test_extrapolated_residuals_pull_the_linear_extrapolation(trans_input, resid
 
 
 @pytest.mark.parametrize("trans_input", ["velocity", "heading"])
-@pytest.mark.parametrize("residual, still", [("linear", []), ("pose_linear", [0, 1, 2]), ("linear_except_step", [0, 1])])
+@pytest.mark.parametrize("residual, still",
+                         [("linear", []), ("pose_linear", [0, 1, 2]), ("linear_except_step", [0, 1])])
 def test_linear_residuals_pull_their_fitted_forecast(trans_input, residual, still):
     """residual="linear": x_i = alpha (x_{i-1} + a (x_{i-1} - x_{i-2}) + b (x_{i-2} - x_{i-3})) +
     (1 - alpha) f per feature, with the frames before a window's first equal to it (a = b = 0,

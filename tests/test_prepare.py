@@ -134,7 +134,8 @@ def test_training_on_prepared_data_equals_training_in_memory(prepared):
     src, out, _ = prepared
     good = [f for f in find_motion_files(src) if f.source not in BAD]
     cfg = TrainConfig(steps=3, batch_size=4, seq_len=16, lambda_vp=0.0, seed=2, own_rollout=0.5)
-    mcfg = VRNNConfig(**TINY, posterior_sees_next=True, decoder_sees_frame=True, prior_process="fitted", floor_height=True)
+    mcfg = VRNNConfig(**TINY, posterior_sees_next=True, decoder_sees_frame=True, prior_process="fitted",
+                      floor_height=True)
     results = []
     for clips in ([load_amass(f.path) for f in good], PreparedClips(out, None, floor_height=True)):
         torch.manual_seed(0)

@@ -53,7 +53,8 @@ def _quat_by_candidates(R):
          1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]]
     a, b, c = m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]
     e, f, g = m[..., 1, 0] + m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 2, 1] + m[..., 1, 2]
-    cands = torch.stack([torch.stack(v, -1) for v in ([d[0], a, b, c], [a, d[1], e, f], [b, e, d[2], g], [c, f, g, d[3]])], -2)
+    rows = ([d[0], a, b, c], [a, d[1], e, f], [b, e, d[2], g], [c, f, g, d[3]])
+    cands = torch.stack([torch.stack(v, -1) for v in rows], -2)
     best = torch.stack(d, -1).argmax(-1)
     q = cands.gather(-2, best[..., None, None].expand(best.shape + (1, 4))).squeeze(-2)
     q = q / q.norm(dim=-1, keepdim=True)
@@ -62,7 +63,8 @@ def _quat_by_candidates(R):
 
 def test_matrix_to_quat_picks_the_best_candidate_near_180_degrees():
     # half turns (w = 0: two of 4 q_i^2 can tie), near-half turns, the identity, random: float64
-    axes = torch.tensor([[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 1, 1]], dtype=torch.float64)
+    axes = torch.tensor([[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 1, 1]],
+                        dtype=torch.float64)
     axes = torch.cat([axes, torch.randn(50, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))])
     axes = axes / axes.norm(dim=-1, keepdim=True)
     angles = torch.tensor([math.pi, math.pi - 1e-6, 1e-9, 0.0, 2.0], dtype=torch.float64)

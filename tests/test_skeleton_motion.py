@@ -173,12 +173,14 @@ def test_compiled_forward_kinematics_matches_torch_values_and_gradients():
     clamped = [(1, 2, 5), (2, 3, 7)]  # where a norm is clamped the gradient is ~1e8 times larger: apart
     g_exact, g_compiled = exact[1].clone(), compiled[1].clone()
     for i in clamped:
-        torch.testing.assert_close(g_compiled[i].double(), g_exact[i], rtol=1e-4, atol=1e-3 * float(g_exact[i].abs().max()))
+        torch.testing.assert_close(g_compiled[i].double(), g_exact[i], rtol=1e-4,
+                                   atol=1e-3 * float(g_exact[i].abs().max()))
         g_exact[i] = g_compiled[i] = 0.0
     for a, b, name in zip((exact[0], g_exact, exact[2]), (compiled[0], g_compiled, compiled[2]),
                           ("positions", "6D gradient", "root gradient")):
         assert b.dtype == torch.float32 and b.shape == a.shape, name
-        torch.testing.assert_close(b.detach().double(), a.detach(), rtol=0, atol=1e-5 * float(a.detach().abs().max()), msg=name)
+        torch.testing.assert_close(b.detach().double(), a.detach(), rtol=0, atol=1e-5 * float(a.detach().abs().max()),
+                                   msg=name)
 
 
 def test_compiled_forward_kinematics_rejects_what_it_cannot_run():

@@ -224,7 +224,8 @@ def test_merge_detects_duplicates_and_conflicts(study, tmp_path):
     assert len(S.merge_ratings([ana, copy], study).ratings) == 3
     # ana re-scores clip a on another laptop: each file is consistent, together they conflict
     laptop = S.append_ratings(tmp_path / "ana_laptop.csv", study, [Rating("ana", a, 1, _now())])
-    with pytest.raises(StudyFormatError, match=rf"ana_laptop.csv: rater 'ana' scored clip '{a}' 1 here but 4 in ana.csv, line 3"):
+    with pytest.raises(StudyFormatError,
+                       match=rf"ana_laptop.csv: rater 'ana' scored clip '{a}' 1 here but 4 in ana.csv, line 3"):
         S.merge_ratings([ana, copy, laptop], study)
 
 
@@ -232,7 +233,8 @@ def test_append_refuses_to_change_a_score(study, tmp_path):
     a, b = study.ids[:2]
     p = S.append_ratings(tmp_path / "ana.csv", study, [Rating("ana", a, 4, _now())])
     before = p.read_bytes()
-    with pytest.raises(ValueError, match=rf"rater 'ana' already scored clip '{a}' 4 \(ana.csv, line 3\); ratings are never changed"):
+    with pytest.raises(ValueError, match=rf"rater 'ana' already scored clip '{a}' 4 \(ana.csv, line 3\); "
+                                         r"ratings are never changed"):
         S.append_ratings(p, study, [Rating("ana", b, 3, _now()), Rating("ana", a, 2, _now())])
     assert p.read_bytes() == before  # nothing of the refused batch was written
     with pytest.raises(ValueError, match="the same batch"):

@@ -34,7 +34,8 @@ def test_gaussian_logpdf_and_kl_match_torch():
     S1, S2 = _random_spd(n, g), _random_spd(n, g)
     x = torch.randn(6, 3, n, generator=g, dtype=torch.float64)
     torch.testing.assert_close(gaussian_logpdf(x, m1, S1), MultivariateNormal(m1, S1).log_prob(x))
-    torch.testing.assert_close(gaussian_kl(m1, S1, m2, S2), kl_divergence(MultivariateNormal(m1, S1), MultivariateNormal(m2, S2)))
+    torch.testing.assert_close(gaussian_kl(m1, S1, m2, S2),
+                               kl_divergence(MultivariateNormal(m1, S1), MultivariateNormal(m2, S2)))
 
 
 def test_ar1_log_marginal_dense_equals_kalman_chain_rule():
@@ -150,7 +151,8 @@ def test_sine_sequences_shape_determinism_and_shared_mixing():
     # without noise every frame lies in the row span of the (n_waves, x_dim) mixing matrix: two sets drawn
     # from different generators with the same mix_seed span the same 2-D subspace, another mix_seed does not
     def frames(gseed, mix_seed):
-        x = sine_sequences(20, 30, x_dim=4, noise=0.0, generator=torch.Generator().manual_seed(gseed), mix_seed=mix_seed)
+        x = sine_sequences(20, 30, x_dim=4, noise=0.0, generator=torch.Generator().manual_seed(gseed),
+                           mix_seed=mix_seed)
         return x.reshape(-1, 4).double()
     assert torch.linalg.matrix_rank(torch.cat([frames(1, 0), frames(2, 0)]), rtol=1e-5).item() == 2
     assert torch.linalg.matrix_rank(torch.cat([frames(1, 0), frames(2, 1)]), rtol=1e-5).item() == 4

@@ -176,7 +176,8 @@ def test_trained_model_carries_its_settings_for_rollout(clips, tmp_path):
     freshly trained model must carry the same as its saved and reloaded checkpoint."""
     motions = load_split("train", fps=30.0)[:3]
     r = train(_model(floor_height=True), motions, _cfg(steps=2, fps=25.0), progress=False)
-    assert r.model.checkpoint_info["train_config"]["fps"] == 25.0 and "floor_height" not in r.model.checkpoint_info["train_config"]
+    stored = r.model.checkpoint_info["train_config"]
+    assert stored["fps"] == 25.0 and "floor_height" not in stored
     r.save(tmp_path / "m.pt")
     back = load_checkpoint(tmp_path / "m.pt")
     assert back.checkpoint_info["train_config"] == r.model.checkpoint_info["train_config"]
@@ -341,8 +342,8 @@ def test_joint_loss_is_the_mean_joint_distance_in_cm():
 
 
 def test_training_with_the_floor_forecast_and_joint_terms_runs(clips):
-    r = train(_model(trans_input="heading", posterior_sees_next=True, decoder_sees_frame=True, floor_height=True), clips,
-              _cfg(lambda_floor=5.0, lambda_forecast=1.0, lambda_joint=1.0, steps=4), progress=False)
+    r = train(_model(trans_input="heading", posterior_sees_next=True, decoder_sees_frame=True, floor_height=True),
+              clips, _cfg(lambda_floor=5.0, lambda_forecast=1.0, lambda_joint=1.0, steps=4), progress=False)
     assert len(r.history["floor"]) == 4 and all(v >= 0 for v in r.history["floor"])
     assert len(r.history["forecast"]) == 4 and all(v > 0 for v in r.history["forecast"])
     assert len(r.history["joint"]) == 4 and all(v > 0 for v in r.history["joint"])
@@ -361,7 +362,8 @@ def test_forward_with_forecast_decodes_predict_in_the_same_pass(clips, extra):
     both = model(x, eps=eps, forecast=True)
     alone = model(x, eps=eps)
     torch.testing.assert_close(both.pred, alone.pred, rtol=1e-6, atol=1e-6)
-    torch.testing.assert_close(both.extras["forecast"], model.predict(x, eps=torch.zeros_like(eps)), rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(both.extras["forecast"], model.predict(x, eps=torch.zeros_like(eps)),
+                               rtol=1e-6, atol=1e-6)
     for q_both, q_alone in zip(both.posteriors, alone.posteriors):
         for a, b in zip(q_both, q_alone):
             torch.testing.assert_close(a, b, rtol=0, atol=0)
@@ -398,8 +400,8 @@ def test_fast_and_reference_paths_train_alike(clips):
     torch.testing.assert_close(fast[0], ref[0], rtol=1e-6, atol=0)
     torch.testing.assert_close(fast, ref, rtol=1e-3, atol=0)
     for key in ("joint", "forecast", "rec", "kl"):
-        torch.testing.assert_close(torch.tensor(runs["fast"].history[key]), torch.tensor(runs["reference"].history[key]),
-                                   rtol=1e-3, atol=1e-3)
+        torch.testing.assert_close(torch.tensor(runs["fast"].history[key]),
+                                   torch.tensor(runs["reference"].history[key]), rtol=1e-3, atol=1e-3)
     for a, b in zip(runs["fast"].model.parameters(), runs["reference"].model.parameters()):
         torch.testing.assert_close(a, b, rtol=1e-3, atol=1e-4)
     with pytest.raises(ValueError, match="TrainConfig.path"):

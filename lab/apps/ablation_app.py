@@ -107,7 +107,8 @@ class AblationApp:
         self.player.clear_output()
         with self.player:
             if motions:
-                print(f"seed {rows[0]['seed']}'s rollouts, {len(motions[0]) / cfg.fps:g} s of each (frame 0 is the real clip's):")
+                print(f"seed {rows[0]['seed']}'s rollouts, {len(motions[0]) / cfg.fps:g} s of each "
+                      "(frame 0 is the real clip's):")
                 display(MotionPlayer(motions, labels=[m.name for m in motions], given_frames=1, width=640, height=300))
             else:
                 print("every rollout of this run diverged (non-finite): nothing to play")

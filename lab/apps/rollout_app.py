@@ -150,7 +150,8 @@ class RolloutApp:
             self.generate()
         except ValueError as e:
             with self.status:  # where the request line went (in a kernel the Output widget captures it)
-                print(f"Cannot generate: {e}" + ("; the player below still shows the last rollout" if self.player else ""))
+                print(f"Cannot generate: {e}"
+                      + ("; the player below still shows the last rollout" if self.player else ""))
 
     def generate(self) -> list[Motion]:
         """Roll out the request the controls show and play it (the button's action)."""

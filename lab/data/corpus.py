@@ -96,10 +96,11 @@ EXCLUDE_WORDS: dict[str, tuple[str, ...]] = {
                                             "heavy box", "heavy object", "object", "bed", "couch",
                                             "sofa", "stepstool", "platform", "bar", "pole", "rope",
                                             "swing on", "playground", "monkey", "horse", "bike", "bicycle",
-                                            "wheelchair", "crutch", "cane", "hang", "medium sit", "high sit", "low sit"),
+                                            "wheelchair", "crutch", "cane", "hang", "medium sit", "high sit",
+                                            "low sit"),
     "uneven terrain or stairs": ("uneven", "terrain", "stair", "slope", "ramp", "rock", "hill", "obstacle",
-                                 "climb*", "up steps", "down steps", "step over", "ledge", "obstacle", "and up", "and down",
-                                 "varying height"),
+                                 "climb*", "up steps", "down steps", "step over", "ledge", "obstacle", "and up",
+                                 "and down", "varying height"),
     "swimming": ("swim*",),
     "two-person contact": ("partner", "with subject", "two subjects", "each other", "pair", "hug", "handshake",
                            "shake hands", "help", "lead", "follow", "push the other", "fight", "duel", "pass ball",
@@ -294,7 +295,8 @@ def _convert_subject(args) -> list[tuple[str, Motion | None, str | None]]:
         for mem in members:
             clip = Path(mem.name).stem
             try:
-                m, _ = retarget_fbx(read_fbx(Path(archive.name) / mem.name, data=tar.extractfile(mem).read()), name=clip)
+                fbx = read_fbx(Path(archive.name) / mem.name, data=tar.extractfile(mem).read())
+                m, _ = retarget_fbx(fbx, name=clip)
                 out.append((clip, m.resample(fps) if m.fps != fps else m, None))
             except MotionFormatError as e:
                 out.append((clip, None, e.problem))
@@ -357,7 +359,8 @@ def build_corpus(source: str | os.PathLike = SOURCE_DIR, out: str | os.PathLike 
         "clips": manifest_clips, "excluded": excluded,
     }
     out.mkdir(parents=True, exist_ok=True)
-    for name, payload in (("motion.npz", buf.getvalue()), ("manifest.json", (json.dumps(manifest, indent=1) + "\n").encode())):
+    files = (("motion.npz", buf.getvalue()), ("manifest.json", (json.dumps(manifest, indent=1) + "\n").encode()))
+    for name, payload in files:
         tmp = out / f".{name}.tmp"
         tmp.write_bytes(payload)
         os.replace(tmp, out / name)

@@ -223,7 +223,8 @@ def read_index(path: str | os.PathLike) -> dict:
     except (OSError, ValueError) as e:
         raise MotionFormatError(f, f"not a readable index ({e})") from None
     if not isinstance(index, dict) or index.get("format") != FORMAT:
-        raise MotionFormatError(f, f"not a prepared-data index (format {index.get('format') if isinstance(index, dict) else None!r}, "
+        raise MotionFormatError(f, "not a prepared-data index "
+                                   f"(format {index.get('format') if isinstance(index, dict) else None!r}, "
                                    f"expected {FORMAT!r})")
     return index
 
@@ -241,7 +242,8 @@ def prepare_dataset(source: str | os.PathLike, out: str | os.PathLike, *, fps: f
     source, out = Path(source), Path(out)
     files = find_motion_files(source)
     if not files:
-        raise FileNotFoundError(f"{source}: no motion files (*_poses.npz, *_stageii.npz, .bvh or .fbx) in it or below it")
+        raise FileNotFoundError(f"{source}: no motion files "
+                                "(*_poses.npz, *_stageii.npz, .bvh or .fbx) in it or below it")
     shards = out / "shards"
     shards.mkdir(parents=True, exist_ok=True)
     keys = [_shard_key(f, fps, mirror) for f in files]

@@ -96,10 +96,10 @@ from .plausibility import (
 )
 
 __all__ = [
-    "PASS_RATE", "WALK_PERCENTILES", "WALK_MIN_S", "TURN_LAG_S", "MINUTE_S", "POSE_STEP", "WINDOW_POSES", "QUERY_STEP_S",
-    "VOTE_EXPONENT", "CATEGORY_MIN", "CATEGORY_FRACTION", "DIVERGENCE_FRACTION", "DIVERGENCE_LIMIT_S", "DIVERGENCE_ROLLOUT_S",
-    "DIVERGENCE_SAMPLES", "DIVERGENCE_SEEDS", "SPEED_LIMIT_S", "SPEED_MINUTES", "TURN_MIN_SPEED",
-    "Seed", "deepmimic_category", "benchmark_seeds", "evenly",
+    "PASS_RATE", "WALK_PERCENTILES", "WALK_MIN_S", "TURN_LAG_S", "MINUTE_S", "POSE_STEP", "WINDOW_POSES",
+    "QUERY_STEP_S", "VOTE_EXPONENT", "CATEGORY_MIN", "CATEGORY_FRACTION", "DIVERGENCE_FRACTION", "DIVERGENCE_LIMIT_S",
+    "DIVERGENCE_ROLLOUT_S", "DIVERGENCE_SAMPLES", "DIVERGENCE_SEEDS", "SPEED_LIMIT_S", "SPEED_MINUTES",
+    "TURN_MIN_SPEED", "Seed", "deepmimic_category", "benchmark_seeds", "evenly",
     "median_speed", "turning_rate", "per_minute", "minute_bounds", "WalkingReference", "build_walking_reference",
     "window_features", "CategoryClassifier", "build_classifier", "minute_categories", "distinct_categories",
     "pose_distance", "divergence_curve", "divergence_time", "random_pose_distance",
@@ -396,7 +396,8 @@ def random_pose_distance(poses: list[np.ndarray], pairs: int = DIVERGENCE_PAIRS,
 
 
 # ------------------------------------------------------------------------------- one step
-def one_step_windows(model, clips: list[Motion], length: int | None = None, max_windows: int | None = None) -> torch.Tensor:
+def one_step_windows(model, clips: list[Motion], length: int | None = None,
+                     max_windows: int | None = None) -> torch.Tensor:
     """(B, L, 135) teacher-forcing windows in the model's own input space: each clip (resampled
     to the model's fps) is cut into non-overlapping windows of L frames (default: the model's
     training ``seq_len``, else 32), and each window is taken into the model's space at its first
@@ -606,7 +607,8 @@ def plausibility_summary(results: list[RolloutResult], pass_rate: float = PASS_R
         n, k = len(vals), sum(p for _, _, p in vals)
         rate = k / n if n else float("nan")
         rows.append({"measure": name, "threshold": f"{th.op} {th.value:g} {th.unit}".rstrip(), "applies": n,
-                     "passed": k, "rate": rate, "median": float(np.median([v for v, _, _ in vals])) if n else float("nan"),
+                     "passed": k, "rate": rate,
+                     "median": float(np.median([v for v, _, _ in vals])) if n else float("nan"),
                      "target": (rate >= pass_rate) if n else None})
     return rows
 
@@ -689,7 +691,8 @@ def speed_summary(wall_s: list[float], minutes: float, limit_s: float = SPEED_LI
 
 
 def benchmark_targets(plausibility: list[dict], walking: dict, walking_ref: WalkingReference, timeline: dict,
-                      divergence: dict, one_step: dict[str, dict[str, float]], speed: dict, minutes: float) -> list[Target]:
+                      divergence: dict, one_step: dict[str, dict[str, float]], speed: dict,
+                      minutes: float) -> list[Target]:
     """The benchmark's verdict lines, in order: one per plausibility measure
     (``plausibility_summary``), walking speed and turning (``walking_summary`` against
     ``walking_ref``), activities (``timeline_summary``), divergence (``divergence_summary``),

@@ -161,7 +161,8 @@ def calibrate(reference: Reference | None = None, write: bool = False) -> dict:
         rows[name] = {"op": th.op, "worst_val": w, "worst_val_at": at, "threshold": value, "stored": th.value,
                       "worst_test": tw, "worst_test_at": tat, "test_failures": fails}
     result = {"reference": {"nn_heldout_p95_m": ref.nn_heldout_p95, "skate_m_s": ref.skate,
-                            "mean_speed_m_s": float(ref.speeds.mean()), "median_stature_m": float(np.median(ref.statures)),
+                            "mean_speed_m_s": float(ref.speeds.mean()),
+                            "median_stature_m": float(np.median(ref.statures)),
                             "train_clips": ref.clips,
                             "heldout_clips": ref.heldout_clips},
               "thresholds": rows, "figures": figures}

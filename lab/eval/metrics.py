@@ -138,7 +138,8 @@ def e_trec(pred, target) -> float:
     return float(_stream_l1(dp, dt))
 
 
-def neg_log_p(e_rec_value: float, e_trec_value: float, kl_value: float, lambda_ts: float = 5.0, lambda_kl: float = 1.0) -> float:
+def neg_log_p(e_rec_value: float, e_trec_value: float, kl_value: float, lambda_ts: float = 5.0,
+              lambda_kl: float = 1.0) -> float:
     """The paper's -log P: negative ELBO with the loss weights and without the VPoser term.
 
     -log P = e_rec + λ_ts e_trec + λ_KL L_KL (Sec. 3.3 weights λ_ts = 5, λ_KL = 1). ``kl_value``
@@ -185,7 +186,8 @@ def _pair(generated, reference, features):
     _check_2d(ref, "reference")
     if gen.shape != ref.shape:
         raise ValueError(
-            f"generated {gen.shape} and reference {ref.shape} must have the same (T, D): the spectra are compared bin by bin"
+            f"generated {gen.shape} and reference {ref.shape} must have the same (T, D): "
+            "the spectra are compared bin by bin"
         )
     mask = active_features(ref) if features is None else np.asarray(features)
     if mask.dtype == bool and not mask.any():

@@ -71,11 +71,12 @@ from ..motion import Motion
 from .metrics import motion_energy
 
 __all__ = [
-    "FPS", "LONG_S", "SPEED_LONG_S", "MIN_SECONDS", "Threshold", "THRESHOLDS", "RULES", "KNOWN_FAILURES", "Measure", "Verdict", "Reference",
-    "joints", "lowest_joint_height", "heading", "heading_free_pose", "ground_contact", "longest_airborne",
-    "floor_penetration", "stature", "stature_distance", "upright_fraction", "foot_skating", "jitter", "nearest_pose_distances",
-    "nearest_pose_p95", "longest_frozen", "pelvis_speed", "speed_distance", "pose_spread", "loop_fraction",
-    "build_reference", "corpus_reference", "check_motion", "long_measure_functions", "assess",
+    "FPS", "LONG_S", "SPEED_LONG_S", "MIN_SECONDS", "Threshold", "THRESHOLDS", "RULES", "KNOWN_FAILURES", "Measure",
+    "Verdict", "Reference", "joints", "lowest_joint_height", "heading", "heading_free_pose", "ground_contact",
+    "longest_airborne", "floor_penetration", "stature", "stature_distance", "upright_fraction", "foot_skating",
+    "jitter", "nearest_pose_distances", "nearest_pose_p95", "longest_frozen", "pelvis_speed", "speed_distance",
+    "pose_spread", "loop_fraction", "build_reference", "corpus_reference", "check_motion", "long_measure_functions",
+    "assess",
 ]
 
 FPS = 30.0  # the corpus's rate; assess() resamples other rates to it
@@ -382,7 +383,8 @@ def loop_fraction(motion: Motion, lags_s: tuple[float, float] = LOOP_LAGS_S, tol
     q = heading_free_pose(motion).reshape(len(motion), -1)
     fps = motion.fps
     moving = np.zeros(len(q), bool)
-    moving[: len(q) - int(round(FREEZE_WINDOW_S * fps))] = motion_energy(joints(motion), fps, FREEZE_WINDOW_S) >= FREEZE_SPEED
+    energy = motion_energy(joints(motion), fps, FREEZE_WINDOW_S)
+    moving[: len(q) - int(round(FREEZE_WINDOW_S * fps))] = energy >= FREEZE_SPEED
     best = 0.0
     for L in range(max(1, int(round(lags_s[0] * fps))), int(round(lags_s[1] * fps)) + 1):
         m = moving[:-L]
@@ -577,7 +579,8 @@ KNOWN_FAILURES: dict[str, tuple[str, str]] = {
                          "would pass a standing pose glided at 1 m/s"),
     "90_27": ("skating", "'bwk ball walk', the same glide backwards (10 x corpus)"),
 }
-LONG_MEASURES = {"speed_w1": SPEED_LONG_S, "stature_w1": SPEED_LONG_S, "spread_m": LONG_S, "loop": LONG_S}  # measure -> needs >= s
+# measure -> the motion needs at least this many seconds
+LONG_MEASURES = {"speed_w1": SPEED_LONG_S, "stature_w1": SPEED_LONG_S, "spread_m": LONG_S, "loop": LONG_S}
 
 
 # ------------------------------------------------------------------------------- verdict
@@ -655,7 +658,8 @@ def _assess_values(m: Motion, ref: Reference) -> dict[str, float]:
     return values
 
 
-def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[str, Threshold] | None = None) -> Verdict:
+def assess(motion: Motion, reference: Reference | None = None,
+           thresholds: dict[str, Threshold] | None = None) -> Verdict:
     """Every plausibility measure of ``motion`` against ``THRESHOLDS`` (or ``thresholds``).
 
     ``motion``: SMPL22, Z up, floor z = 0, at least ``MIN_SECONDS`` long; other rates than the
@@ -666,7 +670,8 @@ def assess(motion: Motion, reference: Reference | None = None, thresholds: dict[
     """
     check_motion(motion, 2, "assess")
     if motion.duration < MIN_SECONDS:
-        raise ValueError(f"assess: motion {motion.name!r} lasts {motion.duration:.2f} s; needs at least {MIN_SECONDS:g} s")
+        raise ValueError(f"assess: motion {motion.name!r} lasts {motion.duration:.2f} s; "
+                         f"needs at least {MIN_SECONDS:g} s")
     th = THRESHOLDS if thresholds is None else thresholds
     missing = set(THRESHOLDS) - set(th)
     if missing:

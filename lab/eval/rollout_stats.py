@@ -181,7 +181,8 @@ def format_verdict(v: dict) -> str:
         f"height in range (>= 99% of frames): {v['height_ok']}  ({v['height_in_range_frac']:.3f} of frames)",
         f"keeps moving: {v['moving_ok']}  (last-minute pose std = {v['last_vs_data']:.2g} x data's, "
         f"{v['last_vs_first']:.2g} x first minute's)",
-        f"no exploding joints: {v['not_exploding_ok']}  ({v['angular_ok_frac']:.3f} of frames within 1.5 x data's p99.9)",
+        f"no exploding joints: {v['not_exploding_ok']}  "
+        f"({v['angular_ok_frac']:.3f} of frames within 1.5 x data's p99.9)",
         f"ok: {v['ok']}",
     ])
 

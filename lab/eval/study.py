@@ -422,7 +422,8 @@ def read_ratings(path: str | os.PathLike, study: Study) -> list[Rating]:
         if not row:  # a blank line is harmless
             continue
         if len(row) != len(COLUMNS):
-            raise StudyFormatError(path, f"{len(row)} fields {row}; expected {len(COLUMNS)} ({','.join(COLUMNS)})", line)
+            raise StudyFormatError(path, f"{len(row)} fields {row}; expected {len(COLUMNS)} ({','.join(COLUMNS)})",
+                                   line)
         rater, clip, score, stamp = (s.strip() for s in row)
         score_int = int(score) if re.fullmatch(r"[0-9]+", score) else score
         r = Rating(rater, clip, score_int, stamp, where=f"{path.name}, line {line}")
@@ -566,7 +567,8 @@ class StudyResults:
 
     def caption(self) -> str:
         sim = sum(r.startswith("sim-") for r in self.raters)
-        who = f"{len(self.raters)} rater" + ("s" if len(self.raters) != 1 else "") + (f", {sim} of them SIMULATED (sim-*), not humans" if sim else "")
+        who = (f"{len(self.raters)} rater" + ("s" if len(self.raters) != 1 else "")
+               + (f", {sim} of them SIMULATED (sim-*), not humans" if sim else ""))
         return (f"mean±std (n) of scores 1-5; {who}; {self.n_valid} valid ratings, "
                 f"{self.n_invalid} 'could not play' excluded ({100 * self.valid_fraction:.1f}% valid)")
 
@@ -727,7 +729,8 @@ def motion_statistics(motion: Motion) -> dict[str, float]:
             "foot skating": foot_skating(p, motion.fps)}
 
 
-def reference_bands(motions: Sequence[Motion], window: int, low: float = 5, high: float = 95) -> dict[str, tuple[float, float]]:
+def reference_bands(motions: Sequence[Motion], window: int, low: float = 5,
+                    high: float = 95) -> dict[str, tuple[float, float]]:
     """The [low, high] percentile band of each statistic over windows of real clips
     (``window`` frames, half-overlapping): what real motion of that length looks like."""
     values: dict[str, list[float]] = {s: [] for s in STATISTICS}

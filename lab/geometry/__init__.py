@@ -1,1 +1,2 @@
-"""Geometry: rotation representations and the SMPL skeleton's forward kinematics (the bottom layer but ``lab.utils``)."""
+"""Geometry: rotation representations and the SMPL skeleton's forward kinematics (the bottom layer but
+``lab.utils``)."""

@@ -112,7 +112,8 @@ def matrix_to_quat(R: Tensor) -> Tensor:
     """
     flat = R.reshape(-1, 9)
     K = torch.addmm(_QUAT_OUTER_C.to(R), flat, _QUAT_OUTER_A.to(R)).reshape(R.shape[:-2] + (4, 4))
-    best = K.diagonal(dim1=-2, dim2=-1).max(-1).indices  # the first of equal ones, as argmax (and faster on a strided view)
+    # the first of equal ones, as argmax (and faster on a strided view)
+    best = K.diagonal(dim1=-2, dim2=-1).max(-1).indices
     q = torch.gather(K, -2, best[..., None, None].expand(best.shape + (1, 4))).squeeze(-2)
     q = q / q.norm(dim=-1, keepdim=True)
     return torch.where(q[..., :1] < 0, -q, q)

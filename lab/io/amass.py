@@ -82,7 +82,8 @@ def load_amass(path: str | os.PathLike, name: str | None = None) -> Motion:
     if poses.ndim != 2 or poses.shape[1] not in _POSE_WIDTHS:
         raise MotionFormatError(path, f"key 'poses' has shape {poses.shape}; expected (T, 156) or (T, 165)")
     if trans.shape != (poses.shape[0], 3):
-        raise MotionFormatError(path, f"key 'trans' has shape {trans.shape}; expected ({poses.shape[0]}, 3) to match 'poses'")
+        raise MotionFormatError(path, f"key 'trans' has shape {trans.shape}; expected "
+                                      f"({poses.shape[0]}, 3) to match 'poses'")
     if poses.shape[0] < 1:
         raise MotionFormatError(path, "no frames")
     fps_key = next((k for k in _FPS_KEYS if k in data), None)

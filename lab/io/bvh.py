@@ -289,13 +289,15 @@ def _parse_motion(path: Path, lines: list[str], first: int, num_channels: int) -
         raise MotionFormatError(path, f"line {body[0][0]}: Frames: {count} is more than {_MAX_FRAMES} frames")
     m = re.fullmatch(r"Frame\s+Time:\s*(\S+)", body[1][1]) if len(body) > 1 else None
     if m is None:
-        raise MotionFormatError(path, f"line {body[1][0] if len(body) > 1 else first}: expected 'Frame Time: <seconds>'")
+        raise MotionFormatError(path, f"line {body[1][0] if len(body) > 1 else first}: "
+                                      "expected 'Frame Time: <seconds>'")
     try:
         frame_time = float(m.group(1))
     except ValueError:
         raise MotionFormatError(path, f"line {body[1][0]}: Frame Time {m.group(1)!r} is not a number") from None
     if not (math.isfinite(frame_time) and frame_time > 0):
-        raise MotionFormatError(path, f"line {body[1][0]}: Frame Time must be a positive number of seconds, got {m.group(1)}")
+        raise MotionFormatError(path, f"line {body[1][0]}: Frame Time must be a positive number of seconds, "
+                                      f"got {m.group(1)}")
     if not _FPS_RANGE[0] <= 1.0 / frame_time <= _FPS_RANGE[1]:
         raise MotionFormatError(path, f"line {body[1][0]}: Frame Time {m.group(1)} s is {1.0 / frame_time:.3g} fps; "
                                       f"expected {_FPS_RANGE[0]:g}-{_FPS_RANGE[1]:g} fps")
@@ -308,7 +310,8 @@ def _parse_motion(path: Path, lines: list[str], first: int, num_channels: int) -
     split = [r.split() for _, r in rows]
     for (n, _), vals in zip(rows, split):
         if len(vals) != num_channels:
-            raise MotionFormatError(path, f"line {n}: frame has {len(vals)} values; the hierarchy declares {num_channels} channels")
+            raise MotionFormatError(path, f"line {n}: frame has {len(vals)} values; "
+                                          f"the hierarchy declares {num_channels} channels")
     if len(rows) != count:
         raise MotionFormatError(path, f"header says Frames: {count} but {len(rows)} frame rows follow")
     if count == 0:
@@ -546,13 +549,15 @@ def save_bvh(motion: Motion, path: str | os.PathLike) -> Path:
         lines.append(f"{tab}{{")
         off = (0.0, 0.0, 0.0) if j == 0 else offsets_cm[j].tolist()  # root: positions are absolute
         lines.append(f"{tab}\tOFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
-        lines.append(f"{tab}\tCHANNELS 6 Xposition Yposition Zposition {chans}" if j == 0 else f"{tab}\tCHANNELS 3 {chans}")
+        lines.append(f"{tab}\tCHANNELS 6 Xposition Yposition Zposition {chans}" if j == 0
+                     else f"{tab}\tCHANNELS 3 {chans}")
         order.append(j)
         for c in SMPL22.children(j):
             write(c, depth + 1)
         if name in _END_SITES:
             e = [100.0 * v for v in _END_SITES[name]]
-            lines.extend([f"{tab}\tEnd Site", f"{tab}\t{{", f"{tab}\t\tOFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}", f"{tab}\t}}"])
+            lines.extend([f"{tab}\tEnd Site", f"{tab}\t{{", f"{tab}\t\tOFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}",
+                          f"{tab}\t}}"])
         lines.append(f"{tab}}}")
 
     write(0, 0)

@@ -26,8 +26,8 @@ The local transform of a node (FBX SDK documentation, "Computing transformation 
 ``T · Roff · Rp · Rpre · R · Rpost⁻¹ · Rp⁻¹ · Soff · Sp · S · Sp⁻¹``, and a node's world
 transform is its parent's times its own. ``load_fbx`` samples every animated node at the clip's
 frame times (the take's ``LocalTime`` span, stepped by the keys' spacing), evaluates the
-skeleton in the file's axes (``GlobalSettings/UpAxis``, Y or Z), and retargets it onto SMPL22 exactly as ``load_bvh`` does
-(``lab.io.retarget``: naming family detected from the joint names, pelvis path scaled to
+skeleton in the file's axes (``GlobalSettings/UpAxis``, Y or Z), and retargets it onto SMPL22
+exactly as ``load_bvh`` does (``lab.io.retarget``: naming family detected from the joint names, pelvis path scaled to
 SMPL22's legs, floor at z = 0). The rest pose is the nodes' ``Properties60`` transform, which
 in these exports is the T-pose the skeleton was built in; a first frame equal to it (within
 15° on the SMPL22-mapped joints, then a jump to frame 1) is the exporter's
@@ -337,7 +337,8 @@ def read_fbx(path: str | os.PathLike, data: bytes | None = None) -> FbxSkeleton:
     key_times = [k[0] for k in channels.values() if k is not None]
     if not key_times:
         raise MotionFormatError(path, "the take has no keys")
-    steps = np.concatenate([np.diff(t) for t in key_times if len(t) > 1]) if any(len(t) > 1 for t in key_times) else None
+    moving = [np.diff(t) for t in key_times if len(t) > 1]
+    steps = np.concatenate(moving) if moving else None
     if steps is None or len(steps) == 0:
         raise MotionFormatError(path, "the take has a single frame; nothing moves")
     dt = int(np.median(steps))

@@ -69,7 +69,8 @@ JOINT_MAP_FAMILIES: dict[str, dict[str, str]] = {
     "3dsmax": _sided(
         [("hip", "hip"), ("knee", "knee"), ("ankle", "ankle"), ("toe", "foot"),
          ("collar", "collar"), ("shoulder", "shoulder"), ("elbow", "elbow"), ("wrist", "wrist")],
-        {"hips": "pelvis", "lowerback": "spine1", "chest": "spine2", "chest2": "spine3", "neck": "neck", "head": "head"}),
+        {"hips": "pelvis", "lowerback": "spine1", "chest": "spine2", "chest2": "spine3", "neck": "neck",
+         "head": "head"}),
     # DAZ / Poser (the CMU "Daz-friendly" BVH and the Huge FBX Mocap Library): hip, abdomen, chest, lThigh, ...
     "daz": _sided(
         [("thigh", "hip"), ("shin", "knee"), ("foot", "ankle"), ("toe", "foot"),
@@ -79,7 +80,8 @@ JOINT_MAP_FAMILIES: dict[str, dict[str, str]] = {
     "unity": _sided(
         [("upperleg", "hip"), ("lowerleg", "knee"), ("foot", "ankle"), ("toes", "foot"),
          ("shoulder", "collar"), ("upperarm", "shoulder"), ("lowerarm", "elbow"), ("hand", "wrist")],
-        {"hips": "pelvis", "spine": "spine1", "chest": "spine2", "upperchest": "spine3", "neck": "neck", "head": "head"}),
+        {"hips": "pelvis", "spine": "spine1", "chest": "spine2", "upperchest": "spine3", "neck": "neck",
+         "head": "head"}),
     # game engines, Unreal style: pelvis, spine_01..03, thigh_l, calf_l, foot_l, ball_l, clavicle_l, ...
     "unreal": _sided(
         [("thigh", "hip"), ("calf", "knee"), ("foot", "ankle"), ("ball", "foot"),
@@ -168,7 +170,8 @@ def _swing(a: Tensor, b: Tensor) -> Tensor:
     axis = torch.linalg.cross(a, b, dim=-1)
     s, c = axis.norm(dim=-1, keepdim=True), (a * b).sum(-1, keepdim=True)
     # a ≈ -b: any axis perpendicular to a will do for the half turn
-    helper = torch.where(a[..., :1].abs() < 0.9, torch.tensor([1.0, 0, 0], dtype=a.dtype), torch.tensor([0, 1.0, 0], dtype=a.dtype))
+    helper = torch.where(a[..., :1].abs() < 0.9, torch.tensor([1.0, 0, 0], dtype=a.dtype),
+                         torch.tensor([0, 1.0, 0], dtype=a.dtype))
     axis = torch.where(s > 1e-9, axis / s.clamp_min(1e-12), _normalize(torch.linalg.cross(a, helper, dim=-1)))
     return axis_angle_to_matrix(axis * torch.atan2(s, c))
 

@@ -50,7 +50,8 @@ def _check_rotation(R: Tensor) -> None:
     Rd = R.double()
     err = (Rd @ Rd.T - torch.eye(3, dtype=torch.float64)).abs().max().item()
     if err > 1e-4 or torch.linalg.det(Rd).item() < 0:
-        raise ValueError(f"CanonicalFrame.rotation is not a rotation (|RRᵀ − I| = {err:.2g}, det = {torch.linalg.det(Rd).item():.3g})")
+        raise ValueError("CanonicalFrame.rotation is not a rotation "
+                         f"(|RRᵀ − I| = {err:.2g}, det = {torch.linalg.det(Rd).item():.3g})")
 
 
 @dataclass(frozen=True)

@@ -25,9 +25,9 @@ clips through the rule). Shorter clips hold longer stretches -- flips of up to 0
 test split, and 2 s in CMU subject 83's steps onto a platform, which a flat floor cannot have.
 Nothing happens while any joint is between ``sink_m`` below and ``air_m`` above the floor (the
 deepest joint of those clips: 0.067 m below), and a fall that starts after 0.6 s reaches
-``air_m`` in 0.15 s (from 0.2 m), inside the airborne measure's 0.94 s. The paper has no such constraint; ``lab.generate.rollout``
-applies ``GRAVITY`` unless called with ``gravity=None``, and ``lab/pretrained/README.md`` records
-the benchmark with and without it.
+``air_m`` in 0.15 s (from 0.2 m), inside the airborne measure's 0.94 s. The paper has no such
+constraint; ``lab.generate.rollout`` applies ``GRAVITY`` unless called with ``gravity=None``, and
+``lab/pretrained/README.md`` records the benchmark with and without it.
 
 The reference and numpy loops (``lab.generate``, ``lab.models.vrnn_numpy``) count and fall with
 this one ``Fall``; the compiled loop (``lab.models.vrnn_compiled``) writes its rule out per sample,
@@ -131,7 +131,8 @@ def lowest_joint_height(x: list[float], floor: float) -> float:
     """
     a2, b2 = x[TRANS_DIM + 2], x[TRANS_DIM + 5]
     c2 = x[TRANS_DIM] * x[TRANS_DIM + 4] - x[TRANS_DIM + 1] * x[TRANS_DIM + 3]
-    rows = [(a2, b2, c2)] + [None] * (len(_PARENTS) - 1)  # the third row of the root's global rotation (= its local one)
+    # the third row of the root's global rotation (= its local one)
+    rows = [(a2, b2, c2)] + [None] * (len(_PARENTS) - 1)
     heights = [x[2] - floor] + [0.0] * (len(_PARENTS) - 1)
     lowest = _forward_heights(x, _LOWER_LINKS, rows, heights, heights[0])
     if heights[_UPPER_ROOT] - _UPPER_REACH < lowest:

@@ -126,7 +126,8 @@ def test_the_package_imports_itself_at_the_top_and_never_in_a_try(module):
                 if isinstance(inner, (ast.Import, ast.ImportFrom)) and (
                         getattr(inner, "level", 0) or (getattr(inner, "module", None) or "").startswith("lab")
                         or any(a.name.startswith("lab") for a in inner.names)):
-                    raise AssertionError(f"{path.relative_to(ROOT)}:{inner.lineno}: an import of the package inside try")
+                    raise AssertionError(f"{path.relative_to(ROOT)}:{inner.lineno}: "
+                                         "an import of the package inside try")
     nested = sorted({(node.lineno, target) for target, _, node, inside in _imports(module, path)
                      if inside and target not in LAZY})
     assert not nested, f"{path.relative_to(ROOT)}: imports of lab modules inside functions: {nested}"

@@ -173,7 +173,8 @@ def test_run_metadata_is_stripped_and_widget_ids_are_stable():
         cell.outputs = [nbformat.v4.new_output("stream", name="stdout", text=text[:cut]),
                         nbformat.v4.new_output("stream", name="stdout", text=text[cut:]),
                         nbformat.v4.new_output("display_data", data={
-                            "application/vnd.jupyter.widget-view+json": {"model_id": a, "version_major": 2, "version_minor": 0},
+                            "application/vnd.jupyter.widget-view+json": {"model_id": a, "version_major": 2,
+                                                                         "version_minor": 0},
                             "text/plain": "Box()"})]
         nb.cells = [cell]
         nb.metadata["language_info"] = {"name": "python", "version": "3.11.9"}
@@ -197,7 +198,8 @@ def test_run_metadata_is_stripped_and_widget_ids_are_stable():
     state = one.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
     view = one.cells[0].outputs[1]["data"]["application/vnd.jupyter.widget-view+json"]["model_id"]
     assert state[view]["model_name"] == "BoxModel"  # the output still points at its model ...
-    assert state[state[view]["state"]["layout"][len("IPY_MODEL_"):]]["model_name"] == "LayoutModel"  # ... and it at its child
+    child = state[view]["state"]["layout"][len("IPY_MODEL_"):]
+    assert state[child]["model_name"] == "LayoutModel"  # ... and it at its child
     assert [m["model_name"] for m in state.values()] == ["BoxModel", "HTMLModel", "ButtonModel", "LayoutModel"]
 
 
