@@ -227,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
             if (MATMULS, b) in med and ("reference", b) in med:
                 fastest = max((v, k[0]) for k, v in med.items() if k[1] == b and k[0] != MATMULS)
                 bound = 1 / (outside[b] + 1 / med[MATMULS, b])  # a rollout whose loop is its matmuls alone
-                print(f"  {r['threads']} thread(s), batch {b}: matmuls alone {med[MATMULS, b] / med['reference', b]:.2f}x "
+                ratio = med[MATMULS, b] / med["reference", b]
+                print(f"  {r['threads']} thread(s), batch {b}: matmuls alone {ratio:.2f}x "
                       f"the reference; the fastest loop ({fastest[1]}) {fastest[0] / med['reference', b]:.2f}x; "
                       f"outside the loop {1e6 * outside[b]:.2f} us a frame, so a rollout whose loop ran as fast as "
                       f"the matmuls alone would run {bound / med['reference', b]:.2f}x the reference")
@@ -236,7 +237,8 @@ def main(argv: list[str] | None = None) -> int:
         peak = max(r["peak"] for r in results if r["threads"] == 1) if 1 in thread_counts else results[0]["peak"]
         print(f"\n10 min at batch 1 ({frames} frames): time floor {frames * flops[1] / peak:.3f} s at the "
               f"{'1-thread ' if 1 in thread_counts else ''}matmul peak; fastest measured: the {best_1[1]} loop "
-              f"on {best_1[2]} thread(s), {frames / best_1[0]:.2f} s ({frames * flops[1] / peak / (frames / best_1[0]):.1%} "
+              f"on {best_1[2]} thread(s), {frames / best_1[0]:.2f} s "
+              f"({frames * flops[1] / peak / (frames / best_1[0]):.1%} "
               "of the floor's speed)")
     return 0
 

@@ -196,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:10s} {m * 1e3:8.1f} {min(per_round) * 1e3:7.1f}-{max(per_round) * 1e3:<7.1f} {1 / m:8.2f} "
                   f"{old_ms / m:6.2f}x")
         ratios = [float(np.median(o) / np.median(f)) for o, f in zip(times["old"], times["fast"])]
-        print(f"fast vs old, round by round: median {np.median(ratios):.2f}x, min {min(ratios):.2f}x, max {max(ratios):.2f}x")
+        print(f"fast vs old, round by round: median {np.median(ratios):.2f}x, min {min(ratios):.2f}x, "
+              f"max {max(ratios):.2f}x")
 
         if args.curve_steps:
             print(f"\nloss curve: old vs fast, {args.curve_steps} steps of the shipped recipe, seed 0", flush=True)

@@ -34,7 +34,8 @@ from .motion.canonical import canonicalize
 from .motion.features import floor_height_shift
 from .motion.gravity import GRAVITY, Fall, Gravity
 
-__all__ = ["generation_path", "model_fps", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world", "PATHS"]
+__all__ = ["generation_path", "model_fps", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world",
+           "PATHS"]
 
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 PATHS = ("auto", "reference", "compiled")
@@ -76,7 +77,8 @@ def generation_path(model, batch: int, device: str | torch.device = "cpu", dtype
         if reason is not None:
             raise ValueError(f"rollout: {reason}")
         return path
-    return "compiled" if reason is None and batch <= (GRAVITY_MAX_BATCH if gravity else COMPILED_MAX_BATCH) else "reference"
+    largest = GRAVITY_MAX_BATCH if gravity else COMPILED_MAX_BATCH
+    return "compiled" if reason is None and batch <= largest else "reference"
 
 
 @torch.inference_mode()

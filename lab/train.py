@@ -67,8 +67,9 @@ from .models.validate import drop_removed_fields
 from .motion import Motion
 from .motion.features import FeatureConfig, floor_height_shift
 
-__all__ = ["TrainConfig", "PRECISIONS", "TRAIN_PATHS", "TrainResult", "prepare_clips", "sample_batch", "refit_prior_process",
-           "fit_statistics", "learning_rate", "Batch", "draw_batch", "step_losses", "train_step", "train", "TrainingDiverged",
+__all__ = ["TrainConfig", "PRECISIONS", "TRAIN_PATHS", "TrainResult", "prepare_clips", "sample_batch",
+           "refit_prior_process", "fit_statistics", "learning_rate", "Batch", "draw_batch", "step_losses", "train_step",
+           "train", "TrainingDiverged",
            "own_rollout_targets"]
 
 
@@ -200,7 +201,8 @@ def sample_batch(clips: list[Tensor] | PreparedClips, batch_size: int, seq_len: 
     if isinstance(clips, PreparedClips):
         batch = torch.stack([clips.window(i, int(uu * lens[i]), seq_len) for i, uu in zip(ci.tolist(), u)])
     else:
-        batch = torch.stack([clips[i][int(uu * lens[i]) : int(uu * lens[i]) + seq_len] for i, uu in zip(ci.tolist(), u)])
+        starts = [(i, int(uu * lens[i])) for i, uu in zip(ci.tolist(), u)]
+        batch = torch.stack([clips[i][s : s + seq_len] for i, s in starts])
     return _rotate_z(batch, ang) if rotate_z else batch
 
 
@@ -244,7 +246,8 @@ def learning_rate(cfg: TrainConfig, step: int) -> float:
 
 
 # ---------------------------------------------------------------------------- one step
-def fit_statistics(model, clips: list[Tensor] | PreparedClips, cfg: TrainConfig, normalization: bool = True) -> Tensor | None:
+def fit_statistics(model, clips: list[Tensor] | PreparedClips, cfg: TrainConfig,
+                   normalization: bool = True) -> Tensor | None:
     """What ``train`` fits from the data before its first step, each from 512 windows drawn by a
     generator of its own (seed + 1, seed + 2), so that the training generator stays untouched:
 
@@ -356,7 +359,7 @@ def train_step(model, optimizer: torch.optim.Optimizer, batch: Batch, cfg: Train
     parts, out = step_losses(model, batch, cfg, pose_prior, rec_scale, net)
     loss = parts["loss"]
     finite = bool(torch.isfinite(loss))
-    if distributed.context() is not None:  # every rank stops, or none (a lone rank's raise would leave the others waiting)
+    if distributed.context() is not None:  # every rank stops, or none (a lone rank's raise leaves the others waiting)
         finite = distributed.all_ranks(finite)
     if not finite:
         bad = {k: float(v.detach()) for k, v in parts.items()}
@@ -368,7 +371,8 @@ def train_step(model, optimizer: torch.optim.Optimizer, batch: Batch, cfg: Train
     loss.backward()
     gnorm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
     if not torch.isfinite(gnorm):
-        raise TrainingDiverged(f"non-finite gradient norm at step {step} (loss {loss.item():.4g}); lower the learning rate")
+        raise TrainingDiverged(f"non-finite gradient norm at step {step} (loss {loss.item():.4g}); "
+                               "lower the learning rate")
     optimizer.step()
     rec = {k: float(v.detach()) for k, v in parts.items()}
     rec["grad_norm"] = float(gnorm)
@@ -456,7 +460,8 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
     net = model if ctx is None else torch.nn.parallel.DistributedDataParallel(
         model, device_ids=[device.index] if device.type == "cuda" else None)
     end = cfg.steps if until is None else min(until, cfg.steps)
-    bar = tqdm(range(step, end), desc=f"train {type(model).__name__}", disable=not progress or (ctx is not None and not ctx.main),
+    quiet = not progress or (ctx is not None and not ctx.main)
+    bar = tqdm(range(step, end), desc=f"train {type(model).__name__}", disable=quiet,
                initial=step, total=cfg.steps)
     for step in bar:
         for group in opt.param_groups:
@@ -482,8 +487,9 @@ def train(model, clips, config: TrainConfig | None = None, pose_prior=None, resu
 
 def _check_prepared(clips: PreparedClips, cfg: TrainConfig, features: FeatureConfig) -> None:
     """A prepared folder must have been opened with the settings the model trains with."""
-    for name, have, want, where in (("fps", clips.fps, cfg.fps, "TrainConfig"), ("mirror", clips.mirror, cfg.mirror, "TrainConfig"),
-                                    ("floor_height", clips.floor_height, features.floor_height, type(features).__name__)):
+    checks = (("fps", clips.fps, cfg.fps, "TrainConfig"), ("mirror", clips.mirror, cfg.mirror, "TrainConfig"),
+              ("floor_height", clips.floor_height, features.floor_height, type(features).__name__))
+    for name, have, want, where in checks:
         if have != want:
             raise ValueError(f"{clips.path}: opened with {name}={have!r}, but {where}.{name} is {want!r}"
                              + ("; prepare the folder again with --fps" if name == "fps" else ""))

@@ -341,7 +341,8 @@ def test_step_with_the_fitted_prior_process_decodes_its_samples(trans_input):
     x = _x(T=12)
     white = m(x, eps=torch.randn(3, 11, 10), from_prior=True).pred
     p = m.fit_prior_process(_x(B=16, T=30) * 3)
-    assert set(p) == {"mean", "phi", "gain", "theta"} and (m.z_phi > 0).any() and not torch.equal(m.z_gain, torch.ones(10))
+    assert set(p) == {"mean", "phi", "gain", "theta"}
+    assert (m.z_phi > 0).any() and not torch.equal(m.z_gain, torch.ones(10))
     eps = torch.randn(3, 11, 10)
     ref = m(x, eps=eps, from_prior=True).pred
     assert torch.allclose(_teacher_forced_steps(m, x, eps), _projected(ref), atol=1e-5)

@@ -65,7 +65,8 @@ class _CompiledFK(torch.autograd.Function):
         _, backward = _kernels()
         x, rot, glob, parents, offsets = ctx.saved
         g_r6, g_trans = np.empty_like(x), np.empty((x.shape[0], 3), np.float32)
-        backward(x, rot, glob, parents, offsets, np.float32(ROT6D_EPS), g_pos.detach().contiguous().numpy(), g_r6, g_trans)
+        g = g_pos.detach().contiguous().numpy()
+        backward(x, rot, glob, parents, offsets, np.float32(ROT6D_EPS), g, g_r6, g_trans)
         return torch.from_numpy(g_r6), torch.from_numpy(g_trans), None, None
 
 

@@ -106,7 +106,8 @@ def reconstruction_loss(pred: Tensor, target: Tensor, lambda_ts: float = 5.0, re
     the frame-to-frame differences) and ``rec`` = trans + pose + lambda_ts (trans_ts + pose_ts).
     """
     if pred.shape != target.shape or pred.dim() != 3:
-        raise ValueError(f"reconstruction_loss: pred {tuple(pred.shape)} and target {tuple(target.shape)} must be equal (B, T, 135)")
+        raise ValueError(f"reconstruction_loss: pred {tuple(pred.shape)} and target {tuple(target.shape)} "
+                         "must be equal (B, T, 135)")
     err = pred - target
     if scale is not None:  # per-feature Laplace scale (135,): errors in those units
         err = err / scale

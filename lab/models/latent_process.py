@@ -23,7 +23,8 @@ with theta in [0, 1) and g > 0 matching the moving-average part: the process (1 
 lag-0 autocovariance c^2 + n^2 (1 + phi^2) and lag-1 -phi n^2 (c^2 = (1 - phi^2) a^2), which
 g^2 (1 + theta^2) and -g^2 theta must equal. ``fit_latent_process`` computes (m, phi, g, theta);
 ``latent_process_step`` is the recursion, written with arithmetic that works on torch tensors and
-numpy arrays alike (the compiled loop takes its noise terms, ``latent_process_innovation``). A process at its start has z_0 - m = 0 and
+numpy arrays alike (the compiled loop takes its noise terms, ``latent_process_innovation``). A
+process at its start has z_0 - m = 0 and
 eps_0 = 0. With m = 0, phi = 0, g = 1, theta = 0 it is the N(0, I) prior.
 """
 
@@ -98,7 +99,8 @@ def latent_process_sequence(eps: Tensor, params: dict[str, Tensor]) -> Tensor:
     z = params["mean"].expand_as(eps[:, 0])
     e, out = torch.zeros_like(eps[:, 0]), []
     for t in range(eps.shape[1]):
-        z, e = latent_process_step(z, e, eps[:, t], params["mean"], params["phi"], params["gain"], params["theta"]), eps[:, t]
+        z = latent_process_step(z, e, eps[:, t], params["mean"], params["phi"], params["gain"], params["theta"])
+        e = eps[:, t]
         out.append(z)
     return torch.stack(out, 1)
 
@@ -107,7 +109,7 @@ def simulate_latent_process(params: dict[str, Tensor], batch: int, frames: int,
                             generator: torch.Generator | None = None) -> Tensor:
     """(batch, frames, Z) draws of the process with ``params`` (``fit_latent_process``)."""
     shape, dtype = (batch, params["mean"].shape[-1]), params["mean"].dtype
-    eps = torch.stack([torch.randn(shape, generator=generator, dtype=dtype) for _ in range(frames)], 1)  # frame by frame
+    eps = torch.stack([torch.randn(shape, generator=generator, dtype=dtype) for _ in range(frames)], 1)  # by frame
     return latent_process_sequence(eps, params)
 
 

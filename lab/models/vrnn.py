@@ -175,7 +175,8 @@ class TwoStreamVRNN(SequenceModel):
         self.dec_in_p = nn.Sequential(nn.Linear(D, c.pose_embed), Swish())
         self.dec_t = _rnn(c.rnn, c.trans_embed, c.trans_hidden)
         self.dec_p = _rnn(c.rnn, c.pose_embed, c.pose_hidden)
-        self.out_t = nn.Sequential(nn.Linear(c.trans_hidden, c.trans_hidden), Swish(), nn.Linear(c.trans_hidden, TRANS_DIM))
+        self.out_t = nn.Sequential(nn.Linear(c.trans_hidden, c.trans_hidden), Swish(),
+                                   nn.Linear(c.trans_hidden, TRANS_DIM))
         self.out_p = nn.Sequential(nn.Linear(c.pose_hidden, c.pose_hidden), Swish(), nn.Linear(c.pose_hidden, POSE_DIM))
         if c.prior_process == "fitted":  # the N(0, I) prior until fit_prior_process sets them
             for name, value in WHITE.items():

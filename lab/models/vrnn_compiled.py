@@ -97,7 +97,8 @@ class CompiledRollout:
             raise ValueError(f"CompiledRollout: {reason}")
         prev = state.prev
         if prev is None or not (prev[3] is x or torch.equal(_without_height(prev[3]), _without_height(x))):
-            raise ValueError("CompiledRollout: x must be the frame step() returned with this state (its height may differ)")
+            raise ValueError("CompiledRollout: x must be the frame step() returned with this state "
+                             "(its height may differ)")
         c, w = model.config, state.weights
         B, nz = x.shape[0], model.noise_dim
         self.alpha, self.decoder_sees_frame = np.float32(c.alpha), c.decoder_sees_frame

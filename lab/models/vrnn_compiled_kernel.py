@@ -151,7 +151,8 @@ def run(out, eps, innovation, x_all, r_all, r_last_all, r_last2_all, s_enc_all, 
             elif z_kind == Z_PROCESS:
                 for s in range(m_):
                     for k in range(nz):
-                        z[s, k] = (process_mean[k] + process_phi[k] * (z[s, k] - process_mean[k])) + innovation[i, b0 + s, k]
+                        z[s, k] = ((process_mean[k] + process_phi[k] * (z[s, k] - process_mean[k]))
+                                   + innovation[i, b0 + s, k])
             else:
                 for s in range(m_):
                     for k in range(nz):

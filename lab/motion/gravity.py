@@ -1,10 +1,10 @@
 """Gravity for generated motion: a body cannot hover (the lab's generation-time constraint).
 
 The shipped model now and then lifts both feet and holds them up for a second or more while
-its pelvis stays at standing height: the body hangs in the air with its legs tucked (in 14 of
-169 ten-minute benchmark rollouts, under 1 % of their frames, longer than twice the longest
-airborne stretch of a real validation clip). A real body in the air falls. ``Fall`` applies
-that to a rollout, frame by frame, after the model's step and before the frame is fed back:
+its pelvis stays at standing height: the body hangs in the air with its legs tucked, longer than
+twice the longest airborne stretch of a real validation clip. A real body in the air falls.
+``Fall`` applies that to a rollout, frame by frame, after the model's step and before the frame
+is fed back:
 
     l_t = z_t - floor - d(pose_t)        the lowest joint's height above the floor (m);
                                          d = pelvis height above the lowest joint, by FK
@@ -16,8 +16,7 @@ that to a rollout, frame by frame, after the model's step and before the frame i
 
 The floor's half matters as much as gravity's: the model's pelvis height follows its own past
 more than its legs, so a body lowered onto its tucked feet, which then straightens its legs,
-would push them through the floor and stay sunk (seen: 0.7 m deep for 40 s) unless the floor
-pushes back.
+would push them through the floor and stay sunk unless the floor pushes back.
 
 with hold = round(hold_s * fps). Real jumps are never touched: in the clips of >= 10 s that
 ``lab.eval.plausibility`` calibrates its airborne threshold on, the longest stretch in the air is
@@ -26,9 +25,9 @@ clips through the rule). Shorter clips hold longer stretches -- flips of up to 0
 test split, and 2 s in CMU subject 83's steps onto a platform, which a flat floor cannot have.
 Nothing happens while any joint is between ``sink_m`` below and ``air_m`` above the floor (the
 deepest joint of those clips: 0.067 m below), and a fall that starts after 0.6 s reaches
-``air_m`` in 0.15 s (from 0.2 m), inside the airborne measure's 0.94 s. The paper has no such constraint; ``lab.generate.rollout``
-applies ``GRAVITY`` unless called with ``gravity=None``, and ``lab/pretrained/README.md`` records
-the benchmark with and without it.
+``air_m`` in 0.15 s (from 0.2 m), inside the airborne measure's 0.94 s. The paper has no such
+constraint; ``lab.generate.rollout`` applies ``GRAVITY`` unless called with ``gravity=None``, and
+``lab/pretrained/README.md`` records the benchmark with and without it.
 
 The reference loop (``lab.generate``) counts and falls with this one ``Fall``, measuring l_t with
 ``lab.models.common.lowest_joint_drop`` (torch, batched); the compiled loop
@@ -130,7 +129,8 @@ def lowest_joint_height(x: list[float], floor: float) -> float:
     """
     a2, b2 = x[TRANS_DIM + 2], x[TRANS_DIM + 5]
     c2 = x[TRANS_DIM] * x[TRANS_DIM + 4] - x[TRANS_DIM + 1] * x[TRANS_DIM + 3]
-    rows = [(a2, b2, c2)] + [None] * (len(_PARENTS) - 1)  # the third row of the root's global rotation (= its local one)
+    # the third row of the root's global rotation (= its local one)
+    rows = [(a2, b2, c2)] + [None] * (len(_PARENTS) - 1)
     heights = [x[2] - floor] + [0.0] * (len(_PARENTS) - 1)
     lowest = _forward_heights(x, _LOWER_LINKS, rows, heights, heights[0])
     if heights[_UPPER_ROOT] - _UPPER_REACH < lowest:

@@ -49,11 +49,11 @@ import torch
 from scipy.stats import mannwhitneyu
 from tqdm.auto import tqdm
 
-from .eval.metrics import PREFIXES, foot_skating, prefix_frames
-from .generate import rollout
-from .io import load_amass, save_amass
-from .motion import Motion
-from .utils import atomic_write
+from ..generate import rollout
+from ..io import load_amass, save_amass
+from ..motion import Motion
+from ..utils import atomic_write
+from .metrics import PREFIXES, foot_skating, prefix_frames
 
 __all__ = [
     "PREFIXES", "GROUND_TRUTH", "StudyFormatError", "StudyClip", "KeyEntry", "Study",
@@ -69,7 +69,7 @@ RATINGS_MARKER = "# perpetual-motion-lab ratings"
 RATINGS_VERSION = 1
 COLUMNS = ("rater_id", "clip_id", "score", "timestamp")
 # ids go into file names, CSV fields and the header line: ASCII only, matched in full (with
-# re.match, "$" also matches before a final newline, so "eve\n" used to pass)
+# re.match, "$" also matches before a final newline, so "eve\n" would pass)
 RATER_ID_RE = re.compile(r"[A-Za-z0-9_.@+-]{1,64}")
 _CLIP_RE = re.compile(r"[A-Za-z0-9_-]{1,64}")  # a clip id names clips/<id>.npz: no separators, no ".."
 _HEADER_RE = re.compile(r"^# perpetual-motion-lab ratings v(\d+); study=(\S+)$")
@@ -422,7 +422,8 @@ def read_ratings(path: str | os.PathLike, study: Study) -> list[Rating]:
         if not row:  # a blank line is harmless
             continue
         if len(row) != len(COLUMNS):
-            raise StudyFormatError(path, f"{len(row)} fields {row}; expected {len(COLUMNS)} ({','.join(COLUMNS)})", line)
+            raise StudyFormatError(path, f"{len(row)} fields {row}; expected {len(COLUMNS)} ({','.join(COLUMNS)})",
+                                   line)
         rater, clip, score, stamp = (s.strip() for s in row)
         score_int = int(score) if re.fullmatch(r"[0-9]+", score) else score
         r = Rating(rater, clip, score_int, stamp, where=f"{path.name}, line {line}")
@@ -566,7 +567,8 @@ class StudyResults:
 
     def caption(self) -> str:
         sim = sum(r.startswith("sim-") for r in self.raters)
-        who = f"{len(self.raters)} rater" + ("s" if len(self.raters) != 1 else "") + (f", {sim} of them SIMULATED (sim-*), not humans" if sim else "")
+        who = (f"{len(self.raters)} rater" + ("s" if len(self.raters) != 1 else "")
+               + (f", {sim} of them SIMULATED (sim-*), not humans" if sim else ""))
         return (f"mean±std (n) of scores 1-5; {who}; {self.n_valid} valid ratings, "
                 f"{self.n_invalid} 'could not play' excluded ({100 * self.valid_fraction:.1f}% valid)")
 
@@ -727,7 +729,8 @@ def motion_statistics(motion: Motion) -> dict[str, float]:
             "foot skating": foot_skating(p, motion.fps)}
 
 
-def reference_bands(motions: Sequence[Motion], window: int, low: float = 5, high: float = 95) -> dict[str, tuple[float, float]]:
+def reference_bands(motions: Sequence[Motion], window: int, low: float = 5,
+                    high: float = 95) -> dict[str, tuple[float, float]]:
     """The [low, high] percentile band of each statistic over windows of real clips
     (``window`` frames, half-overlapping): what real motion of that length looks like."""
     values: dict[str, list[float]] = {s: [] for s in STATISTICS}

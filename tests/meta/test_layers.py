@@ -1,6 +1,6 @@
 """The library is built in layers (``lab.LAYERS``): a module imports only from its own layer and
 the layers below it, never from a module's private names, never inside a try/except, and, where
-it is not a heavy optional dependency, at the top of the module. Every check here reads the
+it is not a heavy compiled kernel, at the top of the module. Every check here reads the
 source with ``ast``; nothing is imported."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import pytest
 
 import lab
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAB = ROOT / "lab"
 
 
@@ -22,7 +22,7 @@ def _module_name(path: Path) -> str:
 
 
 MODULES = {_module_name(p): p for p in sorted(LAB.rglob("*.py"))}
-# imported where first needed, because importing them needs numba (an optional dependency) and
+# imported where first needed, because importing them imports numba (a large import) and
 # compiles their kernels: the one kind of import of the package allowed inside a function
 LAZY = {"lab.geometry.skeleton_compiled_kernel", "lab.models.vrnn_compiled_kernel"}
 
@@ -126,7 +126,8 @@ def test_the_package_imports_itself_at_the_top_and_never_in_a_try(module):
                 if isinstance(inner, (ast.Import, ast.ImportFrom)) and (
                         getattr(inner, "level", 0) or (getattr(inner, "module", None) or "").startswith("lab")
                         or any(a.name.startswith("lab") for a in inner.names)):
-                    raise AssertionError(f"{path.relative_to(ROOT)}:{inner.lineno}: an import of the package inside try")
+                    raise AssertionError(f"{path.relative_to(ROOT)}:{inner.lineno}: "
+                                         "an import of the package inside try")
     nested = sorted({(node.lineno, target) for target, _, node, inside in _imports(module, path)
                      if inside and target not in LAZY})
     assert not nested, f"{path.relative_to(ROOT)}: imports of lab modules inside functions: {nested}"
