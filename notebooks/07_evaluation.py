@@ -265,10 +265,11 @@ print(f"correlation of skating with pelvis speed over the real clips: {r:+.2f}")
 
 # %%
 res = E.load_results()
-cfg = res["config"]
+cfg = E.stored_config(res)  # the run's ExperimentConfig as a dict: its TrainConfig under "train"
 print("command:", res["command"], "| commit", str(res["versions"]["git_commit"])[:10])
 print("training seeds:", cfg["seeds"], "| versions:", {k: res["versions"][k] for k in ("python", "torch", "numpy")})
-print(f"{cfg['steps']} Adam steps, batch {cfg['batch_size']} x {cfg['seq_len']} frames, lambda_vp = {cfg['lambda_vp']:g}; "
+tc = cfg["train"]
+print(f"{tc['steps']} Adam steps, batch {tc['batch_size']} x {tc['seq_len']} frames, lambda_vp = {tc['lambda_vp']:g}; "
       f"long rollouts {cfg['long_s']:g} s; {res['timings_s']['total'] / 60:.0f} min, {cfg['workers']} models at a time on 1 thread each")
 tst = res["data"]["test"]
 print(f"train: {res['data']['train']['clips']} clips ({res['data']['train']['minutes']:g} min); test: {len(tst['clips'])} clips of "
@@ -351,7 +352,7 @@ plt.show()
 from lab.viz import MotionPlayer
 
 motions = [ro["long"][n][0] for n in ro["long"]]
-MotionPlayer(motions, labels=[E._disp(n) for n in ro["long"]], given_frames=1, width=900, height=360)
+MotionPlayer(motions, labels=[E.display_name(n) for n in ro["long"]], given_frames=1, width=900, height=360)
 
 # %% [markdown]
 # ## 7 · Which of the paper's claims reproduce here?
@@ -366,7 +367,7 @@ print("the figures the claims compare (means over seeds and clips; Tables 3-4 av
 for n, r in res["models"].items():
     S = r["summary"]
     au = "" if r["latent_dim"] is None else f"  active units per seed {r['active_units']} of {r['latent_dim']}"
-    print(f"  {E._disp(n):18s} |PSER| {S['abs_pser']['mean']:.2f}  PSKLD {S['pskld']['mean']:.3f}  "
+    print(f"  {E.display_name(n):18s} |PSER| {S['abs_pser']['mean']:.2f}  PSKLD {S['pskld']['mean']:.3f}  "
           f"std {S['diversity']['mean']:.2g}  plausible {S['plausible']['mean']:.2f}{au}")
 display(Markdown(tables["claims"]))
 E.plot_claims(res["claims"])

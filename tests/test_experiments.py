@@ -1,11 +1,19 @@
 """lab.runs.experiments: model family, claims logic, a tiny end-to-end run, the stored results."""
 
 import json
+import subprocess
+import sys
+from dataclasses import asdict
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from lab import intervals
+from lab.data import corpus_manifest, load_corpus
 from lab.runs import experiments as E
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_build_model_family():
@@ -28,7 +36,7 @@ def test_build_model_family():
             assert m.config.rnn == rnn
     q, tq = E.build_model("Q", cfg)
     assert q.noise_dim == 0 and tq.lambda_vp == 0.0
-    assert E.build_model("VQ", cfg)[0].noise_dim == cfg.q_noise
+    assert E.build_model("VQ", cfg)[0].noise_dim == cfg.q_model.noise
     with pytest.raises(ValueError, match=r"models: unknown \['C-nope'\]"):
         E.ExperimentConfig(models=("C-nope",))
 
@@ -107,7 +115,7 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     test = j["data"]["test"]
     C, K = len(test["clips"]), len(test["long_clips"])
     assert C == 8 and len(set(test["categories"])) == 8 and K == 3  # one clip per activity
-    man = {c["clip"]: c for c in E.corpus_manifest()["clips"]}
+    man = {c["clip"]: c for c in corpus_manifest()["clips"]}
     assert all(man[c]["split"] == "test" for c in test["clips"])  # held-out subjects only
     for name, m in j["models"].items():
         v, s = m["values"], m["summary"]
@@ -128,7 +136,7 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     zv, cv, lin = (np.asarray(j["models"][n]["values"]["e_rec"]) for n in E.BASELINE_NAMES)
     assert cv.mean() < zv.mean()  # real motion at 30 fps: the velocity carries over
     assert [c["key"] for c in j["claims"]] == [c[0] for c in E.CLAIMS]
-    assert all(c["verdict"] in (*E.I.VERDICTS, "mixed", "not tested") for c in j["claims"])
+    assert all(c["verdict"] in (*intervals.VERDICTS, "mixed", "not tested") for c in j["claims"])
     for header in ("Table 2", "Table 3", "Table 4", "Beyond the paper", "claims"):
         assert header in md
     assert md == E.to_markdown(j)
@@ -142,7 +150,7 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     ro = E.load_rollouts(tmp_path / "rollouts_quick.npz")
     assert set(ro["long"]) == set(ro["samples"]) == set(j["models"]) and ro["sample_clip"] == test["sample_clip"]
     first = ro["long"]["zero-velocity"][0]  # in the world, on the floor: frame 0 is the real clip's
-    real0 = E.load_corpus("test")
+    real0 = load_corpus("test")
     real0 = next(m for m in real0 if m.name == test["long_clips"][0])
     assert len(first) == keep and np.allclose(first.trans[0].numpy(), real0.trans[0].numpy(), atol=1e-4)
     assert np.abs(ro["samples"]["Q"][0] - ro["samples"]["Q"][1]).max() < 1e-4  # deterministic Q
@@ -194,7 +202,7 @@ def test_every_model_is_built_from_its_spec():
         model, tc = E.build_model(name, cfg, seed=3)
         assert type(model).__name__ == classes[spec.family], name
         assert (tc.kl_mode, tc.lambda_kl, tc.seed) == (spec.kl_mode, spec.lambda_kl, 3), name
-        assert tc.lambda_vp == (cfg.lambda_vp if spec.vpose else 0.0), name
+        assert tc.lambda_vp == (cfg.train.lambda_vp if spec.vpose else 0.0), name
         if spec.family in ("C", "Q"):
             assert model.config.alpha == spec.alpha, name
         if spec.family == "C":
@@ -287,3 +295,72 @@ def test_comparison_plot_has_ours_and_the_papers_bars():
     assert len(ax.patches) == 4 * 3 + 3  # 3 prefixes; only C-aRes-GRU has a Table-3 row in the paper
     with pytest.raises(ValueError, match="metric"):
         E.plot_comparison({"models": models}, "e_trec")
+
+
+def test_a_row_trains_with_the_configs_the_experiment_holds():
+    """``ExperimentConfig`` holds the family's TrainConfig and one model config per family:
+    ``build_model`` takes them whole and sets only what a row's spec says."""
+    from dataclasses import replace
+
+    cfg = E.ExperimentConfig.quick()
+    for name, spec in E.MODELS.items():
+        model, tc = E.build_model(name, cfg, seed=5)
+        assert tc == replace(cfg.train, seed=5, kl_mode=spec.kl_mode, lambda_kl=spec.lambda_kl, reduction=spec.reduction,
+                             lambda_vp=cfg.train.lambda_vp if spec.vpose else 0.0), name
+        own = {"C": replace(cfg.c_model, rnn=spec.rnn, alpha=spec.alpha),
+               "Q": replace(cfg.q_model, stochastic=spec.stochastic, alpha=spec.alpha), "S": cfg.s_model}[spec.family]
+        assert model.config == own, name
+    assert E.ExperimentConfig().train == E.FAMILY_TRAIN and E.ExperimentConfig().train is not E.FAMILY_TRAIN
+    with pytest.raises(ValueError, match="fewer than two 40-frame windows"):
+        E.ExperimentConfig(clip_s=2.0, train=replace(E.FAMILY_TRAIN, seq_len=40))
+
+
+def test_a_config_written_today_renders_as_the_stored_flat_one():
+    """The stored results carry the flat "config" of the files written before the config held a
+    TrainConfig; the nested record ``run`` writes today, of the same run, gives the same Markdown."""
+    for stem, render in (("experiments", E.to_markdown), ("kl_study", E.study_markdown), ("vq_study", E.study_markdown)):
+        path = E.RESULTS_DIR / f"{stem}.json"
+        if not path.exists():
+            continue
+        stored = json.loads(path.read_text())
+        assert "train" not in stored["config"] and stored["config"]["steps"] == E.FAMILY_TRAIN.steps
+        today = stored | {"config": json.loads(json.dumps(asdict(E.ExperimentConfig.full())))}
+        assert E.stored_config(today)["train"]["lr_final"] == E.FAMILY_TRAIN.lr_final
+        assert render(today) == render(stored), stem
+        assert E.stored_config(stored)["train"] == {k: stored["config"][k] for k in
+                                                   ("steps", "batch_size", "seq_len", "lr", "lambda_vp", "fps")}
+
+
+def _experiments_aliases(tree) -> set[str]:
+    """The names a module binds to ``lab.runs.experiments`` (``from lab.runs import experiments as E``,
+    ``from . import experiments``, ``from .runs import experiments``)."""
+    import ast
+
+    return {a.asname or a.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+            and (node.module or "").split(".")[-1] in ("runs", "") and node.level <= 1
+            for a in node.names if a.name == "experiments"}
+
+
+def test_the_package_serves_every_name_its_users_read():
+    """Every ``E.name`` the notebooks, tests, benchmarks and the rest of ``lab`` read from
+    ``lab.runs.experiments`` is there, and none of them is private."""
+    import ast
+
+    users = [*ROOT.glob("notebooks/*.py"), *ROOT.glob("tests/*.py"), *ROOT.glob("benchmarks/*.py"),
+             *(p for p in ROOT.glob("lab/**/*.py") if "experiments" not in p.relative_to(ROOT / "lab").parts[:2])]
+    read = {}
+    for path in users:
+        tree = ast.parse(path.read_text(), str(path))
+        aliases = _experiments_aliases(tree)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+                read.setdefault(node.attr, set()).add(path.relative_to(ROOT).as_posix())
+    assert {"ExperimentConfig", "load_results", "main", "evaluate", "test_features"} <= set(read)  # the search works
+    assert not [(n, sorted(p)) for n, p in read.items() if not hasattr(E, n)]
+    assert not [(n, sorted(p)) for n, p in read.items() if n.startswith("_") and not n.startswith("__")]
+    assert sorted(E.__all__) == sorted(set(E.__all__)) and all(hasattr(E, n) for n in E.__all__)
+
+
+def test_python_dash_m_runs_the_command_line():
+    r = subprocess.run([sys.executable, "-m", "lab.runs.experiments", "--help"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0 and "usage: python -m lab experiments" in r.stdout and "--part" in r.stdout, r.stderr

@@ -4,14 +4,15 @@ One *configuration* is the four knobs the paper discusses (Sec. 3.2-3.3, 4.3) an
 
     alpha       the α-residual, n_{i+1} = α n_i + (1 - α) f_i            (0 = none, paper 0.9)
     lambda_kl   the weight of the KL term in the loss                      (paper 1; the slider spans
-                1e-3 .. 1e3, since L_rec, summed over a window in lab.train's "step" units, is ~1e4)
+                1e-3 .. 1e3, since L_rec, summed over a window's frames and features in lab.train's
+                "step" units, runs to thousands)
     kl          "charbonnier" (Ψ(KL) per window, Eq. 7, the paper's), "standard" (plain KL per window)
                 or "charbonnier_element" (Ψ of the per-element KL, the first author's later code)
     cell        "gru" or "lstm"
 
 A *run* is one configuration trained from one ``seed``. ``run_config`` trains a small
 ``TwoStreamVRNN`` for one run on the CMU corpus's training subjects (mirrored, as
-``lab.runs.experiments``; well under a minute of training on one CPU thread, with a progress bar) and
+``lab.runs.experiments``; a few hundred steps on one CPU thread, with a progress bar) and
 evaluates it with ``lab.runs.experiments.evaluate`` on a smaller test set of the held-out subjects
 (``ablation_test_config``: 4-s clips, two per activity; 60-s rollouts from four of them, judged
 by ``lab.eval.plausibility``), so a row here means what the same figure means in notebook 07. It
@@ -32,7 +33,7 @@ is instant. The hash covers the run, the torch version and every source and data
 ``lab`` package (so no edit to a model, a loss or an evaluator ever serves stale rows).
 
 Instructors precompute a grid before class: ``python -m lab ablations --grid`` (default grid
-4 α × 3 λ_KL × 2 KL × 2 cells = 48 configurations from seeds 0 and 1, 96 runs of about a minute).
+4 α × 3 λ_KL × 2 KL × 2 cells = 48 configurations from seeds 0 and 1, 96 runs).
 """
 
 from __future__ import annotations
@@ -95,8 +96,8 @@ _CACHE_FORMAT = 2  # 2: on the corpus with lab.runs.experiments' evaluators (1: 
 
 @dataclass(frozen=True)
 class AblationConfig:
-    """One ablation run. The four knobs first, then the seed; the rest sizes the run (≤ a minute
-    on one CPU thread).
+    """One ablation run. The four knobs first, then the seed; the rest sizes the run (small
+    enough to train while a student moves a slider, on one CPU thread).
 
     Floats are rounded on construction (α to 2 decimals, λ_KL to 3 significant digits) so that a
     slider's float noise (0.9000000001) maps to the same cache entry as 0.9.
@@ -109,14 +110,14 @@ class AblationConfig:
     seed: int = 0
     # training: the stored experiments' widths, windows, optimiser and full loss, fewer steps
     steps: int = 400
-    batch_size: int = E.ExperimentConfig.batch_size
-    seq_len: int = E.ExperimentConfig.seq_len
-    lr: float = E.ExperimentConfig.lr
-    lambda_vp: float = E.ExperimentConfig.lambda_vp
-    fps: float = E.ExperimentConfig.fps
-    embed: tuple[int, int] = E.ExperimentConfig.c_embed  # translation, pose
-    hidden: tuple[int, int] = E.ExperimentConfig.c_hidden
-    latent: tuple[int, int] = E.ExperimentConfig.c_latent
+    batch_size: int = E.FAMILY_TRAIN.batch_size
+    seq_len: int = E.FAMILY_TRAIN.seq_len
+    lr: float = E.FAMILY_TRAIN.lr
+    lambda_vp: float = E.FAMILY_TRAIN.lambda_vp
+    fps: float = E.FAMILY_TRAIN.fps
+    embed: tuple[int, int] = (E.C_MODEL.trans_embed, E.C_MODEL.pose_embed)  # translation, pose
+    hidden: tuple[int, int] = (E.C_MODEL.trans_hidden, E.C_MODEL.pose_hidden)
+    latent: tuple[int, int] = (E.C_MODEL.trans_latent, E.C_MODEL.pose_latent)
     # evaluation (``ablation_test_config``)
     n_samples: int = 3
     clips_per_category: int = 2
@@ -171,13 +172,16 @@ def _configuration(config: dict) -> str:
 def ablation_test_config(cfg: AblationConfig) -> E.ExperimentConfig:
     """The ``lab.runs.experiments`` configuration a run is evaluated with: its widths and loss, and a
     smaller test set (4-s test-subject clips, ``clips_per_category`` per activity; ``long_s``
-    seconds from ``long_clips`` of them) so a run takes about a minute."""
+    seconds from ``long_clips`` of them), so a run stays quick enough for a slider."""
+    (te, pe), (th, ph), (tl, pl) = cfg.embed, cfg.hidden, cfg.latent
     return E.ExperimentConfig(
-        name="ablation", models=("C-aRes-GRU",), baselines=(), seeds=(cfg.seed,), steps=cfg.steps,
-        batch_size=cfg.batch_size, seq_len=cfg.seq_len, lr=cfg.lr, lambda_vp=cfg.lambda_vp, eval_seed=cfg.eval_seed,
+        name="ablation", models=("C-aRes-GRU",), baselines=(), seeds=(cfg.seed,), eval_seed=cfg.eval_seed,
         n_samples=cfg.n_samples, n_draws=1, clip_s=4.0, clips_per_category=cfg.clips_per_category, long_s=cfg.long_s,
-        long_clips=cfg.long_clips, keep_s=cfg.keep_s, keep_clips=cfg.long_clips, fps=cfg.fps, threads=1, workers=1,
-        c_embed=cfg.embed, c_hidden=cfg.hidden, c_latent=cfg.latent)
+        long_clips=cfg.long_clips, keep_s=cfg.keep_s, keep_clips=cfg.long_clips, threads=1, workers=1,
+        train=replace(E.FAMILY_TRAIN, steps=cfg.steps, batch_size=cfg.batch_size, seq_len=cfg.seq_len, lr=cfg.lr,
+                      lr_final=cfg.lr / 10, lambda_vp=cfg.lambda_vp, fps=cfg.fps),
+        c_model=replace(E.C_MODEL, trans_embed=te, pose_embed=pe, trans_hidden=th, pose_hidden=ph, trans_latent=tl,
+                        pose_latent=pl))
 
 
 def _build(cfg: AblationConfig) -> tuple[TwoStreamVRNN, TrainConfig]:
