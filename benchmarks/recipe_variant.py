@@ -1,19 +1,19 @@
 """One variant of the shipped recipe, trained and looked at quickly: the README's scratch rows.
 
-    python benchmarks/recipe_variant.py --model '{"residual": "extrapolated", "alpha": 0.97}' \\
+    python benchmarks/recipe_variant.py --model '{"residual": "alpha", "alpha": 0.9}' \\
         --train '{"lambda_contact": 2, "lambda_kl": 0.03, "seed": 1}' --out runs/variant.pt
     python benchmarks/recipe_variant.py --checkpoint runs/variant.pt      # measure a trained one
     python benchmarks/recipe_variant.py --checkpoint runs/variant.pt --timescale 8   # its prior refitted
     python benchmarks/recipe_variant.py                                  # the shipped recipe itself
 
-Trains ``lab.pretrained.train_shipped``'s C-model recipe (``MODEL_CONFIG``, ``TRAIN_CONFIG``,
-initial weights ``torch.manual_seed(SEED)``, the shipped pose prior for L_vp) with the fields of
-``--model`` / ``--train`` replaced, on the corpus's training subjects (~6 min on one core for
-2500 steps), then prints
+Trains ``lab.pretrained.train_shipped``'s C-model recipe with the fields of ``--model`` /
+``--train`` replaced (``lab.runs.recipe.train_recipe``: the shipped initial weights and pose
+prior, the corpus's training subjects), measures it with ``lab.runs.recipe.measure``, the
+evaluator ``python -m lab.pretrained.recipe_ablation`` uses, and prints
 
-1. the one-step table of ``lab.eval.benchmark.one_step_errors`` on the test subjects' 32-frame
-   windows: the model's forecast beside copy-the-last-frame and constant velocity, and the
-   decoder's ceiling (``lab.eval.benchmark.decoder_ceiling``: given the true next frame's code);
+1. the one-step table on the test subjects' 32-frame windows
+   (``lab.eval.benchmark.one_step_windows``): the model's forecast beside copy-the-last-frame and
+   constant velocity, and the decoder's ceiling (given the true next frame's code);
 2. one ``--minutes`` rollout (batch 1, with gravity, as ``rollout`` generates) from the first
    frame of each of ``--seeds`` evenly spaced benchmark seeds (the k-th with noise seed k): its
    per-minute timeline, median pelvis speed and failing plausibility measures;
@@ -31,8 +31,6 @@ import argparse
 import dataclasses
 import json
 import sys
-import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +38,11 @@ import torch
 
 from lab.data import load_corpus
 from lab.eval import benchmark as E
-from lab.generate import rollout
-from lab.models import TwoStreamVRNN, VRNNConfig, load_checkpoint
+from lab.models import VRNNConfig, load_checkpoint
 from lab.models.pose_prior import load_pose_prior
-from lab.pretrained.train_shipped import FPS, MODEL_CONFIG, SEED, TRAIN_CONFIG
-from lab.train import TrainConfig, prepare_clips, refit_prior_process, train, train_config_from_dict
+from lab.pretrained.train_shipped import FPS
+from lab.runs.recipe import failed_measures, measure, recipe_configs, train_recipe
+from lab.train import TrainConfig, prepare_clips, refit_prior_process, train_config_from_dict
 
 
 def _overrides(text: str, cls, what: str) -> dict:
@@ -62,16 +60,10 @@ def _overrides(text: str, cls, what: str) -> dict:
 def build_and_train(model_over: dict, train_over: dict, progress: bool = True):
     """(model, TrainResult, seconds): the shipped recipe with these fields replaced, trained."""
     try:
-        mc = dataclasses.replace(MODEL_CONFIG, **model_over)
-        tc = dataclasses.replace(TRAIN_CONFIG, **train_over)
+        mc, tc = recipe_configs(model_over, train_over)
     except (TypeError, ValueError) as e:
         raise SystemExit(f"recipe_variant: {e}") from None
-    clips = load_corpus("train", fps=FPS)
-    torch.manual_seed(SEED)
-    model = TwoStreamVRNN(mc)
-    t = time.perf_counter()
-    result = train(model, clips, tc, pose_prior=load_pose_prior(), progress=progress)
-    return model, result, time.perf_counter() - t
+    return train_recipe(mc, tc, pose_prior=load_pose_prior(), progress=progress)
 
 
 def refit_with_timescale(model, timescale: float) -> None:
@@ -91,31 +83,26 @@ def refit_with_timescale(model, timescale: float) -> None:
 
 def look(model, n_seeds: int, minutes: float, out=print) -> dict:
     """Print sections 1-3 of the module docstring for ``model``; return the summary figures."""
-    model.eval()
     windows = E.one_step_windows(model, load_corpus("test", fps=FPS), length=32)
-    errors = E.one_step_errors(model, windows)
-    out("one-step (test-subject windows of 32 frames): " + ", ".join(
-        f"{k} e_rec {v['e_rec']:.4f} / {v['joint_m']:.4f} m" for k, v in errors.items()))
-    ceiling = E.decoder_ceiling(model, windows)
-    if ceiling is not None:
-        out(f"  the decoder given the posterior's code of the true next frame: e_rec {ceiling['e_rec']:.4f} / "
-            f"{ceiling['joint_m']:.4f} m")
     ref = E.benchmark_reference()
-    results = []
-    for k, s in enumerate(E.benchmark_seeds(FPS, n_seeds)):
-        r = E.evaluate_rollout(rollout(model, s.motion[:1], int(round(minutes * 60 * FPS)), seed=k)[0], s.category, ref)
-        fails = [n for n, (_, applies, passed) in r.measures.items() if applies and not passed]
+    seeds = E.benchmark_seeds(FPS, n_seeds)
+    f = measure(model, windows, seeds, minutes, ref)
+    out("one-step (test-subject windows of 32 frames): " + ", ".join(
+        f"{k} e_rec {v['e_rec']:.4f} / {v['joint_m']:.4f} m" for k, v in f.one_step.items()))
+    if f.ceiling is not None:
+        out(f"  the decoder given the posterior's code of the true next frame: e_rec {f.ceiling['e_rec']:.4f} / "
+            f"{f.ceiling['joint_m']:.4f} m")
+    for k, (s, r) in enumerate(zip(seeds, f.rollouts)):
         out(f"{k:3d} {s.name:>10s} {s.category:>10s}  {' '.join(r.timeline)}  speed {r.median_speed:.2f} m/s  "
-            f"fails {', '.join(fails) or '-'}")
-        results.append((r, fails))
-    walk = [r.median_speed for r, _ in results if r.category == "walk" and np.isfinite(r.median_speed)]
+            f"fails {', '.join(failed_measures(r)) or '-'}")
+    walk = [r.median_speed for r in f.rollouts if r.category == "walk" and np.isfinite(r.median_speed)]
     lo, hi = ref.walking.speed_range
     summary = {
-        "one_step": errors["model"]["e_rec"],
-        "plausible": sum(r.plausible for r, _ in results), "n": len(results),
-        "failing": Counter(f for _, fs in results for f in fs).most_common(3),
+        "one_step": f.one_step["model"]["e_rec"],
+        "plausible": sum(r.plausible for r in f.rollouts), "n": len(f.rollouts),
+        "failing": f.failing(3),
         "walking_speed": float(np.median(walk)) if walk else float("nan"),
-        "two_categories": sum(E.distinct_categories(r.timeline) >= 2 for r, _ in results),
+        "two_categories": sum(E.distinct_categories(r.timeline) >= 2 for r in f.rollouts),
     }
     out(f"plausible {summary['plausible']}/{summary['n']}; most failed "
         f"{', '.join(f'{n} {c}' for n, c in summary['failing']) or '-'}; walking seeds' median speed "

@@ -108,28 +108,25 @@ def test_recipe_ablation_tables_have_one_cell_per_column():
     one = {"model": {"e_rec": 0.0123}, "copy last frame": {"e_rec": 0.02}, "constant velocity": {"e_rec": 0.006}}
     rows = [dict(name="a", rec=1.0, kl_pose=2.0, plausible=0.5, failing=[("jitter", 3)], speed=0.2, diverge_3s=0.1,
                  seconds=3.0, one_step=one)]
-    for text, cols in ((RA.to_markdown(rows, args), 8), (RA.options_markdown(rows, args), 9)):
-        table = [line for line in text.splitlines() if line.startswith("|")]
-        assert len(table) == 3 and all(line.count("|") == cols + 1 for line in table), table
-    assert "0.0123" in RA.options_markdown(rows, args) and "constant velocity 0.0060" in RA.options_markdown(rows, args)
-    assert "0.0123" not in RA.to_markdown(rows, args)
+    text = RA.to_markdown(rows, args)
+    table = [line for line in text.splitlines() if line.startswith("|")]
+    assert len(table) == 3 and all(line.count("|") == 8 + 1 for line in table), table
+    assert "0.0123" not in text  # the one-step errors are stored in the JSON, not shown
 
 
 def test_recipe_ablation_ends_on_the_shipped_recipe():
     """The paper table's last row trains exactly the shipped recipe (but for its short schedule),
-    and the rows before the changes of 2026-12-18 keep the recipe they were measured on."""
+    and the rows up to recipe r2's keep the recipe they were measured on (docs/history/RECIPES.md)."""
     from lab.pretrained import recipe_ablation as RA
 
     name, model_kw, train_kw = RA.ROWS[-1]
     assert "(shipped)" in name
-    assert RA.row_configs(model_kw, train_kw, True, TRAIN_CONFIG.steps) == (MODEL_CONFIG, TRAIN_CONFIG)
-    old = [i for i, (n, _, _) in enumerate(RA.ROWS) if "shipped until 2026-12-18" in n][0]
+    assert RA.row_configs(model_kw, train_kw, TRAIN_CONFIG.steps) == (MODEL_CONFIG, TRAIN_CONFIG)
+    old = [i for i, (n, _, _) in enumerate(RA.ROWS) if "(recipe r2)" in n][0]
     for _, model_kw, train_kw in RA.ROWS[: old + 1]:
-        mc, tc = RA.row_configs(model_kw, train_kw, True, 2500)
+        mc, tc = RA.row_configs(model_kw, train_kw, 2500)
         assert (mc.alpha, mc.residual, mc.prior_timescale, tc.lambda_forecast, tc.lambda_joint) == (
             0.9, "alpha", 1.0, 0.0, 0.0)
-    for _, model_kw, train_kw in RA.OPTION_ROWS:  # every options row builds (no clashing keywords)
-        RA.row_configs(model_kw, train_kw, False, 2500)
 
 
 def test_recipe_ablation_rows_come_from_the_stored_table_or_fail_early(tmp_path, capsys):
@@ -137,35 +134,35 @@ def test_recipe_ablation_rows_come_from_the_stored_table_or_fail_early(tmp_path,
     Every failure here happens before any data is loaded or model trained."""
     from lab.pretrained import recipe_ablation as RA
 
-    out = tmp_path / "OPTIONS.md"
+    out = tmp_path / "ABLATION.md"
     with pytest.raises(SystemExit):  # no stored rows at all
-        RA.main(["--table", "options", "--rows", "0", "--out", str(out)])
+        RA.main(["--rows", "0", "--out", str(out)])
     assert "holds no row" in capsys.readouterr().err
-    stored = json.loads((RA.PRETRAINED_DIR / "OPTIONS.json").read_text())
-    (tmp_path / "OPTIONS.json").write_text(json.dumps(stored))
+    stored = json.loads((RA.PRETRAINED_DIR / "ABLATION.json").read_text())
+    (tmp_path / "ABLATION.json").write_text(json.dumps(stored))
     with pytest.raises(SystemExit):  # other settings than the stored rows'
-        RA.main(["--table", "options", "--rows", "0", "--steps", "10", "--out", str(out)])
+        RA.main(["--rows", "0", "--steps", "10", "--out", str(out)])
     assert "measured with" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        RA.main(["--table", "options", "--rows", "99", "--out", str(out)])
+        RA.main(["--rows", "99", "--out", str(out)])
     assert "the table has rows" in capsys.readouterr().err
-    (tmp_path / "OPTIONS.json").write_text("{not json")
+    (tmp_path / "ABLATION.json").write_text("{not json")
     with pytest.raises(SystemExit):
-        RA.main(["--table", "options", "--rows", "0", "--out", str(out)])
-    assert "OPTIONS.json: not a stored ablation table" in capsys.readouterr().err
+        RA.main(["--rows", "0", "--out", str(out)])
+    assert "ABLATION.json: not a stored ablation table" in capsys.readouterr().err
     assert not out.exists()
 
 
-def test_stored_options_rows_render_the_committed_table(tmp_path):
+def test_stored_rows_render_the_committed_table(tmp_path):
     """``--rows`` alone trains nothing and renders the Markdown from the stored JSON: the
-    committed OPTIONS.md is exactly that rendering of the committed OPTIONS.json."""
+    committed ABLATION.md is exactly that rendering of the committed ABLATION.json."""
     from lab.pretrained import recipe_ablation as RA
 
-    stored = json.loads((RA.PRETRAINED_DIR / "OPTIONS.json").read_text())
-    assert [r["name"] for r in stored["rows"]] == [name for name, _, _ in RA.OPTION_ROWS]
-    (tmp_path / "OPTIONS.json").write_text(json.dumps(stored))
+    stored = json.loads((RA.PRETRAINED_DIR / "ABLATION.json").read_text())
+    assert [r["name"] for r in stored["rows"]] == [name for name, _, _ in RA.ROWS]
+    (tmp_path / "ABLATION.json").write_text(json.dumps(stored))
     s = stored["settings"]
-    assert RA.main(["--table", "options", "--rows", "--steps", str(s["steps"]), "--seeds", str(s["seeds"]),
-                    "--minutes", str(s["minutes"]), "--out", str(tmp_path / "OPTIONS.md")]) == 0
-    assert (tmp_path / "OPTIONS.md").read_text() == (RA.PRETRAINED_DIR / "OPTIONS.md").read_text()
-    assert json.loads((tmp_path / "OPTIONS.json").read_text()) == stored
+    assert RA.main(["--rows", "--steps", str(s["steps"]), "--seeds", str(s["seeds"]),
+                    "--minutes", str(s["minutes"]), "--out", str(tmp_path / "ABLATION.md")]) == 0
+    assert (tmp_path / "ABLATION.md").read_text() == (RA.PRETRAINED_DIR / "ABLATION.md").read_text()
+    assert json.loads((tmp_path / "ABLATION.json").read_text()) == stored

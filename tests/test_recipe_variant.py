@@ -25,10 +25,10 @@ def _one_step(text: str) -> str:
 
 def test_train_write_and_measure_again(script, tmp_path, capsys):
     out = tmp_path / "v.pt"
-    assert script.main(["--model", '{"residual": "extrapolated", "alpha": 0.97}', "--train", '{"steps": 2, "batch_size": 4}',
+    assert script.main(["--model", '{"residual": "alpha", "alpha": 0.9}', "--train", '{"steps": 2, "batch_size": 4}',
                         "--seeds", "2", "--minutes", "0.05", "--no-progress", "--out", str(out)]) == 0
     first = capsys.readouterr().out
-    assert "trained 2 steps" in first and "residual='extrapolated'" in first and f"wrote {out}" in first
+    assert "trained 2 steps" in first and "residual='alpha'" in first and f"wrote {out}" in first
     assert "copy last frame e_rec 0.0193" in first and "constant velocity e_rec 0.0072" in first
     assert re.search(r"the decoder given the posterior's code of the true next frame: e_rec [0-9.]+ / [0-9.]+ m", first)
     assert len(re.findall(r"^\s+\d+ +\S+ +\S+ .* speed .* fails ", first, re.M)) == 2
