@@ -5,45 +5,35 @@
 1. ``pose_prior.pt``: ``PosePrior`` (VPoser architecture, 21 body joints, 32-D latent) on every
    pose of the CMU corpus's training subjects (``lab.data.load_corpus("train")``) and their
    mirror images;
-2. ``vrnn_c_ares_gru.pt``: the C-model (two-stream VRNN, GRU, Charbonnier KL; the file keeps its
-   name from the alpha-residual 0.9 model shipped until 2026-12-18) trained with
-   ``lab.train.train`` on the same clips (mirrored), using that pose prior for L_vp (lambda_vp =
-   1e-4), with the lab's documented departures from the paper, each of which
-   ``python -m lab.pretrained.recipe_ablation`` measures (``ABLATION.md``) unless marked new:
-   - ``residual="linear_except_step"``, alpha = 0.97 (new): the alpha-residual's pull is centred
-     on a per-feature linear forecast fitted to the training windows (every feature but the
-     horizontal step, which keeps the paper's pull on the last frame), which alone forecasts the
-     test subjects better than constant velocity (``lab.models.vrnn``);
-   - ``lambda_forecast = 1`` and ``lambda_joint = 30`` (new): the decoder at the prior's mean is
-     also asked to forecast the next frame, and the predicted joints' distance from the real ones
-     (cm) is part of the loss; with them the one-step forecast beats constant velocity on both
-     figures (README, known limitations);
-   - ``prior_timescale = 8`` (new): the fitted prior process below keeps its slow part 8 times
-     longer than the posterior's codes do; the body then walks at the corpus's speed and changes
-     activity within ten minutes (README, known limitations);
-   - ``trans_input="heading"``: root motion in the body's own heading frame;
-   - ``decoder_sees_frame`` and ``posterior_sees_next``: a conditional VAE (the paper's
-     posterior sees only the past, so its z cannot say what happens next; ``lab.models.vrnn``);
-   - ``lambda_kl = 0.1`` (at 1 the posterior carries ~20 nats per sequence: the model is
-     near-deterministic and its rollouts settle into one pose);
-   - ``own_rollout = 0.5``: half the windows continue with the model's own generation
-     (scheduled sampling, ``lab.train``);
-   - ``prior_process = "fitted"``: generation draws z from a Gaussian process fitted after
-     training to the posterior's codes on real motion (their mean, variance and frame-to-frame
-     autocorrelation, ``lab.models.latent_process``) instead of a fresh N(0, I) draw each frame.
-     The codes of real motion change slowly (lag-1 autocorrelation 0.94-0.99); white draws made
-     the rollouts jitter and the feet slide, which the recipe shipped until 2026-12-17 held
-     down with a foot-contact term (``lambda_contact = 5``) at the price of a shuffle at
-     0.18 m/s. With the fitted process the contact term is not needed (``lambda_contact = 0``):
-     the body walks at 0.3-0.45 m/s and passes the skating and jitter measures;
-   - 2500 steps: longer runs of the recipe shipped until 2026-12-17 were worse, not better (measured: 5000 steps float
-     6 cm above the floor, 16 000 steps float or sink and jitter; the KL, and with it the
-     noise the prior samples inject, keeps growing with lambda_KL = 0.1);
-   Options tried on top of the recipe shipped until 2026-12-17 and not shipped (a learned prior, the alpha-residual on
-   the one-step change, other contact terms, floor and forecast terms, the lowest joint's height
-   as the vertical feature): ``OPTIONS.md`` (``recipe_ablation --table options``).
+2. ``vrnn_c_ares_gru.pt``: the C-model, ``TwoStreamVRNN(MODEL_CONFIG)`` trained by
+   ``lab.train.train`` with ``TRAIN_CONFIG`` on the same clips (mirrored), that pose prior giving
+   L_vp (the file keeps the name of the paper's C-αRes-GRU);
 3. ``README.md``: the exact command, seeds, configurations, steps, training time, machine,
    final losses and library versions.
+
+The recipe is the paper's C-model (GRU, Ψ(KL) per window, λ_ts = 5, λ_vp = 1e-4) with the
+departures that keep ten-minute rollouts plausible on this corpus at CPU scale. Each is a row of
+``ABLATION.md`` (``python -m lab.pretrained.recipe_ablation``), and ``docs/PAPER_MAP.md`` says
+where it leaves the paper:
+
+- root motion in the body's own heading frame (``trans_input="heading"``);
+- a conditional VAE (``decoder_sees_frame``, ``posterior_sees_next``): the paper's posterior sees
+  only the past, so its z cannot say what happens next (``lab.models.vrnn``);
+- λ_KL = 0.1: at 1 the posterior carries so little that the model is near-deterministic and its
+  rollouts settle into one pose;
+- half the windows continued by the model's own generation (``own_rollout``, scheduled sampling,
+  ``lab.train``): a long rollout is nothing but the model's own errors;
+- z drawn from a Gaussian process fitted after training to the posterior's codes on real motion
+  (``prior_process="fitted"``, ``lab.models.latent_process``), its slow part kept
+  ``prior_timescale`` times longer: real codes change slowly, and fresh N(0, I) draws each frame
+  make the body jitter and its feet slide;
+- the α-residual pulled towards a per-feature linear forecast fitted to the training windows
+  (``residual="linear_except_step"``, α = 0.97), with a forecast term and a joint-position term
+  in the loss (``lambda_forecast``, ``lambda_joint``): the one-step forecast then beats constant
+  velocity;
+- a short schedule (``TRAIN_CONFIG.steps``): longer runs of an earlier recipe were worse.
+
+The recipes shipped before this one, and what was measured on them: ``docs/history/RECIPES.md``.
 
 Everything is seeded (``SEED``), one torch thread (fastest for these small models on a shared
 CPU, and a fixed reduction order). The C-model checkpoint holds the weights, the model and
@@ -119,7 +109,7 @@ def write_readme(path: Path, info: dict) -> None:
         "Written by `python -m lab.pretrained.train_shipped` (`make pretrained`), except the section "
         "'Measured by `make benchmark`', which `benchmarks/perpetual_rollout.py --record` writes; do not edit by hand. "
         "What each departure from the paper's recipe buys: `ABLATION.md` (`python -m lab.pretrained.recipe_ablation`); "
-        "what the options the lab offers but does not ship would buy: `OPTIONS.md` (`... --table options`).",
+        "the recipes shipped before this one: `docs/history/RECIPES.md`.",
         "",
         "## How they were made",
         "",
