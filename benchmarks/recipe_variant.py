@@ -77,7 +77,8 @@ def refit_with_timescale(model, timescale: float) -> None:
     except ValueError as e:
         raise SystemExit(f"recipe_variant: {e}") from None
     tc = train_config_from_dict(model.checkpoint_info["train_config"])
-    clips = [c.float() for c in prepare_clips(load_corpus("train", fps=tc.fps), tc.fps, tc.mirror, model.config.floor_height)]
+    train_clips = load_corpus("train", fps=tc.fps)
+    clips = [c.float() for c in prepare_clips(train_clips, tc.fps, tc.mirror, model.config.floor_height)]
     refit_prior_process(model, clips, tc)
 
 

@@ -307,8 +307,8 @@ def test_a_row_trains_with_the_configs_the_experiment_holds():
     cfg = E.ExperimentConfig.quick()
     for name, spec in E.MODELS.items():
         model, tc = E.build_model(name, cfg, seed=5)
-        assert tc == replace(cfg.train, seed=5, kl_mode=spec.kl_mode, lambda_kl=spec.lambda_kl, reduction=spec.reduction,
-                             lambda_vp=cfg.train.lambda_vp if spec.vpose else 0.0), name
+        assert tc == replace(cfg.train, seed=5, kl_mode=spec.kl_mode, lambda_kl=spec.lambda_kl,
+                             reduction=spec.reduction, lambda_vp=cfg.train.lambda_vp if spec.vpose else 0.0), name
         own = {"C": replace(cfg.c_model, rnn=spec.rnn, alpha=spec.alpha),
                "Q": replace(cfg.q_model, stochastic=spec.stochastic, alpha=spec.alpha), "S": cfg.s_model}[spec.family]
         assert model.config == own, name
@@ -320,7 +320,8 @@ def test_a_row_trains_with_the_configs_the_experiment_holds():
 def test_a_config_written_today_renders_as_the_stored_flat_one():
     """The stored results carry the flat "config" of the files written before the config held a
     TrainConfig; the nested record ``run`` writes today, of the same run, gives the same Markdown."""
-    for stem, render in (("experiments", E.to_markdown), ("kl_study", E.study_markdown), ("vq_study", E.study_markdown)):
+    for stem, render in (("experiments", E.to_markdown), ("kl_study", E.study_markdown),
+                         ("vq_study", E.study_markdown)):
         path = E.RESULTS_DIR / f"{stem}.json"
         if not path.exists():
             continue
@@ -364,5 +365,6 @@ def test_the_package_serves_every_name_its_users_read():
 
 
 def test_python_dash_m_runs_the_command_line():
-    r = subprocess.run([sys.executable, "-m", "lab.runs.experiments", "--help"], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "lab.runs.experiments", "--help"], cwd=ROOT, capture_output=True,
+                       text=True)
     assert r.returncode == 0 and "usage: python -m lab experiments" in r.stdout and "--part" in r.stdout, r.stderr

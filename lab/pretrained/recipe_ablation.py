@@ -61,7 +61,8 @@ ROWS: list[tuple[str, dict, dict]] = [
     ("paper recipe (velocity input)", {}, {}),
     ("+ heading-frame input", dict(trans_input="heading"), {}),
     ("+ decoder sees the frame", dict(trans_input="heading", decoder_sees_frame=True), {}),
-    ("+ posterior sees the next frame", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True), {}),
+    ("+ posterior sees the next frame", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
+     {}),
     ("+ lambda_KL as shipped", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
      dict(lambda_kl=TRAIN_CONFIG.lambda_kl)),
     ("+ own rollouts", dict(trans_input="heading", decoder_sees_frame=True, posterior_sees_next=True),
@@ -98,8 +99,8 @@ def _table(rows: list[dict]) -> list[str]:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         failing = ", ".join(f"{n} {c}" for n, c in r["failing"]) or "-"
-        cells = [r["name"], f"{r['rec']:.0f}", f"{r['kl_pose']:.1f}", f"{r['plausible']:.0%}", failing, f"{r['speed']:.2f}",
-                 f"{r['diverge_3s']:.3f}", f"{r['seconds']:.0f}"]
+        cells = [r["name"], f"{r['rec']:.0f}", f"{r['kl_pose']:.1f}", f"{r['plausible']:.0%}", failing,
+                 f"{r['speed']:.2f}", f"{r['diverge_3s']:.3f}", f"{r['seconds']:.0f}"]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -143,7 +144,8 @@ def row_configs(model_kw: dict, train_kw: dict, steps: int) -> tuple:
     """(VRNNConfig, TrainConfig) of one row: the shipped recipe turned back into r2 (``R2_*``),
     then into the paper's (``PAPER_*``), then the row's own options, each overriding the one
     before, trained for ``steps``."""
-    return recipe_configs({**R2_MODEL, **PAPER_MODEL, **model_kw}, {**R2_TRAIN, **PAPER_TRAIN, **train_kw, "steps": steps})
+    return recipe_configs({**R2_MODEL, **PAPER_MODEL, **model_kw},
+                          {**R2_TRAIN, **PAPER_TRAIN, **train_kw, "steps": steps})
 
 
 def measure_rows(rows: list[tuple[str, dict, dict]], args) -> dict[str, dict]:
@@ -169,7 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=2500)
     ap.add_argument("--seeds", type=int, default=12, help="test-subject clips to roll out from (spread evenly)")
     ap.add_argument("--minutes", type=float, default=3.0)
-    ap.add_argument("--out", type=Path, default=PRETRAINED_DIR / "ABLATION.md", help="default lab/pretrained/ABLATION.md")
+    ap.add_argument("--out", type=Path, default=PRETRAINED_DIR / "ABLATION.md",
+                    help="default lab/pretrained/ABLATION.md")
     ap.add_argument("--rows", type=int, nargs="*", default=None,
                     help="train only these rows (0-based, table order); the others come from the table's JSON "
                          "(--rows alone: train nothing, render the Markdown from the JSON)")

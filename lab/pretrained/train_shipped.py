@@ -103,6 +103,8 @@ def _mean_last(history: dict[str, list[float]], key: str, n: int = 100) -> float
 def write_readme(path: Path, info: dict) -> None:
     tc, mc = info["train_config"], info["model_config"]
     h = info["history"]
+    losses = " | ".join(f"{_mean_last(h, k):.4g}" for k in
+                        ("loss", "rec", "kl", "trans", "pose", "trans_ts", "pose_ts", "vp", "kl_raw_0", "kl_raw_1"))
     lines = [
         "# Shipped pretrained models",
         "",
@@ -119,9 +121,9 @@ def write_readme(path: Path, info: dict) -> None:
         f"- date (UTC): {info['date']}",
         f"- machine: {info['machine']}; torch threads: {info['threads']}",
         f"- versions: Python {platform.python_version()}, torch {torch.__version__}, numpy {np.__version__}",
-        f"- data: the CMU corpus's training subjects (`lab.data.load_corpus('train', fps={FPS:g})`: {info['n_clips']} clips, "
-        f"{info['n_frames']} frames = {info['n_frames'] / FPS / 60:.1f} min), plus mirror images; the validation and "
-        "test subjects never seen",
+        f"- data: the CMU corpus's training subjects (`lab.data.load_corpus('train', fps={FPS:g})`: "
+        f"{info['n_clips']} clips, {info['n_frames']} frames = {info['n_frames'] / FPS / 60:.1f} min), "
+        "plus mirror images; the validation and test subjects never seen",
         "",
         "## pose_prior.pt",
         "",
@@ -137,15 +139,16 @@ def write_readme(path: Path, info: dict) -> None:
         "",
         f"- `TwoStreamVRNN(VRNNConfig(**{mc}))`: {info['n_params']} parameters",
         f"- `TrainConfig(**{tc})`",
-        f"- steps: {info['steps']}; training time: {info['seconds'] / 60:.1f} min ({info['seconds'] / info['steps']:.3f} s/step); "
-        f"with the pose prior {(info['seconds'] + info['prior_seconds']) / 60:.1f} min in all (the recipe's limit: 45 min on 2 CPU cores)",
+        f"- steps: {info['steps']}; training time: {info['seconds'] / 60:.1f} min "
+        f"({info['seconds'] / info['steps']:.3f} s/step); with the pose prior "
+        f"{(info['seconds'] + info['prior_seconds']) / 60:.1f} min in all (the recipe's limit: 45 min on 2 CPU cores)",
         "- final losses (mean of the last 100 steps; units as configured: "
         f"reduction `{tc['reduction']}`, reconstruction in `{tc['rec_units']}` units, KL mode `{tc['kl_mode']}`):",
         "",
-        "| loss | rec | KL term | trans | pose | trans_ts | pose_ts | vp | raw KL trans (nats/seq) | raw KL pose (nats/seq) |",
+        "| loss | rec | KL term | trans | pose | trans_ts | pose_ts | vp "
+        "| raw KL trans (nats/seq) | raw KL pose (nats/seq) |",
         "|---|---|---|---|---|---|---|---|---|---|",
-        "| " + " | ".join(f"{_mean_last(h, k):.4g}" for k in
-                          ("loss", "rec", "kl", "trans", "pose", "trans_ts", "pose_ts", "vp", "kl_raw_0", "kl_raw_1")) + " |",
+        "| " + losses + " |",
         "",
         f"- size: {info['model_bytes'] / 1e6:.2f} MB, sha256 `{info['model_sha256']}`",
         "",
@@ -166,7 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     out = args.out_dir
     out.mkdir(parents=True, exist_ok=True)
-    command = "python -m lab.pretrained.train_shipped" + (" " + " ".join(argv if argv is not None else sys.argv[1:])).rstrip()
+    command = ("python -m lab.pretrained.train_shipped"
+               + (" " + " ".join(argv if argv is not None else sys.argv[1:])).rstrip())
 
     clips = load_corpus("train", fps=FPS)
     poses = training_poses(clips)

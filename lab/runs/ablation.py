@@ -80,7 +80,8 @@ CACHE_DIR = ROOT / ".cache" / "ablations"
 # UI name -> (lab.losses.kl mode, lab.losses reduction)
 KL_CHOICES = {"charbonnier": ("charbonnier_sequence", "sum"), "standard": ("standard", "sum"),
               "charbonnier_element": ("charbonnier_mean", "mean")}
-KL_LABELS = {"charbonnier": "Ψ(KL) per window (paper)", "standard": "standard KL", "charbonnier_element": "Ψ(KL) per element"}
+KL_LABELS = {"charbonnier": "Ψ(KL) per window (paper)", "standard": "standard KL",
+             "charbonnier_element": "Ψ(KL) per element"}
 CELL_CHOICES = ("gru", "lstm")
 DEFAULT_SEEDS = (0, 1)
 # the figures of a row -> the lab.runs.experiments (seeds x clips) matrix each averages over the clips
@@ -138,7 +139,8 @@ class AblationConfig:
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"AblationConfig.seed must be an integer >= 0, got {self.seed!r}")
         if self.steps < 1 or self.n_samples < 2 or self.long_s < 1.0 or self.keep_s <= 0 or self.long_clips < 1:
-            raise ValueError("AblationConfig: need steps >= 1, n_samples >= 2, long_clips >= 1, keep_s > 0 and long_s >= 1 s")
+            raise ValueError("AblationConfig: need steps >= 1, n_samples >= 2, long_clips >= 1, keep_s > 0 "
+                             "and long_s >= 1 s")
         object.__setattr__(self, "alpha", round(float(self.alpha), 2))
         object.__setattr__(self, "lambda_kl", float(f"{float(self.lambda_kl):.3g}"))
         for f in ("embed", "hidden", "latent"):
@@ -278,7 +280,8 @@ def run_config(cfg: AblationConfig | None = None, cache_dir: Path | str | None =
         js, nz = _paths(key, Path(cache_dir))
         js.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(nz) as tmp:
-            np.savez_compressed(tmp, features=arrays["long"], clips=np.array(row["long_clips"]), fps=np.float32(cfg.fps))
+            np.savez_compressed(tmp, features=arrays["long"], clips=np.array(row["long_clips"]),
+                                fps=np.float32(cfg.fps))
         atomic_write(js, json.dumps(row, indent=1) + "\n")  # written last: a row on disk means a complete entry
     row["cached"] = False
     row["_rollout"] = arrays["long"]  # in memory only, so an uncached run can still be played
@@ -372,7 +375,8 @@ def grid(alphas=(0.0, 0.5, 0.9, 0.99), lambdas=(0.01, 1.0, 100.0), kls=("charbon
          cells=CELL_CHOICES, base: AblationConfig | None = None) -> list[AblationConfig]:
     """The product of the knob values, on top of ``base``'s run sizes (the seeds are ``run_seeds``')."""
     base = base or AblationConfig()
-    return [replace(base, alpha=a, lambda_kl=lk, kl=k, cell=c) for a in alphas for lk in lambdas for k in kls for c in cells]
+    return [replace(base, alpha=a, lambda_kl=lk, kl=k, cell=c)
+            for a in alphas for lk in lambdas for k in kls for c in cells]
 
 
 def save_rows(rows: list[dict], path: Path | str, command: str) -> None:
@@ -390,7 +394,8 @@ def stored_markdown(doc: dict) -> str:
     """The Markdown beside a stored ablation file: how it was made, and its table."""
     v = doc["versions"]
     return "\n".join([f"# Ablations, one knob at a time ({len(configurations(doc['rows']))} configurations)", "",
-                      f"Command: `{doc['command']}`  ", f"Code: lab {v['lab']}, commit {v['git_commit']}, torch {v['torch']}.", "",
+                      f"Command: `{doc['command']}`  ",
+                      f"Code: lab {v['lab']}, commit {v['git_commit']}, torch {v['torch']}.", "",
                       "Each figure: the mean over the training seeds, and in brackets its range (lowest–highest seed); "
                       "each seed's figure is the mean over the test clips.", "", rows_to_markdown(doc["rows"]), ""])
 
@@ -401,9 +406,10 @@ def load_stored(path: Path | str | None = None) -> list[dict]:
     file if it is missing or not one."""
     path = Path(path) if path is not None else E.RESULTS_DIR / "ablations.json"
     doc = E.read_results(path, f"python -m lab ablations --sweep --save {path}", ("rows",), "a stored ablation file")
-    if not isinstance(doc["rows"], list) or any(not isinstance(r, dict) or "configuration" not in r for r in doc["rows"]):
+    rows = doc["rows"]
+    if not isinstance(rows, list) or any(not isinstance(r, dict) or "configuration" not in r for r in rows):
         raise ValueError(f"{path}: not a stored ablation file (no list of rows)")
-    return doc["rows"]
+    return rows
 
 
 # --------------------------------------------------------------------------- presentation
@@ -468,7 +474,8 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "acti
                         continue
                     xs = np.array([g[x] for g in sel], dtype=float)
                     mean = np.array([g[m]["mean"] for g in sel])
-                    err = np.array([[g[m]["mean"] - g[m]["min"] for g in sel], [g[m]["max"] - g[m]["mean"] for g in sel]])
+                    err = np.array([[g[m]["mean"] - g[m]["min"] for g in sel],
+                                    [g[m]["max"] - g[m]["mean"] for g in sel]])
                     ax.errorbar(xs, mean, yerr=err, fmt=marker[kl], color=color[cell], capsize=3,
                                 label=f"{KL_LABELS[kl]}, {cell.upper()}")
                     # each seed a hollow dot just right of its bar, where the bar's caps cannot hide it
@@ -492,7 +499,8 @@ def plot_rows(rows: list[dict], metrics=("e_rec", "abs_pser", "diversity", "acti
         fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=min(4, len(legend)), fontsize=7)
     n, s = len(groups), sum(len(g["rows"]) for g in groups)
     fig.suptitle(f"{n} configuration{'' if n == 1 else 's'} ({s} runs): mean over seeds, bar = lowest to highest "
-                 "seed, hollow dots (beside it) = seeds; each panel varies one knob, the other held at the value in its axis label", fontsize=9)
+                 "seed, hollow dots (beside it) = seeds; each panel varies one knob, the other held at the value in "
+                 "its axis label", fontsize=9)
     fig.tight_layout(rect=(0, 0.06 if legend else 0, 1, 1))
     return axes
 
@@ -503,11 +511,15 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m lab ablations", description=__doc__.split("\n")[0])
     p.add_argument("--grid", action="store_true", help="precompute the product of --alphas, --lambdas, --kl, --cells")
-    p.add_argument("--sweep", action="store_true", help="one knob at a time around the paper's configuration (14 configurations)")
-    p.add_argument("--save", default=None, metavar="FILE", help="also write the rows to FILE (.json) and its table (.md)")
-    p.add_argument("--alphas", type=number(float, 0, 1, hi_open=True), nargs="+", default=None, help="α values (grid default: 0 0.5 0.9 0.99)")
+    p.add_argument("--sweep", action="store_true",
+                   help="one knob at a time around the paper's configuration (14 configurations)")
+    p.add_argument("--save", default=None, metavar="FILE",
+                   help="also write the rows to FILE (.json) and its table (.md)")
+    p.add_argument("--alphas", type=number(float, 0, 1, hi_open=True), nargs="+", default=None,
+                   help="α values (grid default: 0 0.5 0.9 0.99)")
     p.add_argument("--lambdas", type=NONNEG, nargs="+", default=None, help="λ_KL values (grid default: 0.01 1 100)")
-    p.add_argument("--kl", nargs="+", choices=list(KL_CHOICES), default=None, help="KL terms (grid default: charbonnier standard)")
+    p.add_argument("--kl", nargs="+", choices=list(KL_CHOICES), default=None,
+                   help="KL terms (grid default: charbonnier standard)")
     p.add_argument("--cells", nargs="+", choices=list(CELL_CHOICES), default=None, help="cells (grid default: both)")
     p.add_argument("--seeds", nargs="+", type=number(int, 0), default=list(DEFAULT_SEEDS),
                    help="training seeds of every configuration, at least two (default: 0 1)")
@@ -536,8 +548,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.sweep:
         cfgs = sweep(base)
     elif a.grid:
-        cfgs = grid(a.alphas or (0.0, 0.5, 0.9, 0.99), a.lambdas or (0.01, 1.0, 100.0), a.kl or ("charbonnier", "standard"),
-                    a.cells or CELL_CHOICES, base)
+        cfgs = grid(a.alphas or (0.0, 0.5, 0.9, 0.99), a.lambdas or (0.01, 1.0, 100.0),
+                    a.kl or ("charbonnier", "standard"), a.cells or CELL_CHOICES, base)
     else:  # one configuration: the first value of each option, else the default
         cfgs = [replace(base, alpha=(a.alphas or [base.alpha])[0], lambda_kl=(a.lambdas or [base.lambda_kl])[0],
                         kl=(a.kl or [base.kl])[0], cell=(a.cells or [base.cell])[0])]
@@ -550,8 +562,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.save:
         save_rows(rows, a.save, "python -m lab ablations " + " ".join(sys.argv[1:] if argv is None else argv))
         print(f"wrote {a.save} and {Path(a.save).with_suffix('.md')}")
-    print(f"{len(cfgs)} configurations x {len(a.seeds)} seeds ({n_new} runs trained, {len(rows) - n_new} from the cache) "
-          f"in {time.time() - t0:.0f} s; cache: {a.cache_dir}")
+    print(f"{len(cfgs)} configurations x {len(a.seeds)} seeds ({n_new} runs trained, "
+          f"{len(rows) - n_new} from the cache) in {time.time() - t0:.0f} s; cache: {a.cache_dir}")
     return 0
 
 

@@ -161,6 +161,7 @@ def measure(model, windows: torch.Tensor, seeds: list[Seed], minutes: float, ref
         if samples >= 2:
             a, b = motions[:2]
             i = int(DIVERGE_AT_S * a.fps)
-            gaps.append(float(np.linalg.norm(heading_free_pose(a[i:i + 1]) - heading_free_pose(b[i:i + 1]), axis=-1).mean()))
+            gap = heading_free_pose(a[i:i + 1]) - heading_free_pose(b[i:i + 1])
+            gaps.append(float(np.linalg.norm(gap, axis=-1).mean()))
     return RecipeFigures(one_step, ceiling, rec, kl_pose, results, float(np.median(np.concatenate(speeds))),
                          float(np.median(gaps)) if gaps else None)

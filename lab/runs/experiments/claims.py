@@ -20,12 +20,16 @@ _PSI = (("C-aRes-GRU", "C-aRes-GRU-stdKL"),)
 CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
     ("alpha_residual", "the α-residual lowers e_rec", "Tab. 2", "e_rec", "lower",
      (("C-aRes-LSTM", "C-LSTM"), ("VQ-aRes", "VQ"))),
-    ("pser", "C-models have PSER nearer 0 than VQ-αRes and S (|PSER| over the 3 prefixes)", "Tab. 3", "abs_pser", "lower", _CB),
-    ("pskld", "C-models have a lower PSKLD than VQ-αRes and S (over the 3 prefixes)", "Tab. 3", "pskld", "lower", _CB),
-    ("diversity", "C-models are more diverse than VQ-αRes and S (std over the 3 prefixes)", "Tab. 4", "diversity", "higher", _CB),
+    ("pser", "C-models have PSER nearer 0 than VQ-αRes and S (|PSER| over the 3 prefixes)", "Tab. 3",
+     "abs_pser", "lower", _CB),
+    ("pskld", "C-models have a lower PSKLD than VQ-αRes and S (over the 3 prefixes)", "Tab. 3",
+     "pskld", "lower", _CB),
+    ("diversity", "C-models are more diverse than VQ-αRes and S (std over the 3 prefixes)", "Tab. 4",
+     "diversity", "higher", _CB),
     ("active_units", "Ψ(KL) keeps more latent units active than the standard KL", "Sec. 3.3, Prop. 1 (3)",
      "active_fraction", "higher", _PSI),
-    ("elbo", "Ψ(KL) gives a higher ELBO (a lower −log P) than the standard KL", "Prop. 1 (1)", "neg_log_p", "lower", _PSI),
+    ("elbo", "Ψ(KL) gives a higher ELBO (a lower −log P) than the standard KL", "Prop. 1 (1)",
+     "neg_log_p", "lower", _PSI),
     ("plausible", "C-models' ten-minute rollouts pass every plausibility measure more often than VQ-αRes's and S's",
      "beyond the paper (its 'perpetual motion')", "plausible", "higher", _CB),
     ("beats_trivial_e_rec", "the C-model predicts the next frame better than constant velocity and the line (e_rec)",
@@ -36,9 +40,11 @@ CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
 
 _KL_PAIRS = tuple((f"psi-{g}", f"kl-{g}") for g in ("seq-1", "seq-100", "seq-1000", "elem-1"))
 KL_CLAIMS: tuple[tuple[str, str, str, str, str, tuple], ...] = (
-    ("active_units", "Ψ(KL) keeps more latent units active than the KL", "Prop. 1 (3)", "active_fraction", "higher", _KL_PAIRS),
+    ("active_units", "Ψ(KL) keeps more latent units active than the KL", "Prop. 1 (3)",
+     "active_fraction", "higher", _KL_PAIRS),
     ("elbo", "Ψ(KL) gives a higher ELBO (a lower −log P) than the KL", "Prop. 1 (1)", "neg_log_p", "lower", _KL_PAIRS),
-    ("posterior", "Ψ(KL) keeps more information in the posterior (a larger KL) than the KL", "Sec. 3.3", "kl", "higher", _KL_PAIRS),
+    ("posterior", "Ψ(KL) keeps more information in the posterior (a larger KL) than the KL", "Sec. 3.3",
+     "kl", "higher", _KL_PAIRS),
     ("diversity", "Ψ(KL) gives more diverse samples than the KL", "Tab. 4's reason", "diversity", "higher", _KL_PAIRS),
 )
 _VQ_PAIRS = tuple((r, "psi-seq-1") for r in VQ_REGIMES if r != "psi-seq-1")  # each weaker KL vs the paper's recipe
@@ -94,8 +100,9 @@ def _matrix(results: dict, name: str, figure: str) -> np.ndarray | None:
 
 
 def check_claims(results: dict, claims: tuple = CLAIMS) -> list[dict]:
-    """Each of ``claims`` (default ``CLAIMS``; ``KL_CLAIMS``, ``VQ_CLAIMS`` for the studies) judged from the intervals: {"key", "claim", "where", "figure",
-    "verdict", "pairs": [{"a", "b", "a_mean", "b_mean", "diff": Estimate, "verdict"}]}.
+    """Each of ``claims`` (default ``CLAIMS``; ``KL_CLAIMS``, ``VQ_CLAIMS`` for the studies) judged
+    from the intervals: {"key", "claim", "where", "figure", "verdict",
+    "pairs": [{"a", "b", "a_mean", "b_mean", "diff": Estimate, "verdict"}]}.
 
     A pair's verdict comes from the 95 % interval of A - B (``lab.intervals.verdict``); the
     claim's is that verdict if every pair agrees, "mixed" if they do not, and "not tested" where

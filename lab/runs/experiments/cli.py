@@ -18,16 +18,18 @@ DESCRIPTION = "The paper's experiments (Sec. 4.3-4.4) on the CMU corpus, with se
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
-                   help="the small CI configuration (ExperimentConfig.quick: 2 seeds, narrow models, one clip per activity)")
+                   help="the small CI configuration (ExperimentConfig.quick: 2 seeds, narrow models, "
+                        "one clip per activity)")
     p.add_argument("--out", default=str(RESULTS_DIR), help="output folder (default: results/)")
     p.add_argument("--models", nargs="+", default=None, choices=list(MODEL_NAMES), help="subset of the learned models")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="training seeds (default: 0 1 2; --quick: 0 1)")
     p.add_argument("--steps", type=COUNT, default=None, help="override the training steps")
     p.add_argument("--long-s", type=POSITIVE, default=None, help="override the long-rollout length (seconds)")
-    p.add_argument("--workers", type=COUNT, default=None, help="models trained at once, one process each (default 2; --quick 1)")
+    p.add_argument("--workers", type=COUNT, default=None,
+                   help="models trained at once, one process each (default 2; --quick 1)")
     p.add_argument("--part", nargs="+", default=list(PARTS), choices=list(PARTS),
-                   help="what to run: the model family (Tables 2-4, long rollouts), the KL regime study, the VQ collapse study "
-                        "(default: all three)")
+                   help="what to run: the model family (Tables 2-4, long rollouts), the KL regime study, "
+                        "the VQ collapse study (default: all three)")
     p.add_argument("--no-progress", action="store_true")
 
 

@@ -139,7 +139,8 @@ def evaluate_representation(model, windows: torch.Tensor, loss_config: LossConfi
             acc["neg_log_p"].append(float(total_loss(out, target, cfg, None, rec_scale)["loss"]))
             acc["kl"].append(float(kl_term(out.posteriors, "standard")))  # 0 without posteriors
             kls = [kl_normal(mu, lv) for mu, lv in out.posteriors]  # per stream (W, T-1, D)
-            acc["psi_grad_sequence"].append(float(np.mean([charbonnier_grad(k.sum((1, 2))).mean() for k in kls])) if kls else 0.0)
+            acc["psi_grad_sequence"].append(
+                float(np.mean([charbonnier_grad(k.sum((1, 2))).mean() for k in kls])) if kls else 0.0)
             acc["psi_grad_element"].append(float(np.mean([charbonnier_grad(k.mean()) for k in kls])) if kls else 0.0)
         for k in rows:
             rows[k].append(float(np.mean(acc[k])))
@@ -229,7 +230,8 @@ def evaluate(model, test: TestSet, windows: torch.Tensor, loss_config: LossConfi
     gen, sample = evaluate_generation(model, test, cfg.n_samples, g)
     t1 = time.time()
     long, excerpt = evaluate_long(model, test, cfg.long_s, cfg.keep_s, g) if long else (None, None)
-    return ({"table2": rep, "table3_4": gen, "long": long, "timings_s": {"eval": round(t1 - t0, 1), "long": round(time.time() - t1, 1)}},
+    timings = {"eval": round(t1 - t0, 1), "long": round(time.time() - t1, 1)}
+    return ({"table2": rep, "table3_4": gen, "long": long, "timings_s": timings},
             {"long": excerpt, "sample": sample})
 
 

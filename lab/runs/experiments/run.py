@@ -82,7 +82,8 @@ def _task(name: str, seed: int, cfg: ExperimentConfig, regime: str | None = None
         loss_config = tc.loss_config()
         info = {"parameters": model.num_parameters(), "model_config": asdict(model.config),
                 "train": {"seed": seed, "steps": tc.steps, "kl_mode": tc.kl_mode, "lambda_kl": tc.lambda_kl,
-                          "lambda_vp": tc.lambda_vp, "reduction": tc.reduction, "final_loss": float(np.mean(hist["loss"][-20:])),
+                          "lambda_vp": tc.lambda_vp, "reduction": tc.reduction,
+                          "final_loss": float(np.mean(hist["loss"][-20:])),
                           "final_rec": float(np.mean(hist["rec"][-20:])), "final_kl": float(np.mean(hist["kl"][-20:]))}}
     t_train = round(time.time() - t0, 1)
     out, arrays = evaluate(model, d["test"], d["windows"], loss_config, d["scale"], cfg, seed, long=regime is None)
@@ -190,7 +191,8 @@ def _run_family(cfg: ExperimentConfig, out_dir, progress: bool, command: str | N
         trivial = n in BASELINE_NAMES
         results["models"][n] = _row(per_seed, (MODEL_NAMES | BASELINE_NAMES)[n], "trivial" if trivial else "learned",
                                     [] if trivial else sorted(done[n]))
-        results["timings_s"][n] = {k: round(sum(r["timings_s"][k] for r in per_seed), 1) for k in ("train", "eval", "long")}
+        results["timings_s"][n] = {k: round(sum(r["timings_s"][k] for r in per_seed), 1)
+                                   for k in ("train", "eval", "long")}
     results["timings_s"]["total"] = round(time.time() - t_all, 1)
     results["claims"] = check_claims(results)
     if out_dir is not None:
@@ -204,7 +206,8 @@ def _run_family(cfg: ExperimentConfig, out_dir, progress: bool, command: str | N
         atomic_write(out / f"experiments{suffix}.json", json.dumps(results, indent=1, default=_json_default) + "\n")
         atomic_write(out / f"experiments{suffix}.md", to_markdown(results))
         with atomic_path(out / f"rollouts{suffix}.npz") as tmp:
-            np.savez_compressed(tmp, fps=np.float32(cfg.fps), clips=np.array([test.clips[i] for i in test.long][: cfg.keep_clips]),
+            np.savez_compressed(tmp, fps=np.float32(cfg.fps),
+                                clips=np.array([test.clips[i] for i in test.long][: cfg.keep_clips]),
                                 sample_clip=np.array(test.clips[test.sample]),
                                 real=test.feats[test.sample].numpy().astype(np.float32), **arrays)
     return results
@@ -255,7 +258,8 @@ def read_results(path: Path, run: str, keys: tuple[str, ...], what: str) -> dict
 def load_results(path: Path | str | None = None) -> dict:
     """The stored results (default ``results/experiments.json``) as a dict."""
     path = Path(path) if path is not None else RESULTS_DIR / "experiments.json"
-    return read_results(path, "python -m lab experiments", ("command", "config", "models", "claims"), "an experiments file")
+    return read_results(path, "python -m lab experiments", ("command", "config", "models", "claims"),
+                        "an experiments file")
 
 
 def load_kl_study(path: Path | str | None = None) -> dict:
@@ -267,8 +271,9 @@ def load_study(part: str, path: Path | str | None = None) -> dict:
     """The stored regime study ``part`` ("kl" or "vq"; default ``results/<its stem>.json``) as a dict."""
     stem = STUDIES[part].stem
     path = Path(path) if path is not None else RESULTS_DIR / f"{stem}.json"
-    return read_results(path, f"python -m lab experiments --part {part}", ("command", "config", "regimes", "models", "claims"),
-                         f"a {STUDIES[part].title.removeprefix('The ')} file")
+    return read_results(path, f"python -m lab experiments --part {part}",
+                        ("command", "config", "regimes", "models", "claims"),
+                        f"a {STUDIES[part].title.removeprefix('The ')} file")
 
 
 def load_rollouts(path: Path | str | None = None) -> dict:

@@ -139,10 +139,11 @@ class ExperimentConfig:
 
     @classmethod
     def quick(cls, **kw) -> "ExperimentConfig":
-        base = dict(name="quick", seeds=(0, 1), n_draws=1, clip_s=3.0, clips_per_category=1, long_s=20.0, long_clips=3,
-                    keep_s=2.0, keep_clips=3, workers=1, train=replace(FAMILY_TRAIN, steps=30, batch_size=8, seq_len=24),
-                    c_model=replace(C_MODEL, trans_embed=8, pose_embed=16, trans_hidden=8, pose_hidden=32, trans_latent=4,
-                                    pose_latent=8),
+        base = dict(name="quick", seeds=(0, 1), n_draws=1, clip_s=3.0, clips_per_category=1, long_s=20.0,
+                    long_clips=3, keep_s=2.0, keep_clips=3, workers=1,
+                    train=replace(FAMILY_TRAIN, steps=30, batch_size=8, seq_len=24),
+                    c_model=replace(C_MODEL, trans_embed=8, pose_embed=16, trans_hidden=8, pose_hidden=32,
+                                    trans_latent=4, pose_latent=8),
                     q_model=replace(Q_MODEL, hidden=32, noise=8),
                     s_model=replace(S_MODEL, channels=16, latent=4, latent_hidden=32, dec_hidden=64))
         base.update(kw)
