@@ -11,11 +11,12 @@ Trains ``lab.pretrained.train_shipped``'s C-model recipe with the fields of ``--
 prior, the corpus's training subjects), measures it with ``lab.runs.recipe.measure``, the
 evaluator ``python -m lab.pretrained.recipe_ablation`` uses, and prints
 
-1. the one-step table on the test subjects' 32-frame windows
+1. the one-step table on the validation subjects' 32-frame windows
    (``lab.eval.benchmark.one_step_windows``): the model's forecast beside copy-the-last-frame and
    constant velocity, and the decoder's ceiling (given the true next frame's code);
 2. one ``--minutes`` rollout (batch 1, with gravity, as ``rollout`` generates) from the first
-   frame of each of ``--seeds`` evenly spaced benchmark seeds (the k-th with noise seed k): its
+   frame of each of ``--seeds`` evenly spaced validation seeds (``lab.eval.benchmark.benchmark_seeds``,
+   the k-th with noise seed k): its
    per-minute timeline, median pelvis speed and failing plausibility measures;
 3. a summary line: rollouts passing every measure, the measures failing most often, the median
    of the walking seeds' median speeds against the corpus's walking range, and the rollouts whose
@@ -84,11 +85,11 @@ def refit_with_timescale(model, timescale: float) -> None:
 
 def look(model, n_seeds: int, minutes: float, out=print) -> dict:
     """Print sections 1-3 of the module docstring for ``model``; return the summary figures."""
-    windows = E.one_step_windows(model, load_corpus("test", fps=FPS), length=32)
+    windows = E.one_step_windows(model, load_corpus("val", fps=FPS), length=32)
     ref = E.benchmark_reference()
     seeds = E.benchmark_seeds(FPS, n_seeds)
     f = measure(model, windows, seeds, minutes, ref)
-    out("one-step (test-subject windows of 32 frames): " + ", ".join(
+    out("one-step (validation-subject windows of 32 frames): " + ", ".join(
         f"{k} e_rec {v['e_rec']:.4f} / {v['joint_m']:.4f} m" for k, v in f.one_step.items()))
     if f.ceiling is not None:
         out(f"  the decoder given the posterior's code of the true next frame: e_rec {f.ceiling['e_rec']:.4f} / "

@@ -99,7 +99,7 @@ __all__ = [
     "PASS_RATE", "WALK_PERCENTILES", "WALK_MIN_S", "TURN_LAG_S", "MINUTE_S", "POSE_STEP", "WINDOW_POSES",
     "QUERY_STEP_S", "VOTE_EXPONENT", "CATEGORY_MIN", "CATEGORY_FRACTION", "DIVERGENCE_FRACTION", "DIVERGENCE_LIMIT_S",
     "DIVERGENCE_ROLLOUT_S", "DIVERGENCE_SAMPLES", "DIVERGENCE_SEEDS", "SPEED_LIMIT_S", "SPEED_MINUTES",
-    "TURN_MIN_SPEED", "Seed", "deepmimic_category", "benchmark_seeds", "evenly",
+    "TURN_MIN_SPEED", "SPLITS", "Seed", "deepmimic_category", "benchmark_seeds", "evenly",
     "median_speed", "turning_rate", "per_minute", "minute_bounds", "WalkingReference", "build_walking_reference",
     "window_features", "CategoryClassifier", "build_classifier", "minute_categories", "distinct_categories",
     "pose_distance", "divergence_curve", "divergence_time", "random_pose_distance",
@@ -163,15 +163,23 @@ def evenly(items: list, n: int | None) -> list:
     return [items[i] for i in idx]
 
 
-def benchmark_seeds(fps: float = FPS, max_clips: int | None = None) -> list[Seed]:
-    """The benchmark's seeds: every clip of the CMU corpus's test subjects (``load_corpus("test")``,
-    154 clips, in the corpus's order) then the 15 DeepMimic samples, each resampled to ``fps``;
-    ``max_clips``: an evenly spaced subset (``evenly``) for a quick look."""
+SPLITS = ("val", "test")  # the benchmark's seed sets: choices are made on "val"; "test" is scored once
+
+
+def benchmark_seeds(fps: float = FPS, max_clips: int | None = None, split: str = "val") -> list[Seed]:
+    """The benchmark's seeds, each resampled to ``fps``: every clip of the CMU corpus's ``split``
+    subjects (``load_corpus(split)``, in the corpus's order), and with "val" the 15 DeepMimic
+    samples after them (motion no model of the lab trains on); ``max_clips``: an evenly spaced
+    subset (``evenly``) for a quick look. Every choice of the lab is made on "val"; "test" is
+    scored once per shipped model (``benchmarks/perpetual_rollout.py --split test``)."""
+    if split not in SPLITS:
+        raise ValueError(f"benchmark_seeds: split must be one of {SPLITS}, got {split!r}")
     cat = {c["clip"]: c["category"] for c in corpus_manifest()["clips"]}
-    seeds = [Seed(m.name, "cmu test", cat[m.name], m) for m in load_corpus("test", fps=fps)]
-    for name in list_samples():
-        m = load_sample(name)
-        seeds.append(Seed(name, "deepmimic", deepmimic_category(name), m if m.fps == fps else m.resample(fps)))
+    seeds = [Seed(m.name, f"cmu {split}", cat[m.name], m) for m in load_corpus(split, fps=fps)]
+    if split == "val":
+        for name in list_samples():
+            m = load_sample(name)
+            seeds.append(Seed(name, "deepmimic", deepmimic_category(name), m if m.fps == fps else m.resample(fps)))
     return evenly(seeds, max_clips)
 
 

@@ -7,7 +7,7 @@ measures every row with ``lab.runs.recipe.measure`` (definitions there) on the s
 
     rec, KL pose       on 256 windows drawn from the validation subjects (``sampled_windows``)
     plausible          fraction of ``--minutes``-long rollouts (batch 1, from the first frame of
-                       ``--seeds`` evenly spaced test-subject clips, the model's raw output: no
+                       ``--seeds`` evenly spaced validation-subject clips, the model's raw output: no
                        gravity, since the rows measure what training buys) that pass every measure
                        of ``lab.eval.plausibility.assess``
     most failed        the measures that fail most often, with their counts
@@ -105,7 +105,8 @@ def _table(rows: list[dict]) -> list[str]:
     return lines
 
 
-def to_markdown(rows: list[dict], args) -> str:
+def to_markdown(rows: list[dict], args, split: str = "val") -> str:
+    """The table of ``rows``; ``split``: the subjects the rollouts' seeds came from."""
     return "\n".join([
         "# What each option of the shipped recipe buys",
         "",
@@ -115,7 +116,7 @@ def to_markdown(rows: list[dict], args) -> str:
         f"training subjects (seed {SEED}), adding one option to the row above (the foot-contact and the "
         "fitted-prior rows each add theirs to '+ own rollouts'); the last row is the shipped recipe. "
         f"Rollouts: {args.minutes:g} min "
-        f"from the first frame of {args.seeds} test-subject clips; definitions in the module docstring. "
+        f"from the first frame of {args.seeds} {SPLIT_NAMES[split]}-subject clips; definitions in the module docstring. "
         "A short schedule: compare rows with each other, not with the shipped model's figures. "
         "Recipes r1 and r2 were shipped before the current one (`docs/history/RECIPES.md`).",
         "",
@@ -123,21 +124,27 @@ def to_markdown(rows: list[dict], args) -> str:
     ]) + "\n"
 
 
-def read_rows(path: Path, settings: dict) -> tuple[dict[str, dict], str | None]:
-    """The stored rows of ``path`` (a table's JSON) by name, and its note on them (None if it has
-    none); ({}, None) if there is no file. Raises ValueError naming the file if it is unreadable
-    or was measured with other ``settings``."""
+def read_rows(path: Path, settings: dict, any_split: bool = False) -> tuple[dict[str, dict], str | None, str]:
+    """The stored rows of ``path`` (a table's JSON) by name, its note on them (None if it has
+    none) and the split their seeds came from; ({}, None, the settings' split) if there is no
+    file. Raises ValueError naming the file if it is unreadable or was measured with other
+    ``settings`` (``any_split``: whatever its split, for rendering a stored table)."""
     if not path.exists():
-        return {}, None
+        return {}, None, settings["split"]
     try:
         stored = json.loads(path.read_text())
-        rows, was = stored["rows"], stored["settings"]
+        rows, was = stored["rows"], dict(stored["settings"])
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ValueError(f"{path}: not a stored ablation table ({e})") from None
-    if was != settings:
+    split = was.get("split", "test")  # tables stored before the seeds moved to validation
+    if {**was, "split": split} != (settings if not any_split else {**settings, "split": split}):
         raise ValueError(f"{path}: its rows were measured with {was}, this run uses {settings}; "
                          "run every row (no --rows) or use the stored settings")
-    return {r["name"]: r for r in rows}, stored.get("note")
+    return {r["name"]: r for r in rows}, stored.get("note"), split
+
+
+SEED_SPLIT = "val"  # the rows' rollouts start from these subjects' clips: choices are made on validation
+SPLIT_NAMES = {"val": "validation", "test": "test"}
 
 
 def row_configs(model_kw: dict, train_kw: dict, steps: int) -> tuple:
@@ -153,7 +160,7 @@ def measure_rows(rows: list[tuple[str, dict, dict]], args) -> dict[str, dict]:
     done = {}
     train_clips = load_corpus("train", fps=FPS)
     windows = sampled_windows("val")
-    seeds = corpus_seeds("test", args.seeds)
+    seeds = corpus_seeds(SEED_SPLIT, args.seeds)
     prior = load_pose_prior(args.pose_prior)
     reference = benchmark_reference(FPS)
     for name, model_kw, train_kw in tqdm(rows, desc="recipe ablation"):
@@ -169,7 +176,7 @@ def measure_rows(rows: list[tuple[str, dict, dict]], args) -> dict[str, dict]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=2500)
-    ap.add_argument("--seeds", type=int, default=12, help="test-subject clips to roll out from (spread evenly)")
+    ap.add_argument("--seeds", type=int, default=12, help="validation-subject clips to roll out from (spread evenly)")
     ap.add_argument("--minutes", type=float, default=3.0)
     ap.add_argument("--out", type=Path, default=PRETRAINED_DIR / "ABLATION.md",
                     help="default lab/pretrained/ABLATION.md")
@@ -183,12 +190,12 @@ def main(argv: list[str] | None = None) -> int:
     store = out.with_suffix(".json")
     check_writable(out, what="ablation table")
     check_writable(store, what="ablation rows")
-    settings = {"steps": args.steps, "seeds": args.seeds, "minutes": args.minutes}
+    settings = {"steps": args.steps, "seeds": args.seeds, "minutes": args.minutes, "split": SEED_SPLIT}
     todo = list(range(len(ROWS))) if args.rows is None else sorted(set(args.rows))
     if any(not 0 <= i < len(ROWS) for i in todo):
         ap.error(f"--rows: the table has rows 0..{len(ROWS) - 1}")
     try:
-        done, note = ({}, None) if args.rows is None else read_rows(store, settings)
+        done, note, split = ({}, None, SEED_SPLIT) if args.rows is None else read_rows(store, settings, not todo)
     except ValueError as e:
         ap.error(str(e))
     missing = [name for i, (name, _, _) in enumerate(ROWS) if i not in todo and name not in done]
@@ -199,8 +206,8 @@ def main(argv: list[str] | None = None) -> int:
         done.update(measure_rows([ROWS[i] for i in todo], args))
     rows = [done[name] for name, _, _ in ROWS]
     kept = {"note": note} if note and len(todo) < len(ROWS) else {}  # a note on the rows not re-run
-    atomic_write(store, json.dumps({"settings": settings, "rows": rows, **kept}, indent=1) + "\n")
-    atomic_write(out, to_markdown(rows, args))
+    atomic_write(store, json.dumps({"settings": {**settings, "split": split}, "rows": rows, **kept}, indent=1) + "\n")
+    atomic_write(out, to_markdown(rows, args, split))
     print(f"wrote {out} and {store}")
     return 0
 
