@@ -116,7 +116,8 @@ def to_markdown(rows: list[dict], args, split: str = "val") -> str:
         f"training subjects (seed {SEED}), adding one option to the row above (the foot-contact and the "
         "fitted-prior rows each add theirs to '+ own rollouts'); the last row is the shipped recipe. "
         f"Rollouts: {args.minutes:g} min "
-        f"from the first frame of {args.seeds} {SPLIT_NAMES[split]}-subject clips; definitions in the module docstring. "
+        f"from the first frame of {args.seeds} {SPLIT_NAMES[split]}-subject clips; definitions in the module "
+        "docstring. "
         "A short schedule: compare rows with each other, not with the shipped model's figures. "
         "Recipes r1 and r2 were shipped before the current one (`docs/history/RECIPES.md`).",
         "",

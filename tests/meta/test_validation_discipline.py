@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 SELECTION = ("benchmarks/recipe_variant.py", "lab/pretrained/recipe_ablation.py", "lab/runs/recipe.py",
              "lab/pretrained/train_shipped.py", "lab/eval/calibration.py")
 # functions whose first argument or ``split=`` names a split of the corpus
-SPLIT_TAKERS = {"load_corpus", "corpus_seeds", "sampled_windows", "benchmark_seeds", "load_split", "calibration_figures"}
+SPLIT_TAKERS = {"load_corpus", "corpus_seeds", "sampled_windows", "benchmark_seeds", "load_split",
+                "calibration_figures"}
 
 
 def _test_split_calls(path: Path) -> list[str]:
@@ -43,6 +44,6 @@ def test_selection_scripts_never_read_the_test_split(script):
 def test_the_check_finds_a_test_split_read(tmp_path):
     """The check above can fail: it finds each way of naming the test split."""
     bad = tmp_path / "bad.py"
-    bad.write_text('load_corpus("test", fps=30)\nE.benchmark_seeds(30.0, 4, split="test")\nx = corpus_seeds("test", 6)\n'
-                   'f(split="test")\nload_corpus("val")\n')
+    bad.write_text('load_corpus("test", fps=30)\nE.benchmark_seeds(30.0, 4, split="test")\n'
+                   'x = corpus_seeds("test", 6)\nf(split="test")\nload_corpus("val")\n')
     assert len(_test_split_calls(bad)) == 4
