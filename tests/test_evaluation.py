@@ -61,10 +61,14 @@ def _turning_glide(m: Motion, n: int, speed: float, deg_per_s: float) -> Motion:
 
 
 # ------------------------------------------------------------------------------- seeds
-def test_seeds_are_every_test_subject_clip_and_every_deepmimic_sample(test_clips, category):
+def test_seeds_are_every_validation_clip_and_deepmimic_sample_or_every_test_clip(test_clips, category):
+    """Choices are made on the validation seeds (the validation subjects' clips and the DeepMimic
+    samples); the test seeds are the test subjects' clips alone."""
+    val_clips = load_corpus("val")
     seeds = E.benchmark_seeds()
-    assert len(seeds) == len(test_clips) + 15 == 169
-    assert [s.name for s in seeds[: len(test_clips)]] == [m.name for m in test_clips]
+    assert len(seeds) == len(val_clips) + 15
+    assert [s.name for s in seeds[: len(val_clips)]] == [m.name for m in val_clips]
+    assert {s.source for s in seeds} == {"cmu val", "deepmimic"}
     assert all(s.motion.fps == 30.0 for s in seeds)
     assert {s.category for s in seeds} <= set(category.values())
     assert {s.name: s.category for s in seeds if s.source == "deepmimic"} == {
@@ -72,8 +76,12 @@ def test_seeds_are_every_test_subject_clip_and_every_deepmimic_sample(test_clips
         "spinkick": "sport", "backflip": "acrobatics", "cartwheel": "acrobatics", "crawl": "everyday",
         "dance_a": "dance", "dance_b": "dance", "getup_facedown": "everyday", "getup_faceup": "everyday",
         "roll": "acrobatics"}
+    test = E.benchmark_seeds(split="test")
+    assert [s.name for s in test] == [m.name for m in test_clips] and {s.source for s in test} == {"cmu test"}
     few = E.evenly(seeds, 6)  # what --max-clips 6 runs
     assert len(few) == 6 and few[0] is seeds[0] and few[-1] is seeds[-1]
+    with pytest.raises(ValueError, match="split"):
+        E.benchmark_seeds(split="train")
 
 
 def test_evenly_spaced_subset():
@@ -347,8 +355,8 @@ def test_overall_and_speed():
     assert E.overall([E.Target("a", "1", "1", True)])
     assert not E.overall([E.Target("a", "1", "1", True), E.Target("b", "-", "-", None)])
     assert not E.overall([])
-    s = E.speed_summary([2.0, 3.0, 9.0], minutes=10)
-    assert s["limit"] == 5.0 and s["median"] == 3.0 and s["fraction"] == pytest.approx(2 / 3) and s["target"]
+    s = E.speed_summary([1.0, 1.5, 9.0], minutes=10)
+    assert s["limit"] == 2.0 and s["median"] == 1.5 and s["fraction"] == pytest.approx(2 / 3) and s["target"]
     assert E.speed_summary([0.4, 0.6, 0.7], minutes=1)["target"] is False
 
 
@@ -372,14 +380,42 @@ def test_benchmark_script_runs_and_prints_every_section(tmp_path, capsys, ref):
     for s in ("1. plausibility", "2. walking", "3. activities", "4. divergence", "5. one-step", "6. speed",
               "batched throughput", "FLOPs per frame", "| target | figure | threshold | verdict |", "OVERALL: FAIL",
               "generation loop:      compiled at batch 1, compiled at batch 2", "the loops:",
-              "compiled", "x faster than the reference"):
+              "compiled", "x faster than the reference", "7. what a viewer sees", "two-sample classifier",
+              "seed response over", "gait energy, rollouts", "validation-subject clips"):
         assert s in out
     assert "not the full protocol" in out and (tmp_path / "timeline.png").is_file()
     # each seed's rollout draws its own noise: with one noise sequence, a model that forgets its
     # seed frame makes one motion from every seed, and the pass rates count it many times
     assert noise[:2] == [0, 1] and "noise seed 0 + k for the k-th" in out
     verdict = out[out.index("| target | figure | threshold | verdict |"):].splitlines()
-    assert len([line for line in verdict if line.startswith("| ")]) == 1 + len(THRESHOLDS) + 7
+    assert len([line for line in verdict if line.startswith("| ")]) == 1 + len(THRESHOLDS) + 7 + 6
+
+
+def test_the_test_subjects_are_scored_only_in_full_and_once(tmp_path, capsys, monkeypatch):
+    """``--split test`` runs only as the recorded full protocol, and not twice for one model: the
+    README's test section carries the scored model's sha256, and a second run is refused before
+    anything is generated."""
+    spec = importlib.util.spec_from_file_location("perpetual_rollout", ROOT / "benchmarks" / "perpetual_rollout.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    monkeypatch.setattr(bench, "rollout", lambda *a, **k: pytest.fail("nothing may be generated"))
+    for argv in (["--split", "test"], ["--split", "test", "--record", "--max-clips", "3"],
+                 ["--split", "test", "--record", "--minutes", "1"]):
+        with pytest.raises(SystemExit):
+            bench.main(argv)
+        assert "scores the full protocol once" in capsys.readouterr().err
+    readme = tmp_path / "README.md"
+    sha = __import__("hashlib").sha256(bench.PRETRAINED_MODEL.read_bytes()).hexdigest()
+    readme.write_text("x\n")
+    bench.record_benchmark(readme, ["scored", f"model sha256 `{sha}`."], "test")
+    assert bench.scored_test_sha(readme) == sha and bench.scored_test_sha(tmp_path / "none.md") is None
+    monkeypatch.setattr(bench, "PRETRAINED_README", readme)
+    with pytest.raises(SystemExit):
+        bench.main(["--split", "test", "--record"])
+    assert "already scored for this model" in capsys.readouterr().err
+    bench.record_benchmark(readme, ["validation figures"], "val")
+    text = readme.read_text()
+    assert text.index("validation figures") > text.index("scored") and bench.scored_test_sha(readme) == sha
 
 
 def test_benchmark_reference_is_one_object_for_every_spelling_of_its_fps(ref):

@@ -152,3 +152,20 @@ def test_the_classifier_tells_a_glide_from_real_motion_and_not_real_from_real(wa
     assert g.accuracy > 0.9 and g.low > 0.8
     halves = R.classifier_controls(train, val, epochs=20, n_boot=200)["split halves"]
     assert 0.35 < halves.accuracy < 0.65 and halves.low < 0.5 < halves.high + 0.1
+
+
+def test_realism_targets_pass_what_is_in_range_and_fail_what_is_not():
+    from lab.eval import benchmark as E
+
+    ok = R.ClassifierResult(0.7, 0.65, 0.75, (1, 1), (1, 1))
+    control = R.ClassifierResult(0.78, 0.7, 0.8, (1, 1), (1, 1))
+    response = {"spearman": {(5.0, "pelvis"): 0.7, (5.0, "limbs"): 0.65}}
+    good = E.realism_targets({"0.2-0.4": 0.9, "0.4-0.6": 1.2, "1-1.3": math.nan}, ok, control, response, 2.1, 0.3)
+    assert [t.passed for t in good] == [True] * 6
+    glide = E.realism_targets({"0.2-0.4": 0.3, "0.4-0.6": 1.0}, R.ClassifierResult(0.99, 0.98, 1.0, (1, 1), (1, 1)),
+                              control, {"spearman": {(5.0, "pelvis"): 0.2, (5.0, "limbs"): math.nan}}, 0.4, 0.05)
+    assert [t.passed for t in glide] == [False, False, False, None, False, False]
+    assert glide[0].figure == "0.3"  # the bin farthest from 1
+    near_control = R.ClassifierResult(0.79, 0.75, 0.83, (1, 1), (1, 1))
+    assert E.realism_targets({"0.2-0.4": 1.0}, near_control, R.ClassifierResult(0.6, 0.55, 0.65, (1, 1), (1, 1)),
+                             response, 2.0, 0.3)[1].passed is False  # under 0.8 but far above its control

@@ -94,6 +94,7 @@ from .plausibility import (
     heading_free_pose,
     pelvis_speed,
 )
+from .realism import speeds_after
 
 __all__ = [
     "PASS_RATE", "WALK_PERCENTILES", "WALK_MIN_S", "TURN_LAG_S", "MINUTE_S", "POSE_STEP", "WINDOW_POSES",
@@ -108,6 +109,8 @@ __all__ = [
     "RolloutResult", "walking_figures", "evaluate_rollout", "frozen", "replayed",
     "Target", "plausibility_summary", "walking_summary", "timeline_summary", "divergence_summary",
     "one_step_summary", "speed_summary", "benchmark_targets", "overall", "plot_timeline",
+    "GAIT_RANGE", "CLASSIFIER_MAX", "CLASSIFIER_MARGIN", "RESPONSE_MIN", "RESPONSE_HORIZON_S", "RUN_SPEED_MIN",
+    "RUN_SPEED_S", "ACTIVITY_MIN", "ACTIVE_CATEGORIES", "activity_fraction", "running_speed", "realism_targets",
 ]
 
 PASS_RATE = 0.95  # every plausibility measure passes in at least this fraction of the rollouts
@@ -129,8 +132,18 @@ DIVERGENCE_LIMIT_S = 5.0  # target: the median divergence time at most this
 DIVERGENCE_ROLLOUT_S = 10.0  # divergence rollouts last this long (not diverged by then: inf)
 DIVERGENCE_SAMPLES = 3
 DIVERGENCE_SEEDS = 6  # evenly spaced over the benchmark seeds
-SPEED_LIMIT_S = 5.0  # seconds for ...
+SPEED_LIMIT_S = 2.0  # seconds for ...
 SPEED_MINUTES = 10.0  # ... this many minutes of rollout at batch 1
+# the targets a viewer's eye sets (lab.eval.realism)
+GAIT_RANGE = (0.75, 1.33)  # gait energy: the limbs' speed over the corpus's at the same pelvis speed, every bin
+CLASSIFIER_MAX = 0.80  # two-sample classifier: balanced accuracy at most this ...
+CLASSIFIER_MARGIN = 0.05  # ... and at most this above the real-against-other-subjects control
+RESPONSE_MIN = 0.6  # seed response: Spearman of pelvis and of limb speed over the first 5 s
+RESPONSE_HORIZON_S = 5.0
+RUN_SPEED_MIN = 1.8  # from running seeds: the median pelvis speed (m/s) over ...
+RUN_SPEED_S = 3.0  # ... the first seconds after the prefix
+ACTIVITY_MIN = 0.20  # of the rollouts' minutes, at least this fraction neither walking nor standing ...
+ACTIVE_CATEGORIES = ("run", "jump", "dance", "sport", "acrobatics")  # ... i.e. named one of these
 
 
 # ------------------------------------------------------------------------------- seeds
@@ -730,6 +743,55 @@ def benchmark_targets(plausibility: list[dict], walking: dict, walking_ref: Walk
                speed["target"]),
     ]
     return out
+
+
+def activity_fraction(results: list[RolloutResult]) -> float:
+    """Of all the rollouts' minutes, the fraction named one of ``ACTIVE_CATEGORIES`` by the
+    per-minute classifier (neither walking nor standing); NaN without a minute."""
+    minutes = [c for r in results for c in r.timeline if c]
+    return sum(c in ACTIVE_CATEGORIES for c in minutes) / len(minutes) if minutes else float("nan")
+
+
+def running_speed(generated: list[Motion], prefix_s: float, seconds: float = RUN_SPEED_S) -> float:
+    """The median over ``generated`` (rollouts from running seeds, each holding its prefix) of
+    each one's mean pelvis speed over the ``seconds`` after its ``prefix_s``-second prefix (m/s);
+    NaN without one."""
+    return float(np.median([speeds_after(g, prefix_s, seconds)[0] for g in generated])) if generated else float("nan")
+
+
+def realism_targets(gait: dict[str, float], classifier, control, response: dict, run_speed: float,
+                    activities: float) -> list[Target]:
+    """The verdict lines of ``lab.eval.realism``'s measures: gait energy in every pelvis-speed bin
+    with data within ``GAIT_RANGE``; the two-sample classifier's balanced accuracy at most
+    ``CLASSIFIER_MAX`` and within ``CLASSIFIER_MARGIN`` of the real-against-other-subjects
+    ``control`` (both ``ClassifierResult``); the seed response's Spearman (``response_summary``)
+    of pelvis and limb speed over ``RESPONSE_HORIZON_S`` at least ``RESPONSE_MIN``; from
+    running seeds ``run_speed`` at least ``RUN_SPEED_MIN``; ``activities`` (``activity_fraction``)
+    at least ``ACTIVITY_MIN``."""
+    def f(x, nd=3):
+        return "-" if x is None or not math.isfinite(x) else f"{x:.{nd}g}"
+
+    scored = {k: v for k, v in gait.items() if math.isfinite(v)}
+    worst = max(scored.values(), key=lambda v: abs(math.log(v)) if v > 0 else math.inf) if scored else math.nan
+    gait_ok = bool(scored) and all(_in(v, GAIT_RANGE) for v in scored.values())
+    h = RESPONSE_HORIZON_S
+    rho_p, rho_l = response["spearman"].get((h, "pelvis"), math.nan), response["spearman"].get((h, "limbs"), math.nan)
+    return [
+        Target("gait energy (the bin farthest from 1)", f(worst),
+               f"{GAIT_RANGE[0]:g}-{GAIT_RANGE[1]:g} in every bin", gait_ok if scored else None,
+               ", ".join(f"{k} m/s {v:.2f}" for k, v in scored.items())),
+        Target("two-sample classifier (balanced accuracy)", str(classifier),
+               f"<= {CLASSIFIER_MAX:g} and <= control {control.accuracy:.3f} + {CLASSIFIER_MARGIN:g}",
+               bool(classifier.accuracy <= min(CLASSIFIER_MAX, control.accuracy + CLASSIFIER_MARGIN))),
+        Target(f"seed response: pelvis speed, first {h:g} s (Spearman)", f(rho_p), f">= {RESPONSE_MIN:g}",
+               None if math.isnan(rho_p) else bool(rho_p >= RESPONSE_MIN)),
+        Target(f"seed response: limb speed, first {h:g} s (Spearman)", f(rho_l), f">= {RESPONSE_MIN:g}",
+               None if math.isnan(rho_l) else bool(rho_l >= RESPONSE_MIN)),
+        Target(f"running seeds: median speed, first {RUN_SPEED_S:g} s (m/s)", f(run_speed), f">= {RUN_SPEED_MIN:g}",
+               None if math.isnan(run_speed) else bool(run_speed >= RUN_SPEED_MIN)),
+        Target("minutes neither walking nor standing", f(100 * activities) + "%", f">= {ACTIVITY_MIN:.0%}",
+               None if math.isnan(activities) else bool(activities >= ACTIVITY_MIN)),
+    ]
 
 
 def overall(targets: list[Target]) -> bool:

@@ -53,7 +53,7 @@ from .plausibility import check_motion, heading, heading_free_pose, joints, pelv
 __all__ = [
     "WINDOW_S", "STRIDE_S", "SPEED_BINS", "PREFIX_S", "HORIZONS_S", "RESPONSE_RATIO_RANGE", "MIN_BIN_WINDOWS",
     "window_speeds", "GaitCurve", "gait_curve", "gait_energy", "corpus_gait_curve",
-    "SeedResponse", "spearman", "seed_response", "response_seeds", "respond", "response_summary",
+    "SeedResponse", "spearman", "speeds_after", "seed_response", "response_seeds", "respond", "response_summary",
     "window_features", "ClassifierResult", "two_sample_test", "classifier_controls",
     "glide", "slowed", "looped", "pelvis_held",
 ]
@@ -102,10 +102,11 @@ def _bin_of(speeds: np.ndarray, bins: tuple[float, ...]) -> np.ndarray:
     return np.clip(np.digitize(speeds, bins) - 1, -1, len(bins) - 1)
 
 
-def gait_curve(motions: list[Motion], bins: tuple[float, ...] = SPEED_BINS,
+def gait_curve(motions: list[Motion | np.ndarray], bins: tuple[float, ...] = SPEED_BINS,
                min_windows: int = MIN_BIN_WINDOWS) -> GaitCurve:
-    """The gait curve of ``motions`` (their windows pooled; module docstring)."""
-    w = [window_speeds(m) for m in motions]
+    """The gait curve of ``motions`` (their windows pooled; module docstring); an item may be a
+    motion's ``window_speeds`` already taken."""
+    w = [m if isinstance(m, np.ndarray) else window_speeds(m) for m in motions]
     w = np.concatenate(w) if w else np.zeros((0, 2))
     idx = _bin_of(w[:, 0], bins)
     limbs, counts = [], []
@@ -116,11 +117,11 @@ def gait_curve(motions: list[Motion], bins: tuple[float, ...] = SPEED_BINS,
     return GaitCurve(tuple(bins), tuple(limbs), tuple(counts))
 
 
-def gait_energy(motion: Motion | list[Motion], curve: GaitCurve,
+def gait_energy(motion: Motion | list[Motion | np.ndarray], curve: GaitCurve,
                 min_windows: int = MIN_BIN_WINDOWS) -> dict[str, float]:
-    """Per pelvis-speed bin: the median limb speed of the motion's windows there over ``curve``'s
-    (the corpus's), NaN where the motion has fewer than ``min_windows`` windows or the curve has
-    none. Keys: the bins' labels ("0.4-0.6", m/s)."""
+    """Per pelvis-speed bin: the median limb speed of the motion's (or motions', pooled) windows
+    there over ``curve``'s (the corpus's), NaN where they have fewer than ``min_windows`` windows
+    or the curve has none. Keys: the bins' labels ("0.4-0.6", m/s)."""
     mine = gait_curve([motion] if isinstance(motion, Motion) else motion, curve.bins, min_windows)
     return {label: (a / b if not (math.isnan(a) or math.isnan(b) or b <= 0) else math.nan)
             for label, a, b in zip(curve.labels(), mine.limbs, curve.limbs)}
@@ -151,7 +152,7 @@ class SeedResponse:
     rollout: dict[float, tuple[float, float]]
 
 
-def _speeds_after(motion: Motion, start_s: float, seconds: float) -> tuple[float, float]:
+def speeds_after(motion: Motion, start_s: float, seconds: float) -> tuple[float, float]:
     """Mean pelvis speed and limb speed (m/s) of ``motion`` from ``start_s`` for ``seconds``."""
     a, b = round(start_s * motion.fps), round((start_s + seconds) * motion.fps)
     part = motion[a:b]
@@ -189,8 +190,8 @@ def respond(clip: Motion, generated: Motion, category: str = "", horizons: tuple
             prefix_s: float = PREFIX_S) -> SeedResponse:
     """A ``SeedResponse`` of ``generated`` (the prefix of ``clip`` and what followed it) against
     ``clip``'s own continuation."""
-    return SeedResponse(clip.name, category, {h: _speeds_after(clip, prefix_s, h) for h in horizons},
-                        {h: _speeds_after(generated, prefix_s, h) for h in horizons})
+    return SeedResponse(clip.name, category, {h: speeds_after(clip, prefix_s, h) for h in horizons},
+                        {h: speeds_after(generated, prefix_s, h) for h in horizons})
 
 
 def spearman(a, b) -> float:
@@ -284,9 +285,10 @@ class ClassifierResult:
         return f"{self.accuracy:.3f} ({self.low:.3f}-{self.high:.3f})"
 
 
-def _windows(motions: list[Motion]) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked window features and, per window, the index of its motion."""
-    feats = [window_features(m) for m in motions]
+def _windows(motions: list[Motion | np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Stacked window features and, per window, the index of its motion (an item may be a
+    motion's ``window_features`` already taken)."""
+    feats = [m if isinstance(m, np.ndarray) else window_features(m) for m in motions]
     keep = [(i, f) for i, f in enumerate(feats) if len(f)]
     if not keep:
         return np.zeros((0, 0), np.float32), np.zeros(0, int)
@@ -297,12 +299,14 @@ def _balanced_accuracy(pred: np.ndarray, label: np.ndarray) -> float:
     return 0.5 * (float((pred[label == 1] == 1).mean()) + float((pred[label == 0] == 0).mean()))
 
 
-def two_sample_test(candidate_train: list[Motion], candidate_test: list[Motion], real_train: list[Motion],
-                    real_test: list[Motion], seed: int = 0, epochs: int = 60, hidden: int = 128,
+def two_sample_test(candidate_train: list[Motion | np.ndarray], candidate_test: list[Motion | np.ndarray],
+                    real_train: list[Motion | np.ndarray], real_test: list[Motion | np.ndarray], seed: int = 0,
+                    epochs: int = 60, hidden: int = 128,
                     n_boot: int = 1000, level: float = 0.9, max_windows: int = 4000) -> ClassifierResult:
     """Train a small MLP to tell windows of ``candidate_train`` from ``real_train`` and score it
-    on ``candidate_test`` against ``real_test`` (the four lists must share no clip): its
-    balanced accuracy, with a bootstrap interval that resamples the scored clips of each class.
+    on ``candidate_test`` against ``real_test`` (the four lists must share no clip; an item is a
+    motion or its ``window_features``): its balanced accuracy, with a bootstrap interval that
+    resamples the scored clips of each class.
 
     Features: ``window_features``, standardised with the training windows' mean and spread;
     at most ``max_windows`` windows per class and side (evenly thinned). The MLP: D -> hidden ->
