@@ -47,7 +47,7 @@ student: venv
 samples: venv
 	$(PY) -m lab.data.build_samples
 
-# Rebuild data_samples/cmu/ (the corpus) from the CMU FBX archives in ../shared/mocap/cmu_fbx/ (about 4 min on 2 cores).
+# Rebuild data_samples/cmu/ (the corpus) from the CMU FBX archives in ../shared/mocap/cmu_fbx{,_more}/ (about 8 min on 2 cores).
 corpus: venv
 	$(PY) -m lab.data.corpus
 

@@ -1,11 +1,12 @@
-"""The CMU corpus: about two and a half hours of CMU motion capture on SMPL22, split by subject.
+"""The CMU corpus: about four hours of CMU motion capture on SMPL22, split by subject.
 
     >>> import lab.data
     >>> train = lab.data.load_corpus("train")            # list[Motion] at 30 fps, world frame
     >>> lab.data.corpus_manifest()["clips"][0]["description"]
 
-Source: 41 subjects of the CMU Graphics Lab Motion Capture Database as ASCII FBX (the "Huge FBX
-Mocap Library", ``../shared/mocap/cmu_fbx/``, one ``subject_NN.tar.xz`` each). ``build_corpus``
+Source: 70 subjects of the CMU Graphics Lab Motion Capture Database as ASCII FBX (the "Huge FBX
+Mocap Library", ``../shared/mocap/cmu_fbx/`` and ``cmu_fbx_more/``, one ``subject_NN.tar.xz``
+each; their descriptions in ``cmu_index.csv``, from B. Hahne's index, ``write_index``). ``build_corpus``
 reads every clip with ``lab.io.load_fbx`` (retargeted onto SMPL22, pelvis path scaled to
 SMPL22's legs, floor at z = 0), resamples it to ``CORPUS_FPS`` (the rate the models train at),
 checks it (``check_clip``), labels it from CMU's description (``categorize``), and writes the
@@ -53,10 +54,12 @@ from ..geometry.skeleton import SMPL22
 from ..io import MotionFormatError
 from ..io.fbx import read_fbx, retarget_fbx
 from ..motion import Motion
+from ..utils import atomic_write
 from .splits import SAMPLES_DIR
 
 __all__ = [
-    "CORPUS_DIR", "CORPUS_FPS", "SOURCE_DIR", "CATEGORIES", "SPLIT_SUBJECTS", "EXCLUDE_WORDS",
+    "CORPUS_DIR", "CORPUS_FPS", "SOURCE_DIR", "SOURCE_DIRS", "CATEGORIES", "read_index_text", "write_index",
+    "SPLIT_SUBJECTS", "EXCLUDE_WORDS",
     "categorize", "exclusion_reason", "check_clip", "ClipCheck",
     "build_corpus", "load_corpus", "corpus_manifest", "minutes_by", "encode_motions", "decode_motions",
 ]
@@ -65,6 +68,9 @@ REPO = SAMPLES_DIR.parent
 CORPUS_DIR = SAMPLES_DIR / "cmu"
 INDEX_CSV = CORPUS_DIR / "cmu_index.csv"  # CMU's descriptions of the clips (committed)
 SOURCE_DIR = REPO.parent / "shared" / "mocap" / "cmu_fbx"
+# every folder of subject archives the corpus is built from (the second: 29 more subjects, mostly
+# motion that is not plain walking; ../shared/mocap/README.md)
+SOURCE_DIRS = (SOURCE_DIR, REPO.parent / "shared" / "mocap" / "cmu_fbx_more")
 CORPUS_FPS = 30.0  # lab.train.TrainConfig.fps
 QUAT_UNIT = 8192  # stored quaternion components are integers in units of 1/QUAT_UNIT
 TRANS_UNIT = 1e-4  # metres per stored unit of the pelvis position
@@ -102,13 +108,20 @@ EXCLUDE_WORDS: dict[str, tuple[str, ...]] = {
                                  "climb*", "up steps", "down steps", "step over", "ledge", "obstacle", "and up",
                                  "and down", "varying height"),
     "swimming": ("swim*",),
+    "a person imitating an animal or a character": ("human subject", "nursery rhyme", "bear", "bird", "cat", "chicken",
+                                                     "chipmunk", "cow", "dog", "elephant", "mouse", "t-rex",
+                                                     "tyrannosaurus", "dinosaur", "snake", "penguin", "squirrel",
+                                                     "dragon", "pterosaur", "hummingbird", "whale", "insect", "ant",
+                                                     "panda", "hippo", "ghost", "genie", "devil"),
     "two-person contact": ("partner", "with subject", "two subjects", "each other", "pair", "hug", "handshake",
                            "shake hands", "help", "lead", "follow", "push the other", "fight", "duel", "pass ball",
                            "subject #"),
 }
-# Test and validation subjects (all others train), chosen by ``propose_splits`` on the kept clips
-# so that the test subjects cover every category; fixed here so the split never drifts.
-SPLIT_SUBJECTS: dict[str, tuple[int, ...]] = {"test": (16, 90, 103, 120, 133, 139), "val": (15, 56, 83, 124)}
+# Test and validation subjects (all others train), fixed here so the split never drifts: the test
+# subjects cover every category; the validation subjects of the second source (77, 88, 111, 141)
+# were added so that choices can be made on runs, dances and acrobatics too.
+SPLIT_SUBJECTS: dict[str, tuple[int, ...]] = {"test": (16, 90, 103, 120, 133, 139),
+                                               "val": (15, 56, 77, 83, 88, 111, 124, 141)}
 
 
 def _has(text: str, word: str) -> bool:
@@ -286,6 +299,46 @@ def _read_index(path: Path) -> dict[str, dict[str, str]]:
         return {r["clip"]: r for r in csv.DictReader(f)}
 
 
+INDEX_FIELDS = ("clip", "subject", "subject_description", "description")
+
+
+def read_index_text(path: str | os.PathLike) -> dict[str, dict[str, str]]:
+    """B. Hahne's CMU index (``cmu-mocap-index-text.txt``: a line "Subject #N (theme)", then one
+    "NN_MM<TAB> description" per clip) -> {clip: the ``INDEX_FIELDS`` row of ``cmu_index.csv``};
+    CMU's "Unknown" description is left empty."""
+    rows, theme = {}, ""
+    for line in Path(path).read_text(encoding="utf-8").splitlines():
+        head = re.match(r"^Subject #(\d+) \((.*)\)\s*$", line)
+        if head:
+            theme = head.group(2)
+            continue
+        clip = re.match(r"^(\d+_\d+)\t\s*(.*)$", line)
+        if clip:
+            desc = clip.group(2).strip()
+            rows[clip.group(1)] = {"clip": clip.group(1), "subject": str(int(clip.group(1).split("_")[0])),
+                                   "subject_description": theme, "description": "" if desc == "Unknown" else desc}
+    return rows
+
+
+def write_index(sources=SOURCE_DIRS, out: str | os.PathLike = INDEX_CSV) -> int:
+    """Write ``cmu_index.csv`` (atomically): the index rows (``read_index_text``) of every clip the
+    subject archives in ``sources`` hold (their ``clips.csv``), by subject and clip. Returns the
+    number of rows."""
+    rows = {}
+    for src in map(Path, sources):
+        index = read_index_text(src / "cmu-mocap-index-text.txt")
+        with open(src / "clips.csv", newline="", encoding="utf-8") as f:
+            held = [r["clip"] for r in csv.DictReader(f)]
+        rows.update({c: index[c] for c in held if c in index})
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, INDEX_FIELDS, lineterminator="\n")
+    w.writeheader()
+    for clip in sorted(rows, key=lambda c: tuple(map(int, c.split("_")))):
+        w.writerow(rows[clip])
+    atomic_write(Path(out), buf.getvalue())
+    return len(rows)
+
+
 def _convert_subject(args) -> list[tuple[str, Motion | None, str | None]]:
     """(clip, motion at CORPUS_FPS or None, error) for every FBX of one subject archive."""
     archive, fps = args
@@ -307,21 +360,28 @@ def _subject_of(clip: str) -> int:
     return int(clip.split("_")[0])
 
 
-def build_corpus(source: str | os.PathLike = SOURCE_DIR, out: str | os.PathLike = CORPUS_DIR, *,
+def _archive_subject(archive: Path) -> int:
+    return int(archive.name.split("_")[1].split(".")[0])
+
+
+def build_corpus(source: str | os.PathLike | tuple = SOURCE_DIRS, out: str | os.PathLike = CORPUS_DIR, *,
                  fps: float = CORPUS_FPS, subjects: list[int] | None = None, workers: int = 2,
                  index: str | os.PathLike = INDEX_CSV) -> dict:
-    """Convert the CMU FBX archives in ``source`` into the corpus in ``out``; returns the manifest.
+    """Convert the CMU FBX archives in ``source`` (a folder, or several) into the corpus in
+    ``out``; returns the manifest.
 
     Every clip of every ``subject_NN.tar.xz`` (or of ``subjects`` only) is converted, checked and
     labelled; excluded clips are listed with their reason. The files are written atomically
     (a temporary file renamed into place), so an interrupted build never leaves half a corpus.
     """
-    source, out = Path(source), Path(out)
-    archives = sorted(source.glob("subject_*.tar.xz"), key=lambda p: int(p.stem.split("_")[1].split(".")[0]))
+    sources = [Path(source)] if isinstance(source, (str, os.PathLike)) else [Path(s) for s in source]
+    out = Path(out)
+    archives = sorted((a for s in sources for a in s.glob("subject_*.tar.xz")), key=_archive_subject)
     if subjects is not None:
-        archives = [a for a in archives if int(a.stem.split("_")[1].split(".")[0]) in set(subjects)]
+        archives = [a for a in archives if _archive_subject(a) in set(subjects)]
     if not archives:
-        raise FileNotFoundError(f"{source}: no subject_NN.tar.xz archives (see ../shared/mocap/README.md)")
+        raise FileNotFoundError(f"{', '.join(map(str, sources))}: no subject_NN.tar.xz archives "
+                                "(see ../shared/mocap/README.md)")
     info = _read_index(Path(index))
     kept, manifest_clips, excluded = [], [], []
     tasks = [(a, fps) for a in archives]
@@ -350,7 +410,8 @@ def build_corpus(source: str | os.PathLike = SOURCE_DIR, out: str | os.PathLike 
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     manifest = {
-        "source": "CMU Graphics Lab Motion Capture Database, via the Huge FBX Mocap Library (../shared/mocap/cmu_fbx)",
+        "source": "CMU Graphics Lab Motion Capture Database, via the Huge FBX Mocap Library "
+                  f"({', '.join('../shared/mocap/' + s.name for s in sources)})",
         "built_by": "python -m lab.data.corpus (lab.data.build_corpus)",
         "fps": fps, "skeleton": "SMPL22", "motion_sha256": hashlib.sha256(buf.getvalue()).hexdigest(),
         "minutes": round(sum(c["seconds"] for c in manifest_clips) / 60, 2),
@@ -418,5 +479,6 @@ def minutes_by(manifest: dict, key: str = "category", split: str | None = None) 
 
 
 if __name__ == "__main__":
+    write_index()
     man = build_corpus()
     print(f"{len(man['clips'])} clips, {man['minutes']} minutes kept; {len(man['excluded'])} excluded")
