@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import os
 import platform
 import random
+import re
+import resource
+import socket
 import stat
 import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -55,6 +60,68 @@ def _new_file_mode(path: Path) -> int:
         return 0o666 & ~mask
 
 
+# A temporary file of the lab is named .<target>.<pid>-<host>.<random>.tmp<ext> (or .probe): the
+# writer's pid says whether it is still running, so the next write into the folder removes what
+# a killed run (kill -9, a power cut) left behind and never a live writer's file. Files of another
+# host (a shared folder) and of the older pattern without a pid are judged by age instead.
+_HOST = hashlib.sha256(socket.gethostname().encode()).hexdigest()[:6]
+_TEMP_RE = re.compile(r"\.(?P<target>.+)\.(?P<pid>[0-9]{1,10})-(?P<host>[0-9a-f]{6})\.[a-z0-9_]{8}\.(?:tmp.*|probe)")
+_LEGACY_TEMP_RE = re.compile(r"\..+\.[a-z0-9_]{8}\.(?:tmp(?:\.[^.]*)?|probe)")
+STALE_TEMP_S = 24 * 3600.0  # a temp file of an unknown writer untouched this long is left over
+
+
+def _temp_prefix(path: Path) -> str:
+    return f".{path.name}.{os.getpid()}-{_HOST}."
+
+
+def _pid_alive(pid: int) -> bool:
+    if os.name != "posix":  # os.kill(pid, 0) would terminate the process on Windows
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):  # another user's process, or not a pid this system has
+        return True
+    return True
+
+
+def stale_temp(entry: os.DirEntry | Path, now: float | None = None) -> bool:
+    """Whether ``entry`` is a temporary file of the lab whose writer is gone: one of this host
+    whose pid is not running, or one of another host or of the old pattern (no pid) untouched
+    for ``STALE_TEMP_S``."""
+    name = entry.name
+    m = _TEMP_RE.fullmatch(name)
+    if m is None and not _LEGACY_TEMP_RE.fullmatch(name):
+        return False
+    if m is not None and m["host"] == _HOST:
+        return not _pid_alive(int(m["pid"]))
+    try:
+        age = (time.time() if now is None else now) - entry.stat().st_mtime
+    except OSError:
+        return False
+    return age > STALE_TEMP_S
+
+
+def remove_stale_temps(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporary files that killed writers left in ``folder`` (``stale_temp``); returns
+    them. ``atomic_path`` calls it before every write, so each killed run's temp file goes with the
+    next write into its folder."""
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for e in entries:
+        if e.name.startswith(".") and e.is_file(follow_symlinks=False) and stale_temp(e):
+            try:
+                os.unlink(e.path)
+                removed.append(Path(e.path))
+            except OSError:  # removed by another writer meanwhile, or not ours to remove
+                pass
+    return removed
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike, *, fsync: bool = True) -> Iterator[Path]:
     """A temporary path next to ``path`` to write to; moved onto ``path`` only on success.
@@ -66,11 +133,13 @@ def atomic_path(path: str | os.PathLike, *, fsync: bool = True) -> Iterator[Path
     file system) and keeps ``path``'s extension (``np.savez`` appends ``.npz`` otherwise, and
     matplotlib picks the format by extension). If the body raises anything, a failing writer, a
     full disk or Ctrl-C (``KeyboardInterrupt``), the temporary file is removed and ``path`` is
-    untouched: readers see the old file or the complete new one, never a fragment. The parent
-    folder must exist.
+    untouched: readers see the old file or the complete new one, never a fragment. A process
+    killed outright cannot remove its temporary file: the next ``atomic_path`` into the folder
+    does (``remove_stale_temps``). The parent folder must exist.
     """
     path = Path(path)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+    remove_stale_temps(path.parent)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=_temp_prefix(path), suffix=f".tmp{path.suffix}")
     os.close(fd)
     tmp = Path(name)
     try:
@@ -108,13 +177,75 @@ def check_writable(path: str | os.PathLike, *, what: str = "output", force: bool
         raise FileExistsError(f"{what} {path} exists; pass --force to replace it")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".probe")
+        fd, probe = tempfile.mkstemp(dir=path.parent, prefix=_temp_prefix(path), suffix=".probe")
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
         raise PermissionError(f"{what} {path}: cannot write to the folder {path.parent} "
                               f"({e.strerror or e})") from None
     return path
+
+
+# ------------------------------------------------------------------------- memory
+def _read_int(path: str) -> int | None:
+    try:
+        text = Path(path).read_text().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None  # cgroup v2 writes "max" for no limit
+
+
+def _cgroup_stat(path: str) -> dict[str, int]:
+    try:
+        pairs = (line.split() for line in Path(path).read_text().splitlines())
+        return {p[0]: int(p[1]) for p in pairs if len(p) == 2 and p[1].isdigit()}
+    except OSError:
+        return {}
+
+
+def available_memory() -> int | None:
+    """Bytes of memory a new allocation can still get without swapping or the OOM killer: the
+    kernel's MemAvailable, lowered to what a container's cgroup limit leaves; None where neither
+    can be read."""
+    found = []
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                found.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    if not found:
+        try:
+            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError, AttributeError):
+            pass
+    for folder, limit, usage, cache in (("/sys/fs/cgroup", "memory.max", "memory.current", "inactive_file"),
+                                        ("/sys/fs/cgroup/memory", "memory.limit_in_bytes", "memory.usage_in_bytes",
+                                         "total_inactive_file")):
+        lim, used = _read_int(f"{folder}/{limit}"), _read_int(f"{folder}/{usage}")
+        if lim is None or used is None or lim >= 1 << 60:  # no limit (v1 writes a huge number)
+            continue
+        # the page cache counts as used, but the kernel drops its inactive part before it kills anything
+        stat = _cgroup_stat(f"{folder}/memory.stat")
+        found.append(max(0, lim - used + stat.get(cache, 0)))
+    return min(found) if found else None
+
+
+def resident_memory() -> int:
+    """Bytes of memory this process holds now (its resident set)."""
+    try:
+        return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError, AttributeError):  # no /proc: the peak so far, an upper bound
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return peak if platform.system() == "Darwin" else peak * 1024  # bytes on macOS, KiB on Linux
+
+
+def memory_text(n: float) -> str:
+    """``n`` bytes as "350 MB", "1.3 GB" or "26.7 TB" (three significant digits)."""
+    for unit, size in (("TB", 1e12), ("GB", 1e9)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1e6:.3g} MB"
 
 
 # ------------------------------------------------------------- command-line values
