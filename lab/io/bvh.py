@@ -52,7 +52,7 @@ from ..geometry.rotations import euler_to_matrix, matrix_to_euler
 from ..geometry.skeleton import SMPL22, SMPL22_NAMES, Skeleton
 from ..motion import Motion
 from ..utils import atomic_write
-from .errors import MotionFormatError
+from .errors import FLOAT32_MAX, FPS_RANGE, MAX_FRAMES, MAX_SECONDS, MotionFormatError, check_savable
 from .retarget import DEFAULT_JOINT_MAP, fit_root, resolve_joint_map, retarget_to_smpl22, up_to_lab
 
 __all__ = [
@@ -72,13 +72,12 @@ _CHANNEL_BY_LOWER = {c.lower(): c for c in _CHANNELS}
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.0254 / 0.45}
 _NOMINAL_EXTENT_M = 1.6  # toes to head top of an adult rest skeleton
 
-# Bounds of what read_bvh accepts, so that a hostile header is an error rather than an OOM kill
-# (Frame Time: 1e6 resampled to 30 fps asked for 3e7 frames per frame). Mocap runs at 24-480 fps.
-_FPS_RANGE = (1.0, 1000.0)
-_MAX_FRAMES = 2_000_000
-_MAX_SECONDS = 4 * 3600.0
+# Bounds of what read_bvh accepts (lab.io.errors), so that a hostile header is an error rather than
+# an OOM kill (Frame Time: 1e6 resampled to 30 fps asked for 3e7 frames per frame).
 _MAX_DEPTH = 200  # joints nested deeper than any body (and Python's recursion limit)
-_FLOAT32_MAX = float(np.finfo(np.float32).max)  # values load as float32: beyond this they become inf
+# A rotation channel's degrees: float64 keeps an angle of 1e7 degrees to 2e-9 degrees (a root that
+# turned 27,000 times), one of 1e20 not even to the nearest turn.
+_MAX_DEGREES = 1e7
 
 # save_bvh writes every joint with these rotation channels, the root with positions first.
 _SAVE_ORDER = "ZXY"
@@ -165,7 +164,7 @@ class _HierarchyParser:
                 vals.append(float(tok))
             except ValueError:
                 self.fail(f"{what}: {tok!r} is not a number", n)
-            if not math.isfinite(vals[-1]) or abs(vals[-1]) > _FLOAT32_MAX:
+            if not math.isfinite(vals[-1]) or abs(vals[-1]) > FLOAT32_MAX:
                 self.fail(f"{what}: {tok!r} is not finite in float32", n)
         if self.i < len(self.toks) and self.toks[self.i][1] == line:
             self.fail(f"{what} needs exactly {k} numbers, found more", line)
@@ -285,8 +284,8 @@ def _parse_motion(path: Path, lines: list[str], first: int, num_channels: int) -
         raise MotionFormatError(path, f"line {body[0][0]}: frame count {m.group(1)!r} is not a whole number"
                                       f"{' of at most 9 digits' if m.group(1).isdigit() else ''}")
     count = int(m.group(1))
-    if count > _MAX_FRAMES:
-        raise MotionFormatError(path, f"line {body[0][0]}: Frames: {count} is more than {_MAX_FRAMES} frames")
+    if count > MAX_FRAMES:
+        raise MotionFormatError(path, f"line {body[0][0]}: Frames: {count} is more than {MAX_FRAMES} frames")
     m = re.fullmatch(r"Frame\s+Time:\s*(\S+)", body[1][1]) if len(body) > 1 else None
     if m is None:
         raise MotionFormatError(path, f"line {body[1][0] if len(body) > 1 else first}: "
@@ -298,12 +297,12 @@ def _parse_motion(path: Path, lines: list[str], first: int, num_channels: int) -
     if not (math.isfinite(frame_time) and frame_time > 0):
         raise MotionFormatError(path, f"line {body[1][0]}: Frame Time must be a positive number of seconds, "
                                       f"got {m.group(1)}")
-    if not _FPS_RANGE[0] <= 1.0 / frame_time <= _FPS_RANGE[1]:
+    if not FPS_RANGE[0] <= 1.0 / frame_time <= FPS_RANGE[1]:
         raise MotionFormatError(path, f"line {body[1][0]}: Frame Time {m.group(1)} s is {1.0 / frame_time:.3g} fps; "
-                                      f"expected {_FPS_RANGE[0]:g}-{_FPS_RANGE[1]:g} fps")
-    if count * frame_time > _MAX_SECONDS:
+                                      f"expected {FPS_RANGE[0]:g}-{FPS_RANGE[1]:g} fps")
+    if count * frame_time > MAX_SECONDS:
         raise MotionFormatError(path, f"{count} frames of {m.group(1)} s is {count * frame_time / 3600:.3g} h; "
-                                      f"at most {_MAX_SECONDS / 3600:g} h are read")
+                                      f"at most {MAX_SECONDS / 3600:g} h are read")
     rows = body[2:]
     if num_channels == 0:
         raise MotionFormatError(path, "the hierarchy declares no channels, so frames cannot hold anything")
@@ -326,7 +325,7 @@ def _parse_motion(path: Path, lines: list[str], first: int, num_channels: int) -
                 except ValueError:
                     raise MotionFormatError(path, f"line {n}: {v!r} is not a number") from None
         raise  # pragma: no cover - numpy and float() disagree
-    bad = ~np.isfinite(frames) | (np.abs(frames) > _FLOAT32_MAX)  # what float32 would turn into inf
+    bad = ~np.isfinite(frames) | (np.abs(frames) > FLOAT32_MAX)  # what float32 would turn into inf
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise MotionFormatError(path, f"line {rows[r][0]}: value {split[r][c]!r} (column {c + 1}) is NaN or inf "
@@ -365,8 +364,21 @@ def read_bvh(path: str | os.PathLike) -> BvhData:
         frame_time, frames = _parse_motion(path, lines[motion_at + 1:], motion_at + 2, sum(map(len, parser.channels)))
     except (MemoryError, OverflowError) as e:
         raise MotionFormatError(path, f"MOTION section cannot be read ({type(e).__name__})") from None
-    return BvhData(path, parser.names, parser.parents, np.array(parser.offsets, dtype=np.float64),
+    data = BvhData(path, parser.names, parser.parents, np.array(parser.offsets, dtype=np.float64),
                    parser.channels, parser.end_sites, frame_time, frames)
+    cols = _rotation_columns(data)
+    big = np.abs(frames[:, cols]) > _MAX_DEGREES
+    if big.any():
+        r, c = np.argwhere(big)[0]
+        raise MotionFormatError(path, f"frame {r}: rotation {frames[r, cols[c]]:.6g} degrees (column {cols[c] + 1}) is "
+                                      f"beyond ±{_MAX_DEGREES:g} degrees, where float rounding loses the angle")
+    return data
+
+
+def _rotation_columns(data: BvhData) -> list[int]:
+    """The columns of ``data.frames`` that hold rotation channels."""
+    return [s + k for chans, s in zip(data.channels, data.channel_starts) for k, c in enumerate(chans)
+            if c.endswith("rotation")]
 
 
 # --- kinematics of the source skeleton ---------------------------------------------------
@@ -450,8 +462,7 @@ def _is_lab_skeleton(data: BvhData) -> bool:
 
 def _leading_rest_frame(data: BvhData) -> bool:
     """Does frame 0 look like an exported rest (T-)pose in front of the real motion?"""
-    cols = [s + k for chans, s in zip(data.channels, data.channel_starts)
-            for k, c in enumerate(chans) if c.endswith("rotation")]
+    cols = _rotation_columns(data)
     f = data.frames[:, cols]
     if len(f) < 2 or not cols or np.abs(f[0]).max() > 1.0:
         return False
@@ -528,11 +539,8 @@ def save_bvh(motion: Motion, path: str | os.PathLike) -> Path:
     rotations; values are degrees from ``matrix_to_euler(R, "ZXY")``; ``Frame Time = 1/fps``.
     ``load_bvh`` recognises the joint names and reads the rotations back unchanged.
     """
-    if motion.skeleton.names != SMPL22.names:
-        raise ValueError("save_bvh needs a motion on the SMPL22 skeleton")
-    if not (torch.isfinite(motion.rot).all() and torch.isfinite(motion.trans).all()):
-        raise ValueError(f"motion {motion.name!r} contains NaN or inf")
     path = Path(path)
+    check_savable(motion, path, SMPL22.names, "BVH")
     A = up_to_lab("y")
     offsets_cm = SMPL22.offsets.double() * 100.0
     rot = motion.rot.double().clone()

@@ -43,7 +43,7 @@ from torch import Tensor
 from ..geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, quat_to_matrix, slerp
 from ..geometry.skeleton import SMPL22, Skeleton, forward_kinematics
 from ..motion import Motion
-from .errors import MotionFormatError
+from .errors import FLOAT32_MAX, FPS_RANGE, MAX_FRAMES, MAX_SECONDS, MotionFormatError, check_fps, short
 
 __all__ = [
     "HUMANOID3D",
@@ -166,6 +166,10 @@ def read_deepmimic(path: str | os.PathLike) -> dict:
         raise MotionFormatError(
             path, f"not valid JSON ({e.msg} at line {e.lineno}, column {e.colno}); truncated or another format?"
         ) from None
+    except RecursionError:
+        raise MotionFormatError(path, "JSON nested too deeply to be a motion file") from None
+    except ValueError as e:  # an integer of more than 4300 digits
+        raise MotionFormatError(path, f"not valid JSON ({e})") from None
     if not isinstance(data, dict):
         raise MotionFormatError(path, f"expected a JSON object with a 'Frames' key, got a JSON {type(data).__name__}")
     if "Frames" not in data:
@@ -180,13 +184,12 @@ def read_deepmimic(path: str | os.PathLike) -> dict:
             raise MotionFormatError(
                 path, f"frame {i} has {len(row)} numbers; expected {FRAME_WIDTH} (the humanoid3d layout)"
             )
-        bad = next((v for v in row if isinstance(v, bool) or not isinstance(v, (int, float))), None)
-        if bad is not None:
-            raise MotionFormatError(path, f"frame {i} contains a non-number ({bad!r})")
+        for c, v in enumerate(row):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise MotionFormatError(path, f"frame {i} contains a non-number ({short(v)})")
+            if not abs(v) <= FLOAT32_MAX:  # NaN, inf, 1e39 and 10**400 (an int numpy cannot convert)
+                raise MotionFormatError(path, f"frame {i}, column {c} is NaN or inf in float32 ({short(v)})")
     frames = np.asarray(rows, dtype=np.float64)
-    if not np.isfinite(frames).all():
-        i, c = np.argwhere(~np.isfinite(frames))[0]
-        raise MotionFormatError(path, f"frame {i}, column {c} is NaN or inf")
     q_cols = _quat_columns()
     norms = np.stack([np.linalg.norm(frames[:, c : c + 4], axis=1) for c in q_cols], axis=1)
     if (norms < 1e-6).any():
@@ -195,6 +198,14 @@ def read_deepmimic(path: str | os.PathLike) -> dict:
     if len(frames) > 1 and (frames[:-1, 0] <= 0).any():
         i = int(np.argwhere(frames[:-1, 0] <= 0)[0, 0])
         raise MotionFormatError(path, f"frame {i} has non-positive duration {frames[i, 0]}")
+    longest = 1.0 / FPS_RANGE[0]  # a longer frame is a gap in the recording, which resampling would fill
+    if len(frames) > 1 and (frames[:-1, 0] > longest).any():
+        i = int(np.argwhere(frames[:-1, 0] > longest)[0, 0])
+        raise MotionFormatError(path, f"frame {i} lasts {frames[i, 0]:g} s; a frame lasts at most {longest:g} s "
+                                      f"({FPS_RANGE[0]:g}-{FPS_RANGE[1]:g} fps): a gap in the recording?")
+    if frames[:-1, 0].sum() > MAX_SECONDS:
+        raise MotionFormatError(path, f"lasts {frames[:-1, 0].sum() / 3600:.3g} h; at most {MAX_SECONDS / 3600:g} h "
+                                      "are read")
     return {"frames": frames, "loop": data.get("Loop")}
 
 
@@ -245,12 +256,15 @@ def load_deepmimic_source(path: str | os.PathLike, fps: float | None = None, nam
     path = Path(path)
     frames = torch.from_numpy(read_deepmimic(path)["frames"])
     dur = frames[:-1, 0].numpy()
-    fps = _uniform_fps(dur) if fps is None else float(fps)
+    fps = check_fps(path, _uniform_fps(dur) if fps is None else fps,
+                    "1 / the median frame duration:" if fps is None else "the fps argument")
     root_pos, rot = _frames_to_pose(frames)
     t_src = np.concatenate([[0.0], np.cumsum(dur)])
     # A hundredth-of-a-frame tolerance keeps the last frame when the durations are a rounded
     # 1/fps (e.g. 0.033332 s at 30 fps); its sample time is clamped onto the last frame.
     n = int(t_src[-1] * fps + 1e-2) + 1
+    if n > MAX_FRAMES:
+        raise MotionFormatError(path, f"{t_src[-1]:.6g} s at {fps:g} fps are {n} frames; at most {MAX_FRAMES} are read")
     t = np.minimum(np.arange(n) / fps, t_src[-1])
     i0 = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, len(t_src) - 1)
     i1 = np.minimum(i0 + 1, len(t_src) - 1)
