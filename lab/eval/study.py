@@ -51,6 +51,7 @@ from tqdm.auto import tqdm
 
 from ..generate import rollout
 from ..io import load_amass, save_amass
+from ..io.errors import FPS_RANGE, short
 from ..motion import Motion
 from ..utils import atomic_write
 from .metrics import PREFIXES, foot_skating, prefix_frames
@@ -183,12 +184,24 @@ class Study:
     def load(cls, folder: str | os.PathLike, with_key: bool = True) -> "Study":
         """Read a study folder; ``with_key=False`` (or a missing key.json) gives a blinded study."""
         folder = Path(folder)
-        public = _read_json(folder / "study.json", STUDY_FORMAT)
+        where = folder / "study.json"
+        public = _read_json(where, STUDY_FORMAT)
         try:
-            clips = [StudyClip(str(c["id"]), int(c["n_frames"]), int(c["given_frames"])) for c in public["clips"]]
-            study = cls(str(public["study_id"]), int(public["seed"]), float(public["fps"]), clips, [], None, folder)
+            clips = []
+            for k, c in enumerate(public["clips"]):
+                n = _whole(where, c["n_frames"], f"clip {k}: n_frames", 1)
+                given = _whole(where, c["given_frames"], f"clip {k}: given_frames", 1, n)  # grey turns red inside
+                clips.append(StudyClip(str(c["id"]), n, given))
+            fps = public["fps"]
+            if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+                raise StudyFormatError(where, f"fps is {short(fps)}; expected a frame rate of "
+                                              f"{FPS_RANGE[0]:g}-{FPS_RANGE[1]:g}")
+            study = cls(str(public["study_id"]), _whole(where, public["seed"], "seed", 0), float(fps), clips, [], None,
+                        folder)
+        except StudyFormatError:
+            raise
         except (KeyError, TypeError, ValueError) as e:
-            raise StudyFormatError(folder / "study.json", f"malformed study description ({e!r})") from None
+            raise StudyFormatError(where, f"malformed study description ({short(e, 120)})") from None
         for c in clips:  # ids name files: "../../outside" must not reach outside the folder
             _clip_path(folder, c.id)
         if len(set(study.ids)) != len(clips):
@@ -215,12 +228,22 @@ def _clip_path(folder: Path, clip_id: str) -> Path:
     return folder / "clips" / f"{clip_id}.npz"
 
 
+def _whole(path: Path, value, what: str, lo: int, hi: int | None = None) -> int:
+    """``value`` if it is a JSON integer in lo..hi (no bound above for None); else a StudyFormatError."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo or (hi is not None and value > hi):
+        bound = f"{lo}..{hi}" if hi is not None else f">= {lo}"
+        raise StudyFormatError(path, f"{what} is {short(value)}; expected a whole number {bound}")
+    return value
+
+
 def _read_json(path: Path, fmt: str) -> dict:
     if not path.exists():
         raise StudyFormatError(path, "file not found")
     try:
         data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    except RecursionError:
+        raise StudyFormatError(path, "JSON nested too deeply to be a study file") from None
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError, or an integer of more than 4300 digits
         raise StudyFormatError(path, f"not valid JSON ({e})") from None
     if not isinstance(data, dict) or data.get("format") != fmt:
         raise StudyFormatError(path, f"not a {fmt!r} file")
@@ -369,16 +392,16 @@ class Rating:
 def _check_rating(r: Rating, study: Study) -> str | None:
     """The problem with a rating, or None."""
     if not isinstance(r.rater_id, str) or not RATER_ID_RE.fullmatch(r.rater_id):
-        return (f"rater id {r.rater_id!r} is not 1-64 ASCII letters, digits or _ . @ + - "
+        return (f"rater id {short(r.rater_id, 72)} is not 1-64 ASCII letters, digits or _ . @ + - "
                 "(no spaces or commas)")
     if r.clip_id not in set(study.ids):
-        return f"clip id {r.clip_id!r} is not in study {study.study_id!r} (ratings for another study?)"
+        return f"clip id {short(r.clip_id, 72)} is not in study {study.study_id!r} (ratings for another study?)"
     if isinstance(r.score, bool) or not isinstance(r.score, int) or not 0 <= r.score <= 5:
-        return f"score {r.score!r} is not an integer 0..5"
+        return f"score {short(r.score)} is not an integer 0..5"
     try:
         datetime.fromisoformat(r.timestamp)
     except (TypeError, ValueError):
-        return f"timestamp {r.timestamp!r} is not ISO 8601 (e.g. 2024-05-01T14:03:00+00:00)"
+        return f"timestamp {short(r.timestamp, 40)} is not ISO 8601 (e.g. 2024-05-01T14:03:00+00:00)"
     return None
 
 
@@ -425,7 +448,7 @@ def read_ratings(path: str | os.PathLike, study: Study) -> list[Rating]:
             raise StudyFormatError(path, f"{len(row)} fields {row}; expected {len(COLUMNS)} ({','.join(COLUMNS)})",
                                    line)
         rater, clip, score, stamp = (s.strip() for s in row)
-        score_int = int(score) if re.fullmatch(r"[0-9]+", score) else score
+        score_int = int(score) if re.fullmatch(r"[0-9]{1,9}", score) else score  # int() of 5,000 digits raises
         r = Rating(rater, clip, score_int, stamp, where=f"{path.name}, line {line}")
         problem = _check_rating(r, study)
         if problem:

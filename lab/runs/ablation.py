@@ -53,12 +53,13 @@ import torch
 from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
+from ..io import MotionFormatError
+from ..io.amass import read_npz
 from ..models import TwoStreamVRNN
 from ..motion import Motion
 from ..train import TrainConfig, train
 from ..utils import (
     COUNT,
-    NONNEG,
     POSITIVE,
     atomic_path,
     atomic_write,
@@ -203,16 +204,42 @@ def load_cached(cfg: AblationConfig, cache_dir: Path | str = CACHE_DIR) -> dict 
     if not js.exists():
         return None
     try:
-        row = json.loads(js.read_text())
+        row = _read_row(js)
         if row.get("key") != key or row.get("config") != json.loads(json.dumps(asdict(cfg))):
             raise ValueError("its key/config does not match the file name")
         if not nz.exists():
             raise ValueError(f"the rollout file {nz.name} is missing")
-    except (ValueError, OSError) as e:  # json.JSONDecodeError is a ValueError
+        _read_rollout(nz)
+    except (ValueError, OSError) as e:  # json.JSONDecodeError and MotionFormatError are ValueErrors
         warnings.warn(f"ablation cache entry {js} is unusable ({e}); recomputing it", stacklevel=2)
         return None
     row["cached"] = True
     return row
+
+
+def _read_row(js: Path) -> dict:
+    """A cached row: a JSON object whose figures are numbers or None (``_mean`` never stores NaN,
+    so a NaN there is damage, not a result). ValueError saying what is wrong otherwise."""
+    try:
+        row = json.loads(js.read_text())
+    except RecursionError:
+        raise ValueError("JSON nested too deeply") from None
+    if not isinstance(row, dict):
+        raise ValueError(f"holds a JSON {type(row).__name__}, not an object")
+    for name in ROW_FIGURES:
+        v = row.get(name)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
+            raise ValueError(f"its {name} is {v!r}, not a finite number")
+    return row
+
+
+def _read_rollout(path: Path) -> tuple[np.ndarray, list[str], float]:
+    """(features, clip names, fps) of a cached rollout file; MotionFormatError naming it otherwise."""
+    z = read_npz(path)
+    missing = [k for k in ("features", "clips", "fps") if k not in z]
+    if missing:
+        raise MotionFormatError(path, f"not a cached rollout (no {', '.join(missing)})")
+    return z["features"], [str(n) for n in z["clips"]], float(z["fps"])
 
 
 def _mean(m) -> float | None:
@@ -314,8 +341,7 @@ def load_rollout(row: dict, cache_dir: Path | str = CACHE_DIR) -> list[Motion]:
         path = _paths(row["key"], Path(cache_dir))[1]
         if not path.exists():
             raise FileNotFoundError(f"{path}: no cached rollout for {row.get('label', row['key'])}")
-        with np.load(path, allow_pickle=False) as z:
-            feats, names, fps = z["features"], [str(n) for n in z["clips"]], float(z["fps"])
+        feats, names, fps = _read_rollout(path)
     return [Motion.from_features(torch.from_numpy(np.asarray(f)), fps, name=n) for f, n in zip(feats, names)]
 
 
@@ -324,8 +350,8 @@ def cached_rows(cache_dir: Path | str = CACHE_DIR, current_code_only: bool = Tru
     rows = []
     for js in sorted(Path(cache_dir).glob("*.json")):
         try:
-            row = json.loads(js.read_text())
-        except ValueError:
+            row = _read_row(js)
+        except (ValueError, OSError):
             continue
         if current_code_only and (row.get("code") != _code_fingerprint() or "configuration" not in row):
             continue
@@ -502,7 +528,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sweep", action="store_true", help="one knob at a time around the paper's configuration (14 configurations)")
     p.add_argument("--save", default=None, metavar="FILE", help="also write the rows to FILE (.json) and its table (.md)")
     p.add_argument("--alphas", type=number(float, 0, 1, hi_open=True), nargs="+", default=None, help="α values (grid default: 0 0.5 0.9 0.99)")
-    p.add_argument("--lambdas", type=NONNEG, nargs="+", default=None, help="λ_KL values (grid default: 0.01 1 100)")
+    p.add_argument("--lambdas", type=POSITIVE, nargs="+", default=None, help="λ_KL values (grid default: 0.01 1 100)")
     p.add_argument("--kl", nargs="+", choices=list(KL_CHOICES), default=None, help="KL terms (grid default: charbonnier standard)")
     p.add_argument("--cells", nargs="+", choices=list(CELL_CHOICES), default=None, help="cells (grid default: both)")
     p.add_argument("--seeds", nargs="+", type=number(int, 0), default=list(DEFAULT_SEEDS),
