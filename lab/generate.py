@@ -34,9 +34,10 @@ from .motion.canonical import canonicalize
 from .motion.features import floor_height_shift
 from .motion.gravity import GRAVITY, Fall, Gravity
 
-__all__ = ["generation_path", "model_fps", "rollout", "rollout_features", "sample_seed", "seed_features", "to_world",
-           "PATHS"]
+__all__ = ["check_seed", "generation_path", "model_fps", "rollout", "rollout_features", "sample_seed", "seed_features",
+           "to_world", "PATHS"]
 
+_ROTATION_TOL = 1e-3  # |R^T R - I| of a seed's rotations; float32 rounding leaves ~1e-6
 _CHUNK = 1024  # noise is drawn this many steps at a time (one RNG call, not one per step)
 PATHS = ("auto", "reference", "compiled")
 # The largest batch "auto" runs on the compiled loop, which steps its samples in blocks of 8
@@ -182,9 +183,7 @@ def rollout(model, seed_motion: Motion, n_frames: int, n_samples: int = 1, seed:
     if not isinstance(seed_motion, Motion) or len(seed_motion) < 1:
         raise ValueError("rollout needs a seed Motion with at least one frame")
     n_frames, n_samples = _count("n_frames", n_frames), _count("n_samples", n_samples)
-    if not (torch.isfinite(seed_motion.trans).all() and torch.isfinite(seed_motion.rot).all()):
-        # one NaN in the seed spreads through the recurrent state into every generated frame
-        raise ValueError(f"rollout: seed motion {seed_motion.name!r} contains NaN or inf")
+    check_seed(seed_motion)
     if seed is not None:
         seed = _count("seed", seed, minimum=0)
     model.eval()
@@ -211,6 +210,23 @@ def sample_seed(seed: int, k: int) -> int:
     """The noise seed of sample k of a rollout seeded with ``seed`` (independent of how many
     samples are drawn; numpy's SeedSequence mixes the pair so nearby seeds give unrelated noise)."""
     return int(np.random.SeedSequence([seed, k]).generate_state(1, np.uint64)[0] >> 1)
+
+
+def check_seed(seed_motion: Motion, who: str = "rollout") -> None:
+    """A seed a model can continue, else a ValueError naming the motion, the frame and the joint:
+    finite (one NaN spreads through the recurrent state into every generated frame) and with
+    rotation matrices that are rotations (``2 R`` would be read as a pose no body has)."""
+    if not (torch.isfinite(seed_motion.trans).all() and torch.isfinite(seed_motion.rot).all()):
+        raise ValueError(f"{who}: seed motion {seed_motion.name!r} contains NaN or inf")
+    R = seed_motion.rot.double()
+    off = (R.transpose(-1, -2) @ R - torch.eye(3, dtype=R.dtype)).abs().amax((-1, -2))  # (T, J)
+    det = torch.linalg.det(R)
+    bad = (off > _ROTATION_TOL) | (det <= 0)
+    if bad.any():
+        t, j = (int(i) for i in torch.nonzero(bad)[0])
+        raise ValueError(f"{who}: seed motion {seed_motion.name!r}, frame {t}, joint {seed_motion.skeleton.names[j]}: "
+                         f"rot is not a rotation matrix (|R^T R - I| = {float(off[t, j]):.3g}, "
+                         f"det {float(det[t, j]):.3g})")
 
 
 def _count(name: str, value, minimum: int = 1) -> int:
