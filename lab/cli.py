@@ -40,7 +40,7 @@ from .motion.gravity import GRAVITY
 from .pretrained import train_shipped
 from .runs import ablation, experiments
 from .train import PRECISIONS, TrainConfig, TrainingDiverged, train, train_config_from_dict
-from .utils import COUNT, FPS, NONNEG, POSITIVE, check_writable, number
+from .utils import COUNT, FPS, NONNEG, POSITIVE, available_memory, check_writable, memory_text, number, resident_memory
 from .viz import save_gif
 
 __all__ = ["main", "build_parser", "CliError", "MODEL_PRESETS", "output_paths", "MAX_FRAMES"]
@@ -52,9 +52,27 @@ class CliError(Exception):
     """A user error: printed as one line, exit status 2."""
 
 
-# The most frames one `generate` may ask for, samples together: 2 M frames of 135 float32 features
-# and 22 rotation matrices are ~2.6 GB in memory; --minutes 1e9 must be an error, not an OOM kill.
+# The most frames one `generate` may ask for, samples together (--minutes 1e9 must be an error, not
+# an OOM kill); below it the memory the machine has is the limit (``generate_memory``).
 MAX_FRAMES = 2_000_000
+MAX_STEPS = 100_000_000  # a training of more steps would run for years on any machine
+
+# Memory of `generate` beyond what the process holds once the model and the seed are loaded, in
+# bytes, measured on runs of 9,000-400,000 frames (peak resident set; docs/PERFORMANCE.md). The
+# motions are held to the end; the later steps' transients come one at a time, the largest counts.
+GEN_HELD = 2e3  # per frame and sample: the rollout's buffers and the motions
+GEN_ASSESS = 6e3  # per frame: lab.eval.plausibility.assess of one sample
+GEN_BVH = 10e3  # per frame: save_bvh's text of one sample
+GEN_REFERENCE = 0.75e9  # loading the plausibility reference corpus
+GEN_GIF = 0.3e9  # matplotlib drawing the GIF's frames
+# ... and of `train`, beyond what the process holds with the model and the data loaded, measured on
+# steps of 8-2048 windows of the tiny, small and paper configurations: the gradients and Adam's two
+# moments per parameter, and a step's activations, kept for the backward pass, per window frame a
+# part for the features and the losses and a part per unit of the recurrent cells' widths.
+TRAIN_BASE = 0.12e9  # the statistics' windows, the first step's buffers
+TRAIN_PARAM = 12.0  # float32 gradient and two moments
+TRAIN_FRAME = 10e3
+TRAIN_HIDDEN = 105.0  # per unit of trans_hidden + pose_hidden
 
 
 # Model widths per --config. "small" is VRNNConfig's default (CPU training in minutes), "paper"
@@ -130,6 +148,31 @@ either way.
 
 
 # ------------------------------------------------------------------------------ parser
+def device_problem(text: str) -> str | None:
+    """Why ``text`` is not a device this PyTorch can run on (cpu, cuda[:N], mps), or None."""
+    try:
+        dev = torch.device(text)
+    except (RuntimeError, ValueError):
+        return f"{text!r} is not a device (cpu, or cuda / cuda:N for a GPU)"
+    available = {"cpu": True, "cuda": torch.cuda.is_available(), "mps": torch.backends.mps.is_available()}
+    if dev.type not in available:
+        return f"{text!r}: the lab runs on cpu, cuda or mps, not {dev.type}"
+    if not available[dev.type]:
+        where = "cuda.is_available()" if dev.type == "cuda" else "backends.mps.is_available()"
+        return f"{text!r}: this PyTorch has no {dev.type} device (torch.{where} is False); use cpu"
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        return f"{text!r}: this machine has {torch.cuda.device_count()} CUDA device(s)"
+    return None
+
+
+def _device(text: str) -> str:
+    """argparse's ``type=`` for --device."""
+    problem = device_problem(text)
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
+    return text
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line usage errors, like every other error of the CLI (the full usage
     is one ``--help`` away and would bury the line that matters)."""
@@ -178,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--mirror", action=argparse.BooleanOptionalAction, default=None,
                     help=f"add each clip's left/right mirror image (default {'on' if d.mirror else 'off'}; "
                          f"--no-mirror for a folder prepared with --no-mirror)")
-    tr.add_argument("--steps", type=COUNT, default=None, metavar="N",
+    tr.add_argument("--steps", type=number(int, 1, MAX_STEPS), default=None, metavar="N",
                     help=f"optimisation steps in total (default {d.steps})")
     tr.add_argument("--batch-size", type=COUNT, default=None, metavar="N",
                     help=f"sub-sequences per step (default {d.batch_size})")
@@ -190,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"seed of weights, batches and noise (default {d.seed})")
     tr.add_argument("--fps", type=FPS, default=None, metavar="FPS",
                     help=f"frame rate the clips are resampled to (default {d.fps:g})")
-    tr.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
+    tr.add_argument("--device", type=_device, default=None, metavar="DEV", help="cpu (default) or cuda")
     tr.add_argument("--precision", choices=PRECISIONS, default=None,
                     help="float32 (default), or bfloat16: mixed precision under torch.autocast "
                          "(for GPUs with bfloat16; see TrainConfig.precision)")
@@ -246,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds shown in the GIF (default 10)")
     g.add_argument("--gif-fps", type=FPS, default=15.0, metavar="F",
                    help="GIF frame rate; every k-th frame is drawn, k = model fps / F (default 15)")
-    g.add_argument("--device", default=None, metavar="DEV", help="cpu (default) or cuda")
+    g.add_argument("--device", type=_device, default=None, metavar="DEV", help="cpu (default) or cuda")
     g.add_argument("--no-gravity", action="store_true",
                    help="the model's raw output, without lab.motion.gravity "
                         "(a body in the air for 0.6 s falls; the floor holds)")
@@ -292,6 +335,9 @@ def _model_and_train_configs(args):
         mcfg = VRNNConfig(**model_kw)
     except ValueError as e:
         raise CliError(str(e)) from e
+    problem = device_problem(tcfg.device)
+    if problem:  # a checkpoint trained on a GPU, resumed where there is none
+        raise CliError(f"device {problem} (the device --resume {args.resume} trained on); pass --device cpu")
     for name in ("steps", "batch_size", "seq_len"):
         if getattr(tcfg, name) < (2 if name == "seq_len" else 1):
             raise CliError(f"--{name.replace('_', '-')} must be at least {2 if name == 'seq_len' else 1}, "
@@ -315,6 +361,7 @@ def _train(args, ctx) -> int:
         torch.set_num_threads(args.threads)
     main_rank = ctx is None or ctx.main
     _check_outputs([("--out", Path(args.out))], args.force)  # before minutes of training, not after
+    args.outputs = Outputs([("--out", Path(args.out))])
     mcfg, tcfg = _model_and_train_configs(args)
     if ctx is not None and tcfg.batch_size % ctx.world_size:
         raise CliError(f"--batch-size {tcfg.batch_size} must be a multiple of the {ctx.world_size} processes")
@@ -339,24 +386,56 @@ def _train(args, ctx) -> int:
             raise CliError(f"--data {args.data} was prepared at {clips.fps:g} fps, the model trains at {tcfg.fps:g}; "
                            f"pass --fps {clips.fps:g} or prepare again with --fps {tcfg.fps:g}")
         what = f"{len(clips)} training clips of {args.data} ({clips.frames / tcfg.fps / 3600:.2f} h with mirrors)"
+    longest = _longest_clip(clips)
+    if tcfg.seq_len > longest:
+        raise CliError(f"--seq-len {tcfg.seq_len}: no training clip has {tcfg.seq_len} frames "
+                       f"(the longest has {longest} at {tcfg.fps:g} fps)")
+    peak = resident_memory() + _check_memory(train_memory(model, tcfg, ctx), f"{tcfg.batch_size} x {tcfg.seq_len} "
+                                             "frames a step", "a smaller --batch-size or --seq-len")
     procs = "" if ctx is None else f" in {ctx.world_size} processes"
     if main_rank:
         print(f"training TwoStreamVRNN ({mcfg.rnn}, alpha={mcfg.alpha}, {n_params / 1e6:.2f} M parameters) on "
               f"{what} for {tcfg.steps} steps of {tcfg.batch_size} x {tcfg.seq_len} "
-              f"frames{procs}, KL {tcfg.kl_mode}, seed {tcfg.seed}", flush=True)
+              f"frames{procs}, KL {tcfg.kl_mode}, seed {tcfg.seed}; peak memory about {memory_text(peak)}", flush=True)
     start = time.perf_counter()
-    result = train(model, clips, tcfg, pose_prior=pose_prior, resume=args.resume, progress=not args.no_progress)
+    args.step = (0, tcfg.steps)
+
+    def count(step, _parts):  # the step a Ctrl-C stops at
+        args.step = (step + 1, tcfg.steps)
+
+    result = train(model, clips, tcfg, pose_prior=pose_prior, resume=args.resume, progress=not args.no_progress,
+                   callback=count)
     seconds = time.perf_counter() - start
     out = Path(args.out)
     if main_rank:
-        result.save(out)  # atomic: with --resume a.pt --out a.pt a failed write keeps the old a.pt
+        args.step = None  # trained: an interruption now is one of the write
+        args.outputs.write("--out", out, result.save, out)  # atomic: --resume a.pt --out a.pt keeps a.pt
         print(summarize_history(result.history, result.step, seconds))
         print(f"wrote {out}")
     return 0
 
 
+def _longest_clip(clips) -> int:
+    """Frames of the longest training clip (a list of Motions or a PreparedClips)."""
+    if isinstance(clips, PreparedClips):
+        return int(clips.window_counts(1).max())  # a clip of T frames has T windows of one frame
+    return max(len(c) for c in clips)
+
+
+def train_memory(model, tcfg: TrainConfig, ctx=None) -> int:
+    """Bytes of memory ``train`` needs beyond what the process holds with the model and the data
+    loaded (``TRAIN_*``): the optimiser's state, and a step's activations, which grow with the window
+    frames of the batch (under torchrun, one process's share of it) and the widths of the cells."""
+    c = model.config
+    n_params = sum(p.numel() for p in model.parameters())
+    rows = tcfg.batch_size if ctx is None else -(-tcfg.batch_size // ctx.world_size)
+    per_frame = TRAIN_FRAME + TRAIN_HIDDEN * (c.trans_hidden + c.pose_hidden)
+    return int(TRAIN_BASE + TRAIN_PARAM * n_params + rows * tcfg.seq_len * per_frame)
+
+
 def cmd_prepare(args) -> int:
     start = time.perf_counter()
+    args.interrupt_note = f"{args.out} keeps the files converted so far; the same command goes on from them"
     print(f"preparing {args.source} -> {args.out} at {args.fps:g} fps ({args.workers} workers)", flush=True)
     try:
         r = prepare_dataset(args.source, args.out, fps=args.fps, mirror=not args.no_mirror, workers=args.workers,
@@ -451,6 +530,7 @@ def cmd_generate(args) -> int:
             outputs += [(flag, p) for p in output_paths(path, args.samples)]
     seed_file = args.seed_clip if Path(args.seed_clip).suffix.lower() in (".npz", ".bvh") else None
     _check_outputs(outputs, args.force, inputs=(seed_file, args.checkpoint))
+    args.outputs = Outputs(outputs)
     device = args.device or "cpu"
     model = load_pretrained(device) if args.checkpoint is None else load_checkpoint(args.checkpoint, device=device)
     source = "the pretrained model" if args.checkpoint is None else args.checkpoint
@@ -470,8 +550,12 @@ def cmd_generate(args) -> int:
         raise CliError(f"--seed-frame {s} with --prefix-frames {P} needs frames {s}..{s + P - 1}, "
                        f"but {clip.name} has {T} frames at {fps:g} fps")
     seed_motion = clip[s : s + P]
+    need = generate_memory(P + n_frames, args.samples, bvh=args.bvh is not None, gif=args.gif is not None,
+                           assessed=(P + n_frames - 1) / fps >= CALIBRATION_MIN_S)
+    peak = resident_memory() + _check_memory(need, f"{args.samples} x {n_frames} frames", "fewer --frames or --samples")
     print(f"generating {args.samples} x {n_frames} frames ({n_frames / fps / 60:.3g} min at {fps:g} fps) with "
-          f"{source}, seeded by {clip.name} frames {s}..{s + P - 1}, seed {args.seed}", flush=True)
+          f"{source}, seeded by {clip.name} frames {s}..{s + P - 1}, seed {args.seed}; peak memory about "
+          f"{memory_text(peak)}", flush=True)
     start = time.perf_counter()
     gravity = None if args.no_gravity else GRAVITY
     motions = rollout(model, seed_motion, n_frames, n_samples=args.samples, seed=args.seed, device=device,
@@ -485,22 +569,85 @@ def cmd_generate(args) -> int:
         if not (torch.isfinite(m.trans).all() and torch.isfinite(m.rot).all()):
             raise CliError(f"{m.name}: the rollout produced NaN/inf; nothing written")
 
-    written = []
+    out = args.outputs
     for m, p in zip(motions, output_paths(args.out, args.samples)):
-        written.append(save_amass(m, p))
+        out.write("--out", p, save_amass, m, p)
     if args.bvh is not None:
         for m, p in zip(motions, output_paths(args.bvh, args.samples)):
-            written.append(save_bvh(m, p))
+            out.write("--bvh", p, save_bvh, m, p)
     if args.gif is not None:
         # matplotlib draws a 3D frame slowly (docs/PERFORMANCE.md): a GIF of the first seconds, every k-th frame
         n_gif = min(len(motions[0]), P + int(round(args.gif_seconds * fps)))
         stride = max(1, int(round(fps / args.gif_fps)))
         for m, p in zip(motions, output_paths(args.gif, args.samples)):
-            written.append(save_gif(m[:n_gif], p, given_frames=P, stride=stride))
-    for p in written:
+            out.write("--gif", p, save_gif, m[:n_gif], p, given_frames=P, stride=stride)
+    for p in out.written:
         print(f"wrote {p}")
     _print_plausibility(motions)
     return 0
+
+
+def generate_memory(frames: int, samples: int, bvh: bool = False, gif: bool = False, assessed: bool = True) -> int:
+    """Bytes of memory ``generate`` needs beyond what it holds once the model and the seed are
+    loaded, for ``samples`` motions of ``frames`` frames each (the seed's included), measured
+    (``GEN_*``). The motions are held to the end; the steps after the rollout (the BVH, the GIF,
+    the plausibility verdict) run one at a time, so the largest of their transients counts."""
+    after = [GEN_GIF if gif else 0.0, GEN_BVH * frames if bvh else 0.0]
+    if assessed:
+        after += [GEN_REFERENCE, GEN_ASSESS * frames]
+    return int(GEN_HELD * frames * samples + max(after))
+
+
+def _check_memory(need: int, what: str, instead: str) -> int:
+    """``need`` (bytes, estimated) if this machine has that much memory available; a CliError
+    stating the estimate and the limit otherwise, before the work starts (a command that outgrows
+    the memory is killed by the system, or swaps the machine to a halt)."""
+    have = available_memory()
+    if have is not None and need > have:
+        raise CliError(f"{what} need about {memory_text(need)} of memory (estimated) and this machine has "
+                       f"{memory_text(have)} available; ask for {instead}")
+    return need
+
+
+class Outputs:
+    """The files a command writes, in order, and which of them it has written: what the one line
+    that ends an interrupted or failed command says was written and was kept."""
+
+    def __init__(self, outputs: list[tuple[str, Path]]):
+        self.outputs = [(flag, Path(p)) for flag, p in outputs]
+        self.existed = {p: p.exists() for _, p in self.outputs}
+        self.written: list[Path] = []
+
+    def write(self, flag: str, path: Path, save, *args, **kwargs) -> None:
+        """``save(*args, **kwargs)``, an atomic writer of ``path``; an OSError (a full disk, a
+        file-size limit) becomes a CliError naming the file and what the command leaves behind."""
+        try:
+            save(*args, **kwargs)
+        except OSError as e:
+            raise CliError(f"{flag} {path}: cannot write it ({e.strerror or e}); {self.report()}") from None
+        self.written.append(path)
+
+    def report(self) -> str:
+        """"wrote a.npz; b.bvh kept as it was", "nothing written; a.pt kept as it was", ..."""
+        kept = [p for _, p in self.outputs if p not in self.written and self.existed[p]]
+        parts = [f"wrote {_names(self.written)}" if self.written else "nothing written"]
+        if kept:
+            parts.append(f"{_names(kept)} kept as {'it was' if len(kept) == 1 else 'they were'}")
+        return "; ".join(parts)
+
+
+def _names(paths: list[Path], most: int = 3) -> str:
+    shown = ", ".join(map(str, paths[:most]))
+    return shown if len(paths) <= most else f"{shown} and {len(paths) - most} more"
+
+
+def _interrupted(args) -> str:
+    """The line a Ctrl-C ends a command with: where it stopped, what it wrote and kept."""
+    step = getattr(args, "step", None)
+    where = f" at step {step[0]} of {step[1]}" if step else ""
+    outputs = getattr(args, "outputs", None)
+    note = getattr(args, "interrupt_note", None)
+    return f"interrupted{where}: {note or (outputs.report() if outputs else 'nothing written')}"
 
 
 def _print_plausibility(motions) -> None:
@@ -531,6 +678,9 @@ def _delegate(main, argv: list[str]) -> int:
         return int(main(argv) or 0)
     except SystemExit as e:  # argparse's --help / usage errors inside the delegate
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted: every file written is whole, every other as it was", file=sys.stderr)
+        return 130
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -551,6 +701,9 @@ def main(argv: list[str] | None = None) -> int:
     except (CliError, FileNotFoundError, CheckpointError, MotionFormatError, TrainingDiverged) as e:
         print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: one line, not a traceback; every write is atomic, so this is all of it
+        print(f"{PROG} {args.command}: {_interrupted(args)}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -165,8 +165,8 @@ def test_train_resume_onto_itself_survives_a_failing_write(ckpt, tmp_path, monke
     assert main(args) == 2  # a.pt exists: replacing it needs --force
     assert "exists; pass --force" in capsys.readouterr().err
     monkeypatch.setattr(torch, "save", fragment_then(KeyboardInterrupt()))
-    with pytest.raises(KeyboardInterrupt):
-        main([*args, "--force"])
+    assert main([*args, "--force"]) == 130  # Ctrl-C during the write: one line, the old a.pt kept
+    assert capsys.readouterr().err == f"python -m lab train: interrupted: nothing written; {a} kept as it was\n"
     monkeypatch.undo()
     assert a.read_bytes() == ckpt.read_bytes() and leftovers(tmp_path, "a.pt") == []
     assert main([*args, "--force"]) == 0

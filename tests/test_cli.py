@@ -163,7 +163,7 @@ def test_train_bad_options(capsys, tmp_path):
     assert main(["train", "--alpha", "1.5", "--out", str(tmp_path / "m.pt")]) == 2
     assert "argument --alpha: '1.5' must be in [0, 1)" in capsys.readouterr().err
     assert main(["train", "--steps", "0", "--lambda-vp", "0", "--out", str(tmp_path / "m.pt")]) == 2
-    assert "argument --steps: '0' must be >= 1" in capsys.readouterr().err
+    assert "argument --steps: '0' must be in [1, 1e+08]" in capsys.readouterr().err
     assert main(["train", "--rnn", "transformer", "--out", str(tmp_path / "m.pt")]) == 2  # argparse choices
     assert "invalid choice" in capsys.readouterr().err
 
@@ -201,7 +201,7 @@ def test_shipped_preset_is_the_pretrained_recipe():
     (["generate", "--frames", "5", "--gif-fps", "0"], "argument --gif-fps: '0' must be in (0, 1000]"),
     (["generate", "--frames", "5", "--gif-seconds=-inf"], "argument --gif-seconds: '-inf' is not a finite number"),
     (["ablations", "--alphas", "0.5", "1.5"], "argument --alphas: '1.5' must be in [0, 1)"),
-    (["ablations", "--lambdas", "-5"], "argument --lambdas: '-5' must be >= 0"),
+    (["ablations", "--lambdas", "-5"], "argument --lambdas: '-5' must be > 0"),
     (["experiments", "--long-s", "0"], "argument --long-s: '0' must be > 0"),
 ])
 def test_numeric_options_are_checked_by_argparse(argv, message, tmp_path, capsys):
