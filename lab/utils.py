@@ -9,7 +9,6 @@ import os
 import platform
 import random
 import re
-import resource
 import socket
 import stat
 import tempfile
@@ -20,6 +19,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
+try:
+    import resource  # POSIX: the peak memory where there is no /proc (macOS)
+except ImportError:  # Windows
+    resource = None
 
 
 def cpu_name() -> str:
@@ -75,6 +79,7 @@ def _temp_prefix(path: Path) -> str:
 
 
 def _pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this host (a zombie or another user's counts as running)."""
     if os.name != "posix":  # os.kill(pid, 0) would terminate the process on Windows
         return True
     try:
@@ -86,7 +91,7 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def stale_temp(entry: os.DirEntry | Path, now: float | None = None) -> bool:
+def stale_temp(entry: os.DirEntry | Path) -> bool:
     """Whether ``entry`` is a temporary file of the lab whose writer is gone: one of this host
     whose pid is not running, or one of another host or of the old pattern (no pid) untouched
     for ``STALE_TEMP_S``."""
@@ -97,7 +102,7 @@ def stale_temp(entry: os.DirEntry | Path, now: float | None = None) -> bool:
     if m is not None and m["host"] == _HOST:
         return not _pid_alive(int(m["pid"]))
     try:
-        age = (time.time() if now is None else now) - entry.stat().st_mtime
+        age = time.time() - entry.stat().st_mtime
     except OSError:
         return False
     return age > STALE_TEMP_S
@@ -236,6 +241,8 @@ def resident_memory() -> int:
     try:
         return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
     except (OSError, ValueError, IndexError, AttributeError):  # no /proc: the peak so far, an upper bound
+        if resource is None:
+            return 0
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         return peak if platform.system() == "Darwin" else peak * 1024  # bytes on macOS, KiB on Linux
 
