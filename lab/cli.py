@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -390,13 +391,17 @@ def _train(args, ctx) -> int:
     if tcfg.seq_len > longest:
         raise CliError(f"--seq-len {tcfg.seq_len}: no training clip has {tcfg.seq_len} frames "
                        f"(the longest has {longest} at {tcfg.fps:g} fps)")
-    peak = resident_memory() + _check_memory(train_memory(model, tcfg, ctx), f"{tcfg.batch_size} x {tcfg.seq_len} "
-                                             "frames a step", "a smaller --batch-size or --seq-len")
+    memory = ""
+    if torch.device(tcfg.device).type == "cpu":  # on a GPU the activations are in its memory (main: OutOfMemoryError)
+        here = int(os.environ.get("LOCAL_WORLD_SIZE", "1")) if ctx is not None else 1  # torchrun's processes here
+        need = _check_memory(here * train_memory(model, tcfg, ctx), f"{tcfg.batch_size} x {tcfg.seq_len} frames a step",
+                             "a smaller --batch-size or --seq-len")
+        memory = f"; peak memory about {memory_text(resident_memory() + need // here)}"
     procs = "" if ctx is None else f" in {ctx.world_size} processes"
     if main_rank:
         print(f"training TwoStreamVRNN ({mcfg.rnn}, alpha={mcfg.alpha}, {n_params / 1e6:.2f} M parameters) on "
               f"{what} for {tcfg.steps} steps of {tcfg.batch_size} x {tcfg.seq_len} "
-              f"frames{procs}, KL {tcfg.kl_mode}, seed {tcfg.seed}; peak memory about {memory_text(peak)}", flush=True)
+              f"frames{procs}, KL {tcfg.kl_mode}, seed {tcfg.seed}{memory}", flush=True)
     start = time.perf_counter()
     args.step = (0, tcfg.steps)
 
@@ -672,14 +677,14 @@ def _print_plausibility(motions) -> None:
 
 
 # -------------------------------------------------------------------------- delegation
-def _delegate(main, argv: list[str]) -> int:
+def _delegate(main, argv: list[str], name: str) -> int:
     """Run a runner's own command line (``lab.runs.experiments.main``, ``lab.runs.ablation.main``)."""
     try:
         return int(main(argv) or 0)
     except SystemExit as e:  # argparse's --help / usage errors inside the delegate
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted: every file written is whole, every other as it was", file=sys.stderr)
+        print(f"{PROG} {name}: interrupted: every file it wrote is whole, every other as it was", file=sys.stderr)
         return 130
 
 
@@ -687,9 +692,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m lab``; returns the exit status (0 ok, 2 bad input)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "experiments":
-        return _delegate(experiments.main, argv[1:])
+        return _delegate(experiments.main, argv[1:], "experiments")
     if argv and argv[0] == "ablations":
-        return _delegate(ablation.main, argv[1:])
+        return _delegate(ablation.main, argv[1:], "ablations")
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -700,6 +705,10 @@ def main(argv: list[str] | None = None) -> int:
         return {"train": cmd_train, "generate": cmd_generate, "prepare": cmd_prepare}[args.command](args)
     except (CliError, FileNotFoundError, CheckpointError, MotionFormatError, TrainingDiverged) as e:
         print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except torch.cuda.OutOfMemoryError as e:  # the GPU's memory is not estimated beforehand: its own error says it
+        print(f"{PROG} {args.command}: error: out of GPU memory ({str(e).splitlines()[0]}); ask for a smaller "
+              "--batch-size or --seq-len (train), fewer --samples (generate)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # Ctrl-C: one line, not a traceback; every write is atomic, so this is all of it
         print(f"{PROG} {args.command}: {_interrupted(args)}", file=sys.stderr)
