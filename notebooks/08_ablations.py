@@ -81,6 +81,9 @@ print("cache key:", len(A.config_key(cfg)), "hex digits; cache folder:", A.CACHE
 # %%
 # NBVAL_IGNORE_OUTPUT
 app = AblationApp()
+# a restarted kernel has no widgets: the note stays in the output where the controls were
+print("If the kernel restarts (during Train, say), these controls turn into a broken-link icon: Run All "
+      "(Run > Run All Cells) brings them back, and a run Train had not finished trains again.")
 app.widget
 
 # %% [markdown]

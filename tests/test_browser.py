@@ -389,9 +389,10 @@ def test_notebook_09_rate_and_next_then_resume(tmp_path, artifacts_dir):
         assert not page.evaluate(_TRACEBACKS)
 
 
-def test_notebook_06_generate_draws_and_a_bad_seed_says_so(tmp_path, artifacts_dir):
+def test_notebook_06_generate_draws_and_a_bad_seed_is_refused_in_the_panel(tmp_path, artifacts_dir):
     """06's panel as a person uses it: another clip and seed, Generate, a new picture and no traceback;
-    then a negative random seed: the panel says why it cannot generate (it used to do nothing)."""
+    then seeds that are not whole numbers 0..2^32-1 (-1, 1.5, 10^20): each is refused in the panel and
+    the box goes back to the seed a rollout uses."""
     _require_browser()
 
     def up_to_the_panel(cells):  # the cells up to `display(app.widget)`: no 10-minute rollouts
@@ -430,10 +431,14 @@ def test_notebook_06_generate_draws_and_a_bad_seed_says_so(tmp_path, artifacts_d
         changed = (np.abs(_pixels(after) - _pixels(before)).max(-1) > 30).mean()
         assert changed > 0.0005, f"Generate with another clip did not change the picture ({changed:.4%})"
 
-        seed.fill("-1")
-        seed.press("Enter")
-        generate()
-        status = app.locator(".jp-OutputArea-output").first.inner_text()
-        assert "Cannot generate: random seed must be an integer >= 0, got -1" in status, status
+        # what is not a whole number 0..2^32-1 is refused as it is typed, and the box shows the seed still used
+        for typed in ("-1", "1.5", "99999999999999999999"):
+            seed.fill(typed)
+            seed.press("Enter")
+            page.wait_for_function("(t) => Array.from(document.querySelectorAll('.jp-OutputArea-output'))"
+                                   ".some(e => e.innerText.includes(t))",
+                                   arg=f"random seed '{typed}' is not a whole number 0-4294967295; it stays 1",
+                                   timeout=30_000)
+            page.wait_for_function("(el) => el.value === '1'", arg=seed.element_handle(), timeout=30_000)
         assert not page.evaluate(_TRACEBACKS), page.evaluate(_TRACEBACKS)
         app.screenshot(path=str(artifacts_dir / "06_app.png"))

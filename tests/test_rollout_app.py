@@ -40,7 +40,7 @@ def test_app_generate_is_what_the_button_does(model):
     first = out[0].rot.clone()
     app.button.click()
     assert torch.equal(app.motions[0].rot, first)
-    app.seed.value = 1
+    app.seed.value = "1"  # what the browser sends for the typed text
     app.button.click()
     assert not torch.equal(app.motions[0].rot, first)
 
@@ -93,17 +93,15 @@ def test_rollout_each_follows_a_floor_height_model(model):
 def test_a_bad_random_seed_is_shown_in_the_panel_not_lost(model, capsys):
     """The button's callback prints a bad request's error into the panel's status output (an
     exception in a widget callback only reaches JupyterLab's log console); generate() itself
-    raises. That it shows in the page is tests/test_browser.py's check."""
+    raises. (A seed typed into the box is checked there: tests/test_fuzz.py; that the messages show
+    in the page is tests/test_browser.py's check.)"""
     with pytest.raises(ValueError, match="random seed must be an integer >= 0, got -1"):
         make_rollouts(model, RolloutRequest("walk", seconds=1.0, seed=-1))
-    app = RolloutApp(model, RolloutRequest("walk", samples=1, seconds=1.0))
-    app.generate()
-    before = app.motions
-    app.seed.value = -1
+    app = RolloutApp(model, RolloutRequest("walk", samples=1, seconds=1.0, seed=-1))  # a bad request from code
     with pytest.raises(ValueError, match="random seed"):
         app.generate()
     capsys.readouterr()
     app.button.click()  # does not raise; prints into the panel's status output (outside a kernel: stdout)
     shown = capsys.readouterr().out
     assert "Cannot generate: random seed must be an integer >= 0, got -1" in shown, shown
-    assert app.motions is before and not app.button.disabled
+    assert app.motions == [] and not app.button.disabled

@@ -11,6 +11,7 @@ samples; in every sample the given seed frames are grey and the generated ones r
 from __future__ import annotations
 
 import numbers
+import re
 from dataclasses import dataclass
 
 import ipywidgets as W
@@ -18,15 +19,16 @@ import torch
 from IPython.display import display
 
 from ..data import list_samples, load_sample
-from ..generate import model_fps, rollout, rollout_features, sample_seed, seed_features, to_world
+from ..generate import check_seed, model_fps, rollout, rollout_features, sample_seed, seed_features, to_world
 from ..motion import Motion
 from ..motion.gravity import GRAVITY, Gravity
 from ..viz import MotionPlayer
 from ..viz.colors import GENERATED_RED
 
-__all__ = ["RolloutRequest", "make_rollouts", "rollout_each", "RolloutApp", "GROUND_TRUTH_COLOR"]
+__all__ = ["RolloutRequest", "make_rollouts", "rollout_each", "RolloutApp", "GROUND_TRUTH_COLOR", "SEED_MAX"]
 
 GROUND_TRUTH_COLOR = "#1f77b4"
+SEED_MAX = 2**32 - 1  # the seed box's bound: numpy's seed range, and what a person types
 
 
 @dataclass
@@ -81,6 +83,8 @@ def rollout_each(model, seeds: list[Motion], n_frames: int, seed: int = 0, progr
     seeds = [m.to(torch.float32) if m.fps == fps else m.to(torch.float32).resample(fps) for m in seeds]
     if not seeds or len({len(m) for m in seeds}) != 1 or len(seeds[0]) < 1:
         raise ValueError(f"rollout_each needs seed motions of one common length >= 1, got {[len(m) for m in seeds]}")
+    for m in seeds:
+        check_seed(m, "rollout_each")
     model.eval()
     p = next(model.parameters())
     prepared = [seed_features(model, m) for m in seeds]  # (features, frame, lift) per seed
@@ -113,7 +117,12 @@ class RolloutApp:
         self.prefix_frames = W.IntSlider(value=r.prefix_frames, min=1, max=30, description="given frames", style=style)
         self.samples = W.IntSlider(value=r.samples, min=1, max=6, description="samples", style=style)
         self.seconds = W.FloatSlider(value=r.seconds, min=1.0, max=60.0, step=1.0, description="seconds", style=style)
-        self.seed = W.IntText(value=r.seed, description="random seed", style=style)
+        # a text box the kernel checks: an IntText's browser side shows "15" for a typed "1.5" and sends 1,
+        # and turns 99999999999999999999 into 10^20 (a JavaScript number); here a box holds what is used
+        self.seed = W.Text(value=str(r.seed), description="random seed", placeholder=f"0-{SEED_MAX}",
+                           tooltip=f"a whole number 0-{SEED_MAX}", continuous_update=False, style=style)
+        self._seed = r.seed
+        self.seed.observe(self._on_seed, names="value")
         self.button = W.Button(description="Generate", button_style="primary", icon="play")
         self.status = W.Output()
         self.view = W.Output()
@@ -136,11 +145,22 @@ class RolloutApp:
         self.seed_frame.value = min(self.seed_frame.value, last)
         self.seed_frame.max = last
 
+    def _on_seed(self, change) -> None:
+        """Keep what was typed into the seed box if it is a whole number 0..SEED_MAX; otherwise say
+        so in the panel and put the last one back, so the box always shows the seed a rollout uses."""
+        text = change["new"].strip()
+        if re.fullmatch(r"[0-9]{1,10}", text) and int(text) <= SEED_MAX:
+            self._seed = int(text)
+        else:
+            with self.status:
+                print(f"random seed {text[:30]!r} is not a whole number 0-{SEED_MAX}; it stays {self._seed}")
+        self.seed.value = str(self._seed)  # "007" -> "7"; a refused entry -> the seed before it
+
     def request(self) -> RolloutRequest:
         """The request the controls show; the prefix is clipped to what the clip has left."""
         s = self.seed_frame.value
         P = max(1, min(self.prefix_frames.value, self._last_frame(self.clip.value) + 1 - s))
-        return RolloutRequest(self.clip.value, s, P, self.samples.value, self.seconds.value, self.seed.value)
+        return RolloutRequest(self.clip.value, s, P, self.samples.value, self.seconds.value, self._seed)
 
     def _on_click(self, _button) -> None:
         """The button: generate, and show a bad request's error in the panel (an exception raised

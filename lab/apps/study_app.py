@@ -42,7 +42,7 @@ class RatingWidget:
         self.next_button = widgets.Button(description="next", button_style="primary", disabled=True)
         self.status = widgets.HTML()
         self.buttons.observe(lambda ch: setattr(self.next_button, "disabled", ch["new"] is None), "value")
-        self.next_button.on_click(lambda _: self.submit())
+        self.next_button.on_click(self._on_next)
         self.view = widgets.VBox([self.status])
         self._show()
 
@@ -68,6 +68,13 @@ class RatingWidget:
         self.view.children = [self.status, self.player,
                               widgets.HBox([self.buttons, self.next_button],
                                            layout=widgets.Layout(flex_flow="row nowrap", align_items="center"))]
+
+    def _on_next(self, _button) -> None:
+        """The "next" button. A double click sends a second click before the browser has seen the
+        button disabled for the next clip: with no score chosen yet, that click is ignored (raised
+        in a callback, its error would only reach JupyterLab's log console)."""
+        if self.current is not None and self.buttons.value is not None:
+            self.submit()
 
     def submit(self, score: int | None = None) -> Rating:
         """Record ``score`` (default: the selected button) for the current clip; show the next."""
