@@ -7,7 +7,9 @@
     python -m lab experiments --quick                             # the paper's tables (lab.runs.experiments)
 
 Every subcommand has ``--help``. Bad input (an unknown seed clip, a missing checkpoint, a seed
-frame out of range, ...) ends with a one-line ``error:`` message on stderr and exit status 2.
+frame out of range, more than the machine's memory, ...) ends with a one-line ``error:`` message
+on stderr and exit status 2; Ctrl-C with one line saying what was written and what was kept, and
+exit status 130.
 """
 
 from __future__ import annotations
