@@ -463,7 +463,7 @@ DEEPMIMIC_CASES = {
     "a number 10**400": (_deepmimic([_frame()] * 3).replace("0.9", "1" + "0" * 400, 1), {},
                          "frame 0, column 2 is NaN or inf in float32 (1000000000000000... (401 characters))"),
     "an integer of 5000 digits": (_deepmimic([_frame()] * 3).replace("0.9", "9" * 5000, 1), {},
-                                  "not valid JSON (Exceeds the limit (4300 digits)"),
+                                  "a number of more than 4300 digits"),
     "deep nesting": ('{"Frames": ' + "[" * 100_000 + "]" * 100_000 + "}", {}, "JSON nested too deeply"),
     "a 1e7-s gap": (_deepmimic([_frame(), _frame(1e7), _frame()]), {},
                     "frame 1 lasts 1e+07 s; a frame lasts at most 1 s (1-1000 fps): a gap in the recording?"),

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -168,8 +169,8 @@ def read_deepmimic(path: str | os.PathLike) -> dict:
         ) from None
     except RecursionError:
         raise MotionFormatError(path, "JSON nested too deeply to be a motion file") from None
-    except ValueError as e:  # an integer of more than 4300 digits
-        raise MotionFormatError(path, f"not valid JSON ({e})") from None
+    except ValueError:  # json's other ValueError: an integer longer than Python converts
+        raise MotionFormatError(path, f"a number of more than {sys.get_int_max_str_digits()} digits") from None
     if not isinstance(data, dict):
         raise MotionFormatError(path, f"expected a JSON object with a 'Frames' key, got a JSON {type(data).__name__}")
     if "Frames" not in data:
