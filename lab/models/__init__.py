@@ -30,8 +30,9 @@ import torch
 
 from ..motion.features import FEATURE_FIELDS
 from ..utils import atomic_path
-from . import baselines  # noqa: E402, F401  (the baselines Q, VQ, S register themselves on import)
+from . import baselines, motion_vae  # noqa: E402, F401  (the other models register themselves on import)
 from .common import MODEL_REGISTRY, ModelOutput, SequenceModel, register_model
+from .motion_vae import MotionVAE, MotionVAEConfig
 from .pose_prior import PosePrior, PosePriorConfig, load_pose_prior, save_pose_prior
 from .validate import (
     CheckpointError,
@@ -48,7 +49,8 @@ from .vrnn import TwoStreamVRNN, VRNNConfig
 
 __all__ = [
     "MODEL_REGISTRY", "ModelOutput", "SequenceModel", "register_model",
-    "TwoStreamVRNN", "VRNNConfig", "PosePrior", "PosePriorConfig", "load_pose_prior", "save_pose_prior",
+    "TwoStreamVRNN", "VRNNConfig", "MotionVAE", "MotionVAEConfig", "PosePrior", "PosePriorConfig", "load_pose_prior",
+    "save_pose_prior",
     "save_checkpoint", "load_checkpoint", "check_config", "load_pretrained", "PRETRAINED_DIR",
     "CheckpointError", "read_checkpoint",
 ]
