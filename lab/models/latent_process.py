@@ -30,10 +30,13 @@ eps_0 = 0. With m = 0, phi = 0, g = 1, theta = 0 it is the N(0, I) prior.
 
 from __future__ import annotations
 
+import copy
+
 import torch
 from torch import Tensor
 
-__all__ = ["fit_latent_process", "latent_process_step", "latent_process_innovation", "latent_process_next",
+__all__ = ["FittedPrior", "fit_latent_process", "latent_process_step", "latent_process_innovation",
+           "latent_process_next",
            "latent_process_sequence", "simulate_latent_process",
            "autocorrelation", "PHI_MAX", "WHITE"]
 
@@ -121,3 +124,68 @@ def autocorrelation(z: Tensor, max_lag: int) -> Tensor:
     c = z.double() - z.double().mean((0, 1))
     var = c.pow(2).mean((0, 1)).clamp_min(1e-12)
     return torch.stack([(c[:, k:] * c[:, : c.shape[1] - k]).mean((0, 1)) / var for k in range(max_lag + 1)]).float()
+
+
+class FittedPrior:
+    """The fitted prior process as a model's generation prior (``prior_process="fitted"``): mixed
+    into a ``SequenceModel`` whose config has ``prior_process`` ("white" or "fitted") and
+    ``prior_timescale``, whose ``noise_dim`` is its latent's size, and whose ``forward(x, eps)``
+    returns its posterior's (mu, logvar) per stream. The process's parameters are buffers
+    (``z_mean``, ``z_phi``, ``z_gain``, ``z_theta``), N(0, I) (``WHITE``) until ``fit_prior_process``."""
+
+    def register_prior_process(self) -> None:
+        """Register the process's buffers where the config asks for a fitted one (call in __init__)."""
+        if self.config.prior_process == "fitted":  # the N(0, I) prior until fit_prior_process sets them
+            for name, value in WHITE.items():
+                self.register_buffer(f"z_{name}", torch.full((self.noise_dim,), value))
+
+    def prior_process_params(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        return self.z_mean, self.z_phi, self.z_gain, self.z_theta
+
+    def prior_process_z(self, eps: Tensor) -> Tensor:
+        """eps (B, T, Z) -> z (B, T, Z) of the prior: eps itself (N(0, I)), or the fitted process
+        driven by eps and started at its mean (as generation draws it)."""
+        if self.config.prior_process != "fitted":
+            return eps
+        return latent_process_sequence(eps, dict(zip(WHITE, self.prior_process_params())))
+
+    @torch.no_grad()
+    def fit_prior_process(self, x: Tensor) -> dict[str, Tensor]:
+        """Fit the generation prior of ``prior_process="fitted"`` to the posterior's codes of real
+        windows x (B, T, 135) and store it in the model's buffers; returns the fitted parameters.
+        ``lab.train.train`` calls it after the last step."""
+        if self.config.prior_process != "fitted":
+            raise ValueError("fit_prior_process: this model has prior_process="
+                             f"{self.config.prior_process!r}; it needs 'fitted'")
+        params = fit_latent_process(*self.posterior_codes(x), timescale=self.config.prior_timescale)
+        for k, v in params.items():
+            getattr(self, f"z_{k}").copy_(v)
+        return params
+
+    @torch.no_grad()
+    def posterior_codes(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """The posterior's codes of windows x (B, T, 135): its means and variances, each
+        (B, T-1, noise_dim) (the streams' in order), in eval mode."""
+        was_training = self.training
+        self.eval()
+        out = self(x, eps=torch.zeros(x.shape[0], x.shape[1] - 1, self.noise_dim, dtype=x.dtype, device=x.device))
+        self.train(was_training)
+        return torch.cat([q[0] for q in out.posteriors], -1), torch.cat([q[1].exp() for q in out.posteriors], -1)
+
+    def with_white_prior(self):
+        """A copy of this model that draws z ~ N(0, I) afresh every frame (its prior process set
+        to ``WHITE``): the same weights, generation as trained."""
+        if self.config.prior_process != "fitted":
+            raise ValueError("with_white_prior: this model has no fitted prior process")
+        white = copy.deepcopy(self)
+        white.reset_prior_process()
+        return white
+
+    @torch.no_grad()
+    def reset_prior_process(self) -> None:
+        """Set the fitted prior process back to N(0, I) (``WHITE``), as before
+        ``fit_prior_process``; ``lab.train.train`` trains with it. No-op without a fitted process."""
+        if self.config.prior_process == "fitted":
+            for k, v in WHITE.items():
+                getattr(self, f"z_{k}").fill_(v)
+

@@ -21,9 +21,11 @@ Per frame (B = batch, Z = ``latent``, H = ``hidden``, K = ``experts``):
     output    x_{t+1} from r_{t+1} (the step and turn integrated), its 6D orthonormalised
 
 The encoder sees the frame it encodes, so z carries what the past does not determine, and
-generation draws z from the prior N(0, I) (a conditional VAE, as ``VRNNConfig.posterior_sees_next``
-is for the C-model). Trained with ``lab.train.train`` like every model of the lab: teacher
-forcing on windows, with a fraction of them continued by the model's own rollouts
+generation draws z from the prior: N(0, I) afresh every frame, or the Gaussian process fitted to
+the posterior's codes of real motion (``prior_process="fitted"``, ``lab.models.latent_process``; a
+conditional VAE, as ``VRNNConfig.posterior_sees_next`` is for the C-model). Trained with
+``lab.train.train`` like every model of the lab: teacher forcing on windows, with a fraction of
+them continued by the model's own rollouts
 (``TrainConfig.own_rollout``: the lab's scheduled sampling), the L1 of Eq. 3 on the features and
 the KL of the posterior.
 
@@ -53,6 +55,7 @@ from .common import (
     integrate_heading_repr,
     register_model,
 )
+from .latent_process import FittedPrior, latent_process_step
 from .vrnn_step import project_6d
 
 __all__ = ["MotionVAEConfig", "MotionVAE", "pose_positions", "INPUT_CLIP"]
@@ -70,11 +73,17 @@ class MotionVAEConfig(FeatureConfig):
     hidden: int = 256  # width of the encoder's and each expert's layers
     experts: int = 6  # experts of the decoder
     gate_hidden: int = 64  # width of the gating network
+    prior_process: str = "white"  # z of generation: N(0, I) afresh every frame, or "fitted" (as the C-model's)
+    prior_timescale: float = 1.0  # the fitted process's slow part kept k times longer (>= 1)
 
     def __post_init__(self):
         for name in ("latent", "hidden", "experts", "gate_hidden"):
             if getattr(self, name) < 1:
                 raise ValueError(f"MotionVAEConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.prior_process not in ("white", "fitted"):
+            raise ValueError(f"MotionVAEConfig.prior_process must be 'white' or 'fitted', got {self.prior_process!r}")
+        if not (isinstance(self.prior_timescale, (int, float)) and self.prior_timescale >= 1.0):
+            raise ValueError(f"MotionVAEConfig.prior_timescale must be a number >= 1, got {self.prior_timescale!r}")
 
 
 def pose_positions(x: Tensor) -> Tensor:
@@ -112,7 +121,7 @@ class _MixedLayer(nn.Module):
 
 
 @register_model
-class MotionVAE(SequenceModel):
+class MotionVAE(FittedPrior, SequenceModel):
     """Ling et al.'s motion VAE on the lab's features (see the module docstring)."""
 
     config_class = MotionVAEConfig
@@ -135,6 +144,7 @@ class MotionVAE(SequenceModel):
         self.dec = nn.ModuleList([_MixedLayer(c.experts, c.latent + C, c.hidden),
                                   _MixedLayer(c.experts, c.latent + c.hidden, c.hidden),
                                   _MixedLayer(c.experts, c.latent + c.hidden, FEATURES)])
+        self.register_prior_process()
 
     # --- normalisation ---------------------------------------------------------------------
     def representation(self, x: Tensor) -> Tensor:
@@ -193,8 +203,10 @@ class MotionVAE(SequenceModel):
         mu, logvar = self.encode(n[:, 1:].flatten(0, 1), c)
         if eps is None:
             eps = torch.randn(B, T - 1, self.noise_dim, device=x.device, dtype=x.dtype)
-        e = eps.flatten(0, 1)
-        z = e if from_prior else mu + torch.exp(0.5 * logvar) * e
+        if from_prior:
+            z = self.prior_process_z(eps).flatten(0, 1)
+        else:
+            z = mu + torch.exp(0.5 * logvar) * eps.flatten(0, 1)
         r_next = self.denormalize(self.decode(z, c).unflatten(0, (B, T - 1)))
         pred = integrate_heading_repr(r_next, x[:, :-1])
         return ModelOutput(pred, [(mu.unflatten(0, (B, T - 1)), logvar.unflatten(0, (B, T - 1)))])
@@ -205,18 +217,24 @@ class MotionVAE(SequenceModel):
 
     # --- generation ------------------------------------------------------------------------
     def init_state(self, batch: int, device=None):
-        """None before the first step; then (x, q) of the last frame the step saw (its joint
-        positions (B, 63))."""
+        """None before the first step; then (x, q, latent) of the last frame the step saw: x, its
+        joint positions q (B, 63), and the prior process's last (z, eps) (None when white)."""
         return None
 
     @torch.no_grad()
-    def step(self, x_prev: Tensor, state, eps: Tensor | None = None) -> tuple[Tensor, tuple[Tensor, Tensor]]:
-        """x_prev (B, 135) -> x_next (B, 135), z from the prior N(0, I) (eps (B, latent))."""
+    def step(self, x_prev: Tensor, state, eps: Tensor | None = None) -> tuple[Tensor, tuple]:
+        """x_prev (B, 135) -> x_next (B, 135), z from the prior (eps (B, latent) standard normal):
+        N(0, I), or the fitted process continued from its last z."""
         q = pose_positions(x_prev).flatten(-2)
-        q_last = q if state is None else state[1]
-        r = heading_repr(torch.stack([x_prev if state is None else state[0], x_prev], 1))[:, 1]
+        x_last, q_last, latent = (x_prev, q, None) if state is None else state
+        r = heading_repr(torch.stack([x_last, x_prev], 1))[:, 1]
         c = self.condition(self.normalize(r), q, q_last)
         if eps is None:
             eps = torch.randn(x_prev.shape[0], self.noise_dim, device=x_prev.device, dtype=x_prev.dtype)
-        x_next = integrate_heading_repr(project_6d(self.denormalize(self.decode(eps, c))), x_prev)
-        return x_next, (x_prev, q)
+        z = eps
+        if self.config.prior_process == "fitted":
+            z_prev, e_prev = latent if latent is not None else (self.z_mean.expand_as(eps), torch.zeros_like(eps))
+            z = latent_process_step(z_prev, e_prev, eps, *self.prior_process_params())
+            latent = (z, eps)
+        x_next = integrate_heading_repr(project_6d(self.denormalize(self.decode(z, c))), x_prev)
+        return x_next, (x_prev, q, latent)

@@ -32,7 +32,6 @@ last frame, a = b = 0, stays for the horizontal step).
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -54,7 +53,7 @@ from .common import (
     residual_base,
     velocity_repr,
 )
-from .latent_process import WHITE, fit_latent_process, latent_process_sequence
+from .latent_process import FittedPrior
 
 __all__ = ["VRNNConfig", "TwoStreamVRNN", "fit_linear_forecast", "OPTIONS", "REMOVED_OPTIONS"]
 
@@ -151,7 +150,7 @@ def _rnn(kind: str, inp: int, hidden: int) -> nn.RNNBase:
 
 
 @register_model
-class TwoStreamVRNN(SequenceModel):
+class TwoStreamVRNN(FittedPrior, SequenceModel):
     """Cross-conditional two-stream VRNN with alpha-residual (see the module docstring)."""
 
     config_class = VRNNConfig
@@ -178,9 +177,7 @@ class TwoStreamVRNN(SequenceModel):
         self.out_t = nn.Sequential(nn.Linear(c.trans_hidden, c.trans_hidden), Swish(),
                                    nn.Linear(c.trans_hidden, TRANS_DIM))
         self.out_p = nn.Sequential(nn.Linear(c.pose_hidden, c.pose_hidden), Swish(), nn.Linear(c.pose_hidden, POSE_DIM))
-        if c.prior_process == "fitted":  # the N(0, I) prior until fit_prior_process sets them
-            for name, value in WHITE.items():
-                self.register_buffer(f"z_{name}", torch.full((self.noise_dim,), value))
+        self.register_prior_process()
         # (a, b) of the residual's base: None for "alpha" (a = b = 0), the linear extrapolation
         # (a = 1, b = 0) until fit_normalization fits the forecast
         fitted = c.residual == "linear_except_step"
@@ -234,7 +231,7 @@ class TwoStreamVRNN(SequenceModel):
         reparameterisation of Eq. 6), or, ``from_prior``, of the prior N(0, I) (eps itself, or
         the fitted process driven by eps)."""
         if from_prior:
-            return self._prior_process_z(eps) if self.config.prior_process == "fitted" else eps
+            return self.prior_process_z(eps)
         k = self.config.trans_latent
         (m_t, v_t), (m_p, v_p) = post
         return torch.cat([m_t + torch.exp(0.5 * v_t) * eps[..., :k], m_p + torch.exp(0.5 * v_p) * eps[..., k:]], -1)
@@ -294,54 +291,6 @@ class TwoStreamVRNN(SequenceModel):
         """One-step predictions from the past only (see ``SequenceModel.predict``): with
         ``posterior_sees_next`` z is drawn from the prior (eps = zeros: its mean), as in ``step``."""
         return self(x, eps=eps, from_prior=self.config.posterior_sees_next).pred
-
-    # --- the prior process of generation (lab.models.latent_process) -----------------------
-    def prior_process_params(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        return self.z_mean, self.z_phi, self.z_gain, self.z_theta
-
-    def _prior_process_z(self, eps: Tensor) -> Tensor:
-        """eps (B, T, Z) -> z (B, T, Z) of the fitted process started at its mean (as ``step`` draws it)."""
-        return latent_process_sequence(eps, dict(zip(WHITE, self.prior_process_params())))
-
-    @torch.no_grad()
-    def fit_prior_process(self, x: Tensor) -> dict[str, Tensor]:
-        """Fit the generation prior of ``prior_process="fitted"`` (``lab.models.latent_process``)
-        to the posterior's codes of real windows x (B, T, 135) and store it in the model's
-        buffers; returns the fitted parameters. ``lab.train.train`` calls it after the last step."""
-        if self.config.prior_process != "fitted":
-            raise ValueError("fit_prior_process: this model has prior_process="
-                             f"{self.config.prior_process!r}; it needs 'fitted'")
-        params = fit_latent_process(*self.posterior_codes(x), timescale=self.config.prior_timescale)
-        for k, v in params.items():
-            getattr(self, f"z_{k}").copy_(v)
-        return params
-
-    @torch.no_grad()
-    def posterior_codes(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """The posterior's codes of windows x (B, T, 135): its means and variances, each
-        (B, T-1, noise_dim) (translation dims first), in eval mode."""
-        was_training = self.training
-        self.eval()
-        out = self(x, eps=torch.zeros(x.shape[0], x.shape[1] - 1, self.noise_dim, dtype=x.dtype, device=x.device))
-        self.train(was_training)
-        return torch.cat([q[0] for q in out.posteriors], -1), torch.cat([q[1].exp() for q in out.posteriors], -1)
-
-    def with_white_prior(self) -> "TwoStreamVRNN":
-        """A copy of this model that draws z ~ N(0, I) afresh every frame (its prior process set
-        to ``latent_process.WHITE``): the same weights, generation as trained."""
-        if self.config.prior_process != "fitted":
-            raise ValueError("with_white_prior: this model has no fitted prior process")
-        white = copy.deepcopy(self)
-        white.reset_prior_process()
-        return white
-
-    @torch.no_grad()
-    def reset_prior_process(self) -> None:
-        """Set the fitted prior process back to N(0, I) (``latent_process.WHITE``), as before
-        ``fit_prior_process``; ``lab.train.train`` trains with it. No-op without a fitted process."""
-        if self.config.prior_process == "fitted":
-            for k, v in WHITE.items():
-                getattr(self, f"z_{k}").fill_(v)
 
     # --- generation (Sec. 3.3): one fused step, lab.models.vrnn_step ----------------------
     def init_state(self, batch: int, device=None) -> vrnn_step.StepState:
