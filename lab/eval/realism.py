@@ -46,7 +46,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 from torch import nn
+from tqdm.auto import tqdm
 
+from ..data import load_corpus
+from ..generate import model_fps, rollout
+from ..geometry.rotations import rotation_about_z
 from ..motion import Motion
 from .plausibility import check_motion, heading, heading_free_pose, joints, pelvis_speed
 
@@ -133,8 +137,6 @@ _CURVES: dict[float, GaitCurve] = {}
 def corpus_gait_curve(fps: float = 30.0) -> GaitCurve:
     """The gait curve of the corpus's training subjects (cached per process)."""
     if fps not in _CURVES:
-        from ..data import load_corpus
-
         _CURVES[fps] = gait_curve(load_corpus("train", fps=fps))
     return _CURVES[fps]
 
@@ -166,10 +168,6 @@ def seed_response(model, seeds: list[tuple[Motion, str]], horizons: tuple[float,
     """Roll ``model`` out from the first ``prefix_s`` seconds of each (clip, category) of
     ``seeds`` long enough for the longest horizon, one sample each (noise seed ``seed`` + k for
     the k-th), and measure both continuations (``SeedResponse``)."""
-    from tqdm.auto import tqdm
-
-    from ..generate import model_fps, rollout
-
     out = []
     for k, (clip, category) in enumerate(tqdm(response_seeds(seeds, horizons, prefix_s), desc="seed response",
                                               disable=not progress)):
@@ -392,8 +390,6 @@ def glide(motion: Motion, frame: int = 0) -> Motion:
     """The motion's pelvis path under one still pose (frame ``frame``'s, its root turned about
     the vertical with the motion's heading, so the body faces where the person walked): a body
     that slides along the path on still legs."""
-    from ..geometry.rotations import rotation_about_z
-
     psi = torch.from_numpy(heading(motion)).to(motion.rot.dtype)
     turn = rotation_about_z(psi - psi[frame])  # (T, 3, 3)
     rot = motion.rot[frame].expand(len(motion), -1, -1, -1).clone()
