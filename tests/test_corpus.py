@@ -34,11 +34,11 @@ def corpus():
 
 def test_shipped_corpus_size_and_manifest(manifest, corpus):
     assert manifest["minutes"] >= 60
-    assert (C.CORPUS_DIR / "motion.npz").stat().st_size <= 30 * 2**20
+    assert sum(f.stat().st_size for f in C.CORPUS_DIR.iterdir()) <= 50e6  # the shipped corpus stays under 50 MB
     assert len(corpus) == len(manifest["clips"])
     frames = sum(len(m) for m in corpus)
     assert frames == sum(c["frames"] for c in manifest["clips"])
-    assert abs(frames / C.CORPUS_FPS / 60 - manifest["minutes"]) < 0.5
+    assert abs((frames - len(corpus)) / C.CORPUS_FPS / 60 - manifest["minutes"]) < 0.05  # duration: (T - 1) / fps
     for c, m in zip(manifest["clips"], corpus):
         assert m.name == c["clip"] and m.fps == C.CORPUS_FPS == c["fps"]
         assert set(c) >= {"clip", "subject", "description", "category", "frames", "fps", "split"}
@@ -239,3 +239,16 @@ def test_bad_corpus_file_is_named(tmp_path):
         load_corpus(None, path=tmp_path)
 
 
+
+
+def test_no_motion_is_shared_between_splits(manifest, corpus):
+    """The FBX library holds some CMU trials under two subject numbers (subject 77's under 139's,
+    a test subject): no clip of one split copies a clip of another, and the check finds a copy
+    planted across splits, keeping the test split's."""
+    splits = [c["split"] for c in manifest["clips"]]
+    assert C.cross_split_copies(corpus, splits) == {}
+    assert any("a copy of 139_" in e["reason"] for e in manifest["excluded"] if e["clip"].startswith("77_"))
+    test_i = splits.index("test")
+    planted = corpus + [corpus[test_i]]
+    assert C.cross_split_copies(planted, splits + ["val"]) == {len(corpus): test_i}
+    assert C.cross_split_copies(planted, splits + ["test"]) == {}  # a copy within one split is no leak

@@ -60,7 +60,7 @@ from .splits import SAMPLES_DIR
 __all__ = [
     "CORPUS_DIR", "CORPUS_FPS", "SOURCE_DIR", "SOURCE_DIRS", "CATEGORIES", "read_index_text", "write_index",
     "SPLIT_SUBJECTS", "EXCLUDE_WORDS",
-    "categorize", "exclusion_reason", "check_clip", "ClipCheck",
+    "categorize", "exclusion_reason", "check_clip", "ClipCheck", "cross_split_copies",
     "build_corpus", "load_corpus", "corpus_manifest", "minutes_by", "encode_motions", "decode_motions",
 ]
 
@@ -118,10 +118,11 @@ EXCLUDE_WORDS: dict[str, tuple[str, ...]] = {
                            "subject #"),
 }
 # Test and validation subjects (all others train), fixed here so the split never drifts: the test
-# subjects cover every category; the validation subjects of the second source (77, 88, 111, 141)
-# were added so that choices can be made on runs, dances and acrobatics too.
+# subjects cover every category; the validation subjects of the second source (88, 111, 141) were
+# added so that choices can be made on runs, dances and acrobatics too. (Subject 77's clips are
+# copies of subject 139's, a test subject: ``cross_split_copies`` drops them.)
 SPLIT_SUBJECTS: dict[str, tuple[int, ...]] = {"test": (16, 90, 103, 120, 133, 139),
-                                               "val": (15, 56, 77, 83, 88, 111, 124, 141)}
+                                               "val": (15, 56, 83, 88, 111, 124, 141)}
 
 
 def _has(text: str, word: str) -> bool:
@@ -364,6 +365,30 @@ def _archive_subject(archive: Path) -> int:
     return int(archive.name.split("_")[1].split(".")[0])
 
 
+SPLIT_PRIORITY = ("test", "val", "train")  # of two copies in different splits, the first split's is kept
+COPY_TOLERANCE = 1e-2  # two clips whose local rotations agree this closely in every frame are one motion
+
+
+def cross_split_copies(motions: list[Motion], splits: list[str]) -> dict[int, int]:
+    """The clips that copy a clip of another split (the library holds some CMU trials under two
+    subject numbers): {index of the copy to drop: index of the clip kept}. Two clips are copies when
+    they have the same length and every local rotation matrix entry agrees to ``COPY_TOLERANCE``;
+    of a pair, the clip of the split that comes first in ``SPLIT_PRIORITY`` is kept. Copies within
+    one split are left (no leak between splits)."""
+    by_length: dict[int, list[int]] = {}
+    for i, m in enumerate(motions):
+        by_length.setdefault(len(m), []).append(i)
+    drop = {}
+    for group in by_length.values():
+        for a in group:
+            for b in group:
+                if a < b and splits[a] != splits[b] and a not in drop and b not in drop and \
+                        float((motions[a].rot - motions[b].rot).abs().max()) < COPY_TOLERANCE:
+                    keep, lose = sorted((a, b), key=lambda k: SPLIT_PRIORITY.index(splits[k]))
+                    drop[lose] = keep
+    return drop
+
+
 def build_corpus(source: str | os.PathLike | tuple = SOURCE_DIRS, out: str | os.PathLike = CORPUS_DIR, *,
                  fps: float = CORPUS_FPS, subjects: list[int] | None = None, workers: int = 2,
                  index: str | os.PathLike = INDEX_CSV) -> dict:
@@ -406,6 +431,14 @@ def build_corpus(source: str | os.PathLike | tuple = SOURCE_DIRS, out: str | os.
     split_of = {s: name for name, subs in SPLIT_SUBJECTS.items() for s in subs}
     for c in manifest_clips:
         c["split"] = split_of.get(c["subject"], "train")
+    copies = cross_split_copies(kept, [c["split"] for c in manifest_clips])
+    for i, j in sorted(copies.items()):
+        c, original = manifest_clips[i], manifest_clips[j]
+        excluded.append({"clip": c["clip"], "description": c["description"],
+                         "reason": f"a copy of {original['clip']} ({c['split']} and {original['split']} must not "
+                                   "share motion)"})
+    kept = [m for i, m in enumerate(kept) if i not in copies]
+    manifest_clips = [c for i, c in enumerate(manifest_clips) if i not in copies]
     arrays = encode_motions(kept)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
