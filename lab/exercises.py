@@ -1,6 +1,6 @@
 """Checked exercises: ``lab.exercises.check("07.1", answer)`` says right or wrong, and why.
 
-Each exercise of the notebooks has an id ``"NN.k"`` (notebook NN, exercise k), the kind of
+Each exercise of the notebooks has an id ``"NN.k"`` (notebook NN, e.g. ``"02b"``, exercise k), the kind of
 ``answer`` it expects (``EXERCISES[id].expects``) and a checker that tests an answer without
 printing the solution: a function is tried on inputs of the checker's own, a number is compared
 within a tolerance, a choice among lettered options is told which misconception it shows.
@@ -627,11 +627,11 @@ def _ex09_3(answer):
     }, "the standard error σ/√n must be well below Δ, so n ∝ (σ/Δ)².")
 
 
-# --- 10 corpus -----------------------------------------------------------------------------------
+# --- 02b corpus ----------------------------------------------------------------------------------
 
 
-@_exercise("10.1", "the name (a string) of the category with the fewest minutes in the corpus's training split")
-def _ex10_1(answer):
+@_exercise("02b.1", "the name (a string) of the category with the fewest minutes in the corpus's training split")
+def _ex02b_1(answer):
     minutes = minutes_by(corpus_manifest(), "category", split="train")
     fewest = min(minutes, key=minutes.get)
     a = str(answer).strip().lower()

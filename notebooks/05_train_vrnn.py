@@ -22,7 +22,7 @@
 # latent sequence into the next frame; the streams see each other's features. An
 # **α-residual** keeps each output close to the previous frame.
 #
-# The lab ships this model trained on the CMU corpus (notebook 10) with a few **documented
+# The lab ships this model trained on the CMU corpus (notebook 02b) with a few **documented
 # departures from the paper** (`lab/pretrained/train_shipped.py`); each is explained below where
 # it belongs, and `lab/pretrained/ABLATION.md` measures what each one buys.
 #
@@ -48,7 +48,7 @@
 # - train a small model from scratch and read its curves (training batch, fixed batch, forecast, raw KL)
 # - compare one-step predictions with the copy and constant-velocity baselines, using `predict`, not a posterior that has seen the target
 #
-# **Prerequisites.** 01 (6D rotations), 02 (the canonical frame), 03 (the ELBO) and 04 (the Charbonnier KL); 10 describes the corpus the shipped model was trained on.
+# **Prerequisites.** 01 (6D rotations), 02 (the canonical frame), 03 (the ELBO) and 04 (the Charbonnier KL); 02b describes the corpus the shipped model was trained on.
 #
 # **Time.** about 60 min on a 2-core laptop (executing the notebook: 101 s, measured).
 
@@ -104,7 +104,7 @@ ship_tc = train_config_from_dict(info["train_config"])
 # choices, so they live in the model's config (`lab.motion.features.FeatureConfig`), where
 # training and `rollout` both read them.
 #
-# The shipped model learned from the **CMU corpus's training subjects** (notebook 10), about
+# The shipped model learned from the **CMU corpus's training subjects** (notebook 02b), about
 # 100 minutes of motion. Section 4 trains a small model in a few minutes, so it uses a few walking
 # clips of the same corpus.
 

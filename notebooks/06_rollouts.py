@@ -61,7 +61,7 @@
 # - read the plausibility verdict of a 10-minute rollout measure by measure, with snapshots and the per-minute activity timeline
 # - say what holds of the paper's claim of unbounded, varied, natural motion for the shipped model, and what fails
 #
-# **Prerequisites.** 05 (the model and where z comes from); 07 explains the metrics in more depth, 10 the corpus.
+# **Prerequisites.** 05 (the model and where z comes from); 07 explains the metrics in more depth, 02b the corpus.
 #
 # **Time.** about 45 min on a 2-core laptop (executing the notebook: 369 s, measured).
 

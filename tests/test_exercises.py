@@ -67,7 +67,7 @@ WRONG = {
     "08.1": ("d", "multiplied by 1 - α"),
     "08.3": (1.2, "above 1"),
     "09.3": ("c", "fewer ratings"),
-    "10.1": ("walk", "another has fewer"),
+    "02b.1": ("walk", "another has fewer"),
 }
 
 
@@ -103,8 +103,8 @@ def test_data_grounded_answers():
     real = dict(E.test_features(30.0))["dance_b"]
     assert X.check("07.2", M.pser(real[:1].expand(len(real), -1), real)) and X.check("07.2", -1)
     minutes = minutes_by(corpus_manifest(), "category", split="train")
-    assert X.check("10.1", min(minutes, key=minutes.get).upper())
-    assert "not a category" in X.check("10.1", "swimming").message
+    assert X.check("02b.1", min(minutes, key=minutes.get).upper())
+    assert "not a category" in X.check("02b.1", "swimming").message
 
 
 def test_a_student_function_that_raises_is_reported_not_raised():
@@ -138,5 +138,5 @@ def test_every_notebook_exercise_is_registered_and_every_registered_one_is_used(
     ids = _notebook_exercise_ids()
     assert set(ids) <= set(X.EXERCISES), set(ids) - set(X.EXERCISES)
     assert set(X.EXERCISES) <= set(ids), f"registered but in no notebook: {set(X.EXERCISES) - set(ids)}"
-    for ex_id, name in ids.items():  # "07.2" lives in 07_*.ipynb
-        assert re.fullmatch(r"\d\d\.\d+", ex_id) and name.startswith(ex_id.split(".")[0]), (ex_id, name)
+    for ex_id, name in ids.items():  # "07.2" lives in 07_*.ipynb, "02b.1" in 02b_*.ipynb
+        assert re.fullmatch(r"\d\d[a-z]?\.\d+", ex_id) and name.startswith(ex_id.split(".")[0]), (ex_id, name)

@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # 10 · The motion corpus: two hours of CMU motion capture on SMPL22
+# # 02b · The motion corpus: two hours of CMU motion capture on SMPL22
 #
 # A generative model of motion can only be as varied as what it has seen. The paper trains on
 # AMASS, about 40 hours (licence-gated: bring it yourself, `lab.io.load_amass`). The lab ships
@@ -207,7 +207,7 @@ for names in (["mixamorig:Hips", "mixamorig:LeftUpLeg", "mixamorig:LeftArm"],
 #
 # In the student edition a cell after the exercise checks your answer (`lab.exercises.check`).
 
-# %% [markdown] exercise="10.1" tags=["exercise"]
+# %% [markdown] exercise="02b.1" tags=["exercise"]
 # **Exercise 1.** Which category has the fewest minutes in the training split? Then, as a project: train the
 # notebook 05 model on `lab.data.load_corpus("train", categories=["walk"])` and on the whole
 # training split, and compare how varied their rollouts are (notebook 06).
@@ -219,7 +219,7 @@ import lab.exercises
 train_minutes = corpus.minutes_by(lab.data.corpus_manifest(), "category", split="train")
 fewest = min(train_minutes, key=train_minutes.get)
 print(f"fewest training minutes: {fewest} ({train_minutes[fewest]:.1f} min)")
-lab.exercises.check("10.1", fewest)
+lab.exercises.check("02b.1", fewest)
 
 # %% [markdown] tags=["checklist"]
 # ## Checklist
