@@ -28,7 +28,8 @@ layer and the layers below it (``tests/meta/test_layers.py`` reads every import 
     lessons    lab.lessons                           toy models, rotation regression, diagrams
     apps       lab.apps                              the notebooks' widgets
     course     lab.exercises, lab.notebooks,         exercise checks, notebook sync and execution,
-               lab.student, lab.pytest_plugin        the student edition, nbval's failure report
+               lab.student, lab.setup_check,         the student edition, the set-up check, the
+               lab.site, lab.pytest_plugin           course site, nbval's failure report
     cli        lab.cli, lab.__main__                 ``python -m lab``
 """
 
@@ -49,6 +50,6 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("runs", ("runs", "pretrained")),
     ("lessons", ("lessons",)),
     ("apps", ("apps",)),
-    ("course", ("exercises", "notebooks", "student", "pytest_plugin")),
+    ("course", ("exercises", "notebooks", "student", "setup_check", "site", "pytest_plugin")),
     ("cli", ("cli", "__main__")),
 )

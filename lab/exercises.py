@@ -143,6 +143,22 @@ def _spd(n: int, g):
     return a @ a.T + n * torch.eye(n, dtype=torch.float64)
 
 
+# --- 00 start here -------------------------------------------------------------------------------
+
+
+@_exercise("00.1", "the number of frames (an integer) in ten minutes of motion at the lab's 30 fps")
+def _ex00_1(answer):
+    a = _number(answer)
+    if a == 10 * 60 * 30:
+        return ("18 000 frames: 10 min x 60 s x 30 frames/s. The paper's \"72000 frames (10 minutes)\" count "
+                "its 120 Hz; the lab runs at 30 fps, a quarter of the steps for the same motion.")
+    if a == 10 * 60 * 120:
+        raise _Wrong("that is ten minutes at the paper's 120 Hz; the lab's motion is at 30 fps")
+    if a == 10 * 60:
+        raise _Wrong("that is the number of seconds; each second has 30 frames")
+    raise _Wrong("frames = minutes x 60 s/min x frames per second")
+
+
 # --- 01 rotations --------------------------------------------------------------------------------
 
 

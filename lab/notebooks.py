@@ -28,6 +28,7 @@ import queue
 import re
 import sys
 import time
+from dataclasses import dataclass
 
 from .utils import atomic_path
 
@@ -164,6 +165,49 @@ def _renumber_widgets(nb) -> None:
     saved["state"] = {new[old]: saved["state"][new[old]] for old in order}  # in the stable order, too
     nb.cells = nbformat.from_dict(renamed["cells"])
     nb.metadata = nbformat.from_dict(renamed["metadata"])
+
+
+# a header's time line: a student's time, then the measured time to execute the notebook
+TIME_LINE = re.compile(r"\*\*Time\.\*\* about (\d+) min on a 2-core laptop "
+                       r"\(executing the notebook: (\d+) s, measured\)\.")
+
+
+@dataclass(frozen=True)
+class CourseEntry:
+    """One notebook of the course as its header describes it."""
+
+    name: str  # the file name, 03_elbo.ipynb
+    title: str  # its title without the number, "The sequence ELBO (...)"
+    minutes: int  # a student's time, the header's estimate
+    execute_s: int  # executing it top to bottom, measured
+    prerequisites: str  # the header's prerequisites line
+
+
+def course_map(notebooks_dir: str | pathlib.Path = NOTEBOOKS_DIR) -> list[CourseEntry]:
+    """Every notebook in course order (file-name order) with its title, time and prerequisites,
+    read from its header (the markdown cell tagged ``header``: tests/meta keeps every notebook's)."""
+    entries = []
+    for path in sorted(pathlib.Path(notebooks_dir).glob("*.ipynb")):
+        cells = _read_notebook(path).cells
+        title = cells[0].source.splitlines()[0].lstrip("# ").split(" · ", 1)[-1]
+        head = cells[1].source
+        if not (m := TIME_LINE.search(head)):
+            raise ValueError(f"{path.name}: the header has no measured time line")
+        pre = next((ln.split("**Prerequisites.**", 1)[1].strip() for ln in head.splitlines()
+                    if ln.startswith("**Prerequisites.**")), "")
+        entries.append(CourseEntry(path.name, title, int(m.group(1)), int(m.group(2)), pre))
+    return entries
+
+
+def course_map_markdown(notebooks_dir: str | pathlib.Path = NOTEBOOKS_DIR) -> str:
+    """The course map as a Markdown table, with the totals (notebook 00 shows it)."""
+    entries = course_map(notebooks_dir)
+    rows = ["| notebook | what | prerequisites | your time | executing it |", "| --- | --- | --- | --- | --- |"]
+    rows += [f"| `{e.name}` | {e.title} | {e.prerequisites} | ~{e.minutes} min | {e.execute_s} s |"
+             for e in entries]
+    minutes, seconds = sum(e.minutes for e in entries), sum(e.execute_s for e in entries)
+    rows.append(f"| **all {len(entries)}** | | | **~{minutes / 60:.1f} h** | **{seconds / 60:.0f} min** |")
+    return "\n".join(rows)
 
 
 POLL_SLICE_S = 1.0

@@ -14,6 +14,7 @@ from lab.geometry import rotations as rot
 
 # right answers, as a student would write them (the notebooks' solution cells check the same)
 RIGHT = {
+    "00.1": 18000,
     "01.1": lambda phi: [math.cos(phi), math.sin(phi), 0, -math.sin(phi), math.cos(phi), 0],
     "01.2": lambda r: torch.stack([r[..., 0], r[..., 3], torch.linalg.cross(r[..., :3], r[..., 3:])[..., 0],
                                    r[..., 1], r[..., 4], torch.linalg.cross(r[..., :3], r[..., 3:])[..., 1]], -1),
@@ -42,6 +43,7 @@ RIGHT = {
 }
 
 WRONG = {
+    "00.1": (72000, "120 Hz"),
     "01.1": (lambda phi: [math.cos(phi), -math.sin(phi), 0, math.sin(phi), math.cos(phi), 0], "rows"),
     "01.2": (lambda r: rot.matrix_to_rot6d(rot.rot6d_to_matrix(r).transpose(-1, -2)), "rot6d_to_matrix"),
     "01.3": ([1, 0, 0, 0], "one of the two targets"),
