@@ -14,7 +14,7 @@ ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
 TORCH ?=
 TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 
-.PHONY: lab test venv notebooks student samples corpus pretrained benchmark constraints clean
+.PHONY: lab lab-student test venv notebooks student samples corpus pretrained benchmark constraints clean
 
 venv: $(VENV)/.installed
 
@@ -39,9 +39,13 @@ NB ?=
 notebooks: venv
 	$(PY) -m lab.notebooks $(NB)
 
-# The student edition: solutions removed, a check cell after every exercise (dist/student/, not committed).
+# The student edition: solutions removed, a check cell after every exercise, the figures kept
+# (dist/student/, not committed); lab-student builds it and opens JupyterLab on it.
 student: venv
 	$(PY) -m lab.student --out dist/student
+
+lab-student: student
+	$(VENV)/bin/jupyter lab --notebook-dir=dist/student --ip=127.0.0.1 --port=$(PORT) $(ROOT_FLAG) $(LAB_ARGS)
 
 # Rebuild data_samples/ from the raw DeepMimic clips committed in data_samples/raw/.
 samples: venv

@@ -1,5 +1,6 @@
-"""The student edition (`make student`, lab.student): solutions out, a check cell after every
-exercise, no outputs; it builds for every notebook and runs up to its first exercise."""
+"""The student edition (`make student`, `make lab-student`, lab.student): solutions out, a check cell
+after every exercise, of the outputs only the figures that do not come from an exercise; it builds
+for every notebook and runs up to its first exercise."""
 
 import json
 
@@ -39,7 +40,15 @@ def test_student_edition_has_no_solutions_and_checks_every_exercise(edition, nam
     full = nbformat.read(NOTEBOOKS / name, as_version=4)
     st = nbformat.read(edition / name, as_version=4)
     assert not [c for c in st.cells if "solution" in _tags(c)], name
-    assert all(not c.get("outputs") for c in st.cells if c.cell_type == "code"), name
+    outputs = [o for c in st.cells if c.cell_type == "code" for o in c.outputs]
+    # only figures are left: nothing printed, no table, no error, no widget
+    assert all(o.output_type == "display_data" and set(o.data) <= set(student.FIGURE_TYPES) for o in outputs), name
+    assert "widgets" not in st.metadata
+    # ... and every figure outside the solutions is (none comes from an exercise in these notebooks)
+    assert student.exercise_outputs(full.cells) == {}, name
+    figures = [o for c in full.cells if c.cell_type == "code" and "solution" not in _tags(c) for o in c.outputs
+               if set(o.get("data", {})) & set(student.FIGURE_TYPES)]
+    assert len(outputs) == len(figures), name
     assert not any("<details>" in c.source and "Solution" in c.source for c in st.cells), name
     n_sol = sum("solution" in _tags(c) for c in full.cells)
     n_ex = sum("exercise" in _tags(c) for c in full.cells)
@@ -97,6 +106,47 @@ def test_make_student_target_writes_dist_student():
     out = subprocess.run(["make", "-n", "student"], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0 and "-m lab.student --out dist/student" in out.stdout
     assert "dist/" in (ROOT / ".gitignore").read_text().split()
+    out = subprocess.run(["make", "-n", "lab-student"], cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0 and "-m lab.student --out dist/student" in out.stdout
+    assert "jupyter lab --notebook-dir=dist/student" in out.stdout
+
+
+def _code(source, outputs=(), tags=()):
+    cell = nbformat.v4.new_code_cell(source)
+    cell.outputs = list(outputs)
+    if tags:
+        cell.metadata["tags"] = list(tags)
+    return cell
+
+
+def _figure():
+    return nbformat.v4.new_output("display_data", data={"image/png": "iVBORw0KGgo=", "text/plain": "<Figure>"})
+
+
+def test_a_figure_drawn_from_an_exercise_is_cleared_and_says_which():
+    """A cell that reads what a solution computed loses its outputs and names the exercise; an
+    import in a solution does not count, and a name a later cell redefines is free again."""
+    ex = nbformat.v4.new_markdown_cell("**Exercise 1.**")
+    ex.metadata.update(tags=["exercise"], exercise="02.1")
+    printed = nbformat.v4.new_output("stream", name="stdout", text="secret 0.42\n")
+    cells = [nbformat.v4.new_markdown_cell("# t"), _code("x = 1", [_figure(), printed]), ex,
+             _code("import math\nfit = math.pi * x", [printed], tags=["solution"]),
+             _code("plt.plot(fit)", [_figure()]),          # draws from the exercise
+             _code("print(math.e)", [printed]),           # an import of the solution: not from it
+             _code("fit = 2\nplt.plot(fit)", [_figure()]),  # redefined: the lab's own figure again
+             _code("plt.plot(fit)", [_figure()])]
+    nb = nbformat.v4.new_notebook()
+    nb.cells = cells
+    assert student.exercise_outputs(cells) == {4: ["02.1"]}
+    st = student.student_notebook(nb, "t.ipynb")
+    kinds = [(c.source.splitlines()[0][:40], [list(o.data) for o in c.outputs])
+             for c in st.cells if c.cell_type == "code"]
+    assert kinds[0] == ("x = 1", [["image/png"]])  # the figure kept, its print dropped
+    assert kinds[1][0].startswith("# Exercise 02.1")  # the check cell
+    assert kinds[2] == ("# This cell's output comes from your ans", [])
+    assert "Exercise 02.1" in st.cells[4].source and st.cells[4].source.endswith("plt.plot(fit)")
+    assert kinds[3] == ("print(math.e)", []) and kinds[4][1] == kinds[5][1] == [["image/png"]]
+    assert "secret" not in nbformat.writes(st)
 
 
 def test_check_cells_name_what_to_answer():
