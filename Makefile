@@ -14,7 +14,7 @@ ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
 TORCH ?=
 TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 
-.PHONY: lab lab-student test venv notebooks student samples corpus pretrained benchmark constraints clean
+.PHONY: lab lab-student test venv notebooks student site samples corpus pretrained benchmark constraints clean
 
 venv: $(VENV)/.installed
 
@@ -24,7 +24,7 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 ifeq ($(TORCH),cpu)
 	$(PY) -m pip install --quiet --no-deps -c constraints.txt --index-url $(TORCH_INDEX) torch
 endif
-	$(PY) -m pip install --quiet -c constraints.txt -e ".[lab,dev]"
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[lab,dev,site]"
 	touch $@
 
 lab: venv
@@ -46,6 +46,11 @@ student: venv
 
 lab-student: student
 	$(VENV)/bin/jupyter lab --notebook-dir=dist/student --ip=127.0.0.1 --port=$(PORT) $(ROOT_FLAG) $(LAB_ARGS)
+
+# The course site (dist/site/, not committed): the executed notebooks as they are stored, never
+# re-executed, with the syllabus, the figures and the 3D players drawn from their saved state.
+site: venv
+	$(PY) -m lab.site --out dist/site
 
 # Rebuild data_samples/ from the raw DeepMimic clips committed in data_samples/raw/.
 samples: venv

@@ -28,4 +28,8 @@ dependencies:
       - torch==2.13.0
       - bvh==0.3
       - bvhio==1.5.4
+      - sphinx==9.0.4  # the course site (make site)
+      - myst-nb==1.4.0
+      - furo==2025.12.19
+      - sphinx-mathjax-offline==0.0.2
       - -e .
