@@ -1,6 +1,9 @@
 # Perpetual Motion Lab. Two commands on a fresh machine:
 #   make lab    create .venv with the tested pins and open JupyterLab on notebooks/
-#   make test   same set-up, then the whole test suite (pytest + nbval over every notebook)
+#   make test   same set-up, then the fast tests (under 10 minutes on 2 cores: the library, the
+#               conventions, a browser smoke test, nbval of the quick notebooks)
+# make test-all runs every test (nbval over every notebook; what CI runs, .ci/run);
+# make lab-student opens JupyterLab on the student edition; make site builds the course site.
 # On Linux, `make lab TORCH=cpu` (or `make test TORCH=cpu`) installs PyTorch's CPU-only build from
 # PyTorch's own wheel index instead of PyPI's default Linux wheel (the CUDA build, several GB);
 # on macOS and Windows PyPI's wheel is already CPU-only, so the default stays as it is.
@@ -14,7 +17,7 @@ ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
 TORCH ?=
 TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 
-.PHONY: lab lab-student test venv notebooks student site samples corpus pretrained benchmark constraints clean
+.PHONY: lab lab-student test test-all venv notebooks student site samples corpus pretrained benchmark constraints clean
 
 venv: $(VENV)/.installed
 
@@ -30,7 +33,13 @@ endif
 lab: venv
 	$(VENV)/bin/jupyter lab --notebook-dir=notebooks --ip=127.0.0.1 --port=$(PORT) $(ROOT_FLAG) $(LAB_ARGS)
 
+# The fast tier: every test but those marked `full` (lab.pytest_plugin marks the notebooks whose
+# measured execution time exceeds its FAST_NOTEBOOK_S, and tests/ marks its long tests).
 test: venv
+	$(PY) -m pytest -m "not full"
+
+# Everything: the fast tier and the full one (nbval over every notebook, the long tests).
+test-all: venv
 	$(PY) -m pytest
 
 # Sync each notebook with its script (notebooks/NAME.py, jupytext; the file edited last wins), then

@@ -100,6 +100,7 @@ def test_grid_is_the_product():
     assert len(A.grid()) == 4 * 3 * 2 * 2
 
 
+@pytest.mark.full
 def test_run_cache_and_rollout(tmp_path, monkeypatch):
     cfg = tiny(alpha=0.5, kl="standard", cell="lstm")
     row = A.run_config(cfg, tmp_path, progress=False)
@@ -235,6 +236,7 @@ def test_markdown_and_plot():
     assert img.data[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.full
 def test_main_grid_and_list(tmp_path, capsys):
     argv = ["--grid", "--alphas", "0", "0.9", "--lambdas", "1", "--kl", "charbonnier", "--cells", "gru",
             "--steps", "2", "--long-s", "3", "--cache-dir", str(tmp_path), "--no-progress"]
@@ -257,6 +259,7 @@ def test_main_grid_and_list(tmp_path, capsys):
     assert "--seeds: need at least two distinct seeds, got 4" in capsys.readouterr().err
 
 
+@pytest.mark.full
 def test_app_trains_the_widget_configuration(tmp_path, capsys):
     app = AblationApp(base=tiny(), cache_dir=tmp_path)
     app.alpha.value, app.lambda_kl.value, app.kl.value, app.cell.value = 0.3, 0.1, "standard", "gru"

@@ -302,6 +302,7 @@ def _drawn(canvas_png: bytes) -> bool:
     return px.std() > 3.0 and len(np.unique(px.reshape(-1, 3), axis=0)) > 20
 
 
+@pytest.mark.full
 def test_notebook_08_train_button_twice_shows_no_traceback(tmp_path, artifacts_dir):
     _require_browser()
 
@@ -342,6 +343,7 @@ def test_notebook_08_train_button_twice_shows_no_traceback(tmp_path, artifacts_d
         app.screenshot(path=str(artifacts_dir / "08_app.png"))
 
 
+@pytest.mark.full
 def test_notebook_09_rate_and_next_then_resume(tmp_path, artifacts_dir):
     _require_browser()
 
@@ -389,6 +391,7 @@ def test_notebook_09_rate_and_next_then_resume(tmp_path, artifacts_dir):
         assert not page.evaluate(_TRACEBACKS)
 
 
+@pytest.mark.full
 def test_notebook_06_generate_draws_and_a_bad_seed_says_so(tmp_path, artifacts_dir):
     """06's panel as a person uses it: another clip and seed, Generate, a new picture and no traceback;
     then a negative random seed: the panel says why it cannot generate (it used to do nothing)."""

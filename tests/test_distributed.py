@@ -68,6 +68,7 @@ def _torchrun() -> list[str]:
     return [exe] if exe else [sys.executable, "-m", "torch.distributed.run"]
 
 
+@pytest.mark.full
 def test_two_gloo_processes_match_one_process(data, tmp_path, capsys):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     env.pop("WORLD_SIZE", None)
@@ -119,6 +120,7 @@ RESUME_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.full
 def test_a_resumed_two_process_run_continues_exactly(data, tmp_path):
     """Own rollouts draw per rank from rank_generator(seed, step, rank): nothing to restore."""
     script = tmp_path / "resume.py"

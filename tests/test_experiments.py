@@ -94,6 +94,7 @@ def test_higher_claims_and_seed_level_figures():
     assert _claim(r, "active_units")["verdict"] == "contradicted"
 
 
+@pytest.mark.full
 def test_quick_run_end_to_end(tmp_path, capsys):
     """The CI configuration itself: ``python -m lab experiments --quick`` (every row, 2 seeds, about 90 s)."""
     assert E.main(["--quick", "--out", str(tmp_path), "--no-progress"]) == 0
@@ -178,6 +179,7 @@ def test_quick_run_end_to_end(tmp_path, capsys):
     assert md == E.study_markdown(v) and md.startswith("# The VQ collapse study (quick)")
 
 
+@pytest.mark.full
 def test_one_process_and_two_workers_agree(tmp_path):
     """A row's figures do not depend on where it ran or what ran before it (seeded weights)."""
     args = ["--quick", "--part", "family", "--models", "C-aRes-GRU", "--seeds", "3", "--long-s", "2", "--no-progress"]

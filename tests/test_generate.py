@@ -206,6 +206,7 @@ def test_compiled_loop_on_the_shipped_model_stays_with_the_reference_for_a_minut
     assert (ref.trans - bad.trans).norm(dim=-1).max() > 0.1
 
 
+@pytest.mark.full
 def test_compiled_loop_stays_in_the_references_distribution_for_minutes():
     """Over minutes float rounding sends the two loops apart (the compiled loop sums its matmuls
     in another order than torch); what must agree is the motion's kind. From one seed of each

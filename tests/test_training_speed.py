@@ -14,6 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "benchmarks" / "training_speed.py"
 
 
+@pytest.mark.full
 def test_training_speed_benchmark_prints_every_variant_and_the_loss_curve():
     sys.path.insert(0, str(SCRIPT.parent))
     try:

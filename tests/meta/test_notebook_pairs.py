@@ -102,6 +102,7 @@ def test_check_exits_1_on_a_pair_that_disagrees(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.full
 def test_an_edit_saved_in_jupyterlab_survives_make_notebooks(tmp_path):
     """JupyterLab saves through jupytext's contents manager (installed with the lab): the edit
     lands in both files; ``python -m lab.notebooks`` then executes the notebook and keeps it."""
