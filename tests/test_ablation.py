@@ -151,6 +151,7 @@ def test_run_cache_and_rollout(tmp_path, monkeypatch):
     assert [r["key"] for r in A.cached_rows(tmp_path)] == [key]
 
 
+@pytest.mark.full
 def test_seeds_differ_and_group_into_one_configuration(tmp_path):
     with pytest.raises(ValueError, match="at least two distinct seeds"):
         A.run_seeds(tiny(), (3,), tmp_path)

@@ -129,6 +129,7 @@ def body_fraction(png: bytes) -> float:
     return float(thick.mean())
 
 
+@pytest.mark.full  # a minute: the fast tier's browser smoke test is notebook 02's player
 def test_every_page_renders_in_a_browser(built, artifacts_dir):
     reason = _requirements()
     if reason:

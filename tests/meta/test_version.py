@@ -26,5 +26,5 @@ def test_make_offers_the_cpu_torch_build_and_keeps_the_default():
 
     cpu = commands("TORCH=cpu")
     assert "--index-url https://download.pytorch.org/whl/cpu torch" in cpu and "--no-deps" in cpu
-    assert cpu.index("whl/cpu") < cpu.index('-e ".[lab,dev]"')  # torch first, then the rest with the pins
+    assert cpu.index("whl/cpu") < cpu.index('-e ".[lab,dev,site]"')  # torch first, then the rest with the pins
     assert "index-url" not in commands()
