@@ -35,7 +35,7 @@
 #
 # **Prerequisites.** none (Python).
 #
-# **Time.** about 10 min on a 2-core laptop (executing the notebook: 20 s, measured).
+# **Time.** about 10 min on a 2-core laptop (executing the notebook: 19 s, measured).
 
 # %% [markdown]
 # ## 1 · Is this machine ready?

@@ -41,7 +41,7 @@
 #
 # **Prerequisites.** none (Python, PyTorch tensors and a little linear algebra).
 #
-# **Time.** about 40 min on a 2-core laptop (executing the notebook: 29 s, measured).
+# **Time.** about 40 min on a 2-core laptop (executing the notebook: 25 s, measured).
 
 # %%
 import math

@@ -43,7 +43,7 @@
 #
 # **Prerequisites.** 01 (rotation matrices, 6D).
 #
-# **Time.** about 35 min on a 2-core laptop (executing the notebook: 23 s, measured).
+# **Time.** about 35 min on a 2-core laptop (executing the notebook: 20 s, measured).
 
 # %%
 import math

@@ -39,7 +39,7 @@
 #
 # **Prerequisites.** 02 (the Motion container, canonical frame).
 #
-# **Time.** about 30 min on a 2-core laptop (executing the notebook: 23 s, measured).
+# **Time.** about 30 min on a 2-core laptop (executing the notebook: 17 s, measured).
 
 # %%
 import time

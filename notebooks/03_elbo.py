@@ -42,7 +42,7 @@
 #
 # **Prerequisites.** 01 and 02 are not needed; Gaussian densities, KL divergence and Jensen's inequality.
 #
-# **Time.** about 45 min on a 2-core laptop (executing the notebook: 9 s, measured).
+# **Time.** about 45 min on a 2-core laptop (executing the notebook: 14 s, measured).
 
 # %%
 import math

@@ -49,7 +49,7 @@
 #
 # **Prerequisites.** 03 (ELBO, KL divergence).
 #
-# **Time.** about 45 min on a 2-core laptop (executing the notebook: 62 s, measured).
+# **Time.** about 45 min on a 2-core laptop (executing the notebook: 94 s, measured).
 
 # %%
 import time

@@ -32,7 +32,7 @@
 #
 # **Prerequisites.** 03 and 04.
 #
-# **Time.** about 30 min on a 2-core laptop (executing the notebook: 16 s, measured).
+# **Time.** about 30 min on a 2-core laptop (executing the notebook: 30 s, measured).
 
 # %%
 
