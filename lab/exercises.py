@@ -1,6 +1,6 @@
 """Checked exercises: ``lab.exercises.check("07.1", answer)`` says right or wrong, and why.
 
-Each exercise of the notebooks has an id ``"NN.k"`` (notebook NN, exercise k), the kind of
+Each exercise of the notebooks has an id ``"NN.k"`` (notebook NN, e.g. ``"02b"``, exercise k), the kind of
 ``answer`` it expects (``EXERCISES[id].expects``) and a checker that tests an answer without
 printing the solution: a function is tried on inputs of the checker's own, a number is compared
 within a tolerance, a choice among lettered options is told which misconception it shows.
@@ -141,6 +141,22 @@ def _random_rotations(n: int, seed: int):
 def _spd(n: int, g):
     a = torch.randn(n, n, generator=g, dtype=torch.float64)
     return a @ a.T + n * torch.eye(n, dtype=torch.float64)
+
+
+# --- 00 start here -------------------------------------------------------------------------------
+
+
+@_exercise("00.1", "the number of frames (an integer) in ten minutes of motion at the lab's 30 fps")
+def _ex00_1(answer):
+    a = _number(answer)
+    if a == 10 * 60 * 30:
+        return ("18 000 frames: 10 min x 60 s x 30 frames/s. The paper's \"72000 frames (10 minutes)\" count "
+                "its 120 Hz; the lab runs at 30 fps, a quarter of the steps for the same motion.")
+    if a == 10 * 60 * 120:
+        raise _Wrong("that is ten minutes at the paper's 120 Hz; the lab's motion is at 30 fps")
+    if a == 10 * 60:
+        raise _Wrong("that is the number of seconds; each second has 30 frames")
+    raise _Wrong("frames = minutes x 60 s/min x frames per second")
 
 
 # --- 01 rotations --------------------------------------------------------------------------------
@@ -627,11 +643,11 @@ def _ex09_3(answer):
     }, "the standard error σ/√n must be well below Δ, so n ∝ (σ/Δ)².")
 
 
-# --- 10 corpus -----------------------------------------------------------------------------------
+# --- 02b corpus ----------------------------------------------------------------------------------
 
 
-@_exercise("10.1", "the name (a string) of the category with the fewest minutes in the corpus's training split")
-def _ex10_1(answer):
+@_exercise("02b.1", "the name (a string) of the category with the fewest minutes in the corpus's training split")
+def _ex02b_1(answer):
     minutes = minutes_by(corpus_manifest(), "category", split="train")
     fewest = min(minutes, key=minutes.get)
     a = str(answer).strip().lower()

@@ -100,6 +100,7 @@ def test_grid_is_the_product():
     assert len(A.grid()) == 4 * 3 * 2 * 2
 
 
+@pytest.mark.full
 def test_run_cache_and_rollout(tmp_path, monkeypatch):
     cfg = tiny(alpha=0.5, kl="standard", cell="lstm")
     row = A.run_config(cfg, tmp_path, progress=False)
@@ -150,6 +151,7 @@ def test_run_cache_and_rollout(tmp_path, monkeypatch):
     assert [r["key"] for r in A.cached_rows(tmp_path)] == [key]
 
 
+@pytest.mark.full
 def test_seeds_differ_and_group_into_one_configuration(tmp_path):
     with pytest.raises(ValueError, match="at least two distinct seeds"):
         A.run_seeds(tiny(), (3,), tmp_path)
@@ -235,6 +237,7 @@ def test_markdown_and_plot():
     assert img.data[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.full
 def test_main_grid_and_list(tmp_path, capsys):
     argv = ["--grid", "--alphas", "0", "0.9", "--lambdas", "1", "--kl", "charbonnier", "--cells", "gru",
             "--steps", "2", "--long-s", "3", "--cache-dir", str(tmp_path), "--no-progress"]
@@ -257,6 +260,7 @@ def test_main_grid_and_list(tmp_path, capsys):
     assert "--seeds: need at least two distinct seeds, got 4" in capsys.readouterr().err
 
 
+@pytest.mark.full
 def test_app_trains_the_widget_configuration(tmp_path, capsys):
     app = AblationApp(base=tiny(), cache_dir=tmp_path)
     app.alpha.value, app.lambda_kl.value, app.kl.value, app.cell.value = 0.3, 0.1, "standard", "gru"
