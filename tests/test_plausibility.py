@@ -1,6 +1,8 @@
-"""lab.eval.plausibility: every measure passes on real held-out motion (CMU test and validation
-subjects, DeepMimic samples) and fails, each for its own reason, on bad motion built from a real
-clip; the thresholds are the ones the calibration rule derives from the recorded real figures."""
+"""lab.eval.plausibility: the thresholds sit where the distribution of real validation motion
+puts them (each measure fails at most one real validation clip in ten, the typical clip passes
+every measure, and clips of the test subjects, which chose nothing, fail rarely), they are the
+ones the calibration rule derives from the recorded figures, and every measure fails, each for
+its own reason, on bad motion built from a real clip."""
 
 import contextlib
 import json
@@ -22,15 +24,24 @@ torch.set_num_threads(1)
 MANIFEST = {c["clip"]: c for c in corpus_manifest()["clips"]}
 LONG_CLIPS = {s: [n for n, c in MANIFEST.items() if c["split"] == s and c["seconds"] >= C.CALIBRATION_MIN_S]
               for s in ("val", "test")}
-# DeepMimic samples every per-clip measure applies to; the others (``DEEPMIMIC_FAIL``) are seconds
-# of acrobatics, of mostly flight, of lying on the floor, or (dance_b) a retargeting whose feet
-# glide; "run" lasts 0.8 s, less than assess() needs.
-DEEPMIMIC_OK = ("walk", "jump", "kick", "punch", "spin", "dance_a")
-DEEPMIMIC_FAIL = {"spinkick": {"ground_contact"}, "backflip": {"ground_contact", "nearest_pose"},
-                  "cartwheel": {"upright"}, "crawl": {"upright", "nearest_pose"}, "dance_b": {"skating"},
-                  "getup_facedown": {"nearest_pose"}, "getup_faceup": {"upright"}, "roll": {"upright", "skating"}}
+# DeepMimic samples, a few seconds each, retargeted from another performer and skeleton: only
+# the walk and the punch pass every per-clip measure. The others fail for what they show: a jump
+# or a spin kick spends a fifth of its seconds off the floor, a kick, a spin or a dance holds
+# poses far from any the corpus has, acrobatics and getting up turn the head below the pelvis,
+# (dance_b) a retargeting whose feet glide; "run" lasts 0.8 s, less than assess() needs.
+DEEPMIMIC_OK = ("walk", "punch")
+DEEPMIMIC_FAIL = {"jump": {"ground_contact"}, "kick": {"nearest_pose"}, "spin": {"skating", "nearest_pose"},
+                  "spinkick": {"ground_contact", "nearest_pose"},
+                  "backflip": {"ground_contact", "upright", "skating", "nearest_pose"},
+                  "cartwheel": {"penetration_m", "upright", "nearest_pose"}, "crawl": {"upright", "nearest_pose"},
+                  "dance_a": {"nearest_pose"}, "dance_b": {"skating"},
+                  "getup_facedown": {"penetration_m", "upright", "nearest_pose"},
+                  "getup_faceup": {"upright", "nearest_pose"},
+                  "roll": {"penetration_m", "upright", "skating", "nearest_pose"}}
 SAMPLES = list_samples()
 WALK = "139_28"  # a test-subject clip, "Walking", 24.7 s
+VAL_FAIL_AT_MOST = 0.10  # the rules sit above the 90th percentile (below the 10th): ~1 real clip in 10 near them
+TEST_FAIL_AT_MOST = 0.15  # clips of other people, which chose nothing
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +64,16 @@ def calibration():
     return json.loads(C.CALIBRATION_JSON.read_text())
 
 
+@pytest.fixture(scope="module")
+def val_figures(ref):
+    return C.calibration_figures("val", ref)
+
+
+@pytest.fixture(scope="module")
+def test_figures(ref):
+    return C.calibration_figures("test", ref)
+
+
 def _held(m: Motion, frame: int, n: int) -> Motion:
     """Frame ``frame`` of ``m`` repeated ``n`` times (a frozen body)."""
     return Motion(m.trans[frame].repeat(n, 1), m.rot[frame].repeat(n, 1, 1, 1), m.fps, SMPL22, "frozen")
@@ -62,40 +83,58 @@ def _values(v: P.Verdict) -> dict[str, float]:
     return {n: r.value for n, r in v.measures.items() if r.applies}
 
 
-# --------------------------------------------------------------------------- real motion passes
-@pytest.mark.parametrize("name", LONG_CLIPS["val"])
-def test_real_validation_clip_passes_and_matches_the_recorded_figures(name, clips, ref, calibration):
-    v = P.assess(clips[name], ref)
+def _failing(name: str, figures: dict) -> tuple[list[str], int]:
+    """The labels of the figures of ``name`` (its rule's sources) that fail its threshold, and their number."""
+    figs = C.rule_figures(name, figures)
+    return [label for x, label in figs if not P.THRESHOLDS[name].passes(x)], len(figs)
+
+
+# --------------------------------------------------------------------------- real motion
+def test_recorded_figures_are_the_validation_splits(val_figures, calibration):
+    recorded = calibration["figures"]["val"]
+    assert recorded.keys() == val_figures.keys() == set(C.WINDOWS) | {"clips"}
+    assert sorted(val_figures["clips"]) == sorted(LONG_CLIPS["val"])
+    for kind, figs in val_figures.items():
+        assert figs.keys() == recorded[kind].keys(), kind
+        for label, got in figs.items():
+            assert got.keys() == recorded[kind][label].keys(), label
+            for n, x in recorded[kind][label].items():  # frame counts may flip by a frame or two on another CPU
+                tol = {"airborne_s": 0.07, "frozen_s": 0.07, "ground_contact": 0.01, "upright": 0.01,
+                       "loop": 0.01}.get(n, 1e-6)
+                assert got[n] == pytest.approx(x, rel=1e-4, abs=tol), (label, n)
+
+
+@pytest.mark.parametrize("name", [n for n in P.THRESHOLDS if n != "finite"])
+def test_each_measure_fails_at_most_one_real_validation_clip_in_ten(name, val_figures):
+    failing, n = _failing(name, val_figures)
+    assert len(failing) <= VAL_FAIL_AT_MOST * n, (name, failing)
+
+
+@pytest.mark.parametrize("name", [n for n in P.THRESHOLDS if n != "finite"])
+def test_each_measure_fails_few_clips_of_the_test_subjects(name, test_figures):
+    """The test subjects' clips and windows, whose figures chose no threshold."""
+    assert sorted(test_figures["clips"]) == sorted(LONG_CLIPS["test"])
+    failing, n = _failing(name, test_figures)
+    assert len(failing) <= TEST_FAIL_AT_MOST * n, (name, failing)
+
+
+def test_the_median_real_validation_clip_passes_every_measure(val_figures, clips, ref):
+    """Every measure's median passes, with room; and the clip nearest the median on every measure
+    (by the mean distance of its ranks from the middle) passes the whole verdict."""
+    figs = val_figures["clips"]
+    names = sorted(figs)
+    measures = sorted(figs[names[0]])
+    x = np.array([[figs[c][n] for n in measures] for c in names])
+    for j, n in enumerate(measures):
+        th = P.THRESHOLDS[n]
+        assert th.passes(np.median(x[:, j])), n
+    ranks = x.argsort(0).argsort(0) / (len(names) - 1)
+    typical = names[int(np.argmin(np.abs(ranks - 0.5).mean(1)))]
+    v = P.assess(clips[typical], ref)
     assert v.ok, v.table()
-    recorded = calibration["figures"]["val"]["clips"][name]
-    got = {n: x for n, x in _values(v).items() if n != "finite"}
-    assert got.keys() == recorded.keys()
-    for n, x in recorded.items():  # frame counts may flip by a frame or two on another CPU's rounding
-        tol = {"airborne_s": 0.07, "frozen_s": 0.07, "ground_contact": 0.01, "upright": 0.01, "loop": 0.01}.get(n, 1e-6)
-        assert got[n] == pytest.approx(x, rel=1e-4, abs=tol), n
-
-
-@pytest.mark.parametrize("name", LONG_CLIPS["test"])
-def test_real_test_clip_passes_every_measure(name, clips, ref):
-    v = P.assess(clips[name], ref)
-    known = P.KNOWN_FAILURES.get(name)
-    if known is None:
-        assert v.ok, v.table()
-    else:  # documented: fails exactly that measure, and only it
-        assert v.failed() == [known[0]], v.table()
-
-
-@pytest.mark.parametrize("split", ["val", "test"])
-def test_real_long_windows_pass_the_long_measures(split, ref):
-    whole = C.concatenate(load_corpus(split), split)
-    assert whole.duration > 600
-    for w in C.windows(whole, P.LONG_S, P.LONG_S):
-        assert P.pose_spread(w) >= P.THRESHOLDS["spread_m"].value, w.name
-        assert P.loop_fraction(w) <= P.THRESHOLDS["loop"].value, w.name
-        assert P.longest_frozen(w) <= P.THRESHOLDS["frozen_s"].value, w.name
-    for w in C.windows(whole, P.SPEED_LONG_S, 60.0):
-        assert P.speed_distance(w, ref) <= P.THRESHOLDS["speed_w1"].value, w.name
-        assert P.stature_distance(w, ref) <= P.THRESHOLDS["stature_w1"].value, w.name
+    for kind in C.WINDOWS:  # the median window too
+        for n in C.WINDOW_MEASURES[kind]:
+            assert P.THRESHOLDS[n].passes(np.median([w[n] for w in val_figures[kind].values()])), n
 
 
 @pytest.mark.parametrize("name", DEEPMIMIC_OK)
@@ -115,31 +154,47 @@ def test_deepmimic_samples_that_fail_say_why(ref):
 
 # --------------------------------------------------------------------------- calibration
 def test_thresholds_are_the_ones_the_rule_derives_from_the_validation_figures(calibration):
-    val, test = calibration["figures"]["val"], calibration["figures"]["test"]
-    assert len(val["clips"]) == len(LONG_CLIPS["val"]) == 17 and len(test["clips"]) == len(LONG_CLIPS["test"])
+    val = calibration["figures"]["val"]
+    assert len(val["clips"]) == len(LONG_CLIPS["val"])
+    assert set(calibration["figures"]) == {"val"}  # the calibration reads the validation split alone
     assert set(P.THRESHOLDS) == set(P.RULES) | {"finite"}
     for name, th in P.THRESHOLDS.items():
         if name == "finite":
             continue
-        worst, _ = C.worst_figure(name, val)
-        assert th.value == C.rule_threshold(name, worst), name
-        assert calibration["thresholds"][name]["threshold"] == th.value, name
-        # every real validation figure passes its threshold, with the margin the rule adds
-        for kind in P.RULES[name][0]:
-            assert all(th.passes(v[name]) for v in val[kind].values() if name in v), name
-        # and every test figure too, but for the documented exceptions
-        fails = {label for kind in P.RULES[name][0] for label, v in test[kind].items()
-                 if name in v and not th.passes(v[name])}
-        assert fails == {c for c, (m, _) in P.KNOWN_FAILURES.items() if m == name}, name
+        rule, row = P.RULES[name], calibration["thresholds"][name]
+        figs = [x for x, _ in C.rule_figures(name, val)]
+        assert th.value == C.rule_threshold(name, C.rule_quantile(name, val)) == row["threshold"], name
+        assert row["stored"] == th.value and row["rule"] == rule.text() and row["n"] == len(figs), name
+        for k, q in (("median", 50), ("p10", 10), ("p90", 90)):
+            assert row[k] == pytest.approx(np.percentile(figs, q), abs=1e-12), (name, k)
+        assert row["fails"] == [label for x, label in C.rule_figures(name, val) if not th.passes(x)], name
+        # per category of the manifest, over the clips alone
+        cats = row["by_category"]
+        if "clips" in rule.sources:
+            assert sum(c["n"] for c in cats.values()) == len(val["clips"]), name
+            for cat, c in cats.items():
+                x = [v[name] for clip, v in val["clips"].items() if MANIFEST[clip]["category"] == cat]
+                assert c["n"] == len(x) and c["p90"] == pytest.approx(np.percentile(x, 90), abs=1e-12), (name, cat)
+        else:
+            assert cats == {}, name
+        # the rule's quantile figure passes, with the margin the rule adds
+        q = C.rule_quantile(name, val)
+        assert (q < th.value) if th.op == "<=" else (q > th.value), name
 
 
 def test_threshold_rounding_and_rule():
     assert C._round_out(0.7957, ">=") == 0.79 and C._round_out(0.933, "<=") == 0.94
     assert C._round_out(-0.1033, ">=") == -0.11 and C._round_out(4.755, "<=") == 4.8
     assert C._round_out(0.56, "<=") == 0.56 and C._round_out(10.03, "<=") == 11
-    assert C.rule_threshold("upright", 1.0) == 0.8 and C.rule_threshold("loop", 0.1752) == 0.36
+    assert C.rule_threshold("upright", 1.0) == 0.9 and C.rule_threshold("loop", 0.0874) == 0.14
+    assert C.rule_threshold("spread_m", 0.0944) == 0.062 and C.rule_threshold("penetration_m", -0.0213) == -0.032
+    assert C.rule_threshold("frozen_s", 2.87) == 5.8
+    assert [P.RULES[n].text() for n in ("skating", "frozen_s", "upright", "spread_m")] == [
+        "1.5 x p90", "2 x p90", "p10 - 0.1", "p10 / 1.5"]
     with pytest.raises(ValueError, match="op must be"):
         P.Threshold("x", "<", 1.0, "", "").passes(0.5)
+    with pytest.raises(ValueError, match="no figure of loop"):
+        C.rule_figures("loop", {"clips": {}, "60s": {}, "300s": {}})
 
 
 def test_reference_is_cached_and_its_figures_are_real(ref):
@@ -230,6 +285,7 @@ def test_wobbling_body_is_not_frozen_but_fails_pose_spread(walk, ref):
         m.rot[:, j] = m.rot[:, j] @ axis_angle_to_matrix(torch.stack([0 * t, 0 * t, 0.1 * torch.sin(15 * t)], -1))
     v = _fails(m, "spread_m", ref)
     assert v["frozen_s"].passed and v["jitter"].passed
+    assert "loop" in v.failed()  # and its sway comes back every 0.84 s
 
 
 def test_jittering_body_fails_jitter(walk, ref):
@@ -247,10 +303,27 @@ def test_gliding_body_fails_foot_skating(walk, ref):
     assert v["skating"].value * ref.skate == pytest.approx(1.0, rel=0.02)  # m/s
 
 
+def _stretched(m: Motion, k: float) -> Motion:
+    """``m`` with its pelvis carried ``k`` times as far over the floor as its legs walk it."""
+    t = m.trans.clone()
+    t[:, :2] = t[:1, :2] + k * (t[:, :2] - t[:1, :2])
+    return Motion(t, m.rot, m.fps, SMPL22, f"{m.name} x{k:g}")
+
+
 def test_walk_on_a_fast_trajectory_fails_foot_skating(walk, ref):
-    t = walk.trans.clone()
-    t[:, :2] = t[:1, :2] + 3 * (t[:, :2] - t[:1, :2])
-    _fails(Motion(t, walk.rot, walk.fps, SMPL22, "walk x3"), "skating", ref)
+    _fails(_stretched(walk, 3.0), "skating", ref)
+
+
+def test_foot_skating_four_times_the_corpus_median_fails(walk, ref, calibration):
+    """The issue's yardstick: a skating figure four times the real validation clips' median fails,
+    and so does a real walk whose pelvis travels 40 % further than its steps, which lands there;
+    nothing else gives it away."""
+    median = calibration["thresholds"]["skating"]["median"]
+    assert not P.THRESHOLDS["skating"].passes(4 * median)
+    assert P.THRESHOLDS["skating"].passes(median) and P.assess(walk, ref)["skating"].passed
+    v = P.assess(_stretched(walk, 1.4), ref)
+    assert 4 * median < v["skating"].value < 5 * median
+    assert v.failed() == ["skating"], v.table()
 
 
 def test_short_loop_fails_loops(walk, ref):
@@ -287,7 +360,7 @@ def test_crouched_walk_fails_stature_and_nothing_else_of_the_floor(walk, ref):
     crouched = _crouched(tiled)
     v = _fails(crouched, "stature_w1", ref)
     assert np.median(P.stature(crouched)) < 0.65 < 0.85 < np.median(P.stature(tiled))
-    assert v["stature_w1"].value > 3 * P.THRESHOLDS["stature_w1"].value
+    assert v["stature_w1"].value > 2 * P.THRESHOLDS["stature_w1"].value
     for n in ("ground_contact", "airborne_s", "penetration_m", "upright"):
         assert v[n].passed, (n, v.table())
     assert not P.assess(walk, ref)["stature_w1"].applies  # 25 s: too short to judge
@@ -300,9 +373,9 @@ def test_crumpled_body_fails_nearest_pose(walk, ref):
     rot = walk.rot.clone()
     rot[:, 1:] = folded
     v = _fails(Motion(walk.trans, rot, walk.fps, SMPL22, "crumpled"), "nearest_pose", ref)
-    # random extreme poses sit 3.1-4.2 x as far from the corpus as held-out people (seeds 0-3,
-    # 1.5-3 rad); real lying or crawling poses reach 3.5-4 x (DeepMimic crawl, getup_facedown)
-    assert v["nearest_pose"].value > 3.5
+    # random extreme poses sit 3.0-4.0 x as far from the corpus as held-out people (seeds 0-3,
+    # 1.5-3 rad); real lying or crawling poses reach 3.3-3.8 x (DeepMimic crawl, getup_facedown)
+    assert v["nearest_pose"].value > 1.5 * P.THRESHOLDS["nearest_pose"].value
 
 
 def test_non_finite_motion_fails_finite_and_skips_the_rest(walk, ref):
@@ -393,9 +466,9 @@ def test_verdict_table_and_dict(walk, ref):
     text = v.table()
     assert text.splitlines()[0] == f"plausibility of {WALK} ({walk.duration:.1f} s): PASS"
     assert len(text.splitlines()) == 1 + len(P.THRESHOLDS)
-    assert "n/a" in text and "needs >= 60 s" in text and "<= 3.1 x held-out" in text
+    assert "n/a" in text and "needs >= 60 s" in text and f"<= {P.THRESHOLDS['nearest_pose'].value:g} x held-out" in text
     d = v.to_dict()
-    assert d["ok"] is True and d["measures"]["upright"]["threshold"]["value"] == 0.8
+    assert d["ok"] is True and d["measures"]["upright"]["threshold"]["value"] == P.THRESHOLDS["upright"].value
     json.dumps(d)
 
 

@@ -1,18 +1,23 @@
-"""Where the plausibility thresholds come from: real held-out motion, measured and ruled on.
+"""Where the plausibility thresholds come from: the distribution of real validation motion.
 
-Every threshold of ``lab.eval.plausibility.THRESHOLDS`` follows from the least plausible figure
+Every threshold of ``lab.eval.plausibility.THRESHOLDS`` follows from a quantile of the figures
 that real motion of the CMU corpus's validation split gives its measure, by the margin its rule
-(``RULES``) adds; the test split checks that real motion the rule never saw passes too
-(``lab.eval.plausibility.KNOWN_FAILURES`` are the exceptions, with the reason each threshold
-stays). The figures are:
+(``RULES``) adds: a "<=" measure passes up to a multiple of its 90th percentile, a ">=" measure
+down to its 10th percentile less a margin. So about one real validation clip in ten sits near
+its threshold and a few may fail it, while motion several times as far from the corpus's
+median as real motion goes (a foot-skating figure four times the median) fails. The worst real
+clip plays no part. The figures are:
 
     clips    every per-clip measure of ``assess`` on each clip of >= ``CALIBRATION_MIN_S`` (10 s)
     60s      frozen_s, spread_m and loop on 60-s windows of all the split's clips played back
              to back (``concatenate``)
     300s     speed_w1 and stature_w1 on 300-s windows of the same, 60 s apart
 
-``calibrate()`` recomputes them, the thresholds the rules derive and the test split's failures;
-``python -m lab.eval.calibration --write`` records them clip by clip in
+``calibrate()`` reads the validation split only (choices are made on the validation subjects;
+the test subjects are for scoring, and ``tests/test_plausibility.py`` scores them) and records,
+per measure, the median, 10th and 90th percentile of its figures, the same per category of the
+corpus manifest (clips only: a window mixes activities), and the threshold the rule derives;
+``python -m lab.eval.calibration --write`` writes that, and every figure, to
 ``lab/eval/plausibility_calibration.json``.
 """
 
@@ -26,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..data import load_corpus
+from ..data import corpus_manifest, load_corpus
 from ..geometry.skeleton import SMPL22
 from ..motion import Motion
 from ..utils import atomic_write
@@ -45,7 +50,7 @@ from .plausibility import (
 
 __all__ = [
     "CALIBRATION_JSON", "CALIBRATION_MIN_S", "WINDOWS", "WINDOW_MEASURES", "concatenate", "windows",
-    "calibration_figures", "worst_figure", "rule_threshold", "calibrate", "main",
+    "calibration_figures", "rule_figures", "rule_quantile", "rule_threshold", "calibrate", "main",
 ]
 
 CALIBRATION_JSON = Path(__file__).with_name("plausibility_calibration.json")
@@ -89,7 +94,8 @@ def windows(motion: Motion, seconds: float, stride_s: float) -> list[Motion]:
 
 
 def calibration_figures(split: str, reference: Reference | None = None) -> dict[str, dict[str, dict[str, float]]]:
-    """The real-data figures of ``split`` ("val" or "test" of the CMU corpus):
+    """The real-data figures of ``split`` of the CMU corpus ("val", which ``calibrate`` reads; "test",
+    which only the tests read, to score clips of people no threshold was chosen on):
 
         {"clips": {clip: {measure: value}}      every measure that applies, clips >= 10 s
          "60s":   {window: {measure: value}}    frozen_s, spread_m, loop on 60-s windows
@@ -122,50 +128,71 @@ def _round_out(x: float, op: str) -> float:
     return float(round((math.ceil(x / e - 1e-9) if op == "<=" else math.floor(x / e + 1e-9)) * e, 12))
 
 
-def worst_figure(name: str, figures: dict[str, dict[str, dict[str, float]]]) -> tuple[float, str]:
-    """(value, label) of the least plausible figure of measure ``name`` in ``figures``
-    (``calibration_figures``) over the sources its rule names."""
-    op = THRESHOLDS[name].op
-    vals = [(v[name], label) for kind in RULES[name][0] for label, v in figures[kind].items() if name in v]
+def rule_figures(name: str, figures: dict[str, dict[str, dict[str, float]]]) -> list[tuple[float, str]]:
+    """(value, label) of every figure of measure ``name`` in ``figures`` (``calibration_figures``)
+    over the sources its rule names, clips before windows."""
+    vals = [(v[name], label) for kind in RULES[name].sources for label, v in figures[kind].items() if name in v]
     if not vals:
         raise ValueError(f"no figure of {name} to calibrate on")
-    return min(vals) if op == ">=" else max(vals)
+    return vals
 
 
-def rule_threshold(name: str, worst: float) -> float:
-    """The threshold ``RULES`` gives measure ``name`` from the worst validation figure."""
-    _, how, a = RULES[name]
-    x = worst + a if how == "plus" else worst * a
+def rule_quantile(name: str, figures: dict[str, dict[str, dict[str, float]]]) -> float:
+    """The quantile of measure ``name``'s figures that its rule starts from (``RULES[name].percentile``,
+    linearly interpolated as ``numpy.percentile``)."""
+    return float(np.percentile([v for v, _ in rule_figures(name, figures)], RULES[name].percentile))
+
+
+def rule_threshold(name: str, q: float) -> float:
+    """The threshold ``RULES`` gives measure ``name`` from its quantile figure ``q`` (``rule_quantile``),
+    rounded outwards to 2 significant digits."""
+    r = RULES[name]
+    x = {"plus": q + r.a, "times": q * r.a, "over": q / r.a}[r.how]
     return _round_out(x, THRESHOLDS[name].op)
 
 
-def calibrate(reference: Reference | None = None, write: bool = False) -> dict:
-    """Recompute the real-data figures of the validation and test splits, the thresholds
-    ``RULES`` derives from the validation figures, and whether the test figures pass them.
+def _summary(values: list[float]) -> dict[str, float]:
+    x = np.asarray(values, dtype=np.float64)
+    return {"n": int(len(x)), "median": float(np.median(x)), "p10": float(np.percentile(x, 10)),
+            "p90": float(np.percentile(x, 90))}
 
-    Returns {"figures": {"val": ..., "test": ...} (``calibration_figures``), "thresholds":
-    {measure: {"worst_val", "worst_val_at", "threshold", "stored", "worst_test", "worst_test_at",
-    "test_failures": [labels]}}}. ``write=True`` also writes it to ``CALIBRATION_JSON``.
+
+def calibrate(reference: Reference | None = None, write: bool = False) -> dict:
+    """Recompute the real-data figures of the validation split and the thresholds ``RULES``
+    derives from them.
+
+    Returns {"reference": the corpus reference's figures, "thresholds": {measure: {"op", "rule",
+    "n", "median", "p10", "p90" (over the rule's sources pooled), "by_category": {category:
+    {"n", "median", "p10", "p90"}} (the measure's figures on clips of that manifest category; none
+    for a measure of windows alone), "threshold" (the rule's), "stored" (``THRESHOLDS``'s), "fails"
+    (the validation figures that fail the rule's threshold: labels)}}, "figures": {"val": ...}
+    (``calibration_figures``)}. ``write=True`` also writes it to ``CALIBRATION_JSON``.
     """
     ref = corpus_reference() if reference is None else reference
-    figures = {s: calibration_figures(s, ref) for s in ("val", "test")}
+    val = calibration_figures("val", ref)
+    category = {c["clip"]: c["category"] for c in corpus_manifest()["clips"]}
     rows = {}
     for name, th in THRESHOLDS.items():
         if name == "finite":
             continue
-        w, at = worst_figure(name, figures["val"])
-        tw, tat = worst_figure(name, figures["test"])
-        value = rule_threshold(name, w)
-        fails = [label for kind in RULES[name][0] for label, v in figures["test"][kind].items()
-                 if name in v and not Threshold(name, th.op, value, th.unit, th.why).passes(v[name])]
-        rows[name] = {"op": th.op, "worst_val": w, "worst_val_at": at, "threshold": value, "stored": th.value,
-                      "worst_test": tw, "worst_test_at": tat, "test_failures": fails}
+        r = RULES[name]
+        figs = rule_figures(name, val)
+        value = rule_threshold(name, rule_quantile(name, val))
+        rule = Threshold(name, th.op, value, th.unit, th.why)
+        per: dict[str, list[float]] = {}
+        if "clips" in r.sources:
+            for clip, v in val["clips"].items():
+                per.setdefault(category[clip], []).append(v[name])
+        rows[name] = {"op": th.op, "rule": r.text(), **_summary([v for v, _ in figs]),
+                      "by_category": {c: _summary(x) for c, x in sorted(per.items())},
+                      "threshold": value, "stored": th.value,
+                      "fails": [label for v, label in figs if not rule.passes(v)]}
     result = {"reference": {"nn_heldout_p95_m": ref.nn_heldout_p95, "skate_m_s": ref.skate,
                             "mean_speed_m_s": float(ref.speeds.mean()),
                             "median_stature_m": float(np.median(ref.statures)),
                             "train_clips": ref.clips,
                             "heldout_clips": ref.heldout_clips},
-              "thresholds": rows, "figures": figures}
+              "thresholds": rows, "figures": {"val": val}}
     if write:
         atomic_write(CALIBRATION_JSON, json.dumps(result, indent=1, sort_keys=False) + "\n")
     return result
@@ -181,9 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"reference: {res['reference']}")
     for name, r in res["thresholds"].items():
         flag = "" if r["threshold"] == r["stored"] else f"  (stored {r['stored']:g})"
-        print(f"{name:<15} {r['op']} {r['threshold']:<8g}{flag} val worst {r['worst_val']:.4g} ({r['worst_val_at']}), "
-              f"test worst {r['worst_test']:.4g} ({r['worst_test_at']})"
-              + (f", test fails: {', '.join(r['test_failures'])}" if r["test_failures"] else ""))
+        print(f"{name:<15} {r['op']} {r['threshold']:<8g}{flag} {r['rule']}: val median {r['median']:.4g}, "
+              f"p10 {r['p10']:.4g}, p90 {r['p90']:.4g} ({r['n']} figures, {len(r['fails'])} fail"
+              + (f": {', '.join(r['fails'])}" if r["fails"] else "") + ")")
     return 0
 
 

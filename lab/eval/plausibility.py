@@ -3,7 +3,9 @@
 A generated motion can be finite, keep "moving" and stay inside a wide height band while the
 body floats in mid-air, head down, crumpled. The measures here look at what a viewer sees, on
 SMPL22 joint positions in the world (``Motion.joint_positions()``: Z up, metres, floor z = 0),
-and each has a threshold calibrated on real held-out motion so that real motion passes:
+and each has a threshold calibrated on the distribution of real held-out motion (a margin beyond
+its 90th percentile, or below its 10th), so that typical real motion passes with room and
+motion several times as far from the real median fails:
 
     measure          what                                                          pass if
     finite           every value of trans and rot is finite                         true
@@ -34,9 +36,10 @@ too) ask about a long rollout: a real 10-s clip of one person walking has neithe
 mix of speeds nor the variety of a minute, so they apply to motions of at least 60 s (300 s for
 the speed and stature distributions, which need several activities) and are calibrated on windows of that
 length of real clips played back to back (``lab.eval.calibration.concatenate``). The thresholds
-live in ``THRESHOLDS`` (the real-data figures they come from in its comments; ``RULES`` says how
-each follows from the validation split's worst figure); ``lab.eval.calibration`` recomputes the
-figures and ``lab/eval/plausibility_calibration.json`` records them clip by clip
+live in ``THRESHOLDS`` (the validation figures' median and the percentile they come from in its
+comments; ``RULES`` says how each follows from a percentile of the validation split's figures);
+``lab.eval.calibration`` recomputes the figures and ``lab/eval/plausibility_calibration.json``
+records them clip by clip, with their distribution per category of activity
 (``python -m lab.eval.calibration --write``).
 
 The reference data (``corpus_reference``: the training corpus's poses (``NearestPoses``), its foot
@@ -71,7 +74,7 @@ from ..motion import Motion
 from .metrics import motion_energy
 
 __all__ = [
-    "FPS", "LONG_S", "SPEED_LONG_S", "MIN_SECONDS", "Threshold", "THRESHOLDS", "RULES", "KNOWN_FAILURES", "Measure",
+    "FPS", "LONG_S", "SPEED_LONG_S", "MIN_SECONDS", "Threshold", "THRESHOLDS", "Rule", "RULES", "Measure",
     "Verdict", "Reference", "joints", "lowest_joint_height", "heading", "heading_free_pose", "ground_contact",
     "longest_airborne", "floor_penetration", "stature", "stature_distance", "upright_fraction", "foot_skating",
     "jitter", "nearest_pose_distances", "nearest_pose_p95", "longest_frozen", "pelvis_speed", "speed_distance",
@@ -520,65 +523,79 @@ class Threshold:
         raise ValueError(f"threshold {self.name}: op must be '>=' or '<=', got {self.op!r}")
 
 
-# What each measure is calibrated on and how its threshold follows from the worst validation
-# figure w (``lab.eval.calibration``): "clips" = validation clips of >= 10 s, "60s" / "300s" =
-# windows of that length of all validation clips played back to back (``concatenate``); the margin is
-# w + a ("plus"), w * a ("times"); the result is rounded outwards to 2 significant digits.
-RULES: dict[str, tuple[tuple[str, ...], str, float]] = {
-    "ground_contact": (("clips",), "plus", -0.15),
-    "airborne_s": (("clips",), "times", 2.0),
-    "penetration_m": (("clips",), "times", 2.0),
-    "upright": (("clips",), "plus", -0.2),
-    "skating": (("clips",), "times", 2.5),
-    "jitter": (("clips",), "times", 1.5),
-    "nearest_pose": (("clips",), "times", 1.75),
-    "frozen_s": (("clips", "60s"), "times", 3.0),
-    "speed_w1": (("300s",), "times", 1.5),
-    "stature_w1": (("300s",), "times", 2.0),
-    "spread_m": (("60s",), "times", 0.5),
-    "loop": (("60s",), "times", 2.0),
+@dataclass(frozen=True)
+class Rule:
+    """How a measure's threshold follows from the validation split's figures: the ``percentile``-th
+    percentile q of its figures over ``sources`` ("clips": validation clips of >= 10 s; "60s",
+    "300s": windows of that length of all validation clips played back to back), then q + a
+    ("plus"), q * a ("times") or q / a ("over"), rounded outwards to 2 significant digits
+    (``lab.eval.calibration.rule_threshold``)."""
+
+    sources: tuple[str, ...]
+    percentile: float
+    how: str
+    a: float
+
+    def text(self) -> str:
+        """The rule in a few characters: "1.5 x p90", "p10 - 0.1", "p10 / 1.5"."""
+        q = f"p{self.percentile:g}"
+        if self.how == "plus":
+            return f"{q} {'-' if self.a < 0 else '+'} {abs(self.a):g}"
+        return f"{self.a:g} x {q}" if self.how == "times" else f"{q} / {self.a:g}"
+
+
+# "<=" measures: 1.5 x their 90th percentile, 2 x for the longest events (airborne_s, frozen_s:
+# the longest of many grows with a motion's length, and a 10-minute rollout is many clips long);
+# the fractions ground_contact and upright: 10th percentile - 0.1 (both sit at 1 for most real
+# clips, so a multiple would say nothing); penetration_m (a negative depth): 1.5 x its 10th
+# percentile; spread_m: its 10th percentile / 1.5.
+RULES: dict[str, Rule] = {
+    "ground_contact": Rule(("clips",), 10, "plus", -0.1),
+    "airborne_s": Rule(("clips",), 90, "times", 2.0),
+    "penetration_m": Rule(("clips",), 10, "times", 1.5),
+    "upright": Rule(("clips",), 10, "plus", -0.1),
+    "skating": Rule(("clips",), 90, "times", 1.5),
+    "jitter": Rule(("clips",), 90, "times", 1.5),
+    "nearest_pose": Rule(("clips",), 90, "times", 1.5),
+    "frozen_s": Rule(("clips", "60s"), 90, "times", 2.0),
+    "speed_w1": Rule(("300s",), 90, "times", 1.5),
+    "stature_w1": Rule(("300s",), 90, "times", 1.5),
+    "spread_m": Rule(("60s",), 10, "over", 1.5),
+    "loop": Rule(("60s",), 90, "times", 1.5),
 }
-# The calibrated thresholds (``lab.eval.calibration.calibrate`` derives them; ``plausibility_calibration.json``
-# records every figure). In the comments: the worst figure on the validation split (17 clips of
-# >= 10 s; 13 windows of 60 s; 9 windows of 300 s, 60 s apart), then the same on the test split
-# (37 clips, 17 and 13 windows).
+# The calibrated thresholds (``lab.eval.calibration.calibrate`` derives them by ``RULES``;
+# ``plausibility_calibration.json`` records every figure and the distributions per category).
+# In the comments: the validation figures' median and the percentile the rule starts from.
 THRESHOLDS: dict[str, Threshold] = {t.name: t for t in (
     Threshold("finite", ">=", 1.0, "", "every value finite"),
-    # val 0.946 (56_06 vignettes), test 0.967 (120_15 Mickey surprised)
-    Threshold("ground_contact", ">=", 0.79, "", "worst real validation clip - 0.15"),
-    # val 0.47 s (56_06 vignettes with skips and leaps), test 0.33 s (133_03 walk jump)
-    Threshold("airborne_s", "<=", 0.94, "s", "2 x the worst real validation clip"),
-    # val -0.052 m (15_01 walk/wander), test -0.028 m (103_02 range of motion)
-    Threshold("penetration_m", ">=", -0.11, "m", "2 x the worst real validation clip"),
-    # val 1.0 (every clip), test 0.927 (120_02 gorilla walk)
-    Threshold("upright", ">=", 0.8, "", "worst real validation clip - 0.2"),
-    # val 1.90 (56_01 walk around), test 2.96 (139_13 run in circles); 90_26/90_27 fail (KNOWN_FAILURES)
-    Threshold("skating", "<=", 4.8, "x corpus", "2.5 x the worst real validation clip"),
-    # val 1.90 (56_02 vignettes), test 1.40 (139_21 range of motion); per-frame noise of 1° on every joint: 3.8
-    Threshold("jitter", "<=", 2.9, "", "1.5 x the worst real validation clip"),
-    # val 1.74 (124_07 baseball swing), test 2.15 (120_03 Mickey cast spell)
-    Threshold("nearest_pose", "<=", 3.1, "x held-out", "1.75 x the worst real validation clip"),
-    # val 2.87 s (window 600-660 s), test 7.27 s (120_21 robot, standing still)
-    Threshold("frozen_s", "<=", 8.6, "s", "3 x the worst real validation clip or 60-s window"),
-    # val 0.276 m/s (window 60-360 s), test 0.294 m/s (0-300 s); a still body: 0.557 (the corpus's mean speed)
-    Threshold("speed_w1", "<=", 0.42, "m/s", "1.5 x the worst real validation 300-s window"),
-    # val 0.038 m (window 0-300 s), test 0.059 m (720-1020 s): 2x, since 1.5x (0.057) fails that
-    # test window; the corpus's median stature is 0.89 m. Seen failing: rollouts whose legs
-    # settle into crouches and lunges, 0.10-0.70; a real walk with hips and knees bent into a
-    # crouch (median stature 0.57 m), 0.27
-    Threshold("stature_w1", "<=", 0.076, "m", "2 x the worst real validation 300-s window"),
-    # val 0.071 m (window 600-660 s), test 0.090 m (660-720 s)
-    Threshold("spread_m", ">=", 0.035, "m", "half the worst real validation 60-s window"),
-    # val 0.175 (window 600-660 s), test 0.089 (660-720 s); a 1-s segment tiled: ~1
-    Threshold("loop", "<=", 0.36, "", "2 x the worst real validation 60-s window"),
+    # val clips: median 1, p10 0.989; vignettes with skips and leaps: 0.95
+    Threshold("ground_contact", ">=", 0.88, "", "10th percentile of real validation clips - 0.1"),
+    # val clips: median 0 s, p90 0.26 s; the longest, a leap in vignettes: 0.47 s; a 1-s hop fails
+    Threshold("airborne_s", "<=", 0.52, "s", "2 x the 90th percentile of real validation clips"),
+    # val clips: median -0.005 m, p10 -0.021 m; a walk 5 cm through the floor fails
+    Threshold("penetration_m", ">=", -0.032, "m", "1.5 x the 10th percentile of real validation clips"),
+    # val clips: median 1, p10 1 (no validation clip has its head below its pelvis)
+    Threshold("upright", ">=", 0.9, "", "10th percentile of real validation clips - 0.1"),
+    # val clips: median 1.37, p90 1.87; four times the median (5.5) fails, and so does a glide.
+    # Runs slide more than walks: the two validation runs of >= 8 s reach 3.6-3.8 and fail
+    Threshold("skating", "<=", 2.9, "x corpus", "1.5 x the 90th percentile of real validation clips"),
+    # val clips: median 1.21, p90 1.47; per-frame noise of 1° on every joint: 3.7
+    Threshold("jitter", "<=", 2.2, "", "1.5 x the 90th percentile of real validation clips"),
+    # val clips: median 0.78, p90 1.22; random extreme poses: 3.0-4.0
+    Threshold("nearest_pose", "<=", 1.9, "x held-out", "1.5 x the 90th percentile of real validation clips"),
+    # val clips and 60-s windows: median 0 s, p90 2.87 s; a clip of standing still: 4.2 s; a range
+    # of motion held still for 6.7 s fails
+    Threshold("frozen_s", "<=", 5.8, "s", "2 x the 90th percentile of real validation clips and 60-s windows"),
+    # val 300-s windows: median 0.134 m/s, p90 0.195 m/s; a still body: 0.44 (the corpus's mean speed)
+    Threshold("speed_w1", "<=", 0.3, "m/s", "1.5 x the 90th percentile of real validation 300-s windows"),
+    # val 300-s windows: median 0.024 m, p90 0.061 m; the corpus's median stature is 0.89 m; a real
+    # walk with hips and knees bent into a crouch (median stature 0.57 m): 0.28
+    Threshold("stature_w1", "<=", 0.092, "m", "1.5 x the 90th percentile of real validation 300-s windows"),
+    # val 60-s windows: median 0.126 m, p10 0.094 m
+    Threshold("spread_m", ">=", 0.062, "m", "the 10th percentile of real validation 60-s windows / 1.5"),
+    # val 60-s windows: median 0.032, p90 0.087; a 1-s segment tiled: ~1
+    Threshold("loop", "<=", 0.14, "", "1.5 x the 90th percentile of real validation 60-s windows"),
 )}
-# Real test clips of >= 10 s that fail a calibrated threshold, and why the threshold stays.
-KNOWN_FAILURES: dict[str, tuple[str, str]] = {
-    "90_26": ("skating", "'fwd ball walk' (subject 90 also performs a moonwalk): the body glides on the balls of the "
-                         "feet, its most planted foot joint sliding at 0.7 m/s (8.2 x corpus); a threshold above it "
-                         "would pass a standing pose glided at 1 m/s"),
-    "90_27": ("skating", "'bwk ball walk', the same glide backwards (10 x corpus)"),
-}
 # measure -> the motion needs at least this many seconds
 LONG_MEASURES = {"speed_w1": SPEED_LONG_S, "stature_w1": SPEED_LONG_S, "spread_m": LONG_S, "loop": LONG_S}
 
