@@ -88,8 +88,8 @@ def test_short_rollout_finite_seeded_moving(model, seed_run, ref):
     for m in a + c:
         assert len(m) == N + 1
         assert torch.isfinite(m.trans).all() and torch.isfinite(m.rot).all()
-        # still moving in the last 5 s: not one 1-s window frozen there (``longest_frozen``; the
-        # worst real clip's longest frozen stretch is a third of the calibrated threshold)
+        # still moving in the last 5 s: not one 1-s window frozen there (``longest_frozen``; 5 s is
+        # below the calibrated threshold and above the real validation clips' 90th percentile, 2.9 s)
         assert longest_frozen(m[-150:]) < min(5.0, THRESHOLDS["frozen_s"].value)
 
 

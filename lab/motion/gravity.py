@@ -25,9 +25,11 @@ clips through the rule). Shorter clips hold longer stretches -- flips of up to 0
 test split, and 2 s in CMU subject 83's steps onto a platform, which a flat floor cannot have.
 Nothing happens while any joint is between ``sink_m`` below and ``air_m`` above the floor (the
 deepest joint of those clips: 0.067 m below), and a fall that starts after 0.6 s reaches
-``air_m`` in 0.15 s (from 0.2 m), inside the airborne measure's 0.94 s. The paper has no such
-constraint; ``lab.generate.rollout`` applies ``GRAVITY`` unless called with ``gravity=None``, and
-``lab/pretrained/README.md`` records the benchmark with and without it.
+``air_m`` in 0.15 s (from 0.2 m): about 0.75 s in the air, longer than the airborne measure's
+threshold (``lab.eval.plausibility.THRESHOLDS``), so a hover the rule ends still fails that
+measure. The paper has no such constraint; ``lab.generate.rollout`` applies ``GRAVITY`` unless
+called with ``gravity=None``, and ``lab/pretrained/README.md`` records the benchmark with and
+without it.
 
 The reference loop (``lab.generate``) counts and falls with this one ``Fall``, measuring l_t with
 ``lab.models.common.lowest_joint_drop`` (torch, batched); the compiled loop
