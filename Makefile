@@ -17,7 +17,7 @@ ROOT_FLAG := $(if $(filter 0,$(shell id -u)),--allow-root,)
 TORCH ?=
 TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 
-.PHONY: lab lab-student test test-all venv notebooks student site samples corpus pretrained benchmark constraints clean
+.PHONY: lab lab-student test test-all venv notebooks student site samples corpus pretrained benchmark benchmark-test constraints clean
 
 venv: $(VENV)/.installed
 
@@ -74,13 +74,17 @@ pretrained: venv
 	$(PY) -m lab.pretrained.train_shipped
 
 # Speed against the machine's limit (generation, about 2 min; training old vs new, about 6 min),
-# then the 10-minute rollouts (about 27 min alone).
+# then the 10-minute rollouts from the validation subjects' seeds with every target and its verdict.
 # `make benchmark BENCH_ARGS="--minutes 1 --max-clips 6"` for a quick look at the rollouts
 BENCH_ARGS ?=
 benchmark: venv
 	$(PY) benchmarks/generation_speed.py
 	$(PY) benchmarks/training_speed.py
 	$(PY) benchmarks/perpetual_rollout.py $(BENCH_ARGS)
+
+# The test subjects, scored once per shipped model and recorded in lab/pretrained/README.md.
+benchmark-test: venv
+	$(PY) benchmarks/perpetual_rollout.py --split test --record
 
 constraints: venv
 	{ head -n 2 constraints.txt; $(PY) -m pip freeze --exclude-editable | sed 's/+cpu$$//'; } > constraints.new && mv constraints.new constraints.txt

@@ -55,7 +55,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from lab.data import load_corpus
+from lab.data import corpus_manifest, load_corpus
 from lab.eval import benchmark as E
 from lab.eval import realism as R
 from lab.eval.calibration import concatenate
@@ -358,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
     train_clips = load_corpus("train", fps=fps)
     clf = R.two_sample_test(features[::2], features[1::2], train_clips[::2], split_clips)
     control = R.classifier_controls(train_clips if full else E.evenly(train_clips, 60), split_clips)
-    cats = {c.name: c.category for c in seeds}
+    cats = {c["clip"]: c["category"] for c in corpus_manifest()["clips"]}
     response_seeds = E.evenly(R.response_seeds([(m, cats[m.name]) for m in split_clips]), args.max_clips)
     response = R.response_summary(R.seed_response(model, response_seeds, seed=args.seed, progress=not args.no_progress))
     runs = [c for c in split_clips if cats[c.name] == "run" and c.duration >= R.PREFIX_S]

@@ -157,7 +157,8 @@ print("lag-1 autocorrelation of the posterior means, median over dims:",
 # $z$), measured by the plausibility verdict of section 2.
 
 # %%
-# NBVAL_IGNORE_OUTPUT: three minutes amplify float rounding, so the last digit of these figures
+# NBVAL_IGNORE_OUTPUT
+# Three minutes amplify float rounding, so the last digit of these figures
 # moves with the CPU's float kernels (the cell below checks the verdicts, which do not)
 walk_seed = load_sample("walk").resample(FPS)[:1]
 ref_c = benchmark_reference(FPS)
@@ -300,7 +301,8 @@ print(f"{len(long) - 1} frames ({minutes} min) in {took:.1f} s = {(len(long) - 1
 # constructed bad motion (`tests/test_plausibility.py`).
 
 # %%
-# NBVAL_IGNORE_OUTPUT: ten minutes amplify float rounding, so the last digit of a figure moves
+# NBVAL_IGNORE_OUTPUT
+# Ten minutes amplify float rounding, so the last digit of a figure moves
 # with the CPU's float kernels (the verdict below does not)
 v_walk = assess(long)
 print(v_walk.table())

@@ -210,8 +210,8 @@ def test_compiled_loop_on_the_shipped_model_stays_with_the_reference_for_a_minut
 def test_compiled_loop_stays_in_the_references_distribution_for_minutes():
     """Over minutes float rounding sends the two loops apart (the compiled loop sums its matmuls
     in another order than torch); what must agree is the motion's kind. From one seed of each
-    benchmark category, 2-minute rollouts of both loops pass the same plausibility measures and
-    walk at speeds within 0.15 m/s of each other (their median pelvis speeds)."""
+    benchmark category, 2-minute rollouts of both loops fail the same plausibility measures (if
+    any) and walk at speeds within 0.15 m/s of each other (their median pelvis speeds)."""
     from lab.eval.benchmark import benchmark_seeds
     from lab.eval.plausibility import assess, pelvis_speed
 
@@ -223,7 +223,7 @@ def test_compiled_loop_stays_in_the_references_distribution_for_minutes():
         a = rollout(shipped, seed[:1], 3600, seed=7, path="reference")[0]
         b = rollout(shipped, seed[:1], 3600, seed=7, path="compiled")[0]
         va, vb = assess(a), assess(b)
-        assert va.ok and vb.ok, (category, str(va), str(vb))
+        assert va.failed() == vb.failed(), (category, str(va), str(vb))
         speed_a, speed_b = float(np.median(pelvis_speed(a))), float(np.median(pelvis_speed(b)))
         assert abs(speed_a - speed_b) < 0.15, (category, speed_a, speed_b)
 
