@@ -95,13 +95,14 @@ def worker(steps: int, path: str | None, steady: bool, threads: int, chunk: int 
 
 
 def _unpack(commit: str, into: Path) -> Path:
-    """``lab/`` and ``data_samples/`` of ``commit`` under ``into``."""
+    """``lab/`` of ``commit`` under ``into``, beside this checkout's ``data_samples/`` (a link): the
+    old lab and today's train on the same clips, whatever the corpus held at ``commit``."""
     archive = into / "tree.tar"
     with archive.open("wb") as f:
-        subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", commit, "lab", "data_samples"],
-                       stdout=f, check=True)
+        subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", commit, "lab"], stdout=f, check=True)
     with tarfile.open(archive) as tar:
         tar.extractall(into / "tree", filter="data")
+    (into / "tree" / "data_samples").symlink_to(ROOT / "data_samples", target_is_directory=True)
     return into / "tree"
 
 

@@ -330,19 +330,31 @@ def test_train_out_of_gpu_memory_is_an_error_line(tmp_path, monkeypatch, capsys)
                                        "fewer --samples (generate)")
 
 
+# The child reports its own high-water mark (VmHWM) as it exits. The resource usage wait4 returns
+# would not do: a child forked from a large pytest process keeps that process's peak across exec,
+# so in the full suite it reads the test runner's memory, not the command's.
+_HWM_CHILD = """import atexit, re, runpy, sys
+report = sys.argv.pop(1)
+def write_peak():
+    status = open("/proc/self/status").read()
+    open(report, "w").write(re.search(r"VmHWM:\\s+(\\d+) kB", status).group(1))
+atexit.register(write_peak)
+sys.argv[0] = "lab"
+runpy.run_module("lab", run_name="__main__", alter_sys=True)
+"""
+
+
 def _peak_of(argv, tmp_path) -> tuple[float, float, str]:
     """(the peak memory the command printed, its measured peak resident set, its stdout), in bytes."""
-    log = tmp_path / "stdout.txt"
+    log, report = tmp_path / "stdout.txt", tmp_path / "peak_kb.txt"
     with open(log, "w") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "lab", *argv], stdout=out, stderr=subprocess.DEVNULL,
-                                env=ENV, cwd=ROOT)
-        _, status, usage = os.wait4(proc.pid, 0)  # this child's own peak, not that of every child so far
-        proc.returncode = os.waitstatus_to_exitcode(status)
+        proc = subprocess.run([sys.executable, "-c", _HWM_CHILD, str(report), *argv], stdout=out,
+                              stderr=subprocess.DEVNULL, env=ENV, cwd=ROOT)
     text = log.read_text()
     assert proc.returncode == 0, text
     number, unit = re.search(r"peak memory about ([0-9.]+) (MB|GB)", text).groups()
     estimate = float(number) * {"MB": 1e6, "GB": 1e9}[unit]
-    return estimate, usage.ru_maxrss * 1024.0, text
+    return estimate, float(report.read_text()) * 1024.0, text
 
 
 @pytest.mark.slow

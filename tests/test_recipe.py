@@ -37,16 +37,17 @@ def test_both_scripts_train_and_measure_with_the_one_evaluator():
 
 
 def test_the_ablation_measures_the_stored_tables_windows_and_figures():
-    """The ablation's selection (256 validation windows, evenly spaced test clips) is the one its
-    stored rows were measured on: the trivial predictors, which need no training, score on it what
+    """The ablation's selection (256 windows of the validation subjects the table records, evenly
+    spaced clips) is the one its stored rows were measured on: the trivial predictors, which need no training, score on it what
     ABLATION.json holds; a row's figures are the stored rows' fields."""
     torch.set_num_threads(1)
     model = load_pretrained()
-    windows = R.sampled_windows("val")
+    table = json.loads((RA.PRETRAINED_DIR / "ABLATION.json").read_text())
+    stored = table["rows"]
+    windows = R.sampled_windows("val", subjects=table["settings"]["window_subjects"])
     seeds = R.corpus_seeds("test", 2)
     assert windows.shape == (256, TRAIN_CONFIG.seq_len, 135) and [s.source for s in seeds] == ["cmu test"] * 2
     f = R.measure(model, windows, seeds, 0.05, benchmark_reference(), gravity=None, samples=2)
-    stored = json.loads((RA.PRETRAINED_DIR / "ABLATION.json").read_text())["rows"]
     for trivial in ("copy last frame", "constant velocity"):
         for row in stored:
             assert f.one_step[trivial] == pytest.approx(row["one_step"][trivial], rel=1e-5), trivial

@@ -35,7 +35,8 @@ from pathlib import Path
 import torch
 from tqdm.auto import tqdm
 
-from ..data import load_corpus
+from ..data import corpus_manifest, load_corpus
+from ..data.corpus import SPLIT_SUBJECTS
 from ..eval.benchmark import benchmark_reference
 from ..models.pose_prior import load_pose_prior
 from ..runs.recipe import RecipeFigures, corpus_seeds, measure, recipe_configs, sampled_windows, train_recipe
@@ -105,8 +106,10 @@ def _table(rows: list[dict]) -> list[str]:
     return lines
 
 
-def to_markdown(rows: list[dict], args, split: str = "val") -> str:
-    """The table of ``rows``; ``split``: the subjects the rollouts' seeds came from."""
+def to_markdown(rows: list[dict], args, split: str = "val", corpus: str | None = None) -> str:
+    """The table of ``rows``; ``split``: the subjects the rollouts' seeds came from; ``corpus``: the
+    first hex digits of the sha256 of the corpus they were measured on (said when not today's)."""
+    shipped = corpus_manifest()["motion_sha256"]
     return "\n".join([
         "# What each option of the shipped recipe buys",
         "",
@@ -120,31 +123,41 @@ def to_markdown(rows: list[dict], args, split: str = "val") -> str:
         "docstring. "
         "A short schedule: compare rows with each other, not with the shipped model's figures. "
         "Recipes r1 and r2 were shipped before the current one (`docs/history/RECIPES.md`).",
+        *(["", f"Measured on an earlier corpus (`motion.npz` sha256 `{corpus}...`), not the one that ships "
+               "now, and judged by the plausibility thresholds of that time; run every row again to measure "
+               "them on today's."] if corpus and not shipped.startswith(corpus) else []),
         "",
         *_table(rows),
     ]) + "\n"
 
 
-def read_rows(path: Path, settings: dict, any_split: bool = False) -> tuple[dict[str, dict], str | None, str]:
+def read_rows(path: Path, settings: dict, any_split: bool = False) -> tuple[dict[str, dict], str | None, dict]:
     """The stored rows of ``path`` (a table's JSON) by name, its note on them (None if it has
-    none) and the split their seeds came from; ({}, None, the settings' split) if there is no
-    file. Raises ValueError naming the file if it is unreadable or was measured with other
-    ``settings`` (``any_split``: whatever its split, for rendering a stored table)."""
+    none) and the settings they were measured with (their split filled in); ({}, None,
+    ``settings``) if there is no file. Raises ValueError naming the file if it is unreadable or was measured with other
+    ``settings`` (``any_split``: whatever its split and corpus, for rendering a stored table)."""
     if not path.exists():
-        return {}, None, settings["split"]
+        return {}, None, settings
     try:
         stored = json.loads(path.read_text())
         rows, was = stored["rows"], dict(stored["settings"])
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ValueError(f"{path}: not a stored ablation table ({e})") from None
     split = was.get("split", "test")  # tables stored before the seeds moved to validation
-    if {**was, "split": split} != (settings if not any_split else {**settings, "split": split}):
+    loose = ("split", "corpus", "window_subjects") if any_split else ()
+    if {k: v for k, v in {**was, "split": split}.items() if k not in loose} != {
+            k: v for k, v in settings.items() if k not in loose}:
         raise ValueError(f"{path}: its rows were measured with {was}, this run uses {settings}; "
                          "run every row (no --rows) or use the stored settings")
-    return {r["name"]: r for r in rows}, stored.get("note"), split
+    return {r["name"]: r for r in rows}, stored.get("note"), {**was, "split": split}
 
 
 SEED_SPLIT = "val"  # the rows' rollouts start from these subjects' clips: choices are made on validation
+
+
+def window_subjects() -> list[int]:
+    """The subjects whose clips the rows' one-step windows come from: the validation subjects."""
+    return sorted(SPLIT_SUBJECTS["val"])
 SPLIT_NAMES = {"val": "validation", "test": "test"}
 
 
@@ -160,7 +173,7 @@ def measure_rows(rows: list[tuple[str, dict, dict]], args) -> dict[str, dict]:
     """Train and measure each (name, model options, train options) row; {name: row}."""
     done = {}
     train_clips = load_corpus("train", fps=FPS)
-    windows = sampled_windows("val")
+    windows = sampled_windows("val", subjects=window_subjects())
     seeds = corpus_seeds(SEED_SPLIT, args.seeds)
     prior = load_pose_prior(args.pose_prior)
     reference = benchmark_reference(FPS)
@@ -191,12 +204,13 @@ def main(argv: list[str] | None = None) -> int:
     store = out.with_suffix(".json")
     check_writable(out, what="ablation table")
     check_writable(store, what="ablation rows")
-    settings = {"steps": args.steps, "seeds": args.seeds, "minutes": args.minutes, "split": SEED_SPLIT}
+    settings = {"steps": args.steps, "seeds": args.seeds, "minutes": args.minutes, "split": SEED_SPLIT,
+                "corpus": corpus_manifest()["motion_sha256"][:16], "window_subjects": window_subjects()}
     todo = list(range(len(ROWS))) if args.rows is None else sorted(set(args.rows))
     if any(not 0 <= i < len(ROWS) for i in todo):
         ap.error(f"--rows: the table has rows 0..{len(ROWS) - 1}")
     try:
-        done, note, split = ({}, None, SEED_SPLIT) if args.rows is None else read_rows(store, settings, not todo)
+        done, note, was = ({}, None, settings) if args.rows is None else read_rows(store, settings, not todo)
     except ValueError as e:
         ap.error(str(e))
     missing = [name for i, (name, _, _) in enumerate(ROWS) if i not in todo and name not in done]
@@ -207,8 +221,9 @@ def main(argv: list[str] | None = None) -> int:
         done.update(measure_rows([ROWS[i] for i in todo], args))
     rows = [done[name] for name, _, _ in ROWS]
     kept = {"note": note} if note and len(todo) < len(ROWS) else {}  # a note on the rows not re-run
-    atomic_write(store, json.dumps({"settings": {**settings, "split": split}, "rows": rows, **kept}, indent=1) + "\n")
-    atomic_write(out, to_markdown(rows, args, split))
+    measured = was if not todo else settings  # rendering alone keeps what the rows were measured with
+    atomic_write(store, json.dumps({"settings": measured, "rows": rows, **kept}, indent=1) + "\n")
+    atomic_write(out, to_markdown(rows, args, measured["split"], measured.get("corpus")))
     print(f"wrote {out} and {store}")
     return 0
 

@@ -83,11 +83,19 @@ def train_recipe(model_config: VRNNConfig, train_config: TrainConfig, clips: lis
     return model, result, time.perf_counter() - t
 
 
-def sampled_windows(split: str, n: int = 256, seq_len: int = TRAIN_CONFIG.seq_len) -> torch.Tensor:
+def sampled_windows(split: str, n: int = 256, seq_len: int = TRAIN_CONFIG.seq_len,
+                    subjects: list[int] | None = None) -> torch.Tensor:
     """(n, seq_len, 135) windows drawn at random (generator seeded with ``SEED``, rotated about Z
     as the shipped recipe trains) from the canonical clips of the corpus's ``split``, prepared as
-    the shipped recipe prepares its training clips (floor height, no mirror images)."""
-    clips = prepare_clips(load_corpus(split, fps=FPS), FPS, mirror=False, floor_height=MODEL_CONFIG.floor_height)
+    the shipped recipe prepares its training clips (floor height, no mirror images).
+    ``subjects``: only these subjects' clips (the subjects a stored table was measured on)."""
+    clips = load_corpus(split, fps=FPS)
+    if subjects is not None:
+        subject = {c["clip"]: c["subject"] for c in corpus_manifest()["clips"]}
+        clips = [m for m in clips if subject[m.name] in set(subjects)]
+        if not clips:
+            raise ValueError(f"sampled_windows: the corpus's {split} split holds no clip of subjects {subjects}")
+    clips = prepare_clips(clips, FPS, mirror=False, floor_height=MODEL_CONFIG.floor_height)
     return sample_batch(clips, n, seq_len, torch.Generator().manual_seed(SEED), MODEL_CONFIG.rotate_z)
 
 
