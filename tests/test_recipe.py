@@ -38,8 +38,8 @@ def test_both_scripts_train_and_measure_with_the_one_evaluator():
 
 def test_the_ablation_measures_the_stored_tables_windows_and_figures():
     """The ablation's selection (256 windows of the validation subjects the table records, evenly
-    spaced clips) is the one its stored rows were measured on: the trivial predictors, which need no training, score on it what
-    ABLATION.json holds; a row's figures are the stored rows' fields."""
+    spaced clips) is the one its stored rows were measured on: the trivial predictors, which need
+    no training, score on it what ABLATION.json holds; a row's figures are the stored rows' fields."""
     torch.set_num_threads(1)
     model = load_pretrained()
     table = json.loads((RA.PRETRAINED_DIR / "ABLATION.json").read_text())
