@@ -95,8 +95,10 @@ ax.legend()
 fig.tight_layout()
 
 # %% [markdown]
-# Walking dominates (as in CMU and AMASS); dance, sport, jumps, runs, acrobatics and everyday
-# actions are minutes each. A model trained on this will walk best.
+# Walking is half of it (as in CMU and AMASS); sport and "other" (actors' gestures and
+# pantomime that no category's words name) are about half an hour each, dance and everyday actions
+# about twelve minutes, jumps ten, runs four and acrobatics two. A model trained on this will walk
+# best.
 #
 # **Split by subject, never by clip.** Two clips of one person share that person's body and
 # style; a test set that shares subjects with training measures memory, not generalisation.

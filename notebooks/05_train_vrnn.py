@@ -104,8 +104,9 @@ ship_tc = train_config_from_dict(info["train_config"])
 # choices, so they live in the model's config (`lab.motion.features.FeatureConfig`), where
 # training and `rollout` both read them.
 #
-# The shipped model learned from the **CMU corpus's training subjects** (notebook 02b), about
-# 100 minutes of motion. Section 4 trains a small model in a few minutes, so it uses a few walking
+# The shipped model learned from the **CMU corpus's training subjects** (notebook 02b) as they
+# were when it was trained, about 100 minutes of motion (the training subjects now hold about 200:
+# the corpus grew after it was trained). Section 4 trains a small model in a few minutes, so it uses a few walking
 # clips of the same corpus.
 
 # %%
@@ -694,7 +695,7 @@ for name, m in [("ours", ours), ("shipped", theirs)]:
 # from the body. The shipped model keeps walking, a little faster than the seed (which walks at
 # 0.93 m/s; the shipped model covers about 12 m of path in the 10 s), feet on the floor, leaning
 # forward a little in the last seconds; its path goes 7 m out and curves back. The two move
-# about equally (last-5-s pose spread 0.22-0.24 × the data's). Notebook 06 asks the same over
+# about equally (last-5-s pose spread 0.20-0.22 × the data's). Notebook 06 asks the same over
 # ten minutes, with numbers.
 
 # %%
