@@ -46,12 +46,15 @@
 #    next to the real clip (`lab.apps.rollout_app`); how fast do samples from one frame part ways?
 # 2. a **10-minute** rollout from the walk clip: the plausibility verdict, snapshots once a
 #    minute, the nearest activity of the corpus per minute, and the whole rollout in the player;
-# 3. the same from held-out clips: the DeepMimic test clips and clips of the CMU corpus's test
-#    subjects;
-# 4. what the verdicts say, including what still fails.
+# 3. the same from held-out clips: the DeepMimic test clips and clips of the CMU corpus's
+#    validation subjects;
+# 4. what a viewer sees: the gait beside the real clip, every 0.2 s; the limbs' speed against the
+#    body's (gait energy); whether the motion follows its seed; a classifier as the viewer;
+# 5. what the measures say, including what still fails.
 #
 # The same from a terminal: `python -m lab generate --seed-clip walk --minutes 10 --out walk10.npz`;
-# the full evaluation over every test seed is `make benchmark` (`benchmarks/perpetual_rollout.py`).
+# the full evaluation over every validation seed is `make benchmark` (`benchmarks/perpetual_rollout.py`;
+# the test subjects are scored once per shipped model, by `make benchmark-test`).
 
 # %% [markdown] tags=["header"]
 # **Learning goals.**
@@ -59,6 +62,7 @@
 # - generate rollouts of any length from any seed frame, with the widget panel and with `lab.generate.rollout`
 # - measure how fast samples from one frame diverge, against the distance of two unrelated real poses
 # - read the plausibility verdict of a 10-minute rollout measure by measure, with snapshots and the per-minute activity timeline
+# - watch the gait beside the real clip every 0.2 s, and measure what the eye sees: gait energy, the seed response, a classifier test
 # - say what holds of the paper's claim of unbounded, varied, natural motion for the shipped model, and what fails
 #
 # **Prerequisites.** 05 (the model and where z comes from); 07 explains the metrics in more depth, 02b the corpus.
@@ -78,13 +82,16 @@ from IPython.display import Image, display
 
 from lab.apps.rollout_app import RolloutApp, RolloutRequest, make_rollouts, rollout_each
 from lab.data import TEST, corpus_manifest, load_corpus, load_sample
+from lab.eval import realism
 from lab.eval.benchmark import (
+    GAIT_RANGE,
     benchmark_reference,
     deepmimic_category,
     distinct_categories,
     divergence_curve,
     divergence_time,
     evaluate_rollout,
+    evenly,
     median_speed,
     plot_timeline,
 )
@@ -99,7 +106,7 @@ from lab.eval.rollout_stats import (
 from lab.generate import rollout
 from lab.models import load_pretrained
 from lab.utils import seed_everything
-from lab.viz import MotionPlayer, plot_frames, plot_trajectory
+from lab.viz import MotionPlayer, plot_frames, plot_gait_strip, plot_trajectory
 
 torch.set_num_threads(1)
 seed_everything(0)
@@ -181,12 +188,14 @@ print(f"white: plausible {white.ok}, failing {white.failed()}; fitted: plausible
 # means plus the posterior's own noise) keep part of that, and the fitted process follows the
 # samples, while white draws forget everything from one frame to the next. Handed white draws,
 # the shipped decoder gets another walk's code each frame: above, the body moves slower (about
-# 0.23 m/s), its feet slide further than the threshold allows (`skating` about 7.5, at most 4.8)
-# and it jitters (about 3.1, at most 2.9); from the fitted process the same weights walk at about
-# 0.49 m/s and pass every measure.
-# The recipe shipped until 2026-12-17 drew white $z$ and held the feet down with a foot-contact
-# term instead, which made the body shuffle at 0.18 m/s (notebook 05, section 3;
-# `lab/pretrained/ABLATION.md` has both rows).
+# 0.23 m/s), its feet slide more than three times as far as the threshold allows (`skating`
+# about 9.6, at most 2.9), it jitters (about 3.1, at most 2.3) and it hardly changes its pose
+# (`spread_m`, `loop`). From the fitted process the same weights walk at about 0.49 m/s without
+# the jitter, but still fail two measures: the feet slide about twice as far as real feet do
+# (`skating` about 5.6) and sink a little deeper into the floor (`penetration_m`). An earlier
+# recipe drew white $z$ and held the feet down with a foot-contact term instead, which made the
+# body shuffle at 0.18 m/s (`docs/history/RECIPES.md`; `lab/pretrained/ABLATION.md` has both
+# rows).
 
 # %% [markdown]
 # ## 1 · Rollouts you choose
@@ -250,8 +259,8 @@ print(f"diverged after {t_div:.2f} s; pose distance at 1 / 5 / 30 s: "
       + " / ".join(f"{100 * d[int(s * FPS)]:.1f}" for s in (1, 5, 29.9)) + " cm")
 
 # %% [markdown]
-# The four samples part after about five and a half seconds (5.47 s: just over the benchmark's
-# 5-s target from this seed; `make benchmark` takes the median over its 169 seeds,
+# The four samples part after about five and a half seconds (5.50 s: just over the benchmark's
+# 5-s target from this seed; `make benchmark` takes the median over its validation seeds,
 # `lab/pretrained/README.md`). Their poses are 7 cm apart within the first second and hover
 # under the "diverged" line for a few seconds, then rise to 10–18 cm (10.5 cm at 30 s), around
 # the distance of two unrelated poses of the corpus (19 cm), dipping below the line now and
@@ -296,9 +305,11 @@ print(f"{len(long) - 1} frames ({minutes} min) in {took:.1f} s = {(len(long) - 1
 # the CMU training corpus, freezing, the pelvis-speed distribution, the stature distribution
 # (how high the pelvis stands above the lowest joint: a body that crouches or lunges for
 # minutes keeps its feet on the floor and every pose near some real pose, and only this sees
-# it), the pose spread per minute and loops. Every threshold was calibrated on real held-out CMU clips, so real motion
-# passes (`lab/eval/plausibility_calibration.json` has the figures), and each one fails on
-# constructed bad motion (`tests/test_plausibility.py`).
+# it), the pose spread per minute and loops. Every threshold comes from the distribution of the
+# same measure over real clips of the validation subjects, most at 1.5 × its 90th percentile
+# (`lab.eval.plausibility.RULES`; `lab/eval/plausibility_calibration.json` has the figures): a
+# typical real clip passes with room to spare, a figure far outside real motion fails, and each
+# measure fails on constructed bad motion (`tests/test_plausibility.py`).
 
 # %%
 # NBVAL_IGNORE_OUTPUT
@@ -350,9 +361,8 @@ assert lo < np.median(per_min["speed_mean"]) < hi  # a walk: inside the corpus's
 # **What is it doing, minute by minute?** `lab.eval.benchmark.minute_categories` names each minute
 # by the activity category of the corpus (walk, run, dance, jump, sport, acrobatics, everyday)
 # whose short windows of motion lie nearest: one query per second, a weighted vote per minute
-# (the classifier and its calibration are described in `lab.eval.benchmark`; on real test clips it
-# names 79 % of the minutes right). `evaluate_rollout` computes it with the verdict and the
-# walking figures.
+# (the classifier and its calibration are described in `lab.eval.benchmark`). `evaluate_rollout`
+# computes it with the verdict and the walking figures.
 
 # %%
 r_walk = evaluate_rollout(long, "walk", ref)
@@ -376,8 +386,10 @@ MotionPlayer([long], labels=["walk seed, 10 min"], given_frames=[1], width=720, 
 # ## 3 · From held-out clips
 #
 # The same from the first frame of clips never seen in training: the three DeepMimic **test**
-# clips and six clips of the CMU corpus's **test subjects**, one per activity category. One
-# 10-minute rollout each, all run as one batch (`lab.apps.rollout_app.rollout_each`).
+# clips and six clips of the CMU corpus's **validation subjects**, one per activity category
+# (the course looks at validation subjects; the test subjects are scored once per shipped model,
+# by `make benchmark-test`). One 10-minute rollout each, all run as one batch
+# (`lab.apps.rollout_app.rollout_each`).
 #
 # The DeepMimic clips (and the walk seed above) come from another retarget than the corpus:
 # their collars are identity, where the corpus's retarget holds them at one fixed rotation
@@ -389,11 +401,12 @@ MotionPlayer([long], labels=["walk seed, 10 min"], given_frames=[1], width=720, 
 # so the collars turn once, between the seed frame and the first generated one.
 
 # %%
-CMU_TEST = ["16_15", "16_35", "103_03", "90_05", "16_01", "139_01"]  # walk, run, dance, sport, jump, everyday
+CMU_VAL = ["15_01", "111_23", "111_05", "56_02", "83_42", "111_17"]  # walk, run, dance, sport, jump, everyday
 category = {c_["clip"]: c_["category"] for c_ in corpus_manifest()["clips"]}
-cmu = {m.name: m for m in load_corpus("test", fps=FPS) if m.name in CMU_TEST}
-seeds = [(n, category[n], cmu[n]) for n in CMU_TEST] + [(n, deepmimic_category(n), load_sample(n).resample(FPS))
-                                                       for n in TEST]
+val_clips = load_corpus("val", fps=FPS)
+cmu = {m.name: m for m in val_clips if m.name in CMU_VAL}
+seeds = [(n, category[n], cmu[n]) for n in CMU_VAL] + [(n, deepmimic_category(n), load_sample(n).resample(FPS))
+                                                      for n in TEST]
 for n, cat, m in seeds:
     print(f"{n:9s} {cat:10s} {m.duration:5.1f} s")
 
@@ -418,10 +431,9 @@ k = [distinct_categories(r.timeline) for r in results]
 print(f"rollouts with >= 2 categories: {sum(v >= 2 for v in k)} of {len(k)}")
 
 # %% [markdown]
-# The walk rollout of section 2 and the first held-out rollout (16_15) draw the **same noise**
+# The walk rollout of section 2 and the first held-out rollout (15_01) draw the **same noise**
 # (`rollout_each` gives seed motion $k$ the noise of `rollout`'s sample $k$) from two different
-# first frames. Their timelines above agree from minute 2 on. The check: the body joints' rotations of
-# the two rollouts, second by second (the root differs: each rollout lives in its own seed's
+# first frames. The check: the body joints' rotations of the two rollouts, second by second (the root differs: each rollout lives in its own seed's
 # world frame). When they meet depends on float rounding (the two rollouts run at different
 # batch sizes), so another CPU gives another second; that they meet, and stay together, does not.
 
@@ -497,65 +509,205 @@ plt.tight_layout()
 plt.show()
 
 # %% [markdown]
-# ## 4 · What the verdicts say
+# ## 4 · What a viewer sees
 #
-# **The shipped model passes the plausibility verdict from the walk seed, and it walks.**
-# All 13 measures pass:
+# The verdict's measures look at one property at a time: the floor, the feet, the pose's distance
+# to some real pose. None of them compares how much the **limbs** move with how fast the body
+# travels, or whether the motion still does what its seed did, and a body that slides forward on
+# still legs passes them. First, look: three seeds, the real clip from its first frame on beside
+# the rollout from the same frame, then the rollout before minutes 1, 5 and 10, a figure every
+# 0.2 s seen from the side (`lab.viz.plot_gait_strip`: the view turned with the body's heading,
+# the pelvis's own travel kept, left limbs blue and right limbs red).
+
+# %%
+for (name, cat, real), m in list(zip(seeds, held))[:3]:
+    rows = [(real, 0, f"{name} ({cat}), the real clip from its first frame"),
+            (m, 0, "the rollout from the same frame")]
+    rows += [(m, int(k * 60 * FPS) - round(2.2 * FPS) - 1, f"the rollout before minute {k}") for k in (1, 5, 10)]
+    fig, axes = plt.subplots(len(rows), 1, figsize=(14, 2.2 * len(rows)))
+    for ax, (motion, start, title) in zip(axes, rows):
+        plot_gait_strip(motion, start=start, seconds=2.2, step_s=0.2, ax=ax, title=title)
+    plt.tight_layout()
+    plt.show()
+
+# %% [markdown]
+# From its first frame the rollout walks, whatever the seed: from the walk it strides out
+# faster than the real walker (3.18 m in 2.2 s, where the clip goes 2.15 m), and from the run and
+# the dance seeds it walks off too. By the end of the first minute all three stand on bent knees
+# and their legs keep nearly one pose from figure to figure while the pelvis drifts (0.26, 0.39
+# and 0.22 m in 2.2 s). At minutes 5 and 10 they go 0.4 to 1.2 m in 2.2 s, still on bent knees,
+# with short steps or none: a shuffle, or a glide. In the player below the run clip and its
+# rollout play side by side.
+
+# %%
+# NBVAL_IGNORE_OUTPUT
+(run_name, _, run_real), run_gen = seeds[1], held[1]
+MotionPlayer([run_real, run_gen[: len(run_real)]], labels=[f"{run_name}, real", f"{run_name}, rollout"],
+             given_frames=[1, 1], width=720, height=380)
+
+# %% [markdown]
+# **Gait energy** (`lab.eval.realism.gait_curve`): cut a motion into 2-s windows, and in each take
+# the pelvis speed and the limbs' speed (the mean speed of the 21 joints relative to the pelvis,
+# in the body's heading frame). Real people swing their limbs faster the faster they go; binned
+# by pelvis speed, the median limb speed is a curve, and a motion's **gait energy** in a bin is
+# its median over the training corpus's there (target of `make benchmark`: 0.75-1.33 in every
+# bin the motion reaches).
+
+# %%
+train_clips = load_corpus("train", fps=FPS)
+curve = realism.corpus_gait_curve(FPS)
+curves = {"training subjects": curve, "validation subjects": realism.gait_curve(val_clips),
+          "the 10 rollouts": realism.gait_curve([long, *held])}
+mid = np.array([(a + b) / 2 for a, b in zip(curve.bins[:-1], curve.bins[1:])])
+fig, axes = plt.subplots(1, 2, figsize=(13, 4))
+for (name, cv), style in zip(curves.items(), ["k-", "C0--", "C3o-"]):
+    axes[0].plot(mid, cv.limbs, style, label=name)
+energy = realism.gait_energy([long, *held], curve)
+real_energy = realism.gait_energy(val_clips, curve)
+axes[1].plot(mid, list(real_energy.values()), "C0s--", label="validation subjects")
+axes[1].plot(mid, list(energy.values()), "C3o-", label="the 10 rollouts")
+axes[1].axhspan(*GAIT_RANGE, color="g", alpha=0.12, label="target band")
+axes[0].set(xlabel="pelvis speed (m/s, 2-s window)", ylabel="limb speed (m/s, median)", title="gait curves")
+axes[1].set(xlabel="pelvis speed (m/s, 2-s window)", ylabel="over the training subjects'", title="gait energy",
+            ylim=(0, 1.6))
+for ax in axes:
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+plt.tight_layout()
+plt.show()
+print("gait energy per pelvis-speed bin (m/s):")
+for b, g, r in zip(energy, energy.values(), real_energy.values()):
+    if not (np.isnan(g) and np.isnan(r)):
+        print(f"  {b:>8s}  rollouts {g:4.2f}   validation clips {r:4.2f}")
+
+# %%
+scored = [v for v in energy.values() if not np.isnan(v)]
+assert max(scored) < GAIT_RANGE[0] and all(GAIT_RANGE[0] < v < GAIT_RANGE[1]
+                                           for v in real_energy.values() if not np.isnan(v))
+
+# %% [markdown] quotes=["0.94", "1.18", "0.15", "0.39"]
+# The validation subjects' limbs move as the training subjects' do at every pelvis speed (gait
+# energy 0.94 to 1.18), so the curve is a property of people, not of one set of clips. The
+# rollouts' limbs move 0.15 to 0.39 times as fast as real limbs at the same pelvis speed, in
+# every bin: the strips' glide, as a number. No measure of section 2's verdict sees it.
+
+# %% [markdown]
+# **Seed response** (`lab.eval.realism.seed_response`): give the model the first second of a
+# real validation clip, let it go on, and compare the next 5 s with the clip's own continuation:
+# the pelvis speed and the limb speed of each, and over the clips their rank correlation
+# (Spearman; target >= 0.6 for both) and the median ratio of rollout to real.
+
+# %%
+# NBVAL_IGNORE_OUTPUT
+responses = realism.seed_response(model, realism.response_seeds([(m, category[m.name]) for m in val_clips]))
+summary = realism.response_summary(responses)
+fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+for ax, (i, part) in zip(axes, enumerate(("pelvis", "limb"))):
+    real_s = [r.real[5.0][i] for r in responses]
+    gen_s = [r.rollout[5.0][i] for r in responses]
+    ax.scatter(real_s, gen_s, s=14)
+    top = max(max(real_s), max(gen_s)) * 1.05
+    ax.plot([0, top], [0, top], "k:", lw=0.8)
+    ax.set(xlabel="the real clip's next 5 s (m/s)", ylabel="the rollout's next 5 s (m/s)",
+           title=f"{part} speed: Spearman {summary['spearman'][5.0, ('pelvis', 'limbs')[i]]:.2f}, "
+                 f"median ratio {summary['ratio'][5.0, ('pelvis', 'limbs')[i]]:.2f}")
+plt.tight_layout()
+plt.show()
+print(f"{len(responses)} validation clips of >= {realism.PREFIX_S + 10:g} s; over the next 5 s: " + "; ".join(
+    f"{q} Spearman {summary['spearman'][5.0, q]:.2f}, median ratio {summary['ratio'][5.0, q]:.2f}"
+    for q in ("pelvis", "limbs")))
+
+# %% [markdown] quotes=["0.44", "0.54", "2.95", "0.39", "21"]
+# Over the 21 validation clips long enough for the test, the real clips either stand (a pelvis
+# under 0.3 m/s) or walk (0.6 to 0.8 m/s); the rollouts move their pelvis at 0.25 to 1 m/s
+# whatever their clip did, and their limbs at a third of the clips' speed or less. The rank
+# correlations, 0.44 (pelvis) and 0.54 (limbs), are below the target's 0.6; the median rollout
+# moves its pelvis 2.95 times as fast as its clip and its limbs 0.39 times as fast. The model
+# follows its seed a little for a few seconds; after that (section 3) it forgets it.
+
+# %% [markdown]
+# **A classifier as the viewer** (`lab.eval.realism.two_sample_test`): a small network learns to
+# tell 2-s windows of half of the rollouts from windows of training-subject clips, and is scored on
+# the other rollouts against the validation clips (no clip on both sides). Balanced accuracy 0.5
+# means it cannot tell them apart; 1.0, it always can. Two controls say what real motion scores
+# on the same test: real clips of other subjects (the validation subjects against the training
+# subjects) and the two halves of the same clips (target of `make benchmark`: at most 0.80, and
+# within 0.05 of the other-subjects control).
+
+# %%
+# NBVAL_IGNORE_OUTPUT
+rolls = [long, *held]
+verdict = realism.two_sample_test(rolls[::2], rolls[1::2], train_clips[::2], val_clips)
+controls = realism.classifier_controls(evenly(train_clips, 60), val_clips)
+print(f"rollouts against real clips:            {verdict}")
+for name, res in controls.items():
+    print(f"control, {name + ':':30s} {res}")
+
+# %%
+assert verdict.low > 0.9 and controls["other subjects"].accuracy < 0.8 and controls["split halves"].accuracy < 0.7
+
+# %% [markdown] quotes=["0.997", "0.575", "0.587"]
+# The classifier tells the rollouts' windows from real ones almost every time (balanced accuracy
+# 0.997). Real clips of other subjects score 0.575 on the same test and two halves of the same
+# clips 0.587: the test does not merely tell one group of people, or a clip's start from its
+# middle, apart. The target of `make benchmark` (at most 0.80, and within 0.05 of the
+# other-subjects control) is far away.
+
+# %% [markdown] quotes=["5.59", "0.0615", "0.14", "0.665", "1.14", "0.49", "0.67", "1 of 10"]
+# ## 5 · What the measures say
 #
-# - **it stays on the floor**: the lowest joint is within 10 cm of the floor in every frame
-#   (`ground_contact` 1; real motion: at least 0.79), it is never in the air (`airborne_s` 0)
-#   and the feet go at most 3.4 cm below the floor (`penetration_m`). The pelvis-height panel
-#   stays between about 0.6 and 0.95 m for ten minutes;
-# - **it stays upright** (the head above the pelvis in every frame) and the snapshots show a
-#   standing body at every minute, mostly mid-step, once (minute 2) crouched on bent knees (its
-#   statures are the corpus's: `stature_w1` 0.011 m from the corpus's distribution, at most
-#   0.076);
-# - each pose is near a real one (`nearest_pose` 0.64 × the held-out clips'), it never freezes
-#   and never loops, and it keeps moving for all ten minutes (a pose spread of 0.28–0.51 × the
-#   data's per minute, above the 0.25 line); `jitter` is about 1.15 (at most 2.9);
-# - the closest call is **foot skating**: 4.32 × the corpus's, where the threshold is 4.8 ×
-#   (2.5 × the worst real validation clip). The feet slide more than in real walking.
+# **From the walk seed the shipped model fails the verdict on two of its 13 measures** and
+# passes the others, two of them barely:
 #
-# **It walks**: a median 0.49 m/s from this seed, inside the corpus's walking range
-# (0.31–0.97 m/s), turning 837 deg/min (the corpus: 176–2 591); the per-minute mean speeds stay
-# at 0.42–0.76 m/s, and the speed panel shows a stop-and-go walk, between about 0.1 and 2 m/s
-# within each minute, wandering some 50 m in ten minutes (the top view). It is slower and less
-# steady than the seed (0.93 m/s). Its one-step forecast beats copying the last frame and
-# constant velocity in $e_{rec}$ (notebook 05, section 5).
+# - **foot skating**: 5.59 × the corpus's, where the threshold is 2.9 × (1.5 × the 90th
+#   percentile of real validation clips): the feet slide about twice as much as in real motion;
+# - **floor penetration**: the feet go 3.4 cm below the floor, a few tenths of a millimetre
+#   deeper than the threshold allows;
+# - it stays on the floor (`ground_contact` 1, never in the air) and upright, with the statures
+#   of real people (`stature_w1`); each pose is near a real one (`nearest_pose` 0.665 × the
+#   held-out clips'); it never freezes, and `jitter` is about 1.14 (at most 2.3). The pose
+#   spread per minute (0.0615 m) and the loop figure (0.14) sit at their thresholds: the body
+#   varies its pose less than real people do, and comes back to where it was.
 #
-# **From the held-out seeds**, all 9 rollouts are plausible, and **gravity is part of that**:
-# without it (section 3's last table) two of them (139_01, dance_b) stay off the floor for
-# almost 4 s and fail `airborne_s`; with gravity each comes down after 0.67 s. Gravity acted in
-# 7 of the 9 rollouts, first between 94 and 583 s in, and changed no other verdict. Look at what
-# it caught (the frames above): in 139_01, five minutes in, the body **sits down on a chair that
-# is not there** (the corpus's everyday clips sit on chairs that the motion capture does not
-# record), thighs level, feet off the floor. Gravity drops it, and the model answers with two
-# hops of 0.4 m before it stands. No measure of the verdict fails on those few seconds; only
-# looking shows them. The seeds make little difference: whatever the first frame — a run, a
+# **It walks**: a median 0.49 m/s from this seed, inside the corpus's walking range, turning
+# about as often as real walkers; the per-minute mean speeds stay at 0.42–0.76 m/s and the
+# speed panel shows a stop-and-go walk, wandering some 50 m in ten minutes (the top view). Its
+# one-step forecast beats copying the last frame and constant velocity in $e_{rec}$ (notebook
+# 05, section 5).
+#
+# **What a viewer sees** (section 4) is what the verdict's measures miss: the limbs move a
+# quarter as much as a real person's at the same pelvis speed, so the body slides along on bent
+# legs; a small classifier tells its windows from real ones almost every time; and the motion
+# hardly follows its seed.
+#
+# **From the held-out seeds** the verdicts are the same: every one of the 9 rollouts fails
+# skating, most of them penetration, some the pose spread and the loop figure. **Gravity** acted
+# in 7 of the 9, first between 94 and 583 s in, and changed no verdict but `airborne_s`: without
+# it two of them (111_17, dance_b) stay off the floor for almost 4 s; with it each comes down
+# after 0.67 s. Look at what it caught (the frames above): in 111_17, five minutes in, the body
+# **sits down on a chair that is not there** (the corpus's everyday clips sit on chairs that the
+# motion capture does not record), thighs level, feet off the floor. Gravity drops it, and the
+# model answers with two hops of 0.4 m before it stands. Whatever the first frame — a run, a
 # dance, a jump, a kick — the snapshots show the same standing, walking body from minute 2 on,
 # and every rollout has a median speed of 0.47–0.53 m/s. The model **forgets its seed**: the
-# walk rollout and the 16_15 rollout, which draw the same noise, become the same motion: after
-# about a minute their body joints agree to within 0.001, and stay so (the check above; which
-# second depends on the CPU's float rounding). After that the motion is set by the noise, not
-# by where it started.
+# walk rollout and the 15_01 rollout, which draw the same noise, become the same motion after
+# about a minute (their body joints within 0.001, the check above; which second depends on the
+# CPU's float rounding). After that the motion is set by the noise, not by where it started.
+# The rollouts of section 3 fail the same measures as the same noise did from other seeds.
 #
-# **Activities.** The timeline alternates "walk" and "jump" minutes in every rollout: 10 of
-# the 10 have two categories, the benchmark's target (at least two in half the rollouts) is
-# met here, and `make benchmark` counts it over all 169 seeds (`lab/pretrained/README.md`). But
-# read what "jump" means here: the snapshots of those minutes show upright bodies standing with
-# bent knees, crouching and straightening, bending over, arms raised, between stretches of
-# walking — the nearest corpus windows to standing in place belong to the jump clips' run-ups
-# and landings. No rollout runs, dances, kicks or cartwheels the way its seed did.
+# **Activities.** The per-minute classifier names every minute "walk" but one: 1 of 10
+# rollouts holds two categories, where the benchmark's target asks for two in half of them.
+# No rollout runs, dances, kicks or cartwheels the way its seed did.
 #
 # So the paper's central claim — unbounded, varied, natural motion from one frame — holds only
 # in part for this model: its motion is unbounded (ten minutes, nothing explodes, nothing
-# freezes), plausible by every measure of the verdict in all 10 rollouts here (on the floor,
-# upright, walking at a walking speed), and the samples from one frame part within seconds
-# (5.47 s from the walk seed, 3.50 s from the dance of Exercise 1). It is **varied only
-# between walking and standing or crouching in place**: no seed's own activity survives its
-# first minute. `make benchmark` measures the same over all 169 seeds;
-# `lab/pretrained/ABLATION.md` shows what each of the recipe's departures from the paper
-# changes.
+# freezes), on the floor and upright, and the samples from one frame part within seconds (5.50 s
+# from the walk seed, 3.53 s from the dance of Exercise 1). It is **not** natural by the measures
+# calibrated on real people (the feet slide, the limbs hardly move), and it is **varied only
+# between walking and standing in place**: no seed's own activity survives its first minute.
+# `make benchmark` measures the same over every validation seed, with each target beside its
+# threshold; `lab/pretrained/ABLATION.md` shows what each of the recipe's departures from the
+# paper changes.
 
 # %% [markdown]
 # ## Exercises
@@ -607,8 +759,9 @@ result
 # height and the head-above-pelvis measure (`upright`) are the first things to watch. In the
 # snapshots the body is bent over at 0.5 s, upright after about one second and then steps like
 # the other rollouts (crouched at 20 s): `upright` and `ground_contact` pass, and so does every
-# other measure (the table below). `airborne_s` is 0.2 s, and `skating`, 4.35 ×, is the
-# closest call.
+# other measure but the two this model fails from every seed (the table below): `skating`,
+# 5.63 × (at most 2.9), and `penetration_m`, the feet 4.7 cm below the floor. `airborne_s` is
+# 0.2 s.
 
 # %% tags=["solution"]
 # NBVAL_IGNORE_OUTPUT
@@ -634,7 +787,7 @@ result
 # *Answer:* `answer =` the ratio `angular_speed(long).max() / stats_ref.angular_speed_p999` (a number).
 
 # %% [markdown] tags=["solution"]
-# **Solution 3.** The rollout's fastest frame is its first one (printed below: 1.62 × the corpus's
+# **Solution 3.** The rollout's fastest frame is its first one (printed below: 1.65 × the corpus's
 # 99.9th percentile, beyond the 1.5 × line), and it is the seed's doing, not the model's: the
 # DeepMimic seed's collars are identity, and `rollout` gives them the corpus's rotation before
 # the model sees them (`SequenceModel.conform_seed`, section 3), a turn of about 0.6 rad between
@@ -669,4 +822,5 @@ result
 # - [ ] I can generate a rollout from any seed frame, with the panel and with `rollout`, and repeat it with its seed
 # - [ ] I can say when samples from one frame count as diverged, and against what distance
 # - [ ] I read a plausibility verdict measure by measure and can say what each threshold was calibrated on
-# - [ ] I can say which parts of the paper's claim hold for the shipped model (unbounded, plausible) and which fail (variety, one-step)
+# - [ ] I can read a gait strip, the gait-energy curve, the seed response and the classifier test, and say what each sees that the verdict does not
+# - [ ] I can say which parts of the paper's claim hold for the shipped model (unbounded, on the floor) and which fail (a natural gait, variety, following its seed)

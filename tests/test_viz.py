@@ -17,9 +17,12 @@ from lab.viz import (  # noqa: E402
     MotionPlayer,
     plot_frame_axes,
     plot_frames,
+    plot_gait_strip,
     plot_trajectory,
     save_gif,
 )
+from lab.viz.colors import LEFT_BLUE, MIDDLE_BLACK, RIGHT_RED  # noqa: E402
+from lab.viz.plots import gait_strip_frames  # noqa: E402
 from tests.test_canonical import random_motion  # noqa: E402
 
 BONES = 21
@@ -189,6 +192,57 @@ def test_plot_frames_and_trajectory_draw_what_they_say():
     plot_frame_axes(ax, torch.eye(3), torch.zeros(3), plane="xy")
     assert [t.get_text() for t in ax.texts if t.get_text()] == ["X", "Y"]  # Z points out of the top view
     plt.close("all")
+
+
+
+
+def test_gait_strip_shows_the_gait_from_the_side_with_the_travel_and_the_sides():
+    """A real walk: a figure every 0.2 s, left limbs blue and right red, the pelvis's travel in the
+    title; the legs change pose from figure to figure. The same walk as a glide (its pelvis path
+    under one still pose) has the same travel and one leg pose throughout. Turning the walk about
+    Z leaves the strip as it was: the view follows the body's heading."""
+    from lab.data import load_corpus
+    from lab.eval.realism import glide
+    from lab.geometry.skeleton import SMPL22
+    from lab.motion.canonical import CanonicalFrame
+
+    walk = next(m for m in load_corpus("val") if m.name == "15_01")  # walk/wander, 30 fps
+    frames = gait_strip_frames(walk, 30, 2.2, 0.2)
+    assert frames == list(range(30, 97, 6))
+    ax = plot_gait_strip(walk, start=30)
+    n = len(frames)
+    assert len(ax.lines) == n * BONES + 1  # the bones of every figure and the floor line
+    side = [LEFT_BLUE if s.startswith("left") else RIGHT_RED if s.startswith("right") else MIDDLE_BLACK
+            for s in SMPL22.names]
+    want = [side[b] for _, b in SMPL22.bones()] * n
+    assert [matplotlib.colors.to_hex(line.get_color()) for line in ax.lines[:-1]] == want
+    travel = float(np.linalg.norm(walk.trans[frames[-1], :2] - walk.trans[frames[0], :2]))
+    assert f"pelvis travels {travel:.2f} m in 2.2 s" in ax.get_title() and travel > 1.0
+    bones = np.array([line.get_xydata() for line in ax.lines[:-1]]).reshape(n, BONES, 2, 2)
+    legs = [b for b, (_, child) in enumerate(SMPL22.bones()) if SMPL22.names[child].endswith(("knee", "ankle"))]
+    rel = bones[:, legs] - bones[:, legs].mean(axis=(1, 2), keepdims=True)  # each figure's legs, centred
+    assert np.abs(rel - rel[:1]).max() > 0.25  # the legs swing
+    x_pelvis = bones[:, 0, 0, 0] - 0.6 * np.arange(n)  # the pelvis end of the first bone, spacing removed
+    assert np.all(np.diff(x_pelvis) > 0) and x_pelvis[-1] - x_pelvis[0] == pytest.approx(travel, abs=0.1)
+    plt.close(ax.figure)
+
+    ax = plot_gait_strip(glide(walk), start=30)
+    assert f"pelvis travels {travel:.2f} m" in ax.get_title()
+    g = np.array([line.get_xydata() for line in ax.lines[:-1]]).reshape(n, BONES, 2, 2)
+    rel_g = g[:, legs] - g[:, legs].mean(axis=(1, 2), keepdims=True)
+    assert np.abs(rel_g - rel_g[:1]).max() < 0.1  # one leg pose (seen as the path turns) while the body travels
+    plt.close(ax.figure)
+
+    c, s = np.cos(1.1), np.sin(1.1)
+    turned = CanonicalFrame(torch.tensor([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), torch.zeros(3)).apply(walk)
+    ax = plot_gait_strip(turned, start=30)
+    again = np.array([line.get_xydata() for line in ax.lines[:-1]]).reshape(n, BONES, 2, 2)
+    assert np.abs(again - bones).max() < 1e-4
+    plt.close(ax.figure)
+    with pytest.raises(IndexError, match="out of range"):
+        plot_gait_strip(walk, start=len(walk))
+    with pytest.raises(ValueError, match="step_s"):
+        plot_gait_strip(walk, step_s=0.0)
 
 
 def test_save_gif_writes_every_strided_frame(tmp_path):

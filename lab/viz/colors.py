@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["GIVEN_GREY", "GENERATED_RED", "PALETTE", "as_given_list", "frame_colors", "labels_and_colors"]
+__all__ = ["GIVEN_GREY", "GENERATED_RED", "PALETTE", "LEFT_BLUE", "RIGHT_RED", "MIDDLE_BLACK", "as_given_list",
+           "frame_colors", "labels_and_colors"]
 
 # The paper's user study (App. A.3) paints given frames grey and generated frames red.
 GIVEN_GREY = "#8c8c8c"
 GENERATED_RED = "#d62728"
+# the gait strip tells the body's sides apart: left limbs blue, right limbs red, the spine and head black
+LEFT_BLUE, RIGHT_RED, MIDDLE_BLACK = "#1f5fbf", "#d02020", "#222222"
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#17becf", "#bcbd22", "#e377c2")
 
 

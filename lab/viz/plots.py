@@ -18,12 +18,23 @@ import torch
 from IPython.display import Image
 from matplotlib.animation import FuncAnimation, PillowWriter
 
-from ..geometry.skeleton import SMPL22, Skeleton
+from ..geometry.skeleton import SMPL22, Skeleton, root_heading
 from ..motion import Motion
 from ..utils import atomic_path
-from .colors import GENERATED_RED, GIVEN_GREY, PALETTE, as_given_list, frame_colors, labels_and_colors
+from .colors import (
+    GENERATED_RED,
+    GIVEN_GREY,
+    LEFT_BLUE,
+    MIDDLE_BLACK,
+    PALETTE,
+    RIGHT_RED,
+    as_given_list,
+    frame_colors,
+    labels_and_colors,
+)
 
-__all__ = ["plot_skeleton", "plot_frames", "plot_trajectory", "plot_frame_axes", "save_gif", "figure_image"]
+__all__ = ["plot_skeleton", "plot_frames", "plot_gait_strip", "gait_strip_frames", "plot_trajectory", "plot_frame_axes",
+           "save_gif", "figure_image"]
 
 _PLANES = {"xz": (0, 2), "yz": (1, 2), "xy": (0, 1)}
 
@@ -119,6 +130,58 @@ def plot_frames(motion: Motion, frames: Sequence[int] | int = 6, ax=None, plane:
     ax.set_ylabel("z (m)")
     ax.set_ylim(min(ground or 0.0, joints[:, :, 2].min()) - 0.1, top + 0.35)
     ax.set_title(title if title is not None else (motion.name or "motion"))
+    return ax
+
+
+def gait_strip_frames(motion: Motion, start: int, seconds: float, step_s: float) -> list[int]:
+    """The frames ``plot_gait_strip`` draws: from ``start``, one every ``step_s`` seconds (at least
+    one frame apart) while within ``seconds``."""
+    if not 0 <= start < len(motion):
+        raise IndexError(f"start frame {start} out of range for a motion of {len(motion)} frames")
+    if not (seconds >= 0 and step_s > 0):
+        raise ValueError(f"plot_gait_strip: seconds must be >= 0 and step_s > 0, got {seconds!r} and {step_s!r}")
+    step = max(1, round(step_s * motion.fps))
+    last = min(len(motion) - 1, start + round(seconds * motion.fps))
+    return list(range(start, last + 1, step))
+
+
+def plot_gait_strip(motion: Motion, start: int = 0, seconds: float = 2.2, step_s: float = 0.2, ax=None,
+                    spacing: float = 0.6, title: str | None = None):
+    """The gait of ``seconds`` of ``motion`` from frame ``start``, a figure every ``step_s``
+    seconds, seen from the side: every frame is turned about Z by minus the window's mean heading,
+    so the body faces along the strip and its legs swing in the picture's plane. Unlike
+    ``plot_frames`` the pelvis keeps its own travel, and each figure is moved a further
+    ``spacing`` metres; left limbs are blue, right limbs red. A real walk shows the legs taking
+    turns with each foot still while it carries the body; a glide shows the travel growing under
+    legs that keep one pose. The title ends with the pelvis's horizontal travel over the window
+    (m). Returns the axes."""
+    frames = gait_strip_frames(motion, start, seconds, step_s)
+    seg = motion[frames[0]:frames[-1] + 1]
+    joints = _np(seg.joint_positions()).astype(np.float64)  # (T, J, 3)
+    h = _np(root_heading(seg.rot[:, 0].double()))  # (T, 2): cos, sin of each frame's heading
+    psi = float(np.arctan2(h[:, 1].mean(), h[:, 0].mean()))
+    c, s = np.cos(-psi), np.sin(-psi)
+    x = c * joints[..., 0] - s * joints[..., 1]  # along the mean heading
+    x = x - x[0, 0]
+    z = joints[..., 2]
+    names = seg.skeleton.names
+    side = [LEFT_BLUE if n.startswith("left") else RIGHT_RED if n.startswith("right") else MIDDLE_BLACK for n in names]
+    if ax is None:
+        _, ax = plt.subplots(figsize=(1.1 * len(frames) + 1, 2.6))
+    for i, f in enumerate(frames):
+        k = f - frames[0]
+        for a, b in seg.skeleton.bones():
+            ax.plot(x[k, [a, b]] + i * spacing, z[k, [a, b]], color=side[b], lw=1.8, solid_capstyle="round")
+        ax.text(x[k, 0] + i * spacing, z[k].max() + 0.08, f"{f / motion.fps:.1f}s", ha="center", va="bottom",
+                fontsize=7)
+    ax.axhline(float(min(0.0, z.min())), color="#999999", lw=0.8, zorder=0)
+    travel = float(np.linalg.norm(joints[-1, 0, :2] - joints[0, 0, :2]))
+    ax.set_aspect("equal")
+    ax.set_ylim(min(0.0, z.min()) - 0.1, z.max() + 0.35)
+    ax.set_yticks([])
+    ax.set_xlabel(f"m along the heading (+{spacing:g} m a figure)")
+    head = title if title is not None else (motion.name or "motion")
+    ax.set_title(f"{head}: pelvis travels {travel:.2f} m in {(frames[-1] - frames[0]) / motion.fps:.1f} s", fontsize=9)
     return ax
 
 
