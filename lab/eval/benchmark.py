@@ -34,15 +34,13 @@ Why these forms. A per-minute category needs a minute of motion, so the activiti
 rollouts of >= 2 minutes (otherwise n/a). Its classifier is a nearest neighbour of short windows
 (5 heading-free poses over 0.8 s) against the training corpus labelled by category
 (``CategoryClassifier``), one query per second; a minute is named by a vote of its 60 queries,
-weighted against the corpus's walking majority. Calibration (the shipped corpus; the tests check
-the qualitative claims): the test split's clips grouped by category, 79 % of its 19 one-minute
-bins named right (a block shorter than a minute is one bin; per clip: 64 %, against 56 % for
-always "walk"); the test split played back to back in the corpus's order (mostly walking): 2-3
-categories in each of its 8 ten-minute windows 60 s apart, the validation split 2 in 3 of 4; a
-frozen pose: 1; the test split's 12 minutes of walking: "walk" in all but one minute, so a motion
-that only walks can reach 2 through one misnamed minute (the mean per rollout is the finer
-figure). Hence the target: >= 2 categories in at least half of the rollouts (real motion passes,
-a model that settles into one attractor does not).
+weighted against the corpus's walking majority; its vote exponent is chosen on the validation
+split (``lab.eval.calibration.vote_exponent_figures``). The tests check what the target rests
+on: real mixed activity shows several categories per ten minutes and a frozen pose one, and a
+long real walk is named "walk" in nearly every minute, so a motion that only walks can reach 2
+through one misnamed minute (the mean per rollout is the finer figure). Hence the target: >= 2
+categories in at least half of the rollouts (real motion passes, a model that settles into one
+attractor does not).
 
 Divergence: with q the heading-free pose (``lab.eval.plausibility.heading_free_pose``) and d(q, q') =
 sqrt(mean_j |q_j - q'_j|²) (m), samples that have diverged are as far apart as two unrelated
@@ -295,12 +293,11 @@ class CategoryClassifier:
     ties); ``vote`` (per category): the weight of one window's label in a minute's vote,
     N_c^-``VOTE_EXPONENT`` with N_c the training windows of category c.
 
-    Why the vote weights. The training corpus is 70 % walking windows (walk 19 764, sport 3 019,
-    dance 2 763, jump 1 413, run 622, acrobatics 484, everyday 232), so a plain majority of
-    nearest neighbours names most mixed minutes "walk". Of the exponents 0, 0.25, 0.5, 0.75, 0.25
-    names real minutes best: on the test split's clips grouped by category (one block per
-    category, 19 one-minute bins) it names 79 % of the bins right (0: 68 %, 0.5: 58 %, 0.75:
-    47 %) and keeps 11 of 12 walking minutes "walk" (0.5: 7 of 12)."""
+    Why the vote weights. The training corpus is mostly walking windows, so a plain majority of
+    nearest neighbours names most mixed minutes "walk"; weighting each vote by N_c^-e lets the
+    rarer categories through. The exponent e is the one of 0, 0.25, 0.5, 0.75 that names the
+    most one-minute bins of the validation clips right while keeping their walking minutes
+    "walk" (``lab.eval.calibration.vote_exponent_figures``)."""
 
     mean: np.ndarray = field(repr=False)
     basis: np.ndarray = field(repr=False)

@@ -19,6 +19,12 @@ per measure, the median, 10th and 90th percentile of its figures, the same per c
 corpus manifest (clips only: a window mixes activities), and the threshold the rule derives;
 ``python -m lab.eval.calibration --write`` writes that, and every figure, to
 ``lab/eval/plausibility_calibration.json``.
+
+The activity classifier's vote weights (``lab.eval.benchmark.VOTE_EXPONENT``) are chosen here too,
+on the same split: ``vote_exponent_figures`` names the one-minute bins of the validation clips
+grouped by category (one block per category) with each candidate exponent, and the shipped one
+names the most of them right while keeping the walking minutes "walk"
+(``python -m lab.eval.calibration --vote-exponent`` prints the table).
 """
 
 from __future__ import annotations
@@ -50,13 +56,15 @@ from .plausibility import (
 
 __all__ = [
     "CALIBRATION_JSON", "CALIBRATION_MIN_S", "WINDOWS", "WINDOW_MEASURES", "concatenate", "windows",
-    "calibration_figures", "rule_figures", "rule_quantile", "rule_threshold", "calibrate", "main",
+    "calibration_figures", "rule_figures", "rule_quantile", "rule_threshold", "calibrate", "VOTE_EXPONENTS",
+    "vote_exponent_figures", "main",
 ]
 
 CALIBRATION_JSON = Path(__file__).with_name("plausibility_calibration.json")
 CALIBRATION_MIN_S = 10.0  # clips of at least this long calibrate the per-clip measures
 WINDOWS = {"60s": (LONG_S, LONG_S), "300s": (SPEED_LONG_S, 60.0)}  # kind -> (length, stride) in s
 WINDOW_MEASURES = {"60s": ("frozen_s", "spread_m", "loop"), "300s": ("speed_w1", "stature_w1")}
+VOTE_EXPONENTS = (0.0, 0.25, 0.5, 0.75)  # the candidates ``vote_exponent_figures`` compares
 
 
 def concatenate(motions: list[Motion], name: str = "") -> Motion:
@@ -198,12 +206,47 @@ def calibrate(reference: Reference | None = None, write: bool = False) -> dict:
     return result
 
 
+def vote_exponent_figures(exponents: tuple[float, ...] = VOTE_EXPONENTS) -> dict[float, dict[str, float]]:
+    """For each candidate exponent e of the activity classifier's vote (``build_classifier``'s
+    ``vote_exponent``, trained on the training split): over the validation split's clips played
+    back to back one category at a time (a block shorter than a minute is one bin),
+    ``bins_right`` = the fraction of one-minute bins ``minute_categories`` names by their
+    category, ``walk_kept`` = the fraction of the walking block's minutes named "walk", and
+    ``clips_right`` = the fraction of validation clips named right as one bin each; ``n_bins``
+    the number of bins."""
+    from .benchmark import _sparse_poses, build_classifier, minute_categories
+
+    category = {c["clip"]: c["category"] for c in corpus_manifest()["clips"]}
+    train, val = load_corpus("train"), load_corpus("val")
+    poses = [_sparse_poses(m) for m in train]
+    blocks = {c: concatenate([m for m in val if category[m.name] == c], c)
+              for c in sorted({category[m.name] for m in val})}
+    out = {}
+    for e in exponents:
+        clf = build_classifier(train, [category[m.name] for m in train], vote_exponent=e, poses=poses)
+        named = {c: minute_categories(b, clf) for c, b in blocks.items()}
+        bins = [n == c for c, t in named.items() for n in t]
+        clips = [minute_categories(m, clf, minute_s=m.duration + 1)[0] == category[m.name] for m in val]
+        walk = named.get("walk", [])
+        out[e] = {"bins_right": float(np.mean(bins)), "n_bins": len(bins), "clips_right": float(np.mean(clips)),
+                  "walk_kept": float(np.mean([n == "walk" for n in walk])) if walk else math.nan}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m lab.eval.calibration [--write]``: recompute the calibration and print it."""
+    """``python -m lab.eval.calibration [--write] [--vote-exponent]``: recompute the calibration
+    and print it; with ``--vote-exponent``, the activity classifier's vote table instead."""
 
     ap = argparse.ArgumentParser(prog="python -m lab.eval.calibration", description=calibrate.__doc__.split("\n")[0])
     ap.add_argument("--write", action="store_true", help=f"write {CALIBRATION_JSON.name}")
+    ap.add_argument("--vote-exponent", action="store_true",
+                    help="compare the activity classifier's vote exponents on the validation clips")
     args = ap.parse_args(argv)
+    if args.vote_exponent:
+        for e, r in vote_exponent_figures().items():
+            print(f"vote exponent {e:g}: {r['bins_right']:.0%} of {r['n_bins']} one-minute bins named right, "
+                  f"walking minutes kept 'walk' {r['walk_kept']:.0%}, clips named right {r['clips_right']:.0%}")
+        return 0
     res = calibrate(write=args.write)
     print(f"reference: {res['reference']}")
     for name, r in res["thresholds"].items():
