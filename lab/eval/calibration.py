@@ -41,6 +41,7 @@ from ..data import corpus_manifest, load_corpus
 from ..geometry.skeleton import SMPL22
 from ..motion import Motion
 from ..utils import atomic_write
+from .benchmark import build_classifier, minute_categories
 from .plausibility import (
     LONG_S,
     RULES,
@@ -214,16 +215,13 @@ def vote_exponent_figures(exponents: tuple[float, ...] = VOTE_EXPONENTS) -> dict
     category, ``walk_kept`` = the fraction of the walking block's minutes named "walk", and
     ``clips_right`` = the fraction of validation clips named right as one bin each; ``n_bins``
     the number of bins."""
-    from .benchmark import _sparse_poses, build_classifier, minute_categories
-
     category = {c["clip"]: c["category"] for c in corpus_manifest()["clips"]}
     train, val = load_corpus("train"), load_corpus("val")
-    poses = [_sparse_poses(m) for m in train]
     blocks = {c: concatenate([m for m in val if category[m.name] == c], c)
               for c in sorted({category[m.name] for m in val})}
     out = {}
     for e in exponents:
-        clf = build_classifier(train, [category[m.name] for m in train], vote_exponent=e, poses=poses)
+        clf = build_classifier(train, [category[m.name] for m in train], vote_exponent=e)
         named = {c: minute_categories(b, clf) for c, b in blocks.items()}
         bins = [n == c for c, t in named.items() for n in t]
         clips = [minute_categories(m, clf, minute_s=m.duration + 1)[0] == category[m.name] for m in val]
