@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--checkpoint", type=Path, default=None, help="a lab checkpoint (default: the shipped model)")
     ap.add_argument("--minutes", type=float, default=10.0, help="rollout length per seed (default 10)")
-    ap.add_argument("--max-clips", type=int, default=None, help="only N seeds, evenly spaced (default: all 169)")
+    ap.add_argument("--max-clips", type=int, default=None, help="only N seeds, evenly spaced (default: all)")
     ap.add_argument("--seed", type=int, default=0, help="noise seed of the first rollout (the k-th uses seed + k)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1: fastest for this small model)")
     ap.add_argument("--figure-dir", type=Path, default=ROOT / "artifacts" / "benchmark",
