@@ -54,6 +54,16 @@ def test_registered_and_shaped(walk):
         MotionVAEConfig(prior_process="ar")
 
 
+def test_flops_per_frame_counts_the_generation_steps_matmuls(walk):
+    from torch.utils.flop_counter import FlopCounterMode
+
+    m = _model(walk)
+    c = torch.zeros(1, 135 + 2 * 63)
+    with FlopCounterMode(display=False) as counter, torch.no_grad():
+        m.decode(torch.zeros(1, m.noise_dim), c)
+    assert m.flops_per_frame() == counter.get_total_flops() > 0
+
+
 def test_pose_positions_are_the_heading_free_pose(walk):
     """The condition's joint positions are what the plausibility measures call the heading-free
     pose (root-relative, in the body's heading frame), by the same forward kinematics."""

@@ -216,6 +216,13 @@ class MotionVAE(FittedPrior, SequenceModel):
         return self(x, eps=eps, from_prior=True).pred
 
     # --- generation ------------------------------------------------------------------------
+    def flops_per_frame(self) -> int:
+        """Multiply-adds x 2 of one generation step's matmuls at batch 1 (``decode``): the gate's
+        linear layers, every expert of the decoder's layers (``_MixedLayer`` computes all K) and
+        their blend; the encoder does not run in generation."""
+        gate = sum(2 * m.in_features * m.out_features for m in self.gate if isinstance(m, nn.Linear))
+        return gate + sum(2 * (layer.weight.numel() + layer.bias.numel()) for layer in self.dec)
+
     def init_state(self, batch: int, device=None):
         """None before the first step; then (x, q, latent) of the last frame the step saw: x, its
         joint positions q (B, 63), and the prior process's last (z, eps) (None when white)."""
