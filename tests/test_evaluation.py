@@ -184,12 +184,12 @@ def test_classifier_names_clips_better_than_the_walking_majority(ref, test_clips
 def test_the_vote_exponent_is_the_validation_choice():
     """The shipped exponent names the most validation bins right among the candidates that keep
     the walking minutes "walk" (at least 80 %), and it beats the plain majority (0)."""
-    from lab.eval.calibration import VOTE_EXPONENTS, vote_exponent_figures
+    from lab.eval.calibration import VOTE_EXPONENTS, chosen_vote_exponent, vote_exponent_figures
 
     figures = vote_exponent_figures()
     assert set(figures) == set(VOTE_EXPONENTS) and E.VOTE_EXPONENT in figures
     keeping = {e: r["bins_right"] for e, r in figures.items() if r["walk_kept"] >= 0.8}
-    assert max(keeping, key=keeping.get) == E.VOTE_EXPONENT
+    assert max(keeping, key=keeping.get) == E.VOTE_EXPONENT == chosen_vote_exponent(figures)
     assert figures[E.VOTE_EXPONENT]["bins_right"] > figures[0.0]["bins_right"]
     assert all(r["n_bins"] >= 8 for r in figures.values())
 

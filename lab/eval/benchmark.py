@@ -96,7 +96,8 @@ from .realism import speeds_after
 
 __all__ = [
     "PASS_RATE", "WALK_PERCENTILES", "WALK_MIN_S", "TURN_LAG_S", "MINUTE_S", "POSE_STEP", "WINDOW_POSES",
-    "QUERY_STEP_S", "VOTE_EXPONENT", "CATEGORY_MIN", "CATEGORY_FRACTION", "DIVERGENCE_FRACTION", "DIVERGENCE_LIMIT_S",
+    "QUERY_STEP_S", "VOTE_EXPONENT", "vote_weights",
+    "CATEGORY_MIN", "CATEGORY_FRACTION", "DIVERGENCE_FRACTION", "DIVERGENCE_LIMIT_S",
     "DIVERGENCE_ROLLOUT_S", "DIVERGENCE_SAMPLES", "DIVERGENCE_SEEDS", "SPEED_LIMIT_S", "SPEED_MINUTES",
     "TURN_MIN_SPEED", "SPLITS", "Seed", "deepmimic_category", "benchmark_seeds", "evenly",
     "median_speed", "turning_rate", "per_minute", "minute_bounds", "WalkingReference", "build_walking_reference",
@@ -336,10 +337,15 @@ def build_classifier(clips: list[Motion], categories: list[str], fps: float = FP
     mean = X.mean(axis=0)
     _, _, vt = np.linalg.svd(X[::3] - mean, full_matrices=False)
     basis = vt[: min(dims, len(vt))].T
-    count = Counter(Y)
-    order = tuple(sorted(count))
-    return CategoryClassifier(mean, basis, cKDTree((X - mean) @ basis), np.array(Y), order, float(fps),
-                              {c: float(n) ** -vote_exponent for c, n in count.items()})
+    labels = np.array(Y)
+    return CategoryClassifier(mean, basis, cKDTree((X - mean) @ basis), labels, tuple(sorted(set(Y))), float(fps),
+                              vote_weights(labels, vote_exponent))
+
+
+def vote_weights(labels: np.ndarray, exponent: float = VOTE_EXPONENT) -> dict[str, float]:
+    """Per category c of the training windows' ``labels`` (N,): N_c^-exponent, the weight of one
+    query labelled c in a minute's vote (``CategoryClassifier``)."""
+    return {c: float(n) ** -exponent for c, n in Counter(labels.tolist()).items()}
 
 
 def minute_categories(motion: Motion, classifier: CategoryClassifier, minute_s: float = MINUTE_S,

@@ -30,6 +30,7 @@ names the most of them right while keeping the walking minutes "walk"
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -41,7 +42,7 @@ from ..data import corpus_manifest, load_corpus
 from ..geometry.skeleton import SMPL22
 from ..motion import Motion
 from ..utils import atomic_write
-from .benchmark import build_classifier, minute_categories
+from .benchmark import VOTE_EXPONENT, build_classifier, minute_categories, vote_weights
 from .plausibility import (
     LONG_S,
     RULES,
@@ -58,7 +59,7 @@ from .plausibility import (
 __all__ = [
     "CALIBRATION_JSON", "CALIBRATION_MIN_S", "WINDOWS", "WINDOW_MEASURES", "concatenate", "windows",
     "calibration_figures", "rule_figures", "rule_quantile", "rule_threshold", "calibrate", "VOTE_EXPONENTS",
-    "vote_exponent_figures", "main",
+    "WALK_KEPT_MIN", "vote_exponent_figures", "chosen_vote_exponent", "main",
 ]
 
 CALIBRATION_JSON = Path(__file__).with_name("plausibility_calibration.json")
@@ -66,6 +67,7 @@ CALIBRATION_MIN_S = 10.0  # clips of at least this long calibrate the per-clip m
 WINDOWS = {"60s": (LONG_S, LONG_S), "300s": (SPEED_LONG_S, 60.0)}  # kind -> (length, stride) in s
 WINDOW_MEASURES = {"60s": ("frozen_s", "spread_m", "loop"), "300s": ("speed_w1", "stature_w1")}
 VOTE_EXPONENTS = (0.0, 0.25, 0.5, 0.75)  # the candidates ``vote_exponent_figures`` compares
+WALK_KEPT_MIN = 0.8  # a vote exponent must keep at least this fraction of walking minutes "walk"
 
 
 def concatenate(motions: list[Motion], name: str = "") -> Motion:
@@ -219,9 +221,10 @@ def vote_exponent_figures(exponents: tuple[float, ...] = VOTE_EXPONENTS) -> dict
     train, val = load_corpus("train"), load_corpus("val")
     blocks = {c: concatenate([m for m in val if category[m.name] == c], c)
               for c in sorted({category[m.name] for m in val})}
+    tree = build_classifier(train, [category[m.name] for m in train])  # the exponent only sets the votes
     out = {}
     for e in exponents:
-        clf = build_classifier(train, [category[m.name] for m in train], vote_exponent=e)
+        clf = dataclasses.replace(tree, vote=vote_weights(tree.labels, e))
         named = {c: minute_categories(b, clf) for c, b in blocks.items()}
         bins = [n == c for c, t in named.items() for n in t]
         clips = [minute_categories(m, clf, minute_s=m.duration + 1)[0] == category[m.name] for m in val]
@@ -229,6 +232,15 @@ def vote_exponent_figures(exponents: tuple[float, ...] = VOTE_EXPONENTS) -> dict
         out[e] = {"bins_right": float(np.mean(bins)), "n_bins": len(bins), "clips_right": float(np.mean(clips)),
                   "walk_kept": float(np.mean([n == "walk" for n in walk])) if walk else math.nan}
     return out
+
+
+def chosen_vote_exponent(figures: dict[float, dict[str, float]]) -> float:
+    """The exponent of ``vote_exponent_figures`` that names the most bins right among those that
+    keep at least ``WALK_KEPT_MIN`` of the walking minutes "walk"."""
+    keeping = {e: r["bins_right"] for e, r in figures.items() if r["walk_kept"] >= WALK_KEPT_MIN}
+    if not keeping:
+        raise ValueError(f"no vote exponent keeps {WALK_KEPT_MIN:.0%} of the walking minutes 'walk'")
+    return max(keeping, key=keeping.get)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -241,9 +253,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="compare the activity classifier's vote exponents on the validation clips")
     args = ap.parse_args(argv)
     if args.vote_exponent:
-        for e, r in vote_exponent_figures().items():
+        figures = vote_exponent_figures()
+        for e, r in figures.items():
             print(f"vote exponent {e:g}: {r['bins_right']:.0%} of {r['n_bins']} one-minute bins named right, "
                   f"walking minutes kept 'walk' {r['walk_kept']:.0%}, clips named right {r['clips_right']:.0%}")
+        print(f"chosen: {chosen_vote_exponent(figures):g} (shipped: {VOTE_EXPONENT:g})")
         return 0
     res = calibrate(write=args.write)
     print(f"reference: {res['reference']}")
